@@ -1,0 +1,100 @@
+"""The object's outline: projection onto the principal plane and a concave (or convex) hull.
+
+Each outline vertex *is* one of the projected cloud points (shapely's hulls only ever pick input
+vertices), so it stands for the real 3D cloud point whose projection it is: the contacts stay on
+the measured surface instead of being flattened onto the principal plane, and the grasp centre
+(the contacts' midpoint) stays at the depth where the object really is. Where several cloud points
+project onto exactly the same 2D spot, the first of them (lowest index) is taken.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from scipy.spatial import cKDTree
+
+from .errors import InvalidCloud
+from .frame import ObjectFrame
+
+
+@dataclass(frozen=True)
+class Outline:
+    """The boundary of the projected object.
+
+    index : (n,) int64, the boundary points' indices into the object cloud, in outline order
+        (counter-clockwise in the principal plane, starting at the vertex of largest first
+        principal coordinate).
+    points : (n, 3) float64, metres, cloud frame: the boundary points Pi.
+    plane_coords : (n, 2) float64, metres: their coordinates along the two largest axes.
+    hull : "concave" or "convex".
+    """
+
+    index: np.ndarray
+    points: np.ndarray
+    plane_coords: np.ndarray
+    hull: str
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+
+MIN_OUTLINE_VERTICES = 3
+
+
+def project_to_plane(points: np.ndarray, frame: ObjectFrame) -> np.ndarray:
+    """(N, 3) cloud-frame points -> (N, 2) coordinates in the principal plane (first two axes)."""
+    return (points - frame.centroid) @ frame.axes[:2].T
+
+
+def extract_outline(points: np.ndarray, frame: ObjectFrame, *, hull: str = "concave",
+                    concave_ratio: float = 0.2) -> Outline:
+    """Outline of ``points`` : (N, 3) float64, metres, seen along the principal plane's normal.
+
+    hull : "concave" uses ``shapely.concave_hull(ratio=concave_ratio)``; "convex" the convex hull.
+    """
+    uv = project_to_plane(points, frame)
+    mp = shapely.MultiPoint(uv)
+    if hull == "concave":
+        poly = shapely.concave_hull(mp, ratio=concave_ratio, allow_holes=False)
+    else:
+        poly = shapely.convex_hull(mp)
+    if not isinstance(poly, shapely.Polygon) or poly.is_empty or poly.area <= 0:
+        raise InvalidCloud(
+            f"degenerate shape: the projected points span no area (hull is {poly.geom_type})"
+        )
+    poly = shapely.geometry.polygon.orient(poly, sign=1.0)
+    ring = np.asarray(poly.exterior.coords)[:-1]
+    start = int(np.argmax(ring[:, 0]))
+    ring = np.roll(ring, -start, axis=0)
+    # Map every vertex back to the cloud point it came from (exact match in the plane).
+    tree = cKDTree(uv)
+    dist, idx = tree.query(ring, k=1)
+    scale = max(float(np.ptp(uv, axis=0).max()), 1e-12)
+    if np.any(dist > 1e-9 * scale):
+        raise AssertionError("hull vertex is not an input point")  # internal invariant
+    idx = np.array([min(tree.query_ball_point(uv[i], r=0.0)) for i in idx], dtype=np.int64)
+    _, first = np.unique(idx, return_index=True)
+    idx = idx[np.sort(first)]
+    if len(idx) < MIN_OUTLINE_VERTICES:
+        raise InvalidCloud(f"degenerate shape: the outline has only {len(idx)} distinct vertices")
+    return Outline(index=idx.astype(np.int64), points=points[idx], plane_coords=uv[idx], hull=hull)
+
+
+def min_outline_width(plane_coords: np.ndarray) -> float:
+    """The outline's smallest caliper width, metres: the narrowest strip holding the whole outline.
+
+    This is the smallest opening a gripper closing in the principal plane would need to span the
+    object somewhere; computed on the convex hull (rotating calipers: the minimum over hull edges
+    of the farthest vertex from the edge's line).
+    """
+    hull = shapely.convex_hull(shapely.MultiPoint(plane_coords))
+    if not isinstance(hull, shapely.Polygon):
+        return 0.0
+    ring = np.asarray(hull.exterior.coords)
+    edges = np.diff(ring, axis=0)
+    lengths = np.linalg.norm(edges, axis=1)
+    ok = lengths > 0
+    normals = np.stack([-edges[ok, 1], edges[ok, 0]], axis=1) / lengths[ok, None]
+    dists = np.abs(np.einsum("ekd,ed->ek", ring[None, :-1, :] - ring[:-1][ok][:, None, :], normals))
+    return float(dists.max(axis=1).min())

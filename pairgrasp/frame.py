@@ -1,0 +1,65 @@
+"""The object's local frame by PCA: centroid O (eq. 9) and principal axes.
+
+The principal plane is spanned by the two largest axes; its normal is the smallest axis.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import InvalidCloud
+
+
+@dataclass(frozen=True)
+class ObjectFrame:
+    """centroid : (3,) float64, metres, cloud frame: O = mean of the points (eq. 9).
+
+    axes : (3, 3) float64, rows are unit principal axes, largest variance first; right-handed
+        (axes[2] = axes[0] x axes[1]). axes[2] is the principal plane's normal.
+    variances : (3,) float64, m^2, the covariance eigenvalues in the same order.
+    """
+
+    centroid: np.ndarray
+    axes: np.ndarray
+    variances: np.ndarray
+
+    def to_local(self, points: np.ndarray) -> np.ndarray:
+        """(N, 3) cloud-frame points -> (N, 3) coordinates along the principal axes."""
+        return (points - self.centroid) @ self.axes.T
+
+    @property
+    def plane_normal(self) -> np.ndarray:
+        return self.axes[2]
+
+
+def principal_frame(points: np.ndarray, *, rel_tol: float = 1e-6) -> ObjectFrame:
+    """PCA of ``points`` : (N, 3) float64, metres.
+
+    Axis signs are fixed by the sign of the third moment along each of the two largest axes (so
+    the frame moves with the cloud under rotation and translation); the third axis completes a
+    right-handed frame. Raises InvalidCloud when the points are (numerically) on a line or a point.
+    """
+    if len(points) < 3:
+        raise InvalidCloud(f"need at least 3 points for PCA, got {len(points)}")
+    centroid = points.mean(axis=0)
+    centred = points - centroid
+    cov = centred.T @ centred / len(points)
+    evals, evecs = np.linalg.eigh(cov)
+    order = np.argsort(evals)[::-1]
+    evals = np.clip(evals[order], 0.0, None)
+    axes = evecs[:, order].T.copy()
+    if evals[0] <= 0 or evals[1] <= rel_tol**2 * evals[0]:
+        spread = float(np.sqrt(evals[0]))
+        raise InvalidCloud(
+            "degenerate cloud: the points lie on a line or a single point "
+            f"(principal spreads {spread:.3g} m, {float(np.sqrt(evals[1])):.3g} m); "
+            "an outline needs a 2D extent"
+        )
+    for a in range(2):
+        m3 = np.sum((centred @ axes[a]) ** 3)
+        if m3 < 0:
+            axes[a] = -axes[a]
+    axes[2] = np.cross(axes[0], axes[1])
+    axes[2] /= np.linalg.norm(axes[2])
+    return ObjectFrame(centroid=centroid, axes=axes, variances=evals)

@@ -1,0 +1,73 @@
+"""A batch of grasps as one struct-of-arrays object with named fields."""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class GraspSet:
+    """k grasps, best first. Lengths in metres, angles in radians, scores 0-100, all in one frame.
+
+    indices : (k, 2) int64, the contact pair's indices into the boundary points (i < j).
+    contacts : (k, 2, 3) float64, Pi and Pj.
+    normals : (k, 2, 3) float64, unit boundary normals at Pi and Pj.
+    centers : (k, 3) float64, the midpoint of the contacts (the gripper frame's origin).
+    closing_axes : (k, 3) float64, unit Pi -> Pj (gripper x).
+    approach_axes : (k, 3) float64, unit approach direction (gripper z).
+    widths : (k,) float64, |PiPj|.
+    thetas : (k, 2) float64, theta_i and theta_j (eqs. 5-6).
+    centroid_distances : (k,) float64, d (eq. 10).
+    score_angle, score_centroid, scores : (k,) float64, A, B and the ranking score.
+    poses : (k, 4, 4) float64, T_frame_gripper (columns x, y, z, origin).
+    """
+
+    indices: np.ndarray
+    contacts: np.ndarray
+    normals: np.ndarray
+    centers: np.ndarray
+    closing_axes: np.ndarray
+    approach_axes: np.ndarray
+    widths: np.ndarray
+    thetas: np.ndarray
+    centroid_distances: np.ndarray
+    score_angle: np.ndarray
+    score_centroid: np.ndarray
+    scores: np.ndarray
+    poses: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.scores)
+
+    def __getitem__(self, item) -> "GraspSet":
+        """Index or slice; always returns a GraspSet (an int gives a set of one)."""
+        if isinstance(item, (int, np.integer)):
+            item = slice(item, item + 1 if item != -1 else None)
+        return GraspSet(**{f.name: getattr(self, f.name)[item] for f in dataclasses.fields(self)})
+
+    @classmethod
+    def empty(cls) -> "GraspSet":
+        shapes = {"indices": (0, 2), "contacts": (0, 2, 3), "normals": (0, 2, 3), "centers": (0, 3),
+                  "closing_axes": (0, 3), "approach_axes": (0, 3), "widths": (0,), "thetas": (0, 2),
+                  "centroid_distances": (0,), "score_angle": (0,), "score_centroid": (0,),
+                  "scores": (0,), "poses": (0, 4, 4)}
+        return cls(**{k: np.zeros(s, dtype=np.int64 if k == "indices" else np.float64)
+                      for k, s in shapes.items()})
+
+    @property
+    def rotation_matrices(self) -> np.ndarray:
+        """(k, 3, 3) gripper orientations (columns x, y, z)."""
+        return self.poses[:, :3, :3]
+
+    def transformed(self, T: np.ndarray) -> "GraspSet":
+        """The same grasps expressed in another frame: T (4, 4) maps this frame to the new one."""
+        R, t = T[:3, :3], T[:3, 3]
+        pts = lambda a: a @ R.T + t  # noqa: E731
+        vec = lambda a: a @ R.T  # noqa: E731
+        return dataclasses.replace(
+            self, contacts=pts(self.contacts), normals=vec(self.normals), centers=pts(self.centers),
+            closing_axes=vec(self.closing_axes), approach_axes=vec(self.approach_axes),
+            poses=np.einsum("ij,kjl->kil", T, self.poses),
+        )

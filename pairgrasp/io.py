@@ -1,0 +1,114 @@
+"""Reading point clouds from files, and validating point arrays once at the public boundary.
+
+Formats: ``.ply`` and ``.pcd`` (read by Open3D), ``.xyz`` (ASCII ``x y z`` per line, read by
+Open3D) and ``.npy`` (an (N, 3) array). Coordinates are metres, in whatever frame the file is in
+(the "cloud" frame).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import CloudFileError, InvalidCloud
+
+CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".npy")
+
+
+def _open3d():
+    from ._o3d import o3d
+
+    return o3d
+
+
+def load_cloud(path: str | Path) -> np.ndarray:
+    """Read a point cloud file.
+
+    Returns
+    -------
+    points : (N, 3) float64, metres, the file's frame. Non-finite rows are kept (see
+        :func:`finite_points`); an organised cloud's NaNs are normal camera output.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in CLOUD_SUFFIXES:
+        raise CloudFileError(
+            f"unknown cloud file extension {path.suffix or '(none)'!r} for {path}; "
+            f"expected one of {', '.join(CLOUD_SUFFIXES)}"
+        )
+    if not path.exists():
+        raise CloudFileError(f"cloud file not found: {path}")
+    if not path.is_file():
+        raise CloudFileError(f"not a file: {path}")
+    if path.stat().st_size == 0:
+        raise CloudFileError(f"cloud file is empty: {path}")
+    if suffix == ".npy":
+        try:
+            arr = np.load(path, allow_pickle=False)
+        except Exception as exc:  # numpy raises several kinds for corrupt files
+            raise CloudFileError(f"cannot read {path} as a .npy array: {exc}") from None
+        return as_points(arr, what=str(path))
+    o3d = _open3d()
+    try:
+        pcd = o3d.io.read_point_cloud(str(path), remove_nan_points=False, remove_infinite_points=False)
+    except Exception as exc:
+        raise CloudFileError(f"cannot read {path}: {exc}") from None
+    points = np.asarray(pcd.points, dtype=np.float64)
+    if len(points) == 0:
+        raise CloudFileError(f"no points could be read from {path} (empty or not a valid {suffix} file)")
+    return points.reshape(-1, 3).copy()
+
+
+def save_cloud(path: str | Path, points: np.ndarray) -> None:
+    """Write (N, 3) points to .ply/.pcd/.xyz (Open3D) or .npy."""
+    path = Path(path)
+    points = as_points(points, what="points")
+    suffix = path.suffix.lower()
+    if suffix == ".npy":
+        np.save(path, points)
+        return
+    if suffix not in CLOUD_SUFFIXES:
+        raise CloudFileError(f"unknown cloud file extension {path.suffix!r}; expected one of {CLOUD_SUFFIXES}")
+    o3d = _open3d()
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    if not o3d.io.write_point_cloud(str(path), pcd, write_ascii=suffix == ".xyz"):
+        raise CloudFileError(f"cannot write {path}")
+
+
+def as_points(arr, *, what: str = "points") -> np.ndarray:
+    """Check that ``arr`` is (N, 3) numeric and return it as a float64 array (NaNs allowed).
+
+    An organised cloud of shape (H, W, 3) is flattened to (H*W, 3).
+    """
+    try:
+        a = np.asarray(arr)
+    except Exception:
+        raise InvalidCloud(f"{what} is not an array of numbers") from None
+    if a.dtype == object or not (np.issubdtype(a.dtype, np.number) or a.dtype == bool):
+        raise InvalidCloud(f"{what} must hold numbers, got dtype {a.dtype}")
+    if a.ndim == 3 and a.shape[-1] == 3:
+        a = a.reshape(-1, 3)
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise InvalidCloud(f"{what} must have shape (N, 3), got {a.shape}")
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class FiniteCloud:
+    """Points with the non-finite rows dropped.
+
+    points : (M, 3) float64, metres. index : (M,) int64, each row's index in the input.
+    n_dropped : int, rows that held NaN or inf.
+    """
+
+    points: np.ndarray
+    index: np.ndarray
+    n_dropped: int
+
+
+def finite_points(points: np.ndarray) -> FiniteCloud:
+    """Drop rows with NaN or inf coordinates, keeping a count and the original indices."""
+    ok = np.isfinite(points).all(axis=1)
+    index = np.flatnonzero(ok)
+    return FiniteCloud(points=points[index], index=index, n_dropped=int(len(points) - len(index)))

@@ -1,0 +1,60 @@
+"""Boundary normals by PCA of a neighbourhood (eq. 3).
+
+For each point the covariance C = (1/k) sum (Pi - P_mean)(Pi - P_mean)^T of its k nearest
+neighbours is decomposed; the eigenvector of the smallest eigenvalue is the normal. The sign is
+irrelevant to the scores (eq. 4 uses |cos|); normals are returned with unit length and oriented
+away from the object's centroid for readability.
+
+Two sources:
+
+- ``"cloud"`` (default): the normals of the *full object cloud* (Open3D's ``estimate_normals``
+  with a k-nearest-neighbour search, which is exactly eq. 3), read at the boundary points. This is
+  what the paper does: the normal is a property of the surface where the finger touches, and the
+  surface's normal at a silhouette point lies in the principal plane for a smooth object, so the
+  3D normal and the outline agree there while using many more points (less noise) than the outline.
+- ``"outline"``: PCA of the k nearest outline vertices within the principal plane (2D), lifted
+  back to 3D. Useful for thin or sparse clouds, whose surface normals are unreliable, and for
+  outlines that come from somewhere other than a surface scan.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .boundary import Outline
+from .frame import ObjectFrame
+
+
+def cloud_normals(points: np.ndarray, *, k: int = 20) -> np.ndarray:
+    """PCA normals of every point of ``points`` : (N, 3) float64, metres -> (N, 3) unit vectors."""
+    from ._o3d import o3d
+
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(knn=int(min(k, len(points)))))
+    return np.asarray(pcd.normals, dtype=np.float64).copy()
+
+
+def outline_normals(outline: Outline, frame: ObjectFrame, *, k: int = 5) -> np.ndarray:
+    """In-plane PCA normals of the outline vertices -> (n, 3) unit vectors, cloud frame."""
+    uv = outline.plane_coords
+    kk = int(min(k, len(uv)))
+    _, nbr = cKDTree(uv).query(uv, k=kk)
+    nb = uv[nbr]  # (n, k, 2)
+    centred = nb - nb.mean(axis=1, keepdims=True)
+    cov = np.einsum("nki,nkj->nij", centred, centred) / kk
+    _, evecs = np.linalg.eigh(cov)
+    n2 = evecs[:, :, 0]  # eigenvector of the smallest eigenvalue, (n, 2)
+    return n2 @ frame.axes[:2]
+
+
+def boundary_normals(points: np.ndarray, outline: Outline, frame: ObjectFrame, *,
+                     source: str = "cloud", k: int = 20, outline_k: int = 5) -> np.ndarray:
+    """Normals at the boundary points : (n, 3) unit, cloud frame, pointing away from the centroid."""
+    if source == "cloud":
+        normals = cloud_normals(points, k=k)[outline.index]
+    else:
+        normals = outline_normals(outline, frame, k=outline_k)
+    normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+    outward = np.einsum("ij,ij->i", normals, outline.points - frame.centroid) < 0
+    normals[outward] *= -1.0
+    return normals

@@ -1,0 +1,138 @@
+"""Candidate pairs (eqs. 1-2): every boundary pair with 0 < |PiPj| <= max_width.
+
+The pairs are found with a k-d tree radius query, never by testing all n^2 pairs: SciPy's
+``cKDTree`` partitions the boundary points; a dual-tree walk over its nodes drops every pair of
+nodes whose bounding boxes are farther apart than ``max_width`` and keeps the rest as blocks; a
+compiled kernel (numba, both cores) then tests only the point pairs inside the kept blocks and
+writes the admissible ones. The output is deterministic: the same points give the same pairs in the
+same order.
+"""
+from __future__ import annotations
+
+from ._numba import numba
+import numpy as np
+from scipy.spatial import cKDTree
+
+LEAF_SIZE = 48
+
+
+def candidate_pairs(points: np.ndarray, max_width: float, *, min_width: float = 0.0) -> np.ndarray:
+    """All pairs of ``points`` : (n, 3) float64, metres, with min_width <= |PiPj| <= max_width.
+
+    Pairs of coincident points (|PiPj| = 0) are never returned.
+
+    Returns
+    -------
+    pairs : (m, 2) int64, indices into ``points`` with pairs[:, 0] < pairs[:, 1].
+    """
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    if len(points) < 2:
+        return np.empty((0, 2), dtype=np.int64)
+    tree = cKDTree(points, leafsize=LEAF_SIZE)
+    perm = np.ascontiguousarray(tree.indices, dtype=np.int64)
+    ordered = points[perm]
+    blocks = _node_blocks(tree, ordered, max_width)
+    if len(blocks) == 0:
+        return np.empty((0, 2), dtype=np.int64)
+    r2 = max_width * max_width
+    min2 = min_width * min_width
+    counts = _count_block_pairs(ordered, blocks, r2, min2)
+    offsets = np.zeros(len(blocks) + 1, dtype=np.int64)
+    np.cumsum(counts, out=offsets[1:])
+    pairs = np.empty((offsets[-1], 2), dtype=np.int64)
+    _fill_block_pairs(ordered, perm, blocks, offsets, r2, min2, pairs)
+    return pairs
+
+
+def _node_blocks(tree: cKDTree, ordered: np.ndarray, radius: float) -> np.ndarray:
+    """Dual-tree walk: (b, 5) int64 blocks [a_start, a_end, b_start, b_end, same] of tree positions
+    whose node boxes may hold pairs within ``radius``. ``same`` marks a node paired with itself."""
+    nodes = []  # (start, end, mins, maxs, lesser_id, greater_id)
+
+    def build(node) -> int:
+        start, end = node.start_idx, node.end_idx
+        pts = ordered[start:end]
+        my_id = len(nodes)
+        nodes.append([start, end, pts.min(axis=0), pts.max(axis=0), -1, -1])
+        if node.lesser is not None and node.greater is not None:
+            nodes[my_id][4] = build(node.lesser)
+            nodes[my_id][5] = build(node.greater)
+        return my_id
+
+    build(tree.tree)
+    r2 = radius * radius
+    out: list[tuple[int, int, int, int, int]] = []
+    stack = [(0, 0)]
+    while stack:
+        a, b = stack.pop()
+        sa, ea, mina, maxa, la, ga = nodes[a]
+        if a == b:
+            if la < 0 or ea - sa <= LEAF_SIZE:
+                out.append((sa, ea, sa, ea, 1))
+            else:
+                stack.extend(((ga, ga), (la, ga), (la, la)))
+            continue
+        sb, eb, minb, maxb, lb, gb = nodes[b]
+        gap = np.maximum(0.0, np.maximum(mina - maxb, minb - maxa))
+        if float(gap @ gap) > r2:
+            continue
+        span = np.maximum(maxa - minb, maxb - mina)
+        a_leaf, b_leaf = la < 0, lb < 0
+        if float(span @ span) <= r2 or (a_leaf and b_leaf):
+            out.append((sa, ea, sb, eb, 0))
+        elif b_leaf or (not a_leaf and ea - sa >= eb - sb):
+            stack.extend(((ga, b), (la, b)))
+        else:
+            stack.extend(((a, gb), (a, lb)))
+    out.sort()
+    return np.asarray(out, dtype=np.int64).reshape(-1, 5)
+
+
+@numba.njit(cache=True, inline="always")
+def _admissible(p, i, j, r2, min2):
+    dx = p[j, 0] - p[i, 0]
+    dy = p[j, 1] - p[i, 1]
+    dz = p[j, 2] - p[i, 2]
+    w2 = dx * dx + dy * dy + dz * dz
+    return w2 > 0.0 and w2 <= r2 and w2 >= min2
+
+
+@numba.njit(cache=True, parallel=True)
+def _count_block_pairs(p, blocks, r2, min2):
+    counts = np.zeros(blocks.shape[0], dtype=np.int64)
+    for b in numba.prange(blocks.shape[0]):
+        sa, ea, sb, eb, same = blocks[b, 0], blocks[b, 1], blocks[b, 2], blocks[b, 3], blocks[b, 4]
+        c = 0
+        for i in range(sa, ea):
+            j0 = i + 1 if same else sb
+            for j in range(j0, eb):
+                if _admissible(p, i, j, r2, min2):
+                    c += 1
+        counts[b] = c
+    return counts
+
+
+@numba.njit(cache=True, parallel=True)
+def _fill_block_pairs(p, perm, blocks, offsets, r2, min2, out):
+    for b in numba.prange(blocks.shape[0]):
+        sa, ea, sb, eb, same = blocks[b, 0], blocks[b, 1], blocks[b, 2], blocks[b, 3], blocks[b, 4]
+        k = offsets[b]
+        for i in range(sa, ea):
+            j0 = i + 1 if same else sb
+            for j in range(j0, eb):
+                if _admissible(p, i, j, r2, min2):
+                    a, c = perm[i], perm[j]
+                    if a > c:
+                        a, c = c, a
+                    out[k, 0] = a
+                    out[k, 1] = c
+                    k += 1
+
+
+def brute_force_pairs(points: np.ndarray, max_width: float, *, min_width: float = 0.0) -> np.ndarray:
+    """The same set as :func:`candidate_pairs` by testing all n^2 pairs (reference for tests)."""
+    i, j = np.triu_indices(len(points), k=1)
+    v = points[j] - points[i]
+    w2 = v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1] + v[:, 2] * v[:, 2]
+    keep = (w2 > 0) & (w2 <= max_width * max_width) & (w2 >= min_width * min_width)
+    return np.stack([i[keep], j[keep]], axis=1).astype(np.int64)

@@ -1,0 +1,184 @@
+"""The driver: from one object's point cloud to a ranked list of grasps.
+
+Stages (each in its own module): validate -> PCA frame (frame.py) -> outline in the principal
+plane (boundary.py) -> boundary normals (normals.py) -> candidate pairs (pairs.py) -> scores
+A, B, C (scoring.py) -> best pairs -> gripper poses (pose.py).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .boundary import Outline, extract_outline, min_outline_width
+from .config import STRATEGIES, PlanParams
+from .errors import InvalidCloud, NoGraspFound
+from .frame import ObjectFrame, principal_frame
+from .grasps import GraspSet
+from .io import as_points, finite_points
+from .normals import boundary_normals
+from .pairs import candidate_pairs
+from .pose import approach_direction, grasp_poses
+from .scoring import (PairScores, angle_score, centroid_score, pair_angles, score_pairs,
+                      strategy_score, top_k)
+
+MIN_POINTS = 10
+
+
+class _Timer:
+    def __init__(self):
+        self.ms: dict[str, float] = {}
+        self._t = time.perf_counter()
+
+    def lap(self, name: str) -> None:
+        now = time.perf_counter()
+        self.ms[name] = self.ms.get(name, 0.0) + 1000.0 * (now - self._t)
+        self._t = now
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """What :func:`plan` found.
+
+    grasps : GraspSet, best first (cloud frame).
+    frame : ObjectFrame, the object's centroid and principal axes.
+    boundary : Outline, the boundary points (``boundary.points``, (n, 3)).
+    boundary_normals : (n, 3) float64, unit normals at the boundary points.
+    candidates : PairScores, every candidate pair with theta and d.
+    params : PlanParams used.
+    diagnostics : dict of counts (points, outline vertices, pairs considered / rejected ...).
+    timing_ms : dict, milliseconds per stage and ``total``.
+    """
+
+    grasps: GraspSet
+    frame: ObjectFrame
+    boundary: Outline
+    boundary_normals: np.ndarray
+    candidates: PairScores
+    params: PlanParams
+    diagnostics: dict = field(default_factory=dict)
+    timing_ms: dict = field(default_factory=dict)
+
+    @property
+    def strategy(self) -> str:
+        return self.params.scoring.strategy
+
+    def ranked(self, strategy: str, k: int | None = None) -> GraspSet:
+        """The best ``k`` grasps under another strategy, from the same candidates (no recomputation
+        of the outline, normals or pair scores)."""
+        return _select(self.frame, self.boundary, self.boundary_normals, self.candidates,
+                       self.params, strategy, k or self.params.top_k)
+
+
+def plan(points, *, max_opening: float | None = None, strategy: str | None = None,
+         top_k: int | None = None, viewpoint=None, params: PlanParams | None = None) -> PlanResult:
+    """Plan parallel-gripper grasps on one object's point cloud (the paper's method).
+
+    Parameters
+    ----------
+    points : (N, 3) float, metres, any frame (the "cloud" frame). Rows with NaN/inf are dropped
+        and counted in the diagnostics.
+    max_opening : float, metres. The gripper's maximum opening u (overrides params.gripper).
+    strategy : "combined" | "angle" | "centroid" (overrides params.scoring.strategy).
+    top_k : int, how many grasps to return (overrides params.top_k).
+    viewpoint : (3,) float, metres, cloud frame: where the sensor is (default: the origin).
+    params : PlanParams, every other tuning parameter.
+
+    Raises
+    ------
+    InvalidCloud : wrong shape, too few finite points, degenerate (collinear) cloud.
+    InvalidParameter : a parameter out of range.
+    NoGraspFound : no boundary pair fits in the gripper (the message gives the object's smallest
+        outline width and the gripper's limit).
+    """
+    params = _merge(params or PlanParams(), max_opening, strategy, top_k, viewpoint)
+    timer = _Timer()
+    raw = as_points(points)
+    finite = finite_points(raw)
+    pts = finite.points
+    need = max(MIN_POINTS, params.normals.k if params.normals.source == "cloud" else 0)
+    if len(pts) < need:
+        dropped = f" ({finite.n_dropped} dropped as NaN/inf)" if finite.n_dropped else ""
+        raise InvalidCloud(f"too few points: {len(pts)} finite points{dropped}; the outline and "
+                           f"normals need at least {need}")
+    diag = {"n_input_points": int(len(raw)), "n_nonfinite_dropped": finite.n_dropped,
+            "n_points": int(len(pts))}
+    timer.lap("validate")
+
+    frame = principal_frame(pts)
+    timer.lap("frame")
+    outline = extract_outline(pts, frame, hull=params.boundary.hull,
+                              concave_ratio=params.boundary.concave_ratio)
+    timer.lap("boundary")
+    normals = boundary_normals(pts, outline, frame, source=params.normals.source,
+                               k=params.normals.k, outline_k=params.normals.outline_k)
+    timer.lap("normals")
+    n = len(outline)
+    g = params.gripper
+    pairs = candidate_pairs(outline.points, g.max_width, min_width=g.min_width)
+    timer.lap("pairs")
+    n_total = n * (n - 1) // 2
+    diag.update({"n_outline_vertices": n, "hull": params.boundary.hull,
+                 "normal_source": params.normals.source, "n_pairs_considered": n_total,
+                 "n_candidates": int(len(pairs)), "n_rejected_width": int(n_total - len(pairs))})
+    if len(pairs) == 0:
+        width = min_outline_width(outline.plane_coords)
+        diag["min_outline_width"] = width
+        raise NoGraspFound(
+            f"no candidate pair: the object's smallest outline width is {width:.4f} m, and pairs "
+            f"must be at most (1 - {g.width_margin:g}) x u = {g.max_width:.4f} m wide "
+            f"(u = {g.max_opening:g} m); the object is too wide for this gripper"
+            if width > g.max_width else
+            f"no candidate pair among {n} outline vertices within {g.max_width:.4f} m "
+            f"(the outline is too sparse; smallest outline width {width:.4f} m)"
+        )
+    scores = score_pairs(outline.points, normals, frame.centroid, pairs)
+    timer.lap("scoring")
+    grasps = _select(frame, outline, normals, scores, params, params.scoring.strategy, params.top_k)
+    timer.lap("pose")
+    timing = dict(timer.ms)
+    timing["total"] = float(sum(timing.values()))
+    return PlanResult(grasps=grasps, frame=frame, boundary=outline, boundary_normals=normals,
+                      candidates=scores, params=params, diagnostics=diag, timing_ms=timing)
+
+
+def _merge(params: PlanParams, max_opening, strategy, top_k, viewpoint) -> PlanParams:
+    changes: dict = {}
+    if max_opening is not None:
+        changes["gripper"] = {"max_opening": max_opening}
+    if strategy is not None:
+        changes["scoring"] = {"strategy": strategy}
+    if top_k is not None:
+        changes["top_k"] = top_k
+    if viewpoint is not None:
+        changes["viewpoint"] = tuple(np.asarray(viewpoint, dtype=float).ravel())
+    return params.replace(**changes) if changes else params
+
+
+def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: PairScores,
+            params: PlanParams, strategy: str, k: int) -> GraspSet:
+    """The k best pairs under ``strategy`` as a GraspSet with poses."""
+    if strategy not in STRATEGIES:
+        raise ValueError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
+    sc = params.scoring
+    ranking = strategy_score(scores, strategy, weight_angle=sc.weight_angle,
+                             weight_centroid=sc.weight_centroid)
+    best = top_k(ranking, scores.pairs, k)
+    if len(best) == 0:
+        return GraspSet.empty()
+    idx = scores.pairs[best]
+    p_i, p_j = outline.points[idx[:, 0]], outline.points[idx[:, 1]]
+    n_i, n_j = normals[idx[:, 0]], normals[idx[:, 1]]
+    th_i, th_j = pair_angles(p_i, p_j, n_i, n_j)
+    approach = approach_direction(frame.plane_normal, frame.centroid, np.asarray(params.viewpoint))
+    pose = grasp_poses(p_i, p_j, approach, frame.axes[:2])
+    return GraspSet(
+        indices=idx, contacts=np.stack([p_i, p_j], axis=1), normals=np.stack([n_i, n_j], axis=1),
+        centers=pose["centers"], closing_axes=pose["closing_axes"],
+        approach_axes=pose["approach_axes"], widths=pose["widths"],
+        thetas=np.stack([th_i, th_j], axis=1), centroid_distances=scores.d[best],
+        score_angle=angle_score(scores.theta[best]),
+        score_centroid=centroid_score(scores.d[best], scores.d_max),
+        scores=ranking[best], poses=pose["poses"],
+    )

@@ -1,0 +1,62 @@
+"""From a contact pair to a gripper pose the robot can execute.
+
+The gripper frame (see docs/conventions.md):
+
+- origin: the grasp centre, the midpoint of the two contacts;
+- x: the closing axis, unit Pi -> Pj;
+- z: the approach axis, the direction the gripper moves in to reach the object: the principal
+  plane's normal, pointed from the viewpoint (the sensor) toward the object, then
+  orthogonalised against x;
+- y = z cross x (right-handed).
+
+The pose is the 4x4 transform T_frame_gripper whose columns are x, y, z and the origin.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def approach_direction(plane_normal: np.ndarray, target: np.ndarray, viewpoint: np.ndarray) -> np.ndarray:
+    """The plane normal (3,) signed to point from ``viewpoint`` toward ``target`` (both (3,), metres).
+
+    When the viewpoint lies in the principal plane (no preference), the normal is kept as it is.
+    """
+    n = plane_normal / np.linalg.norm(plane_normal)
+    if np.dot(n, np.asarray(target) - np.asarray(viewpoint)) < 0:
+        n = -n
+    return n
+
+
+def grasp_poses(contacts_i: np.ndarray, contacts_j: np.ndarray, approach: np.ndarray,
+                fallback_axes: np.ndarray) -> dict[str, np.ndarray]:
+    """Gripper poses for k contact pairs.
+
+    contacts_i, contacts_j : (k, 3) float64, metres. approach : (3,) unit, the wanted approach.
+    fallback_axes : (2, 3), the principal plane's in-plane axes, used where the closing axis is
+        (nearly) parallel to the approach so that orthogonalising it would be ill-conditioned.
+
+    Returns centers (k, 3), closing_axes (k, 3), approach_axes (k, 3), widths (k,), poses (k, 4, 4).
+    """
+    v = contacts_j - contacts_i
+    widths = np.linalg.norm(v, axis=1)
+    x = v / widths[:, None]
+    z = np.broadcast_to(approach, x.shape) - np.sum(x * approach, axis=1, keepdims=True) * x
+    zn = np.linalg.norm(z, axis=1)
+    bad = zn < 1e-6
+    if np.any(bad):
+        # pick the in-plane axis most orthogonal to x, signed like the wanted approach
+        for k in np.flatnonzero(bad):
+            cand = fallback_axes[np.argmin(np.abs(fallback_axes @ x[k]))]
+            zk = cand - np.dot(cand, x[k]) * x[k]
+            z[k] = zk
+            zn[k] = np.linalg.norm(zk)
+    z = z / zn[:, None]
+    y = np.cross(z, x)
+    centers = 0.5 * (contacts_i + contacts_j)
+    poses = np.zeros((len(x), 4, 4))
+    poses[:, :3, 0] = x
+    poses[:, :3, 1] = y
+    poses[:, :3, 2] = z
+    poses[:, :3, 3] = centers
+    poses[:, 3, 3] = 1.0
+    return {"centers": centers, "closing_axes": x, "approach_axes": z, "widths": widths, "poses": poses}

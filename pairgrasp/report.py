@@ -1,0 +1,119 @@
+"""Turning a PlanResult into the ``pairgrasp.plan/1`` JSON document and a printed table.
+
+The schema is documented in docs/schema.md.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from .grasps import GraspSet
+from .planner import PlanResult
+
+SCHEMA = "pairgrasp.plan/1"
+UNITS = {"length": "m", "angle": "rad", "score": "0-100 (the paper's scale)", "time": "ms"}
+
+
+def _list(a) -> list:
+    return np.asarray(a, dtype=float).tolist()
+
+
+def grasp_records(grasps: GraspSet) -> list[dict]:
+    """One dict per grasp, best first, with the JSON schema's keys."""
+    out = []
+    for k in range(len(grasps)):
+        out.append({
+            "rank": k + 1,
+            "indices": [int(v) for v in grasps.indices[k]],
+            "contacts": _list(grasps.contacts[k]),
+            "normals": _list(grasps.normals[k]),
+            "center": _list(grasps.centers[k]),
+            "closing_axis": _list(grasps.closing_axes[k]),
+            "approach_axis": _list(grasps.approach_axes[k]),
+            "width": float(grasps.widths[k]),
+            "theta": _list(grasps.thetas[k]),
+            "centroid_distance": float(grasps.centroid_distances[k]),
+            "score_angle": float(grasps.score_angle[k]),
+            "score_centroid": float(grasps.score_centroid[k]),
+            "score": float(grasps.scores[k]),
+            "pose": _list(grasps.poses[k]),
+        })
+    return out
+
+
+def plan_document(result: PlanResult, *, include_boundary: bool = False, frame: str = "cloud",
+                  source: str | None = None) -> dict:
+    """The ``pairgrasp.plan/1`` document for one planned object."""
+    p = result.params
+    doc = {
+        "schema": SCHEMA,
+        "source": source,
+        "units": UNITS,
+        "frame": frame,
+        "viewpoint": list(p.viewpoint),
+        "gripper": {"max_opening": p.gripper.max_opening, "width_margin": p.gripper.width_margin,
+                    "max_width": p.gripper.max_width, "min_width": p.gripper.min_width},
+        "strategy": p.scoring.strategy,
+        "weights": {"angle": p.scoring.weight_angle, "centroid": p.scoring.weight_centroid},
+        "object": {"centroid": _list(result.frame.centroid), "axes": _list(result.frame.axes),
+                   "n_points": int(result.diagnostics.get("n_points", 0))},
+        "candidates": {"count": int(len(result.candidates)),
+                       "max_centroid_distance": float(result.candidates.d_max)},
+        "grasps": grasp_records(result.grasps),
+        "diagnostics": result.diagnostics,
+        "timing_ms": result.timing_ms,
+    }
+    if include_boundary:
+        doc["boundary"] = {"points": _list(result.boundary.points),
+                           "normals": _list(result.boundary_normals),
+                           "cloud_index": [int(i) for i in result.boundary.index]}
+    return doc
+
+
+def write_json(path: str | Path, doc: dict) -> None:
+    Path(path).write_text(json.dumps(doc, indent=2, default=_default) + "\n")
+
+
+def _default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def grasp_table(grasps: GraspSet, *, title: str | None = None) -> str:
+    """A ranked text table: pair, theta (rad), A, d (m), B, score, width (m)."""
+    head = f"{'rank':>4}  {'pair':>11}  {'theta_i':>7} {'theta_j':>7}  {'A':>6}  {'d [m]':>7}  " \
+           f"{'B':>6}  {'score':>6}  {'width [m]':>9}"
+    lines = [title] if title else []
+    lines += [head, "-" * len(head)]
+    for k in range(len(grasps)):
+        i, j = grasps.indices[k]
+        lines.append(
+            f"{k + 1:>4}  {f'({i}, {j})':>11}  {grasps.thetas[k, 0]:7.4f} {grasps.thetas[k, 1]:7.4f}  "
+            f"{grasps.score_angle[k]:6.2f}  {grasps.centroid_distances[k]:7.4f}  "
+            f"{grasps.score_centroid[k]:6.2f}  {grasps.scores[k]:6.2f}  {grasps.widths[k]:9.4f}"
+        )
+    return "\n".join(lines)
+
+
+def compare_table(result: PlanResult, k: int = 5) -> str:
+    """The paper's Table 2 for this cloud: the top k pairs of each strategy with A, B and C."""
+    sc = result.params.scoring
+    blocks = []
+    for strategy in ("angle", "centroid", "combined"):
+        g = result.ranked(strategy, k)
+        c = sc.weight_angle * g.score_angle + sc.weight_centroid * g.score_centroid
+        head = f"{'rank':>4}  {'pair':>11}  {'A':>6}  {'B':>6}  {'C':>6}  {'width [m]':>9}"
+        lines = [f"strategy: {strategy}", head, "-" * len(head)]
+        for r in range(len(g)):
+            i, j = g.indices[r]
+            lines.append(f"{r + 1:>4}  {f'({i}, {j})':>11}  {g.score_angle[r]:6.2f}  "
+                         f"{g.score_centroid[r]:6.2f}  {c[r]:6.2f}  {g.widths[r]:9.4f}")
+        lines.append(f"{'mean':>17}  {g.score_angle.mean():6.2f}  {g.score_centroid.mean():6.2f}  "
+                     f"{c.mean():6.2f}")
+        blocks.append("\n".join(lines))
+    return "\n\n".join(blocks)

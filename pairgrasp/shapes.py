@@ -1,0 +1,84 @@
+"""Built-in synthetic objects for the demo, the tests and the benchmarks.
+
+Meshes are (vertices (V, 3) float64 metres, faces (F, 3) int64) in the object's own frame, z up,
+resting on z = 0. :func:`sample_surface` turns one into a seeded surface point cloud.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import PchipInterpolator
+
+# A bottle-like revolving body with the paper's height (0.183 m): a gently barrelled body around
+# the centroid's height and a straight narrow neck. (z, r) control points, metres.
+REVOLVING_BODY_PROFILE = (
+    (0.000, 0.028), (0.020, 0.0312), (0.050, 0.0345), (0.080, 0.0360), (0.110, 0.0345),
+    (0.130, 0.0240), (0.150, 0.0130), (0.183, 0.0130),
+)
+
+
+def lathe(profile, *, segments: int = 96, rings: int = 120):
+    """A closed revolving body about z from (z, r) control points (metres), PCHIP-interpolated.
+
+    Returns vertices (V, 3), faces (F, 3): the side surface plus bottom and top caps.
+    """
+    prof = np.asarray(profile, dtype=np.float64)
+    z = np.linspace(prof[0, 0], prof[-1, 0], rings)
+    r = PchipInterpolator(prof[:, 0], prof[:, 1])(z)
+    phi = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
+    verts = np.stack([np.outer(r, np.cos(phi)), np.outer(r, np.sin(phi)),
+                      np.repeat(z[:, None], segments, axis=1)], axis=-1).reshape(-1, 3)
+    faces = []
+    for a in range(rings - 1):
+        for s in range(segments):
+            v0 = a * segments + s
+            v1 = a * segments + (s + 1) % segments
+            v2 = v0 + segments
+            v3 = v1 + segments
+            faces += [(v0, v1, v3), (v0, v3, v2)]
+    bottom = len(verts)
+    top = bottom + 1
+    verts = np.vstack([verts, [[0, 0, z[0]], [0, 0, z[-1]]]])
+    last = (rings - 1) * segments
+    for s in range(segments):
+        faces.append((bottom, (s + 1) % segments, s))
+        faces.append((top, last + s, last + (s + 1) % segments))
+    return verts, np.asarray(faces, dtype=np.int64)
+
+
+def revolving_body(scale: float = 1.0, **kwargs):
+    """The demo's revolving body (height 0.183 m at scale 1), as a mesh."""
+    v, f = lathe(REVOLVING_BODY_PROFILE, **kwargs)
+    return v * scale, f
+
+
+def box(size=(0.05, 0.03, 0.08)):
+    """An axis-aligned box resting on z = 0, centred in x and y. size : (3,) metres."""
+    sx, sy, sz = (float(s) for s in size)
+    v = np.array([[x, y, z] for z in (0, sz) for y in (-sy / 2, sy / 2) for x in (-sx / 2, sx / 2)])
+    f = np.array([[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
+                  [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]])
+    return v, f
+
+
+def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int, *, seed=0,
+                   noise: float = 0.0) -> np.ndarray:
+    """n points uniformly on the mesh surface (area-weighted), plus isotropic Gaussian noise of
+    standard deviation ``noise`` metres. Seeded: the same seed gives the same points."""
+    rng = np.random.default_rng(seed)
+    tri = vertices[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    pick = rng.choice(len(faces), size=n, p=area / area.sum())
+    u, v = rng.random(n), rng.random(n)
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    t = tri[pick]
+    pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+    if noise > 0:
+        pts = pts + rng.normal(scale=noise, size=pts.shape)
+    return pts
+
+
+def revolving_body_cloud(n: int = 20000, *, seed=0, noise: float = 0.0005, scale: float = 1.0):
+    """The demo cloud: the revolving body's surface, n points, metres, object frame."""
+    v, f = revolving_body(scale)
+    return sample_surface(v, f, n, seed=seed, noise=noise)
