@@ -1,10 +1,14 @@
 """The object's outline: projection onto the principal plane and a concave (or convex) hull.
 
-Each outline vertex *is* one of the projected cloud points (shapely's hulls only ever pick input
-vertices), so it stands for the real 3D cloud point whose projection it is: the contacts stay on
-the measured surface instead of being flattened onto the principal plane, and the grasp centre
-(the contacts' midpoint) stays at the depth where the object really is. Where several cloud points
-project onto exactly the same 2D spot, the first of them (lowest index) is taken.
+Which 3D point an outline vertex stands for: shapely's hulls only ever pick input vertices, so
+each vertex is the projection of some cloud point, but along the projection direction (the
+principal plane's normal) many cloud points project onto or next to it - for a box, every point of
+a face seen edge-on. The vertex stands for the real cloud point that projects within
+``snap_radius`` of it and lies nearest the principal plane (the plane through the centroid): the
+fingers close in that plane, so the contacts are real measured surface points at the object's
+mid-depth, and the grasp centre (their midpoint) lies inside the object rather than on a corner of
+a face. For a smooth body (the paper's revolving body) the silhouette point already lies near the
+plane, and the choice changes nothing. Ties go to the hull vertex itself, then the lowest index.
 """
 from __future__ import annotations
 
@@ -48,10 +52,12 @@ def project_to_plane(points: np.ndarray, frame: ObjectFrame) -> np.ndarray:
 
 
 def extract_outline(points: np.ndarray, frame: ObjectFrame, *, hull: str = "concave",
-                    concave_ratio: float = 0.2) -> Outline:
+                    concave_ratio: float = 0.1, snap_radius: float | None = None) -> Outline:
     """Outline of ``points`` : (N, 3) float64, metres, seen along the principal plane's normal.
 
     hull : "concave" uses ``shapely.concave_hull(ratio=concave_ratio)``; "convex" the convex hull.
+    snap_radius : metres; see the module docstring. Default: a quarter of the median spacing of
+        consecutive outline vertices.
     """
     uv = project_to_plane(points, frame)
     mp = shapely.MultiPoint(uv)
@@ -73,7 +79,17 @@ def extract_outline(points: np.ndarray, frame: ObjectFrame, *, hull: str = "conc
     scale = max(float(np.ptp(uv, axis=0).max()), 1e-12)
     if np.any(dist > 1e-9 * scale):
         raise AssertionError("hull vertex is not an input point")  # internal invariant
-    idx = np.array([min(tree.query_ball_point(uv[i], r=0.0)) for i in idx], dtype=np.int64)
+    if snap_radius is None:
+        spacing = np.linalg.norm(np.roll(ring, -1, axis=0) - ring, axis=1)
+        snap_radius = 0.25 * float(np.median(spacing))
+    depth = np.abs((points - frame.centroid) @ frame.axes[2])
+    picked = []
+    for i in idx:
+        near = np.asarray(tree.query_ball_point(uv[i], r=snap_radius), dtype=np.int64)
+        near = near if len(near) else np.array([i])
+        best = near[depth[near] <= depth[near].min() + 1e-12 * scale]
+        picked.append(int(i) if i in best else int(best.min()))
+    idx = np.asarray(picked, dtype=np.int64)
     _, first = np.unique(idx, return_index=True)
     idx = idx[np.sort(first)]
     if len(idx) < MIN_OUTLINE_VERTICES:

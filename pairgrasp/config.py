@@ -146,16 +146,25 @@ class ScoreParams:
     strategy : "combined" (C = weight_angle * A + weight_centroid * B), "angle" (A) or
         "centroid" (B).
     weight_angle, weight_centroid : float >= 0, not both 0. The paper's 0.75 and 0.25.
+    max_contact_angle : float, radians, in (0, pi/2]. A pair is only *returned* when both contact
+        normals are within this angle of the closing line (theta_i, theta_j <= it). Beyond the
+        paper: it rejects pairs that are no grasp at all - two points on the same side
+        (theta ~ pi/2) and cuts across a corner (theta_i + theta_j ~ pi/2, so one is >= pi/4),
+        which a parallel gripper holds only with friction mu >= tan(theta) >= 1. The default
+        0.7 rad (40 deg, mu = 0.84) leaves the paper's pairs (theta < 0.05 rad) untouched; pi/2
+        disables it. Scores (and D in eq. 12) are still computed over every candidate of eq. 2.
     """
 
     strategy: str = "combined"
     weight_angle: float = 0.75
     weight_centroid: float = 0.25
+    max_contact_angle: float = 0.7
 
     def __post_init__(self):
         _check_choice("strategy", self.strategy, STRATEGIES)
         _check_range("weight_angle", self.weight_angle, 0.0, math.inf, high_open=True)
         _check_range("weight_centroid", self.weight_centroid, 0.0, math.inf, high_open=True)
+        _check_range("max_contact_angle", self.max_contact_angle, 0.0, math.pi / 2, low_open=True)
         if self.weight_angle + self.weight_centroid <= 0:
             raise InvalidParameter("weight_angle and weight_centroid must not both be 0")
 

@@ -3,7 +3,8 @@
 For each point the covariance C = (1/k) sum (Pi - P_mean)(Pi - P_mean)^T of its k nearest
 neighbours is decomposed; the eigenvector of the smallest eigenvalue is the normal. The sign is
 irrelevant to the scores (eq. 4 uses |cos|); normals are returned with unit length and oriented
-away from the object's centroid for readability.
+outward: their in-plane part agrees with the outline polygon's outward side at that vertex (which,
+unlike "away from the centroid", is also right in concave parts of the outline).
 
 Two sources:
 
@@ -49,12 +50,22 @@ def outline_normals(outline: Outline, frame: ObjectFrame, *, k: int = 5) -> np.n
 
 def boundary_normals(points: np.ndarray, outline: Outline, frame: ObjectFrame, *,
                      source: str = "cloud", k: int = 20, outline_k: int = 5) -> np.ndarray:
-    """Normals at the boundary points : (n, 3) unit, cloud frame, pointing away from the centroid."""
+    """Normals at the boundary points : (n, 3) unit, cloud frame, pointing out of the outline."""
     if source == "cloud":
         normals = cloud_normals(points, k=k)[outline.index]
     else:
         normals = outline_normals(outline, frame, k=outline_k)
     normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
-    outward = np.einsum("ij,ij->i", normals, outline.points - frame.centroid) < 0
-    normals[outward] *= -1.0
+    inward = np.einsum("ij,ij->i", normals, outline_outward(outline, frame)) < 0
+    normals[inward] *= -1.0
     return normals
+
+
+def outline_outward(outline: Outline, frame: ObjectFrame) -> np.ndarray:
+    """(n, 3) unit in-plane directions pointing out of the (counter-clockwise) outline polygon at
+    each vertex: the right-hand perpendicular of the tangent (next vertex - previous vertex)."""
+    uv = outline.plane_coords
+    t = np.roll(uv, -1, axis=0) - np.roll(uv, 1, axis=0)
+    out2 = np.stack([t[:, 1], -t[:, 0]], axis=1)
+    out2 /= np.maximum(np.linalg.norm(out2, axis=1, keepdims=True), 1e-300)
+    return out2 @ frame.axes[:2]

@@ -126,21 +126,36 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         width = min_outline_width(outline.plane_coords)
         diag["min_outline_width"] = width
         raise NoGraspFound(
-            f"no candidate pair: the object's smallest outline width is {width:.4f} m, and pairs "
-            f"must be at most (1 - {g.width_margin:g}) x u = {g.max_width:.4f} m wide "
-            f"(u = {g.max_opening:g} m); the object is too wide for this gripper"
-            if width > g.max_width else
+            _too_wide(width, g) if width > g.max_width else
             f"no candidate pair among {n} outline vertices within {g.max_width:.4f} m "
             f"(the outline is too sparse; smallest outline width {width:.4f} m)"
         )
     scores = score_pairs(outline.points, normals, frame.centroid, pairs)
+    feasible = scores.theta_max <= params.scoring.max_contact_angle
+    n_feasible = int(np.count_nonzero(feasible))
+    diag["n_rejected_contact_angle"] = int(len(pairs) - n_feasible)
+    diag["n_feasible"] = n_feasible
     timer.lap("scoring")
+    if n_feasible == 0:
+        width = min_outline_width(outline.plane_coords)
+        diag["min_outline_width"] = width
+        best = float(scores.theta_max.min())
+        raise NoGraspFound(_too_wide(width, g) if width > g.max_width else (
+            f"no graspable pair: all {len(pairs)} pairs that fit the gripper have a contact normal "
+            f"more than max_contact_angle = {params.scoring.max_contact_angle:.3f} rad from the "
+            f"closing line (closest: {best:.3f} rad); smallest outline width {width:.4f} m"))
     grasps = _select(frame, outline, normals, scores, params, params.scoring.strategy, params.top_k)
     timer.lap("pose")
     timing = dict(timer.ms)
     timing["total"] = float(sum(timing.values()))
     return PlanResult(grasps=grasps, frame=frame, boundary=outline, boundary_normals=normals,
                       candidates=scores, params=params, diagnostics=diag, timing_ms=timing)
+
+
+def _too_wide(width: float, g) -> str:
+    return (f"object too wide for the gripper: its smallest outline width is {width:.4f} m, but "
+            f"pairs must be at most (1 - {g.width_margin:g}) x u = {g.max_width:.4f} m wide "
+            f"(u = {g.max_opening:g} m)")
 
 
 def _merge(params: PlanParams, max_opening, strategy, top_k, viewpoint) -> PlanParams:
@@ -164,6 +179,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     sc = params.scoring
     ranking = strategy_score(scores, strategy, weight_angle=sc.weight_angle,
                              weight_centroid=sc.weight_centroid)
+    ranking = np.where(scores.theta_max <= sc.max_contact_angle, ranking, -np.inf)
     best = top_k(ranking, scores.pairs, k)
     if len(best) == 0:
         return GraspSet.empty()

@@ -63,12 +63,14 @@ class PairScores:
 
     pairs : (m, 2) int64 indices into the boundary points.
     theta : (m,) float64, radians, theta_i + theta_j (eq. 7).
+    theta_max : (m,) float64, radians, max(theta_i, theta_j): the worse contact's angle.
     d : (m,) float64, metres, distance from the centroid to the pair's line (eq. 10).
     d_max : float, metres, D = max(d) (0 when there are no pairs).
     """
 
     pairs: np.ndarray
     theta: np.ndarray
+    theta_max: np.ndarray
     d: np.ndarray
     d_max: float
 
@@ -96,14 +98,17 @@ def score_pairs(points: np.ndarray, normals: np.ndarray, centroid: np.ndarray,
     centroid = np.ascontiguousarray(centroid, dtype=np.float64)
     m = len(pairs)
     theta = np.empty(m)
+    theta_max = np.empty(m)
     d = np.empty(m)
     if m:
-        _theta_and_distance(points, normals, centroid, np.ascontiguousarray(pairs), theta, d)
-    return PairScores(pairs=pairs, theta=theta, d=d, d_max=float(d.max()) if m else 0.0)
+        _theta_and_distance(points, normals, centroid, np.ascontiguousarray(pairs), theta,
+                            theta_max, d)
+    return PairScores(pairs=pairs, theta=theta, theta_max=theta_max, d=d,
+                      d_max=float(d.max()) if m else 0.0)
 
 
 @numba.njit(cache=True, parallel=True, fastmath=False)
-def _theta_and_distance(p, nrm, o, pairs, theta_out, d_out):
+def _theta_and_distance(p, nrm, o, pairs, theta_out, theta_max_out, d_out):
     for k in numba.prange(pairs.shape[0]):
         i = pairs[k, 0]
         j = pairs[k, 1]
@@ -116,7 +121,10 @@ def _theta_and_distance(p, nrm, o, pairs, theta_out, d_out):
         uz = vz / w
         ci = min(abs(nrm[i, 0] * ux + nrm[i, 1] * uy + nrm[i, 2] * uz), 1.0)
         cj = min(abs(nrm[j, 0] * ux + nrm[j, 1] * uy + nrm[j, 2] * uz), 1.0)
-        theta_out[k] = np.arccos(ci) + np.arccos(cj)
+        ti = np.arccos(ci)
+        tj = np.arccos(cj)
+        theta_out[k] = ti + tj
+        theta_max_out[k] = max(ti, tj)
         # |(O - Pi) x (O - Pj)| / |PiPj| == |(O - Pi) x u| with u the unit PiPj
         ax = o[0] - p[i, 0]
         ay = o[1] - p[i, 1]
@@ -139,7 +147,12 @@ def strategy_score(scores: PairScores, strategy: str, *, weight_angle: float = 0
 
 
 def top_k(score: np.ndarray, pairs: np.ndarray, k: int) -> np.ndarray:
-    """Indices of the k best pairs, best first; ties broken by (i, j) so the order is stable."""
+    """Indices of the k best pairs, best first; ties broken by (i, j) so the order is stable.
+    Pairs scored -inf (infeasible) are never returned."""
+    feasible = np.isfinite(score)
+    if not feasible.all():
+        keep = np.flatnonzero(feasible)
+        return keep[top_k(score[keep], pairs[keep], k)]
     m = len(score)
     if m == 0:
         return np.empty(0, dtype=np.int64)

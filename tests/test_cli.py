@@ -1,0 +1,157 @@
+"""The command-line program: outputs, the JSON contract, and one-line errors for bad input."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pairgrasp.cli import main
+from pairgrasp.io import save_cloud
+from pairgrasp.shapes import box, revolving_body_cloud, sample_surface
+
+
+@pytest.fixture(scope="module")
+def body_file(tmp_path_factory):
+    path = tmp_path_factory.mktemp("clouds") / "body.ply"
+    save_cloud(path, revolving_body_cloud(n=8000, seed=1, noise=0.0002))
+    return path
+
+
+def run(argv, capsys):
+    code = main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_one_line_error(code, err, *needles):
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("pairgrasp: error: "), err
+    assert "Traceback" not in err
+    for n in needles:
+        assert n in lines[0], lines[0]
+
+
+def test_plan_writes_the_documented_json(body_file, tmp_path, capsys):
+    out = tmp_path / "plan.json"
+    code, text, _ = run(["plan", body_file, "--max-opening", 0.085, "--top-k", 3,
+                         "--include-boundary", "--json", out], capsys)
+    assert code == 0 and "rank" in text and "theta_i" in text
+    doc = json.loads(out.read_text())
+    assert doc["schema"] == "pairgrasp.plan/1"
+    for key in ("units", "frame", "gripper", "strategy", "weights", "object", "boundary",
+                "candidates", "grasps", "diagnostics", "timing_ms"):
+        assert key in doc
+    assert doc["gripper"]["max_opening"] == 0.085 and doc["gripper"]["width_margin"] == 0.1
+    assert doc["weights"] == {"angle": 0.75, "centroid": 0.25}
+    assert len(doc["object"]["axes"]) == 3 and doc["object"]["n_points"] == 8000
+    assert len(doc["grasps"]) == 3
+    g = doc["grasps"][0]
+    for key in ("rank", "indices", "contacts", "normals", "center", "closing_axis", "approach_axis",
+                "width", "theta", "centroid_distance", "score_angle", "score_centroid", "score", "pose"):
+        assert key in g
+    assert g["rank"] == 1 and np.array(g["pose"]).shape == (4, 4)
+    pts = np.array(doc["boundary"]["points"])
+    i, j = g["indices"]
+    assert np.allclose(g["contacts"], [pts[i], pts[j]])
+    assert doc["candidates"]["count"] > 0 and doc["candidates"]["max_centroid_distance"] > 0
+    assert "total" in doc["timing_ms"]
+
+
+def test_boundary_only_when_asked(body_file, tmp_path, capsys):
+    out = tmp_path / "plan.json"
+    assert run(["plan", body_file, "--json", out, "--quiet"], capsys)[0] == 0
+    assert "boundary" not in json.loads(out.read_text())
+
+
+def test_compare_prints_three_strategies(body_file, capsys):
+    code, text, _ = run(["compare", body_file, "--max-opening", 0.085], capsys)
+    assert code == 0
+    for s in ("strategy: angle", "strategy: centroid", "strategy: combined"):
+        assert s in text
+
+
+def test_config_file_and_flags(body_file, tmp_path, capsys):
+    cfg = tmp_path / "p.toml"
+    cfg.write_text('top_k = 2\n[scoring]\nstrategy = "angle"\n[gripper]\nmax_opening = 0.1\n')
+    out = tmp_path / "plan.json"
+    assert run(["plan", body_file, "--config", cfg, "--json", out, "--quiet"], capsys)[0] == 0
+    doc = json.loads(out.read_text())
+    assert doc["strategy"] == "angle" and len(doc["grasps"]) == 2 and doc["gripper"]["max_opening"] == 0.1
+    assert run(["plan", body_file, "--config", cfg, "--top-k", 4, "--json", out, "--quiet"], capsys)[0] == 0
+    assert len(json.loads(out.read_text())["grasps"]) == 4
+
+
+def test_formats_load_the_same_points(tmp_path):
+    from pairgrasp.io import load_cloud
+    pts = revolving_body_cloud(n=500, seed=2)
+    for ext in (".ply", ".pcd", ".xyz", ".npy"):
+        save_cloud(tmp_path / f"c{ext}", pts)
+        assert np.allclose(load_cloud(tmp_path / f"c{ext}"), pts, atol=1e-6), ext
+
+
+# ----------------------------------------------------------------------------- bad input
+def test_missing_file(tmp_path, capsys):
+    assert_one_line_error(*run(["plan", tmp_path / "nope.ply"], capsys)[::2], "not found")
+
+
+def test_empty_file(tmp_path, capsys):
+    (tmp_path / "e.ply").write_bytes(b"")
+    assert_one_line_error(*run(["plan", tmp_path / "e.ply"], capsys)[::2], "empty")
+
+
+def test_unreadable_file(tmp_path, capsys):
+    (tmp_path / "bad.ply").write_bytes(b"this is not a ply file\n\x00\x01")
+    assert_one_line_error(*run(["plan", tmp_path / "bad.ply"], capsys)[::2], "no points")
+    (tmp_path / "bad.npy").write_bytes(b"garbage")
+    assert_one_line_error(*run(["plan", tmp_path / "bad.npy"], capsys)[::2], "cannot read")
+
+
+def test_unknown_extension(tmp_path, capsys):
+    (tmp_path / "c.stl").write_text("solid x")
+    assert_one_line_error(*run(["plan", tmp_path / "c.stl"], capsys)[::2], "extension", ".stl")
+
+
+def test_wrong_shape(tmp_path, capsys):
+    np.save(tmp_path / "c.npy", np.zeros((100, 2)))
+    assert_one_line_error(*run(["plan", tmp_path / "c.npy"], capsys)[::2], "(N, 3)", "(100, 2)")
+
+
+def test_nan_points_too_few_remain(tmp_path, capsys):
+    pts = revolving_body_cloud(n=200, seed=1)
+    pts[5:] = np.nan
+    np.save(tmp_path / "c.npy", pts)
+    assert_one_line_error(*run(["plan", tmp_path / "c.npy"], capsys)[::2], "too few points",
+                          "195 dropped")
+
+
+def test_too_few_points(tmp_path, capsys):
+    np.save(tmp_path / "c.npy", np.random.default_rng(0).random((4, 3)))
+    assert_one_line_error(*run(["plan", tmp_path / "c.npy"], capsys)[::2], "too few points")
+
+
+def test_collinear_points(tmp_path, capsys):
+    t = np.linspace(0, 0.1, 200)
+    np.save(tmp_path / "c.npy", np.c_[t, t, t])
+    assert_one_line_error(*run(["plan", tmp_path / "c.npy"], capsys)[::2], "degenerate")
+
+
+@pytest.mark.parametrize("u", ["0", "-0.05"])
+def test_nonpositive_opening(body_file, capsys, u):
+    assert_one_line_error(*run(["plan", body_file, "--max-opening", u], capsys)[::2], "max_opening")
+
+
+def test_object_too_wide(tmp_path, capsys):
+    v, f = box((0.2, 0.15, 0.12))
+    np.save(tmp_path / "big.npy", sample_surface(v, f, 6000, seed=0))
+    code, _, err = run(["plan", tmp_path / "big.npy", "--max-opening", 0.085], capsys)
+    assert_one_line_error(code, err, "too wide", "0.085", "0.0765")
+    width = float(err.split("smallest outline width is ")[1].split(" m")[0])
+    assert 0.148 < width < 0.165          # the 0.15 m side, seen along the PCA normal
+
+
+def test_console_script_runs_without_traceback(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "pairgrasp.cli", "plan", str(tmp_path / "x.xyz")],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "Traceback" not in r.stderr and "not found" in r.stderr

@@ -1,0 +1,100 @@
+"""Each of the paper's equations against hand-computed values on tiny inputs."""
+import numpy as np
+import pytest
+
+from pairgrasp.scoring import (angle_score, centroid_line_distance, centroid_score, combined_score,
+                               pair_angles, score_pairs, strategy_score, top_k)
+
+
+def test_pair_angles_eqs_4_to_6():
+    p_i, p_j = np.array([0.0, 0, 0]), np.array([0.03, 0, 0])
+    n_i = np.array([1.0, 0, 0])                     # on the line: theta_i = 0
+    n_j = np.array([1.0, 1.0, 0]) / np.sqrt(2)      # 45 degrees: theta_j = pi/4
+    th_i, th_j = pair_angles(p_i, p_j, n_i, n_j)
+    assert th_i == pytest.approx(0.0, abs=1e-12)
+    assert th_j == pytest.approx(np.pi / 4)
+
+
+def test_pair_angles_ignore_normal_sign_and_length():
+    p_i, p_j = np.array([0.0, 0, 0]), np.array([0.0, 0.02, 0])
+    a = pair_angles(p_i, p_j, np.array([0.0, 2.0, 0]), np.array([0.0, 0, -3.0]))
+    b = pair_angles(p_i, p_j, np.array([0.0, -1.0, 0]), np.array([0.0, 0, 1.0]))
+    assert np.allclose(a, (0.0, np.pi / 2)) and np.allclose(a, b)
+
+
+def test_angle_score_eq_8():
+    assert angle_score(0.0) == pytest.approx(100.0)
+    assert angle_score(np.pi / 4) == pytest.approx(75.0)
+    assert angle_score(np.pi) == pytest.approx(0.0)
+
+
+def test_centroid_distance_eq_10():
+    o = np.array([0.0, 1.0, 0.0])
+    assert centroid_line_distance(o, np.array([0.0, 0, 0]), np.array([2.0, 0, 0])) == pytest.approx(1.0)
+    # O beyond the segment's end: still the distance to the (infinite) line
+    o = np.array([5.0, 0.0, 2.0])
+    assert centroid_line_distance(o, np.array([0.0, 0, 0]), np.array([1.0, 0, 0])) == pytest.approx(2.0)
+    # a line through O
+    o = np.array([1.0, 1.0, 1.0])
+    assert centroid_line_distance(o, np.zeros(3), np.array([2.0, 2.0, 2.0])) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_centroid_score_eq_12():
+    assert np.allclose(centroid_score(np.array([0.0, 1.0, 4.0]), 4.0), [100.0, 75.0, 0.0])
+    assert np.allclose(centroid_score(np.array([0.0, 0.0]), 0.0), [100.0, 100.0])
+
+
+def test_combined_score_eq_14():
+    assert combined_score(80.0, 40.0) == pytest.approx(0.75 * 80 + 0.25 * 40)
+    assert combined_score(100.0, 0.0, weight_angle=0.5, weight_centroid=0.5) == pytest.approx(50.0)
+
+
+def test_score_pairs_on_three_points():
+    # A right triangle; normals chosen by hand; O at (0.01, 0.01, 0).
+    pts = np.array([[0.0, 0, 0], [0.04, 0, 0], [0.0, 0.03, 0]])
+    nrm = np.array([[1.0, 0, 0], [1.0, 0, 0], [0.0, 1.0, 0]])
+    o = np.array([0.01, 0.01, 0.0])
+    pairs = np.array([[0, 1], [0, 2], [1, 2]])
+    s = score_pairs(pts, nrm, o, pairs)
+    # pair (0, 1): along x, both normals on the line -> theta 0; d = 0.01
+    # pair (0, 2): along y, n0 perpendicular (pi/2), n2 on the line (0) -> theta pi/2; d = 0.01
+    # pair (1, 2): direction (-0.8, 0.6); |cos| = 0.8 and 0.6
+    th12 = np.arccos(0.8) + np.arccos(0.6)
+    d12 = abs(0.6 * 0.01 + 0.8 * 0.01 - 0.6 * 0.04) / 1.0  # |a x u| with a = O - P1, u = (-0.8, 0.6)
+    assert np.allclose(s.theta, [0.0, np.pi / 2, th12])
+    assert np.allclose(s.theta_max, [0.0, np.pi / 2, max(np.arccos(0.8), np.arccos(0.6))])
+    assert np.allclose(s.d, [0.01, 0.01, d12])
+    assert s.d_max == pytest.approx(0.01)
+    assert np.allclose(s.score_angle, 100 * (1 - s.theta / np.pi))
+    assert np.allclose(s.score_centroid, 100 * (1 - s.d / 0.01))
+    c = strategy_score(s, "combined")
+    assert np.allclose(c, 0.75 * s.score_angle + 0.25 * s.score_centroid)
+
+
+def test_kernel_matches_plain_transcription():
+    rng = np.random.default_rng(0)
+    pts = rng.normal(size=(60, 3)) * 0.05
+    nrm = rng.normal(size=(60, 3))
+    o = rng.normal(size=3) * 0.01
+    i, j = np.triu_indices(60, k=1)
+    s = score_pairs(pts, nrm, o, np.stack([i, j], axis=1))
+    th_i, th_j = pair_angles(pts[i], pts[j], nrm[i], nrm[j])
+    assert np.allclose(s.theta, th_i + th_j, atol=1e-9)
+    assert np.allclose(s.theta_max, np.maximum(th_i, th_j), atol=1e-9)
+    assert np.allclose(s.d, centroid_line_distance(o, pts[i], pts[j]), atol=1e-12)
+
+
+def test_strategies_rank_by_their_own_score():
+    pts = np.array([[0.0, 0, 0], [0.04, 0, 0], [0.0, 0.03, 0]])
+    nrm = np.array([[1.0, 0, 0], [1.0, 0, 0], [0.0, 1.0, 0]])
+    s = score_pairs(pts, nrm, np.array([0.02, 0.002, 0.0]), np.array([[0, 1], [0, 2], [1, 2]]))
+    assert np.array_equal(strategy_score(s, "angle"), s.score_angle)
+    assert np.array_equal(strategy_score(s, "centroid"), s.score_centroid)
+
+
+def test_top_k_is_stable_and_skips_infeasible():
+    score = np.array([5.0, 9.0, 9.0, -np.inf, 7.0])
+    pairs = np.array([[0, 1], [3, 4], [1, 2], [0, 4], [2, 3]])
+    assert top_k(score, pairs, 3).tolist() == [2, 1, 4]    # the tie (9, 9) broken by (i, j)
+    assert top_k(score, pairs, 10).tolist() == [2, 1, 4, 0]
+    assert top_k(np.array([]), np.empty((0, 2), int), 3).tolist() == []
