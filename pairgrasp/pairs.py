@@ -9,11 +9,56 @@ same order.
 """
 from __future__ import annotations
 
-from ._numba import numba
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.spatial import cKDTree
 
-LEAF_SIZE = 48
+from ._numba import numba
+
+LEAF_SIZE = 64
+
+
+@dataclass(frozen=True)
+class PairBlocks:
+    """The k-d tree radius query's result before the pairs are written out.
+
+    ordered : (n, 3) float64, the points in tree order; perm : (n,) int64, tree position ->
+    index into the input. blocks : (b, 5) int64, [a_start, a_end, b_start, b_end, same] ranges of
+    tree positions whose point pairs may be admissible. offsets : (b + 1,) int64, where each
+    block's admissible pairs start in the output (offsets[-1] = their total). r2, min2 : the squared
+    width limits.
+    """
+
+    ordered: np.ndarray
+    perm: np.ndarray
+    blocks: np.ndarray
+    offsets: np.ndarray
+    r2: float
+    min2: float
+
+    @property
+    def count(self) -> int:
+        return int(self.offsets[-1])
+
+
+def pair_blocks(points: np.ndarray, max_width: float, *, min_width: float = 0.0) -> PairBlocks:
+    """Run the k-d tree radius query on ``points`` : (n, 3) float64, metres, and count the
+    admissible pairs (min_width <= |PiPj| <= max_width, |PiPj| > 0) of every kept block."""
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    r2 = float(max_width) ** 2
+    min2 = float(min_width) ** 2
+    if len(points) < 2:
+        z = np.zeros((0, 5), dtype=np.int64)
+        return PairBlocks(points, np.arange(len(points)), z, np.zeros(1, np.int64), r2, min2)
+    tree = cKDTree(points, leafsize=LEAF_SIZE)
+    perm = np.ascontiguousarray(tree.indices, dtype=np.int64)
+    ordered = points[perm]
+    blocks = _node_blocks(tree, ordered, max_width)
+    offsets = np.zeros(len(blocks) + 1, dtype=np.int64)
+    if len(blocks):
+        np.cumsum(_count_block_pairs(ordered, blocks, r2, min2), out=offsets[1:])
+    return PairBlocks(ordered, perm, blocks, offsets, r2, min2)
 
 
 def candidate_pairs(points: np.ndarray, max_width: float, *, min_width: float = 0.0) -> np.ndarray:
@@ -23,24 +68,12 @@ def candidate_pairs(points: np.ndarray, max_width: float, *, min_width: float = 
 
     Returns
     -------
-    pairs : (m, 2) int64, indices into ``points`` with pairs[:, 0] < pairs[:, 1].
+    pairs : (m, 2) int32, indices into ``points`` with pairs[:, 0] < pairs[:, 1].
     """
-    points = np.ascontiguousarray(points, dtype=np.float64)
-    if len(points) < 2:
-        return np.empty((0, 2), dtype=np.int64)
-    tree = cKDTree(points, leafsize=LEAF_SIZE)
-    perm = np.ascontiguousarray(tree.indices, dtype=np.int64)
-    ordered = points[perm]
-    blocks = _node_blocks(tree, ordered, max_width)
-    if len(blocks) == 0:
-        return np.empty((0, 2), dtype=np.int64)
-    r2 = max_width * max_width
-    min2 = min_width * min_width
-    counts = _count_block_pairs(ordered, blocks, r2, min2)
-    offsets = np.zeros(len(blocks) + 1, dtype=np.int64)
-    np.cumsum(counts, out=offsets[1:])
-    pairs = np.empty((offsets[-1], 2), dtype=np.int64)
-    _fill_block_pairs(ordered, perm, blocks, offsets, r2, min2, pairs)
+    pb = pair_blocks(points, max_width, min_width=min_width)
+    pairs = np.empty((pb.count, 2), dtype=np.int32)
+    if pb.count:
+        _fill_block_pairs(pb.ordered, pb.perm, pb.blocks, pb.offsets, pb.r2, pb.min2, pairs)
     return pairs
 
 
@@ -135,4 +168,4 @@ def brute_force_pairs(points: np.ndarray, max_width: float, *, min_width: float 
     v = points[j] - points[i]
     w2 = v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1] + v[:, 2] * v[:, 2]
     keep = (w2 > 0) & (w2 <= max_width * max_width) & (w2 >= min_width * min_width)
-    return np.stack([i[keep], j[keep]], axis=1).astype(np.int64)
+    return np.stack([i[keep], j[keep]], axis=1).astype(np.int32)

@@ -18,10 +18,9 @@ from .frame import ObjectFrame, principal_frame
 from .grasps import GraspSet
 from .io import as_points, finite_points
 from .normals import boundary_normals
-from .pairs import candidate_pairs
+from .pairs import pair_blocks
 from .pose import approach_direction, grasp_poses
-from .scoring import (PairScores, angle_score, centroid_score, pair_angles, score_pairs,
-                      strategy_score, top_k)
+from .scoring import PairScores, angle_score, best_pairs, centroid_score, score_candidates
 
 MIN_POINTS = 10
 
@@ -116,13 +115,13 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     timer.lap("normals")
     n = len(outline)
     g = params.gripper
-    pairs = candidate_pairs(outline.points, g.max_width, min_width=g.min_width)
+    blocks = pair_blocks(outline.points, g.max_width, min_width=g.min_width)
     timer.lap("pairs")
     n_total = n * (n - 1) // 2
     diag.update({"n_outline_vertices": n, "hull": params.boundary.hull,
                  "normal_source": params.normals.source, "n_pairs_considered": n_total,
-                 "n_candidates": int(len(pairs)), "n_rejected_width": int(n_total - len(pairs))})
-    if len(pairs) == 0:
+                 "n_candidates": blocks.count, "n_rejected_width": int(n_total - blocks.count)})
+    if blocks.count == 0:
         width = min_outline_width(outline.plane_coords)
         diag["min_outline_width"] = width
         raise NoGraspFound(
@@ -130,7 +129,8 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
             f"no candidate pair among {n} outline vertices within {g.max_width:.4f} m "
             f"(the outline is too sparse; smallest outline width {width:.4f} m)"
         )
-    scores = score_pairs(outline.points, normals, frame.centroid, pairs)
+    scores = score_candidates(outline.points, normals, frame.centroid, blocks)
+    pairs = scores.pairs
     feasible = scores.theta_max <= params.scoring.max_contact_angle
     n_feasible = int(np.count_nonzero(feasible))
     diag["n_rejected_contact_angle"] = int(len(pairs) - n_feasible)
@@ -177,16 +177,15 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     if strategy not in STRATEGIES:
         raise ValueError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
     sc = params.scoring
-    ranking = strategy_score(scores, strategy, weight_angle=sc.weight_angle,
-                             weight_centroid=sc.weight_centroid)
-    ranking = np.where(scores.theta_max <= sc.max_contact_angle, ranking, -np.inf)
-    best = top_k(ranking, scores.pairs, k)
+    best, th_i, th_j, ranking = best_pairs(
+        scores, outline.points, normals, frame.centroid, strategy, k,
+        weight_angle=sc.weight_angle, weight_centroid=sc.weight_centroid,
+        max_contact_angle=sc.max_contact_angle)
     if len(best) == 0:
         return GraspSet.empty()
     idx = scores.pairs[best]
     p_i, p_j = outline.points[idx[:, 0]], outline.points[idx[:, 1]]
     n_i, n_j = normals[idx[:, 0]], normals[idx[:, 1]]
-    th_i, th_j = pair_angles(p_i, p_j, n_i, n_j)
     approach = approach_direction(frame.plane_normal, frame.centroid, np.asarray(params.viewpoint))
     pose = grasp_poses(p_i, p_j, approach, frame.axes[:2])
     return GraspSet(
@@ -194,7 +193,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
         centers=pose["centers"], closing_axes=pose["closing_axes"],
         approach_axes=pose["approach_axes"], widths=pose["widths"],
         thetas=np.stack([th_i, th_j], axis=1), centroid_distances=scores.d[best],
-        score_angle=angle_score(scores.theta[best]),
+        score_angle=angle_score(th_i + th_j),
         score_centroid=centroid_score(scores.d[best], scores.d_max),
-        scores=ranking[best], poses=pose["poses"],
+        scores=ranking, poses=pose["poses"],
     )

@@ -4,14 +4,18 @@ combined C (eqs. 14-15), and ranking by one of three strategies.
 Scores are on the paper's 0-100 scale; angles are radians; distances metres.
 
 The bulk of the work (one pass over every candidate pair) runs in a compiled kernel on both
-cores; the per-pair values that only the returned grasps need (theta_i and theta_j separately) are
-recomputed for those few pairs by :func:`pair_angles`, a plain numpy transcription of eqs. 4-6.
+cores. There, arccos is evaluated by the polynomial of Abramowitz & Stegun 4.4.46
+(|error| <= 3e-8 rad), which the compiler can inline and vectorise, instead of the libm call
+that would take most of the time. The ranking stays exact: every pair whose fast score is within a
+safe margin of the k-th best is re-scored with numpy's exact arccos (:func:`pair_angles`), and the
+final order and every reported number come from the exact values.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 from ._numba import numba
+from .pairs import PairBlocks, _admissible
 import numpy as np
 
 HALF_PI = np.pi / 2
@@ -61,9 +65,9 @@ def combined_score(a: np.ndarray, b: np.ndarray, *, weight_angle: float = 0.75,
 class PairScores:
     """Scores of every candidate pair, aligned with ``pairs``.
 
-    pairs : (m, 2) int64 indices into the boundary points.
-    theta : (m,) float64, radians, theta_i + theta_j (eq. 7).
-    theta_max : (m,) float64, radians, max(theta_i, theta_j): the worse contact's angle.
+    pairs : (m, 2) int32 indices into the boundary points, i < j.
+    theta : (m,) float64, radians, theta_i + theta_j (eq. 7), to within 6e-8 rad (see above).
+    theta_max : (m,) float32, radians, max(theta_i, theta_j): the worse contact's angle.
     d : (m,) float64, metres, distance from the centroid to the pair's line (eq. 10).
     d_max : float, metres, D = max(d) (0 when there are no pairs).
     """
@@ -86,6 +90,85 @@ class PairScores:
         return centroid_score(self.d, self.d_max)
 
 
+# Abramowitz & Stegun 4.4.46: arccos(x) = sqrt(1 - x) * sum(a_k x^k) on [0, 1]; |error| <= 2.2e-8
+# (the table says 2e-8; at x = 0 it is 2.2e-8), so 3e-8 is used as the bound.
+ACOS_MAX_ERROR = 3e-8
+_A0, _A1, _A2, _A3 = 1.5707963050, -0.2145988016, 0.0889789874, -0.0501743046
+_A4, _A5, _A6, _A7 = 0.0308918810, -0.0170881256, 0.0066700901, -0.0012624911
+
+
+@numba.njit(cache=True, inline="always")
+def _acos01(x):
+    poly = _A0 + x * (_A1 + x * (_A2 + x * (_A3 + x * (_A4 + x * (_A5 + x * (_A6 + x * _A7))))))
+    return np.sqrt(1.0 - x) * poly
+
+
+def score_candidates(points: np.ndarray, normals: np.ndarray, centroid: np.ndarray,
+                     blocks: PairBlocks) -> PairScores:
+    """Write out and score every admissible pair of a k-d tree radius query in one compiled pass.
+
+    points, normals : (n, 3) float64, the boundary points (metres) and their normals; centroid :
+    (3,); blocks : the :func:`pairgrasp.pairs.pair_blocks` result for these points.
+    """
+    m = blocks.count
+    pairs = np.empty((m, 2), dtype=np.int32)
+    theta = np.empty(m)
+    theta_max = np.empty(m, dtype=np.float32)
+    d = np.empty(m)
+    if m:
+        nrm = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+        _fill_and_score(blocks.ordered, np.ascontiguousarray(nrm[blocks.perm]), blocks.perm,
+                        np.ascontiguousarray(centroid, dtype=np.float64), blocks.blocks,
+                        blocks.offsets, blocks.r2, blocks.min2, pairs, theta, theta_max, d)
+    return PairScores(pairs=pairs, theta=theta, theta_max=theta_max, d=d,
+                      d_max=float(d.max()) if m else 0.0)
+
+
+@numba.njit(cache=True, parallel=True, fastmath={"contract", "arcp"})
+def _fill_and_score(p, nrm, perm, o, blocks, offsets, r2, min2, pairs, theta, theta_max, d_out):
+    for b in numba.prange(blocks.shape[0]):
+        sa, ea, sb, eb, same = blocks[b, 0], blocks[b, 1], blocks[b, 2], blocks[b, 3], blocks[b, 4]
+        k = offsets[b]
+        for i in range(sa, ea):
+            j0 = i + 1 if same else sb
+            for j in range(j0, eb):
+                if not _admissible(p, i, j, r2, min2):
+                    continue
+                a, c = perm[i], perm[j]
+                if a > c:
+                    a, c = c, a
+                pairs[k, 0] = a
+                pairs[k, 1] = c
+                _score_one(p, nrm, o, i, j, k, theta, theta_max, d_out)
+                k += 1
+
+
+@numba.njit(cache=True, inline="always")
+def _score_one(p, nrm, o, i, j, k, theta_out, theta_max_out, d_out):
+    """theta_i + theta_j, max(theta_i, theta_j) and d of the pair (i, j) into slot k."""
+    vx = p[j, 0] - p[i, 0]
+    vy = p[j, 1] - p[i, 1]
+    vz = p[j, 2] - p[i, 2]
+    inv_w = 1.0 / np.sqrt(vx * vx + vy * vy + vz * vz)
+    ux = vx * inv_w
+    uy = vy * inv_w
+    uz = vz * inv_w
+    ci = min(abs(nrm[i, 0] * ux + nrm[i, 1] * uy + nrm[i, 2] * uz), 1.0)
+    cj = min(abs(nrm[j, 0] * ux + nrm[j, 1] * uy + nrm[j, 2] * uz), 1.0)
+    ti = _acos01(ci)
+    tj = _acos01(cj)
+    theta_out[k] = ti + tj
+    theta_max_out[k] = max(ti, tj)
+    # |(O - Pi) x (O - Pj)| / |PiPj| == |(O - Pi) x u| with u the unit PiPj
+    ax = o[0] - p[i, 0]
+    ay = o[1] - p[i, 1]
+    az = o[2] - p[i, 2]
+    cx = ay * uz - az * uy
+    cy = az * ux - ax * uz
+    cz = ax * uy - ay * ux
+    d_out[k] = np.sqrt(cx * cx + cy * cy + cz * cz)
+
+
 def score_pairs(points: np.ndarray, normals: np.ndarray, centroid: np.ndarray,
                 pairs: np.ndarray) -> PairScores:
     """theta and d for every pair (eqs. 4-10) in one compiled pass.
@@ -98,7 +181,7 @@ def score_pairs(points: np.ndarray, normals: np.ndarray, centroid: np.ndarray,
     centroid = np.ascontiguousarray(centroid, dtype=np.float64)
     m = len(pairs)
     theta = np.empty(m)
-    theta_max = np.empty(m)
+    theta_max = np.empty(m, dtype=np.float32)
     d = np.empty(m)
     if m:
         _theta_and_distance(points, normals, centroid, np.ascontiguousarray(pairs), theta,
@@ -107,32 +190,10 @@ def score_pairs(points: np.ndarray, normals: np.ndarray, centroid: np.ndarray,
                       d_max=float(d.max()) if m else 0.0)
 
 
-@numba.njit(cache=True, parallel=True, fastmath=False)
+@numba.njit(cache=True, parallel=True)
 def _theta_and_distance(p, nrm, o, pairs, theta_out, theta_max_out, d_out):
     for k in numba.prange(pairs.shape[0]):
-        i = pairs[k, 0]
-        j = pairs[k, 1]
-        vx = p[j, 0] - p[i, 0]
-        vy = p[j, 1] - p[i, 1]
-        vz = p[j, 2] - p[i, 2]
-        w = np.sqrt(vx * vx + vy * vy + vz * vz)
-        ux = vx / w
-        uy = vy / w
-        uz = vz / w
-        ci = min(abs(nrm[i, 0] * ux + nrm[i, 1] * uy + nrm[i, 2] * uz), 1.0)
-        cj = min(abs(nrm[j, 0] * ux + nrm[j, 1] * uy + nrm[j, 2] * uz), 1.0)
-        ti = np.arccos(ci)
-        tj = np.arccos(cj)
-        theta_out[k] = ti + tj
-        theta_max_out[k] = max(ti, tj)
-        # |(O - Pi) x (O - Pj)| / |PiPj| == |(O - Pi) x u| with u the unit PiPj
-        ax = o[0] - p[i, 0]
-        ay = o[1] - p[i, 1]
-        az = o[2] - p[i, 2]
-        cx = ay * uz - az * uy
-        cy = az * ux - ax * uz
-        cz = ax * uy - ay * ux
-        d_out[k] = np.sqrt(cx * cx + cy * cy + cz * cz)
+        _score_one(p, nrm, o, pairs[k, 0], pairs[k, 1], k, theta_out, theta_max_out, d_out)
 
 
 def strategy_score(scores: PairScores, strategy: str, *, weight_angle: float = 0.75,
@@ -144,6 +205,107 @@ def strategy_score(scores: PairScores, strategy: str, *, weight_angle: float = 0
         return scores.score_centroid
     return combined_score(scores.score_angle, scores.score_centroid, weight_angle=weight_angle,
                           weight_centroid=weight_centroid)
+
+
+def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, centroid: np.ndarray,
+               strategy: str, k: int, *, weight_angle: float = 0.75, weight_centroid: float = 0.25,
+               max_contact_angle: float = np.pi / 2):
+    """The k best feasible pairs under ``strategy``, exactly ranked.
+
+    A pair is feasible when theta_max <= max_contact_angle. Returns (index into the candidates
+    (k,) int64, exact theta_i (k,), exact theta_j (k,), exact ranking score (k,)), best first.
+    """
+    w_a, w_b = {"angle": (1.0, 0.0), "centroid": (0.0, 1.0)}.get(
+        strategy, (weight_angle, weight_centroid))
+    m = len(scores)
+    empty = np.empty(0, dtype=np.int64), np.empty(0), np.empty(0), np.empty(0)
+    if m == 0 or k <= 0:
+        return empty
+    inv_d = 1.0 / scores.d_max if scores.d_max > 0 else 0.0
+    args = (scores.theta, scores.theta_max, scores.d, inv_d, w_a, w_b, max_contact_angle)
+    kth = _kth_best(*args, k)
+    if not np.isfinite(kth):  # fewer than k feasible pairs: take them all
+        kth = -np.finfo(np.float64).max
+    # every pair that could be in the exact top k: fast scores err by <= 100 w_a 2 ACOS_MAX_ERROR / pi
+    margin = 10.0 * (100.0 * w_a * 2.0 * ACOS_MAX_ERROR / np.pi) + 1e-9
+    cand = _at_least(*args, kth - margin)
+    if len(cand) == 0:
+        return empty
+    pi_, pj_ = scores.pairs[cand, 0], scores.pairs[cand, 1]
+    th_i, th_j = pair_angles(points[pi_], points[pj_], normals[pi_], normals[pj_])
+    feasible = np.maximum(th_i, th_j) <= max_contact_angle
+    if np.count_nonzero(feasible) < k:
+        # the exact angles may have pushed pairs at the feasibility limit out: rank every pair
+        # that the fast pass found feasible
+        everything = _at_least(*args, -np.finfo(np.float64).max)
+        if len(everything) > len(cand):
+            return best_pairs_exact(scores, points, normals, everything, w_a, w_b,
+                                    max_contact_angle, k)
+    return best_pairs_exact(scores, points, normals, cand, w_a, w_b, max_contact_angle, k)
+
+
+def best_pairs_exact(scores: PairScores, points, normals, cand, w_a, w_b, max_contact_angle, k):
+    """Exact scores of the candidates ``cand`` and the k best feasible ones (see best_pairs)."""
+    pi_, pj_ = scores.pairs[cand, 0], scores.pairs[cand, 1]
+    th_i, th_j = pair_angles(points[pi_], points[pj_], normals[pi_], normals[pj_])
+    feasible = np.maximum(th_i, th_j) <= max_contact_angle
+    exact = combined_score(angle_score(th_i + th_j), centroid_score(scores.d[cand], scores.d_max),
+                           weight_angle=w_a, weight_centroid=w_b)
+    cand, th_i, th_j, exact = cand[feasible], th_i[feasible], th_j[feasible], exact[feasible]
+    order = np.lexsort((pj_[feasible], pi_[feasible], -exact))[:k]
+    return cand[order], th_i[order], th_j[order], exact[order]
+
+
+@numba.njit(cache=True, inline="always")
+def _fast_score(theta, theta_max, d, inv_d, w_a, w_b, max_angle, t):
+    if theta_max[t] > max_angle:
+        return -np.inf
+    return w_a * (100.0 * (1.0 - theta[t] / np.pi)) + w_b * (100.0 * (1.0 - d[t] * inv_d))
+
+
+@numba.njit(cache=True, parallel=True)
+def _kth_best(theta, theta_max, d, inv_d, w_a, w_b, max_angle, k):
+    """The k-th largest fast score (-inf when fewer than k pairs are feasible)."""
+    n = theta.shape[0]
+    chunks = 16
+    best = np.full((chunks, k), -np.inf)
+    size = (n + chunks - 1) // chunks
+    for c in numba.prange(chunks):
+        row = best[c]
+        for t in range(c * size, min(n, (c + 1) * size)):
+            v = _fast_score(theta, theta_max, d, inv_d, w_a, w_b, max_angle, t)
+            if v > row[k - 1]:
+                s = k - 1
+                while s > 0 and row[s - 1] < v:
+                    row[s] = row[s - 1]
+                    s -= 1
+                row[s] = v
+    merged = np.sort(best.ravel())[::-1]
+    return merged[k - 1]
+
+
+@numba.njit(cache=True, parallel=True)
+def _at_least(theta, theta_max, d, inv_d, w_a, w_b, max_angle, threshold):
+    """Indices of the feasible pairs whose fast score is >= threshold, in order."""
+    n = theta.shape[0]
+    chunks = 16
+    size = (n + chunks - 1) // chunks
+    counts = np.zeros(chunks + 1, dtype=np.int64)
+    for c in numba.prange(chunks):
+        m = 0
+        for t in range(c * size, min(n, (c + 1) * size)):
+            if _fast_score(theta, theta_max, d, inv_d, w_a, w_b, max_angle, t) >= threshold:
+                m += 1
+        counts[c + 1] = m
+    offsets = np.cumsum(counts)
+    out = np.empty(offsets[-1], dtype=np.int64)
+    for c in numba.prange(chunks):
+        m = offsets[c]
+        for t in range(c * size, min(n, (c + 1) * size)):
+            if _fast_score(theta, theta_max, d, inv_d, w_a, w_b, max_angle, t) >= threshold:
+                out[m] = t
+                m += 1
+    return out
 
 
 def top_k(score: np.ndarray, pairs: np.ndarray, k: int) -> np.ndarray:

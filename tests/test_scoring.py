@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from pairgrasp.scoring import (angle_score, centroid_line_distance, centroid_score, combined_score,
+from pairgrasp.scoring import (angle_score, best_pairs, centroid_line_distance, centroid_score, combined_score,
                                pair_angles, score_pairs, strategy_score, top_k)
 
 
@@ -61,11 +61,16 @@ def test_score_pairs_on_three_points():
     # pair (1, 2): direction (-0.8, 0.6); |cos| = 0.8 and 0.6
     th12 = np.arccos(0.8) + np.arccos(0.6)
     d12 = abs(0.6 * 0.01 + 0.8 * 0.01 - 0.6 * 0.04) / 1.0  # |a x u| with a = O - P1, u = (-0.8, 0.6)
-    assert np.allclose(s.theta, [0.0, np.pi / 2, th12])
-    assert np.allclose(s.theta_max, [0.0, np.pi / 2, max(np.arccos(0.8), np.arccos(0.6))])
+    assert np.allclose(s.theta, [0.0, np.pi / 2, th12], rtol=0, atol=6e-8)
+    assert np.allclose(s.theta_max, [0.0, np.pi / 2, max(np.arccos(0.8), np.arccos(0.6))],
+                       rtol=0, atol=1e-7)  # float32
     assert np.allclose(s.d, [0.01, 0.01, d12])
     assert s.d_max == pytest.approx(0.01)
     assert np.allclose(s.score_angle, 100 * (1 - s.theta / np.pi))
+    # the exact ranking: pair (0, 1) is best on every strategy here
+    best, th_i, th_j, score = best_pairs(s, pts, nrm, o, "combined", 2)
+    assert best.tolist()[0] == 0 and th_i[0] == 0.0 and th_j[0] == 0.0
+    assert score[0] == pytest.approx(0.75 * 100 + 0.25 * 0.0)
     assert np.allclose(s.score_centroid, 100 * (1 - s.d / 0.01))
     c = strategy_score(s, "combined")
     assert np.allclose(c, 0.75 * s.score_angle + 0.25 * s.score_centroid)
@@ -79,8 +84,8 @@ def test_kernel_matches_plain_transcription():
     i, j = np.triu_indices(60, k=1)
     s = score_pairs(pts, nrm, o, np.stack([i, j], axis=1))
     th_i, th_j = pair_angles(pts[i], pts[j], nrm[i], nrm[j])
-    assert np.allclose(s.theta, th_i + th_j, atol=1e-9)
-    assert np.allclose(s.theta_max, np.maximum(th_i, th_j), atol=1e-9)
+    assert np.allclose(s.theta, th_i + th_j, rtol=0, atol=6e-8)     # the fast arccos bound
+    assert np.allclose(s.theta_max, np.maximum(th_i, th_j), rtol=0, atol=1e-7)  # float32
     assert np.allclose(s.d, centroid_line_distance(o, pts[i], pts[j]), atol=1e-12)
 
 
@@ -98,3 +103,25 @@ def test_top_k_is_stable_and_skips_infeasible():
     assert top_k(score, pairs, 3).tolist() == [2, 1, 4]    # the tie (9, 9) broken by (i, j)
     assert top_k(score, pairs, 10).tolist() == [2, 1, 4, 0]
     assert top_k(np.array([]), np.empty((0, 2), int), 3).tolist() == []
+
+
+def test_best_pairs_equals_exact_ranking_on_random_input():
+    rng = np.random.default_rng(5)
+    pts = rng.normal(size=(300, 3)) * 0.03
+    nrm = rng.normal(size=(300, 3))
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    o = pts.mean(0)
+    i, j = np.triu_indices(300, k=1)
+    pairs = np.stack([i, j], axis=1)
+    s = score_pairs(pts, nrm, o, pairs)
+    th_i, th_j = pair_angles(pts[i], pts[j], nrm[i], nrm[j])
+    for strategy in ("combined", "angle", "centroid"):
+        for max_angle in (np.pi / 2, 0.7):
+            got, _, _, got_score = best_pairs(s, pts, nrm, o, strategy, 10, max_contact_angle=max_angle)
+            a = angle_score(th_i + th_j)
+            b = centroid_score(centroid_line_distance(o, pts[i], pts[j]), s.d_max)
+            exact = {"angle": a, "centroid": b, "combined": 0.75 * a + 0.25 * b}[strategy]
+            exact = np.where(np.maximum(th_i, th_j) <= max_angle, exact, -np.inf)
+            want = top_k(exact, pairs, 10)
+            assert got.tolist() == want.tolist()
+            assert np.allclose(got_score, exact[want])
