@@ -1,24 +1,12 @@
-# pairgrasp: `make demo` sets everything up and plans on the built-in demo; `make test` runs the tests.
-PYTHON ?= python3
-VENV ?= .venv
-PY := $(VENV)/bin/python
-
+# Shortcuts for the scripts in scripts/ (the README's commands work without make).
 .PHONY: setup demo test bench clean
-
-$(VENV)/.installed: pyproject.toml scripts/setup.sh
-	sh scripts/setup.sh "$(PYTHON)" "$(VENV)"
-	touch $@
-
-setup: $(VENV)/.installed
-
-demo: setup
-	$(VENV)/bin/pairgrasp demo --out demo-output
-
-test: setup
-	$(PY) -m pytest -q
-
+setup:
+	sh scripts/setup.sh python3 .venv
+demo:
+	sh scripts/demo.sh
+test:
+	sh scripts/test.sh
 bench: setup
-	$(PY) benchmarks/bench_pairs.py
-
+	.venv/bin/python benchmarks/bench_pairs.py
 clean:
-	rm -rf $(VENV) demo-output build *.egg-info
+	rm -rf .venv demo-output build *.egg-info

@@ -18,6 +18,12 @@ if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1\.0\.so'; then
 fi
 
 [ -x "$VENV/bin/python" ] || "$PYTHON" -m venv "$VENV"
-"$VENV/bin/python" -m pip install -q --upgrade pip
-"$VENV/bin/python" -m pip install -q -e ".[test]"
+# Reinstall only when the project's requirements changed since the last set-up.
+stamp="$VENV/.pairgrasp-setup"
+want=$(cat pyproject.toml scripts/setup.sh | cksum)
+if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
+    "$VENV/bin/python" -m pip install -q --disable-pip-version-check --upgrade pip
+    "$VENV/bin/python" -m pip install -q --disable-pip-version-check -e ".[test]"
+    echo "$want" > "$stamp"
+fi
 "$VENV/bin/python" -c "import open3d, shapely, numba, scipy; print('setup: ok (open3d', open3d.__version__ + ')')"
