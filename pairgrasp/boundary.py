@@ -60,7 +60,7 @@ def extract_outline(points: np.ndarray, frame: ObjectFrame, *, hull: str = "conc
         consecutive outline vertices.
     """
     uv = project_to_plane(points, frame)
-    mp = shapely.MultiPoint(uv)
+    mp = shapely.multipoints(uv)
     if hull == "concave":
         poly = shapely.concave_hull(mp, ratio=concave_ratio, allow_holes=False)
     else:

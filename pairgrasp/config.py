@@ -169,6 +169,80 @@ class ScoreParams:
             raise InvalidParameter("weight_angle and weight_centroid must not both be 0")
 
 
+DENOISE_METHODS = ("statistical", "radius", "both", "none")
+PLANE_MODES = ("auto", "required", "none")
+TARGETS = ("axis", "largest", "point")
+
+
+@dataclass(frozen=True)
+class SceneParams:
+    """From a scene to the target object (segmentation.py). Lengths in metres.
+
+    workspace : (xmin, ymin, zmin, xmax, ymax, zmax) or None: crop box in the scene frame.
+    voxel_size : voxel edge for downsampling (0 = off).
+    plane : "auto" (remove a support plane if there is one: the default for cloud files),
+        "required" (fail if there is none: the default for depth images), "none".
+    plane_distance : RANSAC inlier threshold; points up to this far above the plane go with it.
+    plane_iterations : RANSAC iterations.
+    denoise : "statistical", "radius", "both" or "none".
+    sor_neighbors, sor_std_ratio : statistical outlier removal.
+    radius, radius_min_neighbors : radius outlier removal.
+    cluster_tolerance : Euclidean clustering distance.
+    min_cluster_size, max_cluster_size : points per kept cluster.
+    target : "axis" (nearest the camera's optical axis), "largest", "point" (nearest target_point).
+    target_point : (3,) for target = "point".
+    seed : seeds RANSAC.
+    """
+
+    workspace: tuple | None = None
+    voxel_size: float = 0.004
+    plane: str = "auto"
+    plane_distance: float = 0.006
+    plane_iterations: int = 200
+    denoise: str = "statistical"
+    sor_neighbors: int = 20
+    sor_std_ratio: float = 2.0
+    radius: float = 0.01
+    radius_min_neighbors: int = 5
+    cluster_tolerance: float = 0.012
+    min_cluster_size: int = 40
+    max_cluster_size: int = 1_000_000
+    target: str = "axis"
+    target_point: tuple | None = None
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.workspace is not None:
+            try:
+                ws = tuple(float(v) for v in self.workspace)
+            except (TypeError, ValueError):
+                raise InvalidParameter(f"workspace must be six numbers, got {self.workspace!r}") from None
+            if len(ws) != 6 or not all(math.isfinite(v) for v in ws) or any(
+                    ws[k] >= ws[k + 3] for k in range(3)):
+                raise InvalidParameter(
+                    f"workspace must be xmin,ymin,zmin,xmax,ymax,zmax with min < max, got {self.workspace!r}")
+            object.__setattr__(self, "workspace", ws)
+        _check_range("voxel_size", self.voxel_size, 0.0, 1.0)
+        _check_choice("plane", self.plane, PLANE_MODES)
+        _check_range("plane_distance", self.plane_distance, 0.0, 1.0, low_open=True)
+        _check_choice("denoise", self.denoise, DENOISE_METHODS)
+        _check_range("sor_std_ratio", self.sor_std_ratio, 0.0, math.inf, low_open=True, high_open=True)
+        _check_range("radius", self.radius, 0.0, 10.0, low_open=True)
+        _check_range("cluster_tolerance", self.cluster_tolerance, 0.0, 10.0, low_open=True)
+        for name in ("plane_iterations", "sor_neighbors", "radius_min_neighbors", "min_cluster_size",
+                     "max_cluster_size"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise InvalidParameter(f"{name} must be an integer >= 1, got {v!r}")
+        if self.min_cluster_size > self.max_cluster_size:
+            raise InvalidParameter("min_cluster_size must not exceed max_cluster_size")
+        _check_choice("target", self.target, TARGETS)
+        if self.target == "point":
+            if self.target_point is None or len(tuple(self.target_point)) != 3:
+                raise InvalidParameter("target = point needs target_point = (x, y, z)")
+            object.__setattr__(self, "target_point", tuple(float(v) for v in self.target_point))
+
+
 @dataclass(frozen=True)
 class PlanParams:
     """Everything :func:`pairgrasp.plan` can be tuned with.
@@ -183,6 +257,7 @@ class PlanParams:
     boundary: BoundaryParams = field(default_factory=BoundaryParams)
     normals: NormalParams = field(default_factory=NormalParams)
     scoring: ScoreParams = field(default_factory=ScoreParams)
+    scene: SceneParams = field(default_factory=SceneParams)
     top_k: int = 5
     viewpoint: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
@@ -203,10 +278,6 @@ class PlanParams:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
-
-
-_GROUPS = {"gripper": GripperParams, "boundary": BoundaryParams, "normals": NormalParams,
-           "scoring": ScoreParams}
 
 
 def _replace_nested(obj, changes: Mapping[str, Any]):

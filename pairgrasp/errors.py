@@ -25,3 +25,13 @@ class InvalidCloud(PairgraspError, ValueError):
 
 class NoGraspFound(PairgraspError):
     """The planner found no admissible pair; the message says why (e.g. the object is too wide)."""
+
+
+class CameraError(PairgraspError, ValueError):
+    """Camera data that cannot be used: intrinsics missing or not matching the image, a depth image
+    without any reading, an extrinsic that is not a rigid transform."""
+
+
+class SegmentationError(PairgraspError):
+    """The scene could not be reduced to a target object (no support plane where one is required,
+    no cluster left); the message gives the counts per stage."""

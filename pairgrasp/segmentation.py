@@ -1,0 +1,206 @@
+"""From a scene cloud to object clusters: the paper's preprocessing (steps 1-4), one function a step.
+
+1. :func:`drop_invalid` and :func:`crop_to_workspace`
+2. :func:`voxel_downsample` (paper step 4, done first here: it makes the others cheap)
+3. :func:`remove_support_plane` (RANSAC plane fit; the paper is silent, but a table must go or
+   clustering merges it with the object)
+4. :func:`denoise` (statistical and/or radius outlier removal; paper step 3)
+5. :func:`euclidean_clusters` (paper step 2: connected components under a distance tolerance)
+6. :func:`select_target`
+
+Every function takes (N, 3) float64 points in metres, in one frame (the scene frame: world when
+an extrinsic is given, else the cloud's), and returns what it keeps. Randomness (RANSAC) is seeded.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import ConvexHull, QhullError, cKDTree
+
+from .errors import SegmentationError
+
+
+def _o3d():
+    from ._o3d import o3d
+
+    return o3d
+
+
+def _pcd(points: np.ndarray):
+    o3d = _o3d()
+    return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+
+
+# ---------------------------------------------------------------------------- 1. invalid, crop
+def drop_invalid(points: np.ndarray) -> np.ndarray:
+    """Rows with NaN/inf coordinates removed (an organised cloud's holes are normal)."""
+    return points[np.isfinite(points).all(axis=1)]
+
+
+def crop_to_workspace(points: np.ndarray, workspace) -> np.ndarray:
+    """Keep points inside the box ``workspace`` = (xmin, ymin, zmin, xmax, ymax, zmax), metres;
+    None keeps everything."""
+    if workspace is None:
+        return points
+    lo, hi = np.asarray(workspace[:3]), np.asarray(workspace[3:])
+    return points[np.all((points >= lo) & (points <= hi), axis=1)]
+
+
+# ---------------------------------------------------------------------------- 2. downsample
+def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
+    """One point (the mean) per occupied voxel of edge ``voxel_size`` metres (Open3D); 0 = off."""
+    if voxel_size <= 0 or len(points) == 0:
+        return points
+    return np.asarray(_pcd(points).voxel_down_sample(voxel_size).points)
+
+
+# ---------------------------------------------------------------------------- 3. support plane
+@dataclass(frozen=True)
+class PlaneFit:
+    """plane : (4,) a, b, c, d with (a, b, c) unit and pointing toward the viewpoint, so that
+    a x + b y + c z + d > 0 is above the plane. n_inliers : points within the threshold.
+    support : whether it looks like a support surface (see :func:`remove_support_plane`)."""
+
+    plane: np.ndarray
+    n_inliers: int
+    support: bool
+    reason: str
+
+
+def fit_plane(points: np.ndarray, viewpoint: np.ndarray, *, distance: float, iterations: int,
+              seed: int, max_points: int = 4000) -> tuple[np.ndarray, np.ndarray]:
+    """RANSAC plane (Open3D ``segment_plane``, seeded). Returns the plane (4,), oriented toward
+    the viewpoint, and the inlier mask (|distance| <= ``distance``) over all points.
+
+    RANSAC runs on a seeded random subset of at most ``max_points`` points (a dominant plane is
+    found as surely from a few thousand points as from all, at a fraction of the cost); Open3D
+    refines the model on the subset's inliers by least squares."""
+    o3d = _o3d()
+    o3d.utility.random.seed(int(seed))
+    sample = points
+    if len(points) > max_points:
+        rng = np.random.default_rng(seed)
+        sample = points[np.sort(rng.choice(len(points), size=max_points, replace=False))]
+    model, _ = _pcd(sample).segment_plane(distance_threshold=distance, ransac_n=3,
+                                          num_iterations=int(iterations))
+    plane = np.asarray(model, dtype=np.float64)
+    plane /= np.linalg.norm(plane[:3])
+    if plane[:3] @ viewpoint + plane[3] < 0:
+        plane = -plane
+    return plane, np.abs(points @ plane[:3] + plane[3]) <= distance
+
+
+def remove_support_plane(points: np.ndarray, viewpoint, *, distance: float = 0.006,
+                         iterations: int = 200, seed: int = 0, required: bool = True,
+                         min_above: int = 30) -> tuple[np.ndarray, PlaneFit]:
+    """Remove the dominant plane and everything below it (on the side away from the viewpoint).
+
+    The plane counts as a support surface when it holds at least 10% of the points, at least
+    ``min_above`` points lie above it, and its extent (convex hull area) is at least twice that of
+    the points above it projected onto it: a table reaches beyond what stands on it, a face of
+    the object does not. ``required``: raise SegmentationError when there is none; else return the
+    points unchanged.
+    """
+    viewpoint = np.asarray(viewpoint, dtype=np.float64)
+    if len(points) < 3:
+        raise SegmentationError(f"too few points ({len(points)}) to fit a support plane")
+    plane, inl = fit_plane(points, viewpoint, distance=distance, iterations=iterations, seed=seed)
+    height = points @ plane[:3] + plane[3]
+    above = height > distance
+    n_in, n_above = int(inl.sum()), int(above.sum())
+    support, reason = _looks_like_support(points, plane, inl, above, min_above)
+    fit = PlaneFit(plane=plane, n_inliers=n_in, support=support, reason=reason)
+    if not support:
+        if required:
+            raise SegmentationError(
+                f"no support plane found ({reason}); if the cloud holds no table, pass --no-plane, "
+                "and if it is one object already, --segmented")
+        return points, fit
+    return points[above], fit
+
+
+def _looks_like_support(points, plane, inl, above, min_above) -> tuple[bool, str]:
+    n = len(points)
+    if inl.sum() < 0.1 * n:
+        return False, f"the best plane holds only {int(inl.sum())} of {n} points"
+    if above.sum() < min_above:
+        return False, f"only {int(above.sum())} points lie above the best plane"
+    normal = plane[:3]
+    u = np.cross(normal, [1.0, 0, 0] if abs(normal[0]) < 0.9 else [0, 1.0, 0])
+    u /= np.linalg.norm(u)
+    v = np.cross(normal, u)
+    basis = np.stack([u, v], axis=1)
+    a_plane = _hull_area(points[inl] @ basis)
+    a_above = _hull_area(points[above] @ basis)
+    if a_plane < 2.0 * a_above:
+        return False, (f"the best plane ({a_plane:.4f} m^2) is not much larger than what lies above "
+                       f"it ({a_above:.4f} m^2): it looks like a face of the object")
+    return True, "support plane"
+
+
+def _hull_area(uv: np.ndarray) -> float:
+    """Area of the convex hull of (n, 2) points (qhull; 0 for degenerate input)."""
+    try:
+        return float(ConvexHull(uv).volume)  # a 2D hull's "volume" is its area
+    except (QhullError, ValueError):
+        return 0.0
+
+
+# ---------------------------------------------------------------------------- 4. denoise
+def denoise(points: np.ndarray, *, method: str = "statistical", neighbors: int = 20,
+            std_ratio: float = 2.0, radius: float = 0.01, min_neighbors: int = 5) -> np.ndarray:
+    """Outlier removal (Open3D): ``statistical`` drops points whose mean distance to their
+    ``neighbors`` nearest is more than ``std_ratio`` standard deviations above the average;
+    ``radius`` drops points with fewer than ``min_neighbors`` within ``radius`` metres; ``both``
+    applies the two; ``none`` keeps everything."""
+    if method == "none" or len(points) <= neighbors:
+        return points
+    pcd = _pcd(points)
+    if method in ("statistical", "both"):
+        pcd, _ = pcd.remove_statistical_outlier(nb_neighbors=neighbors, std_ratio=std_ratio)
+    if method in ("radius", "both"):
+        pcd, _ = pcd.remove_radius_outlier(nb_points=min_neighbors, radius=radius)
+    return np.asarray(pcd.points)
+
+
+# ---------------------------------------------------------------------------- 5. clustering
+def euclidean_clusters(points: np.ndarray, *, tolerance: float = 0.012, min_size: int = 40,
+                       max_size: int = 1_000_000) -> list[np.ndarray]:
+    """Euclidean clustering: connected components of the graph joining points closer than
+    ``tolerance`` metres (k-d tree radius query). Returns index arrays, largest first, with
+    min_size <= size <= max_size."""
+    n = len(points)
+    if n == 0:
+        return []
+    pairs = cKDTree(points).query_pairs(tolerance, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    n_comp, labels = connected_components(graph, directed=False)
+    sizes = np.bincount(labels, minlength=n_comp)
+    order = np.argsort(-sizes, kind="stable")
+    return [np.flatnonzero(labels == c) for c in order if min_size <= sizes[c] <= max_size]
+
+
+# ---------------------------------------------------------------------------- 6. target
+def select_target(clusters: list[np.ndarray], points: np.ndarray, *, how: str = "axis",
+                  camera_position=None, camera_axis=None, point=None) -> int:
+    """Index of the target cluster.
+
+    how : "axis" - the cluster whose centroid is nearest the camera's optical axis (the line
+        through ``camera_position`` along ``camera_axis``); "largest"; "point" - nearest ``point``.
+    """
+    if not clusters:
+        raise SegmentationError("no cluster to choose from")
+    if how == "largest":
+        return int(np.argmax([len(c) for c in clusters]))
+    cents = np.array([points[c].mean(axis=0) for c in clusters])
+    if how == "point":
+        return int(np.argmin(np.linalg.norm(cents - np.asarray(point, dtype=float), axis=1)))
+    o = np.asarray(camera_position, dtype=float)
+    a = np.asarray(camera_axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    rel = cents - o
+    dist = np.linalg.norm(rel - np.outer(rel @ a, a), axis=1)
+    return int(np.argmin(dist))
