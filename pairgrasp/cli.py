@@ -8,7 +8,8 @@ import time
 from pathlib import Path
 
 from . import __version__
-from .config import HULLS, NORMAL_SOURCES, STRATEGIES, PlanParams, load_params
+from .config import (DENOISE_METHODS, HULLS, NORMAL_SOURCES, PLANE_MODES, STRATEGIES, TARGETS,
+                     PlanParams, load_params)
 from .errors import InvalidParameter, PairgraspError
 
 EXIT_ERROR = 2
@@ -43,6 +44,48 @@ def _add_planning_options(p: argparse.ArgumentParser) -> None:
                    help="sensor position in the cloud's frame, metres (default 0,0,0)")
 
 
+def _box(text: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) != 6:
+        raise argparse.ArgumentTypeError(f"expected xmin,ymin,zmin,xmax,ymax,zmax in metres, got {text!r}")
+    return vals
+
+
+def _add_scene_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("scene input (depth image or scene cloud)")
+    g.add_argument("--intrinsics", metavar="FILE",
+                   help="JSON with fx, fy, cx, cy, width, height, depth_scale (needed for a depth image)")
+    g.add_argument("--extrinsic", metavar="FILE",
+                   help="T_world_camera (camera to world, 4x4) as .npy or JSON key T_world_camera: "
+                        "grasps are then reported in the world frame")
+    g.add_argument("--segmented", action="store_true",
+                   help="the cloud is one object already: skip plane removal, denoising, clustering")
+    g.add_argument("--all-objects", action="store_true", help="plan on every cluster, a grasp list each")
+    g.add_argument("--workspace", type=_box, metavar="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX",
+                   help="crop box in the scene frame (world with --extrinsic), metres")
+    g.add_argument("--voxel-size", type=float, help="voxel grid edge, metres (default 0.004; 0 = off)")
+    g.add_argument("--no-plane", action="store_true", help="do not look for a support plane")
+    g.add_argument("--plane", choices=PLANE_MODES,
+                   help="support plane: auto (default for clouds), required (default for depth images), none")
+    g.add_argument("--plane-distance", type=float, help="RANSAC plane threshold, metres (default 0.006)")
+    g.add_argument("--plane-iterations", type=int, help="RANSAC iterations (default 200)")
+    g.add_argument("--denoise", choices=DENOISE_METHODS, help="outlier removal (default statistical)")
+    g.add_argument("--sor-neighbors", type=int, help="statistical outlier removal: neighbours (default 20)")
+    g.add_argument("--sor-std-ratio", type=float, help="statistical outlier removal: std ratio (default 2)")
+    g.add_argument("--radius", type=float, help="radius outlier removal radius, metres (default 0.01)")
+    g.add_argument("--radius-min-neighbors", type=int, help="radius outlier removal: min neighbours (default 5)")
+    g.add_argument("--cluster-tolerance", type=float, help="Euclidean clustering distance, metres (default 0.012)")
+    g.add_argument("--min-cluster-size", type=int, help="smallest cluster kept, points (default 40)")
+    g.add_argument("--max-cluster-size", type=int, help="largest cluster kept, points")
+    g.add_argument("--target", choices=TARGETS,
+                   help="target object: axis (nearest the optical axis, default), largest, point")
+    g.add_argument("--target-point", type=_triple, metavar="X,Y,Z", help="with --target point")
+    g.add_argument("--seed", type=int, help="seed for RANSAC (default 0)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="pairgrasp",
@@ -50,8 +93,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"pairgrasp {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    p = sub.add_parser("plan", help="rank grasps on an object cloud")
-    p.add_argument("cloud", metavar="CLOUD", help="point cloud file: .ply .pcd .xyz .npy (metres)")
+    p = sub.add_parser("plan", help="rank grasps on an object or a scene (cloud or depth image)")
+    p.add_argument("cloud", metavar="INPUT",
+                   help="point cloud (.ply .pcd .xyz .npy N x 3, metres) or depth image "
+                        "(16-bit .png, or .npy H x W float metres) with --intrinsics")
     p.add_argument("--strategy", choices=STRATEGIES, help="ranking score (default combined)")
     p.add_argument("--top-k", type=int, help="how many grasps (default 5)")
     p.add_argument("--include-boundary", action="store_true",
@@ -59,6 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="OUT.json", help="write the plan as JSON (schema pairgrasp.plan/1)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     _add_planning_options(p)
+    _add_scene_options(p)
 
     c = sub.add_parser("compare", help="the paper's Table 2: top 5 pairs of each strategy")
     c.add_argument("cloud", metavar="CLOUD")
@@ -92,30 +138,78 @@ def params_from_args(args: argparse.Namespace) -> PlanParams:
     put("normals", "k", getattr(args, "normal_k", None))
     put("normals", "outline_k", getattr(args, "outline_k", None))
     put(None, "top_k", getattr(args, "top_k", None))
+    for key in ("workspace", "voxel_size", "plane_distance", "plane_iterations", "denoise",
+                "sor_neighbors", "sor_std_ratio", "radius", "radius_min_neighbors",
+                "cluster_tolerance", "min_cluster_size", "max_cluster_size", "target",
+                "target_point", "seed"):
+        put("scene", key, getattr(args, key, None))
+    put("scene", "plane", "none" if getattr(args, "no_plane", False) else getattr(args, "plane", None))
     put(None, "viewpoint", getattr(args, "viewpoint", None))
     return params.replace(**changes)
 
 
-def cmd_plan(args) -> int:
+def load_scene(args, params: PlanParams):
+    """The scene input named on the command line: a depth image (with --intrinsics) or a cloud."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from .camera import load_depth, load_extrinsic, load_intrinsics
     from .io import load_cloud
-    from .planner import plan
-    from .report import grasp_table, plan_document, write_json
+    from .scene import scene_from_cloud, scene_from_depth
+
+    path = Path(args.cloud)
+    T = load_extrinsic(args.extrinsic) if args.extrinsic else None
+    is_depth = path.suffix.lower() == ".png"
+    what = "a depth image: it"
+    if path.suffix.lower() == ".npy" and path.is_file() and path.stat().st_size > 0:
+        try:
+            shape = np.load(path, mmap_mode="r", allow_pickle=False).shape
+            is_depth = len(shape) == 2 and shape[1] != 3
+            what = (f"a {tuple(shape)} array: a cloud must have shape (N, 3); read as a depth "
+                    "image (H, W), it")
+        except Exception:
+            pass  # load_cloud reports the unreadable file
+    if is_depth:
+        if not args.intrinsics:
+            raise InvalidParameter(f"{path} is {what} needs --intrinsics FILE "
+                                   "(fx, fy, cx, cy, width, height, depth_scale)")
+        if args.viewpoint is not None:
+            raise InvalidParameter("--viewpoint is for cloud files; a depth image's viewpoint is the camera")
+        intr = load_intrinsics(args.intrinsics)
+        return scene_from_depth(load_depth(path, intr), intr, T)
+    if T is not None and args.viewpoint is not None:
+        raise InvalidParameter("give either --extrinsic (the camera is the viewpoint) or --viewpoint, not both")
+    return scene_from_cloud(load_cloud(path), T_world_camera=T, viewpoint=params.viewpoint)
+
+
+def cmd_plan(args) -> int:
+    from .report import grasp_table, scene_document, write_json
+    from .scene import plan_scene
 
     params = params_from_args(args)
     t0 = time.perf_counter()
-    points = load_cloud(args.cloud)
+    scene = load_scene(args, params)
     load_ms = 1000.0 * (time.perf_counter() - t0)
-    result = plan(points, params=params)
-    result.timing_ms["load"] = load_ms
+    sp = plan_scene(scene, params, segmented=args.segmented, all_objects=args.all_objects)
+    sp.timing_ms["load"] = load_ms
     if not args.quiet:
-        d = result.diagnostics
-        print(f"{args.cloud}: {d['n_points']} points, {d['n_outline_vertices']} outline vertices, "
-              f"{d['n_candidates']} candidate pairs (<= {params.gripper.max_width:.4f} m), "
-              f"strategy {params.scoring.strategy}, {result.timing_ms['total']:.1f} ms")
-        print(grasp_table(result.grasps))
+        print(f"{args.cloud}: {scene.points.shape[0]} input points, mode {sp.mode}, "
+              f"{sp.n_clusters} cluster(s), frame {sp.frame}, "
+              f"{sp.timing_ms['total']:.1f} ms (+{load_ms:.1f} ms loading)")
+        for k, o in enumerate(sp.objects):
+            tag = " (target)" if k == sp.target and len(sp.objects) > 1 else ""
+            if o.result is None:
+                print(f"object {k}{tag}: {o.size} points: no grasp: {o.error}")
+                continue
+            d = o.result.diagnostics
+            print(f"object {k}{tag}: {d['n_points']} points, {d['n_outline_vertices']} outline "
+                  f"vertices, {d['n_candidates']} candidate pairs (<= {params.gripper.max_width:.4f} m), "
+                  f"strategy {params.scoring.strategy}")
+            print(grasp_table(o.result.grasps))
     if args.json:
-        write_json(args.json, plan_document(result, include_boundary=args.include_boundary,
-                                            source=str(args.cloud)))
+        write_json(args.json, scene_document(sp, include_boundary=args.include_boundary,
+                                             source=str(args.cloud), all_objects=args.all_objects))
         if not args.quiet:
             print(f"wrote {args.json}")
     return 0

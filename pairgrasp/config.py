@@ -15,7 +15,7 @@ The same names are used in the Python API, in the TOML configuration file and (w
     concave_ratio = 0.1
 
     [normals]
-    source = "cloud"         # or "outline"
+    source = "auto"          # "cloud" (object clouds) or "outline" (single views) by input; or set one
     k = 30
     outline_k = 5
 
@@ -44,7 +44,7 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 
 STRATEGIES = ("combined", "angle", "centroid")
 HULLS = ("concave", "convex")
-NORMAL_SOURCES = ("cloud", "outline")
+NORMAL_SOURCES = ("auto", "cloud", "outline")
 
 
 def _check_range(name: str, value: float, low: float, high: float, *, low_open=False, high_open=False):
@@ -119,15 +119,18 @@ class BoundaryParams:
 class NormalParams:
     """How the boundary normals are estimated (eq. 3).
 
-    source : "cloud" (default): PCA of the k nearest neighbours in the full object cloud, read at
-        the boundary points; "outline": PCA of the k nearest outline vertices, within the
-        principal plane.
+    source : "cloud": PCA of the k nearest neighbours in the full object cloud, read at the
+        boundary points; "outline": PCA of the outline_k nearest outline vertices, within the
+        principal plane; "auto" (default): "cloud" for an object cloud (a whole model, whose
+        surface normals at the silhouette lie in the plane), "outline" for an object cut out of
+        a single camera view (scene input), whose silhouette runs along the unseen sides, where
+        the visible surface's normals point toward the camera instead.
     k : int >= 3. Neighbourhood size in the cloud (source "cloud").
     outline_k : int >= 3. Neighbourhood size along the outline (source "outline"); small,
         because outline vertices are sparse and a wide window rounds off corners.
     """
 
-    source: str = "cloud"
+    source: str = "auto"
     k: int = 30
     outline_k: int = 5
 

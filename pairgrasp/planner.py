@@ -92,6 +92,8 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         outline width and the gripper's limit).
     """
     params = _merge(params or PlanParams(), max_opening, strategy, top_k, viewpoint)
+    if params.normals.source == "auto":
+        params = params.replace(normals={"source": "cloud"})
     timer = _Timer()
     raw = as_points(points)
     finite = finite_points(raw)
@@ -133,17 +135,21 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     pairs = scores.pairs
     feasible = scores.theta_max <= params.scoring.max_contact_angle
     n_feasible = int(np.count_nonzero(feasible))
-    diag["n_rejected_contact_angle"] = int(len(pairs) - n_feasible)
+    n_same_way = int(np.count_nonzero(np.isinf(scores.theta_max)))
+    diag["n_rejected_not_opposed"] = n_same_way
+    diag["n_rejected_contact_angle"] = int(len(pairs) - n_feasible - n_same_way)
     diag["n_feasible"] = n_feasible
     timer.lap("scoring")
     if n_feasible == 0:
         width = min_outline_width(outline.plane_coords)
         diag["min_outline_width"] = width
         best = float(scores.theta_max.min())
+        closest = f"closest: {best:.3f} rad" if np.isfinite(best) else "none has opposing normals"
         raise NoGraspFound(_too_wide(width, g) if width > g.max_width else (
-            f"no graspable pair: all {len(pairs)} pairs that fit the gripper have a contact normal "
-            f"more than max_contact_angle = {params.scoring.max_contact_angle:.3f} rad from the "
-            f"closing line (closest: {best:.3f} rad); smallest outline width {width:.4f} m"))
+            f"no graspable pair: of the {len(pairs)} pairs that fit the gripper, {n_same_way} have "
+            f"normals that do not oppose and the rest a contact normal more than max_contact_angle "
+            f"= {params.scoring.max_contact_angle:.3f} rad from the closing line ({closest}); "
+            f"smallest outline width {width:.4f} m"))
     grasps = _select(frame, outline, normals, scores, params, params.scoring.strategy, params.top_k)
     timer.lap("pose")
     timing = dict(timer.ms)

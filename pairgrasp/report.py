@@ -72,6 +72,52 @@ def plan_document(result: PlanResult, *, include_boundary: bool = False, frame: 
     return doc
 
 
+def _cluster(o) -> dict:
+    return {"size": int(o.size), "bbox_min": _list(o.bbox_min), "bbox_max": _list(o.bbox_max),
+            "centroid": _list(o.centroid)}
+
+
+def scene_document(sp, *, include_boundary: bool = False, source: str | None = None,
+                   all_objects: bool = False) -> dict:
+    """The ``pairgrasp.plan/1`` document for a scene: the target's plan at the top level (as for
+    a single object), plus ``scene`` (mode, stages with points kept and milliseconds, plane,
+    clusters) and, with all_objects, ``objects``: one entry per cluster."""
+    target = sp.objects[sp.target]
+    if target.result is not None:
+        doc = plan_document(target.result, include_boundary=include_boundary, frame=sp.frame,
+                            source=source)
+    else:  # all_objects, and the target itself has no grasp: its error is in objects[target]
+        ref = next(o.result for o in sp.objects if o.result is not None)
+        doc = plan_document(ref, frame=sp.frame, source=source)
+        doc.update(grasps=[], object={"n_points": int(target.size)}, error=target.error,
+                   candidates={"count": 0, "max_centroid_distance": 0.0})
+        doc.pop("boundary", None)
+    doc["object"]["cluster"] = _cluster(target)
+    doc["scene"] = {
+        "mode": sp.mode, "frame": sp.frame, "camera_position": _list(sp.camera_position),
+        "n_clusters": sp.n_clusters, "target_index": sp.target,
+        "plane": None if sp.plane is None else {
+            "coefficients": _list(sp.plane.plane) if np.isfinite(sp.plane.plane).all() else None,
+                                                "support": sp.plane.support,
+                                                "reason": sp.plane.reason,
+                                                "n_inliers": sp.plane.n_inliers},
+        "timing_ms": sp.timing_ms,
+    }
+    doc["diagnostics"]["stages"] = sp.stages
+    if all_objects:
+        objs = []
+        for k, o in enumerate(sp.objects):
+            entry = {"index": k, "target": k == sp.target, "cluster": _cluster(o), "error": o.error}
+            if o.result is not None:
+                sub = plan_document(o.result, include_boundary=include_boundary, frame=sp.frame)
+                for key in ("object", "candidates", "grasps", "diagnostics", "timing_ms", "boundary"):
+                    if key in sub:
+                        entry[key] = sub[key]
+            objs.append(entry)
+        doc["objects"] = objs
+    return doc
+
+
 def write_json(path: str | Path, doc: dict) -> None:
     Path(path).write_text(json.dumps(doc, indent=2, default=_default) + "\n")
 

@@ -151,7 +151,9 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
     fit = None
     if segmented:
         mode = "segmented"
-        clusters, cloud = [np.arange(len(pts))], pts
+        # with nothing cropped, the planner sees the raw rows and counts the NaN/inf it drops
+        cloud = scene.points if sp.workspace is None else pts
+        clusters = [np.arange(len(cloud))]
     else:
         cloud = voxel_downsample(pts, sp.voxel_size)
         st.add("voxel", len(cloud), voxel_size=sp.voxel_size)
@@ -160,14 +162,15 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
             above, fit = remove_support_plane(
                 cloud, scene.camera_position, distance=sp.plane_distance,
                 iterations=sp.plane_iterations, seed=sp.seed, required=plane_mode == "required",
-                min_above=sp.min_cluster_size)
+                min_above=min(30, sp.min_cluster_size))
             st.add("plane", len(above), support=fit.support, reason=fit.reason,
                    plane=fit.plane.tolist())
             if fit.support:
                 mode, cloud = "scene", above
             elif plane_mode == "auto":
                 # a cloud file with no support plane: one object already (the core planner's input)
-                mode, cloud = "segmented", pts
+                mode = "segmented"
+                cloud = scene.points if sp.workspace is None else pts
         if mode == "segmented":
             clusters = [np.arange(len(cloud))]
         else:
@@ -182,6 +185,9 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
                 raise SegmentationError(
                     f"no cluster of {sp.min_cluster_size}-{sp.max_cluster_size} points left after "
                     f"filtering (points per stage: {st.summary()})")
+    if params.normals.source == "auto":
+        # a single view: its silhouette runs along sides the camera does not see (normals.py)
+        params = params.replace(normals={"source": "cloud" if mode == "segmented" else "outline"})
     target = 0 if len(clusters) == 1 else select_target(
         clusters, cloud, how=sp.target, camera_position=scene.camera_position,
         camera_axis=scene.camera_axis, point=sp.target_point)

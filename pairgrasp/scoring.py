@@ -34,6 +34,12 @@ def pair_angles(p_i: np.ndarray, p_j: np.ndarray, n_i: np.ndarray, n_j: np.ndarr
     return np.arccos(np.clip(cos_i, 0.0, 1.0)), np.arccos(np.clip(cos_j, 0.0, 1.0))  # eqs. 5-6
 
 
+def opposed(p_i: np.ndarray, p_j: np.ndarray, n_i: np.ndarray, n_j: np.ndarray) -> np.ndarray:
+    """Whether outward normals oppose along the line: n_i points away from Pj, n_j away from Pi."""
+    v = p_j - p_i
+    return (np.sum(n_i * v, axis=-1) < 0) & (np.sum(n_j * v, axis=-1) > 0)
+
+
 def angle_score(theta: np.ndarray) -> np.ndarray:
     """A = 100 (1 - theta / pi) with theta = theta_i + theta_j (eqs. 7-8)."""
     return 100.0 * (1.0 - np.asarray(theta) / np.pi)
@@ -67,7 +73,9 @@ class PairScores:
 
     pairs : (m, 2) int32 indices into the boundary points, i < j.
     theta : (m,) float64, radians, theta_i + theta_j (eq. 7), to within 6e-8 rad (see above).
-    theta_max : (m,) float32, radians, max(theta_i, theta_j): the worse contact's angle.
+    theta_max : (m,) float32, radians, max(theta_i, theta_j): the worse contact's angle; +inf
+        where the outward normals do not oppose along the line (n_i . PiPj >= 0 or
+        n_j . PiPj <= 0): two fingers pushing the same way cannot squeeze the object.
     d : (m,) float64, metres, distance from the centroid to the pair's line (eq. 10).
     d_max : float, metres, D = max(d) (0 when there are no pairs).
     """
@@ -153,12 +161,12 @@ def _score_one(p, nrm, o, i, j, k, theta_out, theta_max_out, d_out):
     ux = vx * inv_w
     uy = vy * inv_w
     uz = vz * inv_w
-    ci = min(abs(nrm[i, 0] * ux + nrm[i, 1] * uy + nrm[i, 2] * uz), 1.0)
-    cj = min(abs(nrm[j, 0] * ux + nrm[j, 1] * uy + nrm[j, 2] * uz), 1.0)
-    ti = _acos01(ci)
-    tj = _acos01(cj)
+    si = nrm[i, 0] * ux + nrm[i, 1] * uy + nrm[i, 2] * uz
+    sj = nrm[j, 0] * ux + nrm[j, 1] * uy + nrm[j, 2] * uz
+    ti = _acos01(min(abs(si), 1.0))
+    tj = _acos01(min(abs(sj), 1.0))
     theta_out[k] = ti + tj
-    theta_max_out[k] = max(ti, tj)
+    theta_max_out[k] = max(ti, tj) if (si < 0.0 and sj > 0.0) else np.inf
     # |(O - Pi) x (O - Pj)| / |PiPj| == |(O - Pi) x u| with u the unit PiPj
     ax = o[0] - p[i, 0]
     ay = o[1] - p[i, 1]
@@ -212,7 +220,7 @@ def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, cent
                max_contact_angle: float = np.pi / 2):
     """The k best feasible pairs under ``strategy``, exactly ranked.
 
-    A pair is feasible when theta_max <= max_contact_angle. Returns (index into the candidates
+    A pair is feasible when its outward normals oppose and theta_max <= max_contact_angle. Returns (index into the candidates
     (k,) int64, exact theta_i (k,), exact theta_j (k,), exact ranking score (k,)), best first.
     """
     w_a, w_b = {"angle": (1.0, 0.0), "centroid": (0.0, 1.0)}.get(
@@ -233,7 +241,8 @@ def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, cent
         return empty
     pi_, pj_ = scores.pairs[cand, 0], scores.pairs[cand, 1]
     th_i, th_j = pair_angles(points[pi_], points[pj_], normals[pi_], normals[pj_])
-    feasible = np.maximum(th_i, th_j) <= max_contact_angle
+    feasible = (np.maximum(th_i, th_j) <= max_contact_angle) & opposed(
+        points[pi_], points[pj_], normals[pi_], normals[pj_])
     if np.count_nonzero(feasible) < k:
         # the exact angles may have pushed pairs at the feasibility limit out: rank every pair
         # that the fast pass found feasible
@@ -248,7 +257,8 @@ def best_pairs_exact(scores: PairScores, points, normals, cand, w_a, w_b, max_co
     """Exact scores of the candidates ``cand`` and the k best feasible ones (see best_pairs)."""
     pi_, pj_ = scores.pairs[cand, 0], scores.pairs[cand, 1]
     th_i, th_j = pair_angles(points[pi_], points[pj_], normals[pi_], normals[pj_])
-    feasible = np.maximum(th_i, th_j) <= max_contact_angle
+    feasible = (np.maximum(th_i, th_j) <= max_contact_angle) & opposed(
+        points[pi_], points[pj_], normals[pi_], normals[pj_])
     exact = combined_score(angle_score(th_i + th_j), centroid_score(scores.d[cand], scores.d_max),
                            weight_angle=w_a, weight_centroid=w_b)
     cand, th_i, th_j, exact = cand[feasible], th_i[feasible], th_j[feasible], exact[feasible]

@@ -87,7 +87,10 @@ def fit_plane(points: np.ndarray, viewpoint: np.ndarray, *, distance: float, ite
     model, _ = _pcd(sample).segment_plane(distance_threshold=distance, ransac_n=3,
                                           num_iterations=int(iterations))
     plane = np.asarray(model, dtype=np.float64)
-    plane /= np.linalg.norm(plane[:3])
+    norm = np.linalg.norm(plane[:3])
+    if not np.isfinite(plane).all() or norm == 0:
+        return None, np.zeros(len(points), dtype=bool)
+    plane /= norm
     if plane[:3] @ viewpoint + plane[3] < 0:
         plane = -plane
     return plane, np.abs(points @ plane[:3] + plane[3]) <= distance
@@ -108,10 +111,13 @@ def remove_support_plane(points: np.ndarray, viewpoint, *, distance: float = 0.0
     if len(points) < 3:
         raise SegmentationError(f"too few points ({len(points)}) to fit a support plane")
     plane, inl = fit_plane(points, viewpoint, distance=distance, iterations=iterations, seed=seed)
-    height = points @ plane[:3] + plane[3]
-    above = height > distance
-    n_in, n_above = int(inl.sum()), int(above.sum())
-    support, reason = _looks_like_support(points, plane, inl, above, min_above)
+    if plane is None:
+        plane, above = np.full(4, np.nan), np.zeros(len(points), dtype=bool)
+        support, reason = False, "no plane could be fitted (degenerate points)"
+    else:
+        above = points @ plane[:3] + plane[3] > distance
+        support, reason = _looks_like_support(points, plane, inl, above, min_above)
+    n_in = int(inl.sum())
     fit = PlaneFit(plane=plane, n_inliers=n_in, support=support, reason=reason)
     if not support:
         if required:

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from pairgrasp.scoring import (angle_score, best_pairs, centroid_line_distance, centroid_score, combined_score,
+from pairgrasp.scoring import (angle_score, best_pairs, opposed, centroid_line_distance, centroid_score, combined_score,
                                pair_angles, score_pairs, strategy_score, top_k)
 
 
@@ -52,17 +52,18 @@ def test_combined_score_eq_14():
 def test_score_pairs_on_three_points():
     # A right triangle; normals chosen by hand; O at (0.01, 0.01, 0).
     pts = np.array([[0.0, 0, 0], [0.04, 0, 0], [0.0, 0.03, 0]])
-    nrm = np.array([[1.0, 0, 0], [1.0, 0, 0], [0.0, 1.0, 0]])
+    nrm = np.array([[-1.0, 0, 0], [1.0, 0, 0], [0.0, 1.0, 0]])   # outward normals
     o = np.array([0.01, 0.01, 0.0])
     pairs = np.array([[0, 1], [0, 2], [1, 2]])
     s = score_pairs(pts, nrm, o, pairs)
     # pair (0, 1): along x, both normals on the line -> theta 0; d = 0.01
-    # pair (0, 2): along y, n0 perpendicular (pi/2), n2 on the line (0) -> theta pi/2; d = 0.01
+    # pair (0, 2): along y, n0 perpendicular (pi/2), n2 on the line (0) -> theta pi/2; d = 0.01;
+    #   n0 does not point away from P2, so the normals do not oppose: theta_max = inf
     # pair (1, 2): direction (-0.8, 0.6); |cos| = 0.8 and 0.6
     th12 = np.arccos(0.8) + np.arccos(0.6)
     d12 = abs(0.6 * 0.01 + 0.8 * 0.01 - 0.6 * 0.04) / 1.0  # |a x u| with a = O - P1, u = (-0.8, 0.6)
     assert np.allclose(s.theta, [0.0, np.pi / 2, th12], rtol=0, atol=6e-8)
-    assert np.allclose(s.theta_max, [0.0, np.pi / 2, max(np.arccos(0.8), np.arccos(0.6))],
+    assert np.allclose(s.theta_max, [0.0, np.inf, max(np.arccos(0.8), np.arccos(0.6))],
                        rtol=0, atol=1e-7)  # float32
     assert np.allclose(s.d, [0.01, 0.01, d12])
     assert s.d_max == pytest.approx(0.01)
@@ -85,13 +86,16 @@ def test_kernel_matches_plain_transcription():
     s = score_pairs(pts, nrm, o, np.stack([i, j], axis=1))
     th_i, th_j = pair_angles(pts[i], pts[j], nrm[i], nrm[j])
     assert np.allclose(s.theta, th_i + th_j, rtol=0, atol=6e-8)     # the fast arccos bound
-    assert np.allclose(s.theta_max, np.maximum(th_i, th_j), rtol=0, atol=1e-7)  # float32
+    opp = opposed(pts[i], pts[j], nrm[i], nrm[j])
+    assert 0 < opp.sum() < len(opp)
+    assert np.allclose(s.theta_max[opp], np.maximum(th_i, th_j)[opp], rtol=0, atol=1e-7)  # float32
+    assert np.all(np.isinf(s.theta_max[~opp]))
     assert np.allclose(s.d, centroid_line_distance(o, pts[i], pts[j]), atol=1e-12)
 
 
 def test_strategies_rank_by_their_own_score():
     pts = np.array([[0.0, 0, 0], [0.04, 0, 0], [0.0, 0.03, 0]])
-    nrm = np.array([[1.0, 0, 0], [1.0, 0, 0], [0.0, 1.0, 0]])
+    nrm = np.array([[-1.0, 0, 0], [1.0, 0, 0], [0.0, 1.0, 0]])
     s = score_pairs(pts, nrm, np.array([0.02, 0.002, 0.0]), np.array([[0, 1], [0, 2], [1, 2]]))
     assert np.array_equal(strategy_score(s, "angle"), s.score_angle)
     assert np.array_equal(strategy_score(s, "centroid"), s.score_centroid)
@@ -121,7 +125,15 @@ def test_best_pairs_equals_exact_ranking_on_random_input():
             a = angle_score(th_i + th_j)
             b = centroid_score(centroid_line_distance(o, pts[i], pts[j]), s.d_max)
             exact = {"angle": a, "centroid": b, "combined": 0.75 * a + 0.25 * b}[strategy]
-            exact = np.where(np.maximum(th_i, th_j) <= max_angle, exact, -np.inf)
+            ok = (np.maximum(th_i, th_j) <= max_angle) & opposed(pts[i], pts[j], nrm[i], nrm[j])
+            exact = np.where(ok, exact, -np.inf)
             want = top_k(exact, pairs, 10)
             assert got.tolist() == want.tolist()
             assert np.allclose(got_score, exact[want])
+
+
+def test_opposed_normals():
+    p_i, p_j = np.zeros(3), np.array([0.05, 0, 0])
+    assert opposed(p_i, p_j, np.array([-1.0, 0, 0]), np.array([1.0, 0, 0]))        # squeeze
+    assert not opposed(p_i, p_j, np.array([1.0, 0, 0]), np.array([1.0, 0, 0]))    # same way
+    assert not opposed(p_i, p_j, np.array([1.0, 0, 0]), np.array([-1.0, 0, 0]))   # inside out
