@@ -182,6 +182,16 @@ def check_depth(depth: np.ndarray, intrinsics: Intrinsics, *, what: str = "depth
         raise CameraError(f"{what} has no valid depth reading (all zero or NaN)")
 
 
+def depth_to_valid_points(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+    """Back-project only the pixels with a reading -> (M, 3) camera-frame points, row-major order
+    (the same rows as :func:`depth_to_points` without its NaN rows)."""
+    v, u = np.nonzero(np.isfinite(depth) & (depth > 0))
+    z = depth[v, u]
+    x = (u - intrinsics.cx) * (z / intrinsics.fx)
+    y = (v - intrinsics.cy) * (z / intrinsics.fy)
+    return np.stack([x, y, z], axis=1)
+
+
 def depth_to_points(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
     """Back-project a depth image (H, W) metres into camera-frame points (H*W, 3), row-major.
 

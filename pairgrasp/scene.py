@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .camera import Intrinsics, check_depth, depth_to_points, transform_points
+from .camera import Intrinsics, check_depth, depth_to_valid_points, transform_points
 from .config import PlanParams
 from .errors import NoGraspFound, PairgraspError, SegmentationError
 from .io import as_points
@@ -29,6 +29,8 @@ class SceneInput:
     points : (N, 3) float64, metres, scene frame (NaN rows allowed). frame : its name.
     camera_position : (3,) the sensor, scene frame. camera_axis : (3,) unit optical axis.
     is_depth_image : the cloud came from a depth image (a scene by construction).
+    n_input : pixels of the depth image (its points holds only those with a reading); None for
+        a cloud.
     """
 
     points: np.ndarray
@@ -36,14 +38,15 @@ class SceneInput:
     camera_position: np.ndarray
     camera_axis: np.ndarray
     is_depth_image: bool = False
+    n_input: int | None = None
 
 
 def scene_from_depth(depth: np.ndarray, intrinsics: Intrinsics,
                      T_world_camera: np.ndarray | None = None) -> SceneInput:
     """Back-project a depth image (H, W, metres, NaN = no reading) into the scene frame."""
     check_depth(depth, intrinsics)
-    pts = depth_to_points(depth, intrinsics)
-    return _placed(pts, T_world_camera, "camera", is_depth_image=True)
+    pts = depth_to_valid_points(depth, intrinsics)
+    return _placed(pts, T_world_camera, "camera", is_depth_image=True, n_input=depth.size)
 
 
 def scene_from_cloud(points, *, T_world_camera: np.ndarray | None = None,
@@ -58,11 +61,12 @@ def scene_from_cloud(points, *, T_world_camera: np.ndarray | None = None,
                       camera_axis=np.array([0.0, 0.0, 1.0]))
 
 
-def _placed(pts, T, own_frame, is_depth_image=False) -> SceneInput:
+def _placed(pts, T, own_frame, is_depth_image=False, n_input=None) -> SceneInput:
     if T is None:
-        return SceneInput(pts, own_frame, np.zeros(3), np.array([0.0, 0.0, 1.0]), is_depth_image)
+        return SceneInput(pts, own_frame, np.zeros(3), np.array([0.0, 0.0, 1.0]), is_depth_image,
+                          n_input)
     return SceneInput(points=transform_points(T, pts), frame="world", camera_position=T[:3, 3].copy(),
-                      camera_axis=T[:3, 2].copy(), is_depth_image=is_depth_image)
+                      camera_axis=T[:3, 2].copy(), is_depth_image=is_depth_image, n_input=n_input)
 
 
 @dataclass(frozen=True)
@@ -139,7 +143,7 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
     sp = params.scene
     t0 = time.perf_counter()
     st = _Stages()
-    st.add("input", len(scene.points))
+    st.add("input", scene.n_input if scene.n_input is not None else len(scene.points))
     pts = drop_invalid(scene.points)
     st.add("valid", len(pts))
     pts = crop_to_workspace(pts, sp.workspace)
@@ -155,12 +159,11 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
         cloud = scene.points if sp.workspace is None else pts
         clusters = [np.arange(len(cloud))]
     else:
-        cloud = voxel_downsample(pts, sp.voxel_size)
-        st.add("voxel", len(cloud), voxel_size=sp.voxel_size)
+        cloud = pts
         mode = "scene-no-plane"
         if plane_mode != "none":
             above, fit = remove_support_plane(
-                cloud, scene.camera_position, distance=sp.plane_distance,
+                pts, scene.camera_position, distance=sp.plane_distance,
                 iterations=sp.plane_iterations, seed=sp.seed, required=plane_mode == "required",
                 min_above=min(30, sp.min_cluster_size))
             st.add("plane", len(above), support=fit.support, reason=fit.reason,
@@ -171,6 +174,9 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
                 # a cloud file with no support plane: one object already (the core planner's input)
                 mode = "segmented"
                 cloud = scene.points if sp.workspace is None else pts
+        if mode != "segmented":
+            cloud = voxel_downsample(cloud, sp.voxel_size)
+            st.add("voxel", len(cloud), voxel_size=sp.voxel_size)
         if mode == "segmented":
             clusters = [np.arange(len(cloud))]
         else:

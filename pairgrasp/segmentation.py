@@ -1,9 +1,11 @@
 """From a scene cloud to object clusters: the paper's preprocessing (steps 1-4), one function a step.
 
 1. :func:`drop_invalid` and :func:`crop_to_workspace`
-2. :func:`voxel_downsample` (paper step 4, done first here: it makes the others cheap)
-3. :func:`remove_support_plane` (RANSAC plane fit; the paper is silent, but a table must go or
-   clustering merges it with the object)
+2. :func:`remove_support_plane` (RANSAC plane fit; the paper is silent, but a table must go or
+   clustering merges it with the object). The plane is fitted on a seeded sample of a few
+   thousand points and then cut from all of them, so it runs first: the table is most of a
+   tabletop view, and removing it before the voxel grid leaves the grid only the objects.
+3. :func:`voxel_downsample` (paper step 4)
 4. :func:`denoise` (statistical and/or radius outlier removal; paper step 3)
 5. :func:`euclidean_clusters` (paper step 2: connected components under a distance tolerance)
 6. :func:`select_target`
@@ -37,7 +39,8 @@ def _pcd(points: np.ndarray):
 # ---------------------------------------------------------------------------- 1. invalid, crop
 def drop_invalid(points: np.ndarray) -> np.ndarray:
     """Rows with NaN/inf coordinates removed (an organised cloud's holes are normal)."""
-    return points[np.isfinite(points).all(axis=1)]
+    ok = np.isfinite(points).all(axis=1)
+    return points if ok.all() else points[ok]
 
 
 def crop_to_workspace(points: np.ndarray, workspace) -> np.ndarray:
@@ -116,7 +119,7 @@ def remove_support_plane(points: np.ndarray, viewpoint, *, distance: float = 0.0
         support, reason = False, "no plane could be fitted (degenerate points)"
     else:
         above = points @ plane[:3] + plane[3] > distance
-        support, reason = _looks_like_support(points, plane, inl, above, min_above)
+        support, reason = _looks_like_support(points, plane, inl, above, min_above, seed)
     n_in = int(inl.sum())
     fit = PlaneFit(plane=plane, n_inliers=n_in, support=support, reason=reason)
     if not support:
@@ -128,7 +131,8 @@ def remove_support_plane(points: np.ndarray, viewpoint, *, distance: float = 0.0
     return points[above], fit
 
 
-def _looks_like_support(points, plane, inl, above, min_above) -> tuple[bool, str]:
+def _looks_like_support(points, plane, inl, above, min_above, seed,
+                        sample: int = 5000) -> tuple[bool, str]:
     n = len(points)
     if inl.sum() < 0.1 * n:
         return False, f"the best plane holds only {int(inl.sum())} of {n} points"
@@ -139,8 +143,14 @@ def _looks_like_support(points, plane, inl, above, min_above) -> tuple[bool, str
     u /= np.linalg.norm(u)
     v = np.cross(normal, u)
     basis = np.stack([u, v], axis=1)
-    a_plane = _hull_area(points[inl] @ basis)
-    a_above = _hull_area(points[above] @ basis)
+    rng = np.random.default_rng(seed)
+
+    def some(mask):  # hull areas from a seeded sample: plenty for a factor-of-two test
+        idx = np.flatnonzero(mask)
+        return points[idx if len(idx) <= sample else rng.choice(idx, size=sample, replace=False)]
+
+    a_plane = _hull_area(some(inl) @ basis)
+    a_above = _hull_area(some(above) @ basis)
     if a_plane < 2.0 * a_above:
         return False, (f"the best plane ({a_plane:.4f} m^2) is not much larger than what lies above "
                        f"it ({a_above:.4f} m^2): it looks like a face of the object")

@@ -22,6 +22,9 @@ def test_back_projection_by_hand():
     assert np.allclose(pts[2, 5], [(5 - 3) * 0.5 / 500, (2 - 2) * 0.5 / 520, 0.5])
     assert np.allclose(pts[3, 3], [0.0, (3 - 2) * 2.0 / 520, 2.0])
     assert np.isnan(pts[1, 1]).all()
+    from pairgrasp.camera import depth_to_valid_points
+    valid = depth_to_valid_points(depth, intr)
+    assert np.allclose(valid, pts.reshape(-1, 3)[np.isfinite(pts.reshape(-1, 3)).all(axis=1)])
     # and the point projects back onto its pixel
     x, y, z = pts[2, 5]
     assert intr.fx * x / z + intr.cx == pytest.approx(5) and intr.fy * y / z + intr.cy == pytest.approx(2)

@@ -145,7 +145,7 @@ def test_cli_plans_a_depth_image(scene_files, tmp_path, capsys):
     assert doc["frame"] == "world" and doc["scene"]["mode"] == "scene"
     assert doc["object"]["cluster"]["size"] > 100 and len(doc["object"]["cluster"]["bbox_min"]) == 3
     stages = [s["stage"] for s in doc["diagnostics"]["stages"]]
-    assert stages[:4] == ["input", "valid", "workspace", "voxel"] and "plane" in stages
+    assert stages[:7] == ["input", "valid", "workspace", "plane", "voxel", "denoise", "cluster"]
     assert all("points" in s and "ms" in s for s in doc["diagnostics"]["stages"])
     assert len(doc["grasps"]) > 0
     assert np.allclose(doc["scene"]["camera_position"], json.loads(cam.read_text())["T_world_camera"][0][3:] +

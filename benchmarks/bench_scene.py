@@ -1,0 +1,71 @@
+"""Scene-to-grasp speed: a 640x480 depth image (table + object, Kinect-like noise, 1% dropped
+pixels) to a ranked grasp list, per stage and in total, median of repeated runs.
+
+Stages: back-projection (+ extrinsic), then plan_scene's valid / workspace / voxel / plane /
+denoise / cluster / target / plan. "segmentation" = everything before "plan".
+Also compares voxel sizes in the same run.
+
+Run:  python benchmarks/bench_scene.py [--repeats 21]
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from pairgrasp.camera import KINECT_V1
+from pairgrasp.config import PlanParams
+from pairgrasp.scene import plan_scene, scene_from_depth
+from pairgrasp.shapes import box, revolving_body
+from pairgrasp.synthetic import camera_on_sphere, tabletop_scene
+
+
+def scenes():
+    """(name, depth, T_world_camera) for a few objects and camera poses."""
+    out = []
+    for name, mesh in (("revolving body x0.6", revolving_body(0.6)),
+                       ("box 5x6x12 cm", box((0.05, 0.06, 0.12)))):
+        scene, _ = tabletop_scene([mesh], seed=1)
+        for k, (dist, elev) in enumerate(((0.55, 40.0), (0.75, 65.0))):
+            T = camera_on_sphere([0, 0, 0.05], dist, np.radians(elev), 0.5 + k)
+            out.append((f"{name}, {dist} m, {elev:.0f} deg", scene.render(T, seed=k), T))
+    return out
+
+
+def run_once(depth, T, params):
+    t0 = time.perf_counter()
+    scene = scene_from_depth(depth, KINECT_V1, T)
+    t1 = time.perf_counter()
+    sp = plan_scene(scene, params)
+    t2 = time.perf_counter()
+    stages = {"backproject": 1000 * (t1 - t0)}
+    stages.update({r["stage"]: r["ms"] for r in sp.stages if r["stage"] != "input"})
+    stages["total"] = 1000 * (t2 - t0)
+    stages["segmentation"] = stages["total"] - stages["plan"]
+    return stages, sp
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=21)
+    args = ap.parse_args()
+    data = scenes()
+    run_once(data[0][1], data[0][2], PlanParams())  # load the compiled kernels
+    names = ["backproject", "valid", "workspace", "voxel", "plane", "denoise", "cluster", "target",
+             "segmentation", "plan", "total"]
+    for voxel in (0.004, 0.003, 0.006):
+        params = PlanParams().replace(scene={"voxel_size": voxel})
+        print(f"\nvoxel_size = {voxel} m  (median of {args.repeats} runs, ms)")
+        print(f"{'scene':<36}" + "".join(f"{n[:8]:>9}" for n in names) + f"{'A1':>7}{'B1':>7}")
+        for name, depth, T in data:
+            runs = [run_once(depth, T, params) for _ in range(args.repeats)]
+            med = {n: statistics.median(r[0][n] for r in runs) for n in names}
+            g = runs[-1][1].result.grasps
+            print(f"{name:<36}" + "".join(f"{med[n]:>9.1f}" for n in names)
+                  + f"{g.score_angle[0]:>7.1f}{g.score_centroid[0]:>7.1f}")
+
+
+if __name__ == "__main__":
+    main()
