@@ -111,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--top-k", type=int, default=5, help="pairs per strategy (default 5)")
     _add_planning_options(c)
 
-    d = sub.add_parser("demo", help="plan on the built-in revolving body (no files needed)")
+    d = sub.add_parser("demo", help="plan on a built-in object and a built-in depth scene (no files needed)")
     d.add_argument("--out", default="demo-output", help="folder for the demo's files (default demo-output)")
     d.add_argument("--max-opening", type=float, default=0.085, metavar="U")
     return parser
@@ -229,21 +229,42 @@ def cmd_compare(args) -> int:
 
 
 def cmd_demo(args) -> int:
+    """Write a built-in object cloud and a built-in tabletop depth scene, and plan on both."""
+    import json
+
+    import numpy as np
+
+    from .camera import KINECT_V1, save_depth_png
     from .io import save_cloud
-    from .shapes import revolving_body_cloud
+    from .shapes import box, revolving_body, revolving_body_cloud
+    from .synthetic import camera_on_sphere, tabletop_scene
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    u = str(args.max_opening)
     cloud = out / "revolving_body.ply"
     save_cloud(cloud, revolving_body_cloud(seed=0, noise=0.0002))
-    print(f"demo: wrote the built-in revolving body (20000 surface points with 0.2 mm noise, 0.183 m tall) to {cloud}")
-    print(f"$ pairgrasp plan {cloud} --max-opening {args.max_opening} --json {out / 'plan.json'}")
-    ns = build_parser().parse_args(["plan", str(cloud), "--max-opening", str(args.max_opening),
-                                    "--json", str(out / "plan.json"), "--include-boundary"])
-    cmd_plan(ns)
-    print(f"\n$ pairgrasp compare {cloud} --max-opening {args.max_opening}")
-    return cmd_compare(build_parser().parse_args(["compare", str(cloud), "--max-opening",
-                                                  str(args.max_opening)]))
+    print(f"demo 1/2: the paper's kind of object: a revolving body (20000 surface points, 0.2 mm "
+          f"noise, 0.183 m tall), written to {cloud}")
+    print(f"$ pairgrasp plan {cloud} --max-opening {u} --json {out / 'plan_object.json'}")
+    cmd_plan(build_parser().parse_args(["plan", str(cloud), "--max-opening", u, "--json",
+                                        str(out / "plan_object.json"), "--include-boundary"]))
+    print(f"\n$ pairgrasp compare {cloud} --max-opening {u}")
+    cmd_compare(build_parser().parse_args(["compare", str(cloud), "--max-opening", u]))
+
+    scene, _ = tabletop_scene([box((0.04, 0.05, 0.10)), revolving_body(0.55),
+                               box((0.03, 0.07, 0.06))], seed=7)
+    T = camera_on_sphere([0.0, 0.0, 0.05], 0.65, np.radians(50.0), -0.3)
+    depth_file, cam_file = out / "scene_depth.png", out / "camera.json"
+    save_depth_png(depth_file, scene.render(T, KINECT_V1, seed=7), KINECT_V1)
+    cam_file.write_text(json.dumps({**KINECT_V1.to_dict(), "T_world_camera": T.tolist()}, indent=2))
+    print(f"\ndemo 2/2: a Kinect-like 640x480 depth image of three objects on a table, written to "
+          f"{depth_file}, with the intrinsics and the camera pose (T_world_camera) in {cam_file}")
+    print(f"$ pairgrasp plan {depth_file} --intrinsics {cam_file} --extrinsic {cam_file} "
+          f"--max-opening {u} --all-objects --json {out / 'plan_scene.json'}")
+    return cmd_plan(build_parser().parse_args([
+        "plan", str(depth_file), "--intrinsics", str(cam_file), "--extrinsic", str(cam_file),
+        "--max-opening", u, "--all-objects", "--json", str(out / "plan_scene.json")]))
 
 
 COMMANDS = {"plan": cmd_plan, "compare": cmd_compare, "demo": cmd_demo}
