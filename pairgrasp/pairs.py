@@ -80,45 +80,105 @@ def candidate_pairs(points: np.ndarray, max_width: float, *, min_width: float = 
 def _node_blocks(tree: cKDTree, ordered: np.ndarray, radius: float) -> np.ndarray:
     """Dual-tree walk: (b, 5) int64 blocks [a_start, a_end, b_start, b_end, same] of tree positions
     whose node boxes may hold pairs within ``radius``. ``same`` marks a node paired with itself."""
-    nodes = []  # (start, end, mins, maxs, lesser_id, greater_id)
+    starts, ends, children = [], [], []
 
-    def build(node) -> int:
-        start, end = node.start_idx, node.end_idx
-        pts = ordered[start:end]
-        my_id = len(nodes)
-        nodes.append([start, end, pts.min(axis=0), pts.max(axis=0), -1, -1])
+    def flatten(node) -> int:
+        my_id = len(starts)
+        starts.append(node.start_idx)
+        ends.append(node.end_idx)
+        children.append([-1, -1])
         if node.lesser is not None and node.greater is not None:
-            nodes[my_id][4] = build(node.lesser)
-            nodes[my_id][5] = build(node.greater)
+            children[my_id] = [flatten(node.lesser), flatten(node.greater)]
         return my_id
 
-    build(tree.tree)
-    r2 = radius * radius
-    out: list[tuple[int, int, int, int, int]] = []
-    stack = [(0, 0)]
-    while stack:
-        a, b = stack.pop()
-        sa, ea, mina, maxa, la, ga = nodes[a]
-        if a == b:
-            if la < 0 or ea - sa <= LEAF_SIZE:
-                out.append((sa, ea, sa, ea, 1))
+    flatten(tree.tree)
+    starts_a = np.asarray(starts, dtype=np.int64)
+    ends_a = np.asarray(ends, dtype=np.int64)
+    child = np.asarray(children, dtype=np.int64).reshape(-1, 2)
+    boxes = _node_boxes(ordered, starts_a, ends_a)
+    return _walk(starts_a, ends_a, child, boxes, radius * radius, LEAF_SIZE)
+
+
+@numba.njit(cache=True)
+def _node_boxes(p, starts, ends):
+    """(nodes, 2, 3) bounding boxes [mins, maxs] of each node's points."""
+    out = np.empty((starts.shape[0], 2, 3))
+    for n in range(starts.shape[0]):
+        for d in range(3):
+            lo = np.inf
+            hi = -np.inf
+            for t in range(starts[n], ends[n]):
+                lo = min(lo, p[t, d])
+                hi = max(hi, p[t, d])
+            out[n, 0, d] = lo
+            out[n, 1, d] = hi
+    return out
+
+
+@numba.njit(cache=True)
+def _walk(starts, ends, child, boxes, r2, leaf_size):
+    out = np.empty((64, 5), dtype=np.int64)
+    n_out = 0
+    stack = np.empty((4 * starts.shape[0] + 8, 2), dtype=np.int64)
+    stack[0, 0] = 0
+    stack[0, 1] = 0
+    top = 1
+    while top > 0:
+        if top + 3 > stack.shape[0]:
+            bigger = np.empty((2 * stack.shape[0], 2), dtype=np.int64)
+            bigger[:top] = stack[:top]
+            stack = bigger
+        top -= 1
+        a = stack[top, 0]
+        b = stack[top, 1]
+        emit = False
+        same = a == b
+        if same:
+            if child[a, 0] < 0 or ends[a] - starts[a] <= leaf_size:
+                emit = True
             else:
-                stack.extend(((ga, ga), (la, ga), (la, la)))
-            continue
-        sb, eb, minb, maxb, lb, gb = nodes[b]
-        gap = np.maximum(0.0, np.maximum(mina - maxb, minb - maxa))
-        if float(gap @ gap) > r2:
-            continue
-        span = np.maximum(maxa - minb, maxb - mina)
-        a_leaf, b_leaf = la < 0, lb < 0
-        if float(span @ span) <= r2 or (a_leaf and b_leaf):
-            out.append((sa, ea, sb, eb, 0))
-        elif b_leaf or (not a_leaf and ea - sa >= eb - sb):
-            stack.extend(((ga, b), (la, b)))
+                la, ga = child[a, 0], child[a, 1]
+                stack[top, 0], stack[top, 1] = la, la
+                stack[top + 1, 0], stack[top + 1, 1] = la, ga
+                stack[top + 2, 0], stack[top + 2, 1] = ga, ga
+                top += 3
+                continue
         else:
-            stack.extend(((a, gb), (a, lb)))
-    out.sort()
-    return np.asarray(out, dtype=np.int64).reshape(-1, 5)
+            gap2 = 0.0
+            span2 = 0.0
+            for d in range(3):
+                g = max(0.0, max(boxes[a, 0, d] - boxes[b, 1, d], boxes[b, 0, d] - boxes[a, 1, d]))
+                s = max(boxes[a, 1, d] - boxes[b, 0, d], boxes[b, 1, d] - boxes[a, 0, d])
+                gap2 += g * g
+                span2 += s * s
+            if gap2 > r2:
+                continue
+            a_leaf = child[a, 0] < 0
+            b_leaf = child[b, 0] < 0
+            if span2 <= r2 or (a_leaf and b_leaf):
+                emit = True
+            elif b_leaf or (not a_leaf and ends[a] - starts[a] >= ends[b] - starts[b]):
+                stack[top, 0], stack[top, 1] = child[a, 0], b
+                stack[top + 1, 0], stack[top + 1, 1] = child[a, 1], b
+                top += 2
+                continue
+            else:
+                stack[top, 0], stack[top, 1] = a, child[b, 0]
+                stack[top + 1, 0], stack[top + 1, 1] = a, child[b, 1]
+                top += 2
+                continue
+        if emit:
+            if n_out == out.shape[0]:
+                bigger = np.empty((2 * n_out, 5), dtype=np.int64)
+                bigger[:n_out] = out
+                out = bigger
+            out[n_out, 0] = starts[a]
+            out[n_out, 1] = ends[a]
+            out[n_out, 2] = starts[b]
+            out[n_out, 3] = ends[b]
+            out[n_out, 4] = 1 if same else 0
+            n_out += 1
+    return out[:n_out].copy()
 
 
 @numba.njit(cache=True, inline="always")
