@@ -11,6 +11,8 @@ from . import __version__
 from .config import (DENOISE_METHODS, HULLS, NORMAL_SOURCES, PLANE_MODES, STRATEGIES, TARGETS,
                      PlanParams, load_params)
 from .errors import InvalidParameter, PairgraspError
+from .export import FORMATS
+from .gripper import PRESETS
 
 EXIT_ERROR = 2
 
@@ -26,8 +28,10 @@ def _triple(text: str) -> tuple[float, float, float]:
 
 
 def _add_planning_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--gripper", metavar="NAME", choices=sorted(PRESETS),
+                   help="gripper preset: robotiq-2f85 (default) or franka; sets --max-opening too")
     p.add_argument("--max-opening", type=float, metavar="U",
-                   help="gripper's maximum opening u, metres (default 0.085)")
+                   help="gripper's maximum opening u, metres (default: the gripper's, 0.085)")
     p.add_argument("--config", metavar="TOML", help="parameters from a TOML file (flags override it)")
     g = p.add_argument_group("pair selection and scoring")
     g.add_argument("--width-margin", type=float, help="pairs must be <= (1 - margin) u wide (default 0.1)")
@@ -42,6 +46,16 @@ def _add_planning_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--outline-k", type=int, help="neighbours for outline normals (default 5)")
     g.add_argument("--viewpoint", type=_triple, metavar="X,Y,Z",
                    help="sensor position in the cloud's frame, metres (default 0,0,0)")
+    g.add_argument("--max-contact-angle", type=float, metavar="RAD",
+                   help="drop pairs with a contact normal farther than this from the closing line "
+                        "(default 0.7 rad)")
+    g.add_argument("--friction", type=float, metavar="MU",
+                   help="contact friction coefficient: drop grasps needing more, tan(max theta) > MU")
+    c = p.add_argument_group("reachability (collision check of the open gripper and its approach)")
+    c.add_argument("--no-collision", action="store_true", help="skip the collision check (the paper's plain ranking)")
+    c.add_argument("--clearance", type=float, help="margin around the gripper, metres (default 0.003)")
+    c.add_argument("--approach-distance", type=float,
+                   help="straight approach from the pre-grasp pose, metres (default 0.10)")
 
 
 def _box(text: str) -> tuple[float, ...]:
@@ -103,6 +117,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write the boundary points and normals into the JSON")
     p.add_argument("--json", metavar="OUT.json", help="write the plan as JSON (schema pairgrasp.plan/1)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument("--format", choices=FORMATS,
+                   help="also export the grasps: graspnet (GraspNet-1Billion 17-column .npy) or "
+                        "poses (4x4 matrices, .npy or .json); needs --export")
+    p.add_argument("--export", metavar="FILE", help="where --format writes")
     _add_planning_options(p)
     _add_scene_options(p)
 
@@ -120,6 +138,8 @@ def build_parser() -> argparse.ArgumentParser:
 def params_from_args(args: argparse.Namespace) -> PlanParams:
     """PlanParams from --config (if any) with the flags laid over it."""
     params = load_params(args.config) if getattr(args, "config", None) else PlanParams()
+    if getattr(args, "gripper", None):
+        params = params.replace(gripper={"name": args.gripper})
     changes: dict = {}
 
     def put(group, key, value):
@@ -138,6 +158,12 @@ def params_from_args(args: argparse.Namespace) -> PlanParams:
     put("normals", "k", getattr(args, "normal_k", None))
     put("normals", "outline_k", getattr(args, "outline_k", None))
     put(None, "top_k", getattr(args, "top_k", None))
+    put("scoring", "max_contact_angle", getattr(args, "max_contact_angle", None))
+    put("scoring", "friction", getattr(args, "friction", None))
+    put("collision", "clearance", getattr(args, "clearance", None))
+    put("collision", "approach_distance", getattr(args, "approach_distance", None))
+    if getattr(args, "no_collision", False):
+        put("collision", "enabled", False)
     for key in ("workspace", "voxel_size", "plane_distance", "plane_iterations", "denoise",
                 "sor_neighbors", "sor_std_ratio", "radius", "radius_min_neighbors",
                 "cluster_tolerance", "min_cluster_size", "max_cluster_size", "target",
@@ -188,6 +214,8 @@ def cmd_plan(args) -> int:
     from .scene import plan_scene
 
     params = params_from_args(args)
+    if bool(args.format) != bool(args.export):
+        raise InvalidParameter("--format and --export go together (e.g. --format graspnet --export g.npy)")
     t0 = time.perf_counter()
     scene = load_scene(args, params)
     load_ms = 1000.0 * (time.perf_counter() - t0)
@@ -212,6 +240,13 @@ def cmd_plan(args) -> int:
                                              source=str(args.cloud), all_objects=args.all_objects))
         if not args.quiet:
             print(f"wrote {args.json}")
+    if args.export:
+        from .export import write_export
+
+        write_export(args.export, args.format, sp.result.grasps, params.gripper,
+                     object_id=sp.target)
+        if not args.quiet:
+            print(f"wrote {args.export} ({args.format})")
     return 0
 
 

@@ -6,9 +6,22 @@ The same names are used in the Python API, in the TOML configuration file and (w
     top_k = 5
     viewpoint = [0.0, 0.0, 0.0]
 
-    [gripper]
+    [gripper]                # a preset's values (robotiq-2f85 here), or any gripper's
+    name = "robotiq-2f85"
     max_opening = 0.085      # m
     width_margin = 0.1       # pairs must be <= (1 - width_margin) * max_opening wide (eq. 2)
+    finger_length = 0.060
+    finger_width = 0.012     # along the closing axis
+    finger_thickness = 0.022 # pad width
+    tip_depth = 0.012        # fingertips beyond the grasp centre
+    palm_depth = 0.090
+    palm_span = 0.150
+    palm_width = 0.075
+
+    [collision]
+    enabled = true
+    clearance = 0.003
+    approach_distance = 0.10
 
     [boundary]
     hull = "concave"         # or "convex"
@@ -68,23 +81,42 @@ def _check_choice(name: str, value: str, choices: tuple[str, ...]):
 
 @dataclass(frozen=True)
 class GripperParams:
-    """The parallel gripper, as far as pair selection needs it.
+    """The parallel gripper: what pair selection, collision checking and export need.
 
+    name : a preset ("robotiq-2f85", the default, or "franka"; see gripper.py) or any label for a
+        gripper described field by field (TOML ``[gripper]``).
     max_opening : float, metres. The largest distance between the fingers (u in eq. 2).
     width_margin : float in [0, 1). Safety margin: a pair is admissible when its width
         |PiPj| <= (1 - width_margin) * max_opening; the paper's 0.9u is width_margin = 0.1.
     min_width : float, metres. Pairs narrower than this are dropped (0 keeps every pair of
         distinct points; zero-length pairs are always dropped).
+    finger_length : metres, along the approach, from the palm to the fingertip.
+    finger_width : metres, a finger's extent along the closing axis.
+    finger_thickness : metres, the pad's width (across the closing axis, gripper y).
+    tip_depth : metres, how far the fingertips reach beyond the pads' centres (the grasp centre).
+    palm_depth, palm_span, palm_width : metres, the hand body behind the fingers along z, x, y.
     """
 
+    name: str = "robotiq-2f85"
     max_opening: float = 0.085
     width_margin: float = 0.1
     min_width: float = 0.0
+    finger_length: float = 0.060
+    finger_width: float = 0.012
+    finger_thickness: float = 0.022
+    tip_depth: float = 0.012
+    palm_depth: float = 0.090
+    palm_span: float = 0.150
+    palm_width: float = 0.075
 
     def __post_init__(self):
         _check_range("max_opening", self.max_opening, 0.0, math.inf, low_open=True, high_open=True)
         _check_range("width_margin", self.width_margin, 0.0, 1.0, high_open=True)
         _check_range("min_width", self.min_width, 0.0, math.inf, high_open=True)
+        for name in ("finger_length", "finger_width", "finger_thickness", "palm_depth",
+                     "palm_span", "palm_width"):
+            _check_range(name, getattr(self, name), 0.0, 10.0, low_open=True)
+        _check_range("tip_depth", self.tip_depth, 0.0, self.finger_length)
         if self.min_width >= self.max_width:
             raise InvalidParameter(
                 f"min_width must be below the largest admissible width {self.max_width:.4g} m, "
@@ -95,6 +127,51 @@ class GripperParams:
     def max_width(self) -> float:
         """The widest admissible pair, (1 - width_margin) * max_opening, metres."""
         return (1.0 - self.width_margin) * self.max_opening
+
+    @classmethod
+    def preset(cls, name: str, **overrides) -> "GripperParams":
+        """A preset gripper (gripper.PRESETS), with any field overridden."""
+        from .gripper import PRESETS
+
+        if name not in PRESETS:
+            raise InvalidParameter(f"unknown gripper {name!r}; presets: {', '.join(PRESETS)}")
+        return cls(name=name, **{**PRESETS[name], **overrides})
+
+
+@dataclass(frozen=True)
+class CollisionParams:
+    """Reachability (collision.py): the open gripper at the grasp pose and along its straight
+    approach must not hit the scene (the support plane, other objects, the object itself away from
+    the contacts).
+
+    enabled : check at all (False gives the paper's plain ranking).
+    clearance : metres added around the gripper's boxes.
+    approach_distance : metres, the straight approach from the pre-grasp pose.
+    contact_radius : metres; object points this close to a contact are not obstacles.
+    tilts : radians, approach directions tried, as rotations about the closing axis of the
+        principal plane's normal (camera side): tried in this order, the first collision-free one
+        is taken. The default tries 0, then +-15 ... +-90 degrees, then the opposite side.
+    """
+
+    enabled: bool = True
+    clearance: float = 0.003
+    approach_distance: float = 0.10
+    contact_radius: float = 0.008
+    tilts: tuple = tuple(math.radians(a) for a in (
+        0, 15, -15, 30, -30, 45, -45, 60, -60, 75, -75, 90, -90, 180, 165, -165, 150, -150,
+        135, -135, 120, -120, 105, -105))
+
+    def __post_init__(self):
+        _check_range("clearance", self.clearance, 0.0, 1.0)
+        _check_range("approach_distance", self.approach_distance, 0.0, 10.0)
+        _check_range("contact_radius", self.contact_radius, 0.0, 1.0)
+        try:
+            tilts = tuple(float(t) for t in self.tilts)
+        except (TypeError, ValueError):
+            raise InvalidParameter(f"tilts must be a list of angles in radians, got {self.tilts!r}") from None
+        if not tilts:
+            raise InvalidParameter("tilts must hold at least one angle")
+        object.__setattr__(self, "tilts", tilts)
 
 
 @dataclass(frozen=True)
@@ -156,18 +233,31 @@ class ScoreParams:
         which a parallel gripper holds only with friction mu >= tan(theta) >= 1. The default
         0.7 rad (40 deg, mu = 0.84) leaves the paper's pairs (theta < 0.05 rad) untouched; pi/2
         disables it. Scores (and D in eq. 12) are still computed over every candidate of eq. 2.
+    friction : float or None. The friction coefficient mu at the contacts: drops grasps that need
+        more, mu_required = tan(max(theta_i, theta_j)) > mu.
     """
 
     strategy: str = "combined"
     weight_angle: float = 0.75
     weight_centroid: float = 0.25
     max_contact_angle: float = 0.7
+    friction: float | None = None
 
     def __post_init__(self):
         _check_choice("strategy", self.strategy, STRATEGIES)
         _check_range("weight_angle", self.weight_angle, 0.0, math.inf, high_open=True)
         _check_range("weight_centroid", self.weight_centroid, 0.0, math.inf, high_open=True)
         _check_range("max_contact_angle", self.max_contact_angle, 0.0, math.pi / 2, low_open=True)
+        if self.friction is not None:
+            _check_range("friction", self.friction, 0.0, math.inf, low_open=True, high_open=True)
+
+    @property
+    def contact_angle_limit(self) -> float:
+        """The largest admissible contact angle: max_contact_angle, tightened to atan(friction)
+        (the friction cone) when a friction coefficient is given."""
+        if self.friction is None:
+            return self.max_contact_angle
+        return min(self.max_contact_angle, math.atan(self.friction))
         if self.weight_angle + self.weight_centroid <= 0:
             raise InvalidParameter("weight_angle and weight_centroid must not both be 0")
 
@@ -261,6 +351,7 @@ class PlanParams:
     normals: NormalParams = field(default_factory=NormalParams)
     scoring: ScoreParams = field(default_factory=ScoreParams)
     scene: SceneParams = field(default_factory=SceneParams)
+    collision: CollisionParams = field(default_factory=CollisionParams)
     top_k: int = 5
     viewpoint: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
@@ -292,7 +383,15 @@ def _replace_nested(obj, changes: Mapping[str, Any]):
                 f"unknown parameter {key!r} in {type(obj).__name__}; known: {', '.join(sorted(names))}"
             )
         current = getattr(obj, key)
-        if dataclasses.is_dataclass(current) and isinstance(value, Mapping):
+        if isinstance(current, GripperParams) and isinstance(value, Mapping) and \
+                value.get("name", current.name) != current.name:
+            # another gripper by name: start from its preset (if it is one), then the other keys
+            from .gripper import PRESETS
+
+            name = value["name"]
+            base = GripperParams.preset(name) if name in PRESETS else dataclasses.replace(current, name=name)
+            value = _replace_nested(base, {k: v for k, v in value.items() if k != "name"})
+        elif dataclasses.is_dataclass(current) and isinstance(value, Mapping):
             value = _replace_nested(current, value)
         kwargs[key] = value
     return dataclasses.replace(obj, **kwargs)

@@ -22,6 +22,10 @@ class GraspSet:
     centroid_distances : (k,) float64, d (eq. 10).
     score_angle, score_centroid, scores : (k,) float64, A, B and the ranking score.
     poses : (k, 4, 4) float64, T_frame_gripper (columns x, y, z, origin).
+    approach_tilts : (k,) float64, radians: the approach's rotation about the closing axis away
+        from the principal plane's normal on the camera side (0 = the paper's approach).
+    mu_required : (k,) float64, tan(max(theta_i, theta_j)): the friction coefficient the grasp
+        needs for both contact forces to lie in their friction cones.
     """
 
     indices: np.ndarray
@@ -37,6 +41,8 @@ class GraspSet:
     score_centroid: np.ndarray
     scores: np.ndarray
     poses: np.ndarray
+    approach_tilts: np.ndarray
+    mu_required: np.ndarray
 
     def __len__(self) -> int:
         return len(self.scores)
@@ -52,7 +58,7 @@ class GraspSet:
         shapes = {"indices": (0, 2), "contacts": (0, 2, 3), "normals": (0, 2, 3), "centers": (0, 3),
                   "closing_axes": (0, 3), "approach_axes": (0, 3), "widths": (0,), "thetas": (0, 2),
                   "centroid_distances": (0,), "score_angle": (0,), "score_centroid": (0,),
-                  "scores": (0,), "poses": (0, 4, 4)}
+                  "scores": (0,), "poses": (0, 4, 4), "approach_tilts": (0,), "mu_required": (0,)}
         return cls(**{k: np.zeros(s, dtype=np.int64 if k == "indices" else np.float64)
                       for k, s in shapes.items()})
 

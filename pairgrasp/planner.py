@@ -14,6 +14,7 @@ import numpy as np
 from .boundary import Outline, extract_outline, min_outline_width
 from .config import STRATEGIES, PlanParams
 from .errors import InvalidCloud, NoGraspFound
+from .collision import Obstacles, first_free, pose_from_axes, tilted_approaches
 from .frame import ObjectFrame, principal_frame
 from .grasps import GraspSet
 from .io import as_points, finite_points
@@ -46,6 +47,7 @@ class PlanResult:
     boundary_normals : (n, 3) float64, unit normals at the boundary points.
     candidates : PairScores, every candidate pair with theta and d.
     params : PlanParams used.
+    obstacles : what the collision check tested against (None when it is off).
     diagnostics : dict of counts (points, outline vertices, pairs considered / rejected ...).
     timing_ms : dict, milliseconds per stage and ``total``.
     """
@@ -58,6 +60,7 @@ class PlanResult:
     params: PlanParams
     diagnostics: dict = field(default_factory=dict)
     timing_ms: dict = field(default_factory=dict)
+    obstacles: Obstacles | None = None
 
     @property
     def strategy(self) -> str:
@@ -67,11 +70,12 @@ class PlanResult:
         """The best ``k`` grasps under another strategy, from the same candidates (no recomputation
         of the outline, normals or pair scores)."""
         return _select(self.frame, self.boundary, self.boundary_normals, self.candidates,
-                       self.params, strategy, k or self.params.top_k)
+                       self.params, strategy, k or self.params.top_k, self.obstacles, {})
 
 
 def plan(points, *, max_opening: float | None = None, strategy: str | None = None,
-         top_k: int | None = None, viewpoint=None, params: PlanParams | None = None) -> PlanResult:
+         top_k: int | None = None, viewpoint=None, params: PlanParams | None = None,
+         obstacles: Obstacles | None = None) -> PlanResult:
     """Plan parallel-gripper grasps on one object's point cloud (the paper's method).
 
     Parameters
@@ -83,13 +87,16 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     top_k : int, how many grasps to return (overrides params.top_k).
     viewpoint : (3,) float, metres, cloud frame: where the sensor is (default: the origin).
     params : PlanParams, every other tuning parameter.
+    obstacles : what the open gripper must not hit (collision.Obstacles, cloud frame); default:
+        the object's own points. Ignored when params.collision.enabled is False.
 
     Raises
     ------
     InvalidCloud : wrong shape, too few finite points, degenerate (collinear) cloud.
     InvalidParameter : a parameter out of range.
-    NoGraspFound : no boundary pair fits in the gripper (the message gives the object's smallest
-        outline width and the gripper's limit).
+    NoGraspFound : no grasp survives (the message gives, per stage, how many candidates were
+        rejected and why: too wide (with the object's smallest outline width), normals, friction,
+        collision).
     """
     params = _merge(params or PlanParams(), max_opening, strategy, top_k, viewpoint)
     if params.normals.source == "auto":
@@ -133,29 +140,49 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         )
     scores = score_candidates(outline.points, normals, frame.centroid, blocks)
     pairs = scores.pairs
-    feasible = scores.theta_max <= params.scoring.max_contact_angle
+    limit = params.scoring.contact_angle_limit
+    feasible = scores.theta_max <= limit
     n_feasible = int(np.count_nonzero(feasible))
     n_same_way = int(np.count_nonzero(np.isinf(scores.theta_max)))
+    n_normals = int(np.count_nonzero(np.isfinite(scores.theta_max)
+                                     & (scores.theta_max > params.scoring.max_contact_angle)))
     diag["n_rejected_not_opposed"] = n_same_way
-    diag["n_rejected_contact_angle"] = int(len(pairs) - n_feasible - n_same_way)
+    diag["n_rejected_contact_angle"] = n_normals
+    diag["n_rejected_friction"] = int(len(pairs) - n_feasible - n_same_way - n_normals)
     diag["n_feasible"] = n_feasible
     timer.lap("scoring")
     if n_feasible == 0:
         width = min_outline_width(outline.plane_coords)
         diag["min_outline_width"] = width
         best = float(scores.theta_max.min())
-        closest = f"closest: {best:.3f} rad" if np.isfinite(best) else "none has opposing normals"
+        closest = (f"closest: {best:.3f} rad, needing mu = {np.tan(best):.2f}" if np.isfinite(best)
+                   else "none has opposing normals")
         raise NoGraspFound(_too_wide(width, g) if width > g.max_width else (
-            f"no graspable pair: of the {len(pairs)} pairs that fit the gripper, {n_same_way} have "
-            f"normals that do not oppose and the rest a contact normal more than max_contact_angle "
-            f"= {params.scoring.max_contact_angle:.3f} rad from the closing line ({closest}); "
-            f"smallest outline width {width:.4f} m"))
-    grasps = _select(frame, outline, normals, scores, params, params.scoring.strategy, params.top_k)
+            f"no graspable pair: of the {len(pairs)} pairs that fit the gripper "
+            f"({diag['n_rejected_width']} were too wide), {n_same_way} have normals that do not "
+            f"oppose, {n_normals} a contact normal more than max_contact_angle = "
+            f"{params.scoring.max_contact_angle:.3f} rad from the closing line and "
+            f"{diag['n_rejected_friction']} need more friction than mu = {params.scoring.friction} "
+            f"({closest}); smallest outline width {width:.4f} m"))
+    if params.collision.enabled and obstacles is None:
+        obstacles = Obstacles.of(pts)
+    elif not params.collision.enabled:
+        obstacles = None
+    grasps = _select(frame, outline, normals, scores, params, params.scoring.strategy, params.top_k,
+                     obstacles, diag)
     timer.lap("pose")
     timing = dict(timer.ms)
     timing["total"] = float(sum(timing.values()))
+    if len(grasps) == 0:
+        raise NoGraspFound(
+            f"no collision-free grasp: {diag['n_candidates']} pairs fit the gripper "
+            f"({diag['n_rejected_width']} too wide), {n_feasible} have opposing normals within the "
+            f"contact-angle / friction limit, and the {diag['n_collision_checked']} best of them "
+            f"collide with the scene at every one of the {len(params.collision.tilts)} approach "
+            f"directions tried ({diag.get('closest_miss', '')})")
     return PlanResult(grasps=grasps, frame=frame, boundary=outline, boundary_normals=normals,
-                      candidates=scores, params=params, diagnostics=diag, timing_ms=timing)
+                      candidates=scores, params=params, diagnostics=diag, timing_ms=timing,
+                      obstacles=obstacles)
 
 
 def _too_wide(width: float, g) -> str:
@@ -177,29 +204,74 @@ def _merge(params: PlanParams, max_opening, strategy, top_k, viewpoint) -> PlanP
     return params.replace(**changes) if changes else params
 
 
+MAX_COLLISION_CHECKS = 400
+
+
 def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: PairScores,
-            params: PlanParams, strategy: str, k: int) -> GraspSet:
-    """The k best pairs under ``strategy`` as a GraspSet with poses."""
+            params: PlanParams, strategy: str, k: int, obstacles: Obstacles | None,
+            diag: dict) -> GraspSet:
+    """The k best pairs under ``strategy`` that the gripper can reach, as a GraspSet with poses.
+
+    Pairs are taken in rank order; with obstacles, each one's approach directions are tried in
+    the configured order and the first collision-free one is used; pairs with none are skipped.
+    """
     if strategy not in STRATEGIES:
         raise ValueError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
-    sc = params.scoring
-    best, th_i, th_j, ranking = best_pairs(
-        scores, outline.points, normals, frame.centroid, strategy, k,
-        weight_angle=sc.weight_angle, weight_centroid=sc.weight_centroid,
-        max_contact_angle=sc.max_contact_angle)
-    if len(best) == 0:
-        return GraspSet.empty()
-    idx = scores.pairs[best]
-    p_i, p_j = outline.points[idx[:, 0]], outline.points[idx[:, 1]]
-    n_i, n_j = normals[idx[:, 0]], normals[idx[:, 1]]
+    sc, cp = params.scoring, params.collision
     approach = approach_direction(frame.plane_normal, frame.centroid, np.asarray(params.viewpoint))
-    pose = grasp_poses(p_i, p_j, approach, frame.axes[:2])
+    kwargs = dict(weight_angle=sc.weight_angle, weight_centroid=sc.weight_centroid,
+                  max_contact_angle=sc.contact_angle_limit)
+    m = k if obstacles is None else max(4 * k, 40)
+    rows, checked, collided, n_checked = [], 0, 0, 0
+    while True:
+        best, th_i, th_j, ranking = best_pairs(scores, outline.points, normals, frame.centroid,
+                                               strategy, m, **kwargs)
+        for r in range(checked, len(best)):
+            i, j = scores.pairs[best[r]]
+            p_i, p_j = outline.points[i], outline.points[j]
+            pose = grasp_poses(p_i[None], p_j[None], approach, frame.axes[:2])
+            tilt, T = 0.0, pose["poses"][0]
+            if obstacles is not None:
+                x, z0 = pose["closing_axes"][0], pose["approach_axes"][0]
+                cand = pose_from_axes(pose["centers"][0], x,
+                                      tilted_approaches(x, z0, cp.tilts))
+                n_checked += 1
+                first = first_free(obstacles, cand, np.stack([p_i, p_j]), params.gripper,
+                                   clearance=cp.clearance, approach_distance=cp.approach_distance,
+                                   contact_radius=cp.contact_radius)
+                if first is None:
+                    collided += 1
+                    if "closest_miss" not in diag:
+                        diag["closest_miss"] = (f"the best of them, pair ({i}, {j}) with score "
+                                                f"{ranking[r]:.2f}, width {pose['widths'][0]:.4f} m")
+                    continue
+                tilt, T = float(cp.tilts[first]), cand[first]
+            rows.append((best[r], th_i[r], th_j[r], ranking[r], tilt, T))
+            if len(rows) == k:
+                break
+        checked = len(best)
+        if len(rows) == k or len(best) < m or checked >= MAX_COLLISION_CHECKS:
+            break
+        m = min(4 * m, MAX_COLLISION_CHECKS)
+    diag["n_collision_checked"] = n_checked
+    diag["n_rejected_collision"] = collided
+    if not rows:
+        return GraspSet.empty()
+    cidx = np.array([row[0] for row in rows])
+    th_i = np.array([row[1] for row in rows])
+    th_j = np.array([row[2] for row in rows])
+    poses = np.stack([row[5] for row in rows])
+    idx = scores.pairs[cidx]
+    p_i, p_j = outline.points[idx[:, 0]], outline.points[idx[:, 1]]
     return GraspSet(
-        indices=idx, contacts=np.stack([p_i, p_j], axis=1), normals=np.stack([n_i, n_j], axis=1),
-        centers=pose["centers"], closing_axes=pose["closing_axes"],
-        approach_axes=pose["approach_axes"], widths=pose["widths"],
-        thetas=np.stack([th_i, th_j], axis=1), centroid_distances=scores.d[best],
+        indices=idx, contacts=np.stack([p_i, p_j], axis=1),
+        normals=np.stack([normals[idx[:, 0]], normals[idx[:, 1]]], axis=1),
+        centers=poses[:, :3, 3].copy(), closing_axes=poses[:, :3, 0].copy(),
+        approach_axes=poses[:, :3, 2].copy(), widths=np.linalg.norm(p_j - p_i, axis=1),
+        thetas=np.stack([th_i, th_j], axis=1), centroid_distances=scores.d[cidx],
         score_angle=angle_score(th_i + th_j),
-        score_centroid=centroid_score(scores.d[best], scores.d_max),
-        scores=ranking, poses=pose["poses"],
+        score_centroid=centroid_score(scores.d[cidx], scores.d_max),
+        scores=np.array([row[3] for row in rows]), poses=poses,
+        approach_tilts=np.array([row[4] for row in rows]),
+        mu_required=np.tan(np.maximum(th_i, th_j)),
     )

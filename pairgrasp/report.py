@@ -4,6 +4,7 @@ The schema is documented in docs/schema.md.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -39,6 +40,8 @@ def grasp_records(grasps: GraspSet) -> list[dict]:
             "score_centroid": float(grasps.score_centroid[k]),
             "score": float(grasps.scores[k]),
             "pose": _list(grasps.poses[k]),
+            "approach_tilt": float(grasps.approach_tilts[k]),
+            "mu_required": float(grasps.mu_required[k]),
         })
     return out
 
@@ -53,8 +56,10 @@ def plan_document(result: PlanResult, *, include_boundary: bool = False, frame: 
         "units": UNITS,
         "frame": frame,
         "viewpoint": list(p.viewpoint),
-        "gripper": {"max_opening": p.gripper.max_opening, "width_margin": p.gripper.width_margin,
-                    "max_width": p.gripper.max_width, "min_width": p.gripper.min_width},
+        "gripper": {**dataclasses.asdict(p.gripper), "max_width": p.gripper.max_width},
+        "collision": {**dataclasses.asdict(p.collision), "checked": p.collision.enabled},
+        "friction": p.scoring.friction,
+        "max_contact_angle": p.scoring.contact_angle_limit,
         "strategy": p.scoring.strategy,
         "weights": {"angle": p.scoring.weight_angle, "centroid": p.scoring.weight_centroid},
         "object": {"centroid": _list(result.frame.centroid), "axes": _list(result.frame.axes),
@@ -131,9 +136,10 @@ def _default(o):
 
 
 def grasp_table(grasps: GraspSet, *, title: str | None = None) -> str:
-    """A ranked text table: pair, theta (rad), A, d (m), B, score, width (m)."""
+    """A ranked text table: pair, theta (rad), A, d (m), B, score, width (m), the friction the
+    grasp needs, and the approach's tilt (rad) from the principal plane's normal."""
     head = f"{'rank':>4}  {'pair':>11}  {'theta_i':>7} {'theta_j':>7}  {'A':>6}  {'d [m]':>7}  " \
-           f"{'B':>6}  {'score':>6}  {'width [m]':>9}"
+           f"{'B':>6}  {'score':>6}  {'width [m]':>9}  {'mu req':>6}  {'tilt':>6}"
     lines = [title] if title else []
     lines += [head, "-" * len(head)]
     for k in range(len(grasps)):
@@ -141,7 +147,8 @@ def grasp_table(grasps: GraspSet, *, title: str | None = None) -> str:
         lines.append(
             f"{k + 1:>4}  {f'({i}, {j})':>11}  {grasps.thetas[k, 0]:7.4f} {grasps.thetas[k, 1]:7.4f}  "
             f"{grasps.score_angle[k]:6.2f}  {grasps.centroid_distances[k]:7.4f}  "
-            f"{grasps.score_centroid[k]:6.2f}  {grasps.scores[k]:6.2f}  {grasps.widths[k]:9.4f}"
+            f"{grasps.score_centroid[k]:6.2f}  {grasps.scores[k]:6.2f}  {grasps.widths[k]:9.4f}  "
+            f"{grasps.mu_required[k]:6.3f}  {grasps.approach_tilts[k]:6.2f}"
         )
     return "\n".join(lines)
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .camera import Intrinsics, check_depth, depth_to_valid_points, transform_points
+from .collision import Obstacles
 from .config import PlanParams
 from .errors import NoGraspFound, PairgraspError, SegmentationError
 from .io import as_points
@@ -199,9 +200,14 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
         camera_axis=scene.camera_axis, point=sp.target_point)
     st.add("target", len(clusters[target]), how=sp.target if len(clusters) > 1 else "only")
     order = list(range(len(clusters))) if all_objects else [target]
+    obstacles = None
+    if params.collision.enabled and mode != "segmented":
+        # everything that stands in the scene (all clusters, stray points too) and the table
+        obstacles = Obstacles.of(cloud, fit.plane if fit is not None and fit.support else None)
     objects = []
     for c in order:
-        objects.append(_plan_object(cloud[clusters[c]], params, raise_errors=not all_objects))
+        objects.append(_plan_object(cloud[clusters[c]], params, obstacles,
+                                    raise_errors=not all_objects))
     if all_objects and all(o.result is None for o in objects):
         raise NoGraspFound("no grasp on any of the {} objects: {}".format(
             len(objects), "; ".join(f"object {k}: {o.error}" for k, o in enumerate(objects))))
@@ -214,10 +220,13 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
                      stages=st.rows, plane=fit, n_clusters=len(clusters), timing_ms=timing)
 
 
-def _plan_object(points: np.ndarray, params: PlanParams, *, raise_errors: bool) -> ObjectPlan:
-    box = dict(bbox_min=points.min(axis=0), bbox_max=points.max(axis=0), centroid=points.mean(axis=0))
+def _plan_object(points: np.ndarray, params: PlanParams, obstacles, *,
+                 raise_errors: bool) -> ObjectPlan:
+    finite = points[np.isfinite(points).all(axis=1)]
+    box = dict(bbox_min=finite.min(axis=0), bbox_max=finite.max(axis=0), centroid=finite.mean(axis=0))
     try:
-        return ObjectPlan(points=points, result=plan(points, params=params), **box)
+        return ObjectPlan(points=points, result=plan(points, params=params, obstacles=obstacles),
+                          **box)
     except PairgraspError as exc:
         if raise_errors:
             raise

@@ -1,0 +1,109 @@
+"""Reachability beyond the paper: the open gripper, at the grasp pose and along its straight
+approach from the pre-grasp pose, against the scene (points and the support plane).
+
+The gripper is three boxes (gripper.py), swept back along the approach and grown by a clearance.
+A grasp collides when a scene point other than the object's contact regions lies in a box, or
+a box corner lies below the support plane (so no approach ever comes from under the table).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .gripper import box_corners, gripper_boxes
+
+
+@dataclass(frozen=True)
+class Obstacles:
+    """What the gripper must not touch, in the scene frame.
+
+    points : (N, 3) float64, metres (the object itself may be among them: its contact regions
+        are exempt). plane : (4,) a, b, c, d with a x + b y + c z + d > 0 the free side, or None.
+    """
+
+    points: np.ndarray
+    plane: np.ndarray | None = None
+    tree: cKDTree | None = None
+
+    @classmethod
+    def of(cls, points: np.ndarray, plane: np.ndarray | None = None, *,
+           voxel_size: float = 0.003) -> "Obstacles":
+        """Obstacles from points, thinned to one per ``voxel_size`` cube (Open3D's voxel grid):
+        a few millimetres are far below the clearance, and the check gets proportionally faster."""
+        pts = np.ascontiguousarray(points, dtype=np.float64)
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        if voxel_size > 0 and len(pts) > 2000:
+            from ._o3d import o3d
+
+            pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+            pts = np.asarray(pcd.voxel_down_sample(voxel_size).points)
+        return cls(points=pts, plane=None if plane is None else np.asarray(plane, dtype=float),
+                   tree=cKDTree(pts) if len(pts) else None)
+
+
+def tilted_approaches(closing: np.ndarray, approach: np.ndarray, tilts) -> np.ndarray:
+    """(t, 3) approach directions: ``approach`` (unit, orthogonal to ``closing``) rotated about the
+    closing axis by each tilt (radians)."""
+    side = np.cross(closing, approach)
+    t = np.asarray(tilts, dtype=float)[:, None]
+    return np.cos(t) * approach + np.sin(t) * side
+
+
+def pose_from_axes(center: np.ndarray, closing: np.ndarray, approach: np.ndarray) -> np.ndarray:
+    """(t, 4, 4) poses with columns x = closing, y = z x x, z = approach (each (t, 3) or (3,))."""
+    z = np.atleast_2d(approach)
+    x = np.broadcast_to(closing, z.shape)
+    T = np.zeros((len(z), 4, 4))
+    T[:, :3, 0], T[:, :3, 1], T[:, :3, 2] = x, np.cross(z, x), z
+    T[:, :3, 3] = center
+    T[:, 3, 3] = 1.0
+    return T
+
+
+def first_free(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gripper, *,
+               clearance: float, approach_distance: float, contact_radius: float) -> int | None:
+    """Index of the first collision-free pose of (t, 4, 4) (one contact pair, its approaches in
+    order of preference), or None. The first pose is tried alone, since it is usually free."""
+    kw = dict(clearance=clearance, approach_distance=approach_distance, contact_radius=contact_radius)
+    if free_poses(obstacles, poses[:1], contacts, gripper, **kw)[0]:
+        return 0
+    if len(poses) == 1:
+        return None
+    rest = free_poses(obstacles, poses[1:], contacts, gripper, **kw)
+    return 1 + int(np.argmax(rest)) if rest.any() else None
+
+
+def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gripper, *,
+               clearance: float, approach_distance: float, contact_radius: float) -> np.ndarray:
+    """Which of the (t, 4, 4) poses (one contact pair, several approaches) are collision-free.
+
+    contacts : (2, 3) the pair's contact points; scene points within contact_radius of them are
+    the object where the fingers are meant to touch it, not obstacles. Returns (t,) bool.
+    """
+    boxes = gripper_boxes(gripper, approach_distance=approach_distance, clearance=clearance)
+    corners = box_corners(boxes).reshape(-1, 3)  # gripper frame
+    free = np.ones(len(poses), dtype=bool)
+    R = poses[:, :3, :3]
+    c = poses[0, :3, 3]
+    if obstacles.plane is not None:
+        world = np.einsum("tij,kj->tki", R, corners) + c
+        height = world @ obstacles.plane[:3] + obstacles.plane[3]
+        free &= (height >= 0).all(axis=1)
+    if obstacles.tree is not None and free.any():
+        reach = float(np.linalg.norm(corners, axis=1).max())
+        idx = obstacles.tree.query_ball_point(c, reach)
+        if idx:
+            pts = obstacles.points[np.asarray(idx)]
+            near = np.min(np.linalg.norm(pts[:, None, :] - contacts[None], axis=-1), axis=1)
+            pts = pts[near > contact_radius]
+            if len(pts):
+                q = np.einsum("tji,nj->tni", R[free], pts - c)  # gripper coordinates (R^T (p - c))
+                inside = np.zeros(q.shape[:2], dtype=bool)
+                for lo, hi in boxes:
+                    inside |= np.all((q >= lo) & (q <= hi), axis=-1)
+                hit = inside.any(axis=1)
+                where = np.flatnonzero(free)
+                free[where[hit]] = False
+    return free

@@ -1,0 +1,148 @@
+"""Gripper geometry, collision of the open gripper and its approach, friction, exports."""
+import json
+
+import numpy as np
+import pytest
+
+from pairgrasp.cli import main
+from pairgrasp.collision import Obstacles, free_poses, pose_from_axes, tilted_approaches
+from pairgrasp.config import GripperParams, PlanParams
+from pairgrasp.errors import NoGraspFound
+from pairgrasp.export import poses_from_graspnet, to_graspnet, write_export
+from pairgrasp.gripper import gripper_boxes
+from pairgrasp.planner import plan
+from pairgrasp.scene import plan_scene, scene_from_depth
+from pairgrasp.camera import KINECT_V1
+from pairgrasp.shapes import box, sample_surface
+from pairgrasp.synthetic import camera_on_sphere, tabletop_scene
+
+G = GripperParams()          # robotiq-2f85
+KW = dict(clearance=0.003, approach_distance=0.10, contact_radius=0.008)
+
+
+def _box_cloud(size, center, n=4000, seed=0):
+    v, f = box(size)
+    pts = sample_surface(v, f, n, seed=seed)
+    return pts - [0, 0, size[2] / 2] + center
+
+
+def _top_down(center):
+    """A grasp at ``center`` closing along x, approaching straight down (-z)."""
+    return pose_from_axes(np.asarray(center, float), np.array([1.0, 0, 0]), np.array([0.0, 0, -1.0]))
+
+
+def test_clear_grasp_passes_and_finger_through_a_box_is_caught():
+    # a 0.04 m wide block grasped across its width at its centre: clear
+    block = _box_cloud((0.04, 0.03, 0.06), center=[0, 0, 0.03])
+    contacts = np.array([[-0.02, 0, 0.03], [0.02, 0, 0.03]])
+    obs = Obstacles.of(block)
+    assert free_poses(obs, _top_down([0, 0, 0.03]), contacts, G, **KW)[0]
+    # a second box right where the +x finger comes down
+    o = G.max_opening / 2 + G.finger_width / 2
+    wall = _box_cloud((0.01, 0.05, 0.06), center=[o, 0, 0.03], seed=1)
+    obs = Obstacles.of(np.vstack([block, wall]))
+    assert not free_poses(obs, _top_down([0, 0, 0.03]), contacts, G, **KW)[0]
+    # the same wall 5 cm to the side (beyond the finger's thickness in y) does not matter...
+    side = wall + [0, 0.05, 0]
+    assert free_poses(Obstacles.of(np.vstack([block, side])), _top_down([0, 0, 0.03]), contacts, G, **KW)[0]
+    # ...but the palm behind the fingers does (palm_width 0.075 m: y up to 0.0375 + clearance)
+    high = _box_cloud((0.01, 0.01, 0.02), center=[0.05, 0.03, 0.09], seed=2)
+    assert not free_poses(Obstacles.of(np.vstack([block, high])), _top_down([0, 0, 0.03]), contacts, G, **KW)[0]
+
+
+def test_object_wider_than_the_opening_off_the_contacts_collides():
+    # a T: 0.04 m stem where the contacts are, 0.12 m bar 2 cm higher, where the fingers pass
+    stem = _box_cloud((0.04, 0.03, 0.04), center=[0, 0, 0.02])
+    bar = _box_cloud((0.12, 0.03, 0.02), center=[0, 0, 0.05], seed=3)
+    contacts = np.array([[-0.02, 0, 0.02], [0.02, 0, 0.02]])
+    assert not free_poses(Obstacles.of(np.vstack([stem, bar])), _top_down([0, 0, 0.02]), contacts, G, **KW)[0]
+
+
+def test_support_plane_blocks_approaches_from_below():
+    table = np.array([0.0, 0.0, 1.0, 0.0])   # z = 0, free side z > 0
+    contacts = np.array([[-0.02, 0, 0.03], [0.02, 0, 0.03]])
+    obs = Obstacles.of(np.zeros((0, 3)), table)
+    dirs = tilted_approaches(np.array([1.0, 0, 0]), np.array([0.0, 0, -1.0]), np.radians([0, 90, 180]))
+    free = free_poses(obs, pose_from_axes(contacts.mean(0), np.array([1.0, 0, 0]), dirs), contacts, G, **KW)
+    # from above: free; sideways at 3 cm height: the 0.075 m palm (+-0.0405 m with the clearance)
+    # reaches below the table; from below: never
+    assert free.tolist() == [True, False, False]
+
+
+def test_boxes_by_hand():
+    b = gripper_boxes(G)
+    o = G.max_opening
+    assert np.allclose(b[1, 0], [o / 2, -0.011, G.tip_depth - G.finger_length])
+    assert np.allclose(b[1, 1], [o / 2 + 0.012, 0.011, G.tip_depth])
+    assert np.allclose(b[2, 1, 2], G.tip_depth - G.finger_length)
+    swept = gripper_boxes(G, approach_distance=0.1, clearance=0.003)
+    assert np.allclose(swept[:, 0, 2], b[:, 0, 2] - 0.103) and np.allclose(swept[:, 1, 2], b[:, 1, 2] + 0.003)
+
+
+def test_scene_grasps_never_come_from_below_the_table():
+    scene, _ = tabletop_scene([box((0.03, 0.05, 0.04)), box((0.05, 0.04, 0.1))], seed=5)
+    for el in (30, 50, 75):
+        T = camera_on_sphere([0, 0, 0.03], 0.6, np.radians(el), 1.0)
+        sp = plan_scene(scene_from_depth(scene.render(T, seed=el), KINECT_V1, T), all_objects=True)
+        for o in sp.objects:
+            if o.result is None:
+                continue
+            g = o.result.grasps
+            pre = g.centers - 0.10 * g.approach_axes           # the pre-grasp position
+            assert np.all(pre[:, 2] > 0.0)
+            assert np.all(g.approach_axes[:, 2] < 0.5)           # never pointing up much
+
+
+def test_mu_required_by_hand_and_the_friction_option(small_box):
+    r = plan(small_box, params=PlanParams().replace(collision={"enabled": False}))
+    g = r.grasps
+    assert np.allclose(g.mu_required, np.tan(g.thetas.max(axis=1)))
+    mu = float(np.median(g.mu_required))
+    r2 = plan(small_box, params=PlanParams().replace(collision={"enabled": False},
+                                                     scoring={"friction": mu}))
+    assert np.all(r2.grasps.mu_required <= mu + 1e-12)
+    assert r2.diagnostics["n_rejected_friction"] > 0
+    with pytest.raises(NoGraspFound, match="need more friction"):
+        plan(small_box, params=PlanParams().replace(scoring={"friction": 1e-6}))
+
+
+def test_no_collision_free_grasp_says_why():
+    # a 0.07 m block inside a ring of posts where every finger would go
+    block = _box_cloud((0.07, 0.07, 0.06), center=[0, 0, 0.03])
+    posts = [_box_cloud((0.02, 0.02, 0.3), center=[x, y, 0.15], seed=k)
+             for k, (x, y) in enumerate([(0.06, 0), (-0.06, 0), (0, 0.06), (0, -0.06),
+                                         (0.045, 0.045), (-0.045, 0.045), (0.045, -0.045), (-0.045, -0.045)])]
+    obs = Obstacles.of(np.vstack([block, *posts]), np.array([0, 0, 1.0, 0]))
+    with pytest.raises(NoGraspFound, match=r"no collision-free grasp: \d+ pairs fit .* collide"):
+        plan(block, viewpoint=(0, 0, 1.0), obstacles=obs)
+
+
+def test_graspnet_and_pose_exports_round_trip(small_box, tmp_path):
+    g = plan(small_box).grasps
+    arr = to_graspnet(g, G, object_id=3)
+    assert arr.shape == (len(g), 17) and np.all(arr[:, 16] == 3)
+    assert np.allclose(arr[:, 0], g.scores / 100) and np.allclose(arr[:, 1], g.widths)
+    R = arr[:, 4:13].reshape(-1, 3, 3)
+    assert np.allclose(R[:, :, 0], g.approach_axes)          # GraspNet x = approach
+    assert np.allclose(R[:, :, 1], g.closing_axes)           # GraspNet y = closing direction
+    assert np.allclose(np.linalg.det(R), 1.0)
+    assert np.allclose(poses_from_graspnet(arr), g.poses)
+    write_export(tmp_path / "p.json", "poses", g, G)
+    assert np.allclose(np.array(json.loads((tmp_path / "p.json").read_text())), g.poses)
+    write_export(tmp_path / "p.npy", "poses", g, G)
+    assert np.allclose(np.load(tmp_path / "p.npy"), g.poses)
+
+
+def test_cli_gripper_preset_and_export(tmp_path, small_box, capsys):
+    np.save(tmp_path / "box.npy", small_box)
+    out, exp = tmp_path / "plan.json", tmp_path / "g.npy"
+    assert main(["plan", str(tmp_path / "box.npy"), "--gripper", "franka", "--json", str(out),
+                 "--format", "graspnet", "--export", str(exp), "--quiet"]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["gripper"]["name"] == "franka" and doc["gripper"]["max_opening"] == 0.08
+    assert np.load(exp).shape == (len(doc["grasps"]), 17)
+    assert main(["plan", str(tmp_path / "box.npy"), "--gripper", "franka", "--max-opening", "0.1",
+                 "--json", str(out), "--quiet"]) == 0
+    assert json.loads(out.read_text())["gripper"]["max_opening"] == 0.1
+    assert main(["plan", str(tmp_path / "box.npy"), "--format", "graspnet"]) == 2
+    assert "--export" in capsys.readouterr().err
