@@ -82,3 +82,57 @@ def revolving_body_cloud(n: int = 20000, *, seed=0, noise: float = 0.0005, scale
     """The demo cloud: the revolving body's surface, n points, metres, object frame."""
     v, f = revolving_body(scale)
     return sample_surface(v, f, n, seed=seed, noise=noise)
+
+
+# ---------------------------------------------------------------------------- workpieces
+# Industrial workpieces like the paper's Fig. 15, as unions of convex parts (so a physics engine
+# can use them exactly): ("box", centre (3,), size (3,)) or ("cylinder", centre (3,), radius,
+# height), metres, object frame, resting on z = 0.
+WORKPIECES = {
+    # an L-bracket lying on its 0.06 m leg: a 0.10 x 0.03 x 0.008 plate and an upright 0.008 x 0.03 x 0.06
+    "l-bracket": [("box", (0.0, 0.0, 0.004), (0.10, 0.03, 0.008)),
+                  ("box", (-0.046, 0.0, 0.038), (0.008, 0.03, 0.06))],
+    # a T-profile standing on its flange: flange 0.07 x 0.025 x 0.01, web 0.01 x 0.025 x 0.07
+    "t-profile": [("box", (0.0, 0.0, 0.005), (0.07, 0.025, 0.01)),
+                  ("box", (0.0, 0.0, 0.045), (0.012, 0.025, 0.07))],
+    # a stepped shaft standing upright: radii 0.025 / 0.017 / 0.011 m
+    "stepped-shaft": [("cylinder", (0.0, 0.0, 0.02), 0.025, 0.04),
+                      ("cylinder", (0.0, 0.0, 0.065), 0.017, 0.05),
+                      ("cylinder", (0.0, 0.0, 0.11), 0.011, 0.04)],
+}
+
+
+def cylinder(radius: float, height: float, *, segments: int = 48, z0: float = 0.0):
+    """A closed cylinder about z from z0 to z0 + height."""
+    return lathe(((z0, radius), (z0 + height, radius)), segments=segments, rings=2)
+
+
+def hex_prism(across_flats: float = 0.045, height: float = 0.03):
+    """A hexagonal prism standing on z = 0 (a nut blank), as a mesh."""
+    r = across_flats / np.sqrt(3.0)
+    return lathe(((0.0, r), (height, r)), segments=6, rings=2)
+
+
+def parts_mesh(parts):
+    """One mesh (vertices, faces) from convex parts (see WORKPIECES)."""
+    verts, faces, off = [], [], 0
+    for part in parts:
+        if part[0] == "box":
+            _, c, size = part
+            v, f = box(size)
+            v = v + np.asarray(c) - [0, 0, size[2] / 2]
+        else:
+            _, c, radius, height = part
+            v, f = cylinder(radius, height, z0=c[2] - height / 2)
+            v = v + [c[0], c[1], 0.0]
+        verts.append(v)
+        faces.append(f + off)
+        off += len(v)
+    return np.vstack(verts), np.vstack(faces)
+
+
+def workpiece(name: str):
+    """A named workpiece's mesh."""
+    if name == "hex-prism":
+        return hex_prism()
+    return parts_mesh(WORKPIECES[name])

@@ -43,6 +43,24 @@ def kinect_sigma(z):
     return 0.0012 + 0.0019 * (np.asarray(z) - 0.4) ** 2
 
 
+def degrade_depth(depth: np.ndarray, intrinsics: Intrinsics, *, noise: bool = True,
+                  dropout: float = 0.01, seed=0) -> np.ndarray:
+    """Kinect-like degradation of a clean depth image (metres, NaN = none): Gaussian range noise
+    sigma(z) along each pixel's ray, and a fraction ``dropout`` of pixels lost. Seeded."""
+    rng = np.random.default_rng(seed)
+    depth = depth.copy()
+    if noise:
+        h, w = depth.shape
+        u, v = np.meshgrid(np.arange(w), np.arange(h))
+        ray_len = np.sqrt(1 + ((u - intrinsics.cx) / intrinsics.fx) ** 2
+                          + ((v - intrinsics.cy) / intrinsics.fy) ** 2)
+        # a range error delta along the ray moves the depth (z) by delta / ray_len
+        depth = depth + rng.normal(size=depth.shape) * kinect_sigma(depth) / ray_len
+    if dropout > 0:
+        depth[rng.random(depth.shape) < dropout] = np.nan
+    return depth
+
+
 @dataclass
 class Scene:
     """Meshes in the world frame: a list of (vertices (V, 3), faces (F, 3))."""
@@ -74,17 +92,7 @@ class Scene:
             intrinsics.width, intrinsics.height)
         depth = rc.cast_rays(rays)["t_hit"].numpy().astype(np.float64)  # ray direction has z = 1
         depth[~np.isfinite(depth)] = np.nan
-        rng = np.random.default_rng(seed)
-        if noise:
-            h, w = depth.shape
-            u, v = np.meshgrid(np.arange(w), np.arange(h))
-            ray_len = np.sqrt(1 + ((u - intrinsics.cx) / intrinsics.fx) ** 2
-                              + ((v - intrinsics.cy) / intrinsics.fy) ** 2)
-            # noise along the ray: a range error delta moves the depth by delta / ray_len
-            depth = depth + rng.normal(size=depth.shape) * kinect_sigma(depth) / ray_len
-        if dropout > 0:
-            depth[rng.random(depth.shape) < dropout] = np.nan
-        return depth
+        return degrade_depth(depth, intrinsics, noise=noise, dropout=dropout, seed=seed)
 
 
 def tabletop_scene(objects, *, seed=0, spacing=0.15):

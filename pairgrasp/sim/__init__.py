@@ -1,0 +1,1 @@
+"""Simulation of the paper's experiment in pybullet: world, hand, trials, benchmark."""

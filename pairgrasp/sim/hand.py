@@ -1,0 +1,118 @@
+"""A floating parallel gripper built from the same GripperParams the planner uses (the palm and
+two prismatic fingers as boxes, see pairgrasp/gripper.py), moved kinematically through a fixed
+constraint and closed by force-limited finger motors.
+
+Its base frame is the gripper frame of docs/conventions.md: x closing, z approach, origin at the
+pads' centres (the grasp centre).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .world import FRICTION, TIME_STEP, pybullet
+
+GRIP_FORCE = 70.0        # N per finger motor: the Panda hand's continuous force
+CLOSE_SPEED = 0.05       # m/s per finger
+MOVE_FORCE = 2000.0      # N, what the arm may exert to move the hand
+
+
+def quat_from_matrix(R: np.ndarray) -> list[float]:
+    """pybullet's (x, y, z, w) quaternion from a rotation matrix (converted here only)."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_matrix(R).as_quat().tolist()  # scipy uses (x, y, z, w) too
+
+
+class Hand:
+    def __init__(self, cid: int, gripper, T: np.ndarray):
+        p, _ = pybullet()
+        self.p, self.cid, self.g = p, cid, gripper
+        g = gripper
+        o = g.max_opening
+        z_base = g.tip_depth - g.finger_length
+        palm_half = [g.palm_span / 2, g.palm_width / 2, g.palm_depth / 2]
+        palm_c = [0.0, 0.0, z_base - g.palm_depth / 2]
+        fing_half = [g.finger_width / 2, g.finger_thickness / 2, g.finger_length / 2]
+        fz = g.tip_depth - g.finger_length / 2
+        col = p.createCollisionShape
+        vis = p.createVisualShape
+        palm_col = col(p.GEOM_BOX, halfExtents=palm_half, collisionFramePosition=palm_c, physicsClientId=cid)
+        palm_vis = vis(p.GEOM_BOX, halfExtents=palm_half, visualFramePosition=palm_c,
+                       rgbaColor=[0.2, 0.2, 0.25, 1], physicsClientId=cid)
+        fl = [-(o / 2 + g.finger_width / 2), 0.0, fz]
+        fr = [o / 2 + g.finger_width / 2, 0.0, fz]
+        fcol = [col(p.GEOM_BOX, halfExtents=fing_half, collisionFramePosition=c, physicsClientId=cid)
+                for c in (fl, fr)]
+        fvis = [vis(p.GEOM_BOX, halfExtents=fing_half, visualFramePosition=c,
+                    rgbaColor=[0.3, 0.3, 0.35, 1], physicsClientId=cid) for c in (fl, fr)]
+        self.body = p.createMultiBody(
+            baseMass=0.8, baseCollisionShapeIndex=palm_col, baseVisualShapeIndex=palm_vis,
+            basePosition=T[:3, 3].tolist(), baseOrientation=quat_from_matrix(T[:3, :3]),
+            linkMasses=[0.05, 0.05], linkCollisionShapeIndices=fcol, linkVisualShapeIndices=fvis,
+            linkPositions=[[0, 0, 0], [0, 0, 0]], linkOrientations=[[0, 0, 0, 1]] * 2,
+            linkInertialFramePositions=[fl, fr], linkInertialFrameOrientations=[[0, 0, 0, 1]] * 2,
+            linkParentIndices=[0, 0], linkJointTypes=[p.JOINT_PRISMATIC] * 2,
+            linkJointAxis=[[1, 0, 0], [-1, 0, 0]], physicsClientId=cid)
+        for j in (0, 1):
+            p.changeDynamics(self.body, j, lateralFriction=FRICTION, jointLowerLimit=0.0,
+                             jointUpperLimit=o / 2, physicsClientId=cid)
+        p.changeDynamics(self.body, -1, lateralFriction=FRICTION, physicsClientId=cid)
+        self.cons = p.createConstraint(self.body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0],
+                                       T[:3, 3].tolist(), childFrameOrientation=quat_from_matrix(T[:3, :3]),
+                                       physicsClientId=cid)
+        p.changeConstraint(self.cons, maxForce=MOVE_FORCE, physicsClientId=cid)
+        self.T = T.copy()
+        self.open()
+
+    # ------------------------------------------------------------------ fingers
+    def open(self) -> None:
+        for j in (0, 1):
+            self.p.resetJointState(self.body, j, 0.0, physicsClientId=self.cid)
+            self.p.setJointMotorControl2(self.body, j, self.p.POSITION_CONTROL, targetPosition=0.0,
+                                         force=GRIP_FORCE, physicsClientId=self.cid)
+
+    def close(self) -> None:
+        for j in (0, 1):
+            self.p.setJointMotorControl2(self.body, j, self.p.VELOCITY_CONTROL,
+                                         targetVelocity=CLOSE_SPEED, force=GRIP_FORCE,
+                                         physicsClientId=self.cid)
+
+    def opening(self) -> float:
+        """The current distance between the finger pads, metres."""
+        q = [self.p.getJointState(self.body, j, physicsClientId=self.cid)[0] for j in (0, 1)]
+        return self.g.max_opening - q[0] - q[1]
+
+    def finger_speed(self) -> float:
+        return max(abs(self.p.getJointState(self.body, j, physicsClientId=self.cid)[1]) for j in (0, 1))
+
+    # ------------------------------------------------------------------ motion
+    def move_to(self, T: np.ndarray, duration: float, on_step=None) -> None:
+        """Move the hand's frame to T along a straight line (and slerp), in ``duration`` s."""
+        from scipy.spatial.transform import Rotation, Slerp
+
+        steps = max(1, int(round(duration / TIME_STEP)))
+        rots = Slerp([0, 1], Rotation.from_matrix([self.T[:3, :3], T[:3, :3]]))
+        p0, p1 = self.T[:3, 3], T[:3, 3]
+        for k in range(1, steps + 1):
+            a = k / steps
+            pos = (1 - a) * p0 + a * p1
+            self.p.changeConstraint(self.cons, pos.tolist(), rots([a]).as_quat()[0].tolist(),
+                                    maxForce=MOVE_FORCE, physicsClientId=self.cid)
+            self.p.stepSimulation(physicsClientId=self.cid)
+            if on_step is not None and on_step():
+                break
+        self.T = T.copy()
+
+    def wait(self, duration: float, until=None) -> None:
+        for _ in range(max(1, int(round(duration / TIME_STEP)))):
+            self.p.stepSimulation(physicsClientId=self.cid)
+            if until is not None and until():
+                return
+
+    def touching(self, body: int) -> tuple[bool, bool]:
+        """Whether each finger touches ``body``."""
+        return tuple(bool(self.p.getContactPoints(self.body, body, j, -1, physicsClientId=self.cid))
+                     for j in (0, 1))
+
+    def touches(self, body: int) -> bool:
+        return bool(self.p.getContactPoints(self.body, body, physicsClientId=self.cid))

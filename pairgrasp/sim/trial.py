@@ -1,0 +1,163 @@
+"""One simulated grasp trial: settle an object on the table, look at it with a random eye-to-hand
+depth camera, plan from the depth image alone, execute, and name the outcome.
+
+Outcomes: "success", or a failure: "no grasp" (the planner found none), "collision on approach"
+(the open hand hit the table, or pushed the object more than 2 cm, before closing), "missed" (the
+fingers closed on nothing), "dropped on lift", "dropped on shake".
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ..camera import KINECT_V1
+from ..config import PlanParams
+from ..errors import PairgraspError
+from ..scene import plan_scene, scene_from_depth
+from .hand import GRIP_FORCE, Hand
+from .world import DENSITY, FRICTION, GRAVITY, build_world, pybullet, random_camera, render
+
+OUTCOMES = ("success", "no grasp", "collision on approach", "missed", "dropped on lift",
+            "dropped on shake")
+LIFT = 0.20            # m
+PUSH_LIMIT = 0.02      # m the object may move during the approach
+
+
+@dataclass
+class Trial:
+    """A trial's record (JSON-ready)."""
+
+    object: str
+    seed: int
+    strategy: str
+    mode: str
+    outcome: str
+    detail: str = ""
+    planning_ms: float = 0.0
+    grasp_rank: int = 0
+    camera: list = field(default_factory=list)
+    grasp: dict = field(default_factory=dict)
+    object_mass: float = 0.0
+    physics: dict = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        return self.outcome == "success"
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def physics_summary(mass: float) -> dict:
+    return {"gravity": GRAVITY, "lateral_friction": FRICTION, "grip_force_per_finger_N": GRIP_FORCE,
+            "object_mass_kg": mass, "generated_object_density": DENSITY,
+            "glue": "none: the object is held by contact friction only"}
+
+
+def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: str = "hand",
+              params: PlanParams | None = None, grasp_rank: int = 0, keep_images: bool = False):
+    """Run one trial. Returns (Trial, extras) with extras holding the depth and colour images and
+    the plan when ``keep_images``."""
+    if mode != "hand":
+        raise PairgraspError("only --mode hand is implemented so far (the floating gripper); "
+                             "the Panda arm mode is not")
+    p, _ = pybullet()
+    rng = np.random.default_rng(seed)
+    params = (params or PlanParams()).replace(scoring={"strategy": strategy},
+                                              top_k=max(5, grasp_rank + 1))
+    world = build_world(object_name, rng)
+    cid = world.client
+    try:
+        pos0 = np.array(p.getBasePositionAndOrientation(world.obj, physicsClientId=cid)[0])
+        T_cam = random_camera(rng, [pos0[0], pos0[1], 0.04])
+        depth, rgb = render(cid, T_cam, seed=seed)
+        trial = Trial(object=object_name, seed=seed, strategy=strategy, mode=mode, outcome="",
+                      grasp_rank=grasp_rank, camera=T_cam.tolist(), object_mass=world.object_mass,
+                      physics=physics_summary(world.object_mass))
+        extras = {"depth": depth, "rgb": rgb, "T_world_camera": T_cam} if keep_images else {}
+        t0 = time.perf_counter()
+        try:
+            sp = plan_scene(scene_from_depth(depth, KINECT_V1, T_cam), params)
+        except PairgraspError as exc:
+            trial.planning_ms = 1000 * (time.perf_counter() - t0)
+            trial.outcome, trial.detail = "no grasp", str(exc)
+            return trial, extras
+        trial.planning_ms = 1000 * (time.perf_counter() - t0)
+        grasps = sp.result.grasps
+        if keep_images:
+            extras["plan"] = sp
+        if len(grasps) <= grasp_rank:
+            trial.outcome = "no grasp"
+            trial.detail = f"only {len(grasps)} grasps, rank {grasp_rank + 1} asked"
+            return trial, extras
+        g = grasps[grasp_rank]
+        T = g.poses[0]
+        trial.grasp = {"pose": T.tolist(), "width": float(g.widths[0]), "score": float(g.scores[0]),
+                       "score_angle": float(g.score_angle[0]),
+                       "score_centroid": float(g.score_centroid[0]),
+                       "approach_tilt": float(g.approach_tilts[0])}
+        trial.outcome, trial.detail = execute(world, params, T)
+        return trial, extras
+    finally:
+        p.disconnect(cid)
+
+
+def execute(world, params: PlanParams, T: np.ndarray) -> tuple[str, str]:
+    """Pre-grasp, straight approach, close, lift, shake. Returns (outcome, detail)."""
+    p, _ = pybullet()
+    cid, obj = world.client, world.obj
+    approach = T[:3, 2]
+    T_pre = T.copy()
+    T_pre[:3, 3] -= params.collision.approach_distance * approach
+    hand = Hand(cid, params.gripper, T_pre)
+    start = np.array(p.getBasePositionAndOrientation(obj, physicsClientId=cid)[0])
+
+    def obj_pos():
+        return np.array(p.getBasePositionAndOrientation(obj, physicsClientId=cid)[0])
+
+    if p.getClosestPoints(hand.body, world.table, 0.0, physicsClientId=cid) or \
+            p.getClosestPoints(hand.body, obj, 0.0, physicsClientId=cid):
+        return "collision on approach", "the open hand overlaps the scene at the pre-grasp pose"
+    hit = {"table": False}
+
+    def check():
+        if hand.touches(world.table):
+            hit["table"] = True
+            return True
+        return False
+
+    hand.move_to(T, params.collision.approach_distance / 0.1, on_step=check)
+    if hit["table"]:
+        return "collision on approach", "the hand hit the table"
+    pushed = float(np.linalg.norm(obj_pos() - start))
+    if pushed > PUSH_LIMIT:
+        return "collision on approach", f"the hand pushed the object {pushed:.3f} m"
+    hand.close()
+    hand.wait(1.5, until=lambda: hand.finger_speed() < 1e-3 and hand.opening() < params.gripper.max_opening - 0.004)
+    hand.wait(0.3)
+    left, right = hand.touching(obj)
+    if not (left and right):
+        return "missed", f"fingers closed to {hand.opening():.4f} m touching {'left' if left else 'right' if right else 'nothing'}"
+    z0 = obj_pos()[2]
+    T_up = hand.T.copy()
+    T_up[2, 3] += LIFT
+    hand.move_to(T_up, 1.5)
+    hand.wait(0.5)
+    if obj_pos()[2] - z0 < 0.5 * LIFT or not any(hand.touching(obj)):
+        return "dropped on lift", f"object rose {obj_pos()[2] - z0:.3f} m"
+    # shake: three fast wrist turns about the vertical, and back
+    from scipy.spatial.transform import Rotation
+
+    for k in range(3):
+        for sign in (1, -1):
+            R = Rotation.from_rotvec([0, 0, sign * 0.6]).as_matrix() @ T_up[:3, :3]
+            T_s = T_up.copy()
+            T_s[:3, :3] = R
+            hand.move_to(T_s, 0.25)
+    hand.move_to(T_up, 0.25)
+    hand.wait(0.5)
+    if obj_pos()[2] - z0 < 0.5 * LIFT or not any(hand.touching(obj)):
+        return "dropped on shake", f"object at {obj_pos()[2] - z0:.3f} m above its start"
+    return "success", ""

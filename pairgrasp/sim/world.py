@@ -1,0 +1,190 @@
+"""The simulated cell in pybullet: a table, an object dropped onto it, an eye-to-hand depth camera.
+
+World frame: z up, the table top at z = 0. Physics (stated in every trial's JSON): gravity
+9.81 m/s^2, lateral friction FRICTION on fingers and objects, time step 1/240 s. Objects keep the
+masses of their assets; generated ones get DENSITY kg/m^3.
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..camera import KINECT_V1, Intrinsics
+from ..synthetic import camera_on_sphere, degrade_depth
+
+GRAVITY = 9.81
+FRICTION = 0.8
+DENSITY = 800.0
+TIME_STEP = 1.0 / 240.0
+NAMED_OBJECTS = ("mug", "duck", "teddy", "revolving-body", "l-bracket", "t-profile",
+                 "stepped-shaft", "hex-prism", "box")
+
+
+def pybullet():
+    try:
+        import pybullet as p
+        import pybullet_data
+    except ImportError:  # pragma: no cover
+        from ..errors import PairgraspError
+
+        raise PairgraspError("the simulation needs pybullet: pip install pybullet") from None
+    return p, pybullet_data
+
+
+@dataclass
+class World:
+    client: int
+    table: int
+    obj: int
+    object_name: str
+    object_mass: float
+
+
+def connect() -> int:
+    p, pd = pybullet()
+    cid = p.connect(p.DIRECT)
+    p.setAdditionalSearchPath(pd.getDataPath(), physicsClientId=cid)
+    p.setGravity(0, 0, -GRAVITY, physicsClientId=cid)
+    p.setTimeStep(TIME_STEP, physicsClientId=cid)
+    p.setPhysicsEngineParameter(numSolverIterations=150, physicsClientId=cid)
+    return cid
+
+
+def _mesh_body(cid, vertices, faces, parts, color):
+    """A dynamic body: visual = the mesh, collision = its convex parts (exact for our shapes)."""
+    p, _ = pybullet()
+    vis = p.createVisualShape(p.GEOM_MESH, vertices=vertices.tolist(), indices=faces.ravel().tolist(),
+                              rgbaColor=color, physicsClientId=cid)
+    types, kw = [], {"halfExtents": [], "radii": [], "lengths": [], "collisionFramePositions": []}
+    volume = 0.0
+    for part in parts:
+        if part[0] == "box":
+            _, c, size = part
+            types.append(p.GEOM_BOX)
+            kw["halfExtents"].append([s / 2 for s in size])
+            kw["radii"].append(0)
+            kw["lengths"].append(0)
+            kw["collisionFramePositions"].append(list(c))
+            volume += float(np.prod(size))
+        else:
+            _, c, radius, height = part
+            types.append(p.GEOM_CYLINDER)
+            kw["halfExtents"].append([0, 0, 0])
+            kw["radii"].append(radius)
+            kw["lengths"].append(height)
+            kw["collisionFramePositions"].append(list(c))
+            volume += np.pi * radius ** 2 * height
+    col = p.createCollisionShapeArray(types, physicsClientId=cid, **kw)
+    mass = DENSITY * volume
+    body = p.createMultiBody(baseMass=mass, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis,
+                             physicsClientId=cid)
+    return body, mass
+
+
+def _lathe_parts(profile_mesh_scale: float, slices: int = 24):
+    """Cylinder slices approximating the revolving body (for its collision shape)."""
+    from ..shapes import REVOLVING_BODY_PROFILE
+    from scipy.interpolate import PchipInterpolator
+
+    prof = np.asarray(REVOLVING_BODY_PROFILE)
+    edges = np.linspace(prof[0, 0], prof[-1, 0], slices + 1)
+    r = PchipInterpolator(prof[:, 0], prof[:, 1])(0.5 * (edges[1:] + edges[:-1]))
+    s = profile_mesh_scale
+    return [("cylinder", (0.0, 0.0, s * 0.5 * (a + b)), s * ri, s * (b - a))
+            for a, b, ri in zip(edges[:-1], edges[1:], r)]
+
+
+def spawn_object(cid, name: str, rng) -> tuple[int, float]:
+    """Load a named object ('random:NNN' for pybullet_data's random_urdfs) above the table in a
+    random orientation. Returns (body id, mass in kg)."""
+    p, pd = pybullet()
+    from .. import shapes
+
+    yaw = rng.uniform(0, 2 * np.pi)
+    pos = [rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), 0.12]
+    if name.startswith("random:"):
+        k = int(name.split(":", 1)[1])
+        orn = p.getQuaternionFromEuler(rng.uniform(0, 2 * np.pi, 3).tolist())
+        body = p.loadURDF(os.path.join("random_urdfs", f"{k:03d}", f"{k:03d}.urdf"), pos, orn,
+                          physicsClientId=cid)
+    elif name in ("mug", "duck", "teddy"):
+        urdf = {"mug": "objects/mug.urdf", "duck": "duck_vhacd.urdf", "teddy": "teddy_vhacd.urdf"}[name]
+        orn = p.getQuaternionFromEuler([0, 0, yaw] if name == "mug" else [np.pi / 2, 0, yaw])
+        body = p.loadURDF(urdf, pos, orn, physicsClientId=cid)
+    else:
+        color = [0.75, 0.45, 0.2, 1.0]
+        if name == "revolving-body":
+            v, f = shapes.revolving_body(0.45)
+            parts = _lathe_parts(0.45)
+        elif name == "box":
+            v, f = shapes.box((0.05, 0.035, 0.08))
+            parts = [("box", (0, 0, 0.04), (0.05, 0.035, 0.08))]
+        elif name == "hex-prism":
+            v, f = shapes.hex_prism()
+            parts = [("cylinder", (0, 0, 0.015), 0.0225, 0.03)]  # the inscribed cylinder
+        elif name in shapes.WORKPIECES:
+            v, f = shapes.workpiece(name)
+            parts = shapes.WORKPIECES[name]
+        else:
+            raise ValueError(f"unknown object {name!r}")
+        body, mass = _mesh_body(cid, v, f, parts, color)
+        p.resetBasePositionAndOrientation(body, pos, p.getQuaternionFromEuler([0, 0, yaw]),
+                                          physicsClientId=cid)
+        p.changeDynamics(body, -1, lateralFriction=FRICTION, physicsClientId=cid)
+        return body, mass
+    p.changeDynamics(body, -1, lateralFriction=FRICTION, physicsClientId=cid)
+    return body, float(p.getDynamicsInfo(body, -1, physicsClientId=cid)[0])
+
+
+def build_world(object_name: str, rng) -> World:
+    """Table + object, the object settled from its random drop."""
+    p, _ = pybullet()
+    cid = connect()
+    half = [0.4, 0.35, 0.015]
+    col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
+    vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[0.6, 0.6, 0.6, 1],
+                              physicsClientId=cid)
+    table = p.createMultiBody(0, col, vis, [0, 0, -half[2]], physicsClientId=cid)
+    p.changeDynamics(table, -1, lateralFriction=FRICTION, physicsClientId=cid)
+    obj, mass = spawn_object(cid, object_name, rng)
+    settle(cid, obj)
+    return World(client=cid, table=table, obj=obj, object_name=object_name, object_mass=mass)
+
+
+def settle(cid, body, *, max_steps: int = 1200) -> None:
+    """Step until the body is at rest (or max_steps)."""
+    p, _ = pybullet()
+    for k in range(max_steps):
+        p.stepSimulation(physicsClientId=cid)
+        if k > 60 and k % 20 == 0:
+            v, w = p.getBaseVelocity(body, physicsClientId=cid)
+            if np.linalg.norm(v) < 1e-3 and np.linalg.norm(w) < 1e-2:
+                return
+
+
+def random_camera(rng, target) -> np.ndarray:
+    """T_world_camera 0.5-0.8 m from ``target``, 35-70 degrees above the table, any azimuth."""
+    return camera_on_sphere(target, rng.uniform(0.5, 0.8), np.radians(rng.uniform(35, 70)),
+                            rng.uniform(0, 2 * np.pi))
+
+
+def render(cid, T_world_camera: np.ndarray, intrinsics: Intrinsics = KINECT_V1, *, seed=0,
+           noise: bool = True, dropout: float = 0.01, near: float = 0.05, far: float = 3.0):
+    """Depth (H, W) metres with Kinect-like noise, and the colour image (H, W, 3) uint8, from
+    pybullet's TinyRenderer (headless)."""
+    p, _ = pybullet()
+    w, h = intrinsics.width, intrinsics.height
+    # OpenGL camera axes are OpenCV's with y and z flipped
+    T_gl = T_world_camera @ np.diag([1.0, -1.0, -1.0, 1.0])
+    view = np.linalg.inv(T_gl).T.ravel().tolist()  # column-major
+    fov_y = np.degrees(2 * np.arctan(h / (2 * intrinsics.fy)))
+    proj = p.computeProjectionMatrixFOV(fov_y, w / h, near, far)
+    _, _, rgba, zbuf, _ = p.getCameraImage(w, h, view, proj, renderer=p.ER_TINY_RENDERER,
+                                           physicsClientId=cid)
+    zbuf = np.asarray(zbuf, dtype=np.float64).reshape(h, w)
+    depth = far * near / (far - (far - near) * zbuf)  # the z-buffer to metres along the axis
+    depth[zbuf >= 1.0 - 1e-7] = np.nan
+    rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3]
+    return degrade_depth(depth, intrinsics, noise=noise, dropout=dropout, seed=seed), rgb
