@@ -129,6 +129,34 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--top-k", type=int, default=5, help="pairs per strategy (default 5)")
     _add_planning_options(c)
 
+    sm = sub.add_parser("simulate", help="one simulated grasp trial in pybullet")
+    sm.add_argument("--object", required=True, metavar="NAME",
+                    help="mug, duck, teddy, revolving-body, box, l-bracket, t-profile, stepped-shaft, "
+                         "hex-prism, or random:N (pybullet_data's random_urdfs, N = 0..999)")
+    sm.add_argument("--seed", type=int, default=0, help="seeds the object's drop and the camera pose")
+    sm.add_argument("--strategy", choices=STRATEGIES, default="combined")
+    sm.add_argument("--mode", choices=("hand", "arm"), default="hand",
+                    help="hand: the floating gripper (implemented); arm: the Panda arm (not yet)")
+    sm.add_argument("--rank", type=int, default=1, help="execute the grasp of this rank (default 1)")
+    sm.add_argument("--out", default="sim-output", help="folder for the PNG and JSON (default sim-output)")
+    sm.add_argument("--gripper", metavar="NAME", choices=sorted(PRESETS), help="gripper preset")
+    sm.add_argument("--config", metavar="TOML", help="planner parameters")
+
+    bm = sub.add_parser("benchmark", help="many simulated trials: success rates per strategy")
+    bm.add_argument("--objects", default="default",
+                    help="named, random (100 random_urdfs), default (both), or NAME,NAME,...")
+    bm.add_argument("--trials", type=int, default=100, help="trials per strategy (default 100)")
+    bm.add_argument("--strategies", default="angle,centroid,combined")
+    bm.add_argument("--seed", type=int, default=0)
+    bm.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
+    bm.add_argument("--mode", choices=("hand", "arm"), default="hand")
+    bm.add_argument("--top5", action="store_true",
+                    help="execute each strategy's top-5 grasps (the paper's Table 2, measured)")
+    bm.add_argument("--out", default="benchmark-output", help="folder for the JSON and PNG")
+    bm.add_argument("--gripper", metavar="NAME", choices=sorted(PRESETS), help="gripper preset")
+    bm.add_argument("--config", metavar="TOML", help="planner parameters")
+    bm.add_argument("--no-collision", action="store_true", help="plan without the collision check")
+
     d = sub.add_parser("demo", help="plan on a built-in object and a built-in depth scene (no files needed)")
     d.add_argument("--out", default="demo-output", help="folder for the demo's files (default demo-output)")
     d.add_argument("--max-opening", type=float, default=0.085, metavar="U")
@@ -302,7 +330,73 @@ def cmd_demo(args) -> int:
         "--max-opening", u, "--all-objects", "--json", str(out / "plan_scene.json")]))
 
 
-COMMANDS = {"plan": cmd_plan, "compare": cmd_compare, "demo": cmd_demo}
+def _sim_params(args) -> PlanParams:
+    params = load_params(args.config) if args.config else PlanParams()
+    if args.gripper:
+        params = params.replace(gripper={"name": args.gripper})
+    if getattr(args, "no_collision", False):
+        params = params.replace(collision={"enabled": False})
+    return params
+
+
+def cmd_simulate(args) -> int:
+    import json
+
+    from .camera import KINECT_V1
+    from .sim.trial import run_trial
+    from .viz import draw_camera_view
+
+    params = _sim_params(args)
+    if args.rank < 1:
+        raise InvalidParameter(f"--rank must be >= 1, got {args.rank}")
+    trial, extras = run_trial(args.object, args.seed, strategy=args.strategy, mode=args.mode,
+                              params=params, grasp_rank=args.rank - 1, keep_images=True)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = f"{args.object.replace(':', '_')}_seed{args.seed}_{args.strategy}"
+    png = out / f"{stem}.png"
+    plan = extras.get("plan")
+    from .grasps import GraspSet
+
+    grasps = plan.result.grasps[args.rank - 1:] if plan is not None else GraspSet.empty()
+    draw_camera_view(png, extras["depth"], extras["rgb"], extras["T_world_camera"], KINECT_V1,
+                     grasps, params.gripper,
+                     title=f"{args.object}, seed {args.seed}, {args.strategy}: {trial.outcome}")
+    (out / f"{stem}.json").write_text(json.dumps(trial.to_dict(), indent=2) + "\n")
+    print(f"{args.object} seed {args.seed} {args.strategy} ({args.mode} mode): {trial.outcome}"
+          + (f" ({trial.detail})" if trial.detail else "") + f"; planning {trial.planning_ms:.1f} ms")
+    print(f"wrote {png} and {out / (stem + '.json')}")
+    return 0
+
+
+def cmd_benchmark(args) -> int:
+    import json
+
+    from .sim.benchmark import bar_chart, object_set, run_benchmark, summary_table
+
+    if args.mode != "hand":
+        raise InvalidParameter("only --mode hand is implemented so far")
+    if args.trials < 1 or args.workers < 1:
+        raise InvalidParameter("--trials and --workers must be >= 1")
+    strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
+    bad = [s for s in strategies if s not in STRATEGIES]
+    if bad or not strategies:
+        raise InvalidParameter(f"--strategies must be from {', '.join(STRATEGIES)}, got {args.strategies!r}")
+    objects = object_set(args.objects)
+    report = run_benchmark(objects, args.trials, strategies, seed=args.seed, mode=args.mode,
+                           workers=args.workers, ranks=range(5) if args.top5 else (0,),
+                           params=_sim_params(args))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "benchmark.json").write_text(json.dumps(report, indent=1) + "\n")
+    bar_chart(report, out / "benchmark.png")
+    print(summary_table(report))
+    print(f"wrote {out / 'benchmark.json'} and {out / 'benchmark.png'} ({report['wall_time_s']:.0f} s)")
+    return 0
+
+
+COMMANDS = {"plan": cmd_plan, "compare": cmd_compare, "demo": cmd_demo, "simulate": cmd_simulate,
+            "benchmark": cmd_benchmark}
 
 
 def main(argv: list[str] | None = None) -> int:
