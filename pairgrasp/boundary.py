@@ -60,10 +60,15 @@ def extract_outline(points: np.ndarray, frame: ObjectFrame, *, hull: str = "conc
         consecutive outline vertices.
     """
     uv = project_to_plane(points, frame)
-    mp = shapely.multipoints(uv)
+    # the hull needs each 2D spot once (stacked points project onto one another)
+    mp = shapely.multipoints(np.unique(uv, axis=0))
+    poly = None
     if hull == "concave":
-        poly = shapely.concave_hull(mp, ratio=concave_ratio, allow_holes=False)
-    else:
+        try:
+            poly = shapely.concave_hull(mp, ratio=concave_ratio, allow_holes=False)
+        except shapely.errors.GEOSException:
+            poly = None  # GEOS failed on a degenerate triangulation: use the convex hull
+    if poly is None:
         poly = shapely.convex_hull(mp)
     if not isinstance(poly, shapely.Polygon) or poly.is_empty or poly.area <= 0:
         raise InvalidCloud(

@@ -65,13 +65,15 @@ def pose_from_axes(center: np.ndarray, closing: np.ndarray, approach: np.ndarray
 def first_free(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gripper, *,
                clearance: float, approach_distance: float, contact_radius: float) -> int | None:
     """Index of the first collision-free pose of (t, 4, 4) (one contact pair, its approaches in
-    order of preference), or None. The first pose is tried alone, since it is usually free."""
+    order of preference; contacts (t, 2, 3)), or None. The first pose is tried alone, since it is
+    usually free."""
     kw = dict(clearance=clearance, approach_distance=approach_distance, contact_radius=contact_radius)
-    if free_poses(obstacles, poses[:1], contacts, gripper, **kw)[0]:
+    contacts = np.broadcast_to(contacts, (len(poses), 2, 3))
+    if free_poses(obstacles, poses[:1], contacts[:1], gripper, **kw)[0]:
         return 0
     if len(poses) == 1:
         return None
-    rest = free_poses(obstacles, poses[1:], contacts, gripper, **kw)
+    rest = free_poses(obstacles, poses[1:], contacts[1:], gripper, **kw)
     return 1 + int(np.argmax(rest)) if rest.any() else None
 
 
@@ -79,31 +81,34 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
                clearance: float, approach_distance: float, contact_radius: float) -> np.ndarray:
     """Which of the (t, 4, 4) poses (one contact pair, several approaches) are collision-free.
 
-    contacts : (2, 3) the pair's contact points; scene points within contact_radius of them are
-    the object where the fingers are meant to touch it, not obstacles. Returns (t,) bool.
+    contacts : (2, 3), or (t, 2, 3) one pair per pose: the contact points; scene points within
+    contact_radius of them are the object where the fingers are meant to touch it, not obstacles.
+    Returns (t,) bool.
     """
     boxes = gripper_boxes(gripper, approach_distance=approach_distance, clearance=clearance)
     corners = box_corners(boxes).reshape(-1, 3)  # gripper frame
-    free = np.ones(len(poses), dtype=bool)
+    t = len(poses)
+    contacts = np.broadcast_to(contacts, (t, 2, 3))
+    free = np.ones(t, dtype=bool)
     R = poses[:, :3, :3]
-    c = poses[0, :3, 3]
+    c = poses[:, :3, 3]
     if obstacles.plane is not None:
-        world = np.einsum("tij,kj->tki", R, corners) + c
+        world = np.einsum("tij,kj->tki", R, corners) + c[:, None, :]
         height = world @ obstacles.plane[:3] + obstacles.plane[3]
         free &= (height >= 0).all(axis=1)
     if obstacles.tree is not None and free.any():
-        reach = float(np.linalg.norm(corners, axis=1).max())
-        idx = obstacles.tree.query_ball_point(c, reach)
+        mid = c.mean(axis=0)
+        reach = float(np.linalg.norm(corners, axis=1).max() + np.linalg.norm(c - mid, axis=1).max())
+        idx = obstacles.tree.query_ball_point(mid, reach)
         if idx:
             pts = obstacles.points[np.asarray(idx)]
-            near = np.min(np.linalg.norm(pts[:, None, :] - contacts[None], axis=-1), axis=1)
-            pts = pts[near > contact_radius]
-            if len(pts):
-                q = np.einsum("tji,nj->tni", R[free], pts - c)  # gripper coordinates (R^T (p - c))
-                inside = np.zeros(q.shape[:2], dtype=bool)
-                for lo, hi in boxes:
-                    inside |= np.all((q >= lo) & (q <= hi), axis=-1)
-                hit = inside.any(axis=1)
-                where = np.flatnonzero(free)
-                free[where[hit]] = False
+            where = np.flatnonzero(free)
+            rel = pts[None, :, :] - c[where, None, :]                       # (f, n, 3)
+            q = np.einsum("fji,fnj->fni", R[where], rel)                    # R^T (p - c)
+            inside = np.zeros(q.shape[:2], dtype=bool)
+            for lo, hi in boxes:
+                inside |= np.all((q >= lo) & (q <= hi), axis=-1)
+            d = np.linalg.norm(pts[None, :, None, :] - contacts[where][:, None, :, :], axis=-1)
+            inside &= d.min(axis=2) > contact_radius
+            free[where[inside.any(axis=1)]] = False
     return free

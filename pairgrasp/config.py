@@ -151,6 +151,11 @@ class CollisionParams:
     tilts : radians, approach directions tried, as rotations about the closing axis of the
         principal plane's normal (camera side): tried in this order, the first collision-free one
         is taken. The default tries 0, then +-15 ... +-90 degrees, then the opposite side.
+    retreats : metres: after every approach at full depth, how far the grasp may be moved back
+        along it (shallower) when it collides at full depth, as long as both moved contacts stay
+        within contact_radius of the cloud. Off by default (0 only): in the simulation benchmark
+        (109 trials, seed 100) retreats of up to 4 cm made shallow grasps that dropped: 60.6%
+        success against 80.7% without.
     """
 
     enabled: bool = True
@@ -160,6 +165,7 @@ class CollisionParams:
     tilts: tuple = tuple(math.radians(a) for a in (
         0, 15, -15, 30, -30, 45, -45, 60, -60, 75, -75, 90, -90, 180, 165, -165, 150, -150,
         135, -135, 120, -120, 105, -105))
+    retreats: tuple = (0.0,)
 
     def __post_init__(self):
         _check_range("clearance", self.clearance, 0.0, 1.0)
@@ -172,6 +178,13 @@ class CollisionParams:
         if not tilts:
             raise InvalidParameter("tilts must hold at least one angle")
         object.__setattr__(self, "tilts", tilts)
+        try:
+            retreats = tuple(float(r) for r in self.retreats)
+        except (TypeError, ValueError):
+            raise InvalidParameter(f"retreats must be a list of distances, got {self.retreats!r}") from None
+        if not retreats or any(r < 0 or not math.isfinite(r) for r in retreats):
+            raise InvalidParameter(f"retreats must be distances >= 0, got {self.retreats!r}")
+        object.__setattr__(self, "retreats", retreats)
 
 
 @dataclass(frozen=True)
@@ -284,6 +297,11 @@ class SceneParams:
     min_cluster_size, max_cluster_size : points per kept cluster.
     target : "axis" (nearest the camera's optical axis), "largest", "point" (nearest target_point).
     target_point : (3,) for target = "point".
+    complete : "none" (default): plan on the visible points; "support": extrude each object's
+        visible points down to the support plane first (segmentation.complete_to_support), so
+        its centroid and mid-depth are the volume's, not the visible skin's. Measured in the
+        simulation benchmark (109 trials, seed 100): 67.0% success with "support", 80.7% without
+        (overhangs extruded to the table make false width and false obstacles).
     seed : seeds RANSAC.
     """
 
@@ -302,6 +320,7 @@ class SceneParams:
     max_cluster_size: int = 1_000_000
     target: str = "axis"
     target_point: tuple | None = None
+    complete: str = "none"
     seed: int = 0
 
     def __post_init__(self):
@@ -330,6 +349,7 @@ class SceneParams:
         if self.min_cluster_size > self.max_cluster_size:
             raise InvalidParameter("min_cluster_size must not exceed max_cluster_size")
         _check_choice("target", self.target, TARGETS)
+        _check_choice("complete", self.complete, ("support", "none"))
         if self.target == "point":
             if self.target_point is None or len(tuple(self.target_point)) != 3:
                 raise InvalidParameter("target = point needs target_point = (x, y, z)")

@@ -10,6 +10,7 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from .boundary import Outline, extract_outline, min_outline_width
 from .config import STRATEGIES, PlanParams
@@ -48,6 +49,7 @@ class PlanResult:
     candidates : PairScores, every candidate pair with theta and d.
     params : PlanParams used.
     obstacles : what the collision check tested against (None when it is off).
+    cloud : (N, 3) the finite points planned on.
     diagnostics : dict of counts (points, outline vertices, pairs considered / rejected ...).
     timing_ms : dict, milliseconds per stage and ``total``.
     """
@@ -61,6 +63,7 @@ class PlanResult:
     diagnostics: dict = field(default_factory=dict)
     timing_ms: dict = field(default_factory=dict)
     obstacles: Obstacles | None = None
+    cloud: np.ndarray | None = None
 
     @property
     def strategy(self) -> str:
@@ -70,7 +73,8 @@ class PlanResult:
         """The best ``k`` grasps under another strategy, from the same candidates (no recomputation
         of the outline, normals or pair scores)."""
         return _select(self.frame, self.boundary, self.boundary_normals, self.candidates,
-                       self.params, strategy, k or self.params.top_k, self.obstacles, {})
+                       self.params, strategy, k or self.params.top_k, self.obstacles, {},
+                       self.cloud)
 
 
 def plan(points, *, max_opening: float | None = None, strategy: str | None = None,
@@ -169,7 +173,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     elif not params.collision.enabled:
         obstacles = None
     grasps = _select(frame, outline, normals, scores, params, params.scoring.strategy, params.top_k,
-                     obstacles, diag)
+                     obstacles, diag, pts)
     timer.lap("pose")
     timing = dict(timer.ms)
     timing["total"] = float(sum(timing.values()))
@@ -182,7 +186,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
             f"directions tried ({diag.get('closest_miss', '')})")
     return PlanResult(grasps=grasps, frame=frame, boundary=outline, boundary_normals=normals,
                       candidates=scores, params=params, diagnostics=diag, timing_ms=timing,
-                      obstacles=obstacles)
+                      obstacles=obstacles, cloud=pts)
 
 
 def _too_wide(width: float, g) -> str:
@@ -209,7 +213,7 @@ MAX_COLLISION_CHECKS = 400
 
 def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: PairScores,
             params: PlanParams, strategy: str, k: int, obstacles: Obstacles | None,
-            diag: dict) -> GraspSet:
+            diag: dict, cloud: np.ndarray) -> GraspSet:
     """The k best pairs under ``strategy`` that the gripper can reach, as a GraspSet with poses.
 
     Pairs are taken in rank order; with obstacles, each one's approach directions are tried in
@@ -223,6 +227,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                   max_contact_angle=sc.contact_angle_limit)
     m = k if obstacles is None else max(4 * k, 40)
     rows, checked, collided, n_checked = [], 0, 0, 0
+    surface = cKDTree(cloud) if obstacles is not None else None
     while True:
         best, th_i, th_j, ranking = best_pairs(scores, outline.points, normals, frame.centroid,
                                                strategy, m, **kwargs)
@@ -230,23 +235,38 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
             i, j = scores.pairs[best[r]]
             p_i, p_j = outline.points[i], outline.points[j]
             pose = grasp_poses(p_i[None], p_j[None], approach, frame.axes[:2])
-            tilt, T = 0.0, pose["poses"][0]
+            tilt, back, T = 0.0, 0.0, pose["poses"][0]
             if obstacles is not None:
                 x, z0 = pose["closing_axes"][0], pose["approach_axes"][0]
-                cand = pose_from_axes(pose["centers"][0], x,
-                                      tilted_approaches(x, z0, cp.tilts))
+                dirs = tilted_approaches(x, z0, cp.tilts)                     # (t, 3)
+                back_by = np.asarray(cp.retreats)                             # (r,)
+                # every approach at full depth first, then each a little shallower, and so on
+                shift = -back_by[:, None, None] * dirs[None, :, :]            # (r, t, 3)
+                cand = pose_from_axes(pose["centers"][0] + shift.reshape(-1, 3), x,
+                                      np.tile(dirs, (len(back_by), 1)))
+                contacts = np.stack([p_i, p_j])[None] + shift.reshape(-1, 1, 3)
+                # a re-posed grasp must still close on the object: both moved contacts next to
+                # a point of the cloud
+                on_object = (surface.query(contacts.reshape(-1, 3), k=1)[0].reshape(-1, 2)
+                             <= cp.contact_radius).all(axis=1)
+                keep = np.flatnonzero(on_object)
                 n_checked += 1
-                first = first_free(obstacles, cand, np.stack([p_i, p_j]), params.gripper,
-                                   clearance=cp.clearance, approach_distance=cp.approach_distance,
-                                   contact_radius=cp.contact_radius)
+                first = None
+                if len(keep):
+                    first = first_free(obstacles, cand[keep], contacts[keep], params.gripper,
+                                       clearance=cp.clearance, approach_distance=cp.approach_distance,
+                                       contact_radius=cp.contact_radius)
+                    first = None if first is None else int(keep[first])
                 if first is None:
                     collided += 1
                     if "closest_miss" not in diag:
                         diag["closest_miss"] = (f"the best of them, pair ({i}, {j}) with score "
                                                 f"{ranking[r]:.2f}, width {pose['widths'][0]:.4f} m")
                     continue
-                tilt, T = float(cp.tilts[first]), cand[first]
-            rows.append((best[r], th_i[r], th_j[r], ranking[r], tilt, T))
+                tilt = float(cp.tilts[first % len(dirs)])
+                back = float(back_by[first // len(dirs)])
+                T = cand[first]
+            rows.append((best[r], th_i[r], th_j[r], ranking[r], tilt, T, back))
             if len(rows) == k:
                 break
         checked = len(best)
@@ -262,7 +282,9 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     th_j = np.array([row[2] for row in rows])
     poses = np.stack([row[5] for row in rows])
     idx = scores.pairs[cidx]
-    p_i, p_j = outline.points[idx[:, 0]], outline.points[idx[:, 1]]
+    retreats = np.array([row[6] for row in rows])
+    moved = -retreats[:, None] * poses[:, :3, 2]       # re-posed grasps carry their contacts along
+    p_i, p_j = outline.points[idx[:, 0]] + moved, outline.points[idx[:, 1]] + moved
     return GraspSet(
         indices=idx, contacts=np.stack([p_i, p_j], axis=1),
         normals=np.stack([normals[idx[:, 0]], normals[idx[:, 1]]], axis=1),
@@ -272,6 +294,6 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
         score_angle=angle_score(th_i + th_j),
         score_centroid=centroid_score(scores.d[cidx], scores.d_max),
         scores=np.array([row[3] for row in rows]), poses=poses,
-        approach_tilts=np.array([row[4] for row in rows]),
+        approach_tilts=np.array([row[4] for row in rows]), retreats=retreats,
         mu_required=np.tan(np.maximum(th_i, th_j)),
     )

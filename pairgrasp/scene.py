@@ -19,7 +19,7 @@ from .config import PlanParams
 from .errors import NoGraspFound, PairgraspError, SegmentationError
 from .io import as_points
 from .planner import PlanResult, plan
-from .segmentation import (PlaneFit, crop_to_workspace, denoise, drop_invalid, euclidean_clusters,
+from .segmentation import (PlaneFit, complete_to_support, crop_to_workspace, denoise, drop_invalid, euclidean_clusters,
                            remove_support_plane, select_target, voxel_downsample)
 
 
@@ -205,8 +205,13 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
         # everything that stands in the scene (all clusters, stray points too) and the table
         obstacles = Obstacles.of(cloud, fit.plane if fit is not None and fit.support else None)
     objects = []
+    support = fit.plane if fit is not None and fit.support else None
     for c in order:
-        objects.append(_plan_object(cloud[clusters[c]], params, obstacles,
+        pts_c = cloud[clusters[c]]
+        planned = pts_c
+        if support is not None and sp.complete == "support":
+            planned = complete_to_support(pts_c, support, step=max(sp.voxel_size, 0.003))
+        objects.append(_plan_object(pts_c, planned, params, obstacles,
                                     raise_errors=not all_objects))
     if all_objects and all(o.result is None for o in objects):
         raise NoGraspFound("no grasp on any of the {} objects: {}".format(
@@ -220,12 +225,13 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
                      stages=st.rows, plane=fit, n_clusters=len(clusters), timing_ms=timing)
 
 
-def _plan_object(points: np.ndarray, params: PlanParams, obstacles, *,
+def _plan_object(points: np.ndarray, planned: np.ndarray, params: PlanParams, obstacles, *,
                  raise_errors: bool) -> ObjectPlan:
+    """Plan on ``planned`` (the cluster, or its completion); report the cluster ``points``."""
     finite = points[np.isfinite(points).all(axis=1)]
     box = dict(bbox_min=finite.min(axis=0), bbox_max=finite.max(axis=0), centroid=finite.mean(axis=0))
     try:
-        return ObjectPlan(points=points, result=plan(points, params=params, obstacles=obstacles),
+        return ObjectPlan(points=points, result=plan(planned, params=params, obstacles=obstacles),
                           **box)
     except PairgraspError as exc:
         if raise_errors:

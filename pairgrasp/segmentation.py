@@ -199,6 +199,28 @@ def euclidean_clusters(points: np.ndarray, *, tolerance: float = 0.012, min_size
     return [np.flatnonzero(labels == c) for c in order if min_size <= sizes[c] <= max_size]
 
 
+# ---------------------------------------------------------------------------- completion
+def complete_to_support(points: np.ndarray, plane: np.ndarray, *, step: float) -> np.ndarray:
+    """The points of one object seen from one side, extruded down to the support plane.
+
+    A camera sees an object's top and near side; what stands on a table fills the space between
+    what is seen and the table. Each point gets copies every ``step`` metres straight down (along
+    -plane normal) to the plane. The completed cloud's centroid and principal plane are those of
+    the object's volume rather than of its visible skin, so the contacts (chosen at mid-depth)
+    fall where the object really is. Returns (M, 3), the input points first.
+    """
+    n = plane[:3]
+    h = points @ n + plane[3]
+    counts = np.floor(np.maximum(h, 0.0) / step).astype(np.int64)
+    total = int(counts.sum())
+    if total == 0:
+        return points
+    src = np.repeat(np.arange(len(points)), counts)
+    k = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts) + 1
+    extra = points[src] - (k * step)[:, None] * n
+    return np.vstack([points, extra])
+
+
 # ---------------------------------------------------------------------------- 6. target
 def select_target(clusters: list[np.ndarray], points: np.ndarray, *, how: str = "axis",
                   camera_position=None, camera_axis=None, point=None) -> int:
