@@ -1,0 +1,94 @@
+"""The pybullet simulation: the camera's depth, and grasps that should and should not hold."""
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+
+from pairgrasp.camera import KINECT_V1, depth_to_valid_points, transform_points
+from pairgrasp.config import PlanParams
+from pairgrasp.sim.benchmark import run_benchmark, wilson
+from pairgrasp.sim.trial import execute, run_trial
+from pairgrasp.sim.world import build_world, pybullet, render
+from pairgrasp.synthetic import look_at
+
+
+def test_depth_conversion_puts_a_known_point_where_it_should_be():
+    p, _ = pybullet()
+    world = build_world("box", np.random.default_rng(0))        # 0.05 x 0.035 x 0.08 box
+    try:
+        T = look_at([0.0, 0.0, 0.7], [0.0, 0.0, 0.0], up=(0.0, 1.0, 0.0))   # straight down
+        depth, _ = render(world.client, T, noise=False, dropout=0.0)
+        # the image centre sees the table top (z = 0) 0.7 m away, or the box top 0.08 m higher
+        centre = depth[240, 320]
+        assert centre == pytest.approx(0.7 - 0.08, abs=0.002) or centre == pytest.approx(0.7, abs=0.002)
+        pts = transform_points(T, depth_to_valid_points(depth, KINECT_V1))
+        table = pts[np.abs(pts[:, 2]) < 0.003]
+        top = pts[np.abs(pts[:, 2] - 0.08) < 0.003]
+        assert len(table) > 10000 and len(top) > 500           # both planes come out at their heights
+        box_pos = np.array(p.getBasePositionAndOrientation(world.obj, physicsClientId=world.client)[0])
+        assert np.linalg.norm(top[:, :2].mean(axis=0) - box_pos[:2]) < 0.005
+    finally:
+        p.disconnect(world.client)
+
+
+def _box_world(seed=0):
+    """The 0.05 x 0.035 x 0.08 m box settled upright; its frame's origin is its bottom centre."""
+    world = build_world("box", np.random.default_rng(seed))
+    p, _ = pybullet()
+    pos, orn = p.getBasePositionAndOrientation(world.obj, physicsClientId=world.client)
+    R = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
+    return world, np.array(pos), R
+
+
+def _pose(center, closing, approach):
+    x = closing / np.linalg.norm(closing)
+    z = approach - np.dot(approach, x) * x
+    z /= np.linalg.norm(z)
+    T = np.eye(4)
+    T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = x, np.cross(z, x), z, center
+    return T
+
+
+def test_known_good_grasp_on_a_box_holds():
+    p, _ = pybullet()
+    world, pos, R = _box_world()
+    try:
+        # across the 0.035 m side through the centre, from above
+        center = pos + R @ [0, 0, 0.04]
+        T = _pose(center, R[:, 1], np.array([0.0, 0.0, -1.0]))
+        outcome, detail = execute(world, PlanParams(), T)
+        assert outcome == "success", detail
+    finally:
+        p.disconnect(world.client)
+
+
+@pytest.mark.parametrize("case", ["edge", "too wide"])
+def test_known_bad_grasps_fail(case):
+    p, _ = pybullet()
+    world, pos, R = _box_world()
+    try:
+        if case == "edge":       # the fingertips (12 mm beyond the centre) barely reach the top
+            center = pos + R @ [0.0, 0.0, 0.08 + 0.011]
+            T = _pose(center, R[:, 1], np.array([0.0, 0.0, -1.0]))
+        else:                    # across the 0.08 m height with an 0.085 m hand, from the side
+            center = pos + R @ [0.0, 0.0, 0.04]
+            T = _pose(center, R[:, 2], R[:, 0])
+        outcome, _ = execute(world, PlanParams(), T)
+        assert outcome != "success"
+    finally:
+        p.disconnect(world.client)
+
+
+def test_same_seed_same_outcome():
+    a, _ = run_trial("random:7", 3)
+    b, _ = run_trial("random:7", 3)
+    assert a.outcome == b.outcome and a.grasp == b.grasp and a.camera == b.camera
+
+
+def test_small_benchmark_and_wilson():
+    r = run_benchmark(["box", "random:3"], 2, ["combined"], seed=1, progress=False)
+    row = r["summary"][0]
+    assert row["trials"] == 2 and 0 <= row["successes"] <= 2
+    assert row["wilson95"][0] <= row["success_rate"] <= row["wilson95"][1]
+    lo, hi = wilson(90, 100)
+    assert lo == pytest.approx(0.825, abs=0.002) and hi == pytest.approx(0.945, abs=0.002)
