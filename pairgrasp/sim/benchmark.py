@@ -66,7 +66,7 @@ def run_benchmark(objects: list[str], trials: int, strategies: list[str], *, see
         for k, job in enumerate(jobs):
             results.append(_job(job))
             _progress(progress, k + 1, len(jobs), t0)
-    if progress:
+    if progress and sys.stderr.isatty():
         print(file=sys.stderr)
     summary = []
     for s in strategies:
@@ -89,13 +89,17 @@ def run_benchmark(objects: list[str], trials: int, strategies: list[str], *, see
 
 
 def _progress(on: bool, k: int, n: int, t0: float) -> None:
+    """A progress bar on stderr: redrawn in place on a terminal, a line per 10% elsewhere."""
     if not on:
+        return
+    tty = sys.stderr.isatty()
+    if not tty and k != n and (10 * k) // n == (10 * (k - 1)) // n:
         return
     width = 30
     filled = int(width * k / n)
     eta = (time.perf_counter() - t0) / k * (n - k)
-    print(f"\r[{'#' * filled}{'.' * (width - filled)}] {k}/{n} trials, {eta:.0f} s left ",
-          end="", file=sys.stderr, flush=True)
+    print(f"{chr(13) if tty else ''}[{'#' * filled}{'.' * (width - filled)}] {k}/{n} trials, "
+          f"{eta:.0f} s left ", end="" if tty else "\n", file=sys.stderr, flush=True)
 
 
 def summary_table(report: dict) -> str:
