@@ -121,13 +121,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also export the grasps: graspnet (GraspNet-1Billion 17-column .npy) or "
                         "poses (4x4 matrices, .npy or .json); needs --export")
     p.add_argument("--export", metavar="FILE", help="where --format writes")
+    p.add_argument("--plot", metavar="OUT.png",
+                   help="a figure of the target in its principal plane: outline, normals, top pairs")
+    p.add_argument("--html", metavar="OUT.html",
+                   help="an interactive 3D page (works offline) of the scene, object and grasps")
     _add_planning_options(p)
     _add_scene_options(p)
 
     c = sub.add_parser("compare", help="the paper's Table 2: top 5 pairs of each strategy")
     c.add_argument("cloud", metavar="CLOUD")
     c.add_argument("--top-k", type=int, default=5, help="pairs per strategy (default 5)")
+    c.add_argument("--plot", metavar="OUT.png", help="the three strategies' A, B, C as grouped bars")
     _add_planning_options(c)
+
+    v = sub.add_parser("view", help="an interactive 3D page of a plan JSON")
+    v.add_argument("plan_json", metavar="PLAN.json")
+    v.add_argument("--html", metavar="OUT.html", help="where to write (default: PLAN.html)")
 
     sm = sub.add_parser("simulate", help="one simulated grasp trial in pybullet")
     sm.add_argument("--object", required=True, metavar="NAME",
@@ -268,6 +277,18 @@ def cmd_plan(args) -> int:
                                              source=str(args.cloud), all_objects=args.all_objects))
         if not args.quiet:
             print(f"wrote {args.json}")
+    if args.plot or args.html:
+        from .viz import plan_page, plot_plane
+
+        if args.plot:
+            plot_plane(args.plot, sp.result, title=f"{Path(args.cloud).name}: principal plane, "
+                                                   f"strategy {params.scoring.strategy}")
+        if args.html:
+            doc = scene_document(sp, include_boundary=True, source=str(args.cloud))
+            plan_page(args.html, doc, cloud=sp.result.cloud, scene=scene.points, gripper=params.gripper,
+                      k=params.top_k)
+        if not args.quiet:
+            print("wrote " + " and ".join(x for x in (args.plot, args.html) if x))
     if args.export:
         from .export import write_export
 
@@ -288,6 +309,31 @@ def cmd_compare(args) -> int:
     print(f"{args.cloud}: {len(result.candidates)} candidate pairs, "
           f"D = {result.candidates.d_max:.4f} m")
     print(compare_table(result, args.top_k))
+    if args.plot:
+        from .viz import plot_compare
+
+        plot_compare(args.plot, result, args.top_k)
+        print(f"wrote {args.plot}")
+    return 0
+
+
+def cmd_view(args) -> int:
+    import json
+
+    from .viz import plan_page
+
+    path = Path(args.plan_json)
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise InvalidParameter(f"plan file not found: {path}") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InvalidParameter(f"{path} is not a readable plan JSON: {exc}") from None
+    if not isinstance(doc, dict) or doc.get("schema") != "pairgrasp.plan/1":
+        raise InvalidParameter(f"{path} is not a pairgrasp.plan/1 document")
+    out = Path(args.html) if args.html else path.with_suffix(".html")
+    plan_page(out, doc)
+    print(f"wrote {out}")
     return 0
 
 
@@ -396,7 +442,7 @@ def cmd_benchmark(args) -> int:
 
 
 COMMANDS = {"plan": cmd_plan, "compare": cmd_compare, "demo": cmd_demo, "simulate": cmd_simulate,
-            "benchmark": cmd_benchmark}
+            "benchmark": cmd_benchmark, "view": cmd_view}
 
 
 def main(argv: list[str] | None = None) -> int:

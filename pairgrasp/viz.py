@@ -66,3 +66,171 @@ def draw_camera_view(path, depth: np.ndarray, rgb: np.ndarray | None, T_world_ca
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+BOUNDARY_COLOR = "#d62728"   # the outline's colour in plane plots (tests look for it)
+RANK_COLORS = ["#2ca02c", "#1f77b4", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#7f7f7f"]
+
+
+def plot_plane(path, result, *, k: int | None = None, title: str = "") -> np.ndarray:
+    """The object in its principal plane (like the paper's Figs. 10-13): projected points, the
+    outline, the boundary normals, the centroid, and the top-k contact pairs labelled by rank and
+    score. Axes are the first two principal axes, in metres.
+
+    Returns (n, 2) the outline vertices' pixel positions (column, row) in the written image."""
+    from .boundary import project_to_plane
+
+    plt = _plt()
+    frame, outline, grasps = result.frame, result.boundary, result.grasps
+    k = len(grasps) if k is None else min(k, len(grasps))
+    fig, ax = plt.subplots(figsize=(6.4, 7.2), dpi=110)
+    if result.cloud is not None:
+        uv = project_to_plane(result.cloud, frame)
+        step = max(1, len(uv) // 20000)
+        ax.scatter(uv[::step, 0], uv[::step, 1], s=1, c="#b0b0b0", lw=0, label="cloud (projected)")
+    ring = np.vstack([outline.plane_coords, outline.plane_coords[:1]])
+    ax.plot(ring[:, 0], ring[:, 1], "-", color=BOUNDARY_COLOR, lw=1.6, zorder=5,
+            label=f"{outline.hull} hull ({len(outline)} vertices)")
+    n2 = result.boundary_normals @ frame.axes[:2].T
+    n2 /= np.maximum(np.linalg.norm(n2, axis=1, keepdims=True), 1e-12)
+    span = float(np.ptp(outline.plane_coords, axis=0).max())
+    a, b = outline.plane_coords, outline.plane_coords + 0.04 * span * n2
+    for p0, p1 in zip(a, b):
+        ax.plot([p0[0], p1[0]], [p0[1], p1[1]], "-", color="#17becf", lw=0.7)
+    ax.plot([], [], "-", color="#17becf", lw=0.7, label="normals (in-plane part)")
+    ax.plot(0, 0, "k+", ms=14, mew=2, label="centroid O")
+    for r in range(k - 1, -1, -1):
+        c = project_to_plane(grasps.contacts[r], frame)
+        col = RANK_COLORS[r % len(RANK_COLORS)]
+        ax.plot(c[:, 0], c[:, 1], "-o", color=col, lw=2.2 if r == 0 else 1.2, ms=4,
+                label=f"#{r + 1}: score {grasps.scores[r]:.1f} (A {grasps.score_angle[r]:.1f}, "
+                      f"B {grasps.score_centroid[r]:.1f})")
+        ax.annotate(f"{r + 1}", c.mean(axis=0), color=col, fontsize=9, fontweight="bold",
+                    xytext=(3, 3), textcoords="offset points")
+    ax.set_aspect("equal")
+    ax.set_xlabel("first principal axis [m]")
+    ax.set_ylabel("second principal axis [m]")
+    ax.set_title(title or f"principal plane, strategy {result.strategy}", fontsize=10)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
+    fig.tight_layout()
+    fig.canvas.draw()
+    xy = ax.transData.transform(outline.plane_coords)
+    height = fig.canvas.get_width_height()[1]
+    fig.savefig(path)
+    plt.close(fig)
+    return np.stack([xy[:, 0], height - xy[:, 1]], axis=1)
+
+
+def plot_compare(path, result, k: int = 5) -> None:
+    """The three strategies' top-k side by side, A, B and C as grouped bars (Figs. 11-13)."""
+    plt = _plt()
+    sc = result.params.scoring
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4), dpi=110, sharey=True)
+    for ax, strategy in zip(axes, ("angle", "centroid", "combined")):
+        g = result.ranked(strategy, k)
+        c = sc.weight_angle * g.score_angle + sc.weight_centroid * g.score_centroid
+        x = np.arange(len(g))
+        for off, vals, name, col in ((-0.27, g.score_angle, "A (angle)", "#4C72B0"),
+                                     (0.0, g.score_centroid, "B (centroid)", "#DD8452"),
+                                     (0.27, c, "C (combined)", "#55A868")):
+            ax.bar(x + off, vals, width=0.26, label=name, color=col)
+        ax.set_xticks(x, [f"#{r + 1}\n({i},{j})" for r, (i, j) in enumerate(g.indices)], fontsize=7)
+        ax.set_title(f"strategy: {strategy}", fontsize=10)
+        ax.set_ylim(0, 105)
+    axes[0].set_ylabel("score (0-100)")
+    axes[0].legend(fontsize=8, loc="lower left")
+    fig.suptitle("top pairs of each strategy (the paper's Table 2)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+# ---------------------------------------------------------------------------- 3D page
+def _gripper_lines(T: np.ndarray, gripper, width: float) -> np.ndarray:
+    """Polyline (with NaN breaks) of the gripper's outline at pose T, jaws at ``width``."""
+    boxes = box_corners(gripper_boxes(gripper, opening=width))
+    segs = []
+    for corners in boxes:
+        w = corners @ T[:3, :3].T + T[:3, 3]
+        for a, b in _EDGES:
+            segs += [w[a], w[b], [np.nan] * 3]
+    return np.asarray(segs)
+
+
+def plan_page(path, doc: dict, *, cloud: np.ndarray | None = None, scene: np.ndarray | None = None,
+              gripper=None, k: int = 5) -> None:
+    """A self-contained interactive 3D page (plotly, its JavaScript embedded: works offline) of a
+    ``pairgrasp.plan/1`` document: the scene and object points, the boundary, the top-k grasps as
+    gripper outlines with their scores on hover, and the scores table below."""
+    try:
+        import plotly.graph_objects as go
+    except ImportError:  # pragma: no cover
+        from .errors import PairgraspError
+
+        raise PairgraspError("the 3D page needs plotly: pip install 'pairgrasp[viz]'") from None
+    from .config import GripperParams
+
+    if gripper is None:
+        fields = {f: doc["gripper"][f] for f in GripperParams.__dataclass_fields__ if f in doc.get("gripper", {})}
+        gripper = GripperParams(**fields)
+    fig = go.Figure()
+
+    def pts_trace(p, name, color, size):
+        step = max(1, len(p) // 30000)
+        p = p[::step]
+        fig.add_trace(go.Scatter3d(x=p[:, 0], y=p[:, 1], z=p[:, 2], mode="markers", name=name,
+                                   marker=dict(size=size, color=color), hoverinfo="skip"))
+
+    if scene is not None and len(scene):
+        pts_trace(scene, "scene", "#bbbbbb", 1)
+    if cloud is not None and len(cloud):
+        pts_trace(cloud, "object", "#4477aa", 2)
+    if "boundary" in doc:
+        b = np.asarray(doc["boundary"]["points"])
+        b = np.vstack([b, b[:1]])
+        fig.add_trace(go.Scatter3d(x=b[:, 0], y=b[:, 1], z=b[:, 2], mode="lines+markers",
+                                   name="boundary", line=dict(color=BOUNDARY_COLOR, width=4),
+                                   marker=dict(size=2, color=BOUNDARY_COLOR), hoverinfo="skip"))
+    o = doc["object"].get("centroid")
+    if o is not None:
+        fig.add_trace(go.Scatter3d(x=[o[0]], y=[o[1]], z=[o[2]], mode="markers", name="centroid",
+                                   marker=dict(size=6, color="black", symbol="cross")))
+    rows = doc["grasps"][:k]
+    for g in rows[::-1]:
+        T = np.asarray(g["pose"])
+        lines = _gripper_lines(T, gripper, min(gripper.max_opening, g["width"] + 0.01))
+        hover = (f"rank {g['rank']}<br>score {g['score']:.2f}<br>A {g['score_angle']:.2f}"
+                 f"<br>B {g['score_centroid']:.2f}<br>width {g['width']:.4f} m"
+                 f"<br>mu required {g.get('mu_required', float('nan')):.3f}")
+        col = RANK_COLORS[(g["rank"] - 1) % len(RANK_COLORS)]
+        fig.add_trace(go.Scatter3d(x=lines[:, 0], y=lines[:, 1], z=lines[:, 2], mode="lines",
+                                   name=f"grasp #{g['rank']} ({g['score']:.1f})",
+                                   line=dict(color=col, width=6 if g["rank"] == 1 else 3),
+                                   hovertext=hover, hoverinfo="text"))
+        c = np.asarray(g["contacts"])
+        fig.add_trace(go.Scatter3d(x=c[:, 0], y=c[:, 1], z=c[:, 2], mode="markers",
+                                   marker=dict(size=5, color=col), showlegend=False,
+                                   hovertext=hover, hoverinfo="text"))
+    fig.update_layout(scene=dict(aspectmode="data", xaxis_title=f"x [m] ({doc['frame']})",
+                                 yaxis_title="y [m]", zaxis_title="z [m]"),
+                      margin=dict(l=0, r=0, t=30, b=0), height=650,
+                      title=f"pairgrasp: {doc.get('source') or 'plan'}, strategy {doc['strategy']}")
+    table = "".join(
+        f"<tr><td>{g['rank']}</td><td>{g['indices'][0]}, {g['indices'][1]}</td>"
+        f"<td>{g['score_angle']:.2f}</td><td>{g['score_centroid']:.2f}</td><td>{g['score']:.2f}</td>"
+        f"<td>{g['width']:.4f}</td><td>{g.get('mu_required', float('nan')):.3f}</td>"
+        f"<td>{g.get('approach_tilt', 0.0):.2f}</td></tr>" for g in rows)
+    body = fig.to_html(full_html=False, include_plotlyjs=True)
+    html = f"""<!DOCTYPE html>
+<html><head><meta charset="utf-8"><title>pairgrasp plan</title>
+<style>body{{font-family:sans-serif;margin:12px}} table{{border-collapse:collapse}}
+td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}</style></head>
+<body>{body}
+<h3>Grasps (frame {doc['frame']}, metres, radians, scores 0-100)</h3>
+<table><tr><th>rank</th><th>pair</th><th>A</th><th>B</th><th>score</th><th>width</th>
+<th>mu required</th><th>approach tilt</th></tr>{table}</table>
+</body></html>
+"""
+    from pathlib import Path
+
+    Path(path).write_text(html)

@@ -1,0 +1,98 @@
+"""Pictures: the plane figure, the comparison figure, the interactive 3D page in a real browser."""
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+pytest.importorskip("matplotlib")
+
+from matplotlib.image import imread
+
+from pairgrasp.cli import main
+from pairgrasp.io import save_cloud
+from pairgrasp.planner import plan
+from pairgrasp.shapes import revolving_body_cloud
+from pairgrasp.viz import BOUNDARY_COLOR, plot_compare, plot_plane
+
+
+@pytest.fixture(scope="module")
+def result():
+    return plan(revolving_body_cloud(n=8000, seed=2, noise=0.0002))
+
+
+def _rgb(hex_color):
+    return np.array([int(hex_color[k:k + 2], 16) for k in (1, 3, 5)]) / 255.0
+
+
+def test_plane_figure_shows_the_boundary_where_it_is(result, tmp_path):
+    path = tmp_path / "plane.png"
+    px = plot_plane(path, result)
+    img = imread(path)[:, :, :3]
+    assert path.stat().st_size > 20000 and img.shape[0] > 500 and img.shape[1] > 500
+    red = np.linalg.norm(img - _rgb(BOUNDARY_COLOR), axis=-1) < 0.15
+    assert red.sum() > 500
+    # at (almost) every outline vertex, a boundary-coloured pixel within 3 px
+    hits = 0
+    for c, r in np.round(px).astype(int):
+        win = red[max(r - 3, 0):r + 4, max(c - 3, 0):c + 4]
+        hits += bool(win.any())
+    assert hits >= 0.9 * len(px)
+    # and not where the object's inside is: the centre of the outline's box is no boundary
+    c, r = np.round(px.mean(axis=0)).astype(int)
+    assert not red[r - 3:r + 4, c - 3:c + 4].any()
+
+
+def test_compare_figure(result, tmp_path):
+    path = tmp_path / "cmp.png"
+    plot_compare(path, result)
+    img = imread(path)[:, :, :3]
+    assert img.shape[1] > 1000 and len(np.unique((img * 255).astype(int).reshape(-1, 3), axis=0)) > 20
+
+
+def test_cli_plot_and_html_and_view(tmp_path, capsys):
+    cloud = tmp_path / "body.ply"
+    save_cloud(cloud, revolving_body_cloud(n=6000, seed=1, noise=0.0002))
+    png, html, js = tmp_path / "p.png", tmp_path / "p.html", tmp_path / "p.json"
+    assert main(["plan", str(cloud), "--plot", str(png), "--html", str(html), "--json", str(js),
+                 "--include-boundary", "--quiet"]) == 0
+    assert png.stat().st_size > 20000
+    text = html.read_text()
+    assert "plotly" in text.lower() and "<script" in text
+    assert '<script src="http' not in text and "<script src='http" not in text   # nothing fetched
+    assert main(["view", str(js), "--html", str(tmp_path / "v.html")]) == 0
+    assert (tmp_path / "v.html").stat().st_size > 1_000_000     # the plotting library is embedded
+    assert main(["compare", str(cloud), "--plot", str(tmp_path / "c.png")]) == 0
+
+
+def test_html_page_renders_in_a_headless_browser(tmp_path):
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    if chromium is None:
+        if os.environ.get("CI"):
+            pytest.fail("CI must install Debian's chromium (see .ci/run)")
+        pytest.skip("no chromium on this machine")
+    sync_playwright = pytest.importorskip("playwright.sync_api").sync_playwright
+    cloud = tmp_path / "body.npy"
+    np.save(cloud, revolving_body_cloud(n=5000, seed=4, noise=0.0002))
+    html = tmp_path / "page.html"
+    assert main(["plan", str(cloud), "--html", str(html), "--quiet"]) == 0
+    shot = tmp_path / "shot.png"
+    errors = []
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=chromium, args=[
+            "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+            "--disable-component-update", "--disable-sync", "--no-first-run"])
+        page = browser.new_page(viewport={"width": 1000, "height": 900})
+        page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.route("http*://**", lambda route: (errors.append(f"network request: {route.request.url}"),
+                                                route.abort()))
+        page.goto(html.as_uri())
+        page.wait_for_selector(".plotly canvas, .js-plotly-plot .main-svg", timeout=20000)
+        page.wait_for_timeout(1500)
+        page.screenshot(path=str(shot))
+        browser.close()
+    assert errors == []
+    img = imread(shot)[:, :, :3]
+    colours = np.unique((img * 255).astype(np.uint8).reshape(-1, 3), axis=0)
+    assert len(colours) > 200                 # a rendered plot, not a blank page
