@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
+
+import numpy as np
 import time
 from pathlib import Path
 
@@ -98,6 +101,9 @@ def _add_scene_options(p: argparse.ArgumentParser) -> None:
                    help="target object: axis (nearest the optical axis, default), largest, point")
     g.add_argument("--target-point", type=_triple, metavar="X,Y,Z", help="with --target point")
     g.add_argument("--seed", type=int, help="seed for RANSAC (default 0)")
+    g.add_argument("--models", metavar="DIR",
+                   help="model database: recognise each object (SAC-IA + ICP) and plan on the "
+                        "matched model in its pose (see 'pairgrasp models')")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -165,6 +171,17 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--gripper", metavar="NAME", choices=sorted(PRESETS), help="gripper preset")
     bm.add_argument("--config", metavar="TOML", help="planner parameters")
     bm.add_argument("--no-collision", action="store_true", help="plan without the collision check")
+
+    md = sub.add_parser("models", help="the model database for recognition")
+    msub = md.add_subparsers(dest="models_command", required=True, metavar="ACTION")
+    mb = msub.add_parser("build", help="sample the models, compute FPFH, cache them")
+    mb.add_argument("dir", metavar="DIR")
+    mb.add_argument("--voxel-size", type=float, default=0.005, help="sampling density, metres (default 0.005)")
+    mb.add_argument("--rebuild", action="store_true", help="ignore the cache")
+    ml = msub.add_parser("list", help="the models in a database")
+    ml.add_argument("dir", metavar="DIR")
+    mw = msub.add_parser("write-builtin", help="write the ten built-in models as OBJ files")
+    mw.add_argument("dir", metavar="DIR")
 
     d = sub.add_parser("demo", help="plan on a built-in object and a built-in depth scene (no files needed)")
     d.add_argument("--out", default="demo-output", help="folder for the demo's files (default demo-output)")
@@ -256,7 +273,13 @@ def cmd_plan(args) -> int:
     t0 = time.perf_counter()
     scene = load_scene(args, params)
     load_ms = 1000.0 * (time.perf_counter() - t0)
-    sp = plan_scene(scene, params, segmented=args.segmented, all_objects=args.all_objects)
+    models = None
+    if args.models:
+        from .recognition import build_database
+
+        models, _ = build_database(args.models)
+    sp = plan_scene(scene, params, segmented=args.segmented, all_objects=args.all_objects,
+                    models=models)
     sp.timing_ms["load"] = load_ms
     if not args.quiet:
         print(f"{args.cloud}: {scene.points.shape[0]} input points, mode {sp.mode}, "
@@ -314,6 +337,27 @@ def cmd_compare(args) -> int:
 
         plot_compare(args.plot, result, args.top_k)
         print(f"wrote {args.plot}")
+    return 0
+
+
+def cmd_models(args) -> int:
+    from .recognition import build_database
+    from .shapes import write_builtin_models
+
+    if args.models_command == "write-builtin":
+        for p in write_builtin_models(args.dir):
+            print(f"wrote {p}")
+        return 0
+    kwargs = {"voxel_size": args.voxel_size, "rebuild": args.rebuild} if args.models_command == "build" else {}
+    models, info = build_database(args.dir, **kwargs)
+    how = "cache used" if info["cache"] == "used" else f"built ({info['reason']})"
+    print(f"{args.dir}: {len(models)} models, {how}, cache {info['path']}")
+    times = info.get("build_ms_per_model") or [None] * len(models)
+    for m, t in zip(models, times):
+        ext = np.ptp(m.points, axis=0)
+        print(f"  {m.name:<20} {len(m.points):>6} points  extent {ext[0]:.3f} x {ext[1]:.3f} x "
+              f"{ext[2]:.3f} m  centroid ({m.centroid_kind})"
+              + (f"  built in {t:.0f} ms" if t is not None else ""))
     return 0
 
 
@@ -442,12 +486,17 @@ def cmd_benchmark(args) -> int:
 
 
 COMMANDS = {"plan": cmd_plan, "compare": cmd_compare, "demo": cmd_demo, "simulate": cmd_simulate,
-            "benchmark": cmd_benchmark, "view": cmd_view}
+            "benchmark": cmd_benchmark, "view": cmd_view, "models": cmd_models}
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"pairgrasp: warning: {message}", file=sys.stderr)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    warnings.showwarning = _one_line_warning
     try:
         if getattr(args, "top_k", None) is not None and args.top_k < 1:
             raise InvalidParameter(f"--top-k must be >= 1, got {args.top_k}")

@@ -79,7 +79,7 @@ class PlanResult:
 
 def plan(points, *, max_opening: float | None = None, strategy: str | None = None,
          top_k: int | None = None, viewpoint=None, params: PlanParams | None = None,
-         obstacles: Obstacles | None = None) -> PlanResult:
+         obstacles: Obstacles | None = None, centroid=None) -> PlanResult:
     """Plan parallel-gripper grasps on one object's point cloud (the paper's method).
 
     Parameters
@@ -93,6 +93,8 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     params : PlanParams, every other tuning parameter.
     obstacles : what the open gripper must not hit (collision.Obstacles, cloud frame); default:
         the object's own points. Ignored when params.collision.enabled is False.
+    centroid : (3,) the object's centroid O when known better than the points' mean (eq. 9),
+        e.g. a recognised model's volume centroid; the principal axes still come from the points.
 
     Raises
     ------
@@ -119,6 +121,9 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     timer.lap("validate")
 
     frame = principal_frame(pts)
+    if centroid is not None:
+        frame = ObjectFrame(centroid=np.asarray(centroid, dtype=np.float64).reshape(3),
+                            axes=frame.axes, variances=frame.variances)
     timer.lap("frame")
     outline = extract_outline(pts, frame, hull=params.boundary.hull,
                               concave_ratio=params.boundary.concave_ratio)

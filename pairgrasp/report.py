@@ -99,6 +99,8 @@ def scene_document(sp, *, include_boundary: bool = False, source: str | None = N
                    candidates={"count": 0, "max_centroid_distance": 0.0})
         doc.pop("boundary", None)
     doc["object"]["cluster"] = _cluster(target)
+    if target.recognition is not None:
+        doc["object"]["recognition"] = target.recognition
     doc["scene"] = {
         "mode": sp.mode, "frame": sp.frame, "camera_position": _list(sp.camera_position),
         "n_clusters": sp.n_clusters, "target_index": sp.target,
@@ -113,7 +115,8 @@ def scene_document(sp, *, include_boundary: bool = False, source: str | None = N
     if all_objects:
         objs = []
         for k, o in enumerate(sp.objects):
-            entry = {"index": k, "target": k == sp.target, "cluster": _cluster(o), "error": o.error}
+            entry = {"index": k, "target": k == sp.target, "cluster": _cluster(o), "error": o.error,
+                     "recognition": o.recognition}
             if o.result is not None:
                 sub = plan_document(o.result, include_boundary=include_boundary, frame=sp.frame)
                 for key in ("object", "candidates", "grasps", "diagnostics", "timing_ms", "boundary"):

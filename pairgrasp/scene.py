@@ -75,6 +75,8 @@ class ObjectPlan:
     """One object of the scene: its cluster and its plan (None with ``error`` when planning failed).
 
     points : (M, 3) the cluster's points; bbox_min, bbox_max, centroid : (3,), scene frame.
+    recognition : with a model database: the match (model, fitness, rmse, coverage, pose
+        T_scene_model, centroid and its kind) or why there is none, and every model's scores.
     """
 
     points: np.ndarray
@@ -83,6 +85,7 @@ class ObjectPlan:
     centroid: np.ndarray
     result: PlanResult | None
     error: str | None = None
+    recognition: dict | None = None
 
     @property
     def size(self) -> int:
@@ -131,12 +134,15 @@ class _Stages:
 
 
 def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented: bool = False,
-               all_objects: bool = False) -> ScenePlan:
+               all_objects: bool = False, models=None) -> ScenePlan:
     """Segment the scene, pick the target and plan grasps on it (or on every object).
 
     segmented : the cloud is one object already: skip plane removal, denoising, clustering and
         target selection (and the voxel grid: the planner gets every valid point).
     all_objects : plan on every cluster, not only the target.
+    models : a model database (recognition.build_database's models): each planned object is
+        recognised, and a match's template cloud and centroid replace the observed points; with
+        no match the observed points are used, with a warning.
 
     Raises SegmentationError (no plane where required, no cluster), NoGraspFound, InvalidCloud.
     """
@@ -212,7 +218,8 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
         if support is not None and sp.complete == "support":
             planned = complete_to_support(pts_c, support, step=max(sp.voxel_size, 0.003))
         objects.append(_plan_object(pts_c, planned, params, obstacles,
-                                    raise_errors=not all_objects))
+                                    raise_errors=not all_objects, models=models,
+                                    viewpoint=scene.camera_position))
     if all_objects and all(o.result is None for o in objects):
         raise NoGraspFound("no grasp on any of the {} objects: {}".format(
             len(objects), "; ".join(f"object {k}: {o.error}" for k, o in enumerate(objects))))
@@ -226,14 +233,35 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
 
 
 def _plan_object(points: np.ndarray, planned: np.ndarray, params: PlanParams, obstacles, *,
-                 raise_errors: bool) -> ObjectPlan:
-    """Plan on ``planned`` (the cluster, or its completion); report the cluster ``points``."""
+                 raise_errors: bool, models=None, viewpoint=None) -> ObjectPlan:
+    """Plan on ``planned`` (the cluster, or its completion, or a recognised model's template);
+    report the cluster ``points``."""
     finite = points[np.isfinite(points).all(axis=1)]
     box = dict(bbox_min=finite.min(axis=0), bbox_max=finite.max(axis=0), centroid=finite.mean(axis=0))
+    centroid, recog = None, None
+    if models is not None:
+        import warnings
+
+        from .recognition import recognize
+
+        t0 = time.perf_counter()
+        match, table = recognize(finite, models, viewpoint=viewpoint, seed=params.scene.seed)
+        recog = {"matched": match is not None, "candidates": table,
+                 "ms": 1000.0 * (time.perf_counter() - t0)}
+        if match is None:
+            recog["note"] = "no model passed the thresholds: planned on the observed points"
+            warnings.warn(f"recognition: no model matches this object ({len(table)} tried); "
+                          "planning on the observed points", stacklevel=2)
+        else:
+            planned = match.template()
+            centroid = match.centroid()
+            recog.update(model=match.model.name, fitness=match.fitness, rmse=match.rmse,
+                         coverage=match.coverage, pose=match.pose.tolist(),
+                         centroid=centroid.tolist(), centroid_kind=match.model.centroid_kind)
     try:
-        return ObjectPlan(points=points, result=plan(planned, params=params, obstacles=obstacles),
-                          **box)
+        result = plan(planned, params=params, obstacles=obstacles, centroid=centroid)
+        return ObjectPlan(points=points, result=result, recognition=recog, **box)
     except PairgraspError as exc:
         if raise_errors:
             raise
-        return ObjectPlan(points=points, result=None, error=str(exc), **box)
+        return ObjectPlan(points=points, result=None, error=str(exc), recognition=recog, **box)

@@ -1,0 +1,328 @@
+"""Recognition and pose by SAC-IA + ICP against a model database (the paper's steps 5-6).
+
+A database is a folder of models (meshes .obj/.stl/.ply/.off, or clouds .pcd/.ply/.xyz/.npy);
+each model's name is its file's stem. ``build_database`` samples every model to a point cloud
+(one point per ``voxel_size`` cube of its surface), computes normals and FPFH features, and caches
+them beside the models in ``.pairgrasp-models.npz``, rebuilt when a model file or a parameter
+changes, or when the cache is unreadable (never trusted blindly).
+
+``recognize`` registers the observed cloud (source) to each model (target): RANSAC on FPFH
+correspondences (Open3D's feature-matching registration, seeded), then point-to-plane ICP. A
+model matches when at least ``min_fitness`` of the observed points lie within ``1.25 voxel_size``
+of it after ICP (inlier RMSE below ``max_rmse``); among those, the best is the one whose own
+surface facing the camera is best covered by the view (``coverage``), which keeps a big model
+from "explaining" a small object. The pose returned is T_cloud_model.
+
+The template cloud (the model's points in that pose) then replaces the observed points for the
+boundary and normals, and the centroid is the model's: for a closed mesh its volume centroid (the
+centre of mass of a uniform solid, which the centroid criterion is about), else the mean of its
+surface samples.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import PairgraspError
+
+CACHE_NAME = ".pairgrasp-models.npz"
+CACHE_VERSION = 1
+MESH_SUFFIXES = (".obj", ".stl", ".off", ".ply")
+CLOUD_SUFFIXES = (".pcd", ".xyz", ".npy", ".ply")
+MIN_MODEL_POINTS = 50
+
+
+class ModelDatabaseError(PairgraspError, ValueError):
+    """A model folder that cannot be used (missing, empty, unreadable model, too few points)."""
+
+
+@dataclass(frozen=True)
+class Model:
+    """One database model: points (N, 3) and normals (N, 3) in its own frame (metres), fpfh
+    (33, N), centroid (3,), centroid_kind ("volume" or "surface")."""
+
+    name: str
+    points: np.ndarray
+    normals: np.ndarray
+    fpfh: np.ndarray
+    centroid: np.ndarray
+    centroid_kind: str
+
+
+@dataclass(frozen=True)
+class Match:
+    """A recognition result: the model, T_cloud_model (4, 4), fitness (fraction of observed
+    points explained), rmse (m), coverage (fraction of the model's points near the view), and
+    every model's scores (for the report)."""
+
+    model: Model
+    pose: np.ndarray
+    fitness: float
+    rmse: float
+    coverage: float
+    candidates: list
+
+    def template(self) -> np.ndarray:
+        """The model's points in the observed pose, (N, 3), cloud frame."""
+        return self.model.points @ self.pose[:3, :3].T + self.pose[:3, 3]
+
+    def centroid(self) -> np.ndarray:
+        return self.pose[:3, :3] @ self.model.centroid + self.pose[:3, 3]
+
+
+def _o3d():
+    from ._o3d import o3d
+
+    return o3d
+
+
+def _pcd(points, normals=None):
+    o3d = _o3d()
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
+    if normals is not None:
+        pcd.normals = o3d.utility.Vector3dVector(np.asarray(normals, dtype=np.float64))
+    return pcd
+
+
+def features(points: np.ndarray, voxel_size: float, *, normals=None):
+    """(pcd with normals, FPFH feature) of points already at the voxel resolution."""
+    o3d = _o3d()
+    pcd = _pcd(points, normals)
+    if normals is None:
+        pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2.5 * voxel_size, max_nn=30))
+    fpfh = o3d.pipelines.registration.compute_fpfh_feature(
+        pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=5.0 * voxel_size, max_nn=100))
+    return pcd, fpfh
+
+
+# ---------------------------------------------------------------------------- the database
+def _model_files(folder: Path) -> list[Path]:
+    if not folder.exists():
+        raise ModelDatabaseError(f"model folder not found: {folder}")
+    if not folder.is_dir():
+        raise ModelDatabaseError(f"not a folder: {folder}")
+    files = sorted(p for p in folder.iterdir()
+                   if p.is_file() and p.suffix.lower() in set(MESH_SUFFIXES + CLOUD_SUFFIXES)
+                   and not p.name.startswith("."))
+    if not files:
+        raise ModelDatabaseError(f"no model files (.obj .stl .off .ply .pcd .xyz .npy) in {folder}")
+    return files
+
+
+def _file_key(path: Path) -> str:
+    return hashlib.sha1(path.read_bytes()).hexdigest()
+
+
+def _volume_centroid(v: np.ndarray, f: np.ndarray):
+    """Centroid of the solid a closed, consistently oriented mesh bounds (None if not closed)."""
+    tri = v[f]
+    signed = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
+    vol = signed.sum()
+    if abs(vol) < 1e-12:
+        return None
+    return (signed[:, None] * tri.sum(axis=1) / 4.0).sum(axis=0) / vol
+
+
+def _load_model(path: Path, voxel_size: float, seed: int) -> tuple[np.ndarray, np.ndarray, str]:
+    """Surface samples (N, 3) and centroid of one model file."""
+    o3d = _o3d()
+    suffix = path.suffix.lower()
+    mesh = None
+    if suffix in MESH_SUFFIXES:
+        try:
+            mesh = o3d.io.read_triangle_mesh(str(path))
+        except Exception:
+            mesh = None
+        if mesh is not None and len(mesh.triangles) == 0:
+            mesh = None
+    if mesh is not None:
+        v = np.asarray(mesh.vertices, dtype=np.float64)
+        f = np.asarray(mesh.triangles, dtype=np.int64)
+        from .shapes import sample_surface
+
+        tri = v[f]
+        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
+        n = int(np.clip(8 * area / voxel_size ** 2, 500, 200000))
+        pts = sample_surface(v, f, n, seed=seed)
+        closed = mesh.is_edge_manifold() and mesh.is_vertex_manifold() and \
+            len(mesh.get_non_manifold_edges(allow_boundary_edges=False)) == 0
+        c = _volume_centroid(v, f) if closed else None
+        kind = "volume" if c is not None else "surface"
+    else:
+        from .io import load_cloud
+
+        try:
+            pts = load_cloud(path)
+        except PairgraspError as exc:
+            raise ModelDatabaseError(f"unreadable model {path.name}: {exc}") from None
+        pts = pts[np.isfinite(pts).all(axis=1)]
+        c, kind = None, "surface"
+    if len(pts) == 0:
+        raise ModelDatabaseError(f"unreadable model {path.name}: no triangles and no points")
+    pts = np.asarray(_pcd(pts).voxel_down_sample(voxel_size).points)
+    if len(pts) < MIN_MODEL_POINTS:
+        raise ModelDatabaseError(
+            f"model {path.name} has too few points ({len(pts)} at voxel_size {voxel_size} m; "
+            f"at least {MIN_MODEL_POINTS} needed): use a smaller --voxel-size")
+    return pts, (pts.mean(axis=0) if c is None else c), kind
+
+
+def build_database(folder, *, voxel_size: float = 0.005, seed: int = 0, rebuild: bool = False):
+    """Load (or build and cache) the model database in ``folder``. Returns (models, info) where
+    info says whether the cache was used, rebuilt and why, and the build time per model."""
+    import time
+
+    folder = Path(folder)
+    files = _model_files(folder)
+    keys = {p.name: _file_key(p) for p in files}
+    params = {"version": CACHE_VERSION, "voxel_size": voxel_size, "seed": seed}
+    cache = folder / CACHE_NAME
+    reason = "rebuild asked" if rebuild else None
+    if not rebuild and cache.exists():
+        try:
+            with np.load(cache, allow_pickle=False) as z:
+                meta = json.loads(str(z["meta"]))
+                if meta.get("params") != params:
+                    reason = "parameters changed"
+                elif meta.get("files") != keys:
+                    reason = "a model file changed"
+                else:
+                    models = [Model(name=m["name"], points=z[f"p{k}"], normals=z[f"n{k}"],
+                                    fpfh=z[f"f{k}"], centroid=z[f"c{k}"], centroid_kind=m["kind"])
+                              for k, m in enumerate(meta["models"])]
+                    return models, {"cache": "used", "path": str(cache), "models": len(models)}
+        except Exception as exc:  # a corrupt cache is rebuilt, never trusted
+            reason = f"cache unreadable ({type(exc).__name__})"
+    reason = reason or "no cache"
+    models, times = [], []
+    for p in files:
+        t0 = time.perf_counter()
+        pts, centroid, kind = _load_model(p, voxel_size, seed)
+        pcd, fpfh = features(pts, voxel_size)
+        models.append(Model(name=p.stem, points=pts, normals=np.asarray(pcd.normals),
+                            fpfh=np.asarray(fpfh.data), centroid=np.asarray(centroid, dtype=float),
+                            centroid_kind=kind))
+        times.append(1000 * (time.perf_counter() - t0))
+    arrays = {}
+    for k, m in enumerate(models):
+        arrays.update({f"p{k}": m.points, f"n{k}": m.normals, f"f{k}": m.fpfh, f"c{k}": m.centroid})
+    meta = {"params": params, "files": keys,
+            "models": [{"name": m.name, "kind": m.centroid_kind} for m in models]}
+    try:
+        np.savez_compressed(cache, meta=json.dumps(meta), **arrays)
+    except OSError:
+        pass  # a read-only model folder: use the models without caching them
+    return models, {"cache": "rebuilt", "reason": reason, "path": str(cache), "models": len(models),
+                    "build_ms_per_model": times}
+
+
+# ---------------------------------------------------------------------------- recognition
+def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0.0),
+              voxel_size: float = 0.005, seed: int = 0,
+              min_fitness: float = 0.7, max_rmse: float | None = None,
+              ransac_iterations: int = 5000) -> tuple[Match | None, list]:
+    """The best model for the observed ``points`` (N, 3), seen from ``viewpoint`` (the camera,
+    same frame), and its pose, or None when no model
+    passes (fitness >= min_fitness, rmse <= max_rmse, default voxel_size). Also returns
+    every model's (name, fitness, rmse, coverage)."""
+    o3d = _o3d()
+    reg = o3d.pipelines.registration
+    max_rmse = voxel_size if max_rmse is None else max_rmse
+    viewpoint = np.asarray(viewpoint, dtype=np.float64)
+    obs = np.asarray(_pcd(points[np.isfinite(points).all(axis=1)]).voxel_down_sample(voxel_size).points)
+    if len(obs) < MIN_MODEL_POINTS:
+        return None, []
+    src, src_f = features(obs, voxel_size)
+    dist = 2.0 * voxel_size
+    from concurrent.futures import ThreadPoolExecutor
+
+    from scipy.spatial import cKDTree
+
+    obs_tree = cKDTree(obs)
+    tight = 1.25 * voxel_size
+
+    def register(m: Model):
+        tgt = _pcd(m.points, m.normals)
+        tgt_f = reg.Feature()
+        tgt_f.data = m.fpfh
+        coarse = reg.registration_ransac_based_on_feature_matching(
+            src, tgt, src_f, tgt_f, True, 1.5 * voxel_size,
+            reg.TransformationEstimationPointToPoint(False), 3,
+            [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
+             reg.CorrespondenceCheckerBasedOnDistance(1.5 * voxel_size)],
+            reg.RANSACConvergenceCriteria(ransac_iterations, 0.999))
+        fine = reg.registration_icp(src, tgt, dist, coarse.transformation,
+                                    reg.TransformationEstimationPointToPlane(),
+                                    reg.ICPConvergenceCriteria(max_iteration=40))
+        T_mc = np.asarray(fine.transformation)
+        T = np.linalg.inv(T_mc)                                # T_cloud_model
+        moved = m.points @ T[:3, :3].T + T[:3, 3]
+        d, _ = obs_tree.query(moved, k=1)
+        # coverage counts only the model's surface that faces the camera (normals oriented away
+        # from the model's centroid): what the view should show if this were the object
+        n = m.normals @ T[:3, :3].T
+        out = np.sign(np.einsum("ij,ij->i", m.normals, m.points - m.centroid))
+        to_cam = viewpoint - moved
+        facing = out * np.einsum("ij,ij->i", n, to_cam) > 0.3 * np.linalg.norm(to_cam, axis=1)
+        d = d[facing] if facing.sum() >= 20 else d
+        # fitness at a tight threshold (the ICP's own is at its looser search distance)
+        e, _ = cKDTree(m.points).query(obs @ T_mc[:3, :3].T + T_mc[:3, 3], k=1)
+        inl = e <= tight
+        return T, {"name": m.name, "fitness": float(inl.mean()),
+                   "rmse": float(np.sqrt(np.mean(e[inl] ** 2))) if inl.any() else 0.0,
+                   "coverage": float(np.mean(d <= dist))}
+
+    # Open3D's RANSAC draws from one global generator: seeding it once and registering the models
+    # in a fixed order on one thread keeps the result reproducible; the two cores work inside
+    # Open3D's parallel RANSAC.
+    o3d.utility.random.seed(int(seed))
+    results = [register(m) for m in models]
+    table = [row for _, row in results]
+    passing = [k for k, (_, row) in enumerate(results)
+               if row["fitness"] >= min_fitness and 0 < row["rmse"] <= max_rmse]
+    if not passing:
+        return None, table
+    # the best explanation of the view (fitness), and among near-equals the model whose own
+    # surface the view covers best (a big model explains a small object's points too)
+    top = max(results[k][1]["fitness"] for k in passing)
+    near = [k for k in passing if results[k][1]["fitness"] >= top - 0.05]
+    k = max(near, key=lambda k: (results[k][1]["coverage"], -results[k][1]["rmse"]))
+    T, row = results[k]
+    return Match(model=models[k], pose=T, fitness=row["fitness"], rmse=row["rmse"],
+                 coverage=row["coverage"], candidates=table), table
+
+
+# ---------------------------------------------------------------------------- pose errors
+def symmetry_rotations(kind: str) -> list[np.ndarray]:
+    """Discrete rotation symmetries of a model (see shapes.BUILTIN_MODELS): a list of 3x3."""
+    from scipy.spatial.transform import Rotation
+
+    def rz(a):
+        return Rotation.from_euler("z", a).as_matrix()
+
+    flip = Rotation.from_euler("x", np.pi).as_matrix()
+    if kind == "z2":
+        return [np.eye(3), rz(np.pi)]
+    if kind == "d2":
+        return [np.eye(3), rz(np.pi), flip, rz(np.pi) @ flip]
+    if kind == "z6d":
+        return [rz(k * np.pi / 3) @ f for k in range(6) for f in (np.eye(3), flip)]
+    return [np.eye(3)]
+
+
+def rotation_error(R_est: np.ndarray, R_true: np.ndarray, symmetry: str = "none") -> float:
+    """Angle (rad) between two model orientations, modulo the model's symmetries. "zinf": any
+    turn about the model's z (only the z axes are compared); "zinf2": and flips of z."""
+    if symmetry in ("zinf", "zinf2"):
+        c = float(np.dot(R_est[:, 2], R_true[:, 2]))
+        c = abs(c) if symmetry == "zinf2" else c
+        return float(np.arccos(np.clip(c, -1.0, 1.0)))
+    best = np.pi
+    for S in symmetry_rotations(symmetry):
+        D = R_est.T @ R_true @ S
+        best = min(best, float(np.arccos(np.clip((np.trace(D) - 1) / 2, -1.0, 1.0))))
+    return best

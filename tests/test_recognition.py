@@ -1,0 +1,124 @@
+"""Recognition (SAC-IA on FPFH + ICP) against the built-in model database."""
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from pairgrasp.camera import KINECT_V1, depth_to_valid_points, transform_points
+from pairgrasp.cli import main
+from pairgrasp.recognition import (CACHE_NAME, ModelDatabaseError, build_database, recognize,
+                                   rotation_error)
+from pairgrasp.shapes import BUILTIN_MODELS, write_builtin_models, write_obj
+from pairgrasp.synthetic import Scene, camera_on_sphere
+
+
+@pytest.fixture(scope="module")
+def db(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("models")
+    write_builtin_models(folder)
+    models, info = build_database(folder)
+    return folder, models, info
+
+
+def single_view(name, seed):
+    """One Kinect-like view (0.5-0.8 m, noise) of a built-in model in a random pose."""
+    rng = np.random.default_rng(seed)
+    v, f = BUILTIN_MODELS[name][0]()
+    T = np.eye(4)
+    T[:3, :3] = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+    T[:3, 3] = [0.0, 0.0, 0.1]
+    cam = camera_on_sphere([0, 0, 0.1], rng.uniform(0.5, 0.8), np.radians(rng.uniform(35, 70)),
+                           rng.uniform(0, 2 * np.pi))
+    depth = Scene().add(v, f, T=T).render(cam, seed=seed)
+    return transform_points(cam, depth_to_valid_points(depth, KINECT_V1)), T, cam
+
+
+def test_cache_is_used_rebuilt_on_change_and_on_corruption(db, tmp_path):
+    folder, models, info = db
+    assert info["cache"] == "rebuilt" and len(models) == 10
+    again, info2 = build_database(folder)
+    assert info2["cache"] == "used" and [m.name for m in again] == [m.name for m in models]
+    assert np.array_equal(again[0].fpfh, models[0].fpfh)
+    # a changed model file, changed parameters, a corrupt cache: rebuilt each time
+    own = tmp_path / "m"
+    write_builtin_models(own)
+    build_database(own)
+    v, f = BUILTIN_MODELS["box"][0]()
+    write_obj(own / "box.obj", v * 1.1, f)
+    assert build_database(own)[1]["reason"] == "a model file changed"
+    assert build_database(own, voxel_size=0.006)[1]["reason"] == "parameters changed"
+    (own / CACHE_NAME).write_bytes(b"not an npz")
+    _, info3 = build_database(own, voxel_size=0.006)
+    assert info3["cache"] == "rebuilt" and "unreadable" in info3["reason"]
+
+
+def test_bad_model_folders(tmp_path):
+    with pytest.raises(ModelDatabaseError, match="not found"):
+        build_database(tmp_path / "nope")
+    with pytest.raises(ModelDatabaseError, match="no model files"):
+        build_database(tmp_path)
+    (tmp_path / "bad.obj").write_text("this is no mesh\n")
+    with pytest.raises(ModelDatabaseError, match="unreadable model bad.obj"):
+        build_database(tmp_path)
+    (tmp_path / "bad.obj").unlink()
+    np.save(tmp_path / "tiny.npy", np.random.default_rng(0).random((10, 3)) * 0.01)
+    with pytest.raises(ModelDatabaseError, match="too few points"):
+        build_database(tmp_path)
+
+
+def test_recognition_on_a_fixed_set_of_views(db):
+    """Twenty views, two per model: the right model and pose for most of them (the measured rates
+    over more views are in benchmarks/bench_recognition.py)."""
+    _, models, _ = db
+    right, good_pose = 0, 0
+    for k, name in enumerate(sorted(BUILTIN_MODELS)):
+        for s in range(2):
+            pts, T, cam = single_view(name, 100 + 2 * k + s)
+            match, table = recognize(pts, models, viewpoint=cam[:3, 3])
+            assert len(table) == 10
+            if match is None or match.model.name != name:
+                continue
+            right += 1
+            sym = BUILTIN_MODELS[name][1]
+            err_r = rotation_error(match.pose[:3, :3], T[:3, :3], sym)
+            err_t = np.linalg.norm(match.centroid() - (T[:3, :3] @ match.model.centroid + T[:3, 3]))
+            good_pose += err_r <= np.radians(5) and err_t <= 0.005
+    assert right >= 15            # measured here: see the closing note and the benchmark
+    assert good_pose >= 0.8 * right
+
+
+def test_same_input_same_match(db):
+    _, models, _ = db
+    pts, _, cam = single_view("t-profile", 7)
+    a, _ = recognize(pts, models, viewpoint=cam[:3, 3])
+    b, _ = recognize(pts.copy(), models, viewpoint=cam[:3, 3])
+    assert a.model.name == b.model.name and np.allclose(a.pose, b.pose)
+
+
+def test_rotation_error_modulo_symmetry():
+    R = Rotation.from_euler("z", 0.7).as_matrix()
+    assert rotation_error(R, np.eye(3), "zinf") == pytest.approx(0.0, abs=1e-9)
+    assert rotation_error(Rotation.from_euler("z", np.pi).as_matrix(), np.eye(3), "z2") == pytest.approx(0.0, abs=1e-7)
+    assert rotation_error(R, np.eye(3), "none") == pytest.approx(0.7)
+
+
+def test_plan_with_models_uses_the_template(db, tmp_path, capsys):
+    from pairgrasp.synthetic import tabletop_scene
+
+    folder, _, _ = db
+    scene, placed = tabletop_scene([BUILTIN_MODELS["t-profile"][0]()], seed=3)
+    cam = camera_on_sphere([0, 0, 0.04], 0.6, np.radians(55), 0.8)
+    np.save(tmp_path / "d.npy", scene.render(cam, seed=2))
+    (tmp_path / "cam.json").write_text(json.dumps({**KINECT_V1.to_dict(), "T_world_camera": cam.tolist()}))
+    out = tmp_path / "plan.json"
+    assert main(["plan", str(tmp_path / "d.npy"), "--intrinsics", str(tmp_path / "cam.json"),
+                 "--extrinsic", str(tmp_path / "cam.json"), "--models", str(folder),
+                 "--json", str(out), "--quiet"]) == 0
+    rec = json.loads(out.read_text())["object"]["recognition"]
+    assert rec["matched"] and rec["model"] == "t-profile" and rec["centroid_kind"] == "volume"
+    # upright, its volume centroid about 0.0268 m above the table (the plane removal also takes
+    # the bottom 6 mm of the view, so the fit may ride up a little)
+    pose = np.array(rec["pose"])
+    assert pose.shape == (4, 4) and pose[2, 2] > 0.95
+    assert rec["centroid"][2] == pytest.approx(0.0268, abs=0.012)
