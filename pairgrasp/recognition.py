@@ -292,6 +292,13 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
     near = [k for k in passing if results[k][1]["fitness"] >= top - 0.05]
     k = max(near, key=lambda k: (results[k][1]["coverage"], -results[k][1]["rmse"]))
     T, row = results[k]
+    # a last, tighter point-to-plane ICP for the chosen model only
+    m = models[k]
+    fine = reg.registration_icp(src, _pcd(m.points, m.normals), voxel_size, np.linalg.inv(T),
+                                reg.TransformationEstimationPointToPlane(),
+                                reg.ICPConvergenceCriteria(max_iteration=60))
+    if fine.fitness > 0:
+        T = np.linalg.inv(np.asarray(fine.transformation))
     return Match(model=models[k], pose=T, fitness=row["fitness"], rmse=row["rmse"],
                  coverage=row["coverage"], candidates=table), table
 
