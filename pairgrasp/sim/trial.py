@@ -97,7 +97,9 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
         trial.grasp = {"pose": T.tolist(), "width": float(g.widths[0]), "score": float(g.scores[0]),
                        "score_angle": float(g.score_angle[0]),
                        "score_centroid": float(g.score_centroid[0]),
-                       "approach_tilt": float(g.approach_tilts[0])}
+                       "approach_tilt": float(g.approach_tilts[0]),
+                       "mu_required": float(g.mu_required[0]),
+                       "centroid_distance": float(g.centroid_distances[0])}
         trial.outcome, trial.detail = execute(world, params, T)
         return trial, extras
     finally:
