@@ -151,7 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--seed", type=int, default=0, help="seeds the object's drop and the camera pose")
     sm.add_argument("--strategy", choices=STRATEGIES, default="combined")
     sm.add_argument("--mode", choices=("hand", "arm"), default="hand",
-                    help="hand: the floating gripper (implemented); arm: the Panda arm (not yet)")
+                    help="hand: a floating gripper of the planner's geometry (fast); arm: the Franka "
+                         "Panda arm and hand, moved by inverse kinematics")
     sm.add_argument("--rank", type=int, default=1, help="execute the grasp of this rank (default 1)")
     sm.add_argument("--out", default="sim-output", help="folder for the PNG and JSON (default sim-output)")
     sm.add_argument("--gripper", metavar="NAME", choices=sorted(PRESETS), help="gripper preset")
@@ -464,8 +465,6 @@ def cmd_benchmark(args) -> int:
 
     from .sim.benchmark import bar_chart, object_set, run_benchmark, summary_table
 
-    if args.mode != "hand":
-        raise InvalidParameter("only --mode hand is implemented so far")
     if args.trials < 1 or args.workers < 1:
         raise InvalidParameter("--trials and --workers must be >= 1")
     strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]

@@ -92,3 +92,21 @@ def test_small_benchmark_and_wilson():
     assert row["wilson95"][0] <= row["success_rate"] <= row["wilson95"][1]
     lo, hi = wilson(90, 100)
     assert lo == pytest.approx(0.825, abs=0.002) and hi == pytest.approx(0.945, abs=0.002)
+
+
+def test_arm_mode_grasps_a_box_and_reports_unreachable_poses():
+    p, _ = pybullet()
+    world, pos, R = _box_world()
+    try:
+        T = _pose(pos + R @ [0, 0, 0.04], R[:, 1], np.array([0.0, 0.0, -1.0]))
+        outcome, detail = execute(world, PlanParams().replace(gripper={"name": "franka"}), T, mode="arm")
+        assert outcome == "success", detail
+    finally:
+        p.disconnect(world.client)
+    world, pos, R = _box_world()
+    try:
+        far = _pose(np.array([1.5, 0.0, 0.05]), np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, -1.0]))
+        outcome, detail = execute(world, PlanParams().replace(gripper={"name": "franka"}), far, mode="arm")
+        assert outcome == "unreachable by IK" and "misses the pose" in detail
+    finally:
+        p.disconnect(world.client)

@@ -1,7 +1,8 @@
 """One simulated grasp trial: settle an object on the table, look at it with a random eye-to-hand
 depth camera, plan from the depth image alone, execute, and name the outcome.
 
-Outcomes: "success", or a failure: "no grasp" (the planner found none), "collision on approach"
+Outcomes: "success", or a failure: "no grasp" (the planner found none), "unreachable by IK" (arm
+mode: the Panda cannot put its hand at the pre-grasp, grasp or lift pose), "collision on approach"
 (the open hand hit the table, or pushed the object more than 2 cm, before closing), "missed" (the
 fingers closed on nothing), "dropped on lift", "dropped on shake".
 """
@@ -19,8 +20,8 @@ from ..scene import plan_scene, scene_from_depth
 from .hand import GRIP_FORCE, Hand
 from .world import DENSITY, FRICTION, GRAVITY, build_world, pybullet, random_camera, render
 
-OUTCOMES = ("success", "no grasp", "collision on approach", "missed", "dropped on lift",
-            "dropped on shake")
+OUTCOMES = ("success", "no grasp", "unreachable by IK", "collision on approach", "missed",
+            "dropped on lift", "dropped on shake")
 LIFT = 0.20            # m
 PUSH_LIMIT = 0.02      # m the object may move during the approach
 
@@ -60,13 +61,14 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
               params: PlanParams | None = None, grasp_rank: int = 0, keep_images: bool = False):
     """Run one trial. Returns (Trial, extras) with extras holding the depth and colour images and
     the plan when ``keep_images``."""
-    if mode != "hand":
-        raise PairgraspError("only --mode hand is implemented so far (the floating gripper); "
-                             "the Panda arm mode is not")
+    if mode not in ("hand", "arm"):
+        raise PairgraspError(f"mode must be hand or arm, got {mode!r}")
     p, _ = pybullet()
     rng = np.random.default_rng(seed)
     params = (params or PlanParams()).replace(scoring={"strategy": strategy},
                                               top_k=max(5, grasp_rank + 1))
+    if mode == "arm":  # the planner plans for the hand that will execute: the Panda's
+        params = params.replace(gripper={"name": "franka"})
     world = build_world(object_name, rng)
     cid = world.client
     try:
@@ -100,20 +102,31 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
                        "approach_tilt": float(g.approach_tilts[0]),
                        "mu_required": float(g.mu_required[0]),
                        "centroid_distance": float(g.centroid_distances[0])}
-        trial.outcome, trial.detail = execute(world, params, T)
+        trial.outcome, trial.detail = execute(world, params, T, mode=mode)
         return trial, extras
     finally:
         p.disconnect(cid)
 
 
-def execute(world, params: PlanParams, T: np.ndarray) -> tuple[str, str]:
+def execute(world, params: PlanParams, T: np.ndarray, *, mode: str = "hand") -> tuple[str, str]:
     """Pre-grasp, straight approach, close, lift, shake. Returns (outcome, detail)."""
+    from .arm import Arm, Unreachable
+
+    try:
+        return _execute(world, params, T, mode)
+    except Unreachable as exc:
+        return "unreachable by IK", str(exc)
+
+
+def _execute(world, params, T, mode):
+    from .arm import Arm
+
     p, _ = pybullet()
     cid, obj = world.client, world.obj
     approach = T[:3, 2]
     T_pre = T.copy()
     T_pre[:3, 3] -= params.collision.approach_distance * approach
-    hand = Hand(cid, params.gripper, T_pre)
+    hand = Arm(cid, params.gripper, T_pre) if mode == "arm" else Hand(cid, params.gripper, T_pre)
     start = np.array(p.getBasePositionAndOrientation(obj, physicsClientId=cid)[0])
 
     def obj_pos():
