@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .hand import GRIP_FORCE, quat_from_matrix
+from .hand import GRIP_FORCE, Effector, quat_from_matrix
 from .world import FRICTION, TIME_STEP, pybullet
 
 BASE_POSITION = (-0.55, 0.0, 0.0)
@@ -26,7 +26,9 @@ class Unreachable(Exception):
     pass
 
 
-class Arm:
+class Arm(Effector):
+    finger_links = FINGERS
+
     def __init__(self, cid: int, gripper, T: np.ndarray):
         p, _ = pybullet()
         self.p, self.cid, self.g = p, cid, gripper
@@ -125,15 +127,3 @@ class Arm:
                     return
         self.T = T.copy()
 
-    def wait(self, duration: float, until=None) -> None:
-        for _ in range(max(1, int(round(duration / TIME_STEP)))):
-            self.p.stepSimulation(physicsClientId=self.cid)
-            if until is not None and until():
-                return
-
-    def touching(self, body: int) -> tuple[bool, bool]:
-        return tuple(bool(self.p.getContactPoints(self.body, body, j, -1, physicsClientId=self.cid))
-                     for j in FINGERS)
-
-    def touches(self, body: int) -> bool:
-        return bool(self.p.getContactPoints(self.body, body, physicsClientId=self.cid))

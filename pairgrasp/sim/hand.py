@@ -23,7 +23,28 @@ def quat_from_matrix(R: np.ndarray) -> list[float]:
     return Rotation.from_matrix(R).as_quat().tolist()  # scipy uses (x, y, z, w) too
 
 
-class Hand:
+class Effector:
+    """What the trial needs of any gripper in the world: waiting, and finger contacts.
+    Subclasses set ``p``, ``cid``, ``body`` and ``finger_links``."""
+
+    finger_links: tuple = (0, 1)
+
+    def wait(self, duration: float, until=None) -> None:
+        for _ in range(max(1, int(round(duration / TIME_STEP)))):
+            self.p.stepSimulation(physicsClientId=self.cid)
+            if until is not None and until():
+                return
+
+    def touching(self, body: int) -> tuple[bool, bool]:
+        """Whether each finger touches ``body``."""
+        return tuple(bool(self.p.getContactPoints(self.body, body, j, -1, physicsClientId=self.cid))
+                     for j in self.finger_links)
+
+    def touches(self, body: int) -> bool:
+        return bool(self.p.getContactPoints(self.body, body, physicsClientId=self.cid))
+
+
+class Hand(Effector):
     def __init__(self, cid: int, gripper, T: np.ndarray):
         p, _ = pybullet()
         self.p, self.cid, self.g = p, cid, gripper
@@ -103,16 +124,3 @@ class Hand:
                 break
         self.T = T.copy()
 
-    def wait(self, duration: float, until=None) -> None:
-        for _ in range(max(1, int(round(duration / TIME_STEP)))):
-            self.p.stepSimulation(physicsClientId=self.cid)
-            if until is not None and until():
-                return
-
-    def touching(self, body: int) -> tuple[bool, bool]:
-        """Whether each finger touches ``body``."""
-        return tuple(bool(self.p.getContactPoints(self.body, body, j, -1, physicsClientId=self.cid))
-                     for j in (0, 1))
-
-    def touches(self, body: int) -> bool:
-        return bool(self.p.getContactPoints(self.body, body, physicsClientId=self.cid))
