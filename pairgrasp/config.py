@@ -151,11 +151,14 @@ class CollisionParams:
     tilts : radians, approach directions tried, as rotations about the closing axis of the
         principal plane's normal (camera side): tried in this order, the first collision-free one
         is taken. The default tries 0, then +-15 ... +-90 degrees, then the opposite side.
-    retreats : metres: after every approach at full depth, how far the grasp may be moved back
-        along it (shallower) when it collides at full depth, as long as both moved contacts stay
-        within contact_radius of the cloud. Off by default (0 only): in the simulation benchmark
-        (109 trials, seed 100) retreats of up to 4 cm made shallow grasps that dropped: 60.6%
-        success against 80.7% without.
+    depth_offsets : metres along the approach, tried in this order for every approach
+        direction before the next: how much deeper (> 0) or shallower (< 0) than the mid-depth
+        contacts the grasp may go; the contacts move with it. Deeper grasps put more of the pads
+        on the object, and the collision test (the table plane included) keeps them off the
+        table. A shallower one must keep both contacts within contact_radius of the cloud.
+        Measured in the simulation benchmark (combined, hand mode, 218 trials each): (0.03, 0.02,
+        0.01, 0) gave 79.8% (seed 0) and 85.8% (seed 1000) against 78.0% and 83.0% with (0,);
+        shallower grasps (up to -0.04) dropped more: 60.6% against 80.7% (109 trials, seed 100).
     """
 
     enabled: bool = True
@@ -165,7 +168,7 @@ class CollisionParams:
     tilts: tuple = tuple(math.radians(a) for a in (
         0, 15, -15, 30, -30, 45, -45, 60, -60, 75, -75, 90, -90, 180, 165, -165, 150, -150,
         135, -135, 120, -120, 105, -105))
-    retreats: tuple = (0.0,)
+    depth_offsets: tuple = (0.03, 0.02, 0.01, 0.0)
 
     def __post_init__(self):
         _check_range("clearance", self.clearance, 0.0, 1.0)
@@ -179,12 +182,12 @@ class CollisionParams:
             raise InvalidParameter("tilts must hold at least one angle")
         object.__setattr__(self, "tilts", tilts)
         try:
-            retreats = tuple(float(r) for r in self.retreats)
+            offsets = tuple(float(r) for r in self.depth_offsets)
         except (TypeError, ValueError):
-            raise InvalidParameter(f"retreats must be a list of distances, got {self.retreats!r}") from None
-        if not retreats or any(r < 0 or not math.isfinite(r) for r in retreats):
-            raise InvalidParameter(f"retreats must be distances >= 0, got {self.retreats!r}")
-        object.__setattr__(self, "retreats", retreats)
+            raise InvalidParameter(f"depth_offsets must be a list of distances, got {self.depth_offsets!r}") from None
+        if not offsets or any(not math.isfinite(r) or abs(r) > 0.2 for r in offsets):
+            raise InvalidParameter(f"depth_offsets must be distances within +-0.2 m, got {self.depth_offsets!r}")
+        object.__setattr__(self, "depth_offsets", offsets)
 
 
 @dataclass(frozen=True)

@@ -26,8 +26,9 @@ class GraspSet:
         from the principal plane's normal on the camera side (0 = the paper's approach).
     mu_required : (k,) float64, tan(max(theta_i, theta_j)): the friction coefficient the grasp
         needs for both contact forces to lie in their friction cones.
-    retreats : (k,) float64, metres the grasp was moved back along its approach from the
-        mid-depth contacts to clear the scene (0 = not moved); contacts and centre moved with it.
+    depth_offsets : (k,) float64, metres the grasp was moved along its approach from the
+        mid-depth contacts (> 0 deeper, < 0 shallower, 0 = not moved); contacts and centre moved
+        with it.
     """
 
     indices: np.ndarray
@@ -45,7 +46,7 @@ class GraspSet:
     poses: np.ndarray
     approach_tilts: np.ndarray
     mu_required: np.ndarray
-    retreats: np.ndarray
+    depth_offsets: np.ndarray
 
     def __len__(self) -> int:
         return len(self.scores)
@@ -62,7 +63,7 @@ class GraspSet:
                   "closing_axes": (0, 3), "approach_axes": (0, 3), "widths": (0,), "thetas": (0, 2),
                   "centroid_distances": (0,), "score_angle": (0,), "score_centroid": (0,),
                   "scores": (0,), "poses": (0, 4, 4), "approach_tilts": (0,), "mu_required": (0,),
-                  "retreats": (0,)}
+                  "depth_offsets": (0,)}
         return cls(**{k: np.zeros(s, dtype=np.int64 if k == "indices" else np.float64)
                       for k, s in shapes.items()})
 

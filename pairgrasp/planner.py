@@ -244,16 +244,17 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
             if obstacles is not None:
                 x, z0 = pose["closing_axes"][0], pose["approach_axes"][0]
                 dirs = tilted_approaches(x, z0, cp.tilts)                     # (t, 3)
-                back_by = np.asarray(cp.retreats)                             # (r,)
-                # every approach at full depth first, then each a little shallower, and so on
-                shift = -back_by[:, None, None] * dirs[None, :, :]            # (r, t, 3)
+                deeper = np.asarray(cp.depth_offsets)                         # (r,)
+                # every approach at the first depth, then every approach at the next, ...
+                shift = deeper[:, None, None] * dirs[None, :, :]              # (r, t, 3)
                 cand = pose_from_axes(pose["centers"][0] + shift.reshape(-1, 3), x,
-                                      np.tile(dirs, (len(back_by), 1)))
+                                      np.tile(dirs, (len(deeper), 1)))
                 contacts = np.stack([p_i, p_j])[None] + shift.reshape(-1, 1, 3)
-                # a re-posed grasp must still close on the object: both moved contacts next to
-                # a point of the cloud
+                # a shallower grasp must still close on the object: both moved contacts next to
+                # a point of the cloud (deeper ones are kept off the table by the collision test)
                 on_object = (surface.query(contacts.reshape(-1, 3), k=1)[0].reshape(-1, 2)
                              <= cp.contact_radius).all(axis=1)
+                on_object |= np.repeat(deeper >= 0, len(dirs))
                 keep = np.flatnonzero(on_object)
                 n_checked += 1
                 first = None
@@ -269,7 +270,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                                                 f"{ranking[r]:.2f}, width {pose['widths'][0]:.4f} m")
                     continue
                 tilt = float(cp.tilts[first % len(dirs)])
-                back = float(back_by[first // len(dirs)])
+                back = float(deeper[first // len(dirs)])
                 T = cand[first]
             rows.append((best[r], th_i[r], th_j[r], ranking[r], tilt, T, back))
             if len(rows) == k:
@@ -287,8 +288,8 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     th_j = np.array([row[2] for row in rows])
     poses = np.stack([row[5] for row in rows])
     idx = scores.pairs[cidx]
-    retreats = np.array([row[6] for row in rows])
-    moved = -retreats[:, None] * poses[:, :3, 2]       # re-posed grasps carry their contacts along
+    offsets = np.array([row[6] for row in rows])
+    moved = offsets[:, None] * poses[:, :3, 2]         # re-posed grasps carry their contacts along
     p_i, p_j = outline.points[idx[:, 0]] + moved, outline.points[idx[:, 1]] + moved
     return GraspSet(
         indices=idx, contacts=np.stack([p_i, p_j], axis=1),
@@ -299,6 +300,6 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
         score_angle=angle_score(th_i + th_j),
         score_centroid=centroid_score(scores.d[cidx], scores.d_max),
         scores=np.array([row[3] for row in rows]), poses=poses,
-        approach_tilts=np.array([row[4] for row in rows]), retreats=retreats,
+        approach_tilts=np.array([row[4] for row in rows]), depth_offsets=offsets,
         mu_required=np.tan(np.maximum(th_i, th_j)),
     )

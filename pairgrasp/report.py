@@ -42,7 +42,7 @@ def grasp_records(grasps: GraspSet) -> list[dict]:
             "pose": _list(grasps.poses[k]),
             "approach_tilt": float(grasps.approach_tilts[k]),
             "mu_required": float(grasps.mu_required[k]),
-            "retreat": float(grasps.retreats[k]),
+            "depth_offset": float(grasps.depth_offsets[k]),
         })
     return out
 

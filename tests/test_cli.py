@@ -54,7 +54,9 @@ def test_plan_writes_the_documented_json(body_file, tmp_path, capsys):
     assert g["rank"] == 1 and np.array(g["pose"]).shape == (4, 4)
     pts = np.array(doc["boundary"]["points"])
     i, j = g["indices"]
-    assert np.allclose(g["contacts"], [pts[i], pts[j]])
+    # the boundary points, moved with the grasp along its approach by depth_offset
+    moved = np.array([pts[i], pts[j]]) + g["depth_offset"] * np.array(g["approach_axis"])
+    assert np.allclose(g["contacts"], moved)
     assert doc["candidates"]["count"] > 0 and doc["candidates"]["max_centroid_distance"] > 0
     assert "total" in doc["timing_ms"]
 

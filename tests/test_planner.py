@@ -38,8 +38,9 @@ def test_grasps_fit_the_gripper_and_are_consistent(body_result):
     assert np.allclose(g.scores, 0.75 * g.score_angle + 0.25 * g.score_centroid)
     assert np.allclose(g.score_angle, 100 * (1 - g.thetas.sum(axis=1) / np.pi))
     b = body_result.boundary.points
-    assert np.allclose(g.contacts[:, 0], b[g.indices[:, 0]])
-    assert np.allclose(g.contacts[:, 1], b[g.indices[:, 1]])
+    shift = g.depth_offsets[:, None] * g.approach_axes
+    assert np.allclose(g.contacts[:, 0], b[g.indices[:, 0]] + shift)
+    assert np.allclose(g.contacts[:, 1], b[g.indices[:, 1]] + shift)
     assert np.allclose(g.centers, g.contacts.mean(axis=1))
     for T in g.poses:
         R = T[:3, :3]

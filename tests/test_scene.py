@@ -52,8 +52,11 @@ def test_table_is_removed_and_the_grasp_is_on_the_object(one_object):
     # the grasp's contacts and centre lie on / in the object (world frame)
     assert _inside(g.centers, np.array([-0.04, -0.04, 0.0]), np.array([0.04, 0.04, 0.12])).all()
     assert np.all(g.widths <= 0.9 * U)
-    # approach axes point away from the camera (from the camera toward the object)
-    assert np.all(g.approach_axes @ (sp.result.frame.centroid - T[:3, 3]) > 0)
+    # the paper's approach (tilt 0) points from the camera toward the object; tilted ones are
+    # rotations of it about the closing axis, and none comes from below the table
+    paper = g.approach_tilts == 0
+    assert np.all(g.approach_axes[paper] @ (sp.result.frame.centroid - T[:3, 3]) > 0)
+    assert np.all((g.centers - 0.1 * g.approach_axes)[:, 2] > 0)
 
 
 def test_target_is_nearest_the_optical_axis(three_objects):
