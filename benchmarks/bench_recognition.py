@@ -4,8 +4,8 @@ poses, recognised against all ten.
 
 Prints: the right-model rate, and for the right matches the rate with rotation error <= 5 degrees
 (modulo each model's symmetries) and centroid error <= 5 mm; recognition time per object
-(median) against 10 models; the database build time per model. Also compares RANSAC iteration
-budgets in the same run.
+(median) against 10 models; the database build time per model. Also compares the number of
+independent RANSAC runs per model in the same run.
 
 Run:  python benchmarks/bench_recognition.py [--views 5]
 """
@@ -42,12 +42,13 @@ def main() -> None:
         views = [(name, 1000 + 97 * k + j) for k, name in enumerate(sorted(BUILTIN_MODELS))
                  for j in range(args.views)]
         data = [(name, *single_view(name, seed)) for name, seed in views]
-        for iters in (5000, 20000):
+        for iters, restarts in ((5000, 1), (5000, 2), (5000, 3)):
             right = good = 0
             times, confusions = [], {}
             for name, pts, T, cam in data:
                 t = time.perf_counter()
-                match, _ = recognize(pts, models, viewpoint=cam[:3, 3], ransac_iterations=iters)
+                match, _ = recognize(pts, models, viewpoint=cam[:3, 3], ransac_iterations=iters,
+                                     restarts=restarts)
                 times.append(1000 * (time.perf_counter() - t))
                 got = match.model.name if match else "none"
                 if got != name:
@@ -58,7 +59,7 @@ def main() -> None:
                 et = np.linalg.norm(match.centroid() - (T[:3, :3] @ match.model.centroid + T[:3, 3]))
                 good += er <= np.radians(5) and et <= 0.005
             n = len(data)
-            print(f"RANSAC {iters} iterations: right model {right}/{n} = {100 * right / n:.1f}%; pose "
+            print(f"RANSAC {iters} iterations x {restarts}: right model {right}/{n} = {100 * right / n:.1f}%; pose "
                   f"within 5 deg and 5 mm {good}/{right} = {100 * good / max(right, 1):.1f}% of those; "
                   f"time per object median {statistics.median(times):.0f} ms, max {max(times):.0f} ms")
             print("  confusions: " + (", ".join(f"{k} {v}" for k, v in sorted(confusions.items())) or "none"))

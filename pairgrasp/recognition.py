@@ -224,7 +224,7 @@ def build_database(folder, *, voxel_size: float = 0.005, seed: int = 0, rebuild:
 def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0.0),
               voxel_size: float = 0.005, seed: int = 0,
               min_fitness: float = 0.7, max_rmse: float | None = None,
-              ransac_iterations: int = 5000) -> tuple[Match | None, list]:
+              ransac_iterations: int = 5000, restarts: int = 1) -> tuple[Match | None, list]:
     """The best model for the observed ``points`` (N, 3), seen from ``viewpoint`` (the camera,
     same frame), and its pose, or None when no model
     passes (fitness >= min_fitness, rmse <= max_rmse, default voxel_size). Also returns
@@ -249,12 +249,16 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
         tgt = _pcd(m.points, m.normals)
         tgt_f = reg.Feature()
         tgt_f.data = m.fpfh
-        coarse = reg.registration_ransac_based_on_feature_matching(
-            src, tgt, src_f, tgt_f, True, 1.5 * voxel_size,
-            reg.TransformationEstimationPointToPoint(False), 3,
-            [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
-             reg.CorrespondenceCheckerBasedOnDistance(1.5 * voxel_size)],
-            reg.RANSACConvergenceCriteria(ransac_iterations, 0.999))
+        coarse = None
+        for _ in range(restarts):  # independent RANSAC runs; the best consensus is kept
+            run = reg.registration_ransac_based_on_feature_matching(
+                src, tgt, src_f, tgt_f, True, 1.5 * voxel_size,
+                reg.TransformationEstimationPointToPoint(False), 3,
+                [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
+                 reg.CorrespondenceCheckerBasedOnDistance(1.5 * voxel_size)],
+                reg.RANSACConvergenceCriteria(ransac_iterations, 0.999))
+            if coarse is None or (run.fitness, -run.inlier_rmse) > (coarse.fitness, -coarse.inlier_rmse):
+                coarse = run
         fine = reg.registration_icp(src, tgt, dist, coarse.transformation,
                                     reg.TransformationEstimationPointToPlane(),
                                     reg.ICPConvergenceCriteria(max_iteration=40))
