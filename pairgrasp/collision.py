@@ -63,7 +63,8 @@ def pose_from_axes(center: np.ndarray, closing: np.ndarray, approach: np.ndarray
 
 
 def first_free(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gripper, *,
-               clearance: float, approach_distance: float, contact_radius: float) -> int | None:
+               clearance: float, approach_distance: float, contact_radius: float,
+               batch: int = 24) -> int | None:
     """Index of the first collision-free pose of (t, 4, 4) (one contact pair, its approaches in
     order of preference; contacts (t, 2, 3)), or None. The first pose is tried alone, since it is
     usually free."""
@@ -71,10 +72,14 @@ def first_free(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
     contacts = np.broadcast_to(contacts, (len(poses), 2, 3))
     if free_poses(obstacles, poses[:1], contacts[:1], gripper, **kw)[0]:
         return 0
-    if len(poses) == 1:
-        return None
-    rest = free_poses(obstacles, poses[1:], contacts[1:], gripper, **kw)
-    return 1 + int(np.argmax(rest)) if rest.any() else None
+    start = 1
+    while start < len(poses):  # then in batches, so that a free pose early on ends the search
+        stop = min(len(poses), start + batch)
+        free = free_poses(obstacles, poses[start:stop], contacts[start:stop], gripper, **kw)
+        if free.any():
+            return start + int(np.argmax(free))
+        start = stop
+    return None
 
 
 def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gripper, *,
@@ -108,7 +113,45 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
             inside = np.zeros(q.shape[:2], dtype=bool)
             for lo, hi in boxes:
                 inside |= np.all((q >= lo) & (q <= hi), axis=-1)
-            d = np.linalg.norm(pts[None, :, None, :] - contacts[where][:, None, :, :], axis=-1)
-            inside &= d.min(axis=2) > contact_radius
-            free[where[inside.any(axis=1)]] = False
+            f_idx, n_idx = np.nonzero(inside)                                # only the hits:
+            d = np.linalg.norm(pts[n_idx, None, :] - contacts[where][f_idx], axis=-1)
+            real = d.min(axis=1) > contact_radius                           # not a contact region
+            free[where[np.unique(f_idx[real])]] = False
     return free
+
+
+def reachable_pose(obstacles: Obstacles, center: np.ndarray, closing: np.ndarray,
+                   approach: np.ndarray, contacts: np.ndarray, gripper, cp, surface=None):
+    """The gripper pose for one contact pair: (T (4, 4), tilt, depth_offset), or None.
+
+    The approaches (``approach`` rotated about ``closing`` by cp.tilts, in that order) are tried
+    at the mid-depth contacts; the first free one is then pushed as deep along itself as
+    cp.depth_offsets allow (deepest first) while it stays free. Shallower offsets (< 0) are tried,
+    nearest first, only when no approach is free at mid-depth, and only where both moved contacts
+    stay within contact_radius of the ``surface`` k-d tree (the object's cloud).
+    """
+    kw = dict(clearance=cp.clearance, approach_distance=cp.approach_distance,
+              contact_radius=cp.contact_radius)
+    dirs = tilted_approaches(closing, approach, cp.tilts)
+    base = pose_from_axes(center, closing, dirs)
+    first = first_free(obstacles, base, contacts, gripper, **kw)
+    if first is not None:
+        z = dirs[first]
+        for off in sorted((o for o in cp.depth_offsets if o > 0), reverse=True):
+            T = pose_from_axes(center + off * z, closing, z)
+            if free_poses(obstacles, T, contacts + off * z, gripper, **kw)[0]:
+                return T[0], float(cp.tilts[first]), float(off)
+        return base[first], float(cp.tilts[first]), 0.0
+    for off in sorted((o for o in cp.depth_offsets if o < 0), reverse=True):
+        moved = contacts[None] + off * dirs[:, None, :]
+        ok = np.ones(len(dirs), dtype=bool)
+        if surface is not None:
+            ok = (surface.query(moved.reshape(-1, 3), k=1)[0].reshape(-1, 2) <= cp.contact_radius).all(axis=1)
+        keep = np.flatnonzero(ok)
+        if not len(keep):
+            continue
+        cand = pose_from_axes(center + off * dirs[keep], closing, dirs[keep])
+        hit = first_free(obstacles, cand, moved[keep], gripper, **kw)
+        if hit is not None:
+            return cand[hit], float(cp.tilts[keep[hit]]), float(off)
+    return None

@@ -151,14 +151,14 @@ class CollisionParams:
     tilts : radians, approach directions tried, as rotations about the closing axis of the
         principal plane's normal (camera side): tried in this order, the first collision-free one
         is taken. The default tries 0, then +-15 ... +-90 degrees, then the opposite side.
-    depth_offsets : metres along the approach, tried in this order for every approach
-        direction before the next: how much deeper (> 0) or shallower (< 0) than the mid-depth
-        contacts the grasp may go; the contacts move with it. Deeper grasps put more of the pads
-        on the object, and the collision test (the table plane included) keeps them off the
-        table. A shallower one must keep both contacts within contact_radius of the cloud.
-        Measured in the simulation benchmark (combined, hand mode, 218 trials each): (0.03, 0.02,
-        0.01, 0) gave 79.8% (seed 0) and 85.8% (seed 1000) against 78.0% and 83.0% with (0,);
-        shallower grasps (up to -0.04) dropped more: 60.6% against 80.7% (109 trials, seed 100).
+    depth_offsets : metres along the approach: once an approach is free at the mid-depth
+        contacts, the grasp is pushed as deep as these allow (deepest first) while it stays free;
+        the contacts move with it. Deeper grasps put more of the pads on the object, and the
+        collision test (the table plane included) keeps them off the table. Negative values
+        (shallower) are tried, nearest first, only when no approach is free at mid-depth, and
+        only while both contacts stay within contact_radius of the cloud. Measured in the
+        simulation benchmark (hand mode, 218 trials, seed 0; see the README): shallower grasps
+        (up to -0.04) dropped more: 60.6% against 80.7% (109 trials, seed 100).
     """
 
     enabled: bool = True

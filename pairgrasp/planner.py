@@ -15,7 +15,7 @@ from scipy.spatial import cKDTree
 from .boundary import Outline, extract_outline, min_outline_width
 from .config import STRATEGIES, PlanParams
 from .errors import InvalidCloud, NoGraspFound
-from .collision import Obstacles, first_free, pose_from_axes, tilted_approaches
+from .collision import Obstacles, reachable_pose
 from .frame import ObjectFrame, principal_frame
 from .grasps import GraspSet
 from .io import as_points, finite_points
@@ -242,36 +242,17 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
             pose = grasp_poses(p_i[None], p_j[None], approach, frame.axes[:2])
             tilt, back, T = 0.0, 0.0, pose["poses"][0]
             if obstacles is not None:
-                x, z0 = pose["closing_axes"][0], pose["approach_axes"][0]
-                dirs = tilted_approaches(x, z0, cp.tilts)                     # (t, 3)
-                deeper = np.asarray(cp.depth_offsets)                         # (r,)
-                # every approach at the first depth, then every approach at the next, ...
-                shift = deeper[:, None, None] * dirs[None, :, :]              # (r, t, 3)
-                cand = pose_from_axes(pose["centers"][0] + shift.reshape(-1, 3), x,
-                                      np.tile(dirs, (len(deeper), 1)))
-                contacts = np.stack([p_i, p_j])[None] + shift.reshape(-1, 1, 3)
-                # a shallower grasp must still close on the object: both moved contacts next to
-                # a point of the cloud (deeper ones are kept off the table by the collision test)
-                on_object = (surface.query(contacts.reshape(-1, 3), k=1)[0].reshape(-1, 2)
-                             <= cp.contact_radius).all(axis=1)
-                on_object |= np.repeat(deeper >= 0, len(dirs))
-                keep = np.flatnonzero(on_object)
                 n_checked += 1
-                first = None
-                if len(keep):
-                    first = first_free(obstacles, cand[keep], contacts[keep], params.gripper,
-                                       clearance=cp.clearance, approach_distance=cp.approach_distance,
-                                       contact_radius=cp.contact_radius)
-                    first = None if first is None else int(keep[first])
-                if first is None:
+                found = reachable_pose(obstacles, pose["centers"][0], pose["closing_axes"][0],
+                                       pose["approach_axes"][0], np.stack([p_i, p_j]),
+                                       params.gripper, cp, surface)
+                if found is None:
                     collided += 1
                     if "closest_miss" not in diag:
                         diag["closest_miss"] = (f"the best of them, pair ({i}, {j}) with score "
                                                 f"{ranking[r]:.2f}, width {pose['widths'][0]:.4f} m")
                     continue
-                tilt = float(cp.tilts[first % len(dirs)])
-                back = float(deeper[first // len(dirs)])
-                T = cand[first]
+                T, tilt, back = found
             rows.append((best[r], th_i[r], th_j[r], ranking[r], tilt, T, back))
             if len(rows) == k:
                 break
