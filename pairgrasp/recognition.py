@@ -238,7 +238,6 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
         return None, []
     src, src_f = features(obs, voxel_size)
     dist = 2.0 * voxel_size
-    from concurrent.futures import ThreadPoolExecutor
 
     from scipy.spatial import cKDTree
 

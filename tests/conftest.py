@@ -1,5 +1,4 @@
 """Seeded synthetic clouds shared by the tests."""
-import numpy as np
 import pytest
 
 from pairgrasp.shapes import box, revolving_body_cloud, sample_surface

@@ -110,7 +110,7 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
 
 def execute(world, params: PlanParams, T: np.ndarray, *, mode: str = "hand") -> tuple[str, str]:
     """Pre-grasp, straight approach, close, lift, shake. Returns (outcome, detail)."""
-    from .arm import Arm, Unreachable
+    from .arm import Unreachable
 
     try:
         return _execute(world, params, T, mode)
