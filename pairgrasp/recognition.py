@@ -279,11 +279,16 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
                    "rmse": float(np.sqrt(np.mean(e[inl] ** 2))) if inl.any() else 0.0,
                    "coverage": float(np.mean(d <= dist))}
 
-    # Open3D's RANSAC draws from one global generator: seeding it once and registering the models
-    # in a fixed order on one thread keeps the result reproducible; the two cores work inside
-    # Open3D's parallel RANSAC.
+    # Open3D's RANSAC draws from one global generator: seeding it once, registering the models in
+    # a fixed order and letting Open3D use one thread keeps the result the same whatever else the
+    # machine is doing (its parallel RANSAC interleaves the draws differently under load).
     o3d.utility.random.seed(int(seed))
-    results = [register(m) for m in models]
+    threads = o3d.utility.get_max_threads()
+    o3d.utility.set_max_threads(1)
+    try:
+        results = [register(m) for m in models]
+    finally:
+        o3d.utility.set_max_threads(threads)
     table = [row for _, row in results]
     passing = [k for k, (_, row) in enumerate(results)
                if row["fitness"] >= min_fitness and 0 < row["rmse"] <= max_rmse]
