@@ -44,7 +44,8 @@ def _add_planning_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--hull", choices=HULLS, help="outline: concave (default) or convex hull")
     g.add_argument("--concave-ratio", type=float, help="shapely concave_hull ratio in [0, 1] (default 0.1)")
     g.add_argument("--normals", dest="normal_source", choices=NORMAL_SOURCES,
-                   help="normals from the full cloud (default) or along the outline")
+                   help="auto (default: the cloud's for object clouds, the outline's for single "
+                        "views), cloud, or outline")
     g.add_argument("--normal-k", type=int, help="neighbours for cloud normals (default 30)")
     g.add_argument("--outline-k", type=int, help="neighbours for outline normals (default 5)")
     g.add_argument("--viewpoint", type=_triple, metavar="X,Y,Z",
