@@ -42,13 +42,13 @@ def main() -> None:
         views = [(name, 1000 + 97 * k + j) for k, name in enumerate(sorted(BUILTIN_MODELS))
                  for j in range(args.views)]
         data = [(name, *single_view(name, seed)) for name, seed in views]
-        for iters, restarts in ((5000, 1), (5000, 2), (5000, 3)):
+        for iters, restarts, recheck in ((5000, 1, 0), (5000, 1, 3), (5000, 3, 0)):
             right = good = 0
             times, confusions = [], {}
             for name, pts, T, cam in data:
                 t = time.perf_counter()
                 match, _ = recognize(pts, models, viewpoint=cam[:3, 3], ransac_iterations=iters,
-                                     restarts=restarts)
+                                     restarts=restarts, recheck=recheck)
                 times.append(1000 * (time.perf_counter() - t))
                 got = match.model.name if match else "none"
                 if got != name:
@@ -59,7 +59,7 @@ def main() -> None:
                 et = np.linalg.norm(match.centroid() - (T[:3, :3] @ match.model.centroid + T[:3, 3]))
                 good += er <= np.radians(5) and et <= 0.005
             n = len(data)
-            print(f"RANSAC {iters} iterations x {restarts}: right model {right}/{n} = {100 * right / n:.1f}%; pose "
+            print(f"RANSAC {iters} iterations x {restarts}, {recheck} best re-tried: right model {right}/{n} = {100 * right / n:.1f}%; pose "
                   f"within 5 deg and 5 mm {good}/{right} = {100 * good / max(right, 1):.1f}% of those; "
                   f"time per object median {statistics.median(times):.0f} ms, max {max(times):.0f} ms")
             print("  confusions: " + (", ".join(f"{k} {v}" for k, v in sorted(confusions.items())) or "none"))

@@ -224,7 +224,8 @@ def build_database(folder, *, voxel_size: float = 0.005, seed: int = 0, rebuild:
 def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0.0),
               voxel_size: float = 0.005, seed: int = 0,
               min_fitness: float = 0.7, max_rmse: float | None = None,
-              ransac_iterations: int = 5000, restarts: int = 1) -> tuple[Match | None, list]:
+              ransac_iterations: int = 5000, restarts: int = 1,
+              recheck: int = 3) -> tuple[Match | None, list]:
     """The best model for the observed ``points`` (N, 3), seen from ``viewpoint`` (the camera,
     same frame), and its pose, or None when no model
     passes (fitness >= min_fitness, rmse <= max_rmse, default voxel_size). Also returns
@@ -244,12 +245,12 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
     obs_tree = cKDTree(obs)
     tight = 1.25 * voxel_size
 
-    def register(m: Model):
+    def register(m: Model, runs: int):
         tgt = _pcd(m.points, m.normals)
         tgt_f = reg.Feature()
         tgt_f.data = m.fpfh
         coarse = None
-        for _ in range(restarts):  # independent RANSAC runs; the best consensus is kept
+        for _ in range(runs):  # independent RANSAC runs; the best consensus is kept
             run = reg.registration_ransac_based_on_feature_matching(
                 src, tgt, src_f, tgt_f, True, 1.5 * voxel_size,
                 reg.TransformationEstimationPointToPoint(False), 3,
@@ -286,7 +287,16 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
     threads = o3d.utility.get_max_threads()
     o3d.utility.set_max_threads(1)
     try:
-        results = [register(m) for m in models]
+        results = [register(m, restarts) for m in models]
+        # RANSAC on near-planar features sometimes misses the right alignment: give the few
+        # best-fitting models more tries, and keep each one's better result
+        order = sorted(range(len(models)), key=lambda k: -results[k][1]["fitness"])
+        top_fit = results[order[0]][1]["fitness"]
+        for k in [k for k in order[:recheck] if results[k][1]["fitness"] >= top_fit - 0.15]:
+            again = register(models[k], 2)
+            if (again[1]["fitness"], again[1]["coverage"]) > (results[k][1]["fitness"],
+                                                              results[k][1]["coverage"]):
+                results[k] = again
     finally:
         o3d.utility.set_max_threads(threads)
     table = [row for _, row in results]
