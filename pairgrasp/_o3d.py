@@ -13,3 +13,16 @@ except ImportError as exc:  # pragma: no cover - depends on the machine
 o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
 
 __all__ = ["o3d"]
+
+
+class one_thread:
+    """Run Open3D on one thread inside the block: its parallel RANSAC loops interleave their random
+    draws differently from run to run, so only one thread gives the same answer for the same seed."""
+
+    def __enter__(self):
+        self._threads = o3d.utility.get_max_threads()
+        o3d.utility.set_max_threads(1)
+
+    def __exit__(self, *exc):
+        o3d.utility.set_max_threads(self._threads)
+        return False

@@ -283,10 +283,10 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
     # Open3D's RANSAC draws from one global generator: seeding it once, registering the models in
     # a fixed order and letting Open3D use one thread keeps the result the same whatever else the
     # machine is doing (its parallel RANSAC interleaves the draws differently under load).
-    o3d.utility.random.seed(int(seed))
-    threads = o3d.utility.get_max_threads()
-    o3d.utility.set_max_threads(1)
-    try:
+    from ._o3d import one_thread
+
+    with one_thread():
+        o3d.utility.random.seed(int(seed))
         results = [register(m, restarts) for m in models]
         # RANSAC on near-planar features sometimes misses the right alignment: give the few
         # best-fitting models more tries, and keep each one's better result
@@ -297,8 +297,6 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
             if (again[1]["fitness"], again[1]["coverage"]) > (results[k][1]["fitness"],
                                                               results[k][1]["coverage"]):
                 results[k] = again
-    finally:
-        o3d.utility.set_max_threads(threads)
     table = [row for _, row in results]
     passing = [k for k, (_, row) in enumerate(results)
                if row["fitness"] >= min_fitness and 0 < row["rmse"] <= max_rmse]

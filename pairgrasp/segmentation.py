@@ -81,14 +81,17 @@ def fit_plane(points: np.ndarray, viewpoint: np.ndarray, *, distance: float, ite
     RANSAC runs on a seeded random subset of at most ``max_points`` points (a dominant plane is
     found as surely from a few thousand points as from all, at a fraction of the cost); Open3D
     refines the model on the subset's inliers by least squares."""
+    from ._o3d import one_thread
+
     o3d = _o3d()
-    o3d.utility.random.seed(int(seed))
     sample = points
     if len(points) > max_points:
         rng = np.random.default_rng(seed)
         sample = points[np.sort(rng.choice(len(points), size=max_points, replace=False))]
-    model, _ = _pcd(sample).segment_plane(distance_threshold=distance, ransac_n=3,
-                                          num_iterations=int(iterations))
+    with one_thread():  # seeded, and one thread: the same plane every time
+        o3d.utility.random.seed(int(seed))
+        model, _ = _pcd(sample).segment_plane(distance_threshold=distance, ransac_n=3,
+                                              num_iterations=int(iterations))
     plane = np.asarray(model, dtype=np.float64)
     norm = np.linalg.norm(plane[:3])
     if not np.isfinite(plane).all() or norm == 0:
