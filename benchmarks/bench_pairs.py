@@ -22,11 +22,10 @@ import time
 import tracemalloc
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
 
 from pairgrasp.pairs import pair_blocks
 from pairgrasp.scoring import best_pairs, score_candidates
-from pairgrasp.shapes import REVOLVING_BODY_PROFILE
+from pairgrasp.shapes import REVOLVING_BODY_PROFILE, profile_radius
 
 U = 0.085
 MAX_WIDTH = 0.9 * U
@@ -37,7 +36,7 @@ def outline(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     normals, scaled so that about 1/3 of the pairs are <= 0.9u. Returns points, normals, centroid."""
     prof = np.asarray(REVOLVING_BODY_PROFILE)
     z = np.linspace(prof[0, 0], prof[-1, 0], 4000)
-    r = PchipInterpolator(prof[:, 0], prof[:, 1])(z)
+    r = profile_radius(prof, z)
     ring = np.concatenate([np.c_[r, z], [[0.0, z[-1]]], np.c_[-r[::-1], z[::-1]], [[0.0, z[0]]]])
     seg = np.linalg.norm(np.diff(ring, axis=0, append=ring[:1]), axis=1)
     s = np.concatenate([[0.0], np.cumsum(seg)])

@@ -12,7 +12,17 @@ except ImportError as exc:  # pragma: no cover - depends on the machine
 
 o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
 
-__all__ = ["o3d"]
+__all__ = ["o3d", "to_pcd", "one_thread"]
+
+
+def to_pcd(points, normals=None):
+    """An Open3D PointCloud of (N, 3) points (and normals), as float64."""
+    import numpy as np
+
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
+    if normals is not None:
+        pcd.normals = o3d.utility.Vector3dVector(np.asarray(normals, dtype=np.float64))
+    return pcd
 
 
 class one_thread:

@@ -20,14 +20,24 @@ from .gripper import PRESETS
 EXIT_ERROR = 2
 
 
-def _triple(text: str) -> tuple[float, float, float]:
-    try:
-        vals = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected X,Y,Z in metres, got {text!r}") from None
-    if len(vals) != 3:
-        raise argparse.ArgumentTypeError(f"expected three comma-separated numbers, got {text!r}")
-    return vals  # type: ignore[return-value]
+def _floats(names: str):
+    """An argparse type for comma-separated numbers, one per name in ``names`` ("X,Y,Z")."""
+    count = len(names.split(","))
+
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            vals = tuple(float(v) for v in text.split(","))
+        except ValueError:
+            vals = ()
+        if len(vals) != count:
+            raise argparse.ArgumentTypeError(f"expected {names} in metres, got {text!r}")
+        return vals
+
+    return parse
+
+
+_triple = _floats("X,Y,Z")
+_box = _floats("xmin,ymin,zmin,xmax,ymax,zmax")
 
 
 def _add_planning_options(p: argparse.ArgumentParser) -> None:
@@ -62,16 +72,6 @@ def _add_planning_options(p: argparse.ArgumentParser) -> None:
                    help="straight approach from the pre-grasp pose, metres (default 0.10)")
 
 
-def _box(text: str) -> tuple[float, ...]:
-    try:
-        vals = tuple(float(v) for v in text.split(","))
-    except ValueError:
-        vals = ()
-    if len(vals) != 6:
-        raise argparse.ArgumentTypeError(f"expected xmin,ymin,zmin,xmax,ymax,zmax in metres, got {text!r}")
-    return vals
-
-
 def _add_scene_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("scene input (depth image or scene cloud)")
     g.add_argument("--intrinsics", metavar="FILE",
@@ -81,7 +81,6 @@ def _add_scene_options(p: argparse.ArgumentParser) -> None:
                         "grasps are then reported in the world frame")
     g.add_argument("--segmented", action="store_true",
                    help="the cloud is one object already: skip plane removal, denoising, clustering")
-    g.add_argument("--all-objects", action="store_true", help="plan on every cluster, a grasp list each")
     g.add_argument("--workspace", type=_box, metavar="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX",
                    help="crop box in the scene frame (world with --extrinsic), metres")
     g.add_argument("--voxel-size", type=float, help="voxel grid edge, metres (default 0.004; 0 = off)")
@@ -124,6 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write the boundary points and normals into the JSON")
     p.add_argument("--json", metavar="OUT.json", help="write the plan as JSON (schema pairgrasp.plan/1)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument("--all-objects", action="store_true", help="plan on every cluster, a grasp list each")
     p.add_argument("--format", choices=FORMATS,
                    help="also export the grasps: graspnet (GraspNet-1Billion 17-column .npy) or "
                         "poses (4x4 matrices, .npy or .json); needs --export")
@@ -136,10 +136,11 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scene_options(p)
 
     c = sub.add_parser("compare", help="the paper's Table 2: top 5 pairs of each strategy")
-    c.add_argument("cloud", metavar="CLOUD")
+    c.add_argument("cloud", metavar="INPUT", help="as for plan: an object or scene cloud, or a depth image")
     c.add_argument("--top-k", type=int, default=5, help="pairs per strategy (default 5)")
     c.add_argument("--plot", metavar="OUT.png", help="the three strategies' A, B, C as grouped bars")
     _add_planning_options(c)
+    _add_scene_options(c)
 
     v = sub.add_parser("view", help="an interactive 3D page of a plan JSON")
     v.add_argument("plan_json", metavar="PLAN.json")
@@ -265,13 +266,10 @@ def load_scene(args, params: PlanParams):
     return scene_from_cloud(load_cloud(path), T_world_camera=T, viewpoint=params.viewpoint)
 
 
-def cmd_plan(args) -> int:
-    from .report import grasp_table, scene_document, write_json
+def run_planner(args, params: PlanParams, *, all_objects: bool = False):
+    """Load the input named on the command line and plan on it: (scene, ScenePlan, load ms)."""
     from .scene import plan_scene
 
-    params = params_from_args(args)
-    if bool(args.format) != bool(args.export):
-        raise InvalidParameter("--format and --export go together (e.g. --format graspnet --export g.npy)")
     t0 = time.perf_counter()
     scene = load_scene(args, params)
     load_ms = 1000.0 * (time.perf_counter() - t0)
@@ -280,9 +278,19 @@ def cmd_plan(args) -> int:
         from .recognition import build_database
 
         models, _ = build_database(args.models)
-    sp = plan_scene(scene, params, segmented=args.segmented, all_objects=args.all_objects,
+    sp = plan_scene(scene, params, segmented=args.segmented, all_objects=all_objects,
                     models=models)
     sp.timing_ms["load"] = load_ms
+    return scene, sp, load_ms
+
+
+def cmd_plan(args) -> int:
+    from .report import grasp_table, scene_document, write_json
+
+    params = params_from_args(args)
+    if bool(args.format) != bool(args.export):
+        raise InvalidParameter("--format and --export go together (e.g. --format graspnet --export g.npy)")
+    scene, sp, load_ms = run_planner(args, params, all_objects=args.all_objects)
     if not args.quiet:
         print(f"{args.cloud}: {scene.points.shape[0]} input points, mode {sp.mode}, "
               f"{sp.n_clusters} cluster(s), frame {sp.frame}, "
@@ -325,12 +333,10 @@ def cmd_plan(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from .io import load_cloud
-    from .planner import plan
     from .report import compare_table
 
     params = params_from_args(args)
-    result = plan(load_cloud(args.cloud), params=params)
+    result = run_planner(args, params)[1].result      # the same input path as plan
     print(f"{args.cloud}: {len(result.candidates)} candidate pairs, "
           f"D = {result.candidates.d_max:.4f} m")
     print(compare_table(result, args.top_k))

@@ -13,6 +13,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .gripper import box_corners, gripper_boxes
+from .segmentation import voxel_downsample
 
 
 @dataclass(frozen=True)
@@ -34,11 +35,8 @@ class Obstacles:
         a few millimetres are far below the clearance, and the check gets proportionally faster."""
         pts = np.ascontiguousarray(points, dtype=np.float64)
         pts = pts[np.isfinite(pts).all(axis=1)]
-        if voxel_size > 0 and len(pts) > 2000:
-            from ._o3d import o3d
-
-            pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
-            pts = np.asarray(pcd.voxel_down_sample(voxel_size).points)
+        if len(pts) > 2000:
+            pts = voxel_downsample(pts, voxel_size)
         return cls(points=pts, plane=None if plane is None else np.asarray(plane, dtype=float),
                    tree=cKDTree(pts) if len(pts) else None)
 

@@ -70,8 +70,9 @@ def save_cloud(path: str | Path, points: np.ndarray) -> None:
         return
     if suffix not in CLOUD_SUFFIXES:
         raise CloudFileError(f"unknown cloud file extension {path.suffix!r}; expected one of {CLOUD_SUFFIXES}")
-    o3d = _open3d()
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    from ._o3d import o3d, to_pcd
+
+    pcd = to_pcd(points)
     if not o3d.io.write_point_cloud(str(path), pcd, write_ascii=suffix == ".xyz"):
         raise CloudFileError(f"cannot write {path}")
 

@@ -232,7 +232,9 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                   max_contact_angle=sc.contact_angle_limit)
     m = k if obstacles is None else max(4 * k, 40)
     rows, checked, collided, n_checked = [], 0, 0, 0
-    surface = cKDTree(cloud) if obstacles is not None else None
+    # the cloud's k-d tree is only needed to keep shallower re-posed grasps on the object
+    shallower = obstacles is not None and any(o < 0 for o in cp.depth_offsets)
+    surface = cKDTree(cloud) if shallower else None
     while True:
         best, th_i, th_j, ranking = best_pairs(scores, outline.points, normals, frame.centroid,
                                                strategy, m, **kwargs)

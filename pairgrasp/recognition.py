@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import PairgraspError
+from .segmentation import drop_invalid, voxel_downsample
 
 CACHE_NAME = ".pairgrasp-models.npz"
 CACHE_VERSION = 1
@@ -81,11 +82,9 @@ def _o3d():
 
 
 def _pcd(points, normals=None):
-    o3d = _o3d()
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
-    if normals is not None:
-        pcd.normals = o3d.utility.Vector3dVector(np.asarray(normals, dtype=np.float64))
-    return pcd
+    from ._o3d import to_pcd
+
+    return to_pcd(points, normals)
 
 
 def features(points: np.ndarray, voxel_size: float, *, normals=None):
@@ -163,7 +162,7 @@ def _load_model(path: Path, voxel_size: float, seed: int) -> tuple[np.ndarray, n
         c, kind = None, "surface"
     if len(pts) == 0:
         raise ModelDatabaseError(f"unreadable model {path.name}: no triangles and no points")
-    pts = np.asarray(_pcd(pts).voxel_down_sample(voxel_size).points)
+    pts = voxel_downsample(pts, voxel_size)
     if len(pts) < MIN_MODEL_POINTS:
         raise ModelDatabaseError(
             f"model {path.name} has too few points ({len(pts)} at voxel_size {voxel_size} m; "
@@ -234,7 +233,7 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
     reg = o3d.pipelines.registration
     max_rmse = voxel_size if max_rmse is None else max_rmse
     viewpoint = np.asarray(viewpoint, dtype=np.float64)
-    obs = np.asarray(_pcd(points[np.isfinite(points).all(axis=1)]).voxel_down_sample(voxel_size).points)
+    obs = voxel_downsample(drop_invalid(points), voxel_size)
     if len(obs) < MIN_MODEL_POINTS:
         return None, []
     src, src_f = features(obs, voxel_size)

@@ -220,8 +220,9 @@ def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, cent
                max_contact_angle: float = np.pi / 2):
     """The k best feasible pairs under ``strategy``, exactly ranked.
 
-    A pair is feasible when its outward normals oppose and theta_max <= max_contact_angle. Returns (index into the candidates
-    (k,) int64, exact theta_i (k,), exact theta_j (k,), exact ranking score (k,)), best first.
+    A pair is feasible when its outward normals oppose and theta_max <= max_contact_angle.
+    Returns (index into the candidates (k,) int64, exact theta_i (k,), exact theta_j (k,), exact
+    ranking score (k,)), best first.
     """
     w_a, w_b = {"angle": (1.0, 0.0), "centroid": (0.0, 1.0)}.get(
         strategy, (weight_angle, weight_centroid))
@@ -239,18 +240,15 @@ def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, cent
     cand = _at_least(*args, kth - margin)
     if len(cand) == 0:
         return empty
-    pi_, pj_ = scores.pairs[cand, 0], scores.pairs[cand, 1]
-    th_i, th_j = pair_angles(points[pi_], points[pj_], normals[pi_], normals[pj_])
-    feasible = (np.maximum(th_i, th_j) <= max_contact_angle) & opposed(
-        points[pi_], points[pj_], normals[pi_], normals[pj_])
-    if np.count_nonzero(feasible) < k:
+    best = best_pairs_exact(scores, points, normals, cand, w_a, w_b, max_contact_angle, k)
+    if len(best[0]) < k:
         # the exact angles may have pushed pairs at the feasibility limit out: rank every pair
         # that the fast pass found feasible
         everything = _at_least(*args, -np.finfo(np.float64).max)
         if len(everything) > len(cand):
             return best_pairs_exact(scores, points, normals, everything, w_a, w_b,
                                     max_contact_angle, k)
-    return best_pairs_exact(scores, points, normals, cand, w_a, w_b, max_contact_angle, k)
+    return best
 
 
 def best_pairs_exact(scores: PairScores, points, normals, cand, w_a, w_b, max_contact_angle, k):

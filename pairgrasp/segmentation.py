@@ -32,8 +32,9 @@ def _o3d():
 
 
 def _pcd(points: np.ndarray):
-    o3d = _o3d()
-    return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points))
+    from ._o3d import to_pcd
+
+    return to_pcd(points)
 
 
 # ---------------------------------------------------------------------------- 1. invalid, crop

@@ -16,6 +16,13 @@ REVOLVING_BODY_PROFILE = (
 )
 
 
+def profile_radius(profile, z) -> np.ndarray:
+    """The radius r(z) of a revolving body's (z, r) control points (metres), PCHIP-interpolated
+    (monotone between control points: no overshoot)."""
+    prof = np.asarray(profile, dtype=np.float64)
+    return PchipInterpolator(prof[:, 0], prof[:, 1])(z)
+
+
 def lathe(profile, *, segments: int = 96, rings: int = 120):
     """A closed revolving body about z from (z, r) control points (metres), PCHIP-interpolated.
 
@@ -23,7 +30,7 @@ def lathe(profile, *, segments: int = 96, rings: int = 120):
     """
     prof = np.asarray(profile, dtype=np.float64)
     z = np.linspace(prof[0, 0], prof[-1, 0], rings)
-    r = PchipInterpolator(prof[:, 0], prof[:, 1])(z)
+    r = profile_radius(prof, z)
     phi = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
     verts = np.stack([np.outer(r, np.cos(phi)), np.outer(r, np.sin(phi)),
                       np.repeat(z[:, None], segments, axis=1)], axis=-1).reshape(-1, 3)

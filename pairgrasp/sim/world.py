@@ -85,12 +85,11 @@ def _mesh_body(cid, vertices, faces, parts, color):
 
 def _lathe_parts(profile_mesh_scale: float, slices: int = 24):
     """Cylinder slices approximating the revolving body (for its collision shape)."""
-    from ..shapes import REVOLVING_BODY_PROFILE
-    from scipy.interpolate import PchipInterpolator
+    from ..shapes import REVOLVING_BODY_PROFILE, profile_radius
 
     prof = np.asarray(REVOLVING_BODY_PROFILE)
     edges = np.linspace(prof[0, 0], prof[-1, 0], slices + 1)
-    r = PchipInterpolator(prof[:, 0], prof[:, 1])(0.5 * (edges[1:] + edges[:-1]))
+    r = profile_radius(prof, 0.5 * (edges[1:] + edges[:-1]))
     s = profile_mesh_scale
     return [("cylinder", (0.0, 0.0, s * 0.5 * (a + b)), s * ri, s * (b - a))
             for a, b, ri in zip(edges[:-1], edges[1:], r)]
