@@ -4,10 +4,10 @@ poses, recognised against all ten.
 
 Prints: the right-model rate, and for the right matches the rate with rotation error <= 5 degrees
 (modulo each model's symmetries) and centroid error <= 5 mm; recognition time per object
-(median) against 10 models; the database build time per model. Also compares the number of
-independent RANSAC runs per model in the same run.
+(median) against 10 models; the database build time per model. Also compares, in the same run,
+the defaults with no axis hypotheses and with no re-tries.
 
-Run:  python benchmarks/bench_recognition.py [--views 5]
+Run:  python benchmarks/bench_recognition.py [--views 10]
 """
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ from pairgrasp.shapes import BUILTIN_MODELS, write_builtin_models  # noqa: E402
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--views", type=int, default=5, help="views per model")
+    ap.add_argument("--views", type=int, default=10, help="views per model")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         write_builtin_models(d)
@@ -42,13 +42,14 @@ def main() -> None:
         views = [(name, 1000 + 97 * k + j) for k, name in enumerate(sorted(BUILTIN_MODELS))
                  for j in range(args.views)]
         data = [(name, *single_view(name, seed)) for name, seed in views]
-        for iters, restarts, recheck in ((5000, 1, 0), (5000, 1, 3), (5000, 3, 0)):
+        variants = (("defaults", {}), ("no axis hypotheses", {"axis_hypotheses": False}),
+                    ("no re-tries", {"recheck": 0}))
+        for label, kwargs in variants:
             right = good = 0
             times, confusions = [], {}
             for name, pts, T, cam in data:
                 t = time.perf_counter()
-                match, _ = recognize(pts, models, viewpoint=cam[:3, 3], ransac_iterations=iters,
-                                     restarts=restarts, recheck=recheck)
+                match, _ = recognize(pts, models, viewpoint=cam[:3, 3], **kwargs)
                 times.append(1000 * (time.perf_counter() - t))
                 got = match.model.name if match else "none"
                 if got != name:
@@ -59,7 +60,7 @@ def main() -> None:
                 et = np.linalg.norm(match.centroid() - (T[:3, :3] @ match.model.centroid + T[:3, 3]))
                 good += er <= np.radians(5) and et <= 0.005
             n = len(data)
-            print(f"RANSAC {iters} iterations x {restarts}, {recheck} best re-tried: right model {right}/{n} = {100 * right / n:.1f}%; pose "
+            print(f"{label}: right model {right}/{n} = {100 * right / n:.1f}%; pose "
                   f"within 5 deg and 5 mm {good}/{right} = {100 * good / max(right, 1):.1f}% of those; "
                   f"time per object median {statistics.median(times):.0f} ms, max {max(times):.0f} ms")
             print("  confusions: " + (", ".join(f"{k} {v}" for k, v in sorted(confusions.items())) or "none"))

@@ -68,7 +68,8 @@ def test_bad_model_folders(tmp_path):
 
 
 def test_recognition_on_a_fixed_set_of_views(db):
-    """Twenty views, two per model: the right model and pose for most of them (the measured rates
+    """Twenty views, two per model: the issue's targets, the right model in at least 90% of the
+    views and, of those, the pose within 5 degrees and 5 mm in at least 90% (the measured rates
     over more views are in benchmarks/bench_recognition.py)."""
     _, models, _ = db
     right, good_pose = 0, 0
@@ -84,8 +85,8 @@ def test_recognition_on_a_fixed_set_of_views(db):
             err_r = rotation_error(match.pose[:3, :3], T[:3, :3], sym)
             err_t = np.linalg.norm(match.centroid() - (T[:3, :3] @ match.model.centroid + T[:3, 3]))
             good_pose += err_r <= np.radians(5) and err_t <= 0.005
-    assert right >= 15            # measured 17 of 20 here (see the benchmark for more views)
-    assert good_pose >= 0.7 * right   # measured 14 of those 17
+    assert right >= 18                # measured 20 of 20 here
+    assert good_pose >= 0.9 * right   # measured 19 of those 20
 
 
 def test_same_input_same_match(db):
