@@ -119,25 +119,42 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
 
 
 def reachable_pose(obstacles: Obstacles, center: np.ndarray, closing: np.ndarray,
-                   approach: np.ndarray, contacts: np.ndarray, gripper, cp, surface=None):
+                   approach: np.ndarray, contacts: np.ndarray, gripper, cp, surface=None,
+                   reach=None):
     """The gripper pose for one contact pair: (T (4, 4), tilt, depth_offset), or None.
 
     The approaches (``approach`` rotated about ``closing`` by cp.tilts, in that order) are tried
-    at the mid-depth contacts; the first free one is then pushed as deep along itself as
-    cp.depth_offsets allow (deepest first) while it stays free. Shallower offsets (< 0) are tried,
-    nearest first, only when no approach is free at mid-depth, and only where both moved contacts
-    stay within contact_radius of the ``surface`` k-d tree (the object's cloud).
+    at the mid-depth contacts; the first free one that ``reach`` accepts (a callable T (4, 4) ->
+    bool, e.g. the robot's inverse kinematics; None accepts all) is then pushed as deep along
+    itself as cp.depth_offsets allow (deepest first) while it stays free and accepted. Shallower
+    offsets (< 0) are tried, nearest first, only when no approach is free at mid-depth, and only
+    where both moved contacts stay within contact_radius of the ``surface`` k-d tree (the
+    object's cloud).
     """
     kw = dict(clearance=cp.clearance, approach_distance=cp.approach_distance,
               contact_radius=cp.contact_radius)
+
+    def first_ok(poses, contacts):
+        start = 0
+        while start < len(poses):
+            c = contacts[start:] if contacts.ndim == 3 else contacts
+            f = first_free(obstacles, poses[start:], c, gripper, **kw)
+            if f is None:
+                return None
+            if reach is None or reach(poses[start + f]):
+                return start + f
+            start += f + 1
+        return None
+
     dirs = tilted_approaches(closing, approach, cp.tilts)
     base = pose_from_axes(center, closing, dirs)
-    first = first_free(obstacles, base, contacts, gripper, **kw)
+    first = first_ok(base, contacts)
     if first is not None:
         z = dirs[first]
         for off in sorted((o for o in cp.depth_offsets if o > 0), reverse=True):
             T = pose_from_axes(center + off * z, closing, z)
-            if free_poses(obstacles, T, contacts + off * z, gripper, **kw)[0]:
+            if free_poses(obstacles, T, contacts + off * z, gripper, **kw)[0] and \
+                    (reach is None or reach(T[0])):
                 return T[0], float(cp.tilts[first]), float(off)
         return base[first], float(cp.tilts[first]), 0.0
     for off in sorted((o for o in cp.depth_offsets if o < 0), reverse=True):
@@ -149,7 +166,7 @@ def reachable_pose(obstacles: Obstacles, center: np.ndarray, closing: np.ndarray
         if not len(keep):
             continue
         cand = pose_from_axes(center + off * dirs[keep], closing, dirs[keep])
-        hit = first_free(obstacles, cand, moved[keep], gripper, **kw)
+        hit = first_ok(cand, moved[keep])
         if hit is not None:
             return cand[hit], float(cp.tilts[keep[hit]]), float(off)
     return None

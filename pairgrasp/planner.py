@@ -50,6 +50,7 @@ class PlanResult:
     params : PlanParams used.
     obstacles : what the collision check tested against (None when it is off).
     cloud : (N, 3) the finite points planned on.
+    reach : the reachability test the grasps passed (None: none).
     diagnostics : dict of counts (points, outline vertices, pairs considered / rejected ...).
     timing_ms : dict, milliseconds per stage and ``total``.
     """
@@ -64,6 +65,7 @@ class PlanResult:
     timing_ms: dict = field(default_factory=dict)
     obstacles: Obstacles | None = None
     cloud: np.ndarray | None = None
+    reach: object = None
 
     @property
     def strategy(self) -> str:
@@ -74,12 +76,12 @@ class PlanResult:
         of the outline, normals or pair scores)."""
         return _select(self.frame, self.boundary, self.boundary_normals, self.candidates,
                        self.params, strategy, k or self.params.top_k, self.obstacles, {},
-                       self.cloud)
+                       self.cloud, self.reach)
 
 
 def plan(points, *, max_opening: float | None = None, strategy: str | None = None,
          top_k: int | None = None, viewpoint=None, params: PlanParams | None = None,
-         obstacles: Obstacles | None = None, centroid=None) -> PlanResult:
+         obstacles: Obstacles | None = None, centroid=None, reach=None) -> PlanResult:
     """Plan parallel-gripper grasps on one object's point cloud (the paper's method).
 
     Parameters
@@ -95,6 +97,9 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         the object's own points. Ignored when params.collision.enabled is False.
     centroid : (3,) the object's centroid O when known better than the points' mean (eq. 9),
         e.g. a recognised model's volume centroid; the principal axes still come from the points.
+    reach : callable, gripper pose T (4, 4), cloud frame -> bool: whether the robot can execute
+        it (e.g. its inverse kinematics for the pre-grasp, grasp and lift poses). Approaches it
+        rejects are skipped like colliding ones. Only used with the collision check on.
 
     Raises
     ------
@@ -178,7 +183,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     elif not params.collision.enabled:
         obstacles = None
     grasps = _select(frame, outline, normals, scores, params, params.scoring.strategy, params.top_k,
-                     obstacles, diag, pts)
+                     obstacles, diag, pts, reach)
     timer.lap("pose")
     timing = dict(timer.ms)
     timing["total"] = float(sum(timing.values()))
@@ -187,11 +192,12 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
             f"no collision-free grasp: {diag['n_candidates']} pairs fit the gripper "
             f"({diag['n_rejected_width']} too wide), {n_feasible} have opposing normals within the "
             f"contact-angle / friction limit, and the {diag['n_collision_checked']} best of them "
-            f"collide with the scene at every one of the {len(params.collision.tilts)} approach "
-            f"directions tried ({diag.get('closest_miss', '')})")
+            f"collide with the scene{' or are out of reach' if reach is not None else ''} at every "
+            f"one of the {len(params.collision.tilts)} approach directions tried "
+            f"({diag.get('closest_miss', '')})")
     return PlanResult(grasps=grasps, frame=frame, boundary=outline, boundary_normals=normals,
                       candidates=scores, params=params, diagnostics=diag, timing_ms=timing,
-                      obstacles=obstacles, cloud=pts)
+                      obstacles=obstacles, cloud=pts, reach=reach)
 
 
 def _too_wide(width: float, g) -> str:
@@ -218,7 +224,7 @@ MAX_COLLISION_CHECKS = 400
 
 def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: PairScores,
             params: PlanParams, strategy: str, k: int, obstacles: Obstacles | None,
-            diag: dict, cloud: np.ndarray) -> GraspSet:
+            diag: dict, cloud: np.ndarray, reach=None) -> GraspSet:
     """The k best pairs under ``strategy`` that the gripper can reach, as a GraspSet with poses.
 
     Pairs are taken in rank order; with obstacles, each one's approach directions are tried in
@@ -247,7 +253,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                 n_checked += 1
                 found = reachable_pose(obstacles, pose["centers"][0], pose["closing_axes"][0],
                                        pose["approach_axes"][0], np.stack([p_i, p_j]),
-                                       params.gripper, cp, surface)
+                                       params.gripper, cp, surface, reach)
                 if found is None:
                     collided += 1
                     if "closest_miss" not in diag:

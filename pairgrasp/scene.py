@@ -134,7 +134,7 @@ class _Stages:
 
 
 def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented: bool = False,
-               all_objects: bool = False, models=None) -> ScenePlan:
+               all_objects: bool = False, models=None, reach=None) -> ScenePlan:
     """Segment the scene, pick the target and plan grasps on it (or on every object).
 
     segmented : the cloud is one object already: skip plane removal, denoising, clustering and
@@ -143,6 +143,8 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
     models : a model database (recognition.build_database's models): each planned object is
         recognised, and a match's template cloud and centroid replace the observed points; with
         no match the observed points are used, with a warning.
+    reach : callable, gripper pose T (4, 4), scene frame -> bool: the robot's reachability test
+        (see planner.plan); grasps it rejects are skipped.
 
     Raises SegmentationError (no plane where required, no cluster), NoGraspFound, InvalidCloud.
     """
@@ -219,7 +221,7 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
             planned = complete_to_support(pts_c, support, step=max(sp.voxel_size, 0.003))
         objects.append(_plan_object(pts_c, planned, params, obstacles,
                                     raise_errors=not all_objects, models=models,
-                                    viewpoint=scene.camera_position))
+                                    viewpoint=scene.camera_position, reach=reach))
     if all_objects and all(o.result is None for o in objects):
         raise NoGraspFound("no grasp on any of the {} objects: {}".format(
             len(objects), "; ".join(f"object {k}: {o.error}" for k, o in enumerate(objects))))
@@ -233,7 +235,7 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
 
 
 def _plan_object(points: np.ndarray, planned: np.ndarray, params: PlanParams, obstacles, *,
-                 raise_errors: bool, models=None, viewpoint=None) -> ObjectPlan:
+                 raise_errors: bool, models=None, viewpoint=None, reach=None) -> ObjectPlan:
     """Plan on ``planned`` (the cluster, or its completion, or a recognised model's template);
     report the cluster ``points``."""
     finite = points[np.isfinite(points).all(axis=1)]
@@ -259,7 +261,7 @@ def _plan_object(points: np.ndarray, planned: np.ndarray, params: PlanParams, ob
                          coverage=match.coverage, pose=match.pose.tolist(),
                          centroid=centroid.tolist(), centroid_kind=match.model.centroid_kind)
     try:
-        result = plan(planned, params=params, obstacles=obstacles, centroid=centroid)
+        result = plan(planned, params=params, obstacles=obstacles, centroid=centroid, reach=reach)
         return ObjectPlan(points=points, result=result, recognition=recog, **box)
     except PairgraspError as exc:
         if raise_errors:

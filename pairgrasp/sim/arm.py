@@ -4,6 +4,12 @@ pybullet's inverse kinematics through position-controlled joints. Same interface
 The planner's gripper frame (x closing, z approach, origin the pads' centre) maps onto the
 Panda's grasp target link (panda_grasptarget, 0.105 m in front of the hand, between the pads):
 the Panda's fingers slide along its hand y axis, so R_hand = [-y | x | z] of the planner's frame.
+A parallel grasp is the same grasp turned half a turn about its approach axis (the fingers swap),
+so the arm takes whichever of the two its joints reach (``flip``).
+
+``Reach`` is the same Panda in a physics client of its own, kinematics only: the planner's
+``reach`` test, which accepts a grasp when inverse kinematics reaches its pre-grasp, grasp and
+lift poses, as a real cell would check a grasp against its robot before choosing it.
 """
 from __future__ import annotations
 
@@ -22,26 +28,129 @@ REACH_TOL = (0.01, 0.1)  # m, rad: how close IK must get to count as reachable
 R_FIX = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 
 
+FLIP = np.diag([-1.0, -1.0, 1.0])   # half a turn about the approach axis (z)
+
+
 class Unreachable(Exception):
     pass
+
+
+def stations(T: np.ndarray, approach_distance: float, lift: float) -> list[np.ndarray]:
+    """The poses a grasp at T passes through: pre-grasp (back along the approach), grasp, lift."""
+    pre, up = T.copy(), T.copy()
+    pre[:3, 3] -= approach_distance * T[:3, 2]
+    up[2, 3] += lift
+    return [pre, T, up]
+
+
+def load_panda(p, cid: int):
+    """The Panda at BASE_POSITION, its joint limits and rest pose set: (body, lower, upper, rest)."""
+    body = p.loadURDF("franka_panda/panda.urdf", BASE_POSITION, useFixedBase=True,
+                      physicsClientId=cid)
+    info = [p.getJointInfo(body, j, physicsClientId=cid) for j in ARM_JOINTS]
+    rest = [0.0, -0.4, 0.0, -2.2, 0.0, 2.0, 0.8]
+    for j, q in zip(ARM_JOINTS, rest):
+        p.resetJointState(body, j, q, physicsClientId=cid)
+    return body, [i[8] for i in info], [i[9] for i in info], rest
+
+
+def solve_ik(p, cid: int, body: int, lower, upper, rest, T: np.ndarray) -> list[float]:
+    """Joint angles putting the Panda's grasp target at T (the planner's frame, no flip); raises
+    Unreachable. pybullet's IK starts from the current joints: a few rounds from its own answer
+    converge where one call stops short, and when the current joints lead nowhere the rest pose
+    is tried as a second start. The joints are left as they were."""
+    from scipy.spatial.transform import Rotation
+
+    orn = quat_from_matrix(T[:3, :3] @ R_FIX)
+    ranges = [u - lo for lo, u in zip(lower, upper)]
+    saved = [p.getJointState(body, j, physicsClientId=cid)[0] for j in ARM_JOINTS]
+    best = (np.inf, np.inf, saved)
+    try:
+        for start in (saved, rest):
+            for j, qj in zip(ARM_JOINTS, start):
+                p.resetJointState(body, j, qj, physicsClientId=cid)
+            for _ in range(8):
+                q = p.calculateInverseKinematics(
+                    body, EE_LINK, T[:3, 3].tolist(), orn, lowerLimits=lower, upperLimits=upper,
+                    jointRanges=ranges, restPoses=rest, maxNumIterations=200,
+                    residualThreshold=1e-6, physicsClientId=cid)[:7]
+                for j, qj in zip(ARM_JOINTS, q):
+                    p.resetJointState(body, j, qj, physicsClientId=cid)
+                pos, quat = p.getLinkState(body, EE_LINK, computeForwardKinematics=True,
+                                           physicsClientId=cid)[4:6]
+                err_p = float(np.linalg.norm(np.asarray(pos) - T[:3, 3]))
+                err_r = (Rotation.from_quat(quat) * Rotation.from_quat(orn).inv()).magnitude()
+                if (err_p, err_r) < best[:2]:
+                    best = (err_p, err_r, list(q))
+                if err_p < 1e-3 and err_r < 1e-2:
+                    break
+            if best[0] <= REACH_TOL[0] and best[1] <= REACH_TOL[1]:
+                break
+    finally:
+        for j, qj in zip(ARM_JOINTS, saved):
+            p.resetJointState(body, j, qj, physicsClientId=cid)
+    if best[0] > REACH_TOL[0] or best[1] > REACH_TOL[1]:
+        raise Unreachable(f"inverse kinematics misses the pose by {best[0]:.3f} m, {best[1]:.2f} rad")
+    return best[2]
+
+
+def reachable_flip(solve, T: np.ndarray, approach_distance: float, lift: float):
+    """False or True: the turn of the grasp (unflipped first) whose pre-grasp, grasp and lift
+    poses ``solve`` (T -> joints, raising Unreachable) all reaches; None when neither does."""
+    for flip in (False, True):
+        try:
+            for S in stations(T, approach_distance, lift):
+                if flip:
+                    S = S.copy()
+                    S[:3, :3] = S[:3, :3] @ FLIP
+                solve(S)
+            return flip
+        except Unreachable:
+            continue
+    return None
+
+
+class Reach:
+    """The planner's reachability test for the Panda (callable: T (4, 4), world frame -> bool)."""
+
+    def __init__(self, approach_distance: float, lift: float):
+        p, pd = pybullet()
+        self.p = p
+        self.cid = p.connect(p.DIRECT)
+        p.setAdditionalSearchPath(pd.getDataPath(), physicsClientId=self.cid)
+        self.body, self.lower, self.upper, self.rest = load_panda(p, self.cid)
+        self.approach_distance, self.lift = approach_distance, lift
+        self.calls = self.rejected = 0
+
+    def _solve(self, T):
+        return solve_ik(self.p, self.cid, self.body, self.lower, self.upper, self.rest, T)
+
+    def __call__(self, T: np.ndarray) -> bool:
+        self.calls += 1
+        ok = reachable_flip(self._solve, T, self.approach_distance, self.lift) is not None
+        self.rejected += not ok
+        return ok
+
+    def close(self) -> None:
+        self.p.disconnect(self.cid)
 
 
 class Arm(Effector):
     finger_links = FINGERS
 
-    def __init__(self, cid: int, gripper, T: np.ndarray):
+    def __init__(self, cid: int, gripper, T: np.ndarray, *, approach_distance: float = 0.1,
+                 lift: float = 0.2):
+        """The Panda with its hand at T (the pre-grasp) in the planner's frame; the grasp's turn
+        (``flip``) is the one whose whole path (approach, lift) inverse kinematics reaches."""
         p, _ = pybullet()
         self.p, self.cid, self.g = p, cid, gripper
-        self.body = p.loadURDF("franka_panda/panda.urdf", BASE_POSITION, useFixedBase=True,
-                               physicsClientId=cid)
+        self.body, self.lower, self.upper, self.rest = load_panda(p, cid)
         for j in FINGERS:
             p.changeDynamics(self.body, j, lateralFriction=FRICTION, physicsClientId=cid)
-        info = [p.getJointInfo(self.body, j, physicsClientId=cid) for j in ARM_JOINTS]
-        self.lower = [i[8] for i in info]
-        self.upper = [i[9] for i in info]
-        self.rest = [0.0, -0.4, 0.0, -2.2, 0.0, 2.0, 0.8]
-        for j, q in zip(ARM_JOINTS, self.rest):
-            p.resetJointState(self.body, j, q, physicsClientId=cid)
+        self.flip = False
+        grasp = T.copy()
+        grasp[:3, 3] += approach_distance * T[:3, 2]
+        self.flip = bool(reachable_flip(self._solve_raw, grasp, approach_distance, lift))
         q = self.solve(T)
         for j, qj in zip(ARM_JOINTS, q):
             p.resetJointState(self.body, j, qj, physicsClientId=cid)
@@ -50,37 +159,16 @@ class Arm(Effector):
         self.open()
 
     # ------------------------------------------------------------------ kinematics
-    def solve(self, T: np.ndarray) -> list[float]:
-        """Joint angles putting the grasp target at T (planner's frame); Unreachable if IK cannot."""
-        from scipy.spatial.transform import Rotation
+    def _solve_raw(self, T: np.ndarray) -> list[float]:
+        return solve_ik(self.p, self.cid, self.body, self.lower, self.upper, self.rest, T)
 
-        p = self.p
-        orn = quat_from_matrix(T[:3, :3] @ R_FIX)
-        ranges = [u - lo for lo, u in zip(self.lower, self.upper)]
-        saved = [p.getJointState(self.body, j, physicsClientId=self.cid)[0] for j in ARM_JOINTS]
-        err_p = err_r = np.inf
-        try:
-            # pybullet's IK starts from the current joints: a few rounds from its own answer
-            # converge where one call stops short
-            for _ in range(8):
-                q = p.calculateInverseKinematics(
-                    self.body, EE_LINK, T[:3, 3].tolist(), orn, lowerLimits=self.lower,
-                    upperLimits=self.upper, jointRanges=ranges, restPoses=self.rest,
-                    maxNumIterations=200, residualThreshold=1e-6, physicsClientId=self.cid)[:7]
-                for j, qj in zip(ARM_JOINTS, q):
-                    p.resetJointState(self.body, j, qj, physicsClientId=self.cid)
-                pos, quat = p.getLinkState(self.body, EE_LINK, computeForwardKinematics=True,
-                                           physicsClientId=self.cid)[4:6]
-                err_p = float(np.linalg.norm(np.asarray(pos) - T[:3, 3]))
-                err_r = (Rotation.from_quat(quat) * Rotation.from_quat(orn).inv()).magnitude()
-                if err_p < 1e-3 and err_r < 1e-2:
-                    break
-        finally:
-            for j, qj in zip(ARM_JOINTS, saved):
-                p.resetJointState(self.body, j, qj, physicsClientId=self.cid)
-        if err_p > REACH_TOL[0] or err_r > REACH_TOL[1]:
-            raise Unreachable(f"inverse kinematics misses the pose by {err_p:.3f} m, {err_r:.2f} rad")
-        return list(q)
+    def solve(self, T: np.ndarray) -> list[float]:
+        """Joint angles putting the grasp target at T (planner's frame, turned by ``flip``);
+        Unreachable if IK cannot."""
+        if self.flip:
+            T = T.copy()
+            T[:3, :3] = T[:3, :3] @ FLIP
+        return self._solve_raw(T)
 
     def _hold(self, q) -> None:
         self.p.setJointMotorControlArray(self.body, list(ARM_JOINTS), self.p.POSITION_CONTROL,

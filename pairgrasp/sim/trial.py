@@ -17,6 +17,7 @@ from ..camera import KINECT_V1
 from ..config import PlanParams
 from ..errors import PairgraspError
 from ..scene import plan_scene, scene_from_depth
+from .arm import Arm, Reach, Unreachable
 from .hand import GRIP_FORCE, Hand
 from .world import DENSITY, FRICTION, GRAVITY, build_world, pybullet, random_camera, render
 
@@ -37,6 +38,7 @@ class Trial:
     outcome: str
     detail: str = ""
     planning_ms: float = 0.0
+    reach_checks: int = 0
     grasp_rank: int = 0
     camera: list = field(default_factory=list)
     grasp: dict = field(default_factory=dict)
@@ -79,13 +81,20 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
                       grasp_rank=grasp_rank, camera=T_cam.tolist(), object_mass=world.object_mass,
                       physics=physics_summary(world.object_mass))
         extras = {"depth": depth, "rgb": rgb, "T_world_camera": T_cam} if keep_images else {}
+        # arm mode: the planner checks each grasp against the Panda's inverse kinematics, as a
+        # cell would against its robot (hand mode: a floating hand reaches everything)
+        reach = Reach(params.collision.approach_distance, LIFT) if mode == "arm" else None
         t0 = time.perf_counter()
         try:
-            sp = plan_scene(scene_from_depth(depth, KINECT_V1, T_cam), params)
+            sp = plan_scene(scene_from_depth(depth, KINECT_V1, T_cam), params, reach=reach)
         except PairgraspError as exc:
             trial.planning_ms = 1000 * (time.perf_counter() - t0)
             trial.outcome, trial.detail = "no grasp", str(exc)
             return trial, extras
+        finally:
+            if reach is not None:
+                trial.reach_checks = reach.calls
+                reach.close()
         trial.planning_ms = 1000 * (time.perf_counter() - t0)
         grasps = sp.result.grasps
         if keep_images:
@@ -110,8 +119,6 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
 
 def execute(world, params: PlanParams, T: np.ndarray, *, mode: str = "hand") -> tuple[str, str]:
     """Pre-grasp, straight approach, close, lift, shake. Returns (outcome, detail)."""
-    from .arm import Unreachable
-
     try:
         return _execute(world, params, T, mode)
     except Unreachable as exc:
@@ -119,14 +126,13 @@ def execute(world, params: PlanParams, T: np.ndarray, *, mode: str = "hand") -> 
 
 
 def _execute(world, params, T, mode):
-    from .arm import Arm
-
     p, _ = pybullet()
     cid, obj = world.client, world.obj
     approach = T[:3, 2]
     T_pre = T.copy()
     T_pre[:3, 3] -= params.collision.approach_distance * approach
-    hand = Arm(cid, params.gripper, T_pre) if mode == "arm" else Hand(cid, params.gripper, T_pre)
+    hand = Arm(cid, params.gripper, T_pre, approach_distance=params.collision.approach_distance,
+               lift=LIFT) if mode == "arm" else Hand(cid, params.gripper, T_pre)
     start = np.array(p.getBasePositionAndOrientation(obj, physicsClientId=cid)[0])
 
     def obj_pos():
