@@ -61,12 +61,10 @@ def pose_from_axes(center: np.ndarray, closing: np.ndarray, approach: np.ndarray
 
 
 def first_free(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gripper, *,
-               clearance: float, approach_distance: float, contact_radius: float,
-               batch: int = 24) -> int | None:
+               batch: int = 24, **kw) -> int | None:
     """Index of the first collision-free pose of (t, 4, 4) (one contact pair, its approaches in
-    order of preference; contacts (t, 2, 3)), or None. The first pose is tried alone, since it is
-    usually free."""
-    kw = dict(clearance=clearance, approach_distance=approach_distance, contact_radius=contact_radius)
+    order of preference; contacts (t, 2, 3)), or None; kw as free_poses. The first pose is tried
+    alone, since it is usually free."""
     contacts = np.broadcast_to(contacts, (len(poses), 2, 3))
     if free_poses(obstacles, poses[:1], contacts[:1], gripper, **kw)[0]:
         return 0
@@ -81,11 +79,15 @@ def first_free(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
 
 
 def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gripper, *,
-               clearance: float, approach_distance: float, contact_radius: float) -> np.ndarray:
+               clearance: float, approach_distance: float, contact_radius: float,
+               sweep_tolerance: float | None = None) -> np.ndarray:
     """Which of the (t, 4, 4) poses (one contact pair, several approaches) are collision-free.
 
     contacts : (2, 3), or (t, 2, 3) one pair per pose: the contact points; scene points within
     contact_radius of them are the object where the fingers are meant to touch it, not obstacles.
+    sweep_tolerance : when given, the closing is checked too: no scene point may lie in the
+    region a pad sweeps from the open jaw to its contact (|x| from w/2 + sweep_tolerance to the
+    open jaw, the pad's thickness in y and length in z, w the contacts' distance along x).
     Returns (t,) bool.
     """
     boxes = gripper_boxes(gripper, approach_distance=approach_distance, clearance=clearance)
@@ -115,6 +117,17 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
             d = np.linalg.norm(pts[n_idx, None, :] - contacts[where][f_idx], axis=-1)
             real = d.min(axis=1) > contact_radius                           # not a contact region
             free[where[np.unique(f_idx[real])]] = False
+            if sweep_tolerance is not None and free.any():
+                keep = free[where]
+                q, fw = q[keep], where[keep]
+                x = poses[fw, :3, 0]
+                half = 0.5 * np.abs(np.einsum("fj,fj->f", contacts[fw, 1] - contacts[fw, 0], x))
+                ax = np.abs(q[..., 0])
+                z_tip, z_base = gripper.tip_depth, gripper.tip_depth - gripper.finger_length
+                swept = ((ax > half[:, None] + sweep_tolerance) & (ax <= gripper.max_opening / 2)
+                         & (np.abs(q[..., 1]) <= gripper.finger_thickness / 2)
+                         & (q[..., 2] >= z_base) & (q[..., 2] <= z_tip))
+                free[fw[swept.any(axis=1)]] = False
     return free
 
 
@@ -132,7 +145,8 @@ def reachable_pose(obstacles: Obstacles, center: np.ndarray, closing: np.ndarray
     object's cloud).
     """
     kw = dict(clearance=cp.clearance, approach_distance=cp.approach_distance,
-              contact_radius=cp.contact_radius)
+              contact_radius=cp.contact_radius,
+              sweep_tolerance=cp.sweep_tolerance if cp.closing_sweep else None)
 
     def first_ok(poses, contacts):
         start = 0

@@ -159,9 +159,15 @@ class CollisionParams:
         only while both contacts stay within contact_radius of the cloud. Measured in the
         simulation benchmark (hand mode, 218 trials, seed 0; see the README): shallower grasps
         (up to -0.04) dropped more: 60.6% against 80.7% (109 trials, seed 100).
+    closing_sweep : also check the fingers' closing: the region each pad sweeps from the open
+        jaw to its contact (the pad's thickness and length) must hold no scene point more than
+        sweep_tolerance metres outside the contact plane, or the finger meets the object there
+        first and the grasp closes wider, elsewhere, than planned.
     """
 
     enabled: bool = True
+    closing_sweep: bool = True
+    sweep_tolerance: float = 0.004
     clearance: float = 0.003
     approach_distance: float = 0.10
     contact_radius: float = 0.008
@@ -174,6 +180,7 @@ class CollisionParams:
         _check_range("clearance", self.clearance, 0.0, 1.0)
         _check_range("approach_distance", self.approach_distance, 0.0, 10.0)
         _check_range("contact_radius", self.contact_radius, 0.0, 1.0)
+        _check_range("sweep_tolerance", self.sweep_tolerance, 0.0, 1.0)
         try:
             tilts = tuple(float(t) for t in self.tilts)
         except (TypeError, ValueError):
