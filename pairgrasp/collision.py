@@ -133,11 +133,12 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
 
 def reachable_pose(obstacles: Obstacles, center: np.ndarray, closing: np.ndarray,
                    approach: np.ndarray, contacts: np.ndarray, gripper, cp, surface=None,
-                   reach=None):
+                   reach=None, up=None):
     """The gripper pose for one contact pair: (T (4, 4), tilt, depth_offset), or None.
 
-    The approaches (``approach`` rotated about ``closing`` by cp.tilts, in that order) are tried
-    at the mid-depth contacts; the first free one that ``reach`` accepts (a callable T (4, 4) ->
+    The approaches (``approach`` rotated about ``closing`` by cp.tilts, in that order; or, given
+    ``up`` (the support plane's unit normal) and cp.prefer_top_down, the most downward first)
+    are tried at the mid-depth contacts; the first free one that ``reach`` accepts (a callable T (4, 4) ->
     bool, e.g. the robot's inverse kinematics; None accepts all) is then pushed as deep along
     itself as cp.depth_offsets allow (deepest first) while it stays free and accepted. Shallower
     offsets (< 0) are tried, nearest first, only when no approach is free at mid-depth, and only
@@ -160,7 +161,11 @@ def reachable_pose(obstacles: Obstacles, center: np.ndarray, closing: np.ndarray
             start += f + 1
         return None
 
-    dirs = tilted_approaches(closing, approach, cp.tilts)
+    tilts = np.asarray(cp.tilts, dtype=float)
+    dirs = tilted_approaches(closing, approach, tilts)
+    if up is not None and cp.prefer_top_down:
+        order = np.argsort(-np.round(dirs @ -np.asarray(up, dtype=float), 6), kind="stable")
+        tilts, dirs = tilts[order], dirs[order]
     base = pose_from_axes(center, closing, dirs)
     first = first_ok(base, contacts)
     if first is not None:
@@ -169,8 +174,8 @@ def reachable_pose(obstacles: Obstacles, center: np.ndarray, closing: np.ndarray
             T = pose_from_axes(center + off * z, closing, z)
             if free_poses(obstacles, T, contacts + off * z, gripper, **kw)[0] and \
                     (reach is None or reach(T[0])):
-                return T[0], float(cp.tilts[first]), float(off)
-        return base[first], float(cp.tilts[first]), 0.0
+                return T[0], float(tilts[first]), float(off)
+        return base[first], float(tilts[first]), 0.0
     for off in sorted((o for o in cp.depth_offsets if o < 0), reverse=True):
         moved = contacts[None] + off * dirs[:, None, :]
         ok = np.ones(len(dirs), dtype=bool)
@@ -182,5 +187,5 @@ def reachable_pose(obstacles: Obstacles, center: np.ndarray, closing: np.ndarray
         cand = pose_from_axes(center + off * dirs[keep], closing, dirs[keep])
         hit = first_ok(cand, moved[keep])
         if hit is not None:
-            return cand[hit], float(cp.tilts[keep[hit]]), float(off)
+            return cand[hit], float(tilts[keep[hit]]), float(off)
     return None

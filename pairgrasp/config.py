@@ -159,6 +159,11 @@ class CollisionParams:
         only while both contacts stay within contact_radius of the cloud. Measured in the
         simulation benchmark (hand mode, 218 trials, seed 0; see the README): shallower grasps
         (up to -0.04) dropped more: 60.6% against 80.7% (109 trials, seed 100).
+    prefer_top_down : when the support plane is known (scene input), try the approaches in order
+        of how straight down they point (gravity then pulls the object along the fingers, not
+        out between them) rather than in the order of ``tilts``. Measured in the arm-mode
+        simulation: top-down approaches (within 25 degrees of vertical) succeeded in 98% of
+        trials, approaches more than 66 degrees from vertical in 43%.
     closing_sweep : also check the fingers' closing: the region each pad sweeps from the open
         jaw to its contact (the pad's thickness and length) must hold no scene point more than
         sweep_tolerance metres outside the contact plane, or the finger meets the object there
@@ -166,6 +171,7 @@ class CollisionParams:
     """
 
     enabled: bool = True
+    prefer_top_down: bool = True
     closing_sweep: bool = True
     sweep_tolerance: float = 0.004
     clearance: float = 0.003
@@ -205,13 +211,24 @@ class BoundaryParams:
     concave_ratio : float in [0, 1]. shapely's ``concave_hull`` ratio: 0 is the most concave
         outline, 1 the convex hull. Relative to the spread of Delaunay edge lengths, so it does not
         depend on the object's size or the cloud's density.
+    plane : "support" (default) or "principal" (the paper's: the PCA principal plane). With
+        "support", when the support plane is known (scene input), the outline's plane is parallel
+        to it through the centroid, so that the outline is the footprint seen from above, pairs
+        close horizontally and the approach can come straight down (frame.support_frame); with
+        no known support plane (an object cloud), the principal plane is used. Measured in the
+        simulation benchmark (combined, 218 trials, seed 0): hand mode 76.1% with "principal",
+        85.8% with "support"; arm mode 83.5% and 88.1%. An oblique single view tilts the
+        principal plane, and its tilted closing lines left many lying objects with no
+        collision-free grasp.
     """
 
     hull: str = "concave"
     concave_ratio: float = 0.1
+    plane: str = "support"
 
     def __post_init__(self):
         _check_choice("hull", self.hull, HULLS)
+        _check_choice("plane", self.plane, ("principal", "support"))
         _check_range("concave_ratio", self.concave_ratio, 0.0, 1.0)
 
 

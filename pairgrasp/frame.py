@@ -63,3 +63,37 @@ def principal_frame(points: np.ndarray, *, rel_tol: float = 1e-6) -> ObjectFrame
     axes[2] = np.cross(axes[0], axes[1])
     axes[2] /= np.linalg.norm(axes[2])
     return ObjectFrame(centroid=centroid, axes=axes, variances=evals)
+
+
+def support_frame(points: np.ndarray, up: np.ndarray, *, rel_tol: float = 1e-6) -> ObjectFrame:
+    """The frame of an object standing on a support plane whose unit normal (pointing to the free
+    side) is ``up`` : (3,): the outline plane is parallel to the support, through the centroid, so
+    the outline is the object's footprint seen from above and every pair closes horizontally.
+
+    axes[2] = up; axes[0], axes[1] are the principal axes of the points projected onto the
+    support plane (largest first, signs by the third moment as in principal_frame). variances are
+    along these axes. Raises InvalidCloud when the footprint is (numerically) a line or a point.
+    """
+    if len(points) < 3:
+        raise InvalidCloud(f"need at least 3 points for PCA, got {len(points)}")
+    up = np.asarray(up, dtype=np.float64)
+    up = up / np.linalg.norm(up)
+    centroid = points.mean(axis=0)
+    centred = points - centroid
+    flat = centred - np.outer(centred @ up, up)
+    evals, evecs = np.linalg.eigh(flat.T @ flat / len(points))
+    order = np.argsort(evals)[::-1][:2]                 # the two in-plane directions
+    a0 = evecs[:, order[0]]
+    if evals[order[0]] <= 0 or evals[order[1]] <= rel_tol**2 * evals[order[0]]:
+        raise InvalidCloud(
+            "degenerate footprint: the points seen from above lie on a line or a single point "
+            f"(spreads {float(np.sqrt(max(evals[order[0]], 0))):.3g} m, "
+            f"{float(np.sqrt(max(evals[order[1]], 0))):.3g} m)")
+    if np.sum((centred @ a0) ** 3) < 0:
+        a0 = -a0
+    a1 = np.cross(up, a0)
+    if np.sum((centred @ a1) ** 3) < 0:       # keep right-handed: flip a0 and a1 together
+        a0, a1 = -a0, -a1
+    axes = np.stack([a0, a1, up])
+    variances = np.array([np.mean((centred @ a) ** 2) for a in axes])
+    return ObjectFrame(centroid=centroid, axes=axes, variances=variances)

@@ -16,7 +16,7 @@ from .boundary import Outline, extract_outline, min_outline_width
 from .config import STRATEGIES, PlanParams
 from .errors import InvalidCloud, NoGraspFound
 from .collision import Obstacles, reachable_pose
-from .frame import ObjectFrame, principal_frame
+from .frame import ObjectFrame, principal_frame, support_frame
 from .grasps import GraspSet
 from .io import as_points, finite_points
 from .normals import boundary_normals
@@ -125,7 +125,11 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
             "n_points": int(len(pts))}
     timer.lap("validate")
 
-    frame = principal_frame(pts)
+    support = obstacles.plane if obstacles is not None else None
+    if params.boundary.plane == "support" and support is not None:
+        frame = support_frame(pts, support[:3])
+    else:
+        frame = principal_frame(pts)
     if centroid is not None:
         frame = ObjectFrame(centroid=np.asarray(centroid, dtype=np.float64).reshape(3),
                             axes=frame.axes, variances=frame.variances)
@@ -241,6 +245,8 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     # the cloud's k-d tree is only needed to keep shallower re-posed grasps on the object
     shallower = obstacles is not None and any(o < 0 for o in cp.depth_offsets)
     surface = cKDTree(cloud) if shallower else None
+    up = None if obstacles is None or obstacles.plane is None else \
+        obstacles.plane[:3] / np.linalg.norm(obstacles.plane[:3])
     while True:
         best, th_i, th_j, ranking = best_pairs(scores, outline.points, normals, frame.centroid,
                                                strategy, m, **kwargs)
@@ -253,7 +259,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                 n_checked += 1
                 found = reachable_pose(obstacles, pose["centers"][0], pose["closing_axes"][0],
                                        pose["approach_axes"][0], np.stack([p_i, p_j]),
-                                       params.gripper, cp, surface, reach)
+                                       params.gripper, cp, surface, reach, up)
                 if found is None:
                     collided += 1
                     if "closest_miss" not in diag:

@@ -146,3 +146,60 @@ def test_cli_gripper_preset_and_export(tmp_path, small_box, capsys):
     assert json.loads(out.read_text())["gripper"]["max_opening"] == 0.1
     assert main(["plan", str(tmp_path / "box.npy"), "--format", "graspnet"]) == 2
     assert "--export" in capsys.readouterr().err
+
+
+def test_closing_sweep_catches_a_wider_part_within_the_pads_reach():
+    # a 0.03 m stem where the contacts are, and 2 cm above them a 0.06 m collar: the open
+    # gripper (0.085 m) clears the collar, but the closing pads meet it before the stem
+    stem = _box_cloud((0.03, 0.02, 0.04), center=[0, 0, 0.0])
+    collar = _box_cloud((0.06, 0.02, 0.01), center=[0, 0, 0.04], seed=4)
+    contacts = np.array([[-0.015, 0, 0.02], [0.015, 0, 0.02]])
+    obs = Obstacles.of(np.vstack([stem, collar]))
+    pose = _top_down([0, 0, 0.02])
+    assert free_poses(obs, pose, contacts, G, **KW)[0]
+    assert not free_poses(obs, pose, contacts, G, **KW, sweep_tolerance=0.004)[0]
+    # the stem alone: its own faces at the contacts are within the tolerance
+    assert free_poses(Obstacles.of(stem), pose, contacts, G, **KW, sweep_tolerance=0.004)[0]
+
+
+def _lying_box_scene(seed=4):
+    scene, _ = tabletop_scene([box((0.10, 0.04, 0.03))], seed=seed)
+    T = camera_on_sphere([0, 0, 0.015], 0.6, np.radians(45), 0.5)
+    return scene_from_depth(scene.render(T, seed=1), KINECT_V1, T)
+
+
+def test_top_down_preference_and_support_plane_outline():
+    """A box lying on the table, seen at 45 degrees: with the support-plane outline the pairs
+    close (nearly) horizontally and the preferred approach is (nearly) straight down; the
+    paper's principal plane is tilted by the oblique view. (The contacts stand for real points
+    of the view, which on the unseen far side are the top edge's: hence "nearly".)"""
+    sc = _lying_box_scene()
+    sup = plan_scene(sc, PlanParams().replace(boundary={"plane": "support"})).result
+    g = sup.grasps
+    assert np.allclose(sup.frame.plane_normal, [0, 0, 1], atol=0.01)
+    assert np.abs(g.poses[:, 2, 0]).max() < np.sin(np.radians(10))   # closing within 10 deg
+    assert g.poses[0, 2, 2] < -np.cos(np.radians(10))                 # approach within 10 deg
+    assert g.widths[0] == pytest.approx(0.04, abs=0.006)              # across the 4 cm side
+    pri = plan_scene(sc, PlanParams().replace(boundary={"plane": "principal"},
+                                              collision={"enabled": False})).result
+    assert abs(pri.frame.plane_normal[2]) < np.cos(np.radians(10))   # the tilted principal plane
+    sup = g
+    # without the preference, the first free tilt in the configured order is taken
+    free_order = plan_scene(sc, PlanParams().replace(
+        boundary={"plane": "support"}, collision={"prefer_top_down": False})).result.grasps
+    assert free_order.poses[0, 2, 2] <= sup.poses[0, 2, 2] + 1e-9
+
+
+def test_reach_test_filters_grasps_and_is_named_when_nothing_passes():
+    sc = _lying_box_scene()
+    params = PlanParams().replace(boundary={"plane": "support"})
+    seen = []
+
+    def only_from_the_left(T):        # a robot that reaches only poses with x < 0
+        seen.append(T[:3, 3].copy())
+        return T[0, 3] < 0.0
+
+    g = plan_scene(sc, params, reach=only_from_the_left).result.grasps
+    assert seen and (g.poses[:, 0, 3] < 0).all()
+    with pytest.raises(NoGraspFound, match="out of reach"):
+        plan_scene(sc, params, reach=lambda T: False)

@@ -96,7 +96,8 @@ def test_scene_cloud_in_camera_frame_equals_depth_path(one_object):
     assert c.frame == "cloud" and c.mode == "scene"
     Ti = np.linalg.inv(T)
     assert np.linalg.norm(c.result.frame.centroid - (Ti[:3, :3] @ a.result.frame.centroid + Ti[:3, 3])) < 0.004
-    assert abs(c.result.grasps.widths[0] - a.result.grasps.widths[0]) < 0.01
+    # (a 5 x 6 cm footprint: grasps across either side score alike, so compare with a's top 5)
+    assert np.abs(a.result.grasps.widths - c.result.grasps.widths[0]).min() < 0.01
 
 
 def test_same_seed_same_result(one_object):
