@@ -22,10 +22,13 @@ PRESETS = {
     "robotiq-2f85": dict(max_opening=0.085, finger_length=0.060, finger_width=0.012,
                          finger_thickness=0.022, tip_depth=0.012, palm_depth=0.090,
                          palm_span=0.150, palm_width=0.075),
-    # Franka Emika Panda hand: 80 mm stroke, fingers about 54 mm long, body 200 mm across.
-    "franka": dict(max_opening=0.080, finger_length=0.054, finger_width=0.012,
-                   finger_thickness=0.020, tip_depth=0.010, palm_depth=0.065,
-                   palm_span=0.205, palm_width=0.065),
+    # Franka Emika Panda hand, from pybullet_data's panda.urdf collision meshes (in the frame of
+    # its grasp target, 0.105 m in front of the flange): fingertips 7.4 mm beyond the target,
+    # fingers 20 mm thick and up to 26 mm wide, the hand body 0.208 x 0.064 m from 39 to 131 mm
+    # behind it. Modelled: fingers 47 mm in front of the body (their bases are inside it).
+    "franka": dict(max_opening=0.080, finger_length=0.047, finger_width=0.020,
+                   finger_thickness=0.020, tip_depth=0.008, palm_depth=0.092,
+                   palm_span=0.208, palm_width=0.065),
 }
 
 

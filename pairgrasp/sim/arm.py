@@ -35,12 +35,25 @@ class Unreachable(Exception):
     pass
 
 
+SHAKE = 0.6    # rad: the shake turns the hand this far each way about the vertical
+
+
+def turned(T: np.ndarray, angle: float) -> np.ndarray:
+    """T turned by ``angle`` about the vertical through its origin (a shake's pose)."""
+    from scipy.spatial.transform import Rotation
+
+    out = T.copy()
+    out[:3, :3] = Rotation.from_rotvec([0, 0, angle]).as_matrix() @ T[:3, :3]
+    return out
+
+
 def stations(T: np.ndarray, approach_distance: float, lift: float) -> list[np.ndarray]:
-    """The poses a grasp at T passes through: pre-grasp (back along the approach), grasp, lift."""
+    """The poses a grasp at T passes through: pre-grasp (back along the approach), grasp, lift,
+    and the shake's two turns at the lift."""
     pre, up = T.copy(), T.copy()
     pre[:3, 3] -= approach_distance * T[:3, 2]
     up[2, 3] += lift
-    return [pre, T, up]
+    return [pre, T, up, turned(up, SHAKE), turned(up, -SHAKE)]
 
 
 def load_panda(p, cid: int):
@@ -54,11 +67,14 @@ def load_panda(p, cid: int):
     return body, [i[8] for i in info], [i[9] for i in info], rest
 
 
-def solve_ik(p, cid: int, body: int, lower, upper, rest, T: np.ndarray) -> list[float]:
+def solve_ik(p, cid: int, body: int, lower, upper, rest, T: np.ndarray, *,
+             restart: bool = True, start=None) -> list[float]:
     """Joint angles putting the Panda's grasp target at T (the planner's frame, no flip); raises
     Unreachable. pybullet's IK starts from the current joints: a few rounds from its own answer
     converge where one call stops short, and when the current joints lead nowhere the rest pose
-    is tried as a second start. The joints are left as they were."""
+    is tried as a second start (``restart``; not along a motion, where a jump to another
+    solution would swing the arm). ``start``: joints to start from instead of the current
+    ones. The joints are left as they were."""
     from scipy.spatial.transform import Rotation
 
     orn = quat_from_matrix(T[:3, :3] @ R_FIX)
@@ -66,14 +82,18 @@ def solve_ik(p, cid: int, body: int, lower, upper, rest, T: np.ndarray) -> list[
     saved = [p.getJointState(body, j, physicsClientId=cid)[0] for j in ARM_JOINTS]
     best = (np.inf, np.inf, saved)
     try:
-        for start in (saved, rest):
-            for j, qj in zip(ARM_JOINTS, start):
+        first = saved if start is None else start
+        for q0 in ((first, rest) if restart else (first,)):
+            for j, qj in zip(ARM_JOINTS, q0):
                 p.resetJointState(body, j, qj, physicsClientId=cid)
             for _ in range(8):
                 q = p.calculateInverseKinematics(
                     body, EE_LINK, T[:3, 3].tolist(), orn, lowerLimits=lower, upperLimits=upper,
                     jointRanges=ranges, restPoses=rest, maxNumIterations=200,
                     residualThreshold=1e-6, physicsClientId=cid)[:7]
+                # pybullet's IK may step past a joint limit, where the motors cannot follow:
+                # judge the pose the limited joints give
+                q = list(np.clip(q, lower, upper))
                 for j, qj in zip(ARM_JOINTS, q):
                     p.resetJointState(body, j, qj, physicsClientId=cid)
                 pos, quat = p.getLinkState(body, EE_LINK, computeForwardKinematics=True,
@@ -95,15 +115,18 @@ def solve_ik(p, cid: int, body: int, lower, upper, rest, T: np.ndarray) -> list[
 
 
 def reachable_flip(solve, T: np.ndarray, approach_distance: float, lift: float):
-    """False or True: the turn of the grasp (unflipped first) whose pre-grasp, grasp and lift
-    poses ``solve`` (T -> joints, raising Unreachable) all reaches; None when neither does."""
+    """False or True: the turn of the grasp (unflipped first) whose pre-grasp, grasp, lift and
+    shake poses ``solve`` (T, start -> joints, raising Unreachable) all reaches, each from the
+    joints of the one before, as the arm will move (the pre-grasp from wherever the arm is,
+    start None); None when neither turn does."""
     for flip in (False, True):
         try:
+            q = None
             for S in stations(T, approach_distance, lift):
                 if flip:
                     S = S.copy()
                     S[:3, :3] = S[:3, :3] @ FLIP
-                solve(S)
+                q = solve(S, q)
             return flip
         except Unreachable:
             continue
@@ -111,19 +134,38 @@ def reachable_flip(solve, T: np.ndarray, approach_distance: float, lift: float):
 
 
 class Reach:
-    """The planner's reachability test for the Panda (callable: T (4, 4), world frame -> bool)."""
+    """The planner's reachability test for the Panda (callable: T (4, 4), world frame -> bool):
+    inverse kinematics reaches the pre-grasp, grasp, lift and shake poses, and there the arm keeps
+    ``table_clearance`` off the cell's table (the planner's own check covers the hand only)."""
 
-    def __init__(self, approach_distance: float, lift: float):
+    def __init__(self, approach_distance: float, lift: float, *, table_clearance: float = 0.005):
+        from .world import add_table
+
         p, pd = pybullet()
         self.p = p
         self.cid = p.connect(p.DIRECT)
         p.setAdditionalSearchPath(pd.getDataPath(), physicsClientId=self.cid)
         self.body, self.lower, self.upper, self.rest = load_panda(p, self.cid)
+        self.table = add_table(self.cid)
         self.approach_distance, self.lift = approach_distance, lift
+        self.table_clearance = table_clearance
         self.calls = self.rejected = 0
 
-    def _solve(self, T):
-        return solve_ik(self.p, self.cid, self.body, self.lower, self.upper, self.rest, T)
+    def _solve(self, T, start=None):
+        q = solve_ik(self.p, self.cid, self.body, self.lower, self.upper, self.rest, T,
+                     restart=start is None, start=start)
+        p, cid = self.p, self.cid
+        saved = [p.getJointState(self.body, j, physicsClientId=cid)[0] for j in ARM_JOINTS]
+        for j, qj in zip(ARM_JOINTS, q):
+            p.resetJointState(self.body, j, qj, physicsClientId=cid)
+        p.performCollisionDetection(physicsClientId=cid)
+        near = [c for c in p.getClosestPoints(self.body, self.table, self.table_clearance,
+                                              physicsClientId=cid) if c[3] >= 2]
+        for j, qj in zip(ARM_JOINTS, saved):
+            p.resetJointState(self.body, j, qj, physicsClientId=cid)
+        if near:
+            raise Unreachable(f"the arm's link {near[0][3]} comes within {self.table_clearance} m of the table")
+        return q
 
     def __call__(self, T: np.ndarray) -> bool:
         self.calls += 1
@@ -159,16 +201,19 @@ class Arm(Effector):
         self.open()
 
     # ------------------------------------------------------------------ kinematics
-    def _solve_raw(self, T: np.ndarray) -> list[float]:
-        return solve_ik(self.p, self.cid, self.body, self.lower, self.upper, self.rest, T)
+    def _solve_raw(self, T: np.ndarray, start=None) -> list[float]:
+        return solve_ik(self.p, self.cid, self.body, self.lower, self.upper, self.rest, T,
+                        restart=start is None, start=start)
 
-    def solve(self, T: np.ndarray) -> list[float]:
-        """Joint angles putting the grasp target at T (planner's frame, turned by ``flip``);
-        Unreachable if IK cannot."""
+    def solve(self, T: np.ndarray, restart: bool = True) -> list[float]:
+        """Joint angles putting the grasp target at T (planner's frame, turned by ``flip``),
+        from the current joints (and, with ``restart``, the rest pose); Unreachable if IK
+        cannot."""
         if self.flip:
             T = T.copy()
             T[:3, :3] = T[:3, :3] @ FLIP
-        return self._solve_raw(T)
+        return solve_ik(self.p, self.cid, self.body, self.lower, self.upper, self.rest, T,
+                        restart=restart)
 
     def _hold(self, q) -> None:
         self.p.setJointMotorControlArray(self.body, list(ARM_JOINTS), self.p.POSITION_CONTROL,
@@ -207,7 +252,7 @@ class Arm(Effector):
             Tw = np.eye(4)
             Tw[:3, :3] = rots([a]).as_matrix()[0]
             Tw[:3, 3] = (1 - a) * p0 + a * p1
-            self._hold(self.solve(Tw))
+            self._hold(self.solve(Tw, restart=False))
             for _ in range(8):
                 self.p.stepSimulation(physicsClientId=self.cid)
                 if on_step is not None and on_step():

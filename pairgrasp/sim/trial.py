@@ -17,7 +17,7 @@ from ..camera import KINECT_V1
 from ..config import PlanParams
 from ..errors import PairgraspError
 from ..scene import plan_scene, scene_from_depth
-from .arm import Arm, Reach, Unreachable
+from .arm import SHAKE, Arm, Reach, Unreachable, turned
 from .hand import GRIP_FORCE, Hand
 from .world import DENSITY, FRICTION, GRAVITY, build_world, pybullet, random_camera, render
 
@@ -169,14 +169,9 @@ def _execute(world, params, T, mode):
     if obj_pos()[2] - z0 < 0.5 * LIFT or not any(hand.touching(obj)):
         return "dropped on lift", f"object rose {obj_pos()[2] - z0:.3f} m"
     # shake: three fast wrist turns about the vertical, and back
-    from scipy.spatial.transform import Rotation
-
     for k in range(3):
         for sign in (1, -1):
-            R = Rotation.from_rotvec([0, 0, sign * 0.6]).as_matrix() @ T_up[:3, :3]
-            T_s = T_up.copy()
-            T_s[:3, :3] = R
-            hand.move_to(T_s, 0.25)
+            hand.move_to(turned(T_up, sign * SHAKE), 0.25)
     hand.move_to(T_up, 0.25)
     hand.wait(0.5)
     if obj_pos()[2] - z0 < 0.5 * LIFT or not any(hand.touching(obj)):

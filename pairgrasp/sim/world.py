@@ -137,16 +137,24 @@ def spawn_object(cid, name: str, rng) -> tuple[int, float]:
     return body, float(p.getDynamicsInfo(body, -1, physicsClientId=cid)[0])
 
 
+TABLE_HALF = (0.4, 0.35, 0.015)   # m, half extents; the top at z = 0
+
+
+def add_table(cid: int) -> int:
+    """The table (a box, its top at z = 0) in client ``cid``."""
+    p, _ = pybullet()
+    col = p.createCollisionShape(p.GEOM_BOX, halfExtents=TABLE_HALF, physicsClientId=cid)
+    vis = p.createVisualShape(p.GEOM_BOX, halfExtents=TABLE_HALF, rgbaColor=[0.6, 0.6, 0.6, 1],
+                              physicsClientId=cid)
+    table = p.createMultiBody(0, col, vis, [0, 0, -TABLE_HALF[2]], physicsClientId=cid)
+    p.changeDynamics(table, -1, lateralFriction=FRICTION, physicsClientId=cid)
+    return table
+
+
 def build_world(object_name: str, rng) -> World:
     """Table + object, the object settled from its random drop."""
-    p, _ = pybullet()
     cid = connect()
-    half = [0.4, 0.35, 0.015]
-    col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
-    vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[0.6, 0.6, 0.6, 1],
-                              physicsClientId=cid)
-    table = p.createMultiBody(0, col, vis, [0, 0, -half[2]], physicsClientId=cid)
-    p.changeDynamics(table, -1, lateralFriction=FRICTION, physicsClientId=cid)
+    table = add_table(cid)
     obj, mass = spawn_object(cid, object_name, rng)
     settle(cid, obj)
     return World(client=cid, table=table, obj=obj, object_name=object_name, object_mass=mass)
