@@ -158,7 +158,9 @@ class CollisionParams:
         (shallower) are tried, nearest first, only when no approach is free at mid-depth, and
         only while both contacts stay within contact_radius of the cloud. Measured in the
         simulation benchmark (hand mode, 218 trials, seed 0; see the README): shallower grasps
-        (up to -0.04) dropped more: 60.6% against 80.7% (109 trials, seed 100).
+        (up to -0.04) dropped more: 60.6% against 80.7% (109 trials, seed 100). The default
+        goes up to 4.5 cm deeper in 5 mm steps: arm mode 89.0% against 87.2% with (0.03, 0.02,
+        0.01, 0); hand mode 85.8% with either (combined, 218 trials, seed 0).
     prefer_top_down : when the support plane is known (scene input), try the approaches in order
         of how straight down they point (gravity then pulls the object along the fingers, not
         out between them) rather than in the order of ``tilts``. Measured in the arm-mode
@@ -180,7 +182,7 @@ class CollisionParams:
     tilts: tuple = tuple(math.radians(a) for a in (
         0, 15, -15, 30, -30, 45, -45, 60, -60, 75, -75, 90, -90, 180, 165, -165, 150, -150,
         135, -135, 120, -120, 105, -105))
-    depth_offsets: tuple = (0.03, 0.02, 0.01, 0.0)
+    depth_offsets: tuple = (0.045, 0.04, 0.035, 0.03, 0.025, 0.02, 0.015, 0.01, 0.005, 0.0)
 
     def __post_init__(self):
         _check_range("clearance", self.clearance, 0.0, 1.0)

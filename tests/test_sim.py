@@ -110,3 +110,26 @@ def test_arm_mode_grasps_a_box_and_reports_unreachable_poses():
         assert outcome == "unreachable by IK" and "misses the pose" in detail
     finally:
         p.disconnect(world.client)
+
+
+def test_reach_test_accepts_what_the_panda_reaches_and_nothing_else():
+    from pairgrasp.sim.arm import Reach, stations
+
+    reach = Reach(0.1, 0.2)
+    try:
+        down = np.eye(4)
+        down[:3, :3] = np.diag([1.0, -1.0, -1.0])                 # approach straight down
+        down[:3, 3] = [0.0, 0.0, 0.03]
+        assert reach(down)                                          # on the table in front of it
+        far = down.copy()
+        far[:3, 3] = [0.9, 0.0, 0.03]                               # 1.45 m from its base
+        assert not reach(far)
+        low = down.copy()
+        low[:3, :3] = np.diag([1.0, 1.0, 1.0])                      # from below the table
+        assert not reach(low)
+        assert reach.calls == 3 and reach.rejected == 2
+        # the path it checks: pre-grasp 0.1 m back, the grasp, the lift and its two shake turns
+        path = stations(down, 0.1, 0.2)
+        assert len(path) == 5 and path[0][2, 3] == pytest.approx(0.13) and path[2][2, 3] == pytest.approx(0.23)
+    finally:
+        reach.close()

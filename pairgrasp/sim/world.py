@@ -53,10 +53,19 @@ def connect() -> int:
 
 
 def _mesh_body(cid, vertices, faces, parts, color):
-    """A dynamic body: visual = the mesh, collision = its convex parts (exact for our shapes)."""
+    """A dynamic body: visual = the mesh, collision = its convex parts (exact for our shapes);
+    parts "convex" means the mesh itself, which is convex (its convex hull is the collision)."""
     p, _ = pybullet()
     vis = p.createVisualShape(p.GEOM_MESH, vertices=vertices.tolist(), indices=faces.ravel().tolist(),
                               rgbaColor=color, physicsClientId=cid)
+    if parts == "convex":
+        from scipy.spatial import ConvexHull
+
+        col = p.createCollisionShape(p.GEOM_MESH, vertices=vertices.tolist(), physicsClientId=cid)
+        mass = DENSITY * float(ConvexHull(vertices).volume)
+        body = p.createMultiBody(baseMass=mass, baseCollisionShapeIndex=col,
+                                 baseVisualShapeIndex=vis, physicsClientId=cid)
+        return body, mass
     types, kw = [], {"halfExtents": [], "radii": [], "lengths": [], "collisionFramePositions": []}
     volume = 0.0
     for part in parts:
@@ -122,7 +131,7 @@ def spawn_object(cid, name: str, rng) -> tuple[int, float]:
             parts = [("box", (0, 0, 0.04), (0.05, 0.035, 0.08))]
         elif name == "hex-prism":
             v, f = shapes.hex_prism()
-            parts = [("cylinder", (0, 0, 0.015), 0.0225, 0.03)]  # the inscribed cylinder
+            parts = "convex"
         elif name in shapes.WORKPIECES:
             v, f = shapes.workpiece(name)
             parts = shapes.WORKPIECES[name]
