@@ -128,8 +128,10 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     support = obstacles.plane if obstacles is not None else None
     if params.boundary.plane == "support" and support is not None:
         frame = support_frame(pts, support[:3])
+        diag["outline_plane"] = "support"
     else:
         frame = principal_frame(pts)
+        diag["outline_plane"] = "principal"
     if centroid is not None:
         frame = ObjectFrame(centroid=np.asarray(centroid, dtype=np.float64).reshape(3),
                             axes=frame.axes, variances=frame.variances)
