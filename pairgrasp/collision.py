@@ -80,7 +80,8 @@ def first_free(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
 
 def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gripper, *,
                clearance: float, approach_distance: float, contact_radius: float,
-               sweep_tolerance: float | None = None) -> np.ndarray:
+               sweep_tolerance: float | None = None,
+               contact_normals: np.ndarray | None = None) -> np.ndarray:
     """Which of the (t, 4, 4) poses (one contact pair, several approaches) are collision-free.
 
     contacts : (2, 3), or (t, 2, 3) one pair per pose: the contact points; scene points within
@@ -88,6 +89,9 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
     sweep_tolerance : when given, the closing is checked too: no scene point may lie in the
     region a pad sweeps from the open jaw to its contact (|x| from w/2 + sweep_tolerance to the
     open jaw, the pad's thickness in y and length in z, w the contacts' distance along x).
+    contact_normals : (2, 3) the outward unit normals at the contacts: then "beyond the contact"
+    means more than sweep_tolerance outside the surface's tangent plane there, so that a flat
+    face met at an angle (all of it on that plane) is not mistaken for something in the way.
     Returns (t,) bool.
     """
     boxes = gripper_boxes(gripper, approach_distance=approach_distance, clearance=clearance)
@@ -121,10 +125,16 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
                 keep = free[where]
                 q, fw = q[keep], where[keep]
                 x = poses[fw, :3, 0]
-                half = 0.5 * np.abs(np.einsum("fj,fj->f", contacts[fw, 1] - contacts[fw, 0], x))
                 ax = np.abs(q[..., 0])
+                if contact_normals is None:
+                    half = 0.5 * np.abs(np.einsum("fj,fj->f", contacts[fw, 1] - contacts[fw, 0], x))
+                    beyond = ax > half[:, None] + sweep_tolerance
+                else:                      # the -x pad meets contact 0, the +x pad contact 1
+                    out0 = np.einsum("fnj,j->fn", pts[None] - contacts[fw, 0][:, None], contact_normals[0])
+                    out1 = np.einsum("fnj,j->fn", pts[None] - contacts[fw, 1][:, None], contact_normals[1])
+                    beyond = np.where(q[..., 0] < 0, out0, out1) > sweep_tolerance
                 z_tip, z_base = gripper.tip_depth, gripper.tip_depth - gripper.finger_length
-                swept = ((ax > half[:, None] + sweep_tolerance) & (ax <= gripper.max_opening / 2)
+                swept = (beyond & (ax <= gripper.max_opening / 2)
                          & (np.abs(q[..., 1]) <= gripper.finger_thickness / 2)
                          & (q[..., 2] >= z_base) & (q[..., 2] <= z_tip))
                 free[fw[swept.any(axis=1)]] = False
@@ -133,7 +143,7 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
 
 def reachable_pose(obstacles: Obstacles, center: np.ndarray, closing: np.ndarray,
                    approach: np.ndarray, contacts: np.ndarray, gripper, cp, surface=None,
-                   reach=None, up=None):
+                   reach=None, up=None, normals=None):
     """The gripper pose for one contact pair: (T (4, 4), tilt, depth_offset), or None.
 
     The approaches (``approach`` rotated about ``closing`` by cp.tilts, in that order; or, given
@@ -147,7 +157,8 @@ def reachable_pose(obstacles: Obstacles, center: np.ndarray, closing: np.ndarray
     """
     kw = dict(clearance=cp.clearance, approach_distance=cp.approach_distance,
               contact_radius=cp.contact_radius,
-              sweep_tolerance=cp.sweep_tolerance if cp.closing_sweep else None)
+              sweep_tolerance=cp.sweep_tolerance if cp.closing_sweep else None,
+              contact_normals=normals)
 
     def first_ok(poses, contacts):
         start = 0
@@ -170,11 +181,14 @@ def reachable_pose(obstacles: Obstacles, center: np.ndarray, closing: np.ndarray
     first = first_ok(base, contacts)
     if first is not None:
         z = dirs[first]
-        for off in sorted((o for o in cp.depth_offsets if o > 0), reverse=True):
-            T = pose_from_axes(center + off * z, closing, z)
-            if free_poses(obstacles, T, contacts + off * z, gripper, **kw)[0] and \
-                    (reach is None or reach(T[0])):
-                return T[0], float(tilts[first]), float(off)
+        offs = np.array(sorted((o for o in cp.depth_offsets if o > 0), reverse=True))
+        if len(offs):                               # every deeper pose in one check
+            deeper = pose_from_axes(center + offs[:, None] * z, closing, np.tile(z, (len(offs), 1)))
+            free = free_poses(obstacles, deeper, contacts[None] + offs[:, None, None] * z,
+                              gripper, **kw)
+            for k in np.flatnonzero(free):          # deepest first
+                if reach is None or reach(deeper[k]):
+                    return deeper[k], float(tilts[first]), float(offs[k])
         return base[first], float(tilts[first]), 0.0
     for off in sorted((o for o in cp.depth_offsets if o < 0), reverse=True):
         moved = contacts[None] + off * dirs[:, None, :]

@@ -261,7 +261,8 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                 n_checked += 1
                 found = reachable_pose(obstacles, pose["centers"][0], pose["closing_axes"][0],
                                        pose["approach_axes"][0], np.stack([p_i, p_j]),
-                                       params.gripper, cp, surface, reach, up)
+                                       params.gripper, cp, surface, reach, up,
+                                       np.stack([normals[i], normals[j]]))
                 if found is None:
                     collided += 1
                     if "closest_miss" not in diag:
