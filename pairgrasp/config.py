@@ -168,8 +168,11 @@ class CollisionParams:
         trials, approaches more than 66 degrees from vertical in 43%.
     closing_sweep : also check the fingers' closing: the region each pad sweeps from the open
         jaw to its contact (the pad's thickness and length) must hold no scene point more than
-        sweep_tolerance metres outside the contact plane, or the finger meets the object there
-        first and the grasp closes wider, elsewhere, than planned.
+        sweep_tolerance metres outside the object's tangent plane at the contact (the plane
+        through the contact, normal to its outward normal), or the finger meets the object there
+        first and the grasp closes wider, elsewhere, than planned. Measured (combined, 218
+        trials, seed 0): arm mode 80.3% without any sweep check, 81.7% with it (before the
+        support-plane outline).
     """
 
     enabled: bool = True

@@ -160,6 +160,21 @@ def test_closing_sweep_catches_a_wider_part_within_the_pads_reach():
     assert not free_poses(obs, pose, contacts, G, **KW, sweep_tolerance=0.004)[0]
     # the stem alone: its own faces at the contacts are within the tolerance
     assert free_poses(Obstacles.of(stem), pose, contacts, G, **KW, sweep_tolerance=0.004)[0]
+    # with the contacts' outward normals, "outside" is outside each tangent plane: the collar
+    # still is; a stem whose faces lean 20 degrees (all of each face on its tangent plane) is not
+    normals = np.array([[-1.0, 0, 0], [1.0, 0, 0]])
+    assert not free_poses(obs, pose, contacts, G, **KW, sweep_tolerance=0.004,
+                          contact_normals=normals)[0]
+    a = np.radians(20)
+    lean = _box_cloud((0.03, 0.02, 0.04), center=[0, 0, 0.0]) @ np.array(
+        [[np.cos(a), 0, -np.sin(a)], [0, 1, 0], [np.sin(a), 0, np.cos(a)]]).T
+    n_lean = np.array([[-np.cos(a), 0, -np.sin(a)], [np.cos(a), 0, np.sin(a)]])
+    c_lean = np.array([[-0.015, 0, 0.02], [0.015, 0, 0.02]]) @ np.array(
+        [[np.cos(a), 0, -np.sin(a)], [0, 1, 0], [np.sin(a), 0, np.cos(a)]]).T
+    flat = pose_from_axes(c_lean.mean(0), np.array([1.0, 0, 0]), np.array([0.0, 0, -1.0]))
+    assert not free_poses(Obstacles.of(lean), flat, c_lean, G, **KW, sweep_tolerance=0.004)[0]
+    assert free_poses(Obstacles.of(lean), flat, c_lean, G, **KW, sweep_tolerance=0.004,
+                      contact_normals=n_lean)[0]
 
 
 def _lying_box_scene(seed=4):
