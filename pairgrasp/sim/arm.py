@@ -8,15 +8,16 @@ A parallel grasp is the same grasp turned half a turn about its approach axis (t
 so the arm takes whichever of the two its joints reach (``flip``).
 
 ``Reach`` is the same Panda in a physics client of its own, kinematics only: the planner's
-``reach`` test, which accepts a grasp when inverse kinematics reaches its pre-grasp, grasp and
-lift poses, as a real cell would check a grasp against its robot before choosing it.
+``reach`` test, which accepts a grasp when inverse kinematics reaches its pre-grasp, grasp, lift
+and shake poses with the arm off the table, as a real cell would check a grasp against its robot
+before choosing it.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from .hand import GRIP_FORCE, Effector, quat_from_matrix
-from .world import FRICTION, TIME_STEP, pybullet
+from .world import FRICTION, TIME_STEP, add_table, pybullet
 
 BASE_POSITION = (-0.55, 0.0, 0.0)
 EE_LINK = 11            # panda_grasptarget
@@ -139,8 +140,6 @@ class Reach:
     ``table_clearance`` off the cell's table (the planner's own check covers the hand only)."""
 
     def __init__(self, approach_distance: float, lift: float, *, table_clearance: float = 0.005):
-        from .world import add_table
-
         p, pd = pybullet()
         self.p = p
         self.cid = p.connect(p.DIRECT)
@@ -189,7 +188,6 @@ class Arm(Effector):
         self.body, self.lower, self.upper, self.rest = load_panda(p, cid)
         for j in FINGERS:
             p.changeDynamics(self.body, j, lateralFriction=FRICTION, physicsClientId=cid)
-        self.flip = False
         grasp = T.copy()
         grasp[:3, 3] += approach_distance * T[:3, 2]
         self.flip = bool(reachable_flip(self._solve_raw, grasp, approach_distance, lift))
