@@ -113,7 +113,8 @@ def test_arm_mode_grasps_a_box_and_reports_unreachable_poses():
 
 
 def test_reach_test_accepts_what_the_panda_reaches_and_nothing_else():
-    from pairgrasp.sim.arm import Reach, stations
+    from pairgrasp.sim.arm import Reach
+    from pairgrasp.sim.path import stations
 
     reach = Reach(0.1, 0.2)
     try:

@@ -7,16 +7,19 @@ the Panda's fingers slide along its hand y axis, so R_hand = [-y | x | z] of the
 A parallel grasp is the same grasp turned half a turn about its approach axis (the fingers swap),
 so the arm takes whichever of the two its joints reach (``flip``).
 
-``Reach`` is the same Panda in a physics client of its own, kinematics only: the planner's
-``reach`` test, which accepts a grasp when inverse kinematics reaches its pre-grasp, grasp, lift
-and shake poses with the arm off the table, as a real cell would check a grasp against its robot
-before choosing it.
+A grasp's motion is one joint path (``joint_path``): inverse kinematics at the Cartesian
+waypoints of its approach, lift and shake (sim/path.py), each from the joints of the one before,
+with the arm's links off the table. ``Reach`` is the same Panda in a physics client of its own,
+kinematics only: the planner's ``reach`` test, which accepts a grasp when its path exists, as a
+real cell would check a grasp against its robot before choosing it. ``Arm`` computes the same
+path the same way and follows it, so the arm executes what the planner accepted.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from .hand import GRIP_FORCE, Effector, quat_from_matrix
+from .path import between, stations
 from .world import FRICTION, TIME_STEP, add_table, pybullet
 
 BASE_POSITION = (-0.55, 0.0, 0.0)
@@ -29,32 +32,8 @@ REACH_TOL = (0.01, 0.1)  # m, rad: how close IK must get to count as reachable
 R_FIX = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 
 
-FLIP = np.diag([-1.0, -1.0, 1.0])   # half a turn about the approach axis (z)
-
-
 class Unreachable(Exception):
     pass
-
-
-SHAKE = 0.6    # rad: the shake turns the hand this far each way about the vertical
-
-
-def turned(T: np.ndarray, angle: float) -> np.ndarray:
-    """T turned by ``angle`` about the vertical through its origin (a shake's pose)."""
-    from scipy.spatial.transform import Rotation
-
-    out = T.copy()
-    out[:3, :3] = Rotation.from_rotvec([0, 0, angle]).as_matrix() @ T[:3, :3]
-    return out
-
-
-def stations(T: np.ndarray, approach_distance: float, lift: float) -> list[np.ndarray]:
-    """The poses a grasp at T passes through: pre-grasp (back along the approach), grasp, lift,
-    and the shake's two turns at the lift."""
-    pre, up = T.copy(), T.copy()
-    pre[:3, 3] -= approach_distance * T[:3, 2]
-    up[2, 3] += lift
-    return [pre, T, up, turned(up, SHAKE), turned(up, -SHAKE)]
 
 
 def load_panda(p, cid: int):
@@ -115,20 +94,59 @@ def solve_ik(p, cid: int, body: int, lower, upper, rest, T: np.ndarray, *,
     return best[2]
 
 
+TABLE_CLEARANCE = 0.005  # m the arm's links (not the hand) must keep off the table
+
+
+def solve_clear(p, cid: int, body: int, lower, upper, rest, T: np.ndarray, table: int,
+                clearance: float = TABLE_CLEARANCE, start=None) -> list[float]:
+    """solve_ik (from ``start``; from the current joints and the rest pose when None), and the
+    arm there keeps ``clearance`` off the ``table`` body; raises Unreachable. The joints are
+    left as they were."""
+    q = solve_ik(p, cid, body, lower, upper, rest, T, restart=start is None, start=start)
+    saved = [p.getJointState(body, j, physicsClientId=cid)[0] for j in ARM_JOINTS]
+    for j, qj in zip(ARM_JOINTS, q):
+        p.resetJointState(body, j, qj, physicsClientId=cid)
+    p.performCollisionDetection(physicsClientId=cid)
+    near = [c for c in p.getClosestPoints(body, table, clearance, physicsClientId=cid) if c[3] >= 2]
+    for j, qj in zip(ARM_JOINTS, saved):
+        p.resetJointState(body, j, qj, physicsClientId=cid)
+    if near:
+        raise Unreachable(f"the arm's link {near[0][3]} comes within {clearance} m of the table")
+    return q
+
+
+# Cartesian waypoints per motion, each solved by IK from the joints of the one before: the
+# reach test and the arm follow the same joint path, so what the planner accepts the arm executes
+SEGMENTS = (("approach", 0, 1, 4), ("lift", 1, 2, 4), ("turn", 2, 3, 2), ("swing", 3, 4, 4))
+
+
+def joint_path(solve, T: np.ndarray, approach_distance: float, lift: float,
+               flip: bool = False) -> dict:
+    """The arm's joint path for a grasp at T: ``pre`` (the pre-grasp's joints, solved from
+    wherever the arm is: start None) and, per SEGMENTS, the joints at each Cartesian waypoint of
+    the approach (pre-grasp -> grasp), the lift, the shake's first turn (lift -> turned +SHAKE)
+    and its swing (+SHAKE -> -SHAKE), each solved from the joints before it. ``solve``: (T,
+    start) -> joints, raising Unreachable. ``flip``: the grasp turned half a turn about its
+    approach (the same parallel grasp, fingers swapped)."""
+    poses = stations(T, approach_distance, lift)
+    if flip:
+        poses = [S @ np.diag([-1.0, -1.0, 1.0, 1.0]) for S in poses]
+    path = {"pre": [solve(poses[0], None)]}
+    q = path["pre"][0]
+    for name, i, j, n in SEGMENTS:
+        path[name] = []
+        for a in np.arange(1, n + 1) / n:
+            q = solve(between(poses[i], poses[j], a), q)
+            path[name].append(q)
+    return path
+
+
 def reachable_flip(solve, T: np.ndarray, approach_distance: float, lift: float):
-    """False or True: the turn of the grasp (unflipped first) whose pre-grasp, grasp, lift and
-    shake poses ``solve`` (T, start -> joints, raising Unreachable) all reaches, each from the
-    joints of the one before, as the arm will move (the pre-grasp from wherever the arm is,
-    start None); None when neither turn does."""
+    """(flip, path): the turn of the grasp (unflipped first) whose whole joint_path ``solve``
+    reaches, and that path; None when neither turn does."""
     for flip in (False, True):
         try:
-            q = None
-            for S in stations(T, approach_distance, lift):
-                if flip:
-                    S = S.copy()
-                    S[:3, :3] = S[:3, :3] @ FLIP
-                q = solve(S, q)
-            return flip
+            return flip, joint_path(solve, T, approach_distance, lift, flip)
         except Unreachable:
             continue
     return None
@@ -139,7 +157,8 @@ class Reach:
     inverse kinematics reaches the pre-grasp, grasp, lift and shake poses, and there the arm keeps
     ``table_clearance`` off the cell's table (the planner's own check covers the hand only)."""
 
-    def __init__(self, approach_distance: float, lift: float, *, table_clearance: float = 0.005):
+    def __init__(self, approach_distance: float, lift: float, *,
+                 table_clearance: float = TABLE_CLEARANCE):
         p, pd = pybullet()
         self.p = p
         self.cid = p.connect(p.DIRECT)
@@ -151,20 +170,8 @@ class Reach:
         self.calls = self.rejected = 0
 
     def _solve(self, T, start=None):
-        q = solve_ik(self.p, self.cid, self.body, self.lower, self.upper, self.rest, T,
-                     restart=start is None, start=start)
-        p, cid = self.p, self.cid
-        saved = [p.getJointState(self.body, j, physicsClientId=cid)[0] for j in ARM_JOINTS]
-        for j, qj in zip(ARM_JOINTS, q):
-            p.resetJointState(self.body, j, qj, physicsClientId=cid)
-        p.performCollisionDetection(physicsClientId=cid)
-        near = [c for c in p.getClosestPoints(self.body, self.table, self.table_clearance,
-                                              physicsClientId=cid) if c[3] >= 2]
-        for j, qj in zip(ARM_JOINTS, saved):
-            p.resetJointState(self.body, j, qj, physicsClientId=cid)
-        if near:
-            raise Unreachable(f"the arm's link {near[0][3]} comes within {self.table_clearance} m of the table")
-        return q
+        return solve_clear(self.p, self.cid, self.body, self.lower, self.upper, self.rest, T,
+                           self.table, self.table_clearance, start)
 
     def __call__(self, T: np.ndarray) -> bool:
         self.calls += 1
@@ -177,41 +184,34 @@ class Reach:
 
 
 class Arm(Effector):
+    """The Panda holding its hand at the pre-grasp of the grasp T (the planner's frame), ready to
+    follow the grasp's joint_path: the turn (``flip``) and path the planner's Reach test
+    accepted, computed the same way, with the arm off the ``table``. Raises Unreachable when
+    neither turn's path is reachable."""
+
     finger_links = FINGERS
 
-    def __init__(self, cid: int, gripper, T: np.ndarray, *, approach_distance: float = 0.1,
-                 lift: float = 0.2):
-        """The Panda with its hand at T (the pre-grasp) in the planner's frame; the grasp's turn
-        (``flip``) is the one whose whole path (approach, lift) inverse kinematics reaches."""
+    def __init__(self, cid: int, gripper, T: np.ndarray, *, table: int,
+                 approach_distance: float = 0.1, lift: float = 0.2):
         p, _ = pybullet()
-        self.p, self.cid, self.g = p, cid, gripper
+        self.p, self.cid, self.g, self.table = p, cid, gripper, table
         self.body, self.lower, self.upper, self.rest = load_panda(p, cid)
         for j in FINGERS:
             p.changeDynamics(self.body, j, lateralFriction=FRICTION, physicsClientId=cid)
-        grasp = T.copy()
-        grasp[:3, 3] += approach_distance * T[:3, 2]
-        self.flip = bool(reachable_flip(self._solve_raw, grasp, approach_distance, lift))
-        q = self.solve(T)
-        for j, qj in zip(ARM_JOINTS, q):
+        found = reachable_flip(self._solve, T, approach_distance, lift)
+        if found is None:
+            # the reason: the unflipped turn's first miss
+            joint_path(self._solve, T, approach_distance, lift)
+        self.flip, self.path = found
+        self.q = list(self.path["pre"][0])
+        for j, qj in zip(ARM_JOINTS, self.q):
             p.resetJointState(self.body, j, qj, physicsClientId=cid)
-        self._hold(q)
-        self.T = T.copy()
+        self._hold(self.q)
         self.open()
 
-    # ------------------------------------------------------------------ kinematics
-    def _solve_raw(self, T: np.ndarray, start=None) -> list[float]:
-        return solve_ik(self.p, self.cid, self.body, self.lower, self.upper, self.rest, T,
-                        restart=start is None, start=start)
-
-    def solve(self, T: np.ndarray, restart: bool = True) -> list[float]:
-        """Joint angles putting the grasp target at T (planner's frame, turned by ``flip``),
-        from the current joints (and, with ``restart``, the rest pose); Unreachable if IK
-        cannot."""
-        if self.flip:
-            T = T.copy()
-            T[:3, :3] = T[:3, :3] @ FLIP
-        return solve_ik(self.p, self.cid, self.body, self.lower, self.upper, self.rest, T,
-                        restart=restart)
+    def _solve(self, T: np.ndarray, start=None) -> list[float]:
+        return solve_clear(self.p, self.cid, self.body, self.lower, self.upper, self.rest, T,
+                           self.table, start=start)
 
     def _hold(self, q) -> None:
         self.p.setJointMotorControlArray(self.body, list(ARM_JOINTS), self.p.POSITION_CONTROL,
@@ -237,24 +237,31 @@ class Arm(Effector):
         return max(abs(self.p.getJointState(self.body, j, physicsClientId=self.cid)[1]) for j in FINGERS)
 
     # ------------------------------------------------------------------ motion
-    def move_to(self, T: np.ndarray, duration: float, on_step=None) -> None:
-        """Straight-line Cartesian motion to T: IK at waypoints, joints position-controlled."""
-        from scipy.spatial.transform import Rotation, Slerp
-
-        steps = max(1, int(round(duration / TIME_STEP)))
-        waypoints = max(1, steps // 8)
-        rots = Slerp([0, 1], Rotation.from_matrix([self.T[:3, :3], T[:3, :3]]))
-        p0, p1 = self.T[:3, 3], T[:3, 3]
-        for w in range(1, waypoints + 1):
-            a = w / waypoints
-            Tw = np.eye(4)
-            Tw[:3, :3] = rots([a]).as_matrix()[0]
-            Tw[:3, 3] = (1 - a) * p0 + a * p1
-            self._hold(self.solve(Tw, restart=False))
-            for _ in range(8):
+    def follow(self, waypoints, duration: float, on_step=None) -> bool:
+        """Move through the joint ``waypoints`` in ``duration`` s, the commanded joints
+        interpolated linearly at every time step; False when ``on_step`` stopped it."""
+        steps = max(1, int(round(duration / TIME_STEP / len(waypoints))))
+        for q1 in waypoints:
+            q0 = np.asarray(self.q, dtype=float)
+            for k in range(1, steps + 1):
+                self._hold(q0 + (np.asarray(q1) - q0) * k / steps)
                 self.p.stepSimulation(physicsClientId=self.cid)
                 if on_step is not None and on_step():
-                    self.T = Tw
-                    return
-        self.T = T.copy()
+                    return False
+            self.q = list(q1)
+        return True
 
+    def approach(self, duration: float, on_step=None) -> None:
+        self.follow(self.path["approach"], duration, on_step)
+
+    def lift(self, duration: float) -> None:
+        self.follow(self.path["lift"], duration)
+
+    def shake(self, turns: int, duration: float) -> None:
+        swing, back = self.path["swing"], self.path["swing"][::-1][1:] + [self.path["turn"][-1]]
+        self.follow(self.path["turn"], duration)
+        for k in range(turns):
+            self.follow(swing, duration)
+            if k < turns - 1:
+                self.follow(back, duration)
+        self.follow([self.path["lift"][-1]], duration)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .path import between, stations
 from .world import FRICTION, TIME_STEP, pybullet
 
 GRIP_FORCE = 70.0        # N per finger motor: the Panda hand's continuous force
@@ -25,7 +26,8 @@ def quat_from_matrix(R: np.ndarray) -> list[float]:
 
 class Effector:
     """What the trial needs of any gripper in the world: waiting, and finger contacts.
-    Subclasses set ``p``, ``cid``, ``body`` and ``finger_links``."""
+    Subclasses set ``p``, ``cid``, ``body`` and ``finger_links``, and move through the grasp's
+    path (sim/path.py) with ``approach``, ``lift`` and ``shake``."""
 
     finger_links: tuple = (0, 1)
 
@@ -45,9 +47,14 @@ class Effector:
 
 
 class Hand(Effector):
-    def __init__(self, cid: int, gripper, T: np.ndarray):
+    """The floating hand at the pre-grasp of the grasp T (its frame), moved kinematically."""
+
+    def __init__(self, cid: int, gripper, T: np.ndarray, *, approach_distance: float = 0.1,
+                 lift: float = 0.2):
         p, _ = pybullet()
         self.p, self.cid, self.g = p, cid, gripper
+        self.poses = stations(T, approach_distance, lift)
+        T = self.poses[0]
         g = gripper
         o = g.max_opening
         z_base = g.tip_depth - g.finger_length
@@ -109,18 +116,25 @@ class Hand(Effector):
     # ------------------------------------------------------------------ motion
     def move_to(self, T: np.ndarray, duration: float, on_step=None) -> None:
         """Move the hand's frame to T along a straight line (and slerp), in ``duration`` s."""
-        from scipy.spatial.transform import Rotation, Slerp
-
         steps = max(1, int(round(duration / TIME_STEP)))
-        rots = Slerp([0, 1], Rotation.from_matrix([self.T[:3, :3], T[:3, :3]]))
-        p0, p1 = self.T[:3, 3], T[:3, 3]
         for k in range(1, steps + 1):
-            a = k / steps
-            pos = (1 - a) * p0 + a * p1
-            self.p.changeConstraint(self.cons, pos.tolist(), rots([a]).as_quat()[0].tolist(),
+            Tk = between(self.T, T, k / steps)
+            self.p.changeConstraint(self.cons, Tk[:3, 3].tolist(), quat_from_matrix(Tk[:3, :3]),
                                     maxForce=MOVE_FORCE, physicsClientId=self.cid)
             self.p.stepSimulation(physicsClientId=self.cid)
             if on_step is not None and on_step():
                 break
         self.T = T.copy()
+
+    def approach(self, duration: float, on_step=None) -> None:
+        self.move_to(self.poses[1], duration, on_step)
+
+    def lift(self, duration: float) -> None:
+        self.move_to(self.poses[2], duration)
+
+    def shake(self, turns: int, duration: float) -> None:
+        for _ in range(turns):
+            self.move_to(self.poses[3], duration)
+            self.move_to(self.poses[4], duration)
+        self.move_to(self.poses[2], duration)
 

@@ -17,7 +17,7 @@ from ..camera import KINECT_V1
 from ..config import PlanParams
 from ..errors import PairgraspError
 from ..scene import plan_scene, scene_from_depth
-from .arm import SHAKE, Arm, Reach, Unreachable, turned
+from .arm import Arm, Reach, Unreachable
 from .hand import GRIP_FORCE, Hand
 from .world import DENSITY, FRICTION, GRAVITY, build_world, pybullet, random_camera, render
 
@@ -128,11 +128,9 @@ def execute(world, params: PlanParams, T: np.ndarray, *, mode: str = "hand") -> 
 def _execute(world, params, T, mode):
     p, _ = pybullet()
     cid, obj = world.client, world.obj
-    approach = T[:3, 2]
-    T_pre = T.copy()
-    T_pre[:3, 3] -= params.collision.approach_distance * approach
-    hand = Arm(cid, params.gripper, T_pre, approach_distance=params.collision.approach_distance,
-               lift=LIFT) if mode == "arm" else Hand(cid, params.gripper, T_pre)
+    d = params.collision.approach_distance
+    hand = Arm(cid, params.gripper, T, table=world.table, approach_distance=d, lift=LIFT) \
+        if mode == "arm" else Hand(cid, params.gripper, T, approach_distance=d, lift=LIFT)
     start = np.array(p.getBasePositionAndOrientation(obj, physicsClientId=cid)[0])
 
     def obj_pos():
@@ -149,7 +147,7 @@ def _execute(world, params, T, mode):
             return True
         return False
 
-    hand.move_to(T, params.collision.approach_distance / 0.1, on_step=check)
+    hand.approach(d / 0.1, on_step=check)
     if hit["table"]:
         return "collision on approach", "the hand hit the table"
     pushed = float(np.linalg.norm(obj_pos() - start))
@@ -162,17 +160,11 @@ def _execute(world, params, T, mode):
     if not (left and right):
         return "missed", f"fingers closed to {hand.opening():.4f} m touching {'left' if left else 'right' if right else 'nothing'}"
     z0 = obj_pos()[2]
-    T_up = hand.T.copy()
-    T_up[2, 3] += LIFT
-    hand.move_to(T_up, 1.5)
+    hand.lift(1.5)
     hand.wait(0.5)
     if obj_pos()[2] - z0 < 0.5 * LIFT or not any(hand.touching(obj)):
         return "dropped on lift", f"object rose {obj_pos()[2] - z0:.3f} m"
-    # shake: three fast wrist turns about the vertical, and back
-    for k in range(3):
-        for sign in (1, -1):
-            hand.move_to(turned(T_up, sign * SHAKE), 0.25)
-    hand.move_to(T_up, 0.25)
+    hand.shake(3, 0.25)  # three fast turns about the vertical, each way, and back
     hand.wait(0.5)
     if obj_pos()[2] - z0 < 0.5 * LIFT or not any(hand.touching(obj)):
         return "dropped on shake", f"object at {obj_pos()[2] - z0:.3f} m above its start"

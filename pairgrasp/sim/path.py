@@ -1,0 +1,37 @@
+"""The motion every simulated grasp goes through, hand or arm: from the pre-grasp (back along
+the approach) straight to the grasp, close, lift straight up, then the shake: turns of the hand
+about the vertical through its grasp centre, SHAKE each way, and back.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+SHAKE = 0.6    # rad: the shake turns the hand this far each way about the vertical
+
+
+def turned(T: np.ndarray, angle: float) -> np.ndarray:
+    """T turned by ``angle`` about the vertical through its origin (a shake's pose)."""
+    from scipy.spatial.transform import Rotation
+
+    out = T.copy()
+    out[:3, :3] = Rotation.from_rotvec([0, 0, angle]).as_matrix() @ T[:3, :3]
+    return out
+
+
+def stations(T: np.ndarray, approach_distance: float, lift: float) -> list[np.ndarray]:
+    """The poses a grasp at T passes through: pre-grasp (back along the approach), grasp, lift,
+    and the shake's two turns at the lift."""
+    pre, up = T.copy(), T.copy()
+    pre[:3, 3] -= approach_distance * T[:3, 2]
+    up[2, 3] += lift
+    return [pre, T, up, turned(up, SHAKE), turned(up, -SHAKE)]
+
+
+def between(A: np.ndarray, B: np.ndarray, a: float) -> np.ndarray:
+    """The pose a of the way from A to B: straight line, and slerp of the rotation."""
+    from scipy.spatial.transform import Rotation, Slerp
+
+    T = np.eye(4)
+    T[:3, :3] = Slerp([0, 1], Rotation.from_matrix([A[:3, :3], B[:3, :3]]))([a]).as_matrix()[0]
+    T[:3, 3] = (1 - a) * A[:3, 3] + a * B[:3, 3]
+    return T
