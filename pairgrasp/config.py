@@ -161,6 +161,12 @@ class CollisionParams:
         (up to -0.04) dropped more: 60.6% against 80.7% (109 trials, seed 100). The default
         goes up to 4.5 cm deeper in 5 mm steps: arm mode 89.0% against 87.2% with (0.03, 0.02,
         0.01, 0); hand mode 85.8% with either (combined, 218 trials, seed 0).
+    shallow_fallback : metres (negative: shallower), tried only when no pair has a free grasp
+        with ``depth_offsets``: the selection is repeated with these added, so that a grasp
+        with less of the pads on the object (e.g. high on an upright part whose lower half
+        stands among other parts) is returned rather than none. Measured in the arm-mode
+        simulation (combined, 218 trials, seed 0): 4 "no grasp" became 2 successes and 2 drops
+        (89.0% -> 89.9%).
     prefer_top_down : when the support plane is known (scene input), try the approaches in order
         of how straight down they point (gravity then pulls the object along the fingers, not
         out between them) rather than in the order of ``tilts``. Measured in the arm-mode
@@ -186,6 +192,7 @@ class CollisionParams:
         0, 15, -15, 30, -30, 45, -45, 60, -60, 75, -75, 90, -90, 180, 165, -165, 150, -150,
         135, -135, 120, -120, 105, -105))
     depth_offsets: tuple = (0.045, 0.04, 0.035, 0.03, 0.025, 0.02, 0.015, 0.01, 0.005, 0.0)
+    shallow_fallback: tuple = (-0.005, -0.01, -0.015, -0.02, -0.025, -0.03)
 
     def __post_init__(self):
         _check_range("clearance", self.clearance, 0.0, 1.0)
@@ -206,6 +213,13 @@ class CollisionParams:
         if not offsets or any(not math.isfinite(r) or abs(r) > 0.2 for r in offsets):
             raise InvalidParameter(f"depth_offsets must be distances within +-0.2 m, got {self.depth_offsets!r}")
         object.__setattr__(self, "depth_offsets", offsets)
+        try:
+            fallback = tuple(float(r) for r in self.shallow_fallback)
+        except (TypeError, ValueError):
+            raise InvalidParameter(f"shallow_fallback must be a list of distances, got {self.shallow_fallback!r}") from None
+        if any(not (-0.2 <= r < 0.0) for r in fallback):
+            raise InvalidParameter(f"shallow_fallback must be negative distances within -0.2 m, got {self.shallow_fallback!r}")
+        object.__setattr__(self, "shallow_fallback", fallback)
 
 
 @dataclass(frozen=True)

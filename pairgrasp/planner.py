@@ -190,6 +190,14 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         obstacles = None
     grasps = _select(frame, outline, normals, scores, params, params.scoring.strategy, params.top_k,
                      obstacles, diag, pts, reach)
+    cp = params.collision
+    extra = tuple(o for o in cp.shallow_fallback if o not in cp.depth_offsets)
+    if len(grasps) == 0 and obstacles is not None and extra:
+        # none at full depth: shallower grasps (less of the pads on the object) beat none
+        diag["shallow_fallback"] = True
+        grasps = _select(frame, outline, normals, scores,
+                         params.replace(collision={"depth_offsets": cp.depth_offsets + extra}),
+                         params.scoring.strategy, params.top_k, obstacles, diag, pts, reach)
     timer.lap("pose")
     timing = dict(timer.ms)
     timing["total"] = float(sum(timing.values()))
@@ -199,7 +207,8 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
             f"({diag['n_rejected_width']} too wide), {n_feasible} have opposing normals within the "
             f"contact-angle / friction limit, and the {diag['n_collision_checked']} best of them "
             f"collide with the scene{' or are out of reach' if reach is not None else ''} at every "
-            f"one of the {len(params.collision.tilts)} approach directions tried "
+            f"one of the {len(params.collision.tilts)} approach directions tried"
+            f"{', at full depth or shallower' if diag.get('shallow_fallback') else ''} "
             f"({diag.get('closest_miss', '')})")
     return PlanResult(grasps=grasps, frame=frame, boundary=outline, boundary_normals=normals,
                       candidates=scores, params=params, diagnostics=diag, timing_ms=timing,

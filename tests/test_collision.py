@@ -221,3 +221,26 @@ def test_reach_test_filters_grasps_and_is_named_when_nothing_passes():
     assert seen and (g.poses[:, 0, 3] < 0).all()
     with pytest.raises(NoGraspFound, match="out of reach"):
         plan_scene(sc, params, reach=lambda T: False)
+
+
+def test_shallow_fallback_when_nothing_is_free_at_full_depth():
+    """An L-bracket lying on its long leg, for the Panda hand: at mid-depth every pair's fingers
+    meet the plate or the table; a shallower grasp high on the upright leg is returned instead
+    of none, and said so."""
+    from pairgrasp.shapes import workpiece
+
+    scene, _ = tabletop_scene([workpiece("l-bracket")], seed=0)
+    T = camera_on_sphere([0, 0, 0.02], 0.6, np.radians(50), 0.5)
+    sc = scene_from_depth(scene.render(T, seed=1), KINECT_V1, T)
+    params = PlanParams().replace(gripper={"name": "franka"})
+    with pytest.raises(NoGraspFound, match="collide with the scene"):
+        plan_scene(sc, params.replace(collision={"shallow_fallback": ()}))
+    r = plan_scene(sc, params).result
+    assert r.diagnostics["shallow_fallback"] is True
+    g = r.grasps
+    assert (g.depth_offsets < 0).all()
+    # on the upright leg (0.008 x 0.03 m, standing 0.06 m high), above the 0.008 m plate
+    assert g.widths[0] < 0.035
+    assert g.contacts[0, :, 2].min() > 0.015
+    with pytest.raises(Exception, match="shallow_fallback must be negative"):
+        PlanParams().replace(collision={"shallow_fallback": (0.01,)})

@@ -134,3 +134,26 @@ def test_reach_test_accepts_what_the_panda_reaches_and_nothing_else():
         assert len(path) == 5 and path[0][2, 3] == pytest.approx(0.13) and path[2][2, 3] == pytest.approx(0.23)
     finally:
         reach.close()
+
+
+def test_the_arm_follows_the_joint_path_the_reach_test_accepted():
+    """What the planner's Reach accepts, the Arm executes: the same turn of the grasp and the
+    same joints at every waypoint (Reach once took one turn and the arm the other, whose shake
+    then ran into the wrist's joint limit)."""
+    from pairgrasp.config import GripperParams
+    from pairgrasp.sim.arm import SEGMENTS, Arm, Reach, reachable_flip
+
+    world, pos, R = _box_world()
+    reach = Reach(0.1, 0.2)
+    try:
+        T = _pose(pos + R @ [0, 0, 0.04], R[:, 1], np.array([0.0, 0.0, -1.0]))
+        flip, path = reachable_flip(reach._solve, T, 0.1, 0.2)
+        arm = Arm(world.client, GripperParams(name="franka"), T, table=world.table)
+        assert arm.flip == flip
+        assert set(path) == {"pre"} | {s[0] for s in SEGMENTS}
+        for name in path:
+            assert np.allclose(arm.path[name], path[name], atol=1e-9)
+    finally:
+        reach.close()
+        p, _ = pybullet()
+        p.disconnect(world.client)
