@@ -7,7 +7,7 @@ pytest.importorskip("pybullet")
 from pairgrasp.camera import KINECT_V1, depth_to_valid_points, transform_points
 from pairgrasp.config import PlanParams
 from pairgrasp.sim.benchmark import run_benchmark, wilson
-from pairgrasp.sim.trial import execute, run_trial
+from pairgrasp.sim.trial import execute, for_the_panda, run_trial
 from pairgrasp.sim.world import build_world, pybullet, render
 from pairgrasp.synthetic import look_at
 
@@ -157,3 +157,12 @@ def test_the_arm_follows_the_joint_path_the_reach_test_accepted():
         reach.close()
         p, _ = pybullet()
         p.disconnect(world.client)
+
+
+def test_arm_mode_plans_for_the_panda_hand_with_the_configured_pair_choices():
+    from pairgrasp.config import GripperParams
+
+    mine = PlanParams().replace(gripper={"min_width": 0.01, "width_margin": 0.2})
+    g = for_the_panda(mine).gripper
+    assert g.name == "franka" and g.max_opening == GripperParams.preset("franka").max_opening
+    assert g.min_width == 0.01 and g.width_margin == 0.2

@@ -59,6 +59,14 @@ def physics_summary(mass: float) -> dict:
             "glue": "none: the object is held by contact friction only"}
 
 
+def for_the_panda(params: PlanParams) -> PlanParams:
+    """The planner's parameters for arm mode: the Panda hand's geometry (the hand that will
+    execute), with the pair choices (width margin, minimum width) as configured."""
+    g = params.gripper
+    return params.replace(gripper={"name": "franka", "width_margin": g.width_margin,
+                                   "min_width": g.min_width})
+
+
 def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: str = "hand",
               params: PlanParams | None = None, grasp_rank: int = 0, keep_images: bool = False):
     """Run one trial. Returns (Trial, extras) with extras holding the depth and colour images and
@@ -69,8 +77,8 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
     rng = np.random.default_rng(seed)
     params = (params or PlanParams()).replace(scoring={"strategy": strategy},
                                               top_k=max(5, grasp_rank + 1))
-    if mode == "arm":  # the planner plans for the hand that will execute: the Panda's
-        params = params.replace(gripper={"name": "franka"})
+    if mode == "arm":
+        params = for_the_panda(params)
     world = build_world(object_name, rng)
     cid = world.client
     try:
