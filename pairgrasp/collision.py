@@ -22,15 +22,19 @@ class Obstacles:
 
     points : (N, 3) float64, metres (the object itself may be among them: its contact regions
         are exempt). plane : (4,) a, b, c, d with a x + b y + c z + d > 0 the free side, or None.
+    seen : visibility.SeenSpace, what the camera saw to be free (single-view scenes), or None:
+        then grasps with more than CollisionParams.unseen_landing of a pad's landing zone unseen
+        come after all the others (planner.py).
     """
 
     points: np.ndarray
     plane: np.ndarray | None = None
     tree: cKDTree | None = None
+    seen: object = None
 
     @classmethod
     def of(cls, points: np.ndarray, plane: np.ndarray | None = None, *,
-           voxel_size: float = 0.003) -> "Obstacles":
+           voxel_size: float = 0.003, seen=None) -> "Obstacles":
         """Obstacles from points, thinned to one per ``voxel_size`` cube (Open3D's voxel grid):
         a few millimetres are far below the clearance, and the check gets proportionally faster."""
         pts = np.ascontiguousarray(points, dtype=np.float64)
@@ -38,7 +42,7 @@ class Obstacles:
         if len(pts) > 2000:
             pts = voxel_downsample(pts, voxel_size)
         return cls(points=pts, plane=None if plane is None else np.asarray(plane, dtype=float),
-                   tree=cKDTree(pts) if len(pts) else None)
+                   tree=cKDTree(pts) if len(pts) else None, seen=seen)
 
 
 def tilted_approaches(closing: np.ndarray, approach: np.ndarray, tilts) -> np.ndarray:

@@ -161,6 +161,14 @@ class CollisionParams:
         (up to -0.04) dropped more: 60.6% against 80.7% (109 trials, seed 100). The default
         goes up to 4.5 cm deeper in 5 mm steps: arm mode 89.0% against 87.2% with (0.03, 0.02,
         0.01, 0); hand mode 85.8% with either (combined, 218 trials, seed 0).
+    unseen_landing : the largest fraction, in [0, 1], of either pad's landing zone (just outside
+        its contact, across the pad, from the contact's height to the fingertip) that the camera
+        may not have seen free (depth-image scenes; see visibility.py); 1 turns the test off.
+        In a single view the far side below the silhouette is unseen, and when an object widens
+        there, the fingertip lands on the slope instead of the pad on the contact and the object
+        squeezes out on lift. Pairs whose chosen pose lands on more unseen ground than this are
+        ranked after all the others (in their own score order), not dropped. Measured in the
+        arm-mode simulation (combined, 218 trials): see the README.
     shallow_fallback : metres (negative: shallower), tried only when no pair has a free grasp
         with ``depth_offsets``: the selection is repeated with these added, so that a grasp
         with less of the pads on the object (e.g. high on an upright part whose lower half
@@ -193,12 +201,14 @@ class CollisionParams:
         135, -135, 120, -120, 105, -105))
     depth_offsets: tuple = (0.045, 0.04, 0.035, 0.03, 0.025, 0.02, 0.015, 0.01, 0.005, 0.0)
     shallow_fallback: tuple = (-0.005, -0.01, -0.015, -0.02, -0.025, -0.03)
+    unseen_landing: float = 0.5
 
     def __post_init__(self):
         _check_range("clearance", self.clearance, 0.0, 1.0)
         _check_range("approach_distance", self.approach_distance, 0.0, 10.0)
         _check_range("contact_radius", self.contact_radius, 0.0, 1.0)
         _check_range("sweep_tolerance", self.sweep_tolerance, 0.0, 1.0)
+        _check_range("unseen_landing", self.unseen_landing, 0.0, 1.0)
         try:
             tilts = tuple(float(t) for t in self.tilts)
         except (TypeError, ValueError):

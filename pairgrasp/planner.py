@@ -188,16 +188,22 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         obstacles = Obstacles.of(pts)
     elif not params.collision.enabled:
         obstacles = None
-    grasps = _select(frame, outline, normals, scores, params, params.scoring.strategy, params.top_k,
-                     obstacles, diag, pts, reach)
+    # the selection, then, when it finds nothing, again with shallower grasps allowed
     cp = params.collision
     extra = tuple(o for o in cp.shallow_fallback if o not in cp.depth_offsets)
-    if len(grasps) == 0 and obstacles is not None and extra:
-        # none at full depth: shallower grasps (less of the pads on the object) beat none
-        diag["shallow_fallback"] = True
-        grasps = _select(frame, outline, normals, scores,
-                         params.replace(collision={"depth_offsets": cp.depth_offsets + extra}),
-                         params.scoring.strategy, params.top_k, obstacles, diag, pts, reach)
+    tries = [({}, {})]
+    if extra:
+        tries.append(({"depth_offsets": cp.depth_offsets + extra}, {"shallow_fallback": True}))
+    for t, (change, said) in enumerate(tries if obstacles is not None else tries[:1]):
+        diag.pop("shallow_fallback", None)
+        diag.update(said)
+        grasps = _select(frame, outline, normals, scores, params.replace(collision=change),
+                         params.scoring.strategy, params.top_k, obstacles, diag, pts, reach,
+                         max_checks=MAX_COLLISION_CHECKS if t == 0 else MAX_FALLBACK_CHECKS)
+        if len(grasps):
+            break
+        if t == 0:
+            n_full = diag["n_collision_checked"]
     timer.lap("pose")
     timing = dict(timer.ms)
     timing["total"] = float(sum(timing.values()))
@@ -205,11 +211,12 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         raise NoGraspFound(
             f"no collision-free grasp: {diag['n_candidates']} pairs fit the gripper "
             f"({diag['n_rejected_width']} too wide), {n_feasible} have opposing normals within the "
-            f"contact-angle / friction limit, and the {diag['n_collision_checked']} best of them "
+            f"contact-angle / friction limit, and the {n_full} best of them "
             f"collide with the scene{' or are out of reach' if reach is not None else ''} at every "
             f"one of the {len(params.collision.tilts)} approach directions tried"
-            f"{', at full depth or shallower' if diag.get('shallow_fallback') else ''} "
-            f"({diag.get('closest_miss', '')})")
+            + (f" (the {diag['n_collision_checked']} best also up to {-min(extra):.3f} m shallower)"
+               if diag.get("shallow_fallback") else "")
+            + f" ({diag.get('closest_miss', '')})")
     return PlanResult(grasps=grasps, frame=frame, boundary=outline, boundary_normals=normals,
                       candidates=scores, params=params, diagnostics=diag, timing_ms=timing,
                       obstacles=obstacles, cloud=pts, reach=reach)
@@ -235,11 +242,13 @@ def _merge(params: PlanParams, max_opening, strategy, top_k, viewpoint) -> PlanP
 
 
 MAX_COLLISION_CHECKS = 400
+MAX_FALLBACK_CHECKS = 100   # pairs the shallow fallback re-checks: a rescue, not a second search
 
 
 def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: PairScores,
             params: PlanParams, strategy: str, k: int, obstacles: Obstacles | None,
-            diag: dict, cloud: np.ndarray, reach=None) -> GraspSet:
+            diag: dict, cloud: np.ndarray, reach=None,
+            max_checks: int = MAX_COLLISION_CHECKS) -> GraspSet:
     """The k best pairs under ``strategy`` that the gripper can reach, as a GraspSet with poses.
 
     Pairs are taken in rank order; with obstacles, each one's approach directions are tried in
@@ -251,8 +260,11 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     approach = approach_direction(frame.plane_normal, frame.centroid, np.asarray(params.viewpoint))
     kwargs = dict(weight_angle=sc.weight_angle, weight_centroid=sc.weight_centroid,
                   max_contact_angle=sc.contact_angle_limit)
-    m = k if obstacles is None else max(4 * k, 40)
+    m = k if obstacles is None else min(max(4 * k, 40), max_checks)
     rows, checked, collided, n_checked = [], 0, 0, 0
+    # pairs whose pads would land on ground the camera did not see free: after all the others
+    seen = obstacles.seen if obstacles is not None and cp.unseen_landing < 1.0 else None
+    unseen = []
     # the cloud's k-d tree is only needed to keep shallower re-posed grasps on the object
     shallower = obstacles is not None and any(o < 0 for o in cp.depth_offsets)
     surface = cKDTree(cloud) if shallower else None
@@ -279,14 +291,21 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                                                 f"{ranking[r]:.2f}, width {pose['widths'][0]:.4f} m")
                     continue
                 T, tilt, back = found
+                if seen is not None and seen.landing_unseen(
+                        T, np.stack([p_i, p_j]) + back * T[:3, 2], params.gripper) > cp.unseen_landing:
+                    unseen.append((best[r], th_i[r], th_j[r], ranking[r], tilt, T, back))
+                    continue
             rows.append((best[r], th_i[r], th_j[r], ranking[r], tilt, T, back))
             if len(rows) == k:
                 break
         checked = len(best)
-        if len(rows) == k or len(best) < m or checked >= MAX_COLLISION_CHECKS:
+        if len(rows) == k or len(best) < m or checked >= max_checks:
             break
-        m = min(4 * m, MAX_COLLISION_CHECKS)
+        m = min(4 * m, max_checks)
+    rows += unseen[:k - len(rows)]
     diag["n_collision_checked"] = n_checked
+    if seen is not None:
+        diag["n_unseen_landing"] = len(unseen)
     diag["n_rejected_collision"] = collided
     if not rows:
         return GraspSet.empty()

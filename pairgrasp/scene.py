@@ -21,6 +21,7 @@ from .io import as_points
 from .planner import PlanResult, plan
 from .segmentation import (PlaneFit, complete_to_support, crop_to_workspace, denoise, drop_invalid, euclidean_clusters,
                            remove_support_plane, select_target, voxel_downsample)
+from .visibility import SeenSpace
 
 
 @dataclass(frozen=True)
@@ -211,7 +212,14 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
     obstacles = None
     if params.collision.enabled and mode != "segmented":
         # everything that stands in the scene (all clusters, stray points too) and the table
-        obstacles = Obstacles.of(cloud, fit.plane if fit is not None and fit.support else None)
+        # a depth image also shows where the gripper's pads would land on unseen ground
+        seen = None
+        if scene.is_depth_image and params.collision.unseen_landing < 1.0 and len(cloud):
+            centre = cloud.mean(axis=0)
+            seen = SeenSpace.of(pts, scene.camera_position, centre,
+                                float(np.linalg.norm(cloud - centre, axis=1).max()) + 0.05)
+        obstacles = Obstacles.of(cloud, fit.plane if fit is not None and fit.support else None,
+                                 seen=seen)
     objects = []
     support = fit.plane if fit is not None and fit.support else None
     for c in order:

@@ -195,7 +195,8 @@ def test_top_down_preference_and_support_plane_outline():
     assert sup.diagnostics["outline_plane"] == "support"
     # an object cloud (no table known) keeps the paper's principal plane
     assert plan(_box_cloud((0.04, 0.03, 0.06), [0, 0, 0.03])).diagnostics["outline_plane"] == "principal"
-    assert np.abs(g.poses[:, 2, 0]).max() < np.sin(np.radians(10))   # closing within 10 deg
+    assert abs(g.poses[0, 2, 0]) < np.sin(np.radians(10))            # closing within 10 deg
+    assert np.abs(g.poses[:, 2, 0]).max() < np.sin(np.radians(12))   # the five: within 12
     assert g.poses[0, 2, 2] < -np.cos(np.radians(10))                 # approach within 10 deg
     assert g.widths[0] == pytest.approx(0.04, abs=0.006)              # across the 4 cm side
     pri = plan_scene(sc, PlanParams().replace(boundary={"plane": "principal"},

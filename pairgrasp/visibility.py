@@ -1,0 +1,83 @@
+"""What a single view shows to be empty: the space its camera's rays passed through.
+
+A depth camera measures, along each ray, the distance to the first surface; everything on the
+ray before it is free, everything behind it unknown. ``SeenSpace`` answers, for any point,
+whether the camera saw it free: a ray ran close to it and hit something farther away.
+
+Used by the collision check (beyond the paper): a pad lands where the planner thinks only if
+the object does not reach out beyond the contact there, and a single view cannot tell for the
+parts it does not see (the far side, below the silhouette). ``landing_unseen`` measures how much
+of each pad's landing zone (just outside its contact, from the contact's height to the
+fingertip) the camera saw free.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+MARGIN = 0.004        # m along the ray: a hit this much farther than a point sees it free
+LANDING_OFFSETS = (0.002, 0.005, 0.008)   # m outside the contact, along the closing axis
+
+
+@dataclass(frozen=True)
+class SeenSpace:
+    """The rays of one view, restricted to a cone around the objects of interest.
+
+    camera : (3,) the camera's position; tree : k-d tree of the rays' unit directions;
+    ranges : (N,) each ray's measured distance; angle : radians, how close a ray must pass (two
+    median ray spacings).
+    """
+
+    camera: np.ndarray
+    tree: cKDTree
+    ranges: np.ndarray
+    angle: float
+
+    @classmethod
+    def of(cls, points: np.ndarray, camera, around: np.ndarray, radius: float) -> "SeenSpace | None":
+        """The rays (observed ``points``, scene frame, all of them: table included) that pass
+        within ``radius`` of the sphere at ``around``; None when there are too few."""
+        cam = np.asarray(camera, dtype=float)
+        pts = np.asarray(points, dtype=float)
+        d = pts - cam
+        r = np.linalg.norm(d, axis=1)
+        ok = r > 1e-9
+        d, r = d[ok] / r[ok, None], r[ok]
+        to_c = np.asarray(around, dtype=float) - cam
+        dist = float(np.linalg.norm(to_c))
+        if dist <= radius:
+            keep = np.ones(len(d), dtype=bool)
+        else:
+            keep = d @ (to_c / dist) >= np.cos(np.arcsin(radius / dist))
+        if np.count_nonzero(keep) < 50:
+            return None
+        d, r = d[keep], r[keep]
+        tree = cKDTree(d)
+        sample = d[:: max(1, len(d) // 500)]
+        spacing = float(np.median(tree.query(sample, k=2)[0][:, 1]))
+        return cls(camera=cam, tree=tree, ranges=r, angle=2.0 * spacing)
+
+    def seen_free(self, points: np.ndarray) -> np.ndarray:
+        """(n,) bool: a ray passed within ``angle`` of each point and hit something more than
+        MARGIN beyond it."""
+        d = np.asarray(points, dtype=float) - self.camera
+        r = np.linalg.norm(d, axis=1)
+        gap, idx = self.tree.query(d / r[:, None], k=1)
+        return (gap <= self.angle) & (self.ranges[idx] > r + MARGIN)
+
+    def landing_unseen(self, T: np.ndarray, contacts: np.ndarray, gripper) -> float:
+        """The larger, over the two pads, of the fraction of its landing zone not seen free:
+        points LANDING_OFFSETS outside its contact along the closing axis, across the pad's
+        thickness, from the contact's height to the fingertip (gripper frame T, x closing,
+        z approach; contacts (2, 3), the -x pad's first)."""
+        x, y, z = T[:3, 0], T[:3, 1], T[:3, 2]
+        o = np.asarray(LANDING_OFFSETS)
+        ys = np.array([-0.5, 0.0, 0.5]) * gripper.finger_thickness
+        zs = np.array([0.0, 0.5, 1.0]) * gripper.tip_depth
+        grid = (o[:, None, None, None] * x + ys[None, :, None, None] * y
+                + zs[None, None, :, None] * z).reshape(-1, 3)
+        outward = grid - 2 * np.outer(grid @ x, x)    # the -x pad's zone: offsets along -x
+        unseen = ~self.seen_free(np.concatenate([contacts[0] + outward, contacts[1] + grid]))
+        return float(max(unseen[: len(grid)].mean(), unseen[len(grid):].mean()))

@@ -1,0 +1,62 @@
+"""What a single view shows to be free space, and the pads' landing zones (visibility.py)."""
+import numpy as np
+import pytest
+
+from pairgrasp.camera import KINECT_V1
+from pairgrasp.collision import pose_from_axes
+from pairgrasp.config import GripperParams, PlanParams
+from pairgrasp.scene import plan_scene, scene_from_depth
+from pairgrasp.shapes import cylinder
+from pairgrasp.synthetic import camera_on_sphere, tabletop_scene
+from pairgrasp.visibility import SeenSpace
+
+R, H = 0.025, 0.08          # an upright cylinder at the origin, seen from +x at 45 degrees
+
+
+def _view():
+    scene, _ = tabletop_scene([cylinder(R, H)], seed=0)
+    T = camera_on_sphere([0, 0, H / 2], 0.6, np.radians(45), 0.0)
+    sc = scene_from_depth(scene.render(T, seed=1), KINECT_V1, T)
+    pts = sc.points[np.isfinite(sc.points).all(axis=1)]
+    return sc, SeenSpace.of(pts, sc.camera_position, [0, 0, H / 2], 0.15)
+
+
+def test_seen_free_in_front_of_the_surface_and_unknown_behind_it():
+    _, seen = _view()
+    near = np.array([[R + 0.01, 0, H / 2], [R + 0.05, 0, 0.01]])   # camera side, in the open
+    behind = np.array([[-R - 0.005, 0, H / 2], [-R - 0.005, 0, 0.01], [0, 0, H / 2]])  # far side, inside
+    assert seen.seen_free(near).all()
+    assert not seen.seen_free(behind).any()
+    assert 0.001 < seen.angle < 0.01          # about two pixels of a 525 px focal length
+
+
+def test_landing_zone_of_the_far_pad_is_unseen_and_of_side_pads_seen():
+    _, seen = _view()
+    g = GripperParams()
+    down = np.array([0.0, 0.0, -1.0])
+    c = np.array([0.0, 0.0, H / 2])
+    # closing along the view (x): one pad on the camera side, one behind the cylinder
+    along = pose_from_axes(c, np.array([1.0, 0, 0]), down)[0]
+    contacts = np.array([[-R, 0, H / 2], [R, 0, H / 2]])
+    assert seen.landing_unseen(along, contacts, g) > 0.5
+    # closing across the view (y): both pads beside the cylinder, where the camera looks past it
+    across = pose_from_axes(c, np.array([0, 1.0, 0]), down)[0]
+    contacts = np.array([[0, -R, H / 2], [0, R, H / 2]])
+    assert seen.landing_unseen(across, contacts, g) <= 0.5
+
+
+def test_planner_ranks_grasps_landing_on_unseen_ground_last():
+    sc, seen = _view()
+    on = plan_scene(sc, PlanParams()).result
+    off = plan_scene(sc, PlanParams().replace(collision={"unseen_landing": 1.0})).result
+    assert "n_unseen_landing" not in off.diagnostics
+    assert on.diagnostics["n_unseen_landing"] >= 1      # some of the best pairs land unseen...
+    assert set(off.grasps.scores[:3]) - set(on.grasps.scores)   # ...and made way for others
+    g = on.grasps
+    unseen = [on.obstacles.seen.landing_unseen(g.poses[k], g.contacts[k], on.params.gripper)
+              for k in range(len(g))]
+    assert unseen[0] <= 0.5                      # the best grasp lands on seen ground
+    # seen-landing grasps first, each group in score order
+    flags = [u > 0.5 for u in unseen]
+    assert flags == sorted(flags)
+    assert on.obstacles.seen is not None and off.obstacles.seen is None
