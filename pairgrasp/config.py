@@ -163,7 +163,8 @@ class CollisionParams:
         0.01, 0); hand mode 85.8% with either (combined, 218 trials, seed 0).
     unseen_landing : the largest fraction, in [0, 1], of either pad's landing zone (just outside
         its contact, across the pad, from the contact's height to the fingertip) that the camera
-        may not have seen free (depth-image scenes; see visibility.py); 1 turns the test off.
+        may not have seen free (single views: a depth image, or a cloud with its camera pose;
+        see visibility.py); 1 turns the test off.
         In a single view the far side below the silhouette is unseen, and when an object widens
         there, the fingertip lands on the slope instead of the pad on the contact and the object
         squeezes out on lift. Pairs whose chosen pose lands on more unseen ground than this are

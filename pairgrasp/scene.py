@@ -33,6 +33,8 @@ class SceneInput:
     is_depth_image : the cloud came from a depth image (a scene by construction).
     n_input : pixels of the depth image (its points holds only those with a reading); None for
         a cloud.
+    single_view : one camera at camera_position saw all of it (a depth image, or a cloud in
+        its camera's frame): then what it shows to be free space is known (visibility.py).
     """
 
     points: np.ndarray
@@ -41,6 +43,7 @@ class SceneInput:
     camera_axis: np.ndarray
     is_depth_image: bool = False
     n_input: int | None = None
+    single_view: bool = False
 
 
 def scene_from_depth(depth: np.ndarray, intrinsics: Intrinsics,
@@ -66,9 +69,10 @@ def scene_from_cloud(points, *, T_world_camera: np.ndarray | None = None,
 def _placed(pts, T, own_frame, is_depth_image=False, n_input=None) -> SceneInput:
     if T is None:
         return SceneInput(pts, own_frame, np.zeros(3), np.array([0.0, 0.0, 1.0]), is_depth_image,
-                          n_input)
+                          n_input, single_view=is_depth_image)
     return SceneInput(points=transform_points(T, pts), frame="world", camera_position=T[:3, 3].copy(),
-                      camera_axis=T[:3, 2].copy(), is_depth_image=is_depth_image, n_input=n_input)
+                      camera_axis=T[:3, 2].copy(), is_depth_image=is_depth_image, n_input=n_input,
+                      single_view=True)
 
 
 @dataclass(frozen=True)
@@ -214,7 +218,7 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
         # everything that stands in the scene (all clusters, stray points too) and the table
         # a depth image also shows where the gripper's pads would land on unseen ground
         seen = None
-        if scene.is_depth_image and params.collision.unseen_landing < 1.0 and len(cloud):
+        if scene.single_view and params.collision.unseen_landing < 1.0 and len(cloud):
             centre = cloud.mean(axis=0)
             seen = SeenSpace.of(pts, scene.camera_position, centre,
                                 float(np.linalg.norm(cloud - centre, axis=1).max()) + 0.05)
