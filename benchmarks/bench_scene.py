@@ -3,7 +3,8 @@ pixels) to a ranked grasp list, per stage and in total, median of repeated runs.
 
 Stages: back-projection (+ extrinsic), then plan_scene's valid / workspace / voxel / plane /
 denoise / cluster / target / plan. "segmentation" = everything before "plan".
-Also compares voxel sizes in the same run.
+Also compares, in the same run, voxel sizes and the default without the visibility ranking
+(collision.unseen_landing = 1: no SeenSpace built, no landing zones checked).
 
 Run:  python benchmarks/bench_scene.py [--repeats 21]
 """
@@ -55,9 +56,13 @@ def main() -> None:
     run_once(data[0][1], data[0][2], PlanParams())  # load the compiled kernels
     names = ["backproject", "valid", "workspace", "voxel", "plane", "denoise", "cluster", "target",
              "segmentation", "plan", "total"]
-    for voxel in (0.004, 0.003, 0.006):
-        params = PlanParams().replace(scene={"voxel_size": voxel})
-        print(f"\nvoxel_size = {voxel} m  (median of {args.repeats} runs, ms)")
+    variants = [("voxel_size = 0.004 m (default)", {"scene": {"voxel_size": 0.004}}),
+                ("voxel_size = 0.003 m", {"scene": {"voxel_size": 0.003}}),
+                ("voxel_size = 0.006 m", {"scene": {"voxel_size": 0.006}}),
+                ("default, no visibility ranking", {"collision": {"unseen_landing": 1.0}})]
+    for label, change in variants:
+        params = PlanParams().replace(**change)
+        print(f"\n{label}  (median of {args.repeats} runs, ms)")
         print(f"{'scene':<36}" + "".join(f"{n[:8]:>9}" for n in names) + f"{'A1':>7}{'B1':>7}")
         for name, depth, T in data:
             runs = [run_once(depth, T, params) for _ in range(args.repeats)]
