@@ -32,6 +32,9 @@ REACH_TOL = (0.01, 0.1)  # m, rad: how close IK must get to count as reachable
 R_FIX = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 
 
+FLIP = np.diag([-1.0, -1.0, 1.0, 1.0])   # half a turn about the approach axis (z), 4x4
+
+
 class Unreachable(Exception):
     pass
 
@@ -130,7 +133,7 @@ def joint_path(solve, T: np.ndarray, approach_distance: float, lift: float,
     approach (the same parallel grasp, fingers swapped)."""
     poses = stations(T, approach_distance, lift)
     if flip:
-        poses = [S @ np.diag([-1.0, -1.0, 1.0, 1.0]) for S in poses]
+        poses = [S @ FLIP for S in poses]
     path = {"pre": [solve(poses[0], None)]}
     q = path["pre"][0]
     for name, i, j, n in SEGMENTS:
@@ -154,8 +157,8 @@ def reachable_flip(solve, T: np.ndarray, approach_distance: float, lift: float):
 
 class Reach:
     """The planner's reachability test for the Panda (callable: T (4, 4), world frame -> bool):
-    inverse kinematics reaches the pre-grasp, grasp, lift and shake poses, and there the arm keeps
-    ``table_clearance`` off the cell's table (the planner's own check covers the hand only)."""
+    the grasp's joint_path exists for one of its two turns, the arm keeping ``table_clearance``
+    off the cell's table at every waypoint (the planner's own check covers the hand only)."""
 
     def __init__(self, approach_distance: float, lift: float, *,
                  table_clearance: float = TABLE_CLEARANCE):
@@ -244,9 +247,11 @@ class Arm(Effector):
         for q1 in waypoints:
             q0 = np.asarray(self.q, dtype=float)
             for k in range(1, steps + 1):
-                self._hold(q0 + (np.asarray(q1) - q0) * k / steps)
+                q = q0 + (np.asarray(q1) - q0) * k / steps
+                self._hold(q)
                 self.p.stepSimulation(physicsClientId=self.cid)
                 if on_step is not None and on_step():
+                    self.q = list(q)
                     return False
             self.q = list(q1)
         return True
