@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ._numba import numba
 from .gripper import box_corners, gripper_boxes
 from .segmentation import voxel_downsample
 
@@ -116,18 +117,11 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
         if idx:
             pts = obstacles.points[np.asarray(idx)]
             where = np.flatnonzero(free)
-            rel = pts[None, :, :] - c[where, None, :]                       # (f, n, 3)
-            q = np.einsum("fji,fnj->fni", R[where], rel)                    # R^T (p - c)
-            inside = np.zeros(q.shape[:2], dtype=bool)
-            for lo, hi in boxes:
-                inside |= np.all((q >= lo) & (q <= hi), axis=-1)
-            f_idx, n_idx = np.nonzero(inside)                                # only the hits:
-            d = np.linalg.norm(pts[n_idx, None, :] - contacts[where][f_idx], axis=-1)
-            real = d.min(axis=1) > contact_radius                           # not a contact region
-            free[where[np.unique(f_idx[real])]] = False
+            free[where[_hits(R[where], c[where], pts, boxes, contacts[where],
+                             float(contact_radius))]] = False
             if sweep_tolerance is not None and free.any():
-                keep = free[where]
-                q, fw = q[keep], where[keep]
+                fw = where[free[where]]
+                q = np.einsum("fji,fnj->fni", R[fw], pts[None, :, :] - c[fw, None, :])  # R^T (p - c)
                 x = poses[fw, :3, 0]
                 ax = np.abs(q[..., 0])
                 if contact_normals is None:
@@ -143,6 +137,41 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
                          & (q[..., 2] >= z_base) & (q[..., 2] <= z_tip))
                 free[fw[swept.any(axis=1)]] = False
     return free
+
+
+@numba.njit(cache=True, parallel=True)
+def _hits(R, c, pts, boxes, contacts, contact_radius):
+    """(f,) bool: pose f (rotation R[f], origin c[f]) has a point of ``pts`` inside one of the
+    ``boxes`` (gripper frame) that is not within contact_radius of its contacts[f]. Each pose
+    stops at its first such point."""
+    f_n, n_n, b_n = R.shape[0], pts.shape[0], boxes.shape[0]
+    out = np.zeros(f_n, dtype=np.bool_)
+    r2 = contact_radius * contact_radius
+    for f in numba.prange(f_n):
+        for n in range(n_n):
+            px, py, pz = pts[n, 0] - c[f, 0], pts[n, 1] - c[f, 1], pts[n, 2] - c[f, 2]
+            q0 = R[f, 0, 0] * px + R[f, 1, 0] * py + R[f, 2, 0] * pz
+            q1 = R[f, 0, 1] * px + R[f, 1, 1] * py + R[f, 2, 1] * pz
+            q2 = R[f, 0, 2] * px + R[f, 1, 2] * py + R[f, 2, 2] * pz
+            inside = False
+            for b in range(b_n):
+                if (boxes[b, 0, 0] <= q0 <= boxes[b, 1, 0] and boxes[b, 0, 1] <= q1 <= boxes[b, 1, 1]
+                        and boxes[b, 0, 2] <= q2 <= boxes[b, 1, 2]):
+                    inside = True
+                    break
+            if not inside:
+                continue
+            near = False
+            for k in range(2):
+                dx = pts[n, 0] - contacts[f, k, 0]
+                dy = pts[n, 1] - contacts[f, k, 1]
+                dz = pts[n, 2] - contacts[f, k, 2]
+                if dx * dx + dy * dy + dz * dz <= r2:
+                    near = True
+            if not near:
+                out[f] = True
+                break
+    return out
 
 
 def reachable_pose(obstacles: Obstacles, center: np.ndarray, closing: np.ndarray,

@@ -245,3 +245,24 @@ def test_shallow_fallback_when_nothing_is_free_at_full_depth():
     assert g.contacts[0, :, 2].min() > 0.015
     with pytest.raises(Exception, match="shallow_fallback must be negative"):
         PlanParams().replace(collision={"shallow_fallback": (0.01,)})
+
+
+def test_compiled_box_test_matches_a_plain_numpy_one():
+    from scipy.spatial.transform import Rotation
+
+    from pairgrasp.collision import _hits
+
+    rng = np.random.default_rng(0)
+    for case in range(30):
+        f, n = int(rng.integers(1, 30)), int(rng.integers(0, 3000))
+        R = Rotation.random(f, random_state=case).as_matrix()
+        c = rng.normal(size=(f, 3)) * 0.05
+        pts = rng.normal(size=(n, 3)) * 0.08
+        boxes = np.sort(rng.normal(size=(3, 2, 3)) * 0.05, axis=1)
+        contacts = rng.normal(size=(f, 2, 3)) * 0.05
+        q = np.einsum("fji,fnj->fni", R, pts[None] - c[:, None])
+        inside = np.zeros(q.shape[:2], dtype=bool)
+        for lo, hi in boxes:
+            inside |= np.all((q >= lo) & (q <= hi), axis=-1)
+        far = (np.linalg.norm(pts[None, :, None, :] - contacts[:, None], axis=-1) > 0.02).all(axis=-1)
+        assert np.array_equal(_hits(R, c, pts, boxes, contacts, 0.02), (inside & far).any(axis=1))
