@@ -158,7 +158,7 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
     t0 = time.perf_counter()
     st = _Stages()
     st.add("input", scene.n_input if scene.n_input is not None else len(scene.points))
-    pts = drop_invalid(scene.points)
+    pts = valid = drop_invalid(scene.points)   # every ray's hit: the free space it shows
     st.add("valid", len(pts))
     pts = crop_to_workspace(pts, sp.workspace)
     st.add("workspace", len(pts))
@@ -220,7 +220,7 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
         seen = None
         if scene.single_view and params.collision.unseen_landing < 1.0 and len(cloud):
             centre = cloud.mean(axis=0)
-            seen = SeenSpace.of(pts, scene.camera_position, centre,
+            seen = SeenSpace.of(valid, scene.camera_position, centre,
                                 float(np.linalg.norm(cloud - centre, axis=1).max()) + 0.05)
         obstacles = Obstacles.of(cloud, fit.plane if fit is not None and fit.support else None,
                                  seen=seen)
