@@ -188,22 +188,18 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         obstacles = Obstacles.of(pts)
     elif not params.collision.enabled:
         obstacles = None
-    # the selection, then, when it finds nothing, again with shallower grasps allowed
+    grasps = _select(frame, outline, normals, scores, params, params.scoring.strategy, params.top_k,
+                     obstacles, diag, pts, reach)
+    n_full = diag["n_collision_checked"]
     cp = params.collision
     extra = tuple(o for o in cp.shallow_fallback if o not in cp.depth_offsets)
-    tries = [({}, {})]
-    if extra:
-        tries.append(({"depth_offsets": cp.depth_offsets + extra}, {"shallow_fallback": True}))
-    for t, (change, said) in enumerate(tries if obstacles is not None else tries[:1]):
-        diag.pop("shallow_fallback", None)
-        diag.update(said)
-        grasps = _select(frame, outline, normals, scores, params.replace(collision=change),
+    if len(grasps) == 0 and obstacles is not None and extra:
+        # none at full depth: shallower grasps (less of the pads on the object) beat none
+        diag["shallow_fallback"] = True
+        grasps = _select(frame, outline, normals, scores,
+                         params.replace(collision={"depth_offsets": cp.depth_offsets + extra}),
                          params.scoring.strategy, params.top_k, obstacles, diag, pts, reach,
-                         max_checks=MAX_COLLISION_CHECKS if t == 0 else MAX_FALLBACK_CHECKS)
-        if len(grasps):
-            break
-        if t == 0:
-            n_full = diag["n_collision_checked"]
+                         max_checks=MAX_FALLBACK_CHECKS)
     timer.lap("pose")
     timing = dict(timer.ms)
     timing["total"] = float(sum(timing.values()))

@@ -146,16 +146,28 @@ def joint_path(solve, T: np.ndarray, approach_distance: float, lift: float,
 
 def reachable_flip(solve, T: np.ndarray, approach_distance: float, lift: float):
     """(flip, path): the turn of the grasp (unflipped first) whose whole joint_path ``solve``
-    reaches, and that path; None when neither turn does."""
-    for flip in (False, True):
+    reaches, and that path; raises the unflipped turn's Unreachable when neither does."""
+    try:
+        return False, joint_path(solve, T, approach_distance, lift, False)
+    except Unreachable as first:
         try:
-            return flip, joint_path(solve, T, approach_distance, lift, flip)
+            return True, joint_path(solve, T, approach_distance, lift, True)
         except Unreachable:
-            continue
-    return None
+            raise first from None
 
 
-class Reach:
+class _PandaIK:
+    """IK of a loaded Panda (``p``, ``cid``, ``body``, joint ``lower``/``upper``/``rest``) with
+    its arm kept ``table_clearance`` off the ``table``: the one solver Reach and Arm share."""
+
+    table_clearance = TABLE_CLEARANCE
+
+    def _solve(self, T: np.ndarray, start=None) -> list[float]:
+        return solve_clear(self.p, self.cid, self.body, self.lower, self.upper, self.rest, T,
+                           self.table, self.table_clearance, start)
+
+
+class Reach(_PandaIK):
     """The planner's reachability test for the Panda (callable: T (4, 4), world frame -> bool):
     the grasp's joint_path exists for one of its two turns, the arm keeping ``table_clearance``
     off the cell's table at every waypoint (the planner's own check covers the hand only)."""
@@ -172,21 +184,20 @@ class Reach:
         self.table_clearance = table_clearance
         self.calls = self.rejected = 0
 
-    def _solve(self, T, start=None):
-        return solve_clear(self.p, self.cid, self.body, self.lower, self.upper, self.rest, T,
-                           self.table, self.table_clearance, start)
-
     def __call__(self, T: np.ndarray) -> bool:
         self.calls += 1
-        ok = reachable_flip(self._solve, T, self.approach_distance, self.lift) is not None
-        self.rejected += not ok
-        return ok
+        try:
+            reachable_flip(self._solve, T, self.approach_distance, self.lift)
+            return True
+        except Unreachable:
+            self.rejected += 1
+            return False
 
     def close(self) -> None:
         self.p.disconnect(self.cid)
 
 
-class Arm(Effector):
+class Arm(_PandaIK, Effector):
     """The Panda holding its hand at the pre-grasp of the grasp T (the planner's frame), ready to
     follow the grasp's joint_path: the turn (``flip``) and path the planner's Reach test
     accepted, computed the same way, with the arm off the ``table``. Raises Unreachable when
@@ -201,20 +212,12 @@ class Arm(Effector):
         self.body, self.lower, self.upper, self.rest = load_panda(p, cid)
         for j in FINGERS:
             p.changeDynamics(self.body, j, lateralFriction=FRICTION, physicsClientId=cid)
-        found = reachable_flip(self._solve, T, approach_distance, lift)
-        if found is None:
-            # the reason: the unflipped turn's first miss
-            joint_path(self._solve, T, approach_distance, lift)
-        self.flip, self.path = found
+        self.flip, self.path = reachable_flip(self._solve, T, approach_distance, lift)
         self.q = list(self.path["pre"][0])
         for j, qj in zip(ARM_JOINTS, self.q):
             p.resetJointState(self.body, j, qj, physicsClientId=cid)
         self._hold(self.q)
         self.open()
-
-    def _solve(self, T: np.ndarray, start=None) -> list[float]:
-        return solve_clear(self.p, self.cid, self.body, self.lower, self.upper, self.rest, T,
-                           self.table, start=start)
 
     def _hold(self, q) -> None:
         self.p.setJointMotorControlArray(self.body, list(ARM_JOINTS), self.p.POSITION_CONTROL,
