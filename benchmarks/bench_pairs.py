@@ -23,9 +23,9 @@ import tracemalloc
 
 import numpy as np
 
-from pairgrasp.pairs import pair_blocks
-from pairgrasp.scoring import best_pairs, score_candidates
-from pairgrasp.shapes import REVOLVING_BODY_PROFILE, profile_radius
+from pairgrasp.method.pairs import pair_blocks
+from pairgrasp.method.scoring import best_pairs, score_candidates
+from pairgrasp.synthetic.shapes import REVOLVING_BODY_PROFILE, profile_radius
 
 U = 0.085
 MAX_WIDTH = 0.9 * U

@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from test_recognition import single_view  # noqa: E402  (the tests' view generator)
 
 from pairgrasp.recognition import build_database, recognize, rotation_error  # noqa: E402
-from pairgrasp.shapes import BUILTIN_MODELS, write_builtin_models  # noqa: E402
+from pairgrasp.synthetic.models import BUILTIN_MODELS, write_builtin_models  # noqa: E402
 
 
 def main() -> None:

@@ -16,11 +16,11 @@ import time
 
 import numpy as np
 
-from pairgrasp.camera import KINECT_V1
+from pairgrasp.perception.camera import KINECT_V1
 from pairgrasp.config import PlanParams
 from pairgrasp.scene import plan_scene, scene_from_depth
-from pairgrasp.shapes import box, revolving_body
-from pairgrasp.synthetic import camera_on_sphere, tabletop_scene
+from pairgrasp.synthetic.shapes import box, revolving_body
+from pairgrasp.synthetic.scenes import camera_on_sphere, tabletop_scene
 
 
 def scenes():

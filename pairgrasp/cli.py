@@ -3,76 +3,28 @@ write the result. Every PairgraspError becomes one line on stderr and exit code 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
-import warnings
-
-import numpy as np
 import time
+import warnings
 from pathlib import Path
 
+import numpy as np
+
 from . import __version__
-from .config import (DENOISE_METHODS, HULLS, NORMAL_SOURCES, PLANE_MODES, STRATEGIES, TARGETS,
-                     PlanParams, load_params)
+from .config import PRESETS, STRATEGIES, PlanParams, add_flags, dump_toml, load_params, params_from_flags
 from .errors import InvalidParameter, PairgraspError
-from .export import FORMATS
-from .gripper import PRESETS
+from .output.export import FORMATS
 
 EXIT_ERROR = 2
 
 
-def _floats(names: str):
-    """An argparse type for comma-separated numbers, one per name in ``names`` ("X,Y,Z")."""
-    count = len(names.split(","))
-
-    def parse(text: str) -> tuple[float, ...]:
-        try:
-            vals = tuple(float(v) for v in text.split(","))
-        except ValueError:
-            vals = ()
-        if len(vals) != count:
-            raise argparse.ArgumentTypeError(f"expected {names} in metres, got {text!r}")
-        return vals
-
-    return parse
-
-
-_triple = _floats("X,Y,Z")
-_box = _floats("xmin,ymin,zmin,xmax,ymax,zmax")
-
-
-def _add_planning_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--gripper", metavar="NAME", choices=sorted(PRESETS),
-                   help="gripper preset: robotiq-2f85 (default) or franka; sets --max-opening too")
-    p.add_argument("--max-opening", type=float, metavar="U",
-                   help="gripper's maximum opening u, metres (default: the gripper's, 0.085)")
-    p.add_argument("--config", metavar="TOML", help="parameters from a TOML file (flags override it)")
-    g = p.add_argument_group("pair selection and scoring")
-    g.add_argument("--width-margin", type=float, help="pairs must be <= (1 - margin) u wide (default 0.1)")
-    g.add_argument("--min-width", type=float, help="drop pairs narrower than this, metres (default 0)")
-    g.add_argument("--weight-angle", type=float, help="w_A in C = w_A A + w_B B (default 0.75)")
-    g.add_argument("--weight-centroid", type=float, help="w_B (default 0.25)")
-    g.add_argument("--hull", choices=HULLS, help="outline: concave (default) or convex hull")
-    g.add_argument("--concave-ratio", type=float, help="shapely concave_hull ratio in [0, 1] (default 0.1)")
-    g.add_argument("--normals", dest="normal_source", choices=NORMAL_SOURCES,
-                   help="auto (default: the cloud's for object clouds, the outline's for single "
-                        "views), cloud, or outline")
-    g.add_argument("--normal-k", type=int, help="neighbours for cloud normals (default 30)")
-    g.add_argument("--outline-k", type=int, help="neighbours for outline normals (default 5)")
-    g.add_argument("--viewpoint", type=_triple, metavar="X,Y,Z",
-                   help="sensor position in the cloud's frame, metres (default 0,0,0)")
-    g.add_argument("--max-contact-angle", type=float, metavar="RAD",
-                   help="drop pairs with a contact normal farther than this from the closing line "
-                        "(default 0.7 rad)")
-    g.add_argument("--friction", type=float, metavar="MU",
-                   help="contact friction coefficient: drop grasps needing more, tan(max theta) > MU")
-    c = p.add_argument_group("reachability (collision check of the open gripper and its approach)")
-    c.add_argument("--no-collision", action="store_true", help="skip the collision check (the paper's plain ranking)")
-    c.add_argument("--clearance", type=float, help="margin around the gripper, metres (default 0.003)")
-    c.add_argument("--approach-distance", type=float,
-                   help="straight approach from the pre-grasp pose, metres (default 0.10)")
-
-
-def _add_scene_options(p: argparse.ArgumentParser) -> None:
+def _add_planning_options(p: argparse.ArgumentParser, *, skip: tuple = ()) -> None:
+    """Every parameter's flag (generated from its declaration in config.py), and the inputs that
+    go with a scene."""
+    p.add_argument("--config", metavar="TOML",
+                   help="parameters from a TOML file (flags override it; 'pairgrasp config --dump' "
+                        "prints every key)")
     g = p.add_argument_group("scene input (depth image or scene cloud)")
     g.add_argument("--intrinsics", metavar="FILE",
                    help="JSON with fx, fy, cx, cy, width, height, depth_scale (needed for a depth image)")
@@ -81,29 +33,11 @@ def _add_scene_options(p: argparse.ArgumentParser) -> None:
                         "grasps are then reported in the world frame")
     g.add_argument("--segmented", action="store_true",
                    help="the cloud is one object already: skip plane removal, denoising, clustering")
-    g.add_argument("--workspace", type=_box, metavar="XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX",
-                   help="crop box in the scene frame (world with --extrinsic), metres")
-    g.add_argument("--voxel-size", type=float, help="voxel grid edge, metres (default 0.004; 0 = off)")
-    g.add_argument("--no-plane", action="store_true", help="do not look for a support plane")
-    g.add_argument("--plane", choices=PLANE_MODES,
-                   help="support plane: auto (default for clouds), required (default for depth images), none")
-    g.add_argument("--plane-distance", type=float, help="RANSAC plane threshold, metres (default 0.006)")
-    g.add_argument("--plane-iterations", type=int, help="RANSAC iterations (default 200)")
-    g.add_argument("--denoise", choices=DENOISE_METHODS, help="outlier removal (default statistical)")
-    g.add_argument("--sor-neighbors", type=int, help="statistical outlier removal: neighbours (default 20)")
-    g.add_argument("--sor-std-ratio", type=float, help="statistical outlier removal: std ratio (default 2)")
-    g.add_argument("--radius", type=float, help="radius outlier removal radius, metres (default 0.01)")
-    g.add_argument("--radius-min-neighbors", type=int, help="radius outlier removal: min neighbours (default 5)")
-    g.add_argument("--cluster-tolerance", type=float, help="Euclidean clustering distance, metres (default 0.012)")
-    g.add_argument("--min-cluster-size", type=int, help="smallest cluster kept, points (default 40)")
-    g.add_argument("--max-cluster-size", type=int, help="largest cluster kept, points")
-    g.add_argument("--target", choices=TARGETS,
-                   help="target object: axis (nearest the optical axis, default), largest, point")
-    g.add_argument("--target-point", type=_triple, metavar="X,Y,Z", help="with --target point")
-    g.add_argument("--seed", type=int, help="seed for RANSAC (default 0)")
+    g.add_argument("--no-plane", action="store_true", help="do not look for a support plane (--plane none)")
     g.add_argument("--models", metavar="DIR",
                    help="model database: recognise each object (SAC-IA + ICP) and plan on the "
                         "matched model in its pose (see 'pairgrasp models')")
+    add_flags(p, skip=skip)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -117,8 +51,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("cloud", metavar="INPUT",
                    help="point cloud (.ply .pcd .xyz .npy N x 3, metres) or depth image "
                         "(16-bit .png, or .npy H x W float metres) with --intrinsics")
-    p.add_argument("--strategy", choices=STRATEGIES, help="ranking score (default combined)")
-    p.add_argument("--top-k", type=int, help="how many grasps (default 5)")
     p.add_argument("--include-boundary", action="store_true",
                    help="write the boundary points and normals into the JSON")
     p.add_argument("--json", metavar="OUT.json", help="write the plan as JSON (schema pairgrasp.plan/1)")
@@ -133,14 +65,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--html", metavar="OUT.html",
                    help="an interactive 3D page (works offline) of the scene, object and grasps")
     _add_planning_options(p)
-    _add_scene_options(p)
 
     c = sub.add_parser("compare", help="the paper's Table 2: top 5 pairs of each strategy")
     c.add_argument("cloud", metavar="INPUT", help="as for plan: an object or scene cloud, or a depth image")
     c.add_argument("--top-k", type=int, default=5, help="pairs per strategy (default 5)")
     c.add_argument("--plot", metavar="OUT.png", help="the three strategies' A, B, C as grouped bars")
-    _add_planning_options(c)
-    _add_scene_options(c)
+    _add_planning_options(c, skip=("top_k", "strategy"))
 
     v = sub.add_parser("view", help="an interactive 3D page of a plan JSON")
     v.add_argument("plan_json", metavar="PLAN.json")
@@ -179,12 +109,20 @@ def build_parser() -> argparse.ArgumentParser:
     msub = md.add_subparsers(dest="models_command", required=True, metavar="ACTION")
     mb = msub.add_parser("build", help="sample the models, compute FPFH, cache them")
     mb.add_argument("dir", metavar="DIR")
-    mb.add_argument("--voxel-size", type=float, default=0.005, help="sampling density, metres (default 0.005)")
+    mb.add_argument("--voxel-size", type=float, dest="recognition__voxel_size",
+                    help="sampling density, metres (recognition.voxel_size; default "
+                         f"{PlanParams().recognition.voxel_size:g})")
+    mb.add_argument("--seed", type=int, dest="scene__seed", help="seeds the sampling (default 0)")
+    mb.add_argument("--config", metavar="TOML", help="parameters from a TOML file ([recognition])")
     mb.add_argument("--rebuild", action="store_true", help="ignore the cache")
     ml = msub.add_parser("list", help="the models in a database")
     ml.add_argument("dir", metavar="DIR")
     mw = msub.add_parser("write-builtin", help="write the ten built-in models as OBJ files")
     mw.add_argument("dir", metavar="DIR")
+
+    cf = sub.add_parser("config", help="the parameters: every key, its default, unit and meaning")
+    cf.add_argument("--dump", action="store_true", help="print the full default TOML")
+    cf.add_argument("--config", metavar="TOML", help="print this file's parameters (checked) instead")
 
     d = sub.add_parser("demo", help="plan on a built-in object and a built-in depth scene (no files needed)")
     d.add_argument("--out", default="demo-output", help="folder for the demo's files (default demo-output)")
@@ -195,89 +133,30 @@ def build_parser() -> argparse.ArgumentParser:
 def params_from_args(args: argparse.Namespace) -> PlanParams:
     """PlanParams from --config (if any) with the flags laid over it."""
     params = load_params(args.config) if getattr(args, "config", None) else PlanParams()
-    if getattr(args, "gripper", None):
-        params = params.replace(gripper={"name": args.gripper})
-    changes: dict = {}
-
-    def put(group, key, value):
-        if value is not None:
-            (changes.setdefault(group, {}) if group else changes)[key] = value
-
-    put("gripper", "max_opening", args.max_opening)
-    put("gripper", "width_margin", getattr(args, "width_margin", None))
-    put("gripper", "min_width", getattr(args, "min_width", None))
-    put("scoring", "strategy", getattr(args, "strategy", None))
-    put("scoring", "weight_angle", getattr(args, "weight_angle", None))
-    put("scoring", "weight_centroid", getattr(args, "weight_centroid", None))
-    put("boundary", "hull", getattr(args, "hull", None))
-    put("boundary", "concave_ratio", getattr(args, "concave_ratio", None))
-    put("normals", "source", getattr(args, "normal_source", None))
-    put("normals", "k", getattr(args, "normal_k", None))
-    put("normals", "outline_k", getattr(args, "outline_k", None))
-    put(None, "top_k", getattr(args, "top_k", None))
-    put("scoring", "max_contact_angle", getattr(args, "max_contact_angle", None))
-    put("scoring", "friction", getattr(args, "friction", None))
-    put("collision", "clearance", getattr(args, "clearance", None))
-    put("collision", "approach_distance", getattr(args, "approach_distance", None))
-    if getattr(args, "no_collision", False):
-        put("collision", "enabled", False)
-    for key in ("workspace", "voxel_size", "plane_distance", "plane_iterations", "denoise",
-                "sor_neighbors", "sor_std_ratio", "radius", "radius_min_neighbors",
-                "cluster_tolerance", "min_cluster_size", "max_cluster_size", "target",
-                "target_point", "seed"):
-        put("scene", key, getattr(args, key, None))
-    put("scene", "plane", "none" if getattr(args, "no_plane", False) else getattr(args, "plane", None))
-    put(None, "viewpoint", getattr(args, "viewpoint", None))
-    return params.replace(**changes)
-
-
-def load_scene(args, params: PlanParams):
-    """The scene input named on the command line: a depth image (with --intrinsics) or a cloud."""
-    from pathlib import Path
-
-    import numpy as np
-
-    from .camera import load_depth, load_extrinsic, load_intrinsics
-    from .io import load_cloud
-    from .scene import scene_from_cloud, scene_from_depth
-
-    path = Path(args.cloud)
-    T = load_extrinsic(args.extrinsic) if args.extrinsic else None
-    is_depth = path.suffix.lower() == ".png"
-    what = "a depth image: it"
-    if path.suffix.lower() == ".npy" and path.is_file() and path.stat().st_size > 0:
-        try:
-            shape = np.load(path, mmap_mode="r", allow_pickle=False).shape
-            is_depth = len(shape) == 2 and shape[1] != 3
-            what = (f"a {tuple(shape)} array: a cloud must have shape (N, 3); read as a depth "
-                    "image (H, W), it")
-        except Exception:
-            pass  # load_cloud reports the unreadable file
-    if is_depth:
-        if not args.intrinsics:
-            raise InvalidParameter(f"{path} is {what} needs --intrinsics FILE "
-                                   "(fx, fy, cx, cy, width, height, depth_scale)")
-        if args.viewpoint is not None:
-            raise InvalidParameter("--viewpoint is for cloud files; a depth image's viewpoint is the camera")
-        intr = load_intrinsics(args.intrinsics)
-        return scene_from_depth(load_depth(path, intr), intr, T)
-    if T is not None and args.viewpoint is not None:
-        raise InvalidParameter("give either --extrinsic (the camera is the viewpoint) or --viewpoint, not both")
-    return scene_from_cloud(load_cloud(path), T_world_camera=T, viewpoint=params.viewpoint)
+    params = params_from_flags(args, params)
+    if getattr(args, "no_plane", False):
+        params = params.replace(scene={"plane": "none"})
+    return params
 
 
 def run_planner(args, params: PlanParams, *, all_objects: bool = False):
     """Load the input named on the command line and plan on it: (scene, ScenePlan, load ms)."""
     from .scene import plan_scene
 
+    from .perception.scene_input import load_scene
+
     t0 = time.perf_counter()
-    scene = load_scene(args, params)
+    scene = load_scene(args.cloud, intrinsics=args.intrinsics, extrinsic=args.extrinsic,
+                       viewpoint=getattr(args, "__viewpoint", None))
+    if scene.frame == "cloud":
+        # a cloud in its own frame: the sensor is at the configured viewpoint
+        scene = dataclasses.replace(scene, camera_position=np.asarray(params.viewpoint, dtype=float))
     load_ms = 1000.0 * (time.perf_counter() - t0)
     models = None
     if args.models:
         from .recognition import build_database
 
-        models, _ = build_database(args.models)
+        models, _ = build_database(args.models, params=params.recognition, seed=params.scene.seed)
     sp = plan_scene(scene, params, segmented=args.segmented, all_objects=all_objects,
                     models=models)
     sp.timing_ms["load"] = load_ms
@@ -285,7 +164,7 @@ def run_planner(args, params: PlanParams, *, all_objects: bool = False):
 
 
 def cmd_plan(args) -> int:
-    from .report import grasp_table, scene_document, write_json
+    from .output.report import grasp_table, scene_document, write_json
 
     params = params_from_args(args)
     if bool(args.format) != bool(args.export):
@@ -311,7 +190,8 @@ def cmd_plan(args) -> int:
         if not args.quiet:
             print(f"wrote {args.json}")
     if args.plot or args.html:
-        from .viz import plan_page, plot_plane
+        from .output.figures import plot_plane
+        from .output.page import plan_page
 
         if args.plot:
             plot_plane(args.plot, sp.result, title=f"{Path(args.cloud).name}: principal plane, "
@@ -323,7 +203,7 @@ def cmd_plan(args) -> int:
         if not args.quiet:
             print("wrote " + " and ".join(x for x in (args.plot, args.html) if x))
     if args.export:
-        from .export import write_export
+        from .output.export import write_export
 
         write_export(args.export, args.format, sp.result.grasps, params.gripper,
                      object_id=sp.target)
@@ -333,7 +213,7 @@ def cmd_plan(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from .report import compare_table
+    from .output.report import compare_table
 
     params = params_from_args(args)
     result = run_planner(args, params)[1].result      # the same input path as plan
@@ -341,7 +221,7 @@ def cmd_compare(args) -> int:
           f"D = {result.candidates.d_max:.4f} m")
     print(compare_table(result, args.top_k))
     if args.plot:
-        from .viz import plot_compare
+        from .output.figures import plot_compare
 
         plot_compare(args.plot, result, args.top_k)
         print(f"wrote {args.plot}")
@@ -350,13 +230,16 @@ def cmd_compare(args) -> int:
 
 def cmd_models(args) -> int:
     from .recognition import build_database
-    from .shapes import write_builtin_models
+    from .synthetic.models import write_builtin_models
 
     if args.models_command == "write-builtin":
         for p in write_builtin_models(args.dir):
             print(f"wrote {p}")
         return 0
-    kwargs = {"voxel_size": args.voxel_size, "rebuild": args.rebuild} if args.models_command == "build" else {}
+    kwargs = {}
+    if args.models_command == "build":
+        params = params_from_args(args)
+        kwargs = dict(params=params.recognition, seed=params.scene.seed, rebuild=args.rebuild)
     models, info = build_database(args.dir, **kwargs)
     how = "cache used" if info["cache"] == "used" else f"built ({info['reason']})"
     print(f"{args.dir}: {len(models)} models, {how}, cache {info['path']}")
@@ -372,7 +255,7 @@ def cmd_models(args) -> int:
 def cmd_view(args) -> int:
     import json
 
-    from .viz import plan_page
+    from .output.page import plan_page
 
     path = Path(args.plan_json)
     try:
@@ -395,10 +278,10 @@ def cmd_demo(args) -> int:
 
     import numpy as np
 
-    from .camera import KINECT_V1, save_depth_png
-    from .io import save_cloud
-    from .shapes import box, revolving_body, revolving_body_cloud
-    from .synthetic import camera_on_sphere, tabletop_scene
+    from .perception.camera import KINECT_V1, save_depth_png
+    from .perception.cloud_io import save_cloud
+    from .synthetic.shapes import box, revolving_body, revolving_body_cloud
+    from .synthetic.scenes import camera_on_sphere, tabletop_scene
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -440,9 +323,9 @@ def _sim_params(args) -> PlanParams:
 def cmd_simulate(args) -> int:
     import json
 
-    from .camera import KINECT_V1
+    from .perception.camera import KINECT_V1
     from .sim.trial import run_trial
-    from .viz import draw_camera_view
+    from .output.figures import draw_camera_view
 
     params = _sim_params(args)
     if args.rank < 1:
@@ -454,7 +337,7 @@ def cmd_simulate(args) -> int:
     stem = f"{args.object.replace(':', '_')}_seed{args.seed}_{args.strategy}"
     png = out / f"{stem}.png"
     plan = extras.get("plan")
-    from .grasps import GraspSet
+    from .method.grasps import GraspSet
 
     grasps = plan.result.grasps[args.rank - 1:] if plan is not None else GraspSet.empty()
     draw_camera_view(png, extras["depth"], extras["rgb"], extras["T_world_camera"], KINECT_V1,
@@ -491,7 +374,13 @@ def cmd_benchmark(args) -> int:
     return 0
 
 
-COMMANDS = {"plan": cmd_plan, "compare": cmd_compare, "demo": cmd_demo, "simulate": cmd_simulate,
+def cmd_config(args) -> int:
+    params = load_params(args.config) if args.config else PlanParams()
+    sys.stdout.write(dump_toml(params))
+    return 0
+
+
+COMMANDS = {"config": cmd_config, "plan": cmd_plan, "compare": cmd_compare, "demo": cmd_demo, "simulate": cmd_simulate,
             "benchmark": cmd_benchmark, "view": cmd_view, "models": cmd_models}
 
 
@@ -505,7 +394,7 @@ def main(argv: list[str] | None = None) -> int:
     warnings.showwarning = _one_line_warning
     try:
         if getattr(args, "top_k", None) is not None and args.top_k < 1:
-            raise InvalidParameter(f"--top-k must be >= 1, got {args.top_k}")
+            raise InvalidParameter(f"--top-k must be >= 1, got {args.top_k}")   # compare's own
         return COMMANDS[args.command](args)
     except PairgraspError as exc:
         print(f"pairgrasp: error: {exc}", file=sys.stderr)

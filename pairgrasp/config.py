@@ -1,43 +1,15 @@
-"""Tuning parameters, grouped in frozen dataclasses with documented defaults.
+"""Tuning parameters: one declaration each.
 
-The same names are used in the Python API, in the TOML configuration file and (with ``-`` for
-``_``) in the command-line flags. A TOML file mirrors :class:`PlanParams`::
+Every parameter is one dataclass field declared with :func:`param`, which carries its help
+text, unit, range or choices. From that one declaration come
 
-    top_k = 5
-    viewpoint = [0.0, 0.0, 0.0]
+- the check of its value (type, range, finiteness) when a group is built,
+- its TOML key (the field's name, in the table of its group: ``[gripper]``, ``[scoring]`` ...),
+- its command-line flag (``--`` + the name with ``-`` for ``_``, unless ``flag`` names another)
+  and the flag's help text with the default (:func:`add_flags`, :func:`params_from_flags`),
+- the full default TOML (``pairgrasp config --dump``, :func:`dump_toml`).
 
-    [gripper]                # a preset's values (robotiq-2f85 here), or any gripper's
-    name = "robotiq-2f85"
-    max_opening = 0.085      # m
-    width_margin = 0.1       # pairs must be <= (1 - width_margin) * max_opening wide (eq. 2)
-    finger_length = 0.060
-    finger_width = 0.012     # along the closing axis
-    finger_thickness = 0.022 # pad width
-    tip_depth = 0.012        # fingertips beyond the grasp centre
-    palm_depth = 0.090
-    palm_span = 0.150
-    palm_width = 0.075
-
-    [collision]
-    enabled = true
-    clearance = 0.003
-    approach_distance = 0.10
-
-    [boundary]
-    hull = "concave"         # or "convex"
-    concave_ratio = 0.1
-
-    [normals]
-    source = "auto"          # "cloud" (object clouds) or "outline" (single views) by input; or set one
-    k = 30
-    outline_k = 5
-
-    [scoring]
-    strategy = "combined"    # or "angle", "centroid"
-    weight_angle = 0.75
-    weight_centroid = 0.25
-
-All lengths are metres.
+All lengths are metres, all angles radians. ``docs/example-config.toml`` is the dump.
 """
 from __future__ import annotations
 
@@ -58,70 +30,165 @@ else:  # pragma: no cover - exercised on Python 3.10 only
 STRATEGIES = ("combined", "angle", "centroid")
 HULLS = ("concave", "convex")
 NORMAL_SOURCES = ("auto", "cloud", "outline")
+OUTLINE_PLANES = ("support", "principal")
+DENOISE_METHODS = ("statistical", "radius", "both", "none")
+PLANE_MODES = ("auto", "required", "none")
+TARGETS = ("axis", "largest", "point")
+COMPLETIONS = ("none", "support")
+SEED_MAX = 2 ** 32 - 1       # numpy's and Open3D's seeds are 32-bit
+
+# name -> GripperParams fields. The presets approximate the real hands' outer dimensions, meant for
+# collision checking with a margin, not CAD models (reach/gripper.py draws the frame).
+PRESETS = {
+    # Robotiq 2F-85: 85 mm stroke, 22 mm wide pads; fingers reach about 60 mm beyond the body.
+    "robotiq-2f85": dict(max_opening=0.085, finger_length=0.060, finger_width=0.012,
+                         finger_thickness=0.022, tip_depth=0.012, palm_depth=0.090,
+                         palm_span=0.150, palm_width=0.075),
+    # Franka Emika Panda hand, from pybullet_data's panda.urdf collision meshes (in the frame of
+    # its grasp target, 0.105 m in front of the flange): fingertips 7.4 mm beyond the target,
+    # fingers 20 mm thick and up to 26 mm wide, the hand body 0.208 x 0.064 m from 39 to 131 mm
+    # behind it. Modelled: fingers 47 mm in front of the body (their bases are inside it).
+    "franka": dict(max_opening=0.080, finger_length=0.047, finger_width=0.020,
+                   finger_thickness=0.020, tip_depth=0.008, palm_depth=0.092,
+                   palm_span=0.208, palm_width=0.065),
+}
 
 
-def _check_range(name: str, value: float, low: float, high: float, *, low_open=False, high_open=False):
-    """Raise InvalidParameter unless low <= value <= high (bounds open where asked)."""
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        raise InvalidParameter(f"{name} must be a number, got {value!r}") from None
-    bad_low = value <= low if low_open else value < low
-    bad_high = value >= high if high_open else value > high
+# ---------------------------------------------------------------------------- declaration
+def param(default=dataclasses.MISSING, help: str = "", *, unit: str = "", low=None, high=None,
+          low_open: bool = False, high_open: bool = False, choices: tuple | None = None,
+          kind: str | None = None, flag: str | None = None, optional: bool = False,
+          nonempty: bool = False, default_factory=dataclasses.MISSING):
+    """A parameter field: its default, one-line help, unit, range ([low, high], ends open where
+    asked), choices, kind ("bool", "int", "float", "str", "floats": a list of numbers, "box":
+    six numbers, "point": three numbers; by default from the default's type), the CLI flag
+    (default ``--name-with-dashes``; None for the default, "" for none), whether None is
+    allowed (``optional``) and whether a list may be empty (not when ``nonempty``)."""
+    if kind is None:
+        sample = default if default_factory is dataclasses.MISSING else default_factory()
+        kind = ("bool" if isinstance(sample, bool) else "int" if isinstance(sample, int) else
+                "float" if isinstance(sample, float) else "str" if isinstance(sample, str) else
+                "floats")
+    md = dict(help=help, unit=unit, low=low, high=high, low_open=low_open, high_open=high_open,
+              choices=choices, kind=kind, flag=flag, optional=optional, nonempty=nonempty)
+    if default_factory is not dataclasses.MISSING:
+        return field(default_factory=default_factory, metadata={"param": md})
+    return field(default=default, metadata={"param": md})
+
+
+def _fail(name, what, value):
+    raise InvalidParameter(f"{name} must be {what}, got {value!r}")
+
+
+def _number(name: str, value, md) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        _fail(name, "a number", value)
+    value = float(value)
+    low, high = md["low"], md["high"]
+    bad_low = low is not None and (value <= low if md["low_open"] else value < low)
+    bad_high = high is not None and (value >= high if md["high_open"] else value > high)
     if not math.isfinite(value) or bad_low or bad_high:
-        lo = "(" if low_open else "["
-        hi = ")" if high_open else "]"
-        raise InvalidParameter(f"{name} must be in {lo}{low}, {high}{hi}, got {value}")
+        lo = "(" if md["low_open"] else "["
+        hi = ")" if md["high_open"] else "]"
+        raise InvalidParameter(f"{name} must be in {lo}{low if low is not None else '-inf'}, "
+                               f"{high if high is not None else 'inf'}{hi}, got {value}")
+    return value
 
 
-def _check_choice(name: str, value: str, choices: tuple[str, ...]):
-    if value not in choices:
-        raise InvalidParameter(f"{name} must be one of {', '.join(choices)}; got {value!r}")
+def check_value(name: str, value, md: dict):
+    """The value of parameter ``name`` checked against its declaration ``md`` (param's
+    metadata), normalised (ints to floats for float parameters, lists to tuples)."""
+    kind = md["kind"]
+    if value is None:
+        if md["optional"]:
+            return None
+        _fail(name, "given (it has no 'none' value)", value)
+    if kind == "bool":
+        if not isinstance(value, bool):
+            _fail(name, "true or false", value)
+        return value
+    if kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            _fail(name, "an integer", value)
+        return int(_number(name, value, md))
+    if kind == "float":
+        return _number(name, value, md)
+    if kind == "str":
+        if not isinstance(value, str):
+            _fail(name, "a string", value)
+        if md["choices"] and value not in md["choices"]:
+            raise InvalidParameter(f"{name} must be one of {', '.join(md['choices'])}; got {value!r}")
+        return value
+    # lists of numbers
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
+        _fail(name, "a list of numbers", value)
+    values = tuple(_number(name, v, md) for v in value)
+    size = {"box": 6, "point": 3}.get(kind)
+    if size is not None and len(values) != size:
+        _fail(name, f"{size} numbers", value)
+    if not values and md["nonempty"]:
+        _fail(name, "a list of at least one number", value)
+    return values
 
 
-@dataclass(frozen=True)
-class GripperParams:
-    """The parallel gripper: what pair selection, collision checking and export need.
-
-    name : a preset ("robotiq-2f85", the default, or "franka"; see gripper.py) or any label for a
-        gripper described field by field (TOML ``[gripper]``).
-    max_opening : float, metres. The largest distance between the fingers (u in eq. 2).
-    width_margin : float in [0, 1). Safety margin: a pair is admissible when its width
-        |PiPj| <= (1 - width_margin) * max_opening; the paper's 0.9u is width_margin = 0.1.
-    min_width : float, metres. Pairs narrower than this are dropped (0 keeps every pair of
-        distinct points; zero-length pairs are always dropped).
-    finger_length : metres, along the approach, from the palm to the fingertip.
-    finger_width : metres, a finger's extent along the closing axis.
-    finger_thickness : metres, the pad's width (across the closing axis, gripper y).
-    tip_depth : metres, how far the fingertips reach beyond the pads' centres (the grasp centre).
-    palm_depth, palm_span, palm_width : metres, the hand body behind the fingers along z, x, y.
-    """
-
-    name: str = "robotiq-2f85"
-    max_opening: float = 0.085
-    width_margin: float = 0.1
-    min_width: float = 0.0
-    finger_length: float = 0.060
-    finger_width: float = 0.012
-    finger_thickness: float = 0.022
-    tip_depth: float = 0.012
-    palm_depth: float = 0.090
-    palm_span: float = 0.150
-    palm_width: float = 0.075
+class _Group:
+    """Base of the parameter groups: checks every declared field once, when built."""
 
     def __post_init__(self):
-        _check_range("max_opening", self.max_opening, 0.0, math.inf, low_open=True, high_open=True)
-        _check_range("width_margin", self.width_margin, 0.0, 1.0, high_open=True)
-        _check_range("min_width", self.min_width, 0.0, math.inf, high_open=True)
-        for name in ("finger_length", "finger_width", "finger_thickness", "palm_depth",
-                     "palm_span", "palm_width"):
-            _check_range(name, getattr(self, name), 0.0, 10.0, low_open=True)
-        _check_range("tip_depth", self.tip_depth, 0.0, self.finger_length)
+        for f in dataclasses.fields(self):
+            md = f.metadata.get("param")
+            if md is not None:
+                object.__setattr__(self, f.name, check_value(f.name, getattr(self, f.name), md))
+        self._check()
+
+    def _check(self) -> None:
+        """Checks across fields (subclasses)."""
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+# ---------------------------------------------------------------------------- the groups
+@dataclass(frozen=True)
+class GripperParams(_Group):
+    """The parallel gripper: what pair selection, collision checking and export need.
+
+    ``name`` is a preset (PRESETS: "robotiq-2f85", the default, or "franka") or any label for a
+    gripper described field by field (TOML ``[gripper]``). The frame and the boxes the fields
+    describe: reach/gripper.py and docs/conventions.md. ``width_margin``: a pair is admissible
+    when its width |PiPj| <= (1 - width_margin) * max_opening; the paper's 0.9u is 0.1.
+    """
+
+    name: str = param("robotiq-2f85", "gripper preset, or a label for your own (then give every field)",
+                      flag="--gripper")
+    max_opening: float = param(0.085, "the gripper's maximum opening u", unit="m", low=0.0,
+                               low_open=True, high=10.0)
+    width_margin: float = param(0.1, "pairs must be <= (1 - width_margin) u wide (eq. 2)", low=0.0,
+                                high=1.0, high_open=True)
+    min_width: float = param(0.0, "drop pairs narrower than this", unit="m", low=0.0, high=10.0)
+    finger_length: float = param(0.060, "a finger's length along the approach, palm to tip", unit="m",
+                                 low=0.0, low_open=True, high=10.0)
+    finger_width: float = param(0.012, "a finger's extent along the closing axis", unit="m", low=0.0,
+                                low_open=True, high=10.0)
+    finger_thickness: float = param(0.022, "the pad's width, across the closing axis", unit="m",
+                                    low=0.0, low_open=True, high=10.0)
+    tip_depth: float = param(0.012, "how far the fingertips reach beyond the pads' centres",
+                             unit="m", low=0.0, high=10.0)
+    palm_depth: float = param(0.090, "the hand body behind the fingers, along the approach",
+                              unit="m", low=0.0, low_open=True, high=10.0)
+    palm_span: float = param(0.150, "the hand body along the closing axis", unit="m", low=0.0,
+                             low_open=True, high=10.0)
+    palm_width: float = param(0.075, "the hand body across the closing axis", unit="m", low=0.0,
+                              low_open=True, high=10.0)
+
+    def _check(self):
+        if self.tip_depth > self.finger_length:
+            raise InvalidParameter(f"tip_depth must be in [0, finger_length = {self.finger_length}], "
+                                   f"got {self.tip_depth}")
         if self.min_width >= self.max_width:
             raise InvalidParameter(
                 f"min_width must be below the largest admissible width {self.max_width:.4g} m, "
-                f"got {self.min_width}"
-            )
+                f"got {self.min_width}")
 
     @property
     def max_width(self) -> float:
@@ -130,196 +197,139 @@ class GripperParams:
 
     @classmethod
     def preset(cls, name: str, **overrides) -> "GripperParams":
-        """A preset gripper (gripper.PRESETS), with any field overridden."""
-        from .gripper import PRESETS
-
+        """A preset gripper (PRESETS), with any field overridden."""
         if name not in PRESETS:
             raise InvalidParameter(f"unknown gripper {name!r}; presets: {', '.join(PRESETS)}")
         return cls(name=name, **{**PRESETS[name], **overrides})
 
 
-@dataclass(frozen=True)
-class CollisionParams:
-    """Reachability (collision.py): the open gripper at the grasp pose and along its straight
-    approach must not hit the scene (the support plane, other objects, the object itself away from
-    the contacts).
+_TILTS_DEG = (0, 15, -15, 30, -30, 45, -45, 60, -60, 75, -75, 90, -90, 180, 165, -165, 150, -150,
+              135, -135, 120, -120, 105, -105)
 
-    enabled : check at all (False gives the paper's plain ranking).
-    clearance : metres added around the gripper's boxes.
-    approach_distance : metres, the straight approach from the pre-grasp pose.
-    contact_radius : metres; object points this close to a contact are not obstacles.
-    tilts : radians, approach directions tried, as rotations about the closing axis of the
-        principal plane's normal (camera side): tried in this order, the first collision-free one
-        is taken. The default tries 0, then +-15 ... +-90 degrees, then the opposite side.
-    depth_offsets : metres along the approach: once an approach is free at the mid-depth
-        contacts, the grasp is pushed as deep as these allow (deepest first) while it stays free;
-        the contacts move with it. Deeper grasps put more of the pads on the object, and the
-        collision test (the table plane included) keeps them off the table. Negative values
-        (shallower) are tried, nearest first, only when no approach is free at mid-depth, and
-        only while both contacts stay within contact_radius of the cloud. Measured in the
-        simulation benchmark (hand mode, 218 trials, seed 0; see the README): shallower grasps
-        (up to -0.04) dropped more: 60.6% against 80.7% (109 trials, seed 100). The default
-        goes up to 4.5 cm deeper in 5 mm steps: arm mode 89.0% against 87.2% with (0.03, 0.02,
-        0.01, 0); hand mode 85.8% with either (combined, 218 trials, seed 0).
-    unseen_landing : the largest fraction, in [0, 1], of either pad's landing zone (just outside
-        its contact, across the pad, from the contact's height to the fingertip) that the camera
-        may not have seen free (single views: a depth image, or a cloud with its camera pose;
-        see visibility.py); 1 turns the test off.
-        In a single view the far side below the silhouette is unseen, and when an object widens
-        there, the fingertip lands on the slope instead of the pad on the contact and the object
-        squeezes out on lift. Pairs whose chosen pose lands on more unseen ground than this are
-        ranked after all the others (in their own score order), not dropped. Measured in the
-        arm-mode simulation (combined, 218 trials): see the README.
-    shallow_fallback : metres (negative: shallower), tried only when no pair has a free grasp
-        with ``depth_offsets``: the selection is repeated with these added, so that a grasp
-        with less of the pads on the object (e.g. high on an upright part whose lower half
-        stands among other parts) is returned rather than none. Measured in the arm-mode
-        simulation (combined, 218 trials, seed 0): 4 "no grasp" became 2 successes and 2 drops
-        (89.0% -> 89.9%).
-    prefer_top_down : when the support plane is known (scene input), try the approaches in order
-        of how straight down they point (gravity then pulls the object along the fingers, not
-        out between them) rather than in the order of ``tilts``. Measured in the arm-mode
-        simulation: top-down approaches (within 25 degrees of vertical) succeeded in 98% of
+
+@dataclass(frozen=True)
+class CollisionParams(_Group):
+    """Reachability (reach/collision.py): the open gripper at the grasp pose and along its
+    straight approach must not hit the scene (the support plane, other objects, the object
+    itself away from the contacts).
+
+    tilts : approach directions tried, as rotations about the closing axis of the outline
+        plane's normal (camera side), in this order; the first collision-free one is taken.
+    depth_offsets : once an approach is free at the mid-depth contacts, the grasp is pushed as
+        deep as these allow (deepest first) while it stays free; the contacts move with it.
+        Deeper grasps put more of the pads on the object; the table plane keeps them off the
+        table. Negative values (shallower) are tried, nearest first, only when no approach is
+        free at mid-depth, and only while both contacts stay within contact_radius of the cloud.
+        Measured in the simulation benchmark (docs/results.md): shallower grasps (up to -0.04)
+        dropped more (60.6% against 80.7%); up to 4.5 cm deeper in 5 mm steps: arm mode 89.0%
+        against 87.2% with (0.03, 0.02, 0.01, 0).
+    unseen_landing : pairs whose chosen pose lands a pad on more ground the camera did not see
+        free (perception/visibility.py) than this fraction are ranked after all the others. In a
+        single view the far side below the silhouette is unseen; when an object widens there,
+        the fingertip lands on the slope instead of the pad on the contact and the object
+        squeezes out on lift.
+    shallow_fallback : tried only when no pair has a free grasp with ``depth_offsets``: the
+        selection is repeated with these added, so that a grasp with less of the pads on the
+        object is returned rather than none (arm mode 89.0% -> 89.9%).
+    prefer_top_down : with a known support plane, try the approaches in order of how straight
+        down they point (gravity pulls the object along the fingers, not out between them):
+        top-down approaches (within 25 degrees of vertical) succeeded in 98% of simulated
         trials, approaches more than 66 degrees from vertical in 43%.
-    closing_sweep : also check the fingers' closing: the region each pad sweeps from the open
-        jaw to its contact (the pad's thickness and length) must hold no scene point more than
-        sweep_tolerance metres outside the object's tangent plane at the contact (the plane
-        through the contact, normal to its outward normal), or the finger meets the object there
-        first and the grasp closes wider, elsewhere, than planned. Measured (combined, 218
-        trials, seed 0): arm mode 80.3% without any sweep check, 81.7% with it (before the
-        support-plane outline).
+    closing_sweep : the region each pad sweeps from the open jaw to its contact must hold no
+        scene point more than sweep_tolerance outside the object's tangent plane at the contact,
+        or the finger meets the object there first (arm mode 80.3% -> 81.7%).
     """
 
-    enabled: bool = True
-    prefer_top_down: bool = True
-    closing_sweep: bool = True
-    sweep_tolerance: float = 0.004
-    clearance: float = 0.003
-    approach_distance: float = 0.10
-    contact_radius: float = 0.008
-    tilts: tuple = tuple(math.radians(a) for a in (
-        0, 15, -15, 30, -30, 45, -45, 60, -60, 75, -75, 90, -90, 180, 165, -165, 150, -150,
-        135, -135, 120, -120, 105, -105))
-    depth_offsets: tuple = (0.045, 0.04, 0.035, 0.03, 0.025, 0.02, 0.015, 0.01, 0.005, 0.0)
-    shallow_fallback: tuple = (-0.005, -0.01, -0.015, -0.02, -0.025, -0.03)
-    unseen_landing: float = 0.5
-
-    def __post_init__(self):
-        _check_range("clearance", self.clearance, 0.0, 1.0)
-        _check_range("approach_distance", self.approach_distance, 0.0, 10.0)
-        _check_range("contact_radius", self.contact_radius, 0.0, 1.0)
-        _check_range("sweep_tolerance", self.sweep_tolerance, 0.0, 1.0)
-        _check_range("unseen_landing", self.unseen_landing, 0.0, 1.0)
-        try:
-            tilts = tuple(float(t) for t in self.tilts)
-        except (TypeError, ValueError):
-            raise InvalidParameter(f"tilts must be a list of angles in radians, got {self.tilts!r}") from None
-        if not tilts:
-            raise InvalidParameter("tilts must hold at least one angle")
-        object.__setattr__(self, "tilts", tilts)
-        try:
-            offsets = tuple(float(r) for r in self.depth_offsets)
-        except (TypeError, ValueError):
-            raise InvalidParameter(f"depth_offsets must be a list of distances, got {self.depth_offsets!r}") from None
-        if not offsets or any(not math.isfinite(r) or abs(r) > 0.2 for r in offsets):
-            raise InvalidParameter(f"depth_offsets must be distances within +-0.2 m, got {self.depth_offsets!r}")
-        object.__setattr__(self, "depth_offsets", offsets)
-        try:
-            fallback = tuple(float(r) for r in self.shallow_fallback)
-        except (TypeError, ValueError):
-            raise InvalidParameter(f"shallow_fallback must be a list of distances, got {self.shallow_fallback!r}") from None
-        if any(not (-0.2 <= r < 0.0) for r in fallback):
-            raise InvalidParameter(f"shallow_fallback must be negative distances within -0.2 m, got {self.shallow_fallback!r}")
-        object.__setattr__(self, "shallow_fallback", fallback)
+    enabled: bool = param(True, "check the open gripper and its approach against the scene "
+                                "(--no-collision: the paper's plain ranking)", flag="--collision")
+    prefer_top_down: bool = param(True, "with a support plane, try the most downward approach first")
+    closing_sweep: bool = param(True, "check the region each pad sweeps while closing")
+    sweep_tolerance: float = param(0.004, "closing sweep: how far outside the contact's tangent "
+                                          "plane a point may be", unit="m", low=0.0, high=1.0)
+    clearance: float = param(0.003, "margin around the gripper's boxes", unit="m", low=0.0, high=1.0)
+    approach_distance: float = param(0.10, "straight approach from the pre-grasp pose", unit="m",
+                                     low=0.0, high=10.0)
+    contact_radius: float = param(0.008, "object points this close to a contact are no obstacle",
+                                  unit="m", low=0.0, high=1.0)
+    tilts: tuple = param(help="approach tilts about the closing axis, tried in order", unit="rad",
+                         low=-2 * math.pi, high=2 * math.pi, kind="floats", nonempty=True,
+                         default_factory=lambda: tuple(math.radians(a) for a in _TILTS_DEG))
+    depth_offsets: tuple = param((0.045, 0.04, 0.035, 0.03, 0.025, 0.02, 0.015, 0.01, 0.005, 0.0),
+                                 "grasp depths tried along the approach, deepest first", unit="m",
+                                 low=-0.2, high=0.2, kind="floats", nonempty=True)
+    shallow_fallback: tuple = param((-0.005, -0.01, -0.015, -0.02, -0.025, -0.03),
+                                    "shallower depths tried only when nothing is free (negative)",
+                                    unit="m", low=-0.2, high=0.0, high_open=True, kind="floats")
+    unseen_landing: float = param(0.5, "largest unseen fraction of a pad's landing zone before a "
+                                       "pair is ranked last (1 = off)", low=0.0, high=1.0)
 
 
 @dataclass(frozen=True)
-class BoundaryParams:
-    """The object's outline in its principal plane.
+class BoundaryParams(_Group):
+    """The object's outline (boundary.py).
 
-    hull : "concave" (default, the paper's choice) or "convex".
-    concave_ratio : float in [0, 1]. shapely's ``concave_hull`` ratio: 0 is the most concave
-        outline, 1 the convex hull. Relative to the spread of Delaunay edge lengths, so it does not
-        depend on the object's size or the cloud's density.
-    plane : "support" (default) or "principal" (the paper's: the PCA principal plane). With
-        "support", when the support plane is known (scene input), the outline's plane is parallel
-        to it through the centroid, so that the outline is the footprint seen from above, pairs
-        close horizontally and the approach can come straight down (frame.support_frame); with
-        no known support plane (an object cloud), the principal plane is used. Measured in the
-        simulation benchmark (combined, 218 trials, seed 0): hand mode 76.1% with "principal",
-        85.8% with "support"; arm mode 83.5% and 88.1%. An oblique single view tilts the
-        principal plane, and its tilted closing lines left many lying objects with no
-        collision-free grasp.
+    concave_ratio : shapely's ``concave_hull`` ratio, relative to the spread of Delaunay edge
+        lengths, so it does not depend on the object's size or the cloud's density.
+    outline_plane : "support" (default): with a known support plane (scene input), the outline's
+        plane is parallel to it through the centroid, so that the outline is the footprint seen
+        from above, pairs close horizontally and the approach can come straight down; with no
+        known support plane (an object cloud), the principal plane is used. "principal": the
+        paper's PCA principal plane. Measured (combined, 218 trials, seed 0): hand mode 76.1% with
+        "principal", 85.8% with "support"; arm mode 83.5% and 88.1%. (TOML also accepts the old
+        key ``plane`` in ``[boundary]``.)
     """
 
-    hull: str = "concave"
-    concave_ratio: float = 0.1
-    plane: str = "support"
-
-    def __post_init__(self):
-        _check_choice("hull", self.hull, HULLS)
-        _check_choice("plane", self.plane, ("principal", "support"))
-        _check_range("concave_ratio", self.concave_ratio, 0.0, 1.0)
+    hull: str = param("concave", "outline: concave hull (the paper's) or convex hull", choices=HULLS)
+    concave_ratio: float = param(0.1, "shapely concave_hull ratio: 0 most concave, 1 convex",
+                                 low=0.0, high=1.0)
+    outline_plane: str = param("support", "the outline's plane: support (parallel to the table "
+                                          "when known) or principal (the paper's)",
+                               choices=OUTLINE_PLANES)
 
 
 @dataclass(frozen=True)
-class NormalParams:
-    """How the boundary normals are estimated (eq. 3).
+class NormalParams(_Group):
+    """How the boundary normals are estimated (eq. 3, normals.py).
 
-    source : "cloud": PCA of the k nearest neighbours in the full object cloud, read at the
-        boundary points; "outline": PCA of the outline_k nearest outline vertices, within the
-        principal plane; "auto" (default): "cloud" for an object cloud (a whole model, whose
-        surface normals at the silhouette lie in the plane), "outline" for an object cut out of
-        a single camera view (scene input), whose silhouette runs along the unseen sides, where
-        the visible surface's normals point toward the camera instead.
-    k : int >= 3. Neighbourhood size in the cloud (source "cloud").
-    outline_k : int >= 3. Neighbourhood size along the outline (source "outline"); small,
-        because outline vertices are sparse and a wide window rounds off corners.
+    source : "cloud": PCA of the k nearest neighbours in the object cloud, read at the boundary
+        points; "outline": PCA of the outline_k nearest outline vertices, within the outline
+        plane; "auto": "cloud" for an object cloud (a whole model, whose surface normals at the
+        silhouette lie in the plane), "outline" for an object cut out of a single camera view,
+        whose silhouette runs along unseen sides, where the visible surface's normals point
+        toward the camera instead.
     """
 
-    source: str = "auto"
-    k: int = 30
-    outline_k: int = 5
-
-    def __post_init__(self):
-        _check_choice("normals source", self.source, NORMAL_SOURCES)
-        for name in ("k", "outline_k"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 3:
-                raise InvalidParameter(f"normals {name} must be an integer >= 3, got {value!r}")
+    source: str = param("auto", "normals from the cloud, the outline, or auto (by input)",
+                        choices=NORMAL_SOURCES, flag="--normals")
+    k: int = param(30, "neighbours for cloud normals", low=3, high=10_000, flag="--normal-k")
+    outline_k: int = param(5, "neighbours along the outline for outline normals", low=3, high=10_000)
 
 
 @dataclass(frozen=True)
-class ScoreParams:
+class ScoreParams(_Group):
     """Which score ranks the pairs (eqs. 8, 12, 14).
 
-    strategy : "combined" (C = weight_angle * A + weight_centroid * B), "angle" (A) or
-        "centroid" (B).
-    weight_angle, weight_centroid : float >= 0, not both 0. The paper's 0.75 and 0.25.
-    max_contact_angle : float, radians, in (0, pi/2]. A pair is only *returned* when both contact
-        normals are within this angle of the closing line (theta_i, theta_j <= it). Beyond the
-        paper: it rejects pairs that are no grasp at all - two points on the same side
-        (theta ~ pi/2) and cuts across a corner (theta_i + theta_j ~ pi/2, so one is >= pi/4),
-        which a parallel gripper holds only with friction mu >= tan(theta) >= 1. The default
-        0.7 rad (40 deg, mu = 0.84) leaves the paper's pairs (theta < 0.05 rad) untouched; pi/2
-        disables it. Scores (and D in eq. 12) are still computed over every candidate of eq. 2.
-    friction : float or None. The friction coefficient mu at the contacts: drops grasps that need
-        more, mu_required = tan(max(theta_i, theta_j)) > mu.
+    max_contact_angle : beyond the paper, a pair is only *returned* when both contact normals
+        are within this angle of the closing line: it rejects two points on the same side and
+        cuts across a corner, which a parallel gripper holds only with friction mu >= 1. The
+        default 0.7 rad (40 deg, mu = 0.84) leaves the paper's pairs untouched; pi/2 disables it.
+        Scores (and D in eq. 12) are still computed over every candidate of eq. 2.
+    friction : drops grasps that need more, mu_required = tan(max(theta_i, theta_j)) > mu.
     """
 
-    strategy: str = "combined"
-    weight_angle: float = 0.75
-    weight_centroid: float = 0.25
-    max_contact_angle: float = 0.7
-    friction: float | None = None
+    strategy: str = param("combined", "ranking: combined C = w_A A + w_B B, angle A, centroid B",
+                          choices=STRATEGIES)
+    weight_angle: float = param(0.75, "w_A in C = w_A A + w_B B", low=0.0, high=1e6)
+    weight_centroid: float = param(0.25, "w_B in C = w_A A + w_B B", low=0.0, high=1e6)
+    max_contact_angle: float = param(0.7, "drop pairs with a contact normal farther than this from "
+                                          "the closing line", unit="rad", low=0.0, low_open=True,
+                                     high=math.pi / 2)
+    friction: float | None = param(None, "contact friction coefficient mu: drop grasps needing more",
+                                   low=0.0, low_open=True, high=1e6, kind="float", optional=True)
 
-    def __post_init__(self):
-        _check_choice("strategy", self.strategy, STRATEGIES)
-        _check_range("weight_angle", self.weight_angle, 0.0, math.inf, high_open=True)
-        _check_range("weight_centroid", self.weight_centroid, 0.0, math.inf, high_open=True)
-        _check_range("max_contact_angle", self.max_contact_angle, 0.0, math.pi / 2, low_open=True)
-        if self.friction is not None:
-            _check_range("friction", self.friction, 0.0, math.inf, low_open=True, high_open=True)
+    def _check(self):
+        if self.weight_angle + self.weight_centroid <= 0:
+            raise InvalidParameter("weight_angle and weight_centroid must not both be 0")
 
     @property
     def contact_angle_limit(self) -> float:
@@ -328,99 +338,91 @@ class ScoreParams:
         if self.friction is None:
             return self.max_contact_angle
         return min(self.max_contact_angle, math.atan(self.friction))
-        if self.weight_angle + self.weight_centroid <= 0:
-            raise InvalidParameter("weight_angle and weight_centroid must not both be 0")
-
-
-DENOISE_METHODS = ("statistical", "radius", "both", "none")
-PLANE_MODES = ("auto", "required", "none")
-TARGETS = ("axis", "largest", "point")
 
 
 @dataclass(frozen=True)
-class SceneParams:
-    """From a scene to the target object (segmentation.py). Lengths in metres.
+class SceneParams(_Group):
+    """From a scene to its objects (perception/segmentation.py).
 
-    workspace : (xmin, ymin, zmin, xmax, ymax, zmax) or None: crop box in the scene frame.
-    voxel_size : voxel edge for downsampling (0 = off).
-    plane : "auto" (remove a support plane if there is one: the default for cloud files),
-        "required" (fail if there is none: the default for depth images), "none".
-    plane_distance : RANSAC inlier threshold; points up to this far above the plane go with it.
-    plane_iterations : RANSAC iterations.
-    denoise : "statistical", "radius", "both" or "none".
-    sor_neighbors, sor_std_ratio : statistical outlier removal.
-    radius, radius_min_neighbors : radius outlier removal.
-    cluster_tolerance : Euclidean clustering distance.
-    min_cluster_size, max_cluster_size : points per kept cluster.
-    target : "axis" (nearest the camera's optical axis), "largest", "point" (nearest target_point).
-    target_point : (3,) for target = "point".
-    complete : "none" (default): plan on the visible points; "support": extrude each object's
-        visible points down to the support plane first (segmentation.complete_to_support), so
-        its centroid and mid-depth are the volume's, not the visible skin's. Measured in the
-        simulation benchmark (109 trials, seed 100): 67.0% success with "support", 80.7% without
-        (overhangs extruded to the table make false width and false obstacles).
-    seed : seeds RANSAC.
+    plane : "auto" removes a support plane if there is one (the default for cloud files),
+        "required" fails without one (the default for depth images), "none" skips it.
+    complete : "support" extrudes each object's visible points down to the support plane
+        before planning; measured worse (67.0% against 80.7%, 109 trials): overhangs extruded
+        to the table make false width and false obstacles.
     """
 
-    workspace: tuple | None = None
-    voxel_size: float = 0.004
-    plane: str = "auto"
-    plane_distance: float = 0.006
-    plane_iterations: int = 200
-    denoise: str = "statistical"
-    sor_neighbors: int = 20
-    sor_std_ratio: float = 2.0
-    radius: float = 0.01
-    radius_min_neighbors: int = 5
-    cluster_tolerance: float = 0.012
-    min_cluster_size: int = 40
-    max_cluster_size: int = 1_000_000
-    target: str = "axis"
-    target_point: tuple | None = None
-    complete: str = "none"
-    seed: int = 0
+    workspace: tuple | None = param(None, "crop box xmin,ymin,zmin,xmax,ymax,zmax in the scene "
+                                          "frame", unit="m", kind="box", optional=True,
+                                    low=-1e4, high=1e4)
+    voxel_size: float = param(0.004, "voxel grid edge (0 = off)", unit="m", low=0.0, high=1.0)
+    plane: str = param("auto", "support plane: auto, required, none", choices=PLANE_MODES)
+    plane_distance: float = param(0.006, "RANSAC plane inlier threshold", unit="m", low=0.0,
+                                  low_open=True, high=1.0)
+    plane_iterations: int = param(200, "RANSAC iterations", low=1, high=1_000_000)
+    denoise: str = param("statistical", "outlier removal", choices=DENOISE_METHODS)
+    sor_neighbors: int = param(20, "statistical outlier removal: neighbours", low=1, high=10_000)
+    sor_std_ratio: float = param(2.0, "statistical outlier removal: std ratio", low=0.0,
+                                 low_open=True, high=1e6)
+    radius: float = param(0.01, "radius outlier removal: radius", unit="m", low=0.0, low_open=True,
+                          high=10.0)
+    radius_min_neighbors: int = param(5, "radius outlier removal: min neighbours", low=1, high=10_000)
+    cluster_tolerance: float = param(0.012, "Euclidean clustering distance", unit="m", low=0.0,
+                                     low_open=True, high=10.0)
+    min_cluster_size: int = param(40, "smallest cluster kept", unit="points", low=1, high=10**9)
+    max_cluster_size: int = param(1_000_000, "largest cluster kept", unit="points", low=1, high=10**9)
+    target: str = param("axis", "target object: axis (nearest the optical axis), largest, point",
+                        choices=TARGETS)
+    target_point: tuple | None = param(None, "with target = point: X,Y,Z", unit="m", kind="point",
+                                       optional=True, low=-1e4, high=1e4)
+    complete: str = param("none", "extrude objects to the support plane first (none, support)",
+                          choices=COMPLETIONS)
+    seed: int = param(0, "seeds RANSAC (plane fit, recognition) and the model sampling", low=0,
+                      high=SEED_MAX)
 
-    def __post_init__(self):
-        if self.workspace is not None:
-            try:
-                ws = tuple(float(v) for v in self.workspace)
-            except (TypeError, ValueError):
-                raise InvalidParameter(f"workspace must be six numbers, got {self.workspace!r}") from None
-            if len(ws) != 6 or not all(math.isfinite(v) for v in ws) or any(
-                    ws[k] >= ws[k + 3] for k in range(3)):
-                raise InvalidParameter(
-                    f"workspace must be xmin,ymin,zmin,xmax,ymax,zmax with min < max, got {self.workspace!r}")
-            object.__setattr__(self, "workspace", ws)
-        _check_range("voxel_size", self.voxel_size, 0.0, 1.0)
-        _check_choice("plane", self.plane, PLANE_MODES)
-        _check_range("plane_distance", self.plane_distance, 0.0, 1.0, low_open=True)
-        _check_choice("denoise", self.denoise, DENOISE_METHODS)
-        _check_range("sor_std_ratio", self.sor_std_ratio, 0.0, math.inf, low_open=True, high_open=True)
-        _check_range("radius", self.radius, 0.0, 10.0, low_open=True)
-        _check_range("cluster_tolerance", self.cluster_tolerance, 0.0, 10.0, low_open=True)
-        for name in ("plane_iterations", "sor_neighbors", "radius_min_neighbors", "min_cluster_size",
-                     "max_cluster_size"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise InvalidParameter(f"{name} must be an integer >= 1, got {v!r}")
+    def _check(self):
+        if self.workspace is not None and any(self.workspace[k] >= self.workspace[k + 3]
+                                              for k in range(3)):
+            raise InvalidParameter(f"workspace must be xmin,ymin,zmin,xmax,ymax,zmax with min < max, "
+                                   f"got {self.workspace!r}")
         if self.min_cluster_size > self.max_cluster_size:
             raise InvalidParameter("min_cluster_size must not exceed max_cluster_size")
-        _check_choice("target", self.target, TARGETS)
-        _check_choice("complete", self.complete, ("support", "none"))
-        if self.target == "point":
-            if self.target_point is None or len(tuple(self.target_point)) != 3:
-                raise InvalidParameter("target = point needs target_point = (x, y, z)")
-            object.__setattr__(self, "target_point", tuple(float(v) for v in self.target_point))
+        if self.target == "point" and self.target_point is None:
+            raise InvalidParameter("target = point needs target_point = (x, y, z)")
 
 
 @dataclass(frozen=True)
-class PlanParams:
-    """Everything :func:`pairgrasp.plan` can be tuned with.
+class RecognitionParams(_Group):
+    """Recognition against a model database (recognition/). The database is built at
+    ``voxel_size`` (the cache is keyed by it and the seed), and the view is matched at the same
+    resolution.
 
-    top_k : int >= 1. How many grasps to return, best first.
-    viewpoint : (3,) float, metres, in the cloud's frame. The sensor position; approach axes point
-        from it toward the object. Default: the cloud frame's origin (a camera frame's origin is
-        the camera).
+    recheck : how many of the best-fitting models (within 0.15 of the best fitness) get more
+        tries while no model yet explains the view (fitness >= 0.98, coverage >= 0.95).
+    mutual_filter : keep only mutual FPFH nearest neighbours (measured worse: flat faces share
+        features, so mutual matches are rare).
+    """
+
+    voxel_size: float = param(0.005, "model and view sampling density", unit="m", low=0.0,
+                              low_open=True, high=1.0, flag="--model-voxel-size")
+    min_fitness: float = param(0.7, "a match explains at least this fraction of the view",
+                               low=0.0, high=1.0)
+    max_rmse: float | None = param(None, "a match's largest inlier RMSE (default: voxel_size)",
+                                   unit="m", low=0.0, low_open=True, high=1.0, kind="float",
+                                   optional=True)
+    ransac_iterations: int = param(5000, "RANSAC iterations per run", low=1, high=10**7)
+    restarts: int = param(1, "RANSAC runs per model in the first pass", low=1, high=1000)
+    recheck: int = param(10, "best-fitting models re-tried while none explains the view", low=0,
+                         high=1000)
+    axis_hypotheses: bool = param(True, "add the principal-axes pose hypotheses")
+    mutual_filter: bool = param(False, "keep only mutual FPFH nearest neighbours")
+
+
+@dataclass(frozen=True)
+class PlanParams(_Group):
+    """Everything :func:`pairgrasp.plan` can be tuned with: the groups, plus
+
+    viewpoint : the sensor position in the cloud's frame; approach axes point from it toward the
+        object. Default: the cloud frame's origin (a camera frame's origin is the camera).
     """
 
     gripper: GripperParams = field(default_factory=GripperParams)
@@ -429,49 +431,50 @@ class PlanParams:
     scoring: ScoreParams = field(default_factory=ScoreParams)
     scene: SceneParams = field(default_factory=SceneParams)
     collision: CollisionParams = field(default_factory=CollisionParams)
-    top_k: int = 5
-    viewpoint: tuple[float, float, float] = (0.0, 0.0, 0.0)
-
-    def __post_init__(self):
-        if isinstance(self.top_k, bool) or not isinstance(self.top_k, int) or self.top_k < 1:
-            raise InvalidParameter(f"top_k must be an integer >= 1, got {self.top_k!r}")
-        try:
-            vp = tuple(float(v) for v in self.viewpoint)
-        except (TypeError, ValueError):
-            raise InvalidParameter(f"viewpoint must be three numbers, got {self.viewpoint!r}") from None
-        if len(vp) != 3 or not all(math.isfinite(v) for v in vp):
-            raise InvalidParameter(f"viewpoint must be three finite numbers, got {self.viewpoint!r}")
-        object.__setattr__(self, "viewpoint", vp)
+    recognition: RecognitionParams = field(default_factory=RecognitionParams)
+    top_k: int = param(5, "how many grasps to return, best first", low=1, high=10**6)
+    viewpoint: tuple = param((0.0, 0.0, 0.0), "sensor position in the cloud's frame X,Y,Z",
+                             unit="m", kind="point", low=-1e4, high=1e4)
 
     def replace(self, **changes: Any) -> "PlanParams":
         """A copy with changes; nested groups take dicts, e.g. ``replace(gripper={"max_opening": 0.1})``."""
         return _replace_nested(self, changes)
 
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
+
+GROUPS = {f.name: f.default_factory for f in dataclasses.fields(PlanParams)
+          if f.default_factory is not dataclasses.MISSING and "param" not in f.metadata}
+ALIASES = {("boundary", "plane"): "outline_plane"}   # old TOML keys still read
 
 
-def _replace_nested(obj, changes: Mapping[str, Any]):
+def _replace_nested(obj, changes: Mapping[str, Any], where: str = ""):
+    if not isinstance(changes, Mapping):
+        raise InvalidParameter(f"[{where}] must be a table of parameters, got {changes!r}")
     kwargs = {}
     names = {f.name for f in dataclasses.fields(obj)}
     for key, value in changes.items():
+        key = ALIASES.get((where, key), key)
         if key not in names:
             raise InvalidParameter(
-                f"unknown parameter {key!r} in {type(obj).__name__}; known: {', '.join(sorted(names))}"
-            )
+                f"unknown parameter {key!r} in {type(obj).__name__}; known: {', '.join(sorted(names))}")
         current = getattr(obj, key)
-        if isinstance(current, GripperParams) and isinstance(value, Mapping) and \
-                value.get("name", current.name) != current.name:
-            # another gripper by name: start from its preset (if it is one), then the other keys
-            from .gripper import PRESETS
-
-            name = value["name"]
-            base = GripperParams.preset(name) if name in PRESETS else dataclasses.replace(current, name=name)
-            value = _replace_nested(base, {k: v for k, v in value.items() if k != "name"})
-        elif dataclasses.is_dataclass(current) and isinstance(value, Mapping):
-            value = _replace_nested(current, value)
+        if isinstance(current, _Group):
+            if not isinstance(value, Mapping):
+                raise InvalidParameter(f"{key} must be a table of parameters ([{key}] in TOML), "
+                                       f"got {value!r}")
+            if isinstance(current, GripperParams) and value.get("name", current.name) != current.name:
+                # another gripper by name: start from its preset (if it is one), then the other keys
+                name = value["name"]
+                base = GripperParams.preset(name) if name in PRESETS else \
+                    dataclasses.replace(current, name=check_value("name", name, _md(GripperParams, "name")))
+                value = _replace_nested(base, {k: v for k, v in value.items() if k != "name"}, key)
+            else:
+                value = _replace_nested(current, value, key)
         kwargs[key] = value
     return dataclasses.replace(obj, **kwargs)
+
+
+def _md(cls, name: str) -> dict:
+    return next(f.metadata["param"] for f in dataclasses.fields(cls) if f.name == name)
 
 
 def params_from_dict(data: Mapping[str, Any], base: PlanParams | None = None) -> PlanParams:
@@ -480,13 +483,139 @@ def params_from_dict(data: Mapping[str, Any], base: PlanParams | None = None) ->
 
 
 def load_params(path: str | Path, base: PlanParams | None = None) -> PlanParams:
-    """Read PlanParams from a TOML file (see the module docstring for its layout)."""
+    """Read PlanParams from a TOML file (layout: ``pairgrasp config --dump``)."""
     path = Path(path)
     try:
         with path.open("rb") as fh:
             data = tomllib.load(fh)
     except FileNotFoundError:
         raise InvalidParameter(f"config file not found: {path}") from None
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise InvalidParameter(f"config file {path} cannot be read: {exc}") from None
     return params_from_dict(data, base)
+
+
+# ---------------------------------------------------------------------------- flags and TOML
+def declared() -> list[tuple[str | None, str, dict]]:
+    """(group or None, field name, metadata) of every declared parameter: PlanParams' own first
+    (TOML wants top-level keys before the tables), then each group's."""
+    top = [(None, f.name, f.metadata["param"]) for f in dataclasses.fields(PlanParams)
+           if "param" in f.metadata]
+    return top + [(group, f.name, f.metadata["param"]) for group, cls in GROUPS.items()
+                  for f in dataclasses.fields(cls) if "param" in f.metadata]
+
+
+def flag_name(name: str, md: dict) -> str:
+    return md["flag"] if md["flag"] else "--" + name.replace("_", "-")
+
+
+def _show(value, md) -> str:
+    if value is None:
+        return "none"
+    if isinstance(value, bool):
+        return "on" if value else "off"
+    if isinstance(value, tuple):
+        return ",".join(f"{v:.4g}" for v in value)
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def flag_help(name: str, md: dict, default) -> str:
+    unit = f" {md['unit']}" if md["unit"] and default is not None else ""
+    return f"{md['help']} (default {_show(default, md)}{unit})".replace("%", "%%")
+
+
+def _list_type(name: str, md: dict):
+    size = {"box": 6, "point": 3}.get(md["kind"])
+
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            values = tuple(float(v) for v in text.split(","))
+        except ValueError:
+            values = ()
+        if not values or (size is not None and len(values) != size):
+            want = f"{size} comma-separated numbers" if size else "comma-separated numbers"
+            import argparse
+
+            raise argparse.ArgumentTypeError(f"expected {want} ({md['unit'] or 'no unit'}), got {text!r}")
+        return values
+
+    return parse
+
+
+def add_flags(parser, *, skip: tuple = ()) -> None:
+    """Add every declared parameter's flag to an argparse parser, one argument group per
+    parameter group; ``skip``: field names the command declares itself."""
+    import argparse
+
+    defaults = PlanParams()
+    groups = {}
+    for group, name, md in declared():
+        if name in skip or md["flag"] == "":
+            continue
+        title = f"[{group}] parameters" if group else "planning"
+        g = groups.get(title) or groups.setdefault(title, parser.add_argument_group(title))
+        default = getattr(getattr(defaults, group) if group else defaults, name)
+        kw = dict(dest=f"{group or ''}__{name}", default=None, help=flag_help(name, md, default))
+        kind = md["kind"]
+        if kind == "bool":
+            kw["action"] = argparse.BooleanOptionalAction
+        elif kind == "int":
+            kw["type"] = int
+        elif kind == "float":
+            kw["type"] = float
+        elif kind == "str":
+            if md["choices"]:
+                kw["choices"] = md["choices"]
+            if group == "gripper" and name == "name":
+                kw.update(choices=sorted(PRESETS), metavar="NAME")
+        else:
+            kw["type"] = _list_type(name, md)
+            kw["metavar"] = {"box": "XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX", "point": "X,Y,Z"}.get(kind, "V,V,...")
+        g.add_argument(flag_name(name, md), **kw)
+
+
+def params_from_flags(args, base: PlanParams | None = None) -> PlanParams:
+    """``base`` with every parameter flag given on the command line laid over it (the gripper
+    preset first, so that the other gripper flags refine it)."""
+    params = base or PlanParams()
+    name = getattr(args, "gripper__name", None)
+    if name is not None:
+        params = params.replace(gripper={"name": name})
+    changes: dict = {}
+    for group, field_name, _ in declared():
+        value = getattr(args, f"{group or ''}__{field_name}", None)
+        if value is None or (group, field_name) == ("gripper", "name"):
+            continue
+        (changes.setdefault(group, {}) if group else changes)[field_name] = value
+    return params.replace(**changes) if changes else params
+
+
+def _toml_value(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(value)
+
+
+def dump_toml(params: PlanParams | None = None) -> str:
+    """Every parameter as TOML, with its help, unit and range as comments (loadable by
+    :func:`load_params`; None values are written commented out)."""
+    params = params or PlanParams()
+    lines = ["# pairgrasp parameters (pairgrasp config --dump). Lengths in metres, angles in radians.",
+             "# Every key is also a command-line flag: see pairgrasp plan --help.", ""]
+    current = object()
+    for group, name, md in declared():
+        if group != current:
+            if group is not None:
+                lines += ["", f"[{group}]"]
+            current = group
+        value = getattr(getattr(params, group) if group else params, name)
+        note = md["help"] + (f" [{md['unit']}]" if md["unit"] else "")
+        if md["choices"]:
+            note += f"; one of: {', '.join(md['choices'])}"
+        lines.append(f"# {note}")
+        lines.append(f"# {name} =  (none: not set)" if value is None else f"{name} = {_toml_value(value)}")
+    return "\n".join(lines) + "\n"

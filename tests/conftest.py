@@ -1,7 +1,7 @@
 """Seeded synthetic clouds shared by the tests."""
 import pytest
 
-from pairgrasp.shapes import box, revolving_body_cloud, sample_surface
+from pairgrasp.synthetic.shapes import box, revolving_body_cloud, sample_surface
 
 
 @pytest.fixture(scope="session")

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pairgrasp.camera import (KINECT_V1, Intrinsics, check_rigid_transform, depth_to_points,
+from pairgrasp.perception.camera import (KINECT_V1, Intrinsics, check_rigid_transform, depth_to_points,
                               load_depth, load_extrinsic, load_intrinsics, save_depth_png,
                               transform_points)
 from pairgrasp.errors import CameraError
@@ -22,7 +22,7 @@ def test_back_projection_by_hand():
     assert np.allclose(pts[2, 5], [(5 - 3) * 0.5 / 500, (2 - 2) * 0.5 / 520, 0.5])
     assert np.allclose(pts[3, 3], [0.0, (3 - 2) * 2.0 / 520, 2.0])
     assert np.isnan(pts[1, 1]).all()
-    from pairgrasp.camera import depth_to_valid_points
+    from pairgrasp.perception.camera import depth_to_valid_points
     valid = depth_to_valid_points(depth, intr)
     assert np.allclose(valid, pts.reshape(-1, 3)[np.isfinite(pts.reshape(-1, 3)).all(axis=1)])
     # and the point projects back onto its pixel

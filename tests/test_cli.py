@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from pairgrasp.cli import main
-from pairgrasp.io import save_cloud
-from pairgrasp.shapes import box, revolving_body_cloud, sample_surface
+from pairgrasp.perception.cloud_io import save_cloud
+from pairgrasp.synthetic.shapes import box, revolving_body_cloud, sample_surface
 
 
 @pytest.fixture(scope="module")
@@ -86,7 +86,7 @@ def test_config_file_and_flags(body_file, tmp_path, capsys):
 
 
 def test_formats_load_the_same_points(tmp_path):
-    from pairgrasp.io import load_cloud
+    from pairgrasp.perception.cloud_io import load_cloud
     pts = revolving_body_cloud(n=500, seed=2)
     for ext in (".ply", ".pcd", ".xyz", ".npy"):
         save_cloud(tmp_path / f"c{ext}", pts)

@@ -5,16 +5,16 @@ import numpy as np
 import pytest
 
 from pairgrasp.cli import main
-from pairgrasp.collision import Obstacles, free_poses, pose_from_axes, tilted_approaches
+from pairgrasp.reach.collision import Obstacles, free_poses, frame_from_axes, tilted_approaches
 from pairgrasp.config import GripperParams, PlanParams
-from pairgrasp.errors import NoGraspFound
-from pairgrasp.export import poses_from_graspnet, to_graspnet, write_export
-from pairgrasp.gripper import gripper_boxes
-from pairgrasp.planner import plan
+from pairgrasp.errors import InvalidParameter, NoGraspFound
+from pairgrasp.output.export import poses_from_graspnet, to_graspnet, write_export
+from pairgrasp.reach.gripper import gripper_boxes
+from pairgrasp.method.planner import plan
 from pairgrasp.scene import plan_scene, scene_from_depth
-from pairgrasp.camera import KINECT_V1
-from pairgrasp.shapes import box, sample_surface
-from pairgrasp.synthetic import camera_on_sphere, tabletop_scene
+from pairgrasp.perception.camera import KINECT_V1
+from pairgrasp.synthetic.shapes import box, sample_surface
+from pairgrasp.synthetic.scenes import camera_on_sphere, tabletop_scene
 
 G = GripperParams()          # robotiq-2f85
 KW = dict(clearance=0.003, approach_distance=0.10, contact_radius=0.008)
@@ -28,7 +28,7 @@ def _box_cloud(size, center, n=4000, seed=0):
 
 def _top_down(center):
     """A grasp at ``center`` closing along x, approaching straight down (-z)."""
-    return pose_from_axes(np.asarray(center, float), np.array([1.0, 0, 0]), np.array([0.0, 0, -1.0]))
+    return frame_from_axes(np.asarray(center, float), np.array([1.0, 0, 0]), np.array([0.0, 0, -1.0]))
 
 
 def test_clear_grasp_passes_and_finger_through_a_box_is_caught():
@@ -63,7 +63,7 @@ def test_support_plane_blocks_approaches_from_below():
     contacts = np.array([[-0.02, 0, 0.03], [0.02, 0, 0.03]])
     obs = Obstacles.of(np.zeros((0, 3)), table)
     dirs = tilted_approaches(np.array([1.0, 0, 0]), np.array([0.0, 0, -1.0]), np.radians([0, 90, 180]))
-    free = free_poses(obs, pose_from_axes(contacts.mean(0), np.array([1.0, 0, 0]), dirs), contacts, G, **KW)
+    free = free_poses(obs, frame_from_axes(contacts.mean(0), np.array([1.0, 0, 0]), dirs), contacts, G, **KW)
     # from above: free; sideways at 3 cm height: the 0.075 m palm (+-0.0405 m with the clearance)
     # reaches below the table; from below: never
     assert free.tolist() == [True, False, False]
@@ -171,7 +171,7 @@ def test_closing_sweep_catches_a_wider_part_within_the_pads_reach():
     n_lean = np.array([[-np.cos(a), 0, -np.sin(a)], [np.cos(a), 0, np.sin(a)]])
     c_lean = np.array([[-0.015, 0, 0.02], [0.015, 0, 0.02]]) @ np.array(
         [[np.cos(a), 0, -np.sin(a)], [0, 1, 0], [np.sin(a), 0, np.cos(a)]]).T
-    flat = pose_from_axes(c_lean.mean(0), np.array([1.0, 0, 0]), np.array([0.0, 0, -1.0]))
+    flat = frame_from_axes(c_lean.mean(0), np.array([1.0, 0, 0]), np.array([0.0, 0, -1.0]))
     assert not free_poses(Obstacles.of(lean), flat, c_lean, G, **KW, sweep_tolerance=0.004)[0]
     assert free_poses(Obstacles.of(lean), flat, c_lean, G, **KW, sweep_tolerance=0.004,
                       contact_normals=n_lean)[0]
@@ -189,7 +189,7 @@ def test_top_down_preference_and_support_plane_outline():
     paper's principal plane is tilted by the oblique view. (The contacts stand for real points
     of the view, which on the unseen far side are the top edge's: hence "nearly".)"""
     sc = _lying_box_scene()
-    sup = plan_scene(sc, PlanParams().replace(boundary={"plane": "support"})).result
+    sup = plan_scene(sc, PlanParams().replace(boundary={"outline_plane": "support"})).result
     g = sup.grasps
     assert np.allclose(sup.frame.plane_normal, [0, 0, 1], atol=0.01)
     assert sup.diagnostics["outline_plane"] == "support"
@@ -199,19 +199,19 @@ def test_top_down_preference_and_support_plane_outline():
     assert np.abs(g.poses[:, 2, 0]).max() < np.sin(np.radians(12))   # the five: within 12
     assert g.poses[0, 2, 2] < -np.cos(np.radians(10))                 # approach within 10 deg
     assert g.widths[0] == pytest.approx(0.04, abs=0.006)              # across the 4 cm side
-    pri = plan_scene(sc, PlanParams().replace(boundary={"plane": "principal"},
+    pri = plan_scene(sc, PlanParams().replace(boundary={"outline_plane": "principal"},
                                               collision={"enabled": False})).result
     assert abs(pri.frame.plane_normal[2]) < np.cos(np.radians(10))   # the tilted principal plane
     sup = g
     # without the preference, the first free tilt in the configured order is taken
     free_order = plan_scene(sc, PlanParams().replace(
-        boundary={"plane": "support"}, collision={"prefer_top_down": False})).result.grasps
+        boundary={"outline_plane": "support"}, collision={"prefer_top_down": False})).result.grasps
     assert free_order.poses[0, 2, 2] <= sup.poses[0, 2, 2] + 1e-9
 
 
 def test_reach_test_filters_grasps_and_is_named_when_nothing_passes():
     sc = _lying_box_scene()
-    params = PlanParams().replace(boundary={"plane": "support"})
+    params = PlanParams().replace(boundary={"outline_plane": "support"})
     seen = []
 
     def only_from_the_left(T):        # a robot that reaches only poses with x < 0
@@ -228,7 +228,7 @@ def test_shallow_fallback_when_nothing_is_free_at_full_depth():
     """An L-bracket lying on its long leg, for the Panda hand: at mid-depth every pair's fingers
     meet the plate or the table; a shallower grasp high on the upright leg is returned instead
     of none, and said so."""
-    from pairgrasp.shapes import workpiece
+    from pairgrasp.synthetic.shapes import workpiece
 
     scene, _ = tabletop_scene([workpiece("l-bracket")], seed=0)
     T = camera_on_sphere([0, 0, 0.02], 0.6, np.radians(50), 0.5)
@@ -243,14 +243,14 @@ def test_shallow_fallback_when_nothing_is_free_at_full_depth():
     # on the upright leg (0.008 x 0.03 m, standing 0.06 m high), above the 0.008 m plate
     assert g.widths[0] < 0.035
     assert g.contacts[0, :, 2].min() > 0.015
-    with pytest.raises(Exception, match="shallow_fallback must be negative"):
+    with pytest.raises(InvalidParameter, match=r"shallow_fallback must be in \[-0.2, 0.0\)"):
         PlanParams().replace(collision={"shallow_fallback": (0.01,)})
 
 
 def test_compiled_box_test_matches_a_plain_numpy_one():
     from scipy.spatial.transform import Rotation
 
-    from pairgrasp.collision import _hits
+    from pairgrasp.reach.collision import _hits
 
     rng = np.random.default_rng(0)
     for case in range(30):

@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-from pairgrasp.boundary import extract_outline, min_outline_width
+from pairgrasp.method.boundary import extract_outline, min_outline_width
 from pairgrasp.errors import InvalidCloud
-from pairgrasp.frame import principal_frame
-from pairgrasp.normals import cloud_normals
-from pairgrasp.pose import approach_direction, grasp_poses
+from pairgrasp.method.frame import principal_frame
+from pairgrasp.method.normals import cloud_normals
+from pairgrasp.method.pose import approach_direction, grasp_poses
 
 
 def test_frame_centroid_eq_9_and_axes():

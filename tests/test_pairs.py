@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from pairgrasp.pairs import brute_force_pairs, candidate_pairs
+from reference import brute_force_pairs, candidate_pairs
 
 
 def _as_set(pairs):

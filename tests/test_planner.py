@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import pairgrasp
-from pairgrasp.planner import plan
+from pairgrasp.method.planner import plan
 
 from scipy.spatial.transform import Rotation
 

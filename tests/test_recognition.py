@@ -5,12 +5,12 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pairgrasp.camera import KINECT_V1, depth_to_valid_points, transform_points
+from pairgrasp.perception.camera import KINECT_V1, depth_to_valid_points, transform_points
 from pairgrasp.cli import main
 from pairgrasp.recognition import (CACHE_NAME, ModelDatabaseError, build_database, recognize,
                                    rotation_error)
-from pairgrasp.shapes import BUILTIN_MODELS, write_builtin_models, write_obj
-from pairgrasp.synthetic import Scene, camera_on_sphere
+from pairgrasp.synthetic.models import BUILTIN_MODELS, write_builtin_models, write_obj
+from pairgrasp.synthetic.scenes import Scene, camera_on_sphere
 
 
 @pytest.fixture(scope="module")
@@ -105,7 +105,7 @@ def test_rotation_error_modulo_symmetry():
 
 
 def test_plan_with_models_uses_the_template(db, tmp_path, capsys):
-    from pairgrasp.synthetic import tabletop_scene
+    from pairgrasp.synthetic.scenes import tabletop_scene
 
     folder, _, _ = db
     scene, placed = tabletop_scene([BUILTIN_MODELS["t-profile"][0]()], seed=3)

@@ -4,13 +4,13 @@ import json
 import numpy as np
 import pytest
 
-from pairgrasp.camera import KINECT_V1, save_depth_png
+from pairgrasp.perception.camera import KINECT_V1, save_depth_png
 from pairgrasp.cli import main
 from pairgrasp.config import PlanParams
 from pairgrasp.errors import SegmentationError
 from pairgrasp.scene import plan_scene, scene_from_cloud, scene_from_depth
-from pairgrasp.shapes import box, revolving_body
-from pairgrasp.synthetic import Scene, camera_on_sphere, tabletop_scene
+from pairgrasp.synthetic.shapes import box, revolving_body
+from pairgrasp.synthetic.scenes import Scene, camera_on_sphere, tabletop_scene
 
 U = 0.085
 
@@ -84,7 +84,7 @@ def test_largest_and_point_targets_and_all_objects(three_objects):
 
 def test_scene_cloud_in_camera_frame_equals_depth_path(one_object):
     depth, T, _ = one_object
-    from pairgrasp.camera import depth_to_points
+    from pairgrasp.perception.camera import depth_to_points
     cam_pts = depth_to_points(depth, KINECT_V1)
     a = plan_scene(scene_from_depth(depth, KINECT_V1, T))
     b = plan_scene(scene_from_cloud(cam_pts, T_world_camera=T))

@@ -4,12 +4,12 @@ import pytest
 
 pytest.importorskip("pybullet")
 
-from pairgrasp.camera import KINECT_V1, depth_to_valid_points, transform_points
+from pairgrasp.perception.camera import KINECT_V1, depth_to_valid_points, transform_points
 from pairgrasp.config import PlanParams
 from pairgrasp.sim.benchmark import run_benchmark, wilson
 from pairgrasp.sim.trial import execute, for_the_panda, run_trial
 from pairgrasp.sim.world import build_world, pybullet, render
-from pairgrasp.synthetic import look_at
+from pairgrasp.synthetic.scenes import look_at
 
 
 def test_depth_conversion_puts_a_known_point_where_it_should_be():

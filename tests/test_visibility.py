@@ -2,13 +2,13 @@
 import numpy as np
 import pytest
 
-from pairgrasp.camera import KINECT_V1
-from pairgrasp.collision import pose_from_axes
+from pairgrasp.perception.camera import KINECT_V1
+from pairgrasp._common import frame_from_axes
 from pairgrasp.config import GripperParams, PlanParams
 from pairgrasp.scene import plan_scene, scene_from_depth
-from pairgrasp.shapes import cylinder
-from pairgrasp.synthetic import camera_on_sphere, tabletop_scene
-from pairgrasp.visibility import SeenSpace
+from pairgrasp.synthetic.shapes import cylinder
+from pairgrasp.synthetic.scenes import camera_on_sphere, tabletop_scene
+from pairgrasp.perception.visibility import SeenSpace
 
 R, H = 0.025, 0.08          # an upright cylinder at the origin, seen from +x at 45 degrees
 
@@ -36,11 +36,11 @@ def test_landing_zone_of_the_far_pad_is_unseen_and_of_side_pads_seen():
     down = np.array([0.0, 0.0, -1.0])
     c = np.array([0.0, 0.0, H / 2])
     # closing along the view (x): one pad on the camera side, one behind the cylinder
-    along = pose_from_axes(c, np.array([1.0, 0, 0]), down)[0]
+    along = frame_from_axes(c, np.array([1.0, 0, 0]), down)[0]
     contacts = np.array([[-R, 0, H / 2], [R, 0, H / 2]])
     assert seen.landing_unseen(along, contacts, g) > 0.5
     # closing across the view (y): both pads beside the cylinder, where the camera looks past it
-    across = pose_from_axes(c, np.array([0, 1.0, 0]), down)[0]
+    across = frame_from_axes(c, np.array([0, 1.0, 0]), down)[0]
     contacts = np.array([[0, -R, H / 2], [0, R, H / 2]])
     assert seen.landing_unseen(across, contacts, g) <= 0.5
 

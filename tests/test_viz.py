@@ -10,10 +10,10 @@ pytest.importorskip("matplotlib")
 from matplotlib.image import imread
 
 from pairgrasp.cli import main
-from pairgrasp.io import save_cloud
-from pairgrasp.planner import plan
-from pairgrasp.shapes import revolving_body_cloud
-from pairgrasp.viz import BOUNDARY_COLOR, plot_compare, plot_plane
+from pairgrasp.perception.cloud_io import save_cloud
+from pairgrasp.method.planner import plan
+from pairgrasp.synthetic.shapes import revolving_body_cloud
+from pairgrasp.output.figures import BOUNDARY_COLOR, plot_compare, plot_plane
 
 
 @pytest.fixture(scope="module")

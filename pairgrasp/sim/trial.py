@@ -13,10 +13,11 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from ..camera import KINECT_V1
+from ..perception.camera import KINECT_V1
 from ..config import PlanParams
 from ..errors import PairgraspError
-from ..scene import plan_scene, scene_from_depth
+from ..perception.scene_input import scene_from_depth
+from ..scene import plan_scene
 from .arm import Arm, Reach, Unreachable
 from .hand import GRIP_FORCE, Hand
 from .world import DENSITY, FRICTION, GRAVITY, build_world, pybullet, random_camera, render

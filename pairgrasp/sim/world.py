@@ -11,8 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..camera import KINECT_V1, Intrinsics
-from ..synthetic import camera_on_sphere, degrade_depth
+from ..perception.camera import KINECT_V1, Intrinsics
+from ..synthetic.scenes import camera_on_sphere, degrade_depth
 
 GRAVITY = 9.81
 FRICTION = 0.8
@@ -94,7 +94,7 @@ def _mesh_body(cid, vertices, faces, parts, color):
 
 def _lathe_parts(profile_mesh_scale: float, slices: int = 24):
     """Cylinder slices approximating the revolving body (for its collision shape)."""
-    from ..shapes import REVOLVING_BODY_PROFILE, profile_radius
+    from ..synthetic.shapes import REVOLVING_BODY_PROFILE, profile_radius
 
     prof = np.asarray(REVOLVING_BODY_PROFILE)
     edges = np.linspace(prof[0, 0], prof[-1, 0], slices + 1)
@@ -108,7 +108,7 @@ def spawn_object(cid, name: str, rng) -> tuple[int, float]:
     """Load a named object ('random:NNN' for pybullet_data's random_urdfs) above the table in a
     random orientation. Returns (body id, mass in kg)."""
     p, pd = pybullet()
-    from .. import shapes
+    from ..synthetic import shapes
 
     yaw = rng.uniform(0, 2 * np.pi)
     pos = [rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), 0.12]

@@ -22,26 +22,14 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-from .errors import SegmentationError
-
-
-def _o3d():
-    from ._o3d import o3d
-
-    return o3d
-
-
-def _pcd(points: np.ndarray):
-    from ._o3d import to_pcd
-
-    return to_pcd(points)
+from .._common import finite_rows, to_pcd, voxel_downsample
+from ..errors import SegmentationError
 
 
 # ---------------------------------------------------------------------------- 1. invalid, crop
 def drop_invalid(points: np.ndarray) -> np.ndarray:
     """Rows with NaN/inf coordinates removed (an organised cloud's holes are normal)."""
-    ok = np.isfinite(points).all(axis=1)
-    return points if ok.all() else points[ok]
+    return finite_rows(points)
 
 
 def crop_to_workspace(points: np.ndarray, workspace) -> np.ndarray:
@@ -51,14 +39,6 @@ def crop_to_workspace(points: np.ndarray, workspace) -> np.ndarray:
         return points
     lo, hi = np.asarray(workspace[:3]), np.asarray(workspace[3:])
     return points[np.all((points >= lo) & (points <= hi), axis=1)]
-
-
-# ---------------------------------------------------------------------------- 2. downsample
-def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
-    """One point (the mean) per occupied voxel of edge ``voxel_size`` metres (Open3D); 0 = off."""
-    if voxel_size <= 0 or len(points) == 0:
-        return points
-    return np.asarray(_pcd(points).voxel_down_sample(voxel_size).points)
 
 
 # ---------------------------------------------------------------------------- 3. support plane
@@ -82,16 +62,16 @@ def fit_plane(points: np.ndarray, viewpoint: np.ndarray, *, distance: float, ite
     RANSAC runs on a seeded random subset of at most ``max_points`` points (a dominant plane is
     found as surely from a few thousand points as from all, at a fraction of the cost); Open3D
     refines the model on the subset's inliers by least squares."""
-    from ._o3d import one_thread
+    from .._common import one_thread
 
-    o3d = _o3d()
+    from .._common import o3d
     sample = points
     if len(points) > max_points:
         rng = np.random.default_rng(seed)
         sample = points[np.sort(rng.choice(len(points), size=max_points, replace=False))]
     with one_thread():  # seeded, and one thread: the same plane every time
         o3d.utility.random.seed(int(seed))
-        model, _ = _pcd(sample).segment_plane(distance_threshold=distance, ransac_n=3,
+        model, _ = to_pcd(sample).segment_plane(distance_threshold=distance, ransac_n=3,
                                               num_iterations=int(iterations))
     plane = np.asarray(model, dtype=np.float64)
     norm = np.linalg.norm(plane[:3])
@@ -178,7 +158,7 @@ def denoise(points: np.ndarray, *, method: str = "statistical", neighbors: int =
     applies the two; ``none`` keeps everything."""
     if method == "none" or len(points) <= neighbors:
         return points
-    pcd = _pcd(points)
+    pcd = to_pcd(points)
     if method in ("statistical", "both"):
         pcd, _ = pcd.remove_statistical_outlier(nb_neighbors=neighbors, std_ratio=std_ratio)
     if method in ("radius", "both"):

@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from .gripper import box_corners, gripper_boxes
+from ..method.scoring import combined_score
+from ..reach.gripper import BOX_EDGES, box_corners, gripper_boxes
 
 
 def _plt():
     try:
         import matplotlib
     except ImportError:  # pragma: no cover
-        from .errors import PairgraspError
+        from ..errors import PairgraspError
 
         raise PairgraspError("pictures need matplotlib: pip install 'pairgrasp[viz]'") from None
     matplotlib.use("Agg")
@@ -29,7 +30,6 @@ def project(points: np.ndarray, T_world_camera: np.ndarray, intrinsics) -> np.nd
 
 
 # edges of a box's 8 corners as ordered by gripper.box_corners (index bits: x, y, z)
-_EDGES = [(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1]
 
 
 def draw_camera_view(path, depth: np.ndarray, rgb: np.ndarray | None, T_world_camera, intrinsics,
@@ -53,7 +53,7 @@ def draw_camera_view(path, depth: np.ndarray, rgb: np.ndarray | None, T_world_ca
             color = "#ff3030" if k == 0 else "#ffd000"
             for corners in boxes:
                 uv = project(corners @ T[:3, :3].T + T[:3, 3], T_world_camera, intrinsics)
-                for a, b in _EDGES:
+                for a, b in BOX_EDGES:
                     ax.plot(uv[[a, b], 0], uv[[a, b], 1], color=color, lw=2.0 if k == 0 else 0.8)
             c = project(grasps.contacts[k], T_world_camera, intrinsics)
             ax.plot(c[:, 0], c[:, 1], "o", color=color, ms=5 if k == 0 else 3)
@@ -78,7 +78,7 @@ def plot_plane(path, result, *, k: int | None = None, title: str = "") -> np.nda
     score. Axes are the first two principal axes, in metres.
 
     Returns (n, 2) the outline vertices' pixel positions (column, row) in the written image."""
-    from .boundary import project_to_plane
+    from ..method.boundary import project_to_plane
 
     plt = _plt()
     frame, outline, grasps = result.frame, result.boundary, result.grasps
@@ -128,7 +128,8 @@ def plot_compare(path, result, k: int = 5) -> None:
     fig, axes = plt.subplots(1, 3, figsize=(13, 4), dpi=110, sharey=True)
     for ax, strategy in zip(axes, ("angle", "centroid", "combined")):
         g = result.ranked(strategy, k)
-        c = sc.weight_angle * g.score_angle + sc.weight_centroid * g.score_centroid
+        c = combined_score(g.score_angle, g.score_centroid, weight_angle=sc.weight_angle,
+                           weight_centroid=sc.weight_centroid)
         x = np.arange(len(g))
         for off, vals, name, col in ((-0.27, g.score_angle, "A (angle)", "#4C72B0"),
                                      (0.0, g.score_centroid, "B (centroid)", "#DD8452"),
@@ -143,94 +144,3 @@ def plot_compare(path, result, k: int = 5) -> None:
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
-
-
-# ---------------------------------------------------------------------------- 3D page
-def _gripper_lines(T: np.ndarray, gripper, width: float) -> np.ndarray:
-    """Polyline (with NaN breaks) of the gripper's outline at pose T, jaws at ``width``."""
-    boxes = box_corners(gripper_boxes(gripper, opening=width))
-    segs = []
-    for corners in boxes:
-        w = corners @ T[:3, :3].T + T[:3, 3]
-        for a, b in _EDGES:
-            segs += [w[a], w[b], [np.nan] * 3]
-    return np.asarray(segs)
-
-
-def plan_page(path, doc: dict, *, cloud: np.ndarray | None = None, scene: np.ndarray | None = None,
-              gripper=None, k: int = 5) -> None:
-    """A self-contained interactive 3D page (plotly, its JavaScript embedded: works offline) of a
-    ``pairgrasp.plan/1`` document: the scene and object points, the boundary, the top-k grasps as
-    gripper outlines with their scores on hover, and the scores table below."""
-    try:
-        import plotly.graph_objects as go
-    except ImportError:  # pragma: no cover
-        from .errors import PairgraspError
-
-        raise PairgraspError("the 3D page needs plotly: pip install 'pairgrasp[viz]'") from None
-    from .config import GripperParams
-
-    if gripper is None:
-        fields = {f: doc["gripper"][f] for f in GripperParams.__dataclass_fields__ if f in doc.get("gripper", {})}
-        gripper = GripperParams(**fields)
-    fig = go.Figure()
-
-    def pts_trace(p, name, color, size):
-        step = max(1, len(p) // 30000)
-        p = p[::step]
-        fig.add_trace(go.Scatter3d(x=p[:, 0], y=p[:, 1], z=p[:, 2], mode="markers", name=name,
-                                   marker=dict(size=size, color=color), hoverinfo="skip"))
-
-    if scene is not None and len(scene):
-        pts_trace(scene, "scene", "#bbbbbb", 1)
-    if cloud is not None and len(cloud):
-        pts_trace(cloud, "object", "#4477aa", 2)
-    if "boundary" in doc:
-        b = np.asarray(doc["boundary"]["points"])
-        b = np.vstack([b, b[:1]])
-        fig.add_trace(go.Scatter3d(x=b[:, 0], y=b[:, 1], z=b[:, 2], mode="lines+markers",
-                                   name="boundary", line=dict(color=BOUNDARY_COLOR, width=4),
-                                   marker=dict(size=2, color=BOUNDARY_COLOR), hoverinfo="skip"))
-    o = doc["object"].get("centroid")
-    if o is not None:
-        fig.add_trace(go.Scatter3d(x=[o[0]], y=[o[1]], z=[o[2]], mode="markers", name="centroid",
-                                   marker=dict(size=6, color="black", symbol="cross")))
-    rows = doc["grasps"][:k]
-    for g in rows[::-1]:
-        T = np.asarray(g["pose"])
-        lines = _gripper_lines(T, gripper, min(gripper.max_opening, g["width"] + 0.01))
-        hover = (f"rank {g['rank']}<br>score {g['score']:.2f}<br>A {g['score_angle']:.2f}"
-                 f"<br>B {g['score_centroid']:.2f}<br>width {g['width']:.4f} m"
-                 f"<br>mu required {g.get('mu_required', float('nan')):.3f}")
-        col = RANK_COLORS[(g["rank"] - 1) % len(RANK_COLORS)]
-        fig.add_trace(go.Scatter3d(x=lines[:, 0], y=lines[:, 1], z=lines[:, 2], mode="lines",
-                                   name=f"grasp #{g['rank']} ({g['score']:.1f})",
-                                   line=dict(color=col, width=6 if g["rank"] == 1 else 3),
-                                   hovertext=hover, hoverinfo="text"))
-        c = np.asarray(g["contacts"])
-        fig.add_trace(go.Scatter3d(x=c[:, 0], y=c[:, 1], z=c[:, 2], mode="markers",
-                                   marker=dict(size=5, color=col), showlegend=False,
-                                   hovertext=hover, hoverinfo="text"))
-    fig.update_layout(scene=dict(aspectmode="data", xaxis_title=f"x [m] ({doc['frame']})",
-                                 yaxis_title="y [m]", zaxis_title="z [m]"),
-                      margin=dict(l=0, r=0, t=30, b=0), height=650,
-                      title=f"pairgrasp: {doc.get('source') or 'plan'}, strategy {doc['strategy']}")
-    table = "".join(
-        f"<tr><td>{g['rank']}</td><td>{g['indices'][0]}, {g['indices'][1]}</td>"
-        f"<td>{g['score_angle']:.2f}</td><td>{g['score_centroid']:.2f}</td><td>{g['score']:.2f}</td>"
-        f"<td>{g['width']:.4f}</td><td>{g.get('mu_required', float('nan')):.3f}</td>"
-        f"<td>{g.get('approach_tilt', 0.0):.2f}</td></tr>" for g in rows)
-    body = fig.to_html(full_html=False, include_plotlyjs=True)
-    html = f"""<!DOCTYPE html>
-<html><head><meta charset="utf-8"><title>pairgrasp plan</title>
-<style>body{{font-family:sans-serif;margin:12px}} table{{border-collapse:collapse}}
-td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}</style></head>
-<body>{body}
-<h3>Grasps (frame {doc['frame']}, metres, radians, scores 0-100)</h3>
-<table><tr><th>rank</th><th>pair</th><th>A</th><th>B</th><th>score</th><th>width</th>
-<th>mu required</th><th>approach tilt</th></tr>{table}</table>
-</body></html>
-"""
-    from pathlib import Path
-
-    Path(path).write_text(html)

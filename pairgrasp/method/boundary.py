@@ -18,7 +18,7 @@ import numpy as np
 import shapely
 from scipy.spatial import cKDTree
 
-from .errors import InvalidCloud
+from ..errors import InvalidCloud
 from .frame import ObjectFrame
 
 

@@ -28,7 +28,7 @@ from .frame import ObjectFrame
 
 def cloud_normals(points: np.ndarray, *, k: int = 20) -> np.ndarray:
     """PCA normals of every point of ``points`` : (N, 3) float64, metres -> (N, 3) unit vectors."""
-    from ._o3d import o3d, to_pcd
+    from .._common import o3d, to_pcd
 
     pcd = to_pcd(points)
     pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(knn=int(min(k, len(points)))))

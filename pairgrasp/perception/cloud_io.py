@@ -11,15 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import CloudFileError, InvalidCloud
+from ..errors import CloudFileError, InvalidCloud
 
 CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".npy")
-
-
-def _open3d():
-    from ._o3d import o3d
-
-    return o3d
 
 
 def load_cloud(path: str | Path) -> np.ndarray:
@@ -49,7 +43,8 @@ def load_cloud(path: str | Path) -> np.ndarray:
         except Exception as exc:  # numpy raises several kinds for corrupt files
             raise CloudFileError(f"cannot read {path} as a .npy array: {exc}") from None
         return as_points(arr, what=str(path))
-    o3d = _open3d()
+    from .._common import o3d
+
     try:
         pcd = o3d.io.read_point_cloud(str(path), remove_nan_points=False, remove_infinite_points=False)
     except Exception as exc:
@@ -70,7 +65,7 @@ def save_cloud(path: str | Path, points: np.ndarray) -> None:
         return
     if suffix not in CLOUD_SUFFIXES:
         raise CloudFileError(f"unknown cloud file extension {path.suffix!r}; expected one of {CLOUD_SUFFIXES}")
-    from ._o3d import o3d, to_pcd
+    from .._common import o3d, to_pcd
 
     pcd = to_pcd(points)
     if not o3d.io.write_point_cloud(str(path), pcd, write_ascii=suffix == ".xyz"):

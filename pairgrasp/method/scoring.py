@@ -14,9 +14,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ._numba import numba
-from .pairs import PairBlocks, _admissible
 import numpy as np
+
+from .._common import numba
+from .pairs import PairBlocks, _admissible
 
 HALF_PI = np.pi / 2
 
@@ -43,12 +44,6 @@ def opposed(p_i: np.ndarray, p_j: np.ndarray, n_i: np.ndarray, n_j: np.ndarray) 
 def angle_score(theta: np.ndarray) -> np.ndarray:
     """A = 100 (1 - theta / pi) with theta = theta_i + theta_j (eqs. 7-8)."""
     return 100.0 * (1.0 - np.asarray(theta) / np.pi)
-
-
-def centroid_line_distance(centroid: np.ndarray, p_i: np.ndarray, p_j: np.ndarray) -> np.ndarray:
-    """d = |(O - Pi) x (O - Pj)| / |Pj - Pi| (eq. 10): the distance from O to the line PiPj, metres."""
-    cross = np.cross(centroid - p_i, centroid - p_j)
-    return np.linalg.norm(cross, axis=-1) / np.linalg.norm(p_j - p_i, axis=-1)
 
 
 def centroid_score(d: np.ndarray, d_max: float) -> np.ndarray:
@@ -101,6 +96,7 @@ class PairScores:
 # Abramowitz & Stegun 4.4.46: arccos(x) = sqrt(1 - x) * sum(a_k x^k) on [0, 1]; |error| <= 2.2e-8
 # (the table says 2e-8; at x = 0 it is 2.2e-8), so 3e-8 is used as the bound.
 ACOS_MAX_ERROR = 3e-8
+SCORE_TOL = 1e-9          # score units: rounding in the fast pass's sums
 _A0, _A1, _A2, _A3 = 1.5707963050, -0.2145988016, 0.0889789874, -0.0501743046
 _A4, _A5, _A6, _A7 = 0.0308918810, -0.0170881256, 0.0066700901, -0.0012624911
 
@@ -177,44 +173,6 @@ def _score_one(p, nrm, o, i, j, k, theta_out, theta_max_out, d_out):
     d_out[k] = np.sqrt(cx * cx + cy * cy + cz * cz)
 
 
-def score_pairs(points: np.ndarray, normals: np.ndarray, centroid: np.ndarray,
-                pairs: np.ndarray) -> PairScores:
-    """theta and d for every pair (eqs. 4-10) in one compiled pass.
-
-    points, normals : (n, 3) float64 (boundary points, metres; unit normals), centroid : (3,).
-    """
-    points = np.ascontiguousarray(points, dtype=np.float64)
-    normals = np.ascontiguousarray(normals, dtype=np.float64)
-    normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)
-    centroid = np.ascontiguousarray(centroid, dtype=np.float64)
-    m = len(pairs)
-    theta = np.empty(m)
-    theta_max = np.empty(m, dtype=np.float32)
-    d = np.empty(m)
-    if m:
-        _theta_and_distance(points, normals, centroid, np.ascontiguousarray(pairs), theta,
-                            theta_max, d)
-    return PairScores(pairs=pairs, theta=theta, theta_max=theta_max, d=d,
-                      d_max=float(d.max()) if m else 0.0)
-
-
-@numba.njit(cache=True, parallel=True)
-def _theta_and_distance(p, nrm, o, pairs, theta_out, theta_max_out, d_out):
-    for k in numba.prange(pairs.shape[0]):
-        _score_one(p, nrm, o, pairs[k, 0], pairs[k, 1], k, theta_out, theta_max_out, d_out)
-
-
-def strategy_score(scores: PairScores, strategy: str, *, weight_angle: float = 0.75,
-                   weight_centroid: float = 0.25) -> np.ndarray:
-    """The ranking score of every pair: C (combined), A (angle) or B (centroid), 0-100."""
-    if strategy == "angle":
-        return scores.score_angle
-    if strategy == "centroid":
-        return scores.score_centroid
-    return combined_score(scores.score_angle, scores.score_centroid, weight_angle=weight_angle,
-                          weight_centroid=weight_centroid)
-
-
 def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, centroid: np.ndarray,
                strategy: str, k: int, *, weight_angle: float = 0.75, weight_centroid: float = 0.25,
                max_contact_angle: float = np.pi / 2):
@@ -236,7 +194,7 @@ def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, cent
     if not np.isfinite(kth):  # fewer than k feasible pairs: take them all
         kth = -np.finfo(np.float64).max
     # every pair that could be in the exact top k: fast scores err by <= 100 w_a 2 ACOS_MAX_ERROR / pi
-    margin = 10.0 * (100.0 * w_a * 2.0 * ACOS_MAX_ERROR / np.pi) + 1e-9
+    margin = 10.0 * (100.0 * w_a * 2.0 * ACOS_MAX_ERROR / np.pi) + SCORE_TOL
     cand = _at_least(*args, kth - margin)
     if len(cand) == 0:
         return empty
@@ -314,25 +272,3 @@ def _at_least(theta, theta_max, d, inv_d, w_a, w_b, max_angle, threshold):
                 out[m] = t
                 m += 1
     return out
-
-
-def top_k(score: np.ndarray, pairs: np.ndarray, k: int) -> np.ndarray:
-    """Indices of the k best pairs, best first; ties broken by (i, j) so the order is stable.
-    Pairs scored -inf (infeasible) are never returned."""
-    feasible = np.isfinite(score)
-    if not feasible.all():
-        keep = np.flatnonzero(feasible)
-        return keep[top_k(score[keep], pairs[keep], k)]
-    m = len(score)
-    if m == 0:
-        return np.empty(0, dtype=np.int64)
-    k = min(k, m)
-    if k < m:
-        cand = np.argpartition(-score, k - 1)[:k]
-        # include every pair tied with the k-th so the tie-break is global, not partition-dependent
-        kth = score[cand].min()
-        cand = np.flatnonzero(score >= kth)
-    else:
-        cand = np.arange(m)
-    order = np.lexsort((pairs[cand, 1], pairs[cand, 0], -score[cand]))
-    return cand[order[:k]]

@@ -12,9 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ._numba import numba
+from .._common import finite_rows, frame_from_axes, numba, voxel_downsample
 from .gripper import box_corners, gripper_boxes
-from .segmentation import voxel_downsample
 
 
 @dataclass(frozen=True)
@@ -38,8 +37,7 @@ class Obstacles:
            voxel_size: float = 0.003, seen=None) -> "Obstacles":
         """Obstacles from points, thinned to one per ``voxel_size`` cube (Open3D's voxel grid):
         a few millimetres are far below the clearance, and the check gets proportionally faster."""
-        pts = np.ascontiguousarray(points, dtype=np.float64)
-        pts = pts[np.isfinite(pts).all(axis=1)]
+        pts = np.ascontiguousarray(finite_rows(points))
         if len(pts) > 2000:
             pts = voxel_downsample(pts, voxel_size)
         return cls(points=pts, plane=None if plane is None else np.asarray(plane, dtype=float),
@@ -52,17 +50,6 @@ def tilted_approaches(closing: np.ndarray, approach: np.ndarray, tilts) -> np.nd
     side = np.cross(closing, approach)
     t = np.asarray(tilts, dtype=float)[:, None]
     return np.cos(t) * approach + np.sin(t) * side
-
-
-def pose_from_axes(center: np.ndarray, closing: np.ndarray, approach: np.ndarray) -> np.ndarray:
-    """(t, 4, 4) poses with columns x = closing, y = z x x, z = approach (each (t, 3) or (3,))."""
-    z = np.atleast_2d(approach)
-    x = np.broadcast_to(closing, z.shape)
-    T = np.zeros((len(z), 4, 4))
-    T[:, :3, 0], T[:, :3, 1], T[:, :3, 2] = x, np.cross(z, x), z
-    T[:, :3, 3] = center
-    T[:, 3, 3] = 1.0
-    return T
 
 
 def first_free(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gripper, *,
@@ -210,13 +197,13 @@ def reachable_pose(obstacles: Obstacles, center: np.ndarray, closing: np.ndarray
     if up is not None and cp.prefer_top_down:
         order = np.argsort(-np.round(dirs @ -np.asarray(up, dtype=float), 6), kind="stable")
         tilts, dirs = tilts[order], dirs[order]
-    base = pose_from_axes(center, closing, dirs)
+    base = frame_from_axes(center, closing, dirs)
     first = first_ok(base, contacts)
     if first is not None:
         z = dirs[first]
         offs = np.array(sorted((o for o in cp.depth_offsets if o > 0), reverse=True))
         if len(offs):                               # every deeper pose in one check
-            deeper = pose_from_axes(center + offs[:, None] * z, closing, np.tile(z, (len(offs), 1)))
+            deeper = frame_from_axes(center + offs[:, None] * z, closing, np.tile(z, (len(offs), 1)))
             free = free_poses(obstacles, deeper, contacts[None] + offs[:, None, None] * z,
                               gripper, **kw)
             for k in np.flatnonzero(free):          # deepest first
@@ -231,7 +218,7 @@ def reachable_pose(obstacles: Obstacles, center: np.ndarray, closing: np.ndarray
         keep = np.flatnonzero(ok)
         if not len(keep):
             continue
-        cand = pose_from_axes(center + off * dirs[keep], closing, dirs[keep])
+        cand = frame_from_axes(center + off * dirs[keep], closing, dirs[keep])
         hit = first_ok(cand, moved[keep])
         if hit is not None:
             return cand[hit], float(tilts[keep[hit]]), float(off)

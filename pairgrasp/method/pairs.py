@@ -3,9 +3,10 @@
 The pairs are found with a k-d tree radius query, never by testing all n^2 pairs: SciPy's
 ``cKDTree`` partitions the boundary points; a dual-tree walk over its nodes drops every pair of
 nodes whose bounding boxes are farther apart than ``max_width`` and keeps the rest as blocks; a
-compiled kernel (numba, both cores) then tests only the point pairs inside the kept blocks and
-writes the admissible ones. The output is deterministic: the same points give the same pairs in the
-same order.
+compiled kernel (numba, both cores) counts the admissible point pairs inside the kept blocks.
+scoring.score_candidates then writes and scores them in one pass over the same blocks (the only
+place the pairs are written out). The output is deterministic: the same points give the same
+pairs in the same order.
 """
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ._numba import numba
+from .._common import numba
 
 LEAF_SIZE = 64
 
@@ -59,22 +60,6 @@ def pair_blocks(points: np.ndarray, max_width: float, *, min_width: float = 0.0)
     if len(blocks):
         np.cumsum(_count_block_pairs(ordered, blocks, r2, min2), out=offsets[1:])
     return PairBlocks(ordered, perm, blocks, offsets, r2, min2)
-
-
-def candidate_pairs(points: np.ndarray, max_width: float, *, min_width: float = 0.0) -> np.ndarray:
-    """All pairs of ``points`` : (n, 3) float64, metres, with min_width <= |PiPj| <= max_width.
-
-    Pairs of coincident points (|PiPj| = 0) are never returned.
-
-    Returns
-    -------
-    pairs : (m, 2) int32, indices into ``points`` with pairs[:, 0] < pairs[:, 1].
-    """
-    pb = pair_blocks(points, max_width, min_width=min_width)
-    pairs = np.empty((pb.count, 2), dtype=np.int32)
-    if pb.count:
-        _fill_block_pairs(pb.ordered, pb.perm, pb.blocks, pb.offsets, pb.r2, pb.min2, pairs)
-    return pairs
 
 
 def _node_blocks(tree: cKDTree, ordered: np.ndarray, radius: float) -> np.ndarray:
@@ -203,29 +188,3 @@ def _count_block_pairs(p, blocks, r2, min2):
                     c += 1
         counts[b] = c
     return counts
-
-
-@numba.njit(cache=True, parallel=True)
-def _fill_block_pairs(p, perm, blocks, offsets, r2, min2, out):
-    for b in numba.prange(blocks.shape[0]):
-        sa, ea, sb, eb, same = blocks[b, 0], blocks[b, 1], blocks[b, 2], blocks[b, 3], blocks[b, 4]
-        k = offsets[b]
-        for i in range(sa, ea):
-            j0 = i + 1 if same else sb
-            for j in range(j0, eb):
-                if _admissible(p, i, j, r2, min2):
-                    a, c = perm[i], perm[j]
-                    if a > c:
-                        a, c = c, a
-                    out[k, 0] = a
-                    out[k, 1] = c
-                    k += 1
-
-
-def brute_force_pairs(points: np.ndarray, max_width: float, *, min_width: float = 0.0) -> np.ndarray:
-    """The same set as :func:`candidate_pairs` by testing all n^2 pairs (reference for tests)."""
-    i, j = np.triu_indices(len(points), k=1)
-    v = points[j] - points[i]
-    w2 = v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1] + v[:, 2] * v[:, 2]
-    keep = (w2 > 0) & (w2 <= max_width * max_width) & (w2 >= min_width * min_width)
-    return np.stack([i[keep], j[keep]], axis=1).astype(np.int32)

@@ -1,12 +1,14 @@
 """Built-in synthetic objects for the demo, the tests and the benchmarks.
 
 Meshes are (vertices (V, 3) float64 metres, faces (F, 3) int64) in the object's own frame, z up,
-resting on z = 0. :func:`sample_surface` turns one into a seeded surface point cloud.
+resting on z = 0. ``_common.sample_surface`` turns one into a seeded surface point cloud.
 """
 from __future__ import annotations
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
+
+from .._common import sample_surface
 
 # A bottle-like revolving body with the paper's height (0.183 m): a gently barrelled body around
 # the centroid's height and a straight narrow neck. (z, r) control points, metres.
@@ -67,24 +69,6 @@ def box(size=(0.05, 0.03, 0.08)):
     return v, f
 
 
-def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int, *, seed=0,
-                   noise: float = 0.0) -> np.ndarray:
-    """n points uniformly on the mesh surface (area-weighted), plus isotropic Gaussian noise of
-    standard deviation ``noise`` metres. Seeded: the same seed gives the same points."""
-    rng = np.random.default_rng(seed)
-    tri = vertices[faces]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    pick = rng.choice(len(faces), size=n, p=area / area.sum())
-    u, v = rng.random(n), rng.random(n)
-    flip = u + v > 1
-    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
-    t = tri[pick]
-    pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
-    if noise > 0:
-        pts = pts + rng.normal(scale=noise, size=pts.shape)
-    return pts
-
-
 def revolving_body_cloud(n: int = 20000, *, seed=0, noise: float = 0.0005, scale: float = 1.0):
     """The demo cloud: the revolving body's surface, n points, metres, object frame."""
     v, f = revolving_body(scale)
@@ -143,49 +127,3 @@ def workpiece(name: str):
     if name == "hex-prism":
         return hex_prism()
     return parts_mesh(WORKPIECES[name])
-
-
-# ---------------------------------------------------------------------------- model database
-# The built-in model set (pairgrasp models write-builtin DIR): ten objects, each with the
-# rotation symmetries used when measuring pose errors: "none", "z2" (a half turn about z),
-# "d2" (half turns about x, y and z), "z6d" (a hexagonal prism: sixth turns about z, flips),
-# "zinf" (any turn about z), "zinf2" (any turn about z, and flips).
-BUILTIN_MODELS = {
-    "revolving-body": (lambda: revolving_body(0.45), "zinf"),
-    "box": (lambda: box((0.05, 0.035, 0.08)), "d2"),
-    "l-bracket": (lambda: workpiece("l-bracket"), "none"),
-    "t-profile": (lambda: workpiece("t-profile"), "z2"),
-    "stepped-shaft": (lambda: workpiece("stepped-shaft"), "zinf"),
-    "hex-prism": (lambda: hex_prism(), "z6d"),
-    "cylinder": (lambda: cylinder(0.02, 0.09), "zinf2"),
-    "plate": (lambda: box((0.08, 0.06, 0.012)), "d2"),
-    "u-channel": (lambda: parts_mesh([("box", (0.0, 0.0, 0.004), (0.07, 0.04, 0.008)),
-                                      ("box", (-0.031, 0.0, 0.03), (0.008, 0.04, 0.044)),
-                                      ("box", (0.031, 0.0, 0.03), (0.008, 0.04, 0.044))]), "z2"),
-    "cross": (lambda: parts_mesh([("box", (0.0, 0.0, 0.01), (0.09, 0.02, 0.02)),
-                                  ("box", (0.0, -0.02, 0.01), (0.02, 0.02, 0.02)),
-                                  ("box", (0.0, 0.02, 0.01), (0.02, 0.02, 0.02))]), "d2"),
-}
-
-
-def write_obj(path, vertices: np.ndarray, faces: np.ndarray) -> None:
-    """A mesh as a Wavefront OBJ (metres)."""
-    lines = [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in vertices]
-    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]
-    from pathlib import Path
-
-    Path(path).write_text("\n".join(lines) + "\n")
-
-
-def write_builtin_models(folder) -> list:
-    """Write the built-in model set as OBJ meshes into ``folder``; returns the paths."""
-    from pathlib import Path
-
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = []
-    for name, (make, _) in BUILTIN_MODELS.items():
-        v, f = make()
-        write_obj(folder / f"{name}.obj", v, f)
-        paths.append(folder / f"{name}.obj")
-    return paths

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .camera import KINECT_V1, Intrinsics
+from ..perception.camera import KINECT_V1, Intrinsics
 from .shapes import box
 
 
@@ -82,7 +82,7 @@ class Scene:
     def render(self, T_world_camera: np.ndarray, intrinsics: Intrinsics = KINECT_V1, *,
                noise: bool = True, dropout: float = 0.01, seed=0) -> np.ndarray:
         """Depth image (H, W) in metres, NaN = no reading (nothing hit, or dropped)."""
-        from ._o3d import o3d
+        from .._common import o3d
 
         rc = o3d.t.geometry.RaycastingScene()
         for v, f in self.meshes:

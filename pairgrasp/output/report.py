@@ -10,8 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .grasps import GraspSet
-from .planner import PlanResult
+from ..method.grasps import GraspSet
+from ..method.planner import PlanResult
+from ..method.scoring import combined_score
 
 SCHEMA = "pairgrasp.plan/1"
 UNITS = {"length": "m", "angle": "rad", "score": "0-100 (the paper's scale)", "time": "ms"}
@@ -163,7 +164,8 @@ def compare_table(result: PlanResult, k: int = 5) -> str:
     blocks = []
     for strategy in ("angle", "centroid", "combined"):
         g = result.ranked(strategy, k)
-        c = sc.weight_angle * g.score_angle + sc.weight_centroid * g.score_centroid
+        c = combined_score(g.score_angle, g.score_centroid, weight_angle=sc.weight_angle,
+                           weight_centroid=sc.weight_centroid)
         head = f"{'rank':>4}  {'pair':>11}  {'A':>6}  {'B':>6}  {'C':>6}  {'width [m]':>9}"
         lines = [f"strategy: {strategy}", head, "-" * len(head)]
         for r in range(len(g)):

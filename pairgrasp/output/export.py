@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InvalidParameter
+from ..errors import InvalidParameter
 
 GRASPNET_COLUMNS = 17
 FORMATS = ("graspnet", "poses")

@@ -1,5 +1,5 @@
 """The parallel gripper's geometry, one description used everywhere (candidates, collision,
-export, simulation), and its presets.
+export, simulation).
 
 In the gripper frame (docs/conventions.md): x = closing axis, y = z x x, z = approach; the origin
 is the grasp centre, where the finger pads' centres close. With the jaws open to ``opening``:
@@ -9,28 +9,15 @@ is the grasp centre, where the finger pads' centres close. With the jaws open to
 - palm: x in +-palm_span/2, y in +-palm_width/2, z in [tip_depth - finger_length - palm_depth,
   tip_depth - finger_length].
 
-All lengths in metres. The presets are approximations of the real hands' outer dimensions, meant
-for collision checking with a margin, not CAD models.
+All lengths in metres. The fields are config.GripperParams; its presets (config.PRESETS) are
+approximations of the real hands' outer dimensions, meant for collision checking with a margin.
 """
 from __future__ import annotations
 
 import numpy as np
 
-# name -> GripperParams fields (see config.GripperParams)
-PRESETS = {
-    # Robotiq 2F-85: 85 mm stroke, 22 mm wide pads; fingers reach about 60 mm beyond the body.
-    "robotiq-2f85": dict(max_opening=0.085, finger_length=0.060, finger_width=0.012,
-                         finger_thickness=0.022, tip_depth=0.012, palm_depth=0.090,
-                         palm_span=0.150, palm_width=0.075),
-    # Franka Emika Panda hand, from pybullet_data's panda.urdf collision meshes (in the frame of
-    # its grasp target, 0.105 m in front of the flange): fingertips 7.4 mm beyond the target,
-    # fingers 20 mm thick and up to 26 mm wide, the hand body 0.208 x 0.064 m from 39 to 131 mm
-    # behind it. Modelled: fingers 47 mm in front of the body (their bases are inside it).
-    "franka": dict(max_opening=0.080, finger_length=0.047, finger_width=0.020,
-                   finger_thickness=0.020, tip_depth=0.008, palm_depth=0.092,
-                   palm_span=0.208, palm_width=0.065),
-}
-
+# the 12 edges of a box, as pairs of indices into box_corners' 8 corners
+BOX_EDGES = [(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1]
 
 def gripper_boxes(g, opening: float | None = None, *, approach_distance: float = 0.0,
                   clearance: float = 0.0) -> np.ndarray:

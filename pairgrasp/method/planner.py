@@ -13,12 +13,12 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .boundary import Outline, extract_outline, min_outline_width
-from .config import STRATEGIES, PlanParams
-from .errors import InvalidCloud, NoGraspFound
-from .collision import Obstacles, reachable_pose
+from ..config import STRATEGIES, PlanParams
+from ..errors import InvalidCloud, NoGraspFound
+from ..reach.collision import Obstacles, reachable_pose
 from .frame import ObjectFrame, principal_frame, support_frame
 from .grasps import GraspSet
-from .io import as_points, finite_points
+from ..perception.cloud_io import as_points, finite_points
 from .normals import boundary_normals
 from .pairs import pair_blocks
 from .pose import approach_direction, grasp_poses
@@ -126,7 +126,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     timer.lap("validate")
 
     support = obstacles.plane if obstacles is not None else None
-    if params.boundary.plane == "support" and support is not None:
+    if params.boundary.outline_plane == "support" and support is not None:
         frame = support_frame(pts, support[:3])
         diag["outline_plane"] = "support"
     else:

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._common import UNIT_TOL, frame_from_axes
+
 
 def approach_direction(plane_normal: np.ndarray, target: np.ndarray, viewpoint: np.ndarray) -> np.ndarray:
     """The plane normal (3,) signed to point from ``viewpoint`` toward ``target`` (both (3,), metres).
@@ -42,7 +44,7 @@ def grasp_poses(contacts_i: np.ndarray, contacts_j: np.ndarray, approach: np.nda
     x = v / widths[:, None]
     z = np.broadcast_to(approach, x.shape) - np.sum(x * approach, axis=1, keepdims=True) * x
     zn = np.linalg.norm(z, axis=1)
-    bad = zn < 1e-6
+    bad = zn < UNIT_TOL
     if np.any(bad):
         # pick the in-plane axis most orthogonal to x, signed like the wanted approach
         for k in np.flatnonzero(bad):
@@ -51,12 +53,6 @@ def grasp_poses(contacts_i: np.ndarray, contacts_j: np.ndarray, approach: np.nda
             z[k] = zk
             zn[k] = np.linalg.norm(zk)
     z = z / zn[:, None]
-    y = np.cross(z, x)
     centers = 0.5 * (contacts_i + contacts_j)
-    poses = np.zeros((len(x), 4, 4))
-    poses[:, :3, 0] = x
-    poses[:, :3, 1] = y
-    poses[:, :3, 2] = z
-    poses[:, :3, 3] = centers
-    poses[:, 3, 3] = 1.0
+    poses = frame_from_axes(centers, x, z)
     return {"centers": centers, "closing_axes": x, "approach_axes": z, "widths": widths, "poses": poses}

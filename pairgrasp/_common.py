@@ -1,0 +1,131 @@
+"""Helpers shared by the stages: the heavy libraries loaded on first use, the package logger, named
+tolerances, and small array operations that several stages need (one definition each).
+
+``from ._common import o3d`` and ``from ._common import numba`` import Open3D / numba the first
+time they are asked for (PEP 562), so that modules which only mention them stay cheap to import.
+"""
+from __future__ import annotations
+
+import logging
+import os
+
+import numpy as np
+
+log = logging.getLogger("pairgrasp")
+log.addHandler(logging.NullHandler())
+
+# Named tolerances (dimensionless unless a unit is given)
+REL_TOL = 1e-6          # relative: a variance or length this small against the largest is zero
+UNIT_TOL = 1e-6         # an axis shorter than this after orthogonalising is ill-conditioned
+LENGTH_TOL = 1e-12      # metres: a length (or volume) this small is zero
+RIGID_TOL = 1e-6        # how far a rotation may be from orthonormal
+
+
+def __getattr__(name: str):
+    if name == "o3d":
+        return _open3d()
+    if name == "numba":
+        return _numba()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def _open3d():
+    """Import Open3D once, quietly, with an actionable message where its system library is missing."""
+    try:
+        import open3d as o3d
+    except ImportError as exc:  # pragma: no cover - depends on the machine
+        hint = ""
+        if "libusb" in str(exc):
+            hint = (" Open3D needs the system library libusb-1.0: on Debian/Ubuntu run "
+                    "'apt-get install libusb-1.0-0' (or 'sh scripts/setup.sh', which does it).")
+        raise ImportError(f"cannot import open3d: {exc}.{hint}") from exc
+    if not getattr(o3d, "_pairgrasp_quiet", False):
+        o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
+        o3d._pairgrasp_quiet = True
+    return o3d
+
+
+def _numba():
+    """numba, with a threading layer that exists everywhere."""
+    import numba
+
+    if "NUMBA_THREADING_LAYER" not in os.environ:
+        # 'workqueue' ships with numba itself; the default search tries TBB first and warns when
+        # the installed TBB is too old.
+        numba.config.THREADING_LAYER = "workqueue"
+    return numba
+
+
+def to_pcd(points, normals=None):
+    """An Open3D PointCloud of (N, 3) points (and normals), as float64."""
+    o3d = _open3d()
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
+    if normals is not None:
+        pcd.normals = o3d.utility.Vector3dVector(np.asarray(normals, dtype=np.float64))
+    return pcd
+
+
+class one_thread:
+    """Run Open3D on one thread inside the block: its parallel RANSAC loops interleave their random
+    draws differently from run to run, so only one thread gives the same answer for the same seed."""
+
+    def __enter__(self):
+        o3d = _open3d()
+        self._threads = o3d.utility.get_max_threads()
+        o3d.utility.set_max_threads(1)
+
+    def __exit__(self, *exc):
+        _open3d().utility.set_max_threads(self._threads)
+        return False
+
+
+def finite_rows(points: np.ndarray) -> np.ndarray:
+    """The rows of ``points`` (N, 3) with no NaN or inf, as float64 (M, 3)."""
+    points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    return points[np.isfinite(points).all(axis=1)]
+
+
+def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:
+    """One point per occupied voxel (the mean of its points; Open3D's voxel grid); 0 = off.
+
+    points : (N, 3) float64, metres. Returns (M, 3) float64, M <= N.
+    """
+    if voxel_size <= 0 or len(points) == 0:
+        return points
+    return np.asarray(to_pcd(points).voxel_down_sample(voxel_size).points)
+
+
+def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int, *, seed=0,
+                   noise: float = 0.0) -> np.ndarray:
+    """``n`` points spread uniformly over a triangle mesh's surface (area-weighted), plus
+    isotropic Gaussian noise of standard deviation ``noise`` metres. Seeded.
+
+    vertices : (V, 3) float, metres. faces : (F, 3) int. Returns (n, 3) float64.
+    """
+    rng = np.random.default_rng(seed)
+    tri = vertices[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    pick = rng.choice(len(faces), size=n, p=area / area.sum())
+    u, v = rng.random(n), rng.random(n)
+    flip = u + v > 1
+    u[flip], v[flip] = 1 - u[flip], 1 - v[flip]
+    t = tri[pick]
+    pts = t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
+    if noise > 0:
+        pts = pts + rng.normal(scale=noise, size=pts.shape)
+    return pts
+
+
+def frame_from_axes(center: np.ndarray, closing: np.ndarray, approach: np.ndarray) -> np.ndarray:
+    """Gripper poses (k, 4, 4): columns x = closing, y = z cross x, z = approach, origin = center.
+
+    center, closing, approach : (3,) or (k, 3) float64 (broadcast against each other); closing
+    and approach unit and orthogonal.
+    """
+    z = np.atleast_2d(approach)
+    x = np.broadcast_to(closing, z.shape)
+    T = np.zeros((len(z), 4, 4))
+    T[:, :3, 0], T[:, :3, 1], T[:, :3, 2] = x, np.cross(z, x), z
+    T[:, :3, 3] = center
+    T[:, 3, 3] = 1.0
+    return T

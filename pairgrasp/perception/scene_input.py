@@ -1,0 +1,106 @@
+"""Scene input: what a depth camera gives (a depth image with its intrinsics, or a scene cloud),
+placed in the scene frame with where the camera is.
+
+Frames: the *scene frame* is ``world`` when the camera extrinsic T_world_camera is given, else the
+camera's own frame (``camera``) for a depth image or the file's frame (``cloud``) for a cloud.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InvalidParameter
+from .camera import Intrinsics, check_depth, depth_to_valid_points, load_depth, load_extrinsic, \
+    load_intrinsics, transform_points
+from .cloud_io import as_points, load_cloud
+
+
+@dataclass(frozen=True)
+class SceneInput:
+    """A scene cloud in the scene frame, with where the camera is.
+
+    points : (N, 3) float64, metres, scene frame (NaN rows allowed). frame : its name.
+    camera_position : (3,) the sensor, scene frame. camera_axis : (3,) unit optical axis.
+    is_depth_image : the cloud came from a depth image (a scene by construction).
+    n_input : pixels of the depth image (its points holds only those with a reading); None for
+        a cloud.
+    single_view : one camera at camera_position saw all of it (a depth image, or a cloud in
+        its camera's frame): then what it shows to be free space is known (visibility.py).
+    """
+
+    points: np.ndarray
+    frame: str
+    camera_position: np.ndarray
+    camera_axis: np.ndarray
+    is_depth_image: bool = False
+    n_input: int | None = None
+    single_view: bool = False
+
+
+def scene_from_depth(depth: np.ndarray, intrinsics: Intrinsics,
+                     T_world_camera: np.ndarray | None = None) -> SceneInput:
+    """Back-project a depth image (H, W, metres, NaN = no reading) into the scene frame."""
+    check_depth(depth, intrinsics)
+    pts = depth_to_valid_points(depth, intrinsics)
+    return _placed(pts, T_world_camera, "camera", is_depth_image=True, n_input=depth.size)
+
+
+def scene_from_cloud(points, *, T_world_camera: np.ndarray | None = None,
+                     viewpoint=None) -> SceneInput:
+    """A scene cloud file's points: in the camera frame when T_world_camera is given (then moved
+    to world), else in its own frame with the sensor at ``viewpoint`` (default the origin)."""
+    pts = as_points(points)
+    if T_world_camera is not None:
+        return _placed(pts, T_world_camera, "camera")
+    vp = np.zeros(3) if viewpoint is None else np.asarray(viewpoint, dtype=float)
+    return SceneInput(points=pts, frame="cloud", camera_position=vp,
+                      camera_axis=np.array([0.0, 0.0, 1.0]))
+
+
+def _placed(pts, T, own_frame, is_depth_image=False, n_input=None) -> SceneInput:
+    if T is None:
+        return SceneInput(pts, own_frame, np.zeros(3), np.array([0.0, 0.0, 1.0]), is_depth_image,
+                          n_input, single_view=is_depth_image)
+    return SceneInput(points=transform_points(T, pts), frame="world", camera_position=T[:3, 3].copy(),
+                      camera_axis=T[:3, 2].copy(), is_depth_image=is_depth_image, n_input=n_input,
+                      single_view=True)
+
+
+def is_depth_image(path: str | Path) -> tuple[bool, str]:
+    """Whether a file is a depth image (a .png, or a 2-D .npy that is not (N, 3)), and how it
+    reads, for messages."""
+    path = Path(path)
+    if path.suffix.lower() == ".png":
+        return True, "a depth image: it"
+    if path.suffix.lower() == ".npy" and path.is_file() and path.stat().st_size > 0:
+        try:
+            shape = np.load(path, mmap_mode="r", allow_pickle=False).shape
+        except Exception:
+            return False, ""   # load_cloud reports the unreadable file
+        if len(shape) == 2 and shape[1] != 3:
+            return True, (f"a {tuple(shape)} array: a cloud must have shape (N, 3); read as a depth "
+                          "image (H, W), it")
+    return False, ""
+
+
+def load_scene(path: str | Path, *, intrinsics: str | Path | None = None,
+               extrinsic: str | Path | None = None, viewpoint=None) -> SceneInput:
+    """The scene in a file: a depth image (16-bit .png, or a 2-D .npy) with the ``intrinsics``
+    file, or a cloud (.ply .pcd .xyz .npy), with the camera pose from the ``extrinsic`` file
+    (T_world_camera) or, for a cloud without one, the sensor at ``viewpoint`` (3,) metres."""
+    path = Path(path)
+    T = load_extrinsic(extrinsic) if extrinsic else None
+    depth, what = is_depth_image(path)
+    if depth:
+        if not intrinsics:
+            raise InvalidParameter(f"{path} is {what} needs --intrinsics FILE "
+                                   "(fx, fy, cx, cy, width, height, depth_scale)")
+        if viewpoint is not None:
+            raise InvalidParameter("--viewpoint is for cloud files; a depth image's viewpoint is the camera")
+        intr = load_intrinsics(intrinsics)
+        return scene_from_depth(load_depth(path, intr), intr, T)
+    if T is not None and viewpoint is not None:
+        raise InvalidParameter("give either --extrinsic (the camera is the viewpoint) or --viewpoint, not both")
+    return scene_from_cloud(load_cloud(path), T_world_camera=T, viewpoint=viewpoint)

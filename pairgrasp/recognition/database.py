@@ -1,0 +1,237 @@
+"""The model database (the paper's model library): each model file sampled on its outer surface,
+with outward normals, FPFH features and its centroid, cached beside the models.
+
+A database is a folder of models (meshes .obj/.stl/.ply/.off, or clouds .pcd/.ply/.xyz/.npy);
+each model's name is its file's stem. ``build_database`` samples every model to a point cloud
+(one point per ``voxel_size`` cube of its outer surface: faces inside the solid, as where the
+parts of a mesh touch, are left out), computes outward normals and FPFH features at two scales,
+and caches them beside the models in ``.pairgrasp-models.npz``, rebuilt when a model file or a
+parameter (RecognitionParams.voxel_size, the seed, the FPFH scales) changes, or when the cache is
+unreadable (never trusted blindly).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .._common import LENGTH_TOL, finite_rows, sample_surface, voxel_downsample
+from ..errors import PairgraspError
+from ..perception.cloud_io import CLOUD_SUFFIXES
+from .features import FPFH_SCALES, features
+
+CACHE_NAME = ".pairgrasp-models.npz"
+CACHE_VERSION = 2
+MESH_SUFFIXES = (".obj", ".stl", ".off", ".ply")
+MODEL_SUFFIXES = tuple(sorted(set(MESH_SUFFIXES + CLOUD_SUFFIXES)))
+MIN_MODEL_POINTS = 50
+
+
+class ModelDatabaseError(PairgraspError, ValueError):
+    """A model folder that cannot be used (missing, empty, unreadable model, too few points)."""
+
+
+@dataclass(frozen=True)
+class Model:
+    """One database model: points (N, 3) and normals (N, 3) in its own frame (metres), fpfh
+    (len(FPFH_SCALES), 33, N), centroid (3,), centroid_kind ("volume" or "surface")."""
+
+    name: str
+    points: np.ndarray
+    normals: np.ndarray
+    fpfh: np.ndarray
+    centroid: np.ndarray
+    centroid_kind: str
+
+
+def _model_files(folder: Path) -> list[Path]:
+    if not folder.exists():
+        raise ModelDatabaseError(f"model folder not found: {folder}")
+    if not folder.is_dir():
+        raise ModelDatabaseError(f"not a folder: {folder}")
+    files = sorted(p for p in folder.iterdir()
+                   if p.is_file() and p.suffix.lower() in MODEL_SUFFIXES
+                   and not p.name.startswith("."))
+    if not files:
+        raise ModelDatabaseError(f"no model files (.obj .stl .off .ply .pcd .xyz .npy) in {folder}")
+    return files
+
+
+def _file_key(path: Path) -> str:
+    return hashlib.sha1(path.read_bytes()).hexdigest()
+
+
+def _volume_centroid(v: np.ndarray, f: np.ndarray):
+    """Centroid of the solid a closed, consistently oriented mesh bounds (None if not closed)."""
+    tri = v[f]
+    signed = np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0
+    vol = signed.sum()
+    if abs(vol) < LENGTH_TOL:
+        return None
+    return (signed[:, None] * tri.sum(axis=1) / 4.0).sum(axis=0) / vol
+
+
+def _fibonacci_sphere(n: int) -> np.ndarray:
+    """n nearly evenly spread unit vectors (n, 3)."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * k / n
+    phi = np.pi * (1.0 + 5 ** 0.5) * k
+    r = np.sqrt(1.0 - z ** 2)
+    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+
+
+def _raycasting(mesh):
+    from .._common import o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
+    return scene
+
+
+def _outer_surface(mesh, pts: np.ndarray) -> np.ndarray:
+    """The samples (N, 3) on the mesh's outer surface. A mesh built from touching or overlapping
+    parts has faces inside the solid, which no camera can see: a sample is kept when at least one
+    of 64 rays from it escapes the mesh."""
+    from .._common import o3d
+
+    scene = _raycasting(mesh)
+    dirs = _fibonacci_sphere(64)
+    origins = np.repeat(pts, len(dirs), axis=0) + 1e-5 * np.tile(dirs, (len(pts), 1))
+    rays = np.hstack([origins, np.tile(dirs, (len(pts), 1))]).astype(np.float32)
+    hit = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().reshape(len(pts), len(dirs))
+    outer = pts[np.isinf(hit).any(axis=1)]
+    return outer
+
+
+def _outward(mesh, pts: np.ndarray, sign: float) -> np.ndarray:
+    """The outward normal (N, 3) of the triangle nearest each point (sign: the winding's, a
+    negative total volume meaning inward-facing triangles)."""
+    from .._common import o3d
+
+    near = _raycasting(mesh).compute_closest_points(o3d.core.Tensor(pts.astype(np.float32)))
+    return sign * near["primitive_normals"].numpy().astype(np.float64)
+
+
+def _load_model(path: Path, voxel_size: float, seed: int):
+    """Surface samples (N, 3), their outward directions (N, 3), the centroid and its kind of
+    one model file."""
+    from .._common import o3d
+
+    suffix = path.suffix.lower()
+    mesh = None
+    if suffix in MESH_SUFFIXES:
+        try:
+            mesh = o3d.io.read_triangle_mesh(str(path))
+        except Exception:
+            mesh = None
+        if mesh is not None and len(mesh.triangles) == 0:
+            mesh = None
+    if mesh is not None:
+        v = np.asarray(mesh.vertices, dtype=np.float64)
+        f = np.asarray(mesh.triangles, dtype=np.int64)
+        tri = v[f]
+        area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
+        n = int(np.clip(8 * area / voxel_size ** 2, 500, 200000))
+        pts = _outer_surface(mesh, sample_surface(v, f, n, seed=seed))
+        closed = mesh.is_edge_manifold() and mesh.is_vertex_manifold() and \
+            len(mesh.get_non_manifold_edges(allow_boundary_edges=False)) == 0
+        c = _volume_centroid(v, f) if closed else None
+        kind = "volume" if c is not None else "surface"
+        tri = v[f]
+        sign = 1.0 if np.einsum("ij,ij->", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) >= 0 else -1.0
+    else:
+        from ..perception.cloud_io import load_cloud
+
+        try:
+            pts = load_cloud(path)
+        except PairgraspError as exc:
+            raise ModelDatabaseError(f"unreadable model {path.name}: {exc}") from None
+        pts = finite_rows(pts)
+        c, kind = None, "surface"
+    if len(pts) == 0:
+        raise ModelDatabaseError(f"unreadable model {path.name}: no triangles and no points")
+    pts = voxel_downsample(pts, voxel_size)
+    if len(pts) < MIN_MODEL_POINTS:
+        raise ModelDatabaseError(
+            f"model {path.name} has too few points ({len(pts)} at voxel_size {voxel_size} m; "
+            f"at least {MIN_MODEL_POINTS} needed): use a smaller --voxel-size")
+    c = pts.mean(axis=0) if c is None else c
+    outward = _outward(mesh, pts, sign) if mesh is not None else pts - c
+    return pts, outward, c, kind
+
+
+def build_database(folder, *, params=None, voxel_size: float | None = None, seed: int = 0,
+                   rebuild: bool = False):
+    """Load (or build and cache) the model database in ``folder``.
+
+    params : config.RecognitionParams (its voxel_size; ``voxel_size`` overrides it). seed :
+        seeds the surface sampling (SceneParams.seed on the command line). Returns (models, info): whether the cache was used or rebuilt and why,
+        and the build time per model.
+    """
+    if params is None:
+        from ..config import RecognitionParams
+
+        params = RecognitionParams()
+    voxel_size = params.voxel_size if voxel_size is None else voxel_size
+    folder = Path(folder)
+    files = _model_files(folder)
+    key = {"version": CACHE_VERSION, "voxel_size": voxel_size, "seed": seed,
+           "fpfh": [list(sc) for sc in FPFH_SCALES]}
+    hashes = {p.name: _file_key(p) for p in files}
+    cache = folder / CACHE_NAME
+    reason = "rebuild asked"
+    if not rebuild:
+        models, reason = _read_cache(cache, key, hashes)
+        if models is not None:
+            return models, {"cache": "used", "path": str(cache), "models": len(models)}
+    models, times = [], []
+    for p in files:
+        t0 = time.perf_counter()
+        models.append(_build_model(p, voxel_size, seed))
+        times.append(1000 * (time.perf_counter() - t0))
+    _write_cache(cache, key, hashes, models)
+    return models, {"cache": "rebuilt", "reason": reason, "path": str(cache), "models": len(models),
+                    "build_ms_per_model": times}
+
+
+def _build_model(path: Path, voxel_size: float, seed: int) -> Model:
+    pts, outward, centroid, kind = _load_model(path, voxel_size, seed)
+    pcd, fpfh = features(pts, voxel_size, toward=outward)
+    return Model(name=path.stem, points=pts, normals=np.asarray(pcd.normals),
+                 fpfh=np.stack([np.asarray(f.data) for f in fpfh]),
+                 centroid=np.asarray(centroid, dtype=float), centroid_kind=kind)
+
+
+def _read_cache(cache: Path, key: dict, hashes: dict):
+    """(models, None) from a cache built with ``key`` from files with these ``hashes``, else
+    (None, why not)."""
+    if not cache.exists():
+        return None, "no cache"
+    try:
+        with np.load(cache, allow_pickle=False) as z:
+            meta = json.loads(str(z["meta"]))
+            if meta.get("params") != key:
+                return None, "parameters changed"
+            if meta.get("files") != hashes:
+                return None, "a model file changed"
+            return [Model(name=m["name"], points=z[f"p{k}"], normals=z[f"n{k}"],
+                          fpfh=z[f"f{k}"], centroid=z[f"c{k}"], centroid_kind=m["kind"])
+                    for k, m in enumerate(meta["models"])], None
+    except Exception as exc:  # a corrupt cache is rebuilt, never trusted
+        return None, f"cache unreadable ({type(exc).__name__})"
+
+
+def _write_cache(cache: Path, key: dict, hashes: dict, models: list[Model]) -> None:
+    arrays = {}
+    for k, m in enumerate(models):
+        arrays.update({f"p{k}": m.points, f"n{k}": m.normals, f"f{k}": m.fpfh, f"c{k}": m.centroid})
+    meta = {"params": key, "files": hashes,
+            "models": [{"name": m.name, "kind": m.centroid_kind} for m in models]}
+    try:
+        np.savez_compressed(cache, meta=json.dumps(meta), **arrays)
+    except OSError:
+        pass  # a read-only model folder: use the models without caching them

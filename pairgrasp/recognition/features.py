@@ -1,0 +1,30 @@
+"""Model and view features for registration: outward PCA normals and FPFH at two scales."""
+from __future__ import annotations
+
+import numpy as np
+
+from .._common import to_pcd
+
+# FPFH at two scales, radii in voxels with their neighbour caps: the wide one (half a typical
+# part's size) tells flat-faced parts apart and gives the better poses, the narrow one finds
+# alignments the wide one misses on partial views (their far side is not in the view)
+FPFH_SCALES = ((10.0, 300), (5.0, 100))
+
+
+def features(points: np.ndarray, voxel_size: float, *, toward: np.ndarray):
+    """(pcd with normals, [FPFH feature per FPFH_SCALES]) of points already at the voxel
+    resolution. Normals are PCA normals (radius 2.5 voxels) turned to agree with ``toward``
+    (N, 3): the outward side, so that FPFH, which depends on the normals' signs, describes the
+    view and the model alike (the view's toward the camera, the model's out of its solid)."""
+    from .._common import o3d
+
+    pcd = to_pcd(points)
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=2.5 * voxel_size, max_nn=30))
+    n = np.asarray(pcd.normals)
+    n[np.einsum("ij,ij->i", n, toward) < 0] *= -1.0
+    pcd.normals = o3d.utility.Vector3dVector(n)
+    return pcd, [o3d.pipelines.registration.compute_fpfh_feature(
+        pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=r * voxel_size, max_nn=nn))
+        for r, nn in FPFH_SCALES]
+
+

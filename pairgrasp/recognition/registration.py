@@ -1,0 +1,293 @@
+"""Recognition and pose by SAC-IA + ICP against the model database (the paper's steps 5-6).
+
+``recognize`` registers the observed cloud (source, normals turned toward the camera) to each
+model (target), in named steps:
+
+1. ``_first_pass``: RANSAC on FPFH correspondences (Open3D's feature-matching registration,
+   seeded), plus one hypothesis from the principal axes, each refined by point-to-plane ICP;
+2. ``_recheck``: while no model explains the view, the best-fitting models get more tries (RANSAC
+   at both FPFH scales, the axis hypotheses);
+3. ``_passing`` and ``_visible_coverage``: a model matches when at least ``min_fitness`` of the
+   observed points lie within ``1.25 voxel_size`` of it after ICP (inlier RMSE below
+   ``max_rmse``); its coverage is re-measured on the surface the camera would see;
+4. ``_choose``: among the matches, the best explanation of the view, and among near-equals the
+   model whose own camera-visible surface the view covers best (a big model "explains" a small
+   object too);
+5. ``_refine``: a last, tighter ICP. The pose returned is T_cloud_model.
+
+The template cloud (the model's points in that pose) then replaces the observed points for the
+boundary and normals, and the centroid is the model's: for a closed mesh its volume centroid (the
+centre of mass of a uniform solid, which the centroid criterion is about), else the mean of its
+surface samples.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .._common import finite_rows, one_thread, to_pcd, voxel_downsample
+from ..method.frame import principal_frame
+from .database import MIN_MODEL_POINTS, Model
+from .features import FPFH_SCALES, features
+
+
+@dataclass(frozen=True)
+class Match:
+    """A recognition result: the model, T_cloud_model (4, 4), fitness (fraction of observed
+    points explained), rmse (m), coverage (fraction of the model's points near the view), and
+    every model's scores (for the report)."""
+
+    model: Model
+    pose: np.ndarray
+    fitness: float
+    rmse: float
+    coverage: float
+    candidates: list
+
+    def template(self) -> np.ndarray:
+        """The model's points in the observed pose, (N, 3), cloud frame."""
+        return self.model.points @ self.pose[:3, :3].T + self.pose[:3, 3]
+
+    def centroid(self) -> np.ndarray:
+        return self.pose[:3, :3] @ self.model.centroid + self.pose[:3, 3]
+
+
+def _pairings() -> np.ndarray:
+    """The 24 right-handed signed permutation matrices (24, 3, 3)."""
+    out = []
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            P = np.zeros((3, 3))
+            P[range(3), perm] = signs
+            if np.linalg.det(P) > 0:
+                out.append(P)
+    return np.array(out)
+
+
+PAIRINGS = _pairings()
+
+
+class _View:
+    """The observed view, prepared once: its points at the database resolution with normals and
+    FPFH, k-d trees, its principal frame, and the thresholds (all lengths in metres)."""
+
+    def __init__(self, points: np.ndarray, viewpoint, params):
+        self.params = params
+        self.voxel = params.voxel_size
+        self.viewpoint = np.asarray(viewpoint, dtype=np.float64)
+        self.obs = voxel_downsample(finite_rows(points), self.voxel)
+        self.dist = 2.0 * self.voxel                 # ICP search distance, coverage distance
+        self.tight = 1.25 * self.voxel               # inlier distance of the fitness
+        self.max_rmse = self.voxel if params.max_rmse is None else params.max_rmse
+        self._trees: dict[str, cKDTree] = {}
+
+    def prepare(self) -> None:
+        self.src, self.src_f = features(self.obs, self.voxel, toward=self.viewpoint - self.obs)
+        self.tree = cKDTree(self.obs)
+        self.frame = principal_frame(self.obs)
+        self.few = self.obs[::max(1, len(self.obs) // 150)]       # enough to rank hypotheses
+
+    def model_tree(self, m: Model) -> cKDTree:
+        if m.name not in self._trees:
+            self._trees[m.name] = cKDTree(m.points)
+        return self._trees[m.name]
+
+    def posed(self, m: Model, T: np.ndarray):
+        """The model's points in pose T (T_cloud_model), and which of them face the camera."""
+        moved = m.points @ T[:3, :3].T + T[:3, 3]
+        to_cam = self.viewpoint - moved
+        facing = np.einsum("ij,ij->i", m.normals @ T[:3, :3].T, to_cam) > 0.3 * np.linalg.norm(to_cam, axis=1)
+        return moved, facing
+
+
+def _evaluate(view: _View, m: Model, T_mc: np.ndarray):
+    """ICP from T_mc (model from cloud), then (T_cloud_model, scores)."""
+    from .._common import o3d
+
+    reg = o3d.pipelines.registration
+    fine = reg.registration_icp(view.src, to_pcd(m.points, m.normals), view.dist, T_mc,
+                                reg.TransformationEstimationPointToPlane(),
+                                reg.ICPConvergenceCriteria(max_iteration=40))
+    T_mc = np.asarray(fine.transformation)
+    T = np.linalg.inv(T_mc)                                # T_cloud_model
+    moved, facing = view.posed(m, T)
+    d, _ = view.tree.query(moved, k=1)
+    # coverage counts only the model's surface that faces the camera (its outward normals):
+    # what the view should show if this were the object
+    d = d[facing] if facing.sum() >= 20 else d
+    # fitness at a tight threshold (the ICP's own is at its looser search distance)
+    e, _ = view.model_tree(m).query(view.obs @ T_mc[:3, :3].T + T_mc[:3, 3], k=1)
+    inl = e <= view.tight
+    return T, {"name": m.name, "fitness": float(inl.mean()),
+               "rmse": float(np.sqrt(np.mean(e[inl] ** 2))) if inl.any() else 0.0,
+               "coverage": float(np.mean(d <= view.dist))}
+
+
+def _ransac(view: _View, m: Model, scale: int, runs: int):
+    """RANSAC on the FPFH correspondences at FPFH_SCALES[scale], ``runs`` times (the best
+    consensus is kept), then ICP: (T_cloud_model, scores)."""
+    from .._common import o3d
+
+    reg = o3d.pipelines.registration
+    p, v = view.params, view.voxel
+    tgt = to_pcd(m.points, m.normals)
+    tgt_f = reg.Feature()
+    tgt_f.data = m.fpfh[scale]
+    coarse = None
+    for _ in range(runs):
+        run = reg.registration_ransac_based_on_feature_matching(
+            view.src, tgt, view.src_f[scale], tgt_f, p.mutual_filter, 1.5 * v,
+            reg.TransformationEstimationPointToPoint(False), 3,
+            [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
+             reg.CorrespondenceCheckerBasedOnDistance(1.5 * v)],
+            reg.RANSACConvergenceCriteria(p.ransac_iterations, 0.999))
+        if coarse is None or (run.fitness, -run.inlier_rmse) > (coarse.fitness, -coarse.inlier_rmse):
+            coarse = run
+    return _evaluate(view, m, coarse.transformation)
+
+
+def _axis_hypotheses(view: _View, m: Model, keep: int = 2):
+    """Hypotheses that need no features: the view's principal axes on the model's, in each of
+    the 24 right-handed pairings, the view's centroid on that of the model's surface that would
+    face the camera; the ``keep`` that explain most of the view go through ICP. Flat-faced parts,
+    whose FPFH is the same all over a face, are where RANSAC needs this."""
+    R = np.einsum("ji,pjk,kl->pil", principal_frame(m.points).axes, PAIRINGS,
+                  view.frame.axes)                           # (24, 3, 3) model from cloud
+    d = R @ (view.viewpoint - view.frame.centroid)           # (24, 3) the view direction
+    facing = (m.normals @ d.T > 0.3 * np.linalg.norm(d, axis=1)).astype(float)  # (N, 24)
+    count = facing.sum(axis=0)
+    c_vis = np.where(count[:, None] >= 10, (facing.T @ m.points) / np.maximum(count, 1)[:, None],
+                     m.centroid)
+    t = c_vis - R @ view.frame.centroid                      # (24, 3)
+    e, _ = view.model_tree(m).query(
+        (np.einsum("pij,nj->pni", R, view.few) + t[:, None]).reshape(-1, 3), k=1)
+    score = np.mean(e.reshape(len(R), -1) <= 2 * view.tight, axis=1)
+    best = []
+    for p in np.argsort(-score, kind="stable")[:keep]:
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = R[p], t[p]
+        best.append(_evaluate(view, m, T))
+    return best
+
+
+def _key(row: dict):
+    return row["fitness"], row["coverage"]
+
+
+def _settled(row: dict) -> bool:
+    """Explains the view and is covered by it: no other model can beat it."""
+    return row["fitness"] >= 0.98 and row["coverage"] >= 0.95
+
+
+def _first_pass(view: _View, models: list[Model]) -> list:
+    p = view.params
+    results = []
+    for m in models:
+        tries = [_ransac(view, m, 0, p.restarts)] + (_axis_hypotheses(view, m, 1)
+                                                    if p.axis_hypotheses else [])
+        results.append(max(tries, key=lambda r: _key(r[1])))
+    return results
+
+
+def _recheck(view: _View, models: list[Model], results: list) -> None:
+    """RANSAC on near-planar features sometimes misses the right alignment: while no model
+    explains the view, the best-fitting models get one more run at each feature scale and the
+    axis hypotheses, and keep their best result (``results`` is updated in place)."""
+    p = view.params
+    order = sorted(range(len(models)), key=lambda k: -results[k][1]["fitness"])
+    top_fit = results[order[0]][1]["fitness"]
+    for k in order[:p.recheck]:
+        row = results[k][1]
+        if any(_settled(r) for _, r in results):
+            break
+        if row["fitness"] < top_fit - 0.15:
+            continue
+        tries = [_ransac(view, models[k], scale, 1) for scale in range(len(FPFH_SCALES) - 1, -1, -1)]
+        if p.axis_hypotheses:
+            tries += _axis_hypotheses(view, models[k], 2)
+        for again in tries:
+            if _key(again[1]) > _key(results[k][1]):
+                results[k] = again
+
+
+def _passing(view: _View, results: list) -> list[int]:
+    return [k for k, (_, row) in enumerate(results)
+            if row["fitness"] >= view.params.min_fitness and 0 < row["rmse"] <= view.max_rmse]
+
+
+def _visible_coverage(view: _View, models: list[Model], results: list, passing: list[int]) -> None:
+    """For the models that pass, coverage counts only the surface the camera would see: facing
+    it and not hidden behind the model's own parts (hidden-point removal, Katz et al. 2007), so a
+    concave part (a channel's inner wall behind the other wall) is not marked down."""
+    for k in passing:
+        T, row = results[k]
+        moved, facing = view.posed(models[k], T)
+        radius = 100.0 * float(np.linalg.norm(view.viewpoint - moved, axis=1).max())
+        _, seen = to_pcd(moved).hidden_point_removal(view.viewpoint, radius)
+        visible = np.zeros(len(moved), bool)
+        visible[np.asarray(seen, dtype=int)] = True
+        visible &= facing
+        if visible.sum() >= 20:
+            d, _ = view.tree.query(moved[visible], k=1)
+            row["coverage"] = float(np.mean(d <= view.dist))
+
+
+def _choose(results: list, passing: list[int]) -> int:
+    """The best explanation of the view (fitness), and among near-equals the model whose own
+    surface the view covers best (a big model explains a small object's points too)."""
+    top = max(results[k][1]["fitness"] for k in passing)
+    near = [k for k in passing if results[k][1]["fitness"] >= top - 0.05]
+    return max(near, key=lambda k: (results[k][1]["coverage"], -results[k][1]["rmse"]))
+
+
+def _refine(view: _View, m: Model, T: np.ndarray) -> np.ndarray:
+    """A last, tighter point-to-plane ICP for the chosen model only: T_cloud_model."""
+    from .._common import o3d
+
+    reg = o3d.pipelines.registration
+    fine = reg.registration_icp(view.src, to_pcd(m.points, m.normals), view.voxel, np.linalg.inv(T),
+                                reg.TransformationEstimationPointToPlane(),
+                                reg.ICPConvergenceCriteria(max_iteration=60))
+    return np.linalg.inv(np.asarray(fine.transformation)) if fine.fitness > 0 else T
+
+
+def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0.0),
+              params=None, seed: int = 0, **overrides) -> tuple[Match | None, list]:
+    """The best model for the observed ``points`` (N, 3), seen from ``viewpoint`` (the camera,
+    same frame), and its pose, or None when no model passes. Also returns every model's
+    (name, fitness, rmse, coverage).
+
+    params : config.RecognitionParams (voxel_size must be the database's; min_fitness, max_rmse,
+        ransac_iterations, restarts, recheck, axis_hypotheses, mutual_filter: see there);
+        ``overrides`` replace single fields, e.g. ``recheck=0``. seed : seeds Open3D's RANSAC.
+    """
+    from .._common import o3d
+    from ..config import RecognitionParams
+
+    params = params or RecognitionParams()
+    if overrides:
+        params = RecognitionParams(**{**params.to_dict(), **overrides})
+    view = _View(points, viewpoint, params)
+    if len(view.obs) < MIN_MODEL_POINTS:
+        return None, []
+    view.prepare()
+    # Open3D's RANSAC draws from one global generator: seeding it once, registering the models in
+    # a fixed order and letting Open3D use one thread keeps the result the same whatever else the
+    # machine is doing (its parallel RANSAC interleaves the draws differently under load).
+    with one_thread():
+        o3d.utility.random.seed(int(seed))
+        results = _first_pass(view, models)
+        _recheck(view, models, results)
+    table = [row for _, row in results]
+    passing = _passing(view, results)
+    if not passing:
+        return None, table
+    _visible_coverage(view, models, results, passing)
+    k = _choose(results, passing)
+    T, row = results[k]
+    T = _refine(view, models[k], T)
+    return Match(model=models[k], pose=T, fitness=row["fitness"], rmse=row["rmse"],
+                 coverage=row["coverage"], candidates=table), table
