@@ -1,24 +1,28 @@
-"""The driver: from one object's point cloud to a ranked list of grasps.
+"""The driver: from one object's point cloud to a ranked list of grasps, as named steps.
 
-Stages (each in its own module): validate -> PCA frame (frame.py) -> outline in the principal
-plane (boundary.py) -> boundary normals (normals.py) -> candidate pairs (pairs.py) -> scores
-A, B, C (scoring.py) -> best pairs -> gripper poses (pose.py).
+``plan``: validate -> ``_frame`` (frame.py: PCA, or the support-parallel plane) -> outline
+(boundary.py) -> boundary normals (normals.py) -> candidate pairs (pairs.py) -> scores A, B, C
+(scoring.py) -> ``_feasible`` (opposing normals, contact angle, friction) -> ``_select``: the best
+pairs in rank order, each posed (pose.py) and checked for reachability (reach/collision.py),
+with the shallow fallback -> a GraspSet. When a step leaves nothing, ``_explain_no_grasp`` says
+why, with the counts of every step.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .boundary import Outline, extract_outline, min_outline_width
 from ..config import STRATEGIES, PlanParams
 from ..errors import InvalidCloud, NoGraspFound
-from ..reach.collision import Obstacles, reachable_pose
+from ..perception.cloud_io import as_points, finite_points
+from ..reach.collision import Obstacles, PoseSearch
+from .boundary import Outline, extract_outline, min_outline_width
 from .frame import ObjectFrame, principal_frame, support_frame
 from .grasps import GraspSet
-from ..perception.cloud_io import as_points, finite_points
 from .normals import boundary_normals
 from .pairs import pair_blocks
 from .pose import approach_direction, grasp_poses
@@ -93,8 +97,8 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     top_k : int, how many grasps to return (overrides params.top_k).
     viewpoint : (3,) float, metres, cloud frame: where the sensor is (default: the origin).
     params : PlanParams, every other tuning parameter.
-    obstacles : what the open gripper must not hit (collision.Obstacles, cloud frame); default:
-        the object's own points. Ignored when params.collision.enabled is False.
+    obstacles : what the open gripper must not hit (reach.collision.Obstacles, cloud frame);
+        default: the object's own points. Ignored when params.collision.enabled is False.
     centroid : (3,) the object's centroid O when known better than the points' mean (eq. 9),
         e.g. a recognised model's volume centroid; the principal axes still come from the points.
     reach : callable, gripper pose T (4, 4), cloud frame -> bool: whether the robot can execute
@@ -113,6 +117,61 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     if params.normals.source == "auto":
         params = params.replace(normals={"source": "cloud"})
     timer = _Timer()
+    pts, diag = _validate(points, params)
+    timer.lap("validate")
+    frame = _frame(pts, params, obstacles, centroid, diag)
+    timer.lap("frame")
+    outline = extract_outline(pts, frame, hull=params.boundary.hull,
+                              concave_ratio=params.boundary.concave_ratio)
+    timer.lap("boundary")
+    normals = boundary_normals(pts, outline, frame, source=params.normals.source,
+                               k=params.normals.k, outline_k=params.normals.outline_k)
+    timer.lap("normals")
+    g = params.gripper
+    blocks = pair_blocks(outline.points, g.max_width, min_width=g.min_width)
+    timer.lap("pairs")
+    n = len(outline)
+    n_total = n * (n - 1) // 2
+    diag.update({"n_outline_vertices": n, "hull": params.boundary.hull,
+                 "normal_source": params.normals.source, "n_pairs_considered": n_total,
+                 "n_candidates": blocks.count, "n_rejected_width": int(n_total - blocks.count)})
+    if blocks.count == 0:
+        raise NoGraspFound(_explain_no_grasp("width", params, diag, outline))
+    scores = score_candidates(outline.points, normals, frame.centroid, blocks)
+    _feasible(scores, params, diag)
+    timer.lap("scoring")
+    if diag["n_feasible"] == 0:
+        raise NoGraspFound(_explain_no_grasp("normals", params, diag, outline, scores))
+    if not params.collision.enabled:
+        obstacles = None
+    elif obstacles is None:
+        obstacles = Obstacles.of(pts)
+    grasps = _select(frame, outline, normals, scores, params, params.scoring.strategy,
+                     params.top_k, obstacles, diag, pts, reach)
+    cp = params.collision
+    extra = tuple(o for o in cp.shallow_fallback if o not in cp.depth_offsets)
+    if len(grasps) == 0 and obstacles is not None and extra:
+        # none at full depth: shallower grasps (less of the pads on the object) beat none
+        diag["n_collision_checked_full_depth"] = diag["n_collision_checked"]
+        diag["shallow_fallback"] = True
+        grasps = _select(frame, outline, normals, scores,
+                         params.replace(collision={"depth_offsets": cp.depth_offsets + extra}),
+                         params.scoring.strategy, params.top_k, obstacles, diag, pts, reach,
+                         max_checks=MAX_FALLBACK_CHECKS)
+    timer.lap("pose")
+    timing = dict(timer.ms)
+    timing["total"] = float(sum(timing.values()))
+    if len(grasps) == 0:
+        raise NoGraspFound(_explain_no_grasp("collision", params, diag, outline, reach=reach,
+                                             extra=extra))
+    diag.pop("n_collision_checked_full_depth", None)
+    return PlanResult(grasps=grasps, frame=frame, boundary=outline, boundary_normals=normals,
+                      candidates=scores, params=params, diagnostics=diag, timing_ms=timing,
+                      obstacles=obstacles, cloud=pts, reach=reach)
+
+
+def _validate(points, params: PlanParams) -> tuple[np.ndarray, dict]:
+    """The finite points (M, 3) and the first diagnostics; InvalidCloud when too few are left."""
     raw = as_points(points)
     finite = finite_points(raw)
     pts = finite.points
@@ -121,10 +180,13 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         dropped = f" ({finite.n_dropped} dropped as NaN/inf)" if finite.n_dropped else ""
         raise InvalidCloud(f"too few points: {len(pts)} finite points{dropped}; the outline and "
                            f"normals need at least {need}")
-    diag = {"n_input_points": int(len(raw)), "n_nonfinite_dropped": finite.n_dropped,
-            "n_points": int(len(pts))}
-    timer.lap("validate")
+    return pts, {"n_input_points": int(len(raw)), "n_nonfinite_dropped": finite.n_dropped,
+                 "n_points": int(len(pts))}
 
+
+def _frame(pts: np.ndarray, params: PlanParams, obstacles, centroid, diag: dict) -> ObjectFrame:
+    """The object's frame: the plane parallel to the support plane (when known and asked for) or
+    the PCA principal plane, with the given centroid O if any."""
     support = obstacles.plane if obstacles is not None else None
     if params.boundary.outline_plane == "support" and support is not None:
         frame = support_frame(pts, support[:3])
@@ -135,87 +197,56 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     if centroid is not None:
         frame = ObjectFrame(centroid=np.asarray(centroid, dtype=np.float64).reshape(3),
                             axes=frame.axes, variances=frame.variances)
-    timer.lap("frame")
-    outline = extract_outline(pts, frame, hull=params.boundary.hull,
-                              concave_ratio=params.boundary.concave_ratio)
-    timer.lap("boundary")
-    normals = boundary_normals(pts, outline, frame, source=params.normals.source,
-                               k=params.normals.k, outline_k=params.normals.outline_k)
-    timer.lap("normals")
-    n = len(outline)
-    g = params.gripper
-    blocks = pair_blocks(outline.points, g.max_width, min_width=g.min_width)
-    timer.lap("pairs")
-    n_total = n * (n - 1) // 2
-    diag.update({"n_outline_vertices": n, "hull": params.boundary.hull,
-                 "normal_source": params.normals.source, "n_pairs_considered": n_total,
-                 "n_candidates": blocks.count, "n_rejected_width": int(n_total - blocks.count)})
-    if blocks.count == 0:
-        width = min_outline_width(outline.plane_coords)
-        diag["min_outline_width"] = width
-        raise NoGraspFound(
-            _too_wide(width, g) if width > g.max_width else
-            f"no candidate pair among {n} outline vertices within {g.max_width:.4f} m "
-            f"(the outline is too sparse; smallest outline width {width:.4f} m)"
-        )
-    scores = score_candidates(outline.points, normals, frame.centroid, blocks)
-    pairs = scores.pairs
-    limit = params.scoring.contact_angle_limit
-    feasible = scores.theta_max <= limit
-    n_feasible = int(np.count_nonzero(feasible))
-    n_same_way = int(np.count_nonzero(np.isinf(scores.theta_max)))
-    n_normals = int(np.count_nonzero(np.isfinite(scores.theta_max)
-                                     & (scores.theta_max > params.scoring.max_contact_angle)))
+    return frame
+
+
+def _feasible(scores: PairScores, params: PlanParams, diag: dict) -> None:
+    """Count the pairs that can be grasped at all (normals opposed, within the contact angle and
+    friction limits) and why the others cannot, into ``diag``."""
+    sc = params.scoring
+    theta_max = scores.theta_max
+    n_same_way = int(np.count_nonzero(np.isinf(theta_max)))
+    n_normals = int(np.count_nonzero(np.isfinite(theta_max) & (theta_max > sc.max_contact_angle)))
+    n_feasible = int(np.count_nonzero(theta_max <= sc.contact_angle_limit))
     diag["n_rejected_not_opposed"] = n_same_way
     diag["n_rejected_contact_angle"] = n_normals
-    diag["n_rejected_friction"] = int(len(pairs) - n_feasible - n_same_way - n_normals)
+    diag["n_rejected_friction"] = int(len(scores.pairs) - n_feasible - n_same_way - n_normals)
     diag["n_feasible"] = n_feasible
-    timer.lap("scoring")
-    if n_feasible == 0:
+
+
+def _explain_no_grasp(stage: str, params: PlanParams, diag: dict, outline: Outline,
+                      scores: PairScores | None = None, *, reach=None, extra=()) -> str:
+    """The one-line reason that ``stage`` ("width", "normals" or "collision") left no grasp, with
+    the counts of every step before it."""
+    g = params.gripper
+    n = diag["n_outline_vertices"]
+    if stage in ("width", "normals"):
         width = min_outline_width(outline.plane_coords)
         diag["min_outline_width"] = width
+        if width > g.max_width:
+            return _too_wide(width, g)
+    if stage == "width":
+        return (f"no candidate pair among {n} outline vertices within {g.max_width:.4f} m "
+                f"(the outline is too sparse; smallest outline width {width:.4f} m)")
+    if stage == "normals":
         best = float(scores.theta_max.min())
         closest = (f"closest: {best:.3f} rad, needing mu = {np.tan(best):.2f}" if np.isfinite(best)
                    else "none has opposing normals")
-        raise NoGraspFound(_too_wide(width, g) if width > g.max_width else (
-            f"no graspable pair: of the {len(pairs)} pairs that fit the gripper "
-            f"({diag['n_rejected_width']} were too wide), {n_same_way} have normals that do not "
-            f"oppose, {n_normals} a contact normal more than max_contact_angle = "
-            f"{params.scoring.max_contact_angle:.3f} rad from the closing line and "
-            f"{diag['n_rejected_friction']} need more friction than mu = {params.scoring.friction} "
-            f"({closest}); smallest outline width {width:.4f} m"))
-    if params.collision.enabled and obstacles is None:
-        obstacles = Obstacles.of(pts)
-    elif not params.collision.enabled:
-        obstacles = None
-    grasps = _select(frame, outline, normals, scores, params, params.scoring.strategy, params.top_k,
-                     obstacles, diag, pts, reach)
-    n_full = diag["n_collision_checked"]
-    cp = params.collision
-    extra = tuple(o for o in cp.shallow_fallback if o not in cp.depth_offsets)
-    if len(grasps) == 0 and obstacles is not None and extra:
-        # none at full depth: shallower grasps (less of the pads on the object) beat none
-        diag["shallow_fallback"] = True
-        grasps = _select(frame, outline, normals, scores,
-                         params.replace(collision={"depth_offsets": cp.depth_offsets + extra}),
-                         params.scoring.strategy, params.top_k, obstacles, diag, pts, reach,
-                         max_checks=MAX_FALLBACK_CHECKS)
-    timer.lap("pose")
-    timing = dict(timer.ms)
-    timing["total"] = float(sum(timing.values()))
-    if len(grasps) == 0:
-        raise NoGraspFound(
-            f"no collision-free grasp: {diag['n_candidates']} pairs fit the gripper "
-            f"({diag['n_rejected_width']} too wide), {n_feasible} have opposing normals within the "
-            f"contact-angle / friction limit, and the {n_full} best of them "
+        return (f"no graspable pair: of the {len(scores.pairs)} pairs that fit the gripper "
+                f"({diag['n_rejected_width']} were too wide), {diag['n_rejected_not_opposed']} have "
+                f"normals that do not oppose, {diag['n_rejected_contact_angle']} a contact normal "
+                f"more than max_contact_angle = {params.scoring.max_contact_angle:.3f} rad from the "
+                f"closing line and {diag['n_rejected_friction']} need more friction than mu = "
+                f"{params.scoring.friction} ({closest}); smallest outline width {width:.4f} m")
+    n_full = diag.get("n_collision_checked_full_depth", diag["n_collision_checked"])
+    return (f"no collision-free grasp: {diag['n_candidates']} pairs fit the gripper "
+            f"({diag['n_rejected_width']} too wide), {diag['n_feasible']} have opposing normals "
+            f"within the contact-angle / friction limit, and the {n_full} best of them "
             f"collide with the scene{' or are out of reach' if reach is not None else ''} at every "
             f"one of the {len(params.collision.tilts)} approach directions tried"
             + (f" (the {diag['n_collision_checked']} best also up to {-min(extra):.3f} m shallower)"
                if diag.get("shallow_fallback") else "")
             + f" ({diag.get('closest_miss', '')})")
-    return PlanResult(grasps=grasps, frame=frame, boundary=outline, boundary_normals=normals,
-                      candidates=scores, params=params, diagnostics=diag, timing_ms=timing,
-                      obstacles=obstacles, cloud=pts, reach=reach)
 
 
 def _too_wide(width: float, g) -> str:
@@ -241,6 +272,20 @@ MAX_COLLISION_CHECKS = 400
 MAX_FALLBACK_CHECKS = 100   # pairs the shallow fallback re-checks: a rescue, not a second search
 
 
+@dataclass(frozen=True)
+class _Selected:
+    """One selected pair: its index in the candidates, exact contact angles (rad), ranking score,
+    approach tilt (rad), pose T (4, 4) and depth offset along the approach (m)."""
+
+    candidate: int
+    theta_i: float
+    theta_j: float
+    score: float
+    tilt: float
+    pose: np.ndarray
+    offset: float
+
+
 def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: PairScores,
             params: PlanParams, strategy: str, k: int, obstacles: Obstacles | None,
             diag: dict, cloud: np.ndarray, reach=None,
@@ -249,6 +294,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
 
     Pairs are taken in rank order; with obstacles, each one's approach directions are tried in
     the configured order and the first collision-free one is used; pairs with none are skipped.
+    Pairs whose pads would land on ground the camera did not see free come after all the others.
     """
     if strategy not in STRATEGIES:
         raise ValueError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
@@ -257,29 +303,23 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     kwargs = dict(weight_angle=sc.weight_angle, weight_centroid=sc.weight_centroid,
                   max_contact_angle=sc.contact_angle_limit)
     m = k if obstacles is None else min(max(4 * k, 40), max_checks)
-    rows, checked, collided, n_checked = [], 0, 0, 0
-    # pairs whose pads would land on ground the camera did not see free: after all the others
+    search = None if obstacles is None else _pose_search(obstacles, params, cloud, reach)
     seen = obstacles.seen if obstacles is not None and cp.unseen_landing < 1.0 else None
-    unseen = []
-    # the cloud's k-d tree is only needed to keep shallower re-posed grasps on the object
-    shallower = obstacles is not None and any(o < 0 for o in cp.depth_offsets)
-    surface = cKDTree(cloud) if shallower else None
-    up = None if obstacles is None or obstacles.plane is None else \
-        obstacles.plane[:3] / np.linalg.norm(obstacles.plane[:3])
+    rows: list[_Selected] = []
+    unseen: list[_Selected] = []
+    checked = collided = n_checked = 0
     while True:
         best, th_i, th_j, ranking = best_pairs(scores, outline.points, normals, frame.centroid,
                                                strategy, m, **kwargs)
         for r in range(checked, len(best)):
             i, j = scores.pairs[best[r]]
-            p_i, p_j = outline.points[i], outline.points[j]
-            pose = grasp_poses(p_i[None], p_j[None], approach, frame.axes[:2])
-            tilt, back, T = 0.0, 0.0, pose["poses"][0]
-            if obstacles is not None:
+            contacts = outline.points[[i, j]]
+            pose = grasp_poses(contacts[:1], contacts[1:], approach, frame.axes[:2])
+            row = _Selected(int(best[r]), th_i[r], th_j[r], ranking[r], 0.0, pose["poses"][0], 0.0)
+            if search is not None:
                 n_checked += 1
-                found = reachable_pose(obstacles, pose["centers"][0], pose["closing_axes"][0],
-                                       pose["approach_axes"][0], np.stack([p_i, p_j]),
-                                       params.gripper, cp, surface, reach, up,
-                                       np.stack([normals[i], normals[j]]))
+                found = search.find(pose["centers"][0], pose["closing_axes"][0],
+                                    pose["approach_axes"][0], contacts, normals[[i, j]])
                 if found is None:
                     collided += 1
                     if "closest_miss" not in diag:
@@ -287,11 +327,12 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                                                 f"{ranking[r]:.2f}, width {pose['widths'][0]:.4f} m")
                     continue
                 T, tilt, back = found
+                row = dataclasses.replace(row, tilt=tilt, pose=T, offset=back)
                 if seen is not None and seen.landing_unseen(
-                        T, np.stack([p_i, p_j]) + back * T[:3, 2], params.gripper) > cp.unseen_landing:
-                    unseen.append((best[r], th_i[r], th_j[r], ranking[r], tilt, T, back))
+                        T, contacts + back * T[:3, 2], params.gripper) > cp.unseen_landing:
+                    unseen.append(row)
                     continue
-            rows.append((best[r], th_i[r], th_j[r], ranking[r], tilt, T, back))
+            rows.append(row)
             if len(rows) == k:
                 break
         checked = len(best)
@@ -303,14 +344,28 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     if seen is not None:
         diag["n_unseen_landing"] = len(unseen)
     diag["n_rejected_collision"] = collided
+    return _grasp_set(rows, outline, normals, scores)
+
+
+def _pose_search(obstacles: Obstacles, params: PlanParams, cloud: np.ndarray, reach) -> PoseSearch:
+    cp = params.collision
+    # the cloud's k-d tree is only needed to keep shallower re-posed grasps on the object
+    shallower = any(o < 0 for o in cp.depth_offsets)
+    up = None if obstacles.plane is None else obstacles.plane[:3] / np.linalg.norm(obstacles.plane[:3])
+    return PoseSearch(obstacles, params.gripper, cp, cKDTree(cloud) if shallower else None,
+                      reach, up)
+
+
+def _grasp_set(rows: list[_Selected], outline: Outline, normals: np.ndarray,
+               scores: PairScores) -> GraspSet:
     if not rows:
         return GraspSet.empty()
-    cidx = np.array([row[0] for row in rows])
-    th_i = np.array([row[1] for row in rows])
-    th_j = np.array([row[2] for row in rows])
-    poses = np.stack([row[5] for row in rows])
+    cidx = np.array([r.candidate for r in rows])
+    th_i = np.array([r.theta_i for r in rows])
+    th_j = np.array([r.theta_j for r in rows])
+    poses = np.stack([r.pose for r in rows])
     idx = scores.pairs[cidx]
-    offsets = np.array([row[6] for row in rows])
+    offsets = np.array([r.offset for r in rows])
     moved = offsets[:, None] * poses[:, :3, 2]         # re-posed grasps carry their contacts along
     p_i, p_j = outline.points[idx[:, 0]] + moved, outline.points[idx[:, 1]] + moved
     return GraspSet(
@@ -321,7 +376,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
         thetas=np.stack([th_i, th_j], axis=1), centroid_distances=scores.d[cidx],
         score_angle=angle_score(th_i + th_j),
         score_centroid=centroid_score(scores.d[cidx], scores.d_max),
-        scores=np.array([row[3] for row in rows]), poses=poses,
-        approach_tilts=np.array([row[4] for row in rows]), depth_offsets=offsets,
+        scores=np.array([r.score for r in rows]), poses=poses,
+        approach_tilts=np.array([r.tilt for r in rows]), depth_offsets=offsets,
         mu_required=np.tan(np.maximum(th_i, th_j)),
     )

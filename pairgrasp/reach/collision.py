@@ -161,13 +161,37 @@ def _hits(R, c, pts, boxes, contacts, contact_radius):
     return out
 
 
-def reachable_pose(obstacles: Obstacles, center: np.ndarray, closing: np.ndarray,
-                   approach: np.ndarray, contacts: np.ndarray, gripper, cp, surface=None,
-                   reach=None, up=None, normals=None):
+@dataclass(frozen=True)
+class PoseSearch:
+    """What the pose search of one object's pairs shares (the scene frame throughout).
+
+    obstacles : what the gripper must not hit. gripper : config.GripperParams. params :
+    config.CollisionParams. surface : cKDTree of the object's cloud (needed only for shallower
+    offsets), or None. reach : callable T (4, 4) -> bool, the robot's reachability (None accepts
+    all). up : (3,) the support plane's unit normal, or None.
+    """
+
+    obstacles: Obstacles
+    gripper: object
+    params: object
+    surface: cKDTree | None = None
+    reach: object = None
+    up: np.ndarray | None = None
+
+    def find(self, center: np.ndarray, closing: np.ndarray, approach: np.ndarray,
+             contacts: np.ndarray, normals: np.ndarray | None = None):
+        return reachable_pose(self, center, closing, approach, contacts, normals)
+
+
+def reachable_pose(search: PoseSearch, center: np.ndarray, closing: np.ndarray,
+                   approach: np.ndarray, contacts: np.ndarray, normals=None):
     """The gripper pose for one contact pair: (T (4, 4), tilt, depth_offset), or None.
 
+    center, closing, approach : (3,) the pair's centre, unit closing axis and wanted approach;
+    contacts : (2, 3); normals : (2, 3) their outward normals (for the closing sweep).
+
     The approaches (``approach`` rotated about ``closing`` by cp.tilts, in that order; or, given
-    ``up`` (the support plane's unit normal) and cp.prefer_top_down, the most downward first)
+    ``search.up`` (the support plane's unit normal) and cp.prefer_top_down, the most downward first)
     are tried at the mid-depth contacts; the first free one that ``reach`` accepts (a callable T (4, 4) ->
     bool, e.g. the robot's inverse kinematics; None accepts all) is then pushed as deep along
     itself as cp.depth_offsets allow (deepest first) while it stays free and accepted. Shallower
@@ -175,6 +199,8 @@ def reachable_pose(obstacles: Obstacles, center: np.ndarray, closing: np.ndarray
     where both moved contacts stay within contact_radius of the ``surface`` k-d tree (the
     object's cloud).
     """
+    obstacles, gripper, cp = search.obstacles, search.gripper, search.params
+    surface, reach, up = search.surface, search.reach, search.up
     kw = dict(clearance=cp.clearance, approach_distance=cp.approach_distance,
               contact_radius=cp.contact_radius,
               sweep_tolerance=cp.sweep_tolerance if cp.closing_sweep else None,
