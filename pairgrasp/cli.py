@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import logging
 import sys
 import time
 import warnings
@@ -388,10 +389,21 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
     print(f"pairgrasp: warning: {message}", file=sys.stderr)
 
 
+class _OneLine(logging.Handler):
+    """The package logger's warnings as one line each on stderr."""
+
+    def emit(self, record):
+        print(f"pairgrasp: warning: {record.getMessage()}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     warnings.showwarning = _one_line_warning
+    logger = logging.getLogger("pairgrasp")
+    if not any(isinstance(h, _OneLine) for h in logger.handlers):
+        logger.addHandler(_OneLine(logging.WARNING))
+    logger.propagate = False
     try:
         if getattr(args, "top_k", None) is not None and args.top_k < 1:
             raise InvalidParameter(f"--top-k must be >= 1, got {args.top_k}")   # compare's own

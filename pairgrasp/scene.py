@@ -15,12 +15,11 @@ viewpoint that orients the approach axes.
 from __future__ import annotations
 
 import time
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._common import finite_rows
+from ._common import finite_rows, log
 from .config import PlanParams
 from .errors import NoGraspFound, PairgraspError, SegmentationError
 from .method.planner import PlanResult, plan
@@ -242,8 +241,8 @@ def recognize_object(points: np.ndarray, models, params: PlanParams, viewpoint):
               "ms": 1000.0 * (time.perf_counter() - t0)}
     if match is None:
         record["note"] = "no model passed the thresholds: planned on the observed points"
-        warnings.warn(f"recognition: no model matches this object ({len(table)} tried); "
-                      "planning on the observed points", stacklevel=3)
+        log.warning("recognition: no model matches this object (%d tried); planning on the "
+                    "observed points", len(table))
         return None, None, record
     centroid = match.centroid()
     record.update(model=match.model.name, fitness=match.fitness, rmse=match.rmse,

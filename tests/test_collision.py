@@ -202,11 +202,23 @@ def test_top_down_preference_and_support_plane_outline():
     pri = plan_scene(sc, PlanParams().replace(boundary={"outline_plane": "principal"},
                                               collision={"enabled": False})).result
     assert abs(pri.frame.plane_normal[2]) < np.cos(np.radians(10))   # the tilted principal plane
-    sup = g
-    # without the preference, the first free tilt in the configured order is taken
-    free_order = plan_scene(sc, PlanParams().replace(
-        boundary={"outline_plane": "support"}, collision={"prefer_top_down": False})).result.grasps
-    assert free_order.poses[0, 2, 2] <= sup.poses[0, 2, 2] + 1e-9
+
+
+def test_top_down_preference_orders_the_approaches():
+    """With a known table, the most downward free approach is taken; without the preference, the
+    first free one in the configured tilt order (here 45 degrees off vertical)."""
+    from pairgrasp.config import CollisionParams
+    from pairgrasp.reach.collision import PoseSearch
+
+    contacts = np.array([[-0.015, 0, 0.1], [0.015, 0, 0.1]])
+    obs = Obstacles.of(contacts, np.array([0.0, 0.0, 1.0, 0.0]))    # the table, high above it
+    oblique = np.array([0.0, np.sin(np.radians(45)), -np.cos(np.radians(45))])
+    cp = CollisionParams(depth_offsets=(0.0,), closing_sweep=False)
+    for prefer, want in ((True, [0, 0, -1]), (False, oblique)):
+        search = PoseSearch(obs, G, CollisionParams(**{**cp.to_dict(), "prefer_top_down": prefer}),
+                            up=np.array([0.0, 0.0, 1.0]))
+        T, tilt, _ = search.find(contacts.mean(0), np.array([1.0, 0, 0]), oblique, contacts)
+        assert np.allclose(T[:3, 2], want, atol=1e-9), (prefer, T[:3, 2])
 
 
 def test_reach_test_filters_grasps_and_is_named_when_nothing_passes():

@@ -88,8 +88,14 @@ def test_same_seed_same_outcome():
 def test_small_benchmark_and_wilson():
     r = run_benchmark(["box", "random:3"], 2, ["combined"], seed=1, progress=False)
     row = r["summary"][0]
-    assert row["trials"] == 2 and 0 <= row["successes"] <= 2
-    assert row["wilson95"][0] <= row["success_rate"] <= row["wilson95"][1]
+    # the report is the trials it ran: the same outcomes as the trials run one by one
+    alone = [run_trial(name, seed)[0].outcome for name, seed in (("box", 1), ("random:3", 2))]
+    assert [t["outcome"] for t in r["trials"]] == alone
+    assert row["trials"] == 2 and row["successes"] == alone.count("success")
+    assert row["success_rate"] == alone.count("success") / 2
+    assert row["wilson95"] == list(wilson(row["successes"], 2))
+    assert sum(row["failures"].values()) == 2 - row["successes"]
+    assert wilson(0, 10)[0] == 0.0 and wilson(10, 10)[1] == pytest.approx(1.0)
     lo, hi = wilson(90, 100)
     assert lo == pytest.approx(0.825, abs=0.002) and hi == pytest.approx(0.945, abs=0.002)
 
