@@ -18,6 +18,7 @@ log.addHandler(logging.NullHandler())
 REL_TOL = 1e-6          # relative: a variance or length this small against the largest is zero
 UNIT_TOL = 1e-6         # an axis shorter than this after orthogonalising is ill-conditioned
 LENGTH_TOL = 1e-12      # metres: a length (or volume) this small is zero
+SAME_POINT_TOL = 1e-9   # relative to an extent: points this close are the same point
 RIGID_TOL = 1e-6        # how far a rotation may be from orthonormal
 
 

@@ -18,6 +18,7 @@ import numpy as np
 import shapely
 from scipy.spatial import cKDTree
 
+from .._common import LENGTH_TOL, SAME_POINT_TOL
 from ..errors import InvalidCloud
 from .frame import ObjectFrame
 
@@ -81,8 +82,8 @@ def extract_outline(points: np.ndarray, frame: ObjectFrame, *, hull: str = "conc
     # Map every vertex back to the cloud point it came from (exact match in the plane).
     tree = cKDTree(uv)
     dist, idx = tree.query(ring, k=1)
-    scale = max(float(np.ptp(uv, axis=0).max()), 1e-12)
-    if np.any(dist > 1e-9 * scale):
+    scale = max(float(np.ptp(uv, axis=0).max()), LENGTH_TOL)
+    if np.any(dist > SAME_POINT_TOL * scale):
         raise AssertionError("hull vertex is not an input point")  # internal invariant
     if snap_radius is None:
         spacing = np.linalg.norm(np.roll(ring, -1, axis=0) - ring, axis=1)
@@ -92,7 +93,7 @@ def extract_outline(points: np.ndarray, frame: ObjectFrame, *, hull: str = "conc
     for i in idx:
         near = np.asarray(tree.query_ball_point(uv[i], r=snap_radius), dtype=np.int64)
         near = near if len(near) else np.array([i])
-        best = near[depth[near] <= depth[near].min() + 1e-12 * scale]
+        best = near[depth[near] <= depth[near].min() + LENGTH_TOL * scale]
         picked.append(int(i) if i in best else int(best.min()))
     idx = np.asarray(picked, dtype=np.int64)
     _, first = np.unique(idx, return_index=True)

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._common import REL_TOL
 from ..errors import InvalidCloud
 
 
@@ -33,7 +34,7 @@ class ObjectFrame:
         return self.axes[2]
 
 
-def principal_frame(points: np.ndarray, *, rel_tol: float = 1e-6) -> ObjectFrame:
+def principal_frame(points: np.ndarray, *, rel_tol: float = REL_TOL) -> ObjectFrame:
     """PCA of ``points`` : (N, 3) float64, metres.
 
     Axis signs are fixed by the sign of the third moment along each of the two largest axes (so
@@ -65,7 +66,7 @@ def principal_frame(points: np.ndarray, *, rel_tol: float = 1e-6) -> ObjectFrame
     return ObjectFrame(centroid=centroid, axes=axes, variances=evals)
 
 
-def support_frame(points: np.ndarray, up: np.ndarray, *, rel_tol: float = 1e-6) -> ObjectFrame:
+def support_frame(points: np.ndarray, up: np.ndarray, *, rel_tol: float = REL_TOL) -> ObjectFrame:
     """The frame of an object standing on a support plane whose unit normal (pointing to the free
     side) is ``up`` : (3,): the outline plane is parallel to the support, through the centroid, so
     the outline is the object's footprint seen from above and every pair closes horizontally.

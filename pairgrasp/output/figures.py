@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._common import LENGTH_TOL
 from ..method.scoring import combined_score
 from ..reach.gripper import BOX_EDGES, box_corners, gripper_boxes
 
@@ -92,7 +93,7 @@ def plot_plane(path, result, *, k: int | None = None, title: str = "") -> np.nda
     ax.plot(ring[:, 0], ring[:, 1], "-", color=BOUNDARY_COLOR, lw=1.6, zorder=5,
             label=f"{outline.hull} hull ({len(outline)} vertices)")
     n2 = result.boundary_normals @ frame.axes[:2].T
-    n2 /= np.maximum(np.linalg.norm(n2, axis=1, keepdims=True), 1e-12)
+    n2 /= np.maximum(np.linalg.norm(n2, axis=1, keepdims=True), LENGTH_TOL)
     span = float(np.ptp(outline.plane_coords, axis=0).max())
     a, b = outline.plane_coords, outline.plane_coords + 0.04 * span * n2
     for p0, p1 in zip(a, b):

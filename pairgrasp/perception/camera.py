@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._common import RIGID_TOL
 from ..errors import CameraError, CloudFileError
 
 DEPTH_IMAGE_SUFFIXES = (".png", ".npy")
@@ -91,7 +92,7 @@ def _as_int(v, name):
     return int(float(v))
 
 
-def check_rigid_transform(T, *, what: str = "extrinsic", tol: float = 1e-6) -> np.ndarray:
+def check_rigid_transform(T, *, what: str = "extrinsic", tol: float = RIGID_TOL) -> np.ndarray:
     """Validate a 4x4 rigid transform (rotation orthonormal with det +1, last row 0 0 0 1) and
     return it as a float64 array."""
     try:

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .._common import LENGTH_TOL
+
 MARGIN = 0.004        # m along the ray: a hit this much farther than a point sees it free
 LANDING_OFFSETS = (0.002, 0.005, 0.008)   # m outside the contact, along the closing axis
 
@@ -43,7 +45,7 @@ class SeenSpace:
         pts = np.asarray(points, dtype=float)
         d = pts - cam
         r = np.linalg.norm(d, axis=1)
-        ok = r > 1e-9
+        ok = r > LENGTH_TOL
         d, r = d[ok] / r[ok, None], r[ok]
         to_c = np.asarray(around, dtype=float) - cam
         dist = float(np.linalg.norm(to_c))

@@ -29,6 +29,7 @@ CACHE_VERSION = 2
 MESH_SUFFIXES = (".obj", ".stl", ".off", ".ply")
 MODEL_SUFFIXES = tuple(sorted(set(MESH_SUFFIXES + CLOUD_SUFFIXES)))
 MIN_MODEL_POINTS = 50
+RAY_OFFSET = 1e-5           # metres: rays start this far off the surface they leave
 
 
 class ModelDatabaseError(PairgraspError, ValueError):
@@ -100,7 +101,7 @@ def _outer_surface(mesh, pts: np.ndarray) -> np.ndarray:
 
     scene = _raycasting(mesh)
     dirs = _fibonacci_sphere(64)
-    origins = np.repeat(pts, len(dirs), axis=0) + 1e-5 * np.tile(dirs, (len(pts), 1))
+    origins = np.repeat(pts, len(dirs), axis=0) + RAY_OFFSET * np.tile(dirs, (len(pts), 1))
     rays = np.hstack([origins, np.tile(dirs, (len(pts), 1))]).astype(np.float32)
     hit = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().reshape(len(pts), len(dirs))
     outer = pts[np.isinf(hit).any(axis=1)]

@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .._common import UNIT_TOL
 from ..perception.camera import KINECT_V1, Intrinsics
 from .shapes import box
 
@@ -20,7 +21,7 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     z = target - eye
     z /= np.linalg.norm(z)
     x = np.cross(z, up)
-    if np.linalg.norm(x) < 1e-9:
+    if np.linalg.norm(x) < UNIT_TOL:
         x = np.cross(z, [1.0, 0.0, 0.0])
     x /= np.linalg.norm(x)
     y = np.cross(z, x)
