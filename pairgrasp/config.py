@@ -560,9 +560,9 @@ def add_flags(parser, *, skip: tuple = ()) -> None:
         if kind == "bool":
             kw["action"] = argparse.BooleanOptionalAction
         elif kind == "int":
-            kw["type"] = int
+            kw.update(type=int, metavar="N")
         elif kind == "float":
-            kw["type"] = float
+            kw.update(type=float, metavar={"m": "M", "rad": "RAD"}.get(md["unit"], "X"))
         elif kind == "str":
             if md["choices"]:
                 kw["choices"] = md["choices"]
