@@ -56,13 +56,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="write the boundary points and normals into the JSON")
     p.add_argument("--json", metavar="OUT.json", help="write the plan as JSON (schema pairgrasp.plan/1)")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
-    p.add_argument("--all-objects", action="store_true", help="plan on every cluster, a grasp list each")
+    p.add_argument("--all-objects", action="store_true",
+                   help="plan on every object and write each one's own plan into the JSON's "
+                        "objects (with --target best, the default, every object is planned anyway "
+                        "and grasps holds all their grasps, ranked across the scene)")
     p.add_argument("--format", choices=FORMATS,
                    help="also export the grasps: graspnet (GraspNet-1Billion 17-column .npy) or "
                         "poses (4x4 matrices, .npy or .json); needs --export")
     p.add_argument("--export", metavar="FILE", help="where --format writes")
     p.add_argument("--plot", metavar="OUT.png",
-                   help="a figure of the target in its principal plane: outline, normals, top pairs")
+                   help="a figure: for one object its outline plane (outline, normals, top pairs); "
+                        "for a scene of several, the objects from above, each one's best grasp "
+                        "and the order of execution")
     p.add_argument("--html", metavar="OUT.html",
                    help="an interactive 3D page (works offline) of the scene, object and grasps")
     _add_planning_options(p)
@@ -171,43 +176,55 @@ def cmd_plan(args) -> int:
     if bool(args.format) != bool(args.export):
         raise InvalidParameter("--format and --export go together (e.g. --format graspnet --export g.npy)")
     scene, sp, load_ms = run_planner(args, params, all_objects=args.all_objects)
+    ranked = sp.how == "best" and len(sp.objects) > 1
     if not args.quiet:
         print(f"{args.cloud}: {scene.points.shape[0]} input points, mode {sp.mode}, "
-              f"{sp.n_clusters} cluster(s), frame {sp.frame}, "
+              f"{sp.n_clusters} cluster(s), {len(sp.objects)} object(s), frame {sp.frame}, "
               f"{sp.timing_ms['total']:.1f} ms (+{load_ms:.1f} ms loading)")
         for k, o in enumerate(sp.objects):
             tag = " (target)" if k == sp.target and len(sp.objects) > 1 else ""
             if o.result is None:
-                print(f"object {k}{tag}: {o.size} points: no grasp: {o.error}")
+                if o.planned:
+                    print(f"object {k}{tag}: {o.size} points: no grasp: {o.error}")
                 continue
             d = o.result.diagnostics
             print(f"object {k}{tag}: {d['n_points']} points, {d['n_outline_vertices']} outline "
                   f"vertices, {d['n_candidates']} candidate pairs (<= {params.gripper.max_width:.4f} m), "
                   f"strategy {params.scoring.strategy}")
-            print(grasp_table(o.result.grasps))
+            if not ranked:
+                print(grasp_table(o.result.grasps))
+        if ranked:
+            print(grasp_table(sp.grasps, objects=sp.grasp_objects,
+                              scene_scores=sp.ranking.scene_scores,
+                              title="the scene's grasps, best first (clutter ranking: "
+                                    "docs/schema.md)"))
     if args.json:
         write_json(args.json, scene_document(sp, include_boundary=args.include_boundary,
                                              source=str(args.cloud), all_objects=args.all_objects))
         if not args.quiet:
             print(f"wrote {args.json}")
     if args.plot or args.html:
-        from .output.figures import plot_plane
+        from .output.figures import plot_plane, plot_scene
         from .output.page import plan_page
 
-        if args.plot:
-            plot_plane(args.plot, sp.result, title=f"{Path(args.cloud).name}: principal plane, "
+        if args.plot and len(sp.objects) > 1:
+            plot_scene(args.plot, sp, title=f"{Path(args.cloud).name}: {len(sp.objects)} objects, "
+                                            "their best grasps and the order of execution")
+        elif args.plot:
+            plot_plane(args.plot, sp.result, title=f"{Path(args.cloud).name}: outline plane, "
                                                    f"strategy {params.scoring.strategy}")
         if args.html:
             doc = scene_document(sp, include_boundary=True, source=str(args.cloud))
-            plan_page(args.html, doc, cloud=sp.result.cloud, scene=scene.points, gripper=params.gripper,
+            clouds = [o.points for o in sp.objects] if len(sp.objects) > 1 else [sp.result.cloud]
+            plan_page(args.html, doc, clouds=clouds, scene=scene.points, gripper=params.gripper,
                       k=params.top_k)
         if not args.quiet:
             print("wrote " + " and ".join(x for x in (args.plot, args.html) if x))
     if args.export:
         from .output.export import write_export
 
-        write_export(args.export, args.format, sp.result.grasps, params.gripper,
-                     object_id=sp.target)
+        write_export(args.export, args.format, sp.grasps, params.gripper,
+                     object_id=sp.grasp_objects)
         if not args.quiet:
             print(f"wrote {args.export} ({args.format})")
     return 0

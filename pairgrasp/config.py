@@ -33,7 +33,7 @@ NORMAL_SOURCES = ("auto", "cloud", "outline")
 OUTLINE_PLANES = ("support", "principal")
 DENOISE_METHODS = ("statistical", "radius", "both", "none")
 PLANE_MODES = ("auto", "required", "none")
-TARGETS = ("axis", "largest", "point")
+TARGETS = ("best", "axis", "largest", "point")
 COMPLETIONS = ("none", "support")
 SEED_MAX = 2 ** 32 - 1       # numpy's and Open3D's seeds are 32-bit
 
@@ -346,6 +346,13 @@ class SceneParams(_Group):
 
     plane : "auto" removes a support plane if there is one (the default for cloud files),
         "required" fails without one (the default for depth images), "none" skips it.
+    target : "best" (default) plans every object and ranks all their grasps in one list
+        (clutter.py: objects on top and free of neighbours first); "axis", "largest", "point"
+        plan one object.
+    split_touching : objects in contact are one Euclidean cluster; a cluster whose footprint is
+        wider than the gripper's largest pair is split at its concave creases
+        (perception/convexity.py, after LCCP), and within every object a grasp's two contacts
+        must lie on one convex segment.
     complete : "support" extrudes each object's visible points down to the support plane
         before planning; measured worse (67.0% against 80.7%, 109 trials): overhangs extruded
         to the table make false width and false obstacles.
@@ -370,12 +377,19 @@ class SceneParams(_Group):
                                      low_open=True, high=10.0)
     min_cluster_size: int = param(40, "smallest cluster kept", unit="points", low=1, high=10**9)
     max_cluster_size: int = param(1_000_000, "largest cluster kept", unit="points", low=1, high=10**9)
-    target: str = param("axis", "target object: axis (nearest the optical axis), largest, point",
-                        choices=TARGETS)
+    target: str = param("best", "which object's grasps: best (every object's, one ranked list "
+                                "across the scene), or one object: axis (nearest the optical "
+                                "axis), largest, point (nearest target_point)", choices=TARGETS)
     target_point: tuple | None = param(None, "with target = point: X,Y,Z", unit="m", kind="point",
                                        optional=True, low=-1e4, high=1e4)
     complete: str = param("none", "extrude objects to the support plane first (none, support)",
                           choices=COMPLETIONS)
+    split_touching: bool = param(True, "split a cluster wider than the gripper into its convex "
+                                       "segments (touching objects); keep a grasp's contacts on one")
+    patch_size: float = param(0.012, "touching objects: the convexity test's patch size", unit="m",
+                              low=0.001, high=1.0)
+    concavity_tolerance: float = param(0.26, "touching objects: the largest concave bend inside "
+                                             "one object", unit="rad", low=0.0, high=math.pi / 2)
     seed: int = param(0, "seeds RANSAC (plane fit, recognition) and the model sampling", low=0,
                       high=SEED_MAX)
 

@@ -27,17 +27,22 @@ from .perception.scene_input import SceneInput, load_scene, scene_from_cloud, sc
 from .perception.segmentation import (PlaneFit, complete_to_support, crop_to_workspace, denoise,
                                       drop_invalid, euclidean_clusters, remove_support_plane,
                                       select_target, voxel_downsample)
+from .clutter import SceneRanking, rank_scene
+from .perception.convexity import split_touching
 from .perception.visibility import SeenSpace
 from .reach.collision import Obstacles
 
 
 @dataclass(frozen=True)
 class ObjectPlan:
-    """One object of the scene: its cluster and its plan (None with ``error`` when planning failed).
+    """One object of the scene: its points and its plan (None with ``error`` when planning failed
+    or it was not planned).
 
     points : (M, 3) the cluster's points; bbox_min, bbox_max, centroid : (3,), scene frame.
     recognition : with a model database: the match (model, fitness, rmse, coverage, pose
         T_scene_model, centroid and its kind) or why there is none, and every model's scores.
+    cluster : the Euclidean cluster it came from (several objects share one when touching
+        objects were split). planned : False for the objects a one-object target left out.
     """
 
     points: np.ndarray
@@ -47,6 +52,8 @@ class ObjectPlan:
     result: PlanResult | None
     error: str | None = None
     recognition: dict | None = None
+    cluster: int = 0
+    planned: bool = True
 
     @property
     def size(self) -> int:
@@ -57,11 +64,13 @@ class ObjectPlan:
 class ScenePlan:
     """What :func:`plan_scene` found.
 
-    objects : the planned objects (the target alone, or every cluster with all_objects).
-    target : index of the target in ``objects``.
+    objects : every object of the scene, in the same order whatever is planned (an object's
+        index is its place here); with a one-object target only that one is planned.
+    target : index of the target in ``objects`` (with target "best": the object of the best grasp).
     mode : "scene" (support plane removed, clustered), "scene-no-plane", or "segmented".
     stages : one dict per stage: ``stage``, ``points`` kept, ``ms``, and stage details.
-    plane : the support plane fit (None when not fitted). n_clusters : clusters found.
+    plane : the support plane fit (None when not fitted). n_clusters : Euclidean clusters found.
+    ranking : clutter.SceneRanking, every planned object's grasps in one list, best first.
     """
 
     objects: list[ObjectPlan]
@@ -73,11 +82,28 @@ class ScenePlan:
     plane: PlaneFit | None
     n_clusters: int
     timing_ms: dict = field(default_factory=dict)
+    ranking: SceneRanking | None = None
+    how: str = "best"
 
     @property
     def result(self) -> PlanResult:
         """The target object's plan."""
         return self.objects[self.target].result
+
+    @property
+    def grasps(self):
+        """The grasps to execute, best first: with target "best" every object's (scene-ranked;
+        ``ranking.objects`` says whose), else the target's."""
+        if self.how == "best" and self.ranking is not None:
+            return self.ranking.grasps
+        return self.result.grasps
+
+    @property
+    def grasp_objects(self) -> np.ndarray:
+        """(G,) the object index of each of :attr:`grasps`."""
+        if self.how == "best" and self.ranking is not None:
+            return self.ranking.objects
+        return np.full(len(self.result.grasps), self.target)
 
 
 class _Stages:
@@ -100,7 +126,10 @@ class Segmentation:
 
     mode : "scene" (support plane removed, clustered), "scene-no-plane" (clustered without a
         plane), or "segmented" (the cloud is one object).
-    cloud : (M, 3) the points the clusters index, scene frame. clusters : list of index arrays.
+    cloud : (M, 3) the points the objects index, scene frame. clusters : list of index arrays,
+        one per object (touching objects split apart). labels : per object, a convex-segment
+        label per point (a grasp's contacts must share one), or None.
+    parents : per object, its Euclidean cluster. n_clusters : Euclidean clusters.
     valid : (V, 3) every valid point (each one a ray's hit: the free space it shows).
     plane : the support plane fit (None when not fitted). stages : the per-stage rows.
     """
@@ -111,6 +140,9 @@ class Segmentation:
     valid: np.ndarray
     plane: PlaneFit | None
     stages: "_Stages"
+    labels: list | None = None
+    parents: list | None = None
+    n_clusters: int = 1
 
     @property
     def support(self) -> np.ndarray | None:
@@ -156,14 +188,26 @@ def segment(scene: SceneInput, params: PlanParams, *, segmented: bool = False) -
                     std_ratio=sp.sor_std_ratio, radius=sp.radius,
                     min_neighbors=sp.radius_min_neighbors)
     st.add("denoise", len(cloud), method=sp.denoise)
-    clusters = euclidean_clusters(cloud, tolerance=sp.cluster_tolerance,
-                                  min_size=sp.min_cluster_size, max_size=sp.max_cluster_size)
-    st.add("cluster", sum(len(c) for c in clusters), clusters=len(clusters))
+    clusters, n_small = euclidean_clusters(cloud, tolerance=sp.cluster_tolerance,
+                                           min_size=sp.min_cluster_size,
+                                           max_size=sp.max_cluster_size, count_dropped=True)
+    st.add("cluster", sum(len(c) for c in clusters), clusters=len(clusters),
+           dropped_small=n_small)
     if not clusters:
+        what = "no objects above the support plane" if mode == "scene" else "no objects"
         raise SegmentationError(
-            f"no cluster of {sp.min_cluster_size}-{sp.max_cluster_size} points left after "
-            f"filtering (points per stage: {st.summary()})")
-    return Segmentation(mode, cloud, clusters, valid, fit, st)
+            f"{what}: no cluster of {sp.min_cluster_size}-{sp.max_cluster_size} points left "
+            f"after filtering ({n_small} smaller ones dropped; points per stage: {st.summary()})")
+    if not sp.split_touching:
+        return Segmentation(mode, cloud, clusters, valid, fit, st, None, list(range(len(clusters))),
+                            len(clusters))
+    up = fit.plane[:3] if fit is not None and fit.support else None
+    objects, labels, parents, n_split = split_touching(
+        cloud, clusters, scene.camera_position, up, max_width=params.gripper.max_width,
+        min_size=sp.min_cluster_size, patch_size=sp.patch_size,
+        concavity_tolerance=sp.concavity_tolerance)
+    st.add("split", sum(len(c) for c in objects), objects=len(objects), split_clusters=n_split)
+    return Segmentation(mode, cloud, objects, valid, fit, st, labels, parents, len(clusters))
 
 
 def scene_obstacles(scene: SceneInput, seg: Segmentation, params: PlanParams) -> Obstacles | None:
@@ -177,7 +221,10 @@ def scene_obstacles(scene: SceneInput, seg: Segmentation, params: PlanParams) ->
         centre = cloud.mean(axis=0)
         seen = SeenSpace.of(seg.valid, scene.camera_position, centre,
                             float(np.linalg.norm(cloud - centre, axis=1).max()) + 0.05)
-    return Obstacles.of(cloud, seg.support, seen=seen)
+    owner = np.full(len(cloud), -1, dtype=np.int64)
+    for k, idx in enumerate(seg.clusters):
+        owner[idx] = k
+    return Obstacles.of(cloud, seg.support, seen=seen, owner=owner)
 
 
 def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented: bool = False,
@@ -204,29 +251,53 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
         # a single view: its silhouette runs along sides the camera does not see (normals.py)
         params = params.replace(normals={"source": "cloud" if seg.mode == "segmented" else "outline"})
     sp = params.scene
-    target = 0 if len(clusters) == 1 else select_target(
-        clusters, seg.cloud, how=sp.target, camera_position=scene.camera_position,
-        camera_axis=scene.camera_axis, point=sp.target_point)
-    st.add("target", len(clusters[target]), how=sp.target if len(clusters) > 1 else "only")
-    order = list(range(len(clusters))) if all_objects else [target]
+    how = sp.target if len(clusters) > 1 else "only"
+    chosen = None
+    if how not in ("best", "only"):
+        chosen = select_target(clusters, seg.cloud, how=sp.target,
+                               camera_position=scene.camera_position,
+                               camera_axis=scene.camera_axis, point=sp.target_point)
+        st.add("target", len(clusters[chosen]), how=how)
+    plan_all = chosen is None or all_objects
     obstacles = scene_obstacles(scene, seg, params)
     objects = []
-    for c in order:
-        pts_c = seg.cloud[clusters[c]]
-        planned = pts_c
+    for k, idx in enumerate(clusters):
+        pts_k = seg.cloud[idx]
+        if not plan_all and k != chosen:
+            objects.append(_unplanned(pts_k, seg, k, how))
+            continue
+        planned = pts_k
         if seg.support is not None and sp.complete == "support":
-            planned = complete_to_support(pts_c, seg.support, step=max(sp.voxel_size, 0.003))
-        objects.append(plan_object(pts_c, planned, params, obstacles, raise_errors=not all_objects,
-                                   models=models, viewpoint=scene.camera_position, reach=reach))
-    if all_objects and all(o.result is None for o in objects):
+            planned = complete_to_support(pts_k, seg.support, step=max(sp.voxel_size, 0.003))
+        objects.append(plan_object(
+            pts_k, planned, params, None if obstacles is None else obstacles.for_object(k),
+            raise_errors=chosen is not None and not all_objects, models=models,
+            viewpoint=scene.camera_position, reach=reach,
+            labels=None if seg.labels is None else seg.labels[k],
+            cluster=seg.parents[k] if seg.parents is not None else k))
+    ranking = rank_scene([o.result for o in objects], [o.points for o in objects], seg.support,
+                         params.gripper)
+    if plan_all and all(o.result is None for o in objects):
         raise NoGraspFound("no grasp on any of the {} objects: {}".format(
             len(objects), "; ".join(f"object {k}: {o.error}" for k, o in enumerate(objects))))
-    st.add("plan", sum(o.size for o in objects))
+    target = chosen if chosen is not None else int(ranking.objects[0]) if len(ranking) else 0
+    if chosen is None:
+        st.add("target", len(clusters[target]), how=how)
+    st.add("plan", sum(o.size for o in objects if o.planned))
     timing = {r["stage"]: r["ms"] for r in st.rows}
     timing["total"] = 1000.0 * (time.perf_counter() - t0)
-    return ScenePlan(objects=objects, target=order.index(target), frame=scene.frame,
+    return ScenePlan(objects=objects, target=target, frame=scene.frame,
                      camera_position=np.asarray(scene.camera_position, dtype=float), mode=seg.mode,
-                     stages=st.rows, plane=seg.plane, n_clusters=len(clusters), timing_ms=timing)
+                     stages=st.rows, plane=seg.plane, n_clusters=seg.n_clusters, timing_ms=timing,
+                     ranking=ranking, how="best" if chosen is None else how)
+
+
+def _unplanned(points: np.ndarray, seg: Segmentation, k: int, how: str) -> ObjectPlan:
+    finite = finite_rows(points)
+    return ObjectPlan(points=points, bbox_min=finite.min(axis=0), bbox_max=finite.max(axis=0),
+                      centroid=finite.mean(axis=0), result=None, planned=False,
+                      error=f"not planned: --target {how} plans one object",
+                      cluster=seg.parents[k] if seg.parents is not None else k)
 
 
 def recognize_object(points: np.ndarray, models, params: PlanParams, viewpoint):
@@ -252,19 +323,26 @@ def recognize_object(points: np.ndarray, models, params: PlanParams, viewpoint):
 
 
 def plan_object(points: np.ndarray, planned: np.ndarray, params: PlanParams, obstacles, *,
-                raise_errors: bool, models=None, viewpoint=None, reach=None) -> ObjectPlan:
-    """Plan on ``planned`` (the cluster, or its completion, or a recognised model's template);
-    report the cluster ``points``."""
+                raise_errors: bool, models=None, viewpoint=None, reach=None, labels=None,
+                cluster: int = 0) -> ObjectPlan:
+    """Plan on ``planned`` (the object's points, or their completion, or a recognised model's
+    template); report the object's ``points``. ``labels``: a convex-segment label per point of
+    ``planned`` when it is the object's points (a grasp's contacts must share one)."""
     finite = finite_rows(points)
     box = dict(bbox_min=finite.min(axis=0), bbox_max=finite.max(axis=0), centroid=finite.mean(axis=0))
     centroid, record = None, None
+    if labels is not None and len(labels) != len(planned):
+        labels = None
     if models is not None:
         template, centroid, record = recognize_object(finite, models, params, viewpoint)
-        planned = planned if template is None else template
+        if template is not None:
+            planned, labels = template, None
     try:
-        result = plan(planned, params=params, obstacles=obstacles, centroid=centroid, reach=reach)
-        return ObjectPlan(points=points, result=result, recognition=record, **box)
+        result = plan(planned, params=params, obstacles=obstacles, centroid=centroid, reach=reach,
+                      labels=labels)
+        return ObjectPlan(points=points, result=result, recognition=record, cluster=cluster, **box)
     except PairgraspError as exc:
         if raise_errors:
             raise
-        return ObjectPlan(points=points, result=None, error=str(exc), recognition=record, **box)
+        return ObjectPlan(points=points, result=None, error=str(exc), recognition=record,
+                          cluster=cluster, **box)

@@ -239,13 +239,14 @@ def test_reach_test_filters_grasps_and_is_named_when_nothing_passes():
 def test_shallow_fallback_when_nothing_is_free_at_full_depth():
     """An L-bracket lying on its long leg, for the Panda hand: at mid-depth every pair's fingers
     meet the plate or the table; a shallower grasp high on the upright leg is returned instead
-    of none, and said so."""
+    of none, and said so. (This view shows the upright leg's top apart from the plate: with the
+    target nearest the optical axis the plate is planned on alone.)"""
     from pairgrasp.synthetic.shapes import workpiece
 
     scene, _ = tabletop_scene([workpiece("l-bracket")], seed=0)
     T = camera_on_sphere([0, 0, 0.02], 0.6, np.radians(50), 0.5)
     sc = scene_from_depth(scene.render(T, seed=1), KINECT_V1, T)
-    params = PlanParams().replace(gripper={"name": "franka"})
+    params = PlanParams().replace(gripper={"name": "franka"}, scene={"target": "axis"})
     with pytest.raises(NoGraspFound, match="collide with the scene"):
         plan_scene(sc, params.replace(collision={"shallow_fallback": ()}))
     r = plan_scene(sc, params).result
@@ -277,4 +278,6 @@ def test_compiled_box_test_matches_a_plain_numpy_one():
         for lo, hi in boxes:
             inside |= np.all((q >= lo) & (q <= hi), axis=-1)
         far = (np.linalg.norm(pts[None, :, None, :] - contacts[:, None], axis=-1) > 0.02).all(axis=-1)
-        assert np.array_equal(_hits(R, c, pts, boxes, contacts, 0.02), (inside & far).any(axis=1))
+        exempt = rng.random(n) < 0.7          # the others: a neighbour's points, never exempt
+        hit = inside & (far | ~exempt[None])
+        assert np.array_equal(_hits(R, c, pts, boxes, contacts, 0.02, exempt), hit.any(axis=1))

@@ -12,6 +12,7 @@ LAYERS = [
     {"reach"},
     {"method.planner", "method"},
     {"recognition"},
+    {"clutter"},
     {"scene", "camera", "__init__"},
     {"output", "synthetic"},
     {"sim"},

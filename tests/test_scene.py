@@ -72,9 +72,12 @@ def test_largest_and_point_targets_and_all_objects(three_objects):
     scene = scene_from_depth(depth, KINECT_V1, T)
     largest = plan_scene(scene, PlanParams().replace(scene={"target": "largest"}))
     sizes = [o.size for o in plan_scene(scene, all_objects=True).objects]
-    assert largest.objects[0].size == max(sizes)
+    assert largest.objects[largest.target].size == max(sizes)
+    assert [o.planned for o in largest.objects].count(True) == 1      # one object planned
     near = plan_scene(scene, PlanParams().replace(scene={"target": "point", "target_point": (0.15, 0, 0)}))
-    assert np.linalg.norm(near.objects[0].centroid[:2] - placed[2][:2, 3]) < 0.03
+    assert np.linalg.norm(near.objects[near.target].centroid[:2] - placed[2][:2, 3]) < 0.03
+    # the same objects, in the same order, whatever the target
+    assert [o.size for o in near.objects] == sizes == [o.size for o in largest.objects]
     every = plan_scene(scene, all_objects=True)
     assert len(every.objects) == 3
     for o in every.objects:

@@ -58,6 +58,14 @@ class GraspSet:
         return GraspSet(**{f.name: getattr(self, f.name)[item] for f in dataclasses.fields(self)})
 
     @classmethod
+    def concatenate(cls, sets: list["GraspSet"]) -> "GraspSet":
+        """One set of the grasps of ``sets``, in order."""
+        if not sets:
+            return cls.empty()
+        return cls(**{f.name: np.concatenate([getattr(g, f.name) for g in sets])
+                      for f in dataclasses.fields(cls)})
+
+    @classmethod
     def empty(cls) -> "GraspSet":
         shapes = {"indices": (0, 2), "contacts": (0, 2, 3), "normals": (0, 2, 3), "centers": (0, 3),
                   "closing_axes": (0, 3), "approach_axes": (0, 3), "widths": (0,), "thetas": (0, 2),

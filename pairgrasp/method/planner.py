@@ -85,7 +85,8 @@ class PlanResult:
 
 def plan(points, *, max_opening: float | None = None, strategy: str | None = None,
          top_k: int | None = None, viewpoint=None, params: PlanParams | None = None,
-         obstacles: Obstacles | None = None, centroid=None, reach=None) -> PlanResult:
+         obstacles: Obstacles | None = None, centroid=None, reach=None,
+         labels=None) -> PlanResult:
     """Plan parallel-gripper grasps on one object's point cloud (the paper's method).
 
     Parameters
@@ -104,6 +105,8 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     reach : callable, gripper pose T (4, 4), cloud frame -> bool: whether the robot can execute
         it (e.g. its inverse kinematics for the pre-grasp, grasp and lift poses). Approaches it
         rejects are skipped like colliding ones. Only used with the collision check on.
+    labels : (N,) int, a segment label per point (perception/convexity.py): a pair's two contacts
+        must carry the same label (so that a grasp never closes on two touching objects).
 
     Raises
     ------
@@ -117,7 +120,9 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     if params.normals.source == "auto":
         params = params.replace(normals={"source": "cloud"})
     timer = _Timer()
-    pts, diag = _validate(points, params)
+    pts, index, diag = _validate(points, params)
+    if labels is not None:
+        labels = np.asarray(labels).reshape(-1)[index]
     timer.lap("validate")
     frame = _frame(pts, params, obstacles, centroid, diag)
     timer.lap("frame")
@@ -146,8 +151,9 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         obstacles = None
     elif obstacles is None:
         obstacles = Obstacles.of(pts)
+    vertex_labels = None if labels is None else labels[outline.index]
     grasps = _select(frame, outline, normals, scores, params, params.scoring.strategy,
-                     params.top_k, obstacles, diag, pts, reach)
+                     params.top_k, obstacles, diag, pts, reach, labels=vertex_labels)
     cp = params.collision
     extra = tuple(o for o in cp.shallow_fallback if o not in cp.depth_offsets)
     if len(grasps) == 0 and obstacles is not None and extra:
@@ -157,7 +163,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         grasps = _select(frame, outline, normals, scores,
                          params.replace(collision={"depth_offsets": cp.depth_offsets + extra}),
                          params.scoring.strategy, params.top_k, obstacles, diag, pts, reach,
-                         max_checks=MAX_FALLBACK_CHECKS)
+                         max_checks=MAX_FALLBACK_CHECKS, labels=vertex_labels)
     timer.lap("pose")
     timing = dict(timer.ms)
     timing["total"] = float(sum(timing.values()))
@@ -170,8 +176,9 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
                       obstacles=obstacles, cloud=pts, reach=reach)
 
 
-def _validate(points, params: PlanParams) -> tuple[np.ndarray, dict]:
-    """The finite points (M, 3) and the first diagnostics; InvalidCloud when too few are left."""
+def _validate(points, params: PlanParams) -> tuple[np.ndarray, np.ndarray, dict]:
+    """The finite points (M, 3), their rows in the input (M,), and the first diagnostics;
+    InvalidCloud when too few are left."""
     raw = as_points(points)
     finite = finite_points(raw)
     pts = finite.points
@@ -180,8 +187,8 @@ def _validate(points, params: PlanParams) -> tuple[np.ndarray, dict]:
         dropped = f" ({finite.n_dropped} dropped as NaN/inf)" if finite.n_dropped else ""
         raise InvalidCloud(f"too few points: {len(pts)} finite points{dropped}; the outline and "
                            f"normals need at least {need}")
-    return pts, {"n_input_points": int(len(raw)), "n_nonfinite_dropped": finite.n_dropped,
-                 "n_points": int(len(pts))}
+    return pts, finite.index, {"n_input_points": int(len(raw)),
+                               "n_nonfinite_dropped": finite.n_dropped, "n_points": int(len(pts))}
 
 
 def _frame(pts: np.ndarray, params: PlanParams, obstacles, centroid, diag: dict) -> ObjectFrame:
@@ -289,12 +296,14 @@ class _Selected:
 def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: PairScores,
             params: PlanParams, strategy: str, k: int, obstacles: Obstacles | None,
             diag: dict, cloud: np.ndarray, reach=None,
-            max_checks: int = MAX_COLLISION_CHECKS) -> GraspSet:
+            max_checks: int = MAX_COLLISION_CHECKS, labels: np.ndarray | None = None) -> GraspSet:
     """The k best pairs under ``strategy`` that the gripper can reach, as a GraspSet with poses.
 
     Pairs are taken in rank order; with obstacles, each one's approach directions are tried in
     the configured order and the first collision-free one is used; pairs with none are skipped.
     Pairs whose pads would land on ground the camera did not see free come after all the others.
+    labels : (n,) a segment label per outline vertex, or None: pairs across two segments are
+    skipped (two touching objects).
     """
     if strategy not in STRATEGIES:
         raise ValueError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
@@ -307,12 +316,15 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     seen = obstacles.seen if obstacles is not None and cp.unseen_landing < 1.0 else None
     rows: list[_Selected] = []
     unseen: list[_Selected] = []
-    checked = collided = n_checked = 0
+    checked = collided = n_checked = two = 0
     while True:
         best, th_i, th_j, ranking = best_pairs(scores, outline.points, normals, frame.centroid,
                                                strategy, m, **kwargs)
         for r in range(checked, len(best)):
             i, j = scores.pairs[best[r]]
+            if labels is not None and labels[i] != labels[j]:
+                two += 1
+                continue
             contacts = outline.points[[i, j]]
             pose = grasp_poses(contacts[:1], contacts[1:], approach, frame.axes[:2])
             row = _Selected(int(best[r]), th_i[r], th_j[r], ranking[r], 0.0, pose["poses"][0], 0.0)
@@ -344,6 +356,8 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     if seen is not None:
         diag["n_unseen_landing"] = len(unseen)
     diag["n_rejected_collision"] = collided
+    if labels is not None:
+        diag["n_rejected_two_segments"] = two
     return _grasp_set(rows, outline, normals, scores)
 
 

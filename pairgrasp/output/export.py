@@ -22,8 +22,9 @@ GRASPNET_COLUMNS = 17
 FORMATS = ("graspnet", "poses")
 
 
-def to_graspnet(grasps, gripper, *, object_id: int = -1) -> np.ndarray:
-    """(k, 17) GraspNet GraspGroup array of ``grasps`` (a GraspSet)."""
+def to_graspnet(grasps, gripper, *, object_id=-1) -> np.ndarray:
+    """(k, 17) GraspNet GraspGroup array of ``grasps`` (a GraspSet); object_id: one for all, or
+    (k,) one per grasp."""
     k = len(grasps)
     R_ours = grasps.poses[:, :3, :3]
     R_gn = np.stack([R_ours[:, :, 2], R_ours[:, :, 0], R_ours[:, :, 1]], axis=2)
@@ -49,7 +50,7 @@ def poses_from_graspnet(array: np.ndarray) -> np.ndarray:
     return T
 
 
-def write_export(path: str | Path, fmt: str, grasps, gripper, *, object_id: int = -1) -> None:
+def write_export(path: str | Path, fmt: str, grasps, gripper, *, object_id=-1) -> None:
     """Write ``grasps`` as ``fmt`` ("graspnet": .npy; "poses": .npy or .json) to ``path``."""
     path = Path(path)
     if fmt == "graspnet":

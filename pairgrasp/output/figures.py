@@ -122,6 +122,60 @@ def plot_plane(path, result, *, k: int | None = None, title: str = "") -> np.nda
     return np.stack([xy[:, 0], height - xy[:, 1]], axis=1)
 
 
+OBJECT_COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf",
+                 "#bcbd22", "#7f7f7f", "#d62728"]
+
+
+def plot_scene(path, sp, *, title: str = "") -> None:
+    """A clutter frame seen from above (the support plane, or the camera's view without one):
+    every object's points in its own colour, each object's best grasp drawn as its two jaws, and
+    the execution order (1 = grasps[0], the scene's best) at each object's grasp."""
+    plt = _plt()
+    if sp.plane is not None and sp.plane.support:
+        up = np.asarray(sp.plane.plane[:3], dtype=float)
+    else:
+        up = -np.asarray(sp.objects[sp.target].centroid - sp.camera_position, dtype=float)
+    up /= np.linalg.norm(up)
+    a = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(up, a)
+    flat = lambda q: np.column_stack([q @ a, q @ b])  # noqa: E731
+    fig, ax = plt.subplots(figsize=(7.0, 7.0), dpi=110)
+    for k, o in enumerate(sp.objects):
+        col = OBJECT_COLORS[k % len(OBJECT_COLORS)]
+        uv = flat(o.points)
+        ax.scatter(uv[:, 0], uv[:, 1], s=2, c=col, lw=0)
+        cu = flat(o.centroid[None])[0]
+        why = "" if o.result is not None else " (no grasp)" if o.planned else " (not planned)"
+        ax.annotate(f"object {k}{why}", cu, color=col, fontsize=8, xytext=(0, -14),
+                    textcoords="offset points", ha="center")
+    grasps, owners = sp.grasps, sp.grasp_objects
+    seen = {}
+    for r, k in enumerate(owners):          # each object's first (best) grasp: its turn
+        seen.setdefault(int(k), r)
+    for turn, (k, r) in enumerate(sorted(seen.items(), key=lambda kv: kv[1])):
+        col = OBJECT_COLORS[k % len(OBJECT_COLORS)]
+        c = flat(grasps.contacts[r])
+        x = c[1] - c[0]
+        x /= max(np.linalg.norm(x), LENGTH_TOL)
+        y = np.array([-x[1], x[0]]) * 0.011
+        for end, sign in ((c[0], -1.0), (c[1], 1.0)):     # a jaw: a bar across the closing line
+            jaw = np.array([end - y + sign * 0.004 * x, end + y + sign * 0.004 * x])
+            ax.plot(jaw[:, 0], jaw[:, 1], "-", color="black", lw=3)
+        ax.plot(c[:, 0], c[:, 1], "--", color="black", lw=1)
+        ax.annotate(f"{turn + 1}", c.mean(axis=0), fontsize=12, fontweight="bold", color="white",
+                    ha="center", va="center",
+                    bbox=dict(boxstyle="circle,pad=0.2", fc=col, ec="black", lw=1))
+    ax.set_aspect("equal")
+    ax.set_xlabel("across the table [m]")
+    ax.set_ylabel("across the table [m]")
+    ax.set_title(title or f"{len(sp.objects)} objects, their best grasps; numbers: the order "
+                          "of execution", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def plot_compare(path, result, k: int = 5) -> None:
     """The three strategies' top-k side by side, A, B and C as grouped bars (Figs. 11-13)."""
     plt = _plt()

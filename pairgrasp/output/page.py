@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..reach.gripper import BOX_EDGES, box_corners, gripper_boxes
-from .figures import BOUNDARY_COLOR, RANK_COLORS
+from .figures import BOUNDARY_COLOR, OBJECT_COLORS, RANK_COLORS
 
 
 def _gripper_lines(T: np.ndarray, gripper, width: float) -> np.ndarray:
@@ -22,7 +22,7 @@ def _gripper_lines(T: np.ndarray, gripper, width: float) -> np.ndarray:
 
 
 def plan_page(path, doc: dict, *, cloud: np.ndarray | None = None, scene: np.ndarray | None = None,
-              gripper=None, k: int = 5) -> None:
+              gripper=None, k: int = 5, clouds: list | None = None) -> None:
     """A self-contained interactive 3D page (plotly, its JavaScript embedded: works offline) of a
     ``pairgrasp.plan/1`` document: the scene and object points, the boundary, the top-k grasps as
     gripper outlines with their scores on hover, and the scores table below."""
@@ -49,6 +49,10 @@ def plan_page(path, doc: dict, *, cloud: np.ndarray | None = None, scene: np.nda
         pts_trace(scene, "scene", "#bbbbbb", 1)
     if cloud is not None and len(cloud):
         pts_trace(cloud, "object", "#4477aa", 2)
+    for j, c in enumerate(clouds or []):
+        if len(c):
+            pts_trace(np.asarray(c), f"object {j}" if len(clouds) > 1 else "object",
+                      OBJECT_COLORS[j % len(OBJECT_COLORS)] if len(clouds) > 1 else "#4477aa", 2)
     if "boundary" in doc:
         b = np.asarray(doc["boundary"]["points"])
         b = np.vstack([b, b[:1]])
@@ -59,11 +63,17 @@ def plan_page(path, doc: dict, *, cloud: np.ndarray | None = None, scene: np.nda
     if o is not None:
         fig.add_trace(go.Scatter3d(x=[o[0]], y=[o[1]], z=[o[2]], mode="markers", name="centroid",
                                    marker=dict(size=6, color="black", symbol="cross")))
-    rows = doc["grasps"][:k]
+    # the k best, and every other object's best grasp
+    rows, firsts = doc["grasps"][:k], set()
+    for g in doc["grasps"]:
+        if g.get("object", 0) not in firsts:
+            firsts.add(g.get("object", 0))
+            if g not in rows:
+                rows = rows + [g]
     for g in rows[::-1]:
         T = np.asarray(g["pose"])
         lines = _gripper_lines(T, gripper, min(gripper.max_opening, g["width"] + 0.01))
-        hover = (f"rank {g['rank']}<br>score {g['score']:.2f}<br>A {g['score_angle']:.2f}"
+        hover = (f"rank {g['rank']}, object {g.get('object', 0)}<br>score {g['score']:.2f}<br>A {g['score_angle']:.2f}"
                  f"<br>B {g['score_centroid']:.2f}<br>width {g['width']:.4f} m"
                  f"<br>mu required {g.get('mu_required', float('nan')):.3f}")
         col = RANK_COLORS[(g["rank"] - 1) % len(RANK_COLORS)]

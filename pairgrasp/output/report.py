@@ -86,9 +86,16 @@ def _cluster(o) -> dict:
 
 def scene_document(sp, *, include_boundary: bool = False, source: str | None = None,
                    all_objects: bool = False) -> dict:
-    """The ``pairgrasp.plan/1`` document for a scene: the target's plan at the top level (as for
-    a single object), plus ``scene`` (mode, stages with points kept and milliseconds, plane,
-    clusters) and, with all_objects, ``objects``: one entry per cluster."""
+    """The ``pairgrasp.plan/1`` document for a scene.
+
+    ``grasps``: the grasps to execute, best first, each with ``object`` (its index in
+    ``objects``); with target "best" every object's, ranked across the scene (``scene_score``,
+    ``clearance``: clutter.py), else the target's. The target's own plan fills the other top-level
+    keys (as for a single object). ``scene``: mode, stages with points kept and milliseconds,
+    plane, clusters, the target's index and how it was chosen. ``objects`` (with target "best",
+    or with all_objects): one entry per object, its cluster, why it has no grasp, ``covered`` and
+    ``height``; with all_objects also its own plan (object, candidates, grasps, diagnostics).
+    """
     target = sp.objects[sp.target]
     if target.result is not None:
         doc = plan_document(target.result, include_boundary=include_boundary, frame=sp.frame,
@@ -99,30 +106,45 @@ def scene_document(sp, *, include_boundary: bool = False, source: str | None = N
         doc.update(grasps=[], object={"n_points": int(target.size)}, error=target.error,
                    candidates={"count": 0, "max_centroid_distance": 0.0})
         doc.pop("boundary", None)
+    ranked = sp.how == "best" and sp.ranking is not None
+    records = grasp_records(sp.grasps) if (ranked or target.result is not None) else []
+    for k, rec in enumerate(records):
+        rec["object"] = int(sp.grasp_objects[k])
+        if ranked:
+            rec["scene_score"] = float(sp.ranking.scene_scores[k])
+            rec["clearance"] = float(sp.ranking.clearances[k])
+    doc["grasps"] = records
     doc["object"]["cluster"] = _cluster(target)
     if target.recognition is not None:
         doc["object"]["recognition"] = target.recognition
     doc["scene"] = {
         "mode": sp.mode, "frame": sp.frame, "camera_position": _list(sp.camera_position),
-        "n_clusters": sp.n_clusters, "target_index": sp.target,
+        "n_clusters": sp.n_clusters, "n_objects": len(sp.objects), "target_index": sp.target,
+        "target": sp.how,
         "plane": None if sp.plane is None else {
             "coefficients": _list(sp.plane.plane) if np.isfinite(sp.plane.plane).all() else None,
-                                                "support": sp.plane.support,
-                                                "reason": sp.plane.reason,
-                                                "n_inliers": sp.plane.n_inliers},
+            "support": sp.plane.support, "reason": sp.plane.reason,
+            "n_inliers": sp.plane.n_inliers},
         "timing_ms": sp.timing_ms,
     }
     doc["diagnostics"]["stages"] = sp.stages
-    if all_objects:
+    if ranked or all_objects:
         objs = []
         for k, o in enumerate(sp.objects):
-            entry = {"index": k, "target": k == sp.target, "cluster": _cluster(o), "error": o.error,
+            entry = {"index": k, "target": k == sp.target, "cluster": _cluster(o),
+                     "euclidean_cluster": int(o.cluster), "planned": o.planned, "error": o.error,
                      "recognition": o.recognition}
-            if o.result is not None:
+            if sp.ranking is not None:
+                entry["covered"] = float(sp.ranking.covered[k])
+                h = float(sp.ranking.heights[k])
+                entry["height"] = h if np.isfinite(h) else None
+            if all_objects and o.result is not None:
                 sub = plan_document(o.result, include_boundary=include_boundary, frame=sp.frame)
                 for key in ("object", "candidates", "grasps", "diagnostics", "timing_ms", "boundary"):
                     if key in sub:
                         entry[key] = sub[key]
+                for rec in entry["grasps"]:
+                    rec["object"] = k
             objs.append(entry)
         doc["objects"] = objs
     return doc
@@ -140,17 +162,23 @@ def _default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
-def grasp_table(grasps: GraspSet, *, title: str | None = None) -> str:
+def grasp_table(grasps: GraspSet, *, title: str | None = None, objects=None,
+                scene_scores=None) -> str:
     """A ranked text table: pair, theta (rad), A, d (m), B, score, width (m), the friction the
-    grasp needs, and the approach's tilt (rad) from the principal plane's normal."""
+    grasp needs, and the approach's tilt (rad) from the principal plane's normal; with
+    ``objects`` (and ``scene_scores``) also each grasp's object (and scene score) in front."""
     head = f"{'rank':>4}  {'pair':>11}  {'theta_i':>7} {'theta_j':>7}  {'A':>6}  {'d [m]':>7}  " \
            f"{'B':>6}  {'score':>6}  {'width [m]':>9}  {'mu req':>6}  {'tilt':>6}"
+    if objects is not None:
+        head = f"{'obj':>3}  " + (f"{'scene':>6}  " if scene_scores is not None else "") + head
     lines = [title] if title else []
     lines += [head, "-" * len(head)]
     for k in range(len(grasps)):
         i, j = grasps.indices[k]
+        front = "" if objects is None else f"{int(objects[k]):>3}  " + (
+            f"{scene_scores[k]:6.2f}  " if scene_scores is not None else "")
         lines.append(
-            f"{k + 1:>4}  {f'({i}, {j})':>11}  {grasps.thetas[k, 0]:7.4f} {grasps.thetas[k, 1]:7.4f}  "
+            front + f"{k + 1:>4}  {f'({i}, {j})':>11}  {grasps.thetas[k, 0]:7.4f} {grasps.thetas[k, 1]:7.4f}  "
             f"{grasps.score_angle[k]:6.2f}  {grasps.centroid_distances[k]:7.4f}  "
             f"{grasps.score_centroid[k]:6.2f}  {grasps.scores[k]:6.2f}  {grasps.widths[k]:9.4f}  "
             f"{grasps.mu_required[k]:6.3f}  {grasps.approach_tilts[k]:6.2f}"

@@ -168,19 +168,25 @@ def denoise(points: np.ndarray, *, method: str = "statistical", neighbors: int =
 
 # ---------------------------------------------------------------------------- 5. clustering
 def euclidean_clusters(points: np.ndarray, *, tolerance: float = 0.012, min_size: int = 40,
-                       max_size: int = 1_000_000) -> list[np.ndarray]:
+                       max_size: int = 1_000_000, count_dropped: bool = False):
     """Euclidean clustering: connected components of the graph joining points closer than
     ``tolerance`` metres (k-d tree radius query). Returns index arrays, largest first, with
-    min_size <= size <= max_size."""
+    min_size <= size <= max_size (and, with count_dropped, how many smaller ones were dropped)."""
     n = len(points)
     if n == 0:
-        return []
+        return ([], 0) if count_dropped else []
     pairs = cKDTree(points).query_pairs(tolerance, output_type="ndarray")
     graph = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     n_comp, labels = connected_components(graph, directed=False)
     sizes = np.bincount(labels, minlength=n_comp)
     order = np.argsort(-sizes, kind="stable")
-    return [np.flatnonzero(labels == c) for c in order if min_size <= sizes[c] <= max_size]
+    kept = [c for c in order if min_size <= sizes[c] <= max_size]
+    # one pass over the labels, not one per cluster: hundreds of noise clusters stay cheap
+    by_label = np.argsort(labels, kind="stable")
+    starts = np.concatenate([[0], np.cumsum(sizes)])
+    out = [by_label[starts[c]:starts[c + 1]] for c in kept]
+    dropped = int(np.count_nonzero(sizes < min_size))
+    return (out, dropped) if count_dropped else out
 
 
 # ---------------------------------------------------------------------------- completion

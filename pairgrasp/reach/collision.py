@@ -7,6 +7,7 @@ a box corner lies below the support plane (so no approach ever comes from under 
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,23 +26,43 @@ class Obstacles:
     seen : visibility.SeenSpace, what the camera saw to be free (single-view scenes), or None:
         then grasps with more than CollisionParams.unseen_landing of a pad's landing zone unseen
         come after all the others (planner.py).
+    owner : (N,) int64, the object each point belongs to (-1: none known), or None.
+    exempt : (N,) bool, the points that may be exempt near the contacts: the planned object's own
+        (and unowned) points; another object's point is an obstacle even at the contact (a pad
+        must not press into a neighbour). None: every point.
     """
 
     points: np.ndarray
     plane: np.ndarray | None = None
     tree: cKDTree | None = None
     seen: object = None
+    owner: np.ndarray | None = None
+    exempt: np.ndarray | None = None
 
     @classmethod
     def of(cls, points: np.ndarray, plane: np.ndarray | None = None, *,
-           voxel_size: float = 0.003, seen=None) -> "Obstacles":
-        """Obstacles from points, thinned to one per ``voxel_size`` cube (Open3D's voxel grid):
-        a few millimetres are far below the clearance, and the check gets proportionally faster."""
-        pts = np.ascontiguousarray(finite_rows(points))
+           voxel_size: float = 0.003, seen=None, owner: np.ndarray | None = None) -> "Obstacles":
+        """Obstacles from points (with their owners (N,) int, -1 none), thinned to one per
+        ``voxel_size`` cube (Open3D's voxel grid): a few millimetres are far below the
+        clearance, and the check gets proportionally faster."""
+        raw = np.asarray(points, dtype=np.float64)
+        ok = np.isfinite(raw).all(axis=1)
+        pts = np.ascontiguousarray(raw[ok])
+        own = None if owner is None else np.asarray(owner, dtype=np.int64)[ok]
         if len(pts) > 2000:
-            pts = voxel_downsample(pts, voxel_size)
+            thin = voxel_downsample(pts, voxel_size)
+            if own is not None:       # each voxel's point takes the owner of its nearest input point
+                own = own[cKDTree(pts).query(thin, k=1)[1]]
+            pts = thin
         return cls(points=pts, plane=None if plane is None else np.asarray(plane, dtype=float),
-                   tree=cKDTree(pts) if len(pts) else None, seen=seen)
+                   tree=cKDTree(pts) if len(pts) else None, seen=seen, owner=own)
+
+    def for_object(self, k: int) -> "Obstacles":
+        """The same obstacles for planning object ``k``: only its own (and unowned) points are
+        exempt near its contacts."""
+        if self.owner is None:
+            return self
+        return dataclasses.replace(self, exempt=(self.owner == k) | (self.owner < 0))
 
 
 def tilted_approaches(closing: np.ndarray, approach: np.ndarray, tilts) -> np.ndarray:
@@ -102,10 +123,13 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
         reach = float(np.linalg.norm(corners, axis=1).max() + np.linalg.norm(c - mid, axis=1).max())
         idx = obstacles.tree.query_ball_point(mid, reach)
         if idx:
-            pts = obstacles.points[np.asarray(idx)]
+            idx = np.asarray(idx)
+            pts = obstacles.points[idx]
+            exempt = np.ones(len(idx), dtype=np.bool_) if obstacles.exempt is None else \
+                np.ascontiguousarray(obstacles.exempt[idx])
             where = np.flatnonzero(free)
             free[where[_hits(R[where], c[where], pts, boxes, contacts[where],
-                             float(contact_radius))]] = False
+                             float(contact_radius), exempt)]] = False
             if sweep_tolerance is not None and free.any():
                 fw = where[free[where]]
                 q = np.einsum("fji,fnj->fni", R[fw], pts[None, :, :] - c[fw, None, :])  # R^T (p - c)
@@ -127,10 +151,10 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
 
 
 @numba.njit(cache=True, parallel=True)
-def _hits(R, c, pts, boxes, contacts, contact_radius):
+def _hits(R, c, pts, boxes, contacts, contact_radius, exempt):
     """(f,) bool: pose f (rotation R[f], origin c[f]) has a point of ``pts`` inside one of the
-    ``boxes`` (gripper frame) that is not within contact_radius of its contacts[f]. Each pose
-    stops at its first such point."""
+    ``boxes`` (gripper frame) that is not an ``exempt`` point within contact_radius of its
+    contacts[f]. Each pose stops at its first such point."""
     f_n, n_n, b_n = R.shape[0], pts.shape[0], boxes.shape[0]
     out = np.zeros(f_n, dtype=np.bool_)
     r2 = contact_radius * contact_radius
@@ -149,7 +173,7 @@ def _hits(R, c, pts, boxes, contacts, contact_radius):
             if not inside:
                 continue
             near = False
-            for k in range(2):
+            for k in range(2 if exempt[n] else 0):
                 dx = pts[n, 0] - contacts[f, k, 0]
                 dy = pts[n, 1] - contacts[f, k, 1]
                 dz = pts[n, 2] - contacts[f, k, 2]

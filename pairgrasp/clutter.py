@@ -1,0 +1,128 @@
+"""Clutter: one ranked grasp list across the objects of a scene, in the order a person clearing a
+pile would take them: objects on top and free of their neighbours first.
+
+Each object gets (support plane known; scene frame, metres):
+
+- ``covered``: the fraction of its points that have a point of another object above them
+  (within ``COVER_RADIUS`` across the table, more than ``COVER_HEIGHT`` higher): an object
+  under another is taken after it, since lifting it would drag the other along;
+- ``height``: its highest point above the table.
+
+Each grasp gets ``clearance``: the distance from its two fingers (open, at the grasp pose) to the
+nearest point of any other object, capped at ``CLEARANCE_CAP``: a grasp with room around its
+fingers tolerates pose error without touching a neighbour.
+
+The scene score of a grasp is
+
+    scene_score = score + CLEARANCE_WEIGHT * min(clearance, CLEARANCE_CAP) / CLEARANCE_CAP
+                  - COVERED_WEIGHT * covered
+
+with ``score`` the strategy's (C, A or B, 0-100): the paper's ranking within an object is kept,
+and between objects a fully covered one loses COVERED_WEIGHT points, a grasp with no room at all
+CLEARANCE_WEIGHT. Ties keep the objects' order.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .method.grasps import GraspSet
+from .reach.gripper import gripper_boxes
+
+COVER_RADIUS = 0.01        # m, across the table
+COVER_HEIGHT = 0.01        # m, above
+CLEARANCE_CAP = 0.02       # m
+CLEARANCE_WEIGHT = 10.0    # score points for a grasp with CLEARANCE_CAP of room or more
+COVERED_WEIGHT = 50.0      # score points an object loses when another lies over all of it
+
+
+@dataclass(frozen=True)
+class SceneRanking:
+    """The scene's grasps, best first: ``grasps`` (all objects'), ``objects`` (G,) the object of
+    each, ``scene_scores`` (G,), ``clearances`` (G,) metres; per object ``covered`` (K,) and
+    ``heights`` (K,) metres (NaN without a support plane)."""
+
+    grasps: GraspSet
+    objects: np.ndarray
+    scene_scores: np.ndarray
+    clearances: np.ndarray
+    covered: np.ndarray
+    heights: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.grasps)
+
+
+def object_layers(clouds: list[np.ndarray], plane: np.ndarray | None):
+    """(covered (K,), heights (K,)) of each object's points (see the module docstring)."""
+    k = len(clouds)
+    if plane is None or k == 0:
+        return np.zeros(k), np.full(k, np.nan)
+    n = np.asarray(plane[:3], dtype=float)
+    scale = np.linalg.norm(n)
+    n, d = n / scale, float(plane[3]) / scale
+    a = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(n, a)
+    flat = [np.column_stack([c @ a, c @ b]) for c in clouds]
+    height = [c @ n + d for c in clouds]
+    covered = np.zeros(k)
+    for i in range(k):
+        others = [j for j in range(k) if j != i]
+        if not others or not len(clouds[i]):
+            continue
+        uv = np.vstack([flat[j] for j in others])
+        h = np.concatenate([height[j] for j in others])
+        near = cKDTree(uv).query_ball_point(flat[i], COVER_RADIUS)
+        top = np.array([h[js].max() if js else -np.inf for js in near])
+        covered[i] = float(np.mean(top > height[i] + COVER_HEIGHT))
+    return covered, np.array([h.max() if len(h) else np.nan for h in height])
+
+
+def finger_clearance(poses: np.ndarray, widths: np.ndarray, gripper, others: np.ndarray) -> np.ndarray:
+    """(G,) distance (metres, capped at CLEARANCE_CAP) from the fingers of each grasp pose
+    (G, 4, 4), opened to its width + 2 x CLEARANCE_CAP (at most the gripper's opening), to the
+    nearest of ``others`` (M, 3)."""
+    if len(others) == 0 or len(poses) == 0:
+        return np.full(len(poses), CLEARANCE_CAP)
+    tree = cKDTree(others)
+    # points on the two finger boxes: a 3 x 3 x 5 grid on each
+    s = np.linspace(0.0, 1.0, 3)
+    t = np.linspace(0.0, 1.0, 5)
+    grid = np.array([[x, y, z] for x in s for y in s for z in t])
+    out = np.empty(len(poses))
+    for g, (T, w) in enumerate(zip(poses, widths)):
+        opening = min(gripper.max_opening, float(w) + 2 * CLEARANCE_CAP)
+        fingers = gripper_boxes(gripper, opening)[:2]
+        pts = np.concatenate([lo + grid * (hi - lo) for lo, hi in fingers])
+        world = pts @ T[:3, :3].T + T[:3, 3]
+        out[g] = min(float(tree.query(world, k=1)[0].min()), CLEARANCE_CAP)
+    return out
+
+
+def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None, gripper) -> SceneRanking:
+    """The grasps of every planned object (``results``: PlanResult or None per object; ``clouds``:
+    each object's points) in one list, best first by scene score."""
+    covered, heights = object_layers(clouds, plane)
+    sets, owners, clear = [], [], []
+    for k, r in enumerate(results):
+        if r is None or len(r.grasps) == 0:
+            continue
+        others = [c for j, c in enumerate(clouds) if j != k and len(c)]
+        others = np.vstack(others) if others else np.zeros((0, 3))
+        sets.append(r.grasps)
+        owners.append(np.full(len(r.grasps), k))
+        clear.append(finger_clearance(r.grasps.poses, r.grasps.widths, gripper, others))
+    if not sets:
+        empty = np.zeros(0)
+        return SceneRanking(GraspSet.empty(), np.zeros(0, dtype=np.int64), empty, empty, covered,
+                            heights)
+    grasps = GraspSet.concatenate(sets)
+    owners = np.concatenate(owners)
+    clear = np.concatenate(clear)
+    scene = (grasps.scores + CLEARANCE_WEIGHT * np.minimum(clear, CLEARANCE_CAP) / CLEARANCE_CAP
+             - COVERED_WEIGHT * covered[owners])
+    order = np.lexsort((np.arange(len(scene)), -scene))
+    return SceneRanking(grasps[order], owners[order], scene[order], clear[order], covered, heights)

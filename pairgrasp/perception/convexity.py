@@ -1,0 +1,214 @@
+"""Touching objects told apart: locally convex connected patches (after LCCP, Stein et al., CVPR
+2014, simplified).
+
+Objects in contact come out of Euclidean clustering as one cluster. Where two objects meet, the
+visible surface folds inward (a concave crease: the floor of one against the wall of the other);
+a single object's own edges fold outward (convex). The cluster's points are grouped into small
+patches (the points of one voxel of ``patch_size`` whose normals fall in one of NORMAL_BINS directions, so
+that no patch straddles a crease), each with a centroid and a normal (the mean of Open3D's
+PCA point normals, turned toward the camera). Neighbouring patches (points of both within
+``link`` metres) are joined when their connection is convex, or concave by less than
+``concavity_tolerance`` (noise, gently curved faces). The connected components of that graph
+(SciPy) are the segments; a segment smaller than ``min_size`` points is merged into the
+neighbour it shares the most links with, so that small concave details (a handle's root, a
+ridge) do not become objects of their own.
+
+The convexity test of two patches a, b with centroids c_a, c_b and unit normals n_a, n_b:
+the connection is convex when (n_a - n_b) . (c_a - c_b) > 0 (the normals open away from each
+other); otherwise it is flat or concave, and joins only when both its bend (the angle between
+n_a and n_b) and its step (the angle of c_a - c_b out of either patch's tangent plane) are
+within the tolerance: two parallel faces a few millimetres apart are two objects. A convex
+connection must also pass LCCP's sanity criterion (``_sane``).
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from .._common import to_pcd
+
+
+def _fibonacci_sphere(n: int) -> np.ndarray:
+    k = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * k / n
+    phi = np.pi * (1.0 + 5 ** 0.5) * k
+    r = np.sqrt(1.0 - z ** 2)
+    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+
+
+NORMAL_BINS = 40                      # directions about 35 degrees apart
+MIN_PATCH = 5                         # points: a patch whose normal can be trusted
+_DIRECTIONS = _fibonacci_sphere(NORMAL_BINS)
+
+
+def point_normals(points: np.ndarray, camera_position: np.ndarray, *, radius: float) -> np.ndarray:
+    """(N, 3) unit PCA normals (Open3D, within ``radius`` metres, at most 30 neighbours), each
+    turned toward the camera at ``camera_position`` (3,)."""
+    from .._common import o3d
+
+    pcd = to_pcd(points)
+    pcd.estimate_normals(o3d.geometry.KDTreeSearchParamHybrid(radius=radius, max_nn=30))
+    n = np.asarray(pcd.normals).copy()
+    flip = np.einsum("ij,ij->i", n, np.asarray(camera_position, dtype=float) - points) < 0
+    n[flip] *= -1.0
+    return n
+
+
+def convex_segments(points: np.ndarray, camera_position: np.ndarray, *, patch_size: float = 0.012,
+                    link: float | None = None, normal_radius: float | None = None,
+                    concavity_tolerance: float = np.radians(15.0), min_size: int = 40) -> np.ndarray:
+    """Segment labels (N,) int64, 0..S-1 (largest segment first), of one cluster's points.
+
+    points : (N, 3) float64, metres, scene frame; camera_position : (3,) the same frame.
+    patch_size : the patches' voxel edge; link : how close points of two patches must come for
+    the patches to be neighbours (default 0.6 patch_size); normal_radius : the point normals'
+    neighbourhood (default link); concavity_tolerance : radians, the
+    largest concave bend still inside one object; min_size : points, the smallest segment kept
+    apart.
+    """
+    n = len(points)
+    if n < 2 * min_size:
+        return np.zeros(n, dtype=np.int64)
+    link = 0.6 * patch_size if link is None else link
+    normals = point_normals(points, camera_position, radius=normal_radius or link)
+    # a patch: the points of one voxel whose normals point the same way (one of NORMAL_BINS
+    # directions), so that no patch straddles the crease where two objects meet
+    keys = np.floor((points - points.min(axis=0)) / patch_size).astype(np.int64)
+    bins = np.argmax(normals @ _DIRECTIONS.T, axis=1)
+    _, patch = np.unique(np.column_stack([keys, bins]), axis=0, return_inverse=True)
+    patch = patch.ravel()
+    # patches of a few points have unreliable normals and would bridge objects: their points
+    # join the patch of their nearest point in a patch of at least MIN_PATCH points
+    sizes = np.bincount(patch)
+    big = sizes[patch] >= MIN_PATCH
+    if not big.any():
+        return np.zeros(n, dtype=np.int64)
+    if not big.all():
+        _, near = cKDTree(points[big]).query(points[~big], k=1)
+        patch[~big] = patch[big][near]
+    _, patch = np.unique(patch, return_inverse=True)
+    patch = patch.ravel()
+    m = int(patch.max()) + 1
+    count = np.bincount(patch, minlength=m).astype(float)
+    centroid = np.stack([np.bincount(patch, points[:, k], m) for k in range(3)], axis=1) / count[:, None]
+    normal = np.stack([np.bincount(patch, normals[:, k] * big, m) for k in range(3)], axis=1)
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+    # neighbouring patches: some point of one within ``link`` of some point of the other
+    pairs = cKDTree(points).query_pairs(link, output_type="ndarray")
+    a, b = patch[pairs[:, 0]], patch[pairs[:, 1]]
+    keep = a != b
+    a, b = np.minimum(a[keep], b[keep]), np.maximum(a[keep], b[keep])
+    edges, links = np.unique(np.stack([a, b], axis=1), axis=0, return_counts=True)
+    if len(edges) == 0:
+        return np.zeros(n, dtype=np.int64)
+    na, nb = normal[edges[:, 0]], normal[edges[:, 1]]
+    d = centroid[edges[:, 0]] - centroid[edges[:, 1]]
+    convex = np.einsum("ij,ij->i", na - nb, d) > 0
+    bend = np.arccos(np.clip(np.einsum("ij,ij->i", na, nb), -1.0, 1.0))
+    # a flat or concave connection is one surface only when it also does not step out of the
+    # patches' tangent planes (two parallel faces a few millimetres apart are two objects)
+    du = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+    step = np.maximum(np.abs(np.einsum("ij,ij->i", na, du)), np.abs(np.einsum("ij,ij->i", nb, du)))
+    joined = (convex & _sane(na, nb, du, bend)) | (
+        (bend <= concavity_tolerance) & (step <= np.sin(concavity_tolerance)))
+    e = edges[joined]
+    graph = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(m, m))
+    _, seg_of_patch = connected_components(graph, directed=False)
+    seg_of_patch = _merge_small(seg_of_patch, edges, links, count, min_size)
+    labels = seg_of_patch[patch]
+    # 0..S-1, largest first
+    uniq, inv, sizes = np.unique(labels, return_inverse=True, return_counts=True)
+    rank = np.empty(len(uniq), dtype=np.int64)
+    rank[np.argsort(-sizes, kind="stable")] = np.arange(len(uniq))
+    return rank[inv.ravel()]
+
+
+def _sane(na: np.ndarray, nb: np.ndarray, du: np.ndarray, bend: np.ndarray) -> np.ndarray:
+    """LCCP's sanity criterion: a convex connection whose direction ``du`` runs nearly along the
+    line where the two patches' planes meet (n_a x n_b) is singular (two surfaces that only touch
+    at a corner, as where a box's front face passes under another box's top) and is no link.
+    The allowed angle to that line grows with the bend: 60 deg / (1 + exp(-0.25 (bend - 25 deg)))."""
+    s = np.cross(na, nb)
+    s_norm = np.linalg.norm(s, axis=1)
+    cos = np.abs(np.einsum("ij,ij->i", s, du)) / np.maximum(s_norm, 1e-12)
+    theta = np.degrees(np.arccos(np.clip(cos, 0.0, 1.0)))     # 0..90: angle between du and the line
+    limit = 60.0 / (1.0 + np.exp(-0.25 * (np.degrees(bend) - 25.0)))
+    return (s_norm < 1e-6) | (theta >= limit)
+
+
+def _merge_small(seg: np.ndarray, edges: np.ndarray, links: np.ndarray, count: np.ndarray,
+                 min_size: int) -> np.ndarray:
+    """Merge every segment (of patches) smaller than min_size points into the neighbouring
+    segment it shares the most point links with, smallest first, until none is left that has a
+    neighbour."""
+    seg = seg.copy()
+    while True:
+        sizes = np.bincount(seg, weights=count)
+        small = [s for s in np.argsort(sizes, kind="stable") if 0 < sizes[s] < min_size]
+        merged = False
+        for s in small:
+            sa, sb = seg[edges[:, 0]], seg[edges[:, 1]]
+            touch = (sa == s) ^ (sb == s)
+            if not touch.any():
+                continue
+            other = np.where(sa[touch] == s, sb[touch], sa[touch])
+            strength = np.bincount(other, weights=links[touch])
+            seg[seg == s] = int(np.argmax(strength))
+            merged = True
+            break
+        if not merged:
+            return seg
+
+
+def footprint_width(points: np.ndarray, up: np.ndarray) -> float:
+    """The smallest width (metres) of the points' footprint on the plane normal to ``up`` (3,):
+    rotating calipers on the convex hull of the projected points."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    up = np.asarray(up, dtype=float) / np.linalg.norm(up)
+    a = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    uv = np.column_stack([points @ a, points @ np.cross(up, a)])
+    try:
+        hull = uv[ConvexHull(uv).vertices]
+    except (QhullError, ValueError):
+        return 0.0
+    edge = np.roll(hull, -1, axis=0) - hull
+    normal = np.column_stack([-edge[:, 1], edge[:, 0]])
+    normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
+    depth = np.einsum("ekd,ed->ek", hull[None, :, :] - hull[:, None, :], normal)  # (edge, vertex)
+    return float(np.abs(depth).max(axis=1).min())
+
+
+def split_touching(points: np.ndarray, clusters: list[np.ndarray], camera_position: np.ndarray,
+                   up: np.ndarray | None, *, max_width: float, min_size: int,
+                   patch_size: float = 0.012, concavity_tolerance: float = np.radians(15.0)):
+    """Objects from Euclidean clusters: a cluster whose footprint is wider than ``max_width``
+    (no parallel gripper could take it whole) is split into its convex segments when it has more
+    than one; every object keeps the segment label of each of its points, so that a grasp's two
+    contacts can be kept on one segment.
+
+    points : (N, 3) the clusters' cloud; clusters : index arrays into it; up : the support
+    plane's normal (3,), or None (then nothing is split). Returns (objects, labels, parents,
+    n_split): index arrays, (len(object),) int labels, the cluster each object came from, and
+    how many clusters were split.
+    """
+    objects, labels, parents, n_split = [], [], [], 0
+    for c, idx in enumerate(clusters):
+        lab = convex_segments(points[idx], camera_position, patch_size=patch_size,
+                              concavity_tolerance=concavity_tolerance, min_size=min_size)
+        if up is not None and lab.max() > 0 and footprint_width(points[idx], up) > max_width:
+            n_split += 1
+            for s in range(int(lab.max()) + 1):
+                part = idx[lab == s]
+                if len(part) >= min_size:
+                    objects.append(part)
+                    labels.append(np.zeros(len(part), dtype=np.int64))
+                    parents.append(c)
+            continue
+        objects.append(idx)
+        labels.append(lab)
+        parents.append(c)
+    return objects, labels, parents, n_split
