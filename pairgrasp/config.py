@@ -262,6 +262,11 @@ class CollisionParams(_Group):
                                     unit="m", low=-0.2, high=0.0, high_open=True, kind="floats")
     unseen_landing: float = param(0.5, "largest unseen fraction of a pad's landing zone before a "
                                        "pair is ranked last (1 = off)", low=0.0, high=1.0)
+    max_pairs: int = param(400, "pairs, best first, whose approaches are checked before an object "
+                                "has no grasp (the shallow fallback checks a quarter of it)",
+                           low=1, high=10**6)
+    scene_max_pairs: int = param(60, "the same, for each object when a scene's objects are all "
+                                     "planned (target best)", low=1, high=10**6)
 
 
 @dataclass(frozen=True)
@@ -349,10 +354,10 @@ class SceneParams(_Group):
     target : "best" (default) plans every object and ranks all their grasps in one list
         (clutter.py: objects on top and free of neighbours first); "axis", "largest", "point"
         plan one object.
-    split_touching : objects in contact are one Euclidean cluster; a cluster whose footprint is
-        wider than the gripper's largest pair is split at its concave creases
-        (perception/convexity.py, after LCCP), and within every object a grasp's two contacts
-        must lie on one convex segment.
+    split_touching : objects in contact are one Euclidean cluster; a cluster wider than the
+        gripper's largest pair is cut at its concave creases (perception/convexity.py, after
+        LCCP) and the parts whose boundary says they are one object, or that together still fit
+        the gripper, are merged back; in every object a grasp's two contacts lie on one part.
     complete : "support" extrudes each object's visible points down to the support plane
         before planning; measured worse (67.0% against 80.7%, 109 trials): overhangs extruded
         to the table make false width and false obstacles.
@@ -384,8 +389,8 @@ class SceneParams(_Group):
                                        optional=True, low=-1e4, high=1e4)
     complete: str = param("none", "extrude objects to the support plane first (none, support)",
                           choices=COMPLETIONS)
-    split_touching: bool = param(True, "split a cluster wider than the gripper into its convex "
-                                       "segments (touching objects); keep a grasp's contacts on one")
+    split_touching: bool = param(True, "tell touching objects apart: cut clusters wider than the "
+                                       "gripper at concave creases; a grasp's contacts on one part")
     patch_size: float = param(0.012, "touching objects: the convexity test's patch size", unit="m",
                               low=0.001, high=1.0)
     concavity_tolerance: float = param(0.26, "touching objects: the largest concave bend inside "

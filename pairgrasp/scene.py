@@ -199,15 +199,19 @@ def segment(scene: SceneInput, params: PlanParams, *, segmented: bool = False) -
             f"{what}: no cluster of {sp.min_cluster_size}-{sp.max_cluster_size} points left "
             f"after filtering ({n_small} smaller ones dropped; points per stage: {st.summary()})")
     if not sp.split_touching:
-        return Segmentation(mode, cloud, clusters, valid, fit, st, None, list(range(len(clusters))),
-                            len(clusters))
-    up = fit.plane[:3] if fit is not None and fit.support else None
+        return Segmentation(mode, cloud, clusters, valid, fit, st, None,
+                            list(range(len(clusters))), len(clusters))
     objects, labels, parents, n_split = split_touching(
-        cloud, clusters, scene.camera_position, up, max_width=params.gripper.max_width,
+        cloud, clusters, scene.camera_position, seg_up(fit), max_width=params.gripper.max_width,
         min_size=sp.min_cluster_size, patch_size=sp.patch_size,
         concavity_tolerance=sp.concavity_tolerance)
     st.add("split", sum(len(c) for c in objects), objects=len(objects), split_clusters=n_split)
     return Segmentation(mode, cloud, objects, valid, fit, st, labels, parents, len(clusters))
+
+
+def seg_up(fit: PlaneFit | None) -> np.ndarray | None:
+    """The support plane's normal, or None."""
+    return fit.plane[:3] if fit is not None and fit.support else None
 
 
 def scene_obstacles(scene: SceneInput, seg: Segmentation, params: PlanParams) -> Obstacles | None:
@@ -260,6 +264,9 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
         st.add("target", len(clusters[chosen]), how=how)
     plan_all = chosen is None or all_objects
     obstacles = scene_obstacles(scene, seg, params)
+    if plan_all and len(clusters) > 1:
+        # every object is planned: each gets a shorter search (the scene's list has the others)
+        params = params.replace(collision={"max_pairs": params.collision.scene_max_pairs})
     objects = []
     for k, idx in enumerate(clusters):
         pts_k = seg.cloud[idx]

@@ -153,7 +153,8 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         obstacles = Obstacles.of(pts)
     vertex_labels = None if labels is None else labels[outline.index]
     grasps = _select(frame, outline, normals, scores, params, params.scoring.strategy,
-                     params.top_k, obstacles, diag, pts, reach, labels=vertex_labels)
+                     params.top_k, obstacles, diag, pts, reach, labels=vertex_labels,
+                     max_checks=params.collision.max_pairs)
     cp = params.collision
     extra = tuple(o for o in cp.shallow_fallback if o not in cp.depth_offsets)
     if len(grasps) == 0 and obstacles is not None and extra:
@@ -163,7 +164,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         grasps = _select(frame, outline, normals, scores,
                          params.replace(collision={"depth_offsets": cp.depth_offsets + extra}),
                          params.scoring.strategy, params.top_k, obstacles, diag, pts, reach,
-                         max_checks=MAX_FALLBACK_CHECKS, labels=vertex_labels)
+                         max_checks=max(1, params.collision.max_pairs // 4), labels=vertex_labels)
     timer.lap("pose")
     timing = dict(timer.ms)
     timing["total"] = float(sum(timing.values()))
@@ -276,7 +277,6 @@ def _merge(params: PlanParams, max_opening, strategy, top_k, viewpoint) -> PlanP
 
 
 MAX_COLLISION_CHECKS = 400
-MAX_FALLBACK_CHECKS = 100   # pairs the shallow fallback re-checks: a rescue, not a second search
 
 
 @dataclass(frozen=True)
@@ -312,6 +312,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     kwargs = dict(weight_angle=sc.weight_angle, weight_centroid=sc.weight_centroid,
                   max_contact_angle=sc.contact_angle_limit)
     m = k if obstacles is None else min(max(4 * k, 40), max_checks)
+    m = max(m, 1)
     search = None if obstacles is None else _pose_search(obstacles, params, cloud, reach)
     seen = obstacles.seen if obstacles is not None and cp.unseen_landing < 1.0 else None
     rows: list[_Selected] = []

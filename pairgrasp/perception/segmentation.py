@@ -106,6 +106,10 @@ def remove_support_plane(points: np.ndarray, viewpoint, *, distance: float = 0.0
         support, reason = _looks_like_support(points, plane, inl, above, min_above, seed)
     n_in = int(inl.sum())
     fit = PlaneFit(plane=plane, n_inliers=n_in, support=support, reason=reason)
+    if not support and len(points) >= 1000 and n_in >= 0.9 * len(points) and above.sum() < min_above:
+        # nearly everything on one plane, next to nothing above it: a table with nothing on it
+        raise SegmentationError(f"no objects above the support plane: {int(above.sum())} of "
+                                f"{len(points)} points lie above it ({n_in} on it)")
     if not support:
         if required:
             raise SegmentationError(

@@ -38,6 +38,7 @@ class Obstacles:
     seen: object = None
     owner: np.ndarray | None = None
     exempt: np.ndarray | None = None
+    local: bool = False
 
     @classmethod
     def of(cls, points: np.ndarray, plane: np.ndarray | None = None, *,
@@ -56,6 +57,17 @@ class Obstacles:
             pts = thin
         return cls(points=pts, plane=None if plane is None else np.asarray(plane, dtype=float),
                    tree=cKDTree(pts) if len(pts) else None, seen=seen, owner=own)
+
+    def near(self, center: np.ndarray, radius: float) -> "Obstacles":
+        """The obstacles within ``radius`` of ``center`` only, checked without a k-d tree query:
+        what every pose of one contact pair can reach (``local``)."""
+        if self.tree is None:
+            return self
+        idx = np.asarray(self.tree.query_ball_point(center, radius), dtype=np.int64)
+        return dataclasses.replace(
+            self, points=np.ascontiguousarray(self.points[idx]), tree=None, owner=None,
+            exempt=None if self.exempt is None else np.ascontiguousarray(self.exempt[idx]),
+            local=True)
 
     def for_object(self, k: int) -> "Obstacles":
         """The same obstacles for planning object ``k``: only its own (and unowned) points are
@@ -118,39 +130,78 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
         world = np.einsum("tij,kj->tki", R, corners) + c[:, None, :]
         height = world @ obstacles.plane[:3] + obstacles.plane[3]
         free &= (height >= 0).all(axis=1)
-    if obstacles.tree is not None and free.any():
-        mid = c.mean(axis=0)
-        reach = float(np.linalg.norm(corners, axis=1).max() + np.linalg.norm(c - mid, axis=1).max())
-        idx = obstacles.tree.query_ball_point(mid, reach)
-        if idx:
-            idx = np.asarray(idx)
-            pts = obstacles.points[idx]
+    if (obstacles.tree is not None or (obstacles.local and len(obstacles.points))) and free.any():
+        if obstacles.local:
+            idx = np.arange(len(obstacles.points))
+        else:
+            mid = c.mean(axis=0)
+            reach = float(np.linalg.norm(corners, axis=1).max() + np.linalg.norm(c - mid, axis=1).max())
+            idx = np.asarray(obstacles.tree.query_ball_point(mid, reach), dtype=np.int64)
+        if len(idx):
+            pts = obstacles.points if obstacles.local else obstacles.points[idx]
             exempt = np.ones(len(idx), dtype=np.bool_) if obstacles.exempt is None else \
-                np.ascontiguousarray(obstacles.exempt[idx])
+                np.ascontiguousarray(obstacles.exempt if obstacles.local else obstacles.exempt[idx])
             where = np.flatnonzero(free)
             free[where[_hits(R[where], c[where], pts, boxes, contacts[where],
                              float(contact_radius), exempt)]] = False
             if sweep_tolerance is not None and free.any():
                 fw = where[free[where]]
-                q = np.einsum("fji,fnj->fni", R[fw], pts[None, :, :] - c[fw, None, :])  # R^T (p - c)
-                x = poses[fw, :3, 0]
-                ax = np.abs(q[..., 0])
-                if contact_normals is None:
-                    half = 0.5 * np.abs(np.einsum("fj,fj->f", contacts[fw, 1] - contacts[fw, 0], x))
-                    beyond = ax > half[:, None] + sweep_tolerance
-                else:                      # the -x pad meets contact 0, the +x pad contact 1
-                    out0 = np.einsum("fnj,j->fn", pts[None] - contacts[fw, 0][:, None], contact_normals[0])
-                    out1 = np.einsum("fnj,j->fn", pts[None] - contacts[fw, 1][:, None], contact_normals[1])
-                    beyond = np.where(q[..., 0] < 0, out0, out1) > sweep_tolerance
+                has_normals = contact_normals is not None
+                nrm = np.ascontiguousarray(contact_normals if has_normals else np.zeros((2, 3)),
+                                           dtype=np.float64)
                 z_tip, z_base = gripper.tip_depth, gripper.tip_depth - gripper.finger_length
-                swept = (beyond & (ax <= gripper.max_opening / 2)
-                         & (np.abs(q[..., 1]) <= gripper.finger_thickness / 2)
-                         & (q[..., 2] >= z_base) & (q[..., 2] <= z_tip))
-                free[fw[swept.any(axis=1)]] = False
+                free[fw[_swept(np.ascontiguousarray(R[fw]), np.ascontiguousarray(c[fw]), pts,
+                               np.ascontiguousarray(contacts[fw]), nrm, has_normals,
+                               float(sweep_tolerance), gripper.max_opening / 2,
+                               gripper.finger_thickness / 2, z_base, z_tip)]] = False
     return free
 
 
-@numba.njit(cache=True, parallel=True)
+# serial kernels: one contact pair's poses are a small job, and a parallel launch costs more
+# (about 0.15 ms with numba's workqueue layer) than the whole check
+@numba.njit(cache=True)
+def _swept(R, c, pts, contacts, normals, has_normals, tol, half_open, half_thick, z_base, z_tip):
+    """(f,) bool: a point of ``pts`` lies in the region a pad of pose f sweeps while closing
+    (|x| <= half_open, |y| <= half_thick, z in [z_base, z_tip]) and beyond its contact: more than
+    ``tol`` outside the contact's tangent plane (the -x pad's contact 0, the +x pad's contact 1;
+    ``normals`` (2, 3)), or without normals farther than half the contacts' distance along x
+    plus ``tol``. Each pose stops at its first such point."""
+    f_n, n_n = R.shape[0], pts.shape[0]
+    out = np.zeros(f_n, dtype=np.bool_)
+    for f in range(f_n):
+        half = 0.0
+        if not has_normals:
+            dx = contacts[f, 1, 0] - contacts[f, 0, 0]
+            dy = contacts[f, 1, 1] - contacts[f, 0, 1]
+            dz = contacts[f, 1, 2] - contacts[f, 0, 2]
+            half = 0.5 * abs(dx * R[f, 0, 0] + dy * R[f, 1, 0] + dz * R[f, 2, 0])
+        for n in range(n_n):
+            px, py, pz = pts[n, 0] - c[f, 0], pts[n, 1] - c[f, 1], pts[n, 2] - c[f, 2]
+            q0 = R[f, 0, 0] * px + R[f, 1, 0] * py + R[f, 2, 0] * pz
+            a0 = abs(q0)
+            if a0 > half_open:
+                continue
+            q1 = R[f, 0, 1] * px + R[f, 1, 1] * py + R[f, 2, 1] * pz
+            if abs(q1) > half_thick:
+                continue
+            q2 = R[f, 0, 2] * px + R[f, 1, 2] * py + R[f, 2, 2] * pz
+            if q2 < z_base or q2 > z_tip:
+                continue
+            if has_normals:
+                k = 0 if q0 < 0 else 1
+                out_k = ((pts[n, 0] - contacts[f, k, 0]) * normals[k, 0]
+                         + (pts[n, 1] - contacts[f, k, 1]) * normals[k, 1]
+                         + (pts[n, 2] - contacts[f, k, 2]) * normals[k, 2])
+                beyond = out_k > tol
+            else:
+                beyond = a0 > half + tol
+            if beyond:
+                out[f] = True
+                break
+    return out
+
+
+@numba.njit(cache=True)
 def _hits(R, c, pts, boxes, contacts, contact_radius, exempt):
     """(f,) bool: pose f (rotation R[f], origin c[f]) has a point of ``pts`` inside one of the
     ``boxes`` (gripper frame) that is not an ``exempt`` point within contact_radius of its
@@ -158,7 +209,7 @@ def _hits(R, c, pts, boxes, contacts, contact_radius, exempt):
     f_n, n_n, b_n = R.shape[0], pts.shape[0], boxes.shape[0]
     out = np.zeros(f_n, dtype=np.bool_)
     r2 = contact_radius * contact_radius
-    for f in numba.prange(f_n):
+    for f in range(f_n):
         for n in range(n_n):
             px, py, pz = pts[n, 0] - c[f, 0], pts[n, 1] - c[f, 1], pts[n, 2] - c[f, 2]
             q0 = R[f, 0, 0] * px + R[f, 1, 0] * py + R[f, 2, 0] * pz
@@ -225,6 +276,10 @@ def reachable_pose(search: PoseSearch, center: np.ndarray, closing: np.ndarray,
     """
     obstacles, gripper, cp = search.obstacles, search.gripper, search.params
     surface, reach, up = search.surface, search.reach, search.up
+    # what any pose of this pair can reach: the gripper's extent, plus the depth offsets
+    boxes = gripper_boxes(gripper, approach_distance=cp.approach_distance, clearance=cp.clearance)
+    extent = float(np.linalg.norm(box_corners(boxes).reshape(-1, 3), axis=1).max())
+    obstacles = obstacles.near(center, extent + max(abs(o) for o in cp.depth_offsets) + 1e-3)
     kw = dict(clearance=cp.clearance, approach_distance=cp.approach_distance,
               contact_radius=cp.contact_radius,
               sweep_tolerance=cp.sweep_tolerance if cp.closing_sweep else None,

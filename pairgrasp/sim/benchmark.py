@@ -88,7 +88,7 @@ def run_benchmark(objects: list[str], trials: int, strategies: list[str], *, see
             "outcomes": list(OUTCOMES)}
 
 
-def _progress(on: bool, k: int, n: int, t0: float) -> None:
+def _progress(on: bool, k: int, n: int, t0: float, unit: str = "trials") -> None:
     """A progress bar on stderr: redrawn in place on a terminal, a line per 10% elsewhere."""
     if not on:
         return
@@ -98,7 +98,7 @@ def _progress(on: bool, k: int, n: int, t0: float) -> None:
     width = 30
     filled = int(width * k / n)
     eta = (time.perf_counter() - t0) / k * (n - k)
-    print(f"{chr(13) if tty else ''}[{'#' * filled}{'.' * (width - filled)}] {k}/{n} trials, "
+    print(f"{chr(13) if tty else ''}[{'#' * filled}{'.' * (width - filled)}] {k}/{n} {unit}, "
           f"{eta:.0f} s left ", end="" if tty else "\n", file=sys.stderr, flush=True)
 
 

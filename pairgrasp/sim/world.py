@@ -187,9 +187,11 @@ def random_camera(rng, target) -> np.ndarray:
 
 
 def render(cid, T_world_camera: np.ndarray, intrinsics: Intrinsics = KINECT_V1, *, seed=0,
-           noise: bool = True, dropout: float = 0.01, near: float = 0.05, far: float = 3.0):
+           noise: bool = True, dropout: float = 0.01, near: float = 0.05, far: float = 3.0,
+           segmentation: bool = False):
     """Depth (H, W) metres with Kinect-like noise, and the colour image (H, W, 3) uint8, from
-    pybullet's TinyRenderer (headless)."""
+    pybullet's TinyRenderer (headless); with ``segmentation`` also the body id of each pixel
+    (H, W) int (-1: none)."""
     p, _ = pybullet()
     w, h = intrinsics.width, intrinsics.height
     # OpenGL camera axes are OpenCV's with y and z flipped
@@ -197,10 +199,13 @@ def render(cid, T_world_camera: np.ndarray, intrinsics: Intrinsics = KINECT_V1, 
     view = np.linalg.inv(T_gl).T.ravel().tolist()  # column-major
     fov_y = np.degrees(2 * np.arctan(h / (2 * intrinsics.fy)))
     proj = p.computeProjectionMatrixFOV(fov_y, w / h, near, far)
-    _, _, rgba, zbuf, _ = p.getCameraImage(w, h, view, proj, renderer=p.ER_TINY_RENDERER,
-                                           physicsClientId=cid)
+    _, _, rgba, zbuf, seg = p.getCameraImage(w, h, view, proj, renderer=p.ER_TINY_RENDERER,
+                                             physicsClientId=cid)
     zbuf = np.asarray(zbuf, dtype=np.float64).reshape(h, w)
     depth = far * near / (far - (far - near) * zbuf)  # the z-buffer to metres along the axis
     depth[zbuf >= 1.0 - 1e-7] = np.nan
     rgb = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3]
-    return degrade_depth(depth, intrinsics, noise=noise, dropout=dropout, seed=seed), rgb
+    depth = degrade_depth(depth, intrinsics, noise=noise, dropout=dropout, seed=seed)
+    if segmentation:
+        return depth, rgb, np.asarray(seg, dtype=np.int64).reshape(h, w)
+    return depth, rgb

@@ -1,0 +1,190 @@
+"""Clutter: touching objects told apart, one grasp list ranked across the scene, and the
+clutter-removal benchmark's rules."""
+import json
+
+import numpy as np
+import pytest
+
+from pairgrasp.cli import main
+from pairgrasp.clutter import COVERED_WEIGHT, object_layers
+from pairgrasp.config import PlanParams
+from pairgrasp.errors import SegmentationError
+from pairgrasp.perception.camera import KINECT_V1, save_depth_png
+from pairgrasp.perception.scene_input import scene_from_depth
+from pairgrasp.scene import plan_scene, segment
+from pairgrasp.synthetic.scenes import Scene, camera_on_sphere
+from pairgrasp.synthetic.shapes import box
+
+
+def _at(x, y, z=0.0, yaw=0.0):
+    T = np.eye(4)
+    c, s = np.cos(yaw), np.sin(yaw)
+    T[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
+    T[:3, 3] = [x, y, z]
+    return T
+
+
+def _view(meshes, *, azimuth=0.3, elevation=55.0, seed=1):
+    sc = Scene.table()
+    for v, f, T in meshes:
+        sc.add(v, f, T=T)
+    T = camera_on_sphere([0, 0, 0.04], 0.6, np.radians(elevation), azimuth)
+    return sc.render(T, seed=seed), T
+
+
+@pytest.fixture(scope="module")
+def touching():
+    """A 5 x 5 x 10 cm box against a 6 x 6 x 4 cm one (x < 0 and x > 0): one Euclidean cluster;
+    the tall box's wall meets the low box's top at a sharp crease."""
+    return _view([(*box((0.05, 0.05, 0.10)), _at(-0.025, 0)), (*box((0.06, 0.06, 0.04)), _at(0.03, 0))])
+
+
+def test_two_touching_boxes_come_out_as_two_objects(touching):
+    depth, T = touching
+    scene = scene_from_depth(depth, KINECT_V1, T)
+    whole = segment(scene, PlanParams().replace(scene={"split_touching": False}))
+    assert len(whole.clusters) == 1                     # Euclidean clustering merges them
+    seg = segment(scene, PlanParams())
+    assert len(seg.clusters) == 2
+    sides = sorted(np.mean(seg.cloud[idx][:, 0] > 0.002) for idx in seg.clusters)
+    assert sides[0] < 0.1 and sides[1] > 0.9           # each object on one box
+    assert {r["stage"]: r for r in seg.stages.rows}["split"]["split_clusters"] == 1
+
+
+def test_no_grasp_closes_on_two_objects(touching):
+    """The touching boxes: every grasp of the scene has both contacts on one box. And the rule
+    itself: given each point's part, the planner never pairs contacts of two parts, even where
+    the two parts together would be the best grasp."""
+    depth, T = touching
+    sp = plan_scene(scene_from_depth(depth, KINECT_V1, T))
+    assert len(sp.grasps) > 0
+    for contacts in sp.grasps.contacts:
+        side = contacts[:, 0] > 0.002
+        assert side[0] == side[1], contacts
+    from pairgrasp import plan
+    from pairgrasp.synthetic.shapes import box as box_mesh
+    from pairgrasp._common import sample_surface
+
+    v, f = box_mesh((0.02, 0.05, 0.06))
+    a = sample_surface(v, f, 3000, seed=1) - [0.01, 0, 0]
+    b = sample_surface(v, f, 3000, seed=2) + [0.01, 0, 0]
+    pts = np.vstack([a, b])                       # a 4 x 5 x 6 cm block made of two plates
+    free = plan(pts, top_k=10, params=PlanParams().replace(collision={"enabled": False}))
+    assert (np.sign(free.grasps.contacts[:, 0, 0]) != np.sign(free.grasps.contacts[:, 1, 0])).any()
+    labels = np.r_[np.zeros(3000, int), np.ones(3000, int)]
+    apart = plan(pts, top_k=10, labels=labels, params=PlanParams().replace(collision={"enabled": False}))
+    assert len(apart.grasps) == 10
+    assert (np.sign(apart.grasps.contacts[:, 0, 0]) == np.sign(apart.grasps.contacts[:, 1, 0])).all()
+    assert apart.diagnostics["n_rejected_two_segments"] > 0
+
+
+def test_an_object_without_grasps_does_not_stop_the_others(tmp_path):
+    depth, T = _view([(*box((0.20, 0.16, 0.05)), _at(-0.16, 0)), (*box((0.04, 0.05, 0.08)), _at(0.1, 0))],
+                     azimuth=0.0, elevation=60.0)
+    sp = plan_scene(scene_from_depth(depth, KINECT_V1, T))
+    assert len(sp.objects) == 2
+    wide = [o for o in sp.objects if o.result is None]
+    assert len(wide) == 1 and "too wide" in wide[0].error
+    graspable = next(k for k, o in enumerate(sp.objects) if o.result is not None)
+    assert len(sp.grasps) > 0 and (sp.grasp_objects == graspable).all()
+    # the command line: exit 0, and the JSON says why the other has none
+    save_depth_png(tmp_path / "d.png", depth, KINECT_V1)
+    (tmp_path / "cam.json").write_text(json.dumps({**KINECT_V1.to_dict(), "T_world_camera": T.tolist()}))
+    out = tmp_path / "plan.json"
+    assert main(["plan", str(tmp_path / "d.png"), "--intrinsics", str(tmp_path / "cam.json"),
+                 "--extrinsic", str(tmp_path / "cam.json"), "--json", str(out), "--quiet"]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["scene"]["target"] == "best" and len(doc["objects"]) == 2
+    assert any("too wide" in (o["error"] or "") for o in doc["objects"])
+    assert all(g["object"] == doc["scene"]["target_index"] for g in doc["grasps"])
+
+
+@pytest.fixture(scope="module")
+def three_apart():
+    depth, T = _view([(*box((0.04, 0.05, 0.09)), _at(-0.12, 0.02, yaw=0.4)),
+                      (*box((0.05, 0.03, 0.06)), _at(0.0, -0.03)),
+                      (*box((0.03, 0.06, 0.05)), _at(0.12, 0.03, yaw=-0.7))], azimuth=0.8)
+    return depth, T
+
+
+def test_grasps_0_is_the_best_across_objects(three_apart, tmp_path):
+    depth, T = three_apart
+    sp = plan_scene(scene_from_depth(depth, KINECT_V1, T))
+    assert len(sp.objects) == 3 and len(set(sp.grasp_objects.tolist())) == 3
+    r = sp.ranking
+    assert np.all(np.diff(r.scene_scores) <= 0)            # best first
+    # the best of each object's own list, scored the same way: grasps[0] is the top of them
+    for k, o in enumerate(sp.objects):
+        own = r.scene_scores[r.objects == k]
+        assert own.max() <= r.scene_scores[0]
+        assert o.result.grasps.scores[0] == pytest.approx(r.grasps.scores[r.objects == k][0])
+    assert sp.target == r.objects[0]
+    # one-object targets keep the same object indices
+    axis = plan_scene(scene_from_depth(depth, KINECT_V1, T), PlanParams().replace(scene={"target": "axis"}))
+    assert [o.size for o in axis.objects] == [o.size for o in sp.objects]
+    assert (axis.grasp_objects == axis.target).all()
+    # exports and the figure cover every object
+    save_depth_png(tmp_path / "d.png", depth, KINECT_V1)
+    (tmp_path / "cam.json").write_text(json.dumps({**KINECT_V1.to_dict(), "T_world_camera": T.tolist()}))
+    base = ["plan", str(tmp_path / "d.png"), "--intrinsics", str(tmp_path / "cam.json"),
+            "--extrinsic", str(tmp_path / "cam.json"), "--quiet"]
+    assert main(base + ["--format", "graspnet", "--export", str(tmp_path / "g.npy"),
+                        "--plot", str(tmp_path / "scene.png")]) == 0
+    g = np.load(tmp_path / "g.npy")
+    assert sorted(set(g[:, 16].astype(int).tolist())) == [0, 1, 2]
+    assert (tmp_path / "scene.png").stat().st_size > 10_000
+
+
+def test_an_object_under_another_counts_as_covered():
+    rng = np.random.default_rng(0)
+    bottom = np.c_[rng.uniform(-0.05, 0.05, (800, 2)), np.full(800, 0.02)]
+    top = np.c_[rng.uniform(-0.02, 0.02, (200, 2)), np.full(200, 0.06)]
+    beside = np.c_[rng.uniform(0.1, 0.14, (200, 2)), np.full(200, 0.03)]
+    covered, heights = object_layers([bottom, top, beside], np.array([0.0, 0.0, 1.0, 0.0]))
+    # under the 4 x 4 cm top one, widened by COVER_RADIUS: about 6 x 6 of the 10 x 10 cm
+    assert covered[0] == pytest.approx(0.36, abs=0.06)
+    assert covered[1] == 0.0 and covered[2] == 0.0
+    assert heights == pytest.approx([0.02, 0.06, 0.03])
+    assert COVERED_WEIGHT > 0
+
+
+def test_nothing_above_the_table_and_noise_clusters(tmp_path):
+    depth, T = _view([])
+    with pytest.raises(SegmentationError, match="no objects above the support plane"):
+        plan_scene(scene_from_depth(depth, KINECT_V1, T))
+    save_depth_png(tmp_path / "d.png", depth, KINECT_V1)
+    (tmp_path / "cam.json").write_text(json.dumps({**KINECT_V1.to_dict(), "T_world_camera": T.tolist()}))
+    assert main(["plan", str(tmp_path / "d.png"), "--intrinsics", str(tmp_path / "cam.json"),
+                 "--extrinsic", str(tmp_path / "cam.json"), "--quiet"]) == 2
+    # hundreds of specks a few centimetres above the table beside one box: dropped, counted
+    depth, T = _view([(*box((0.04, 0.05, 0.08)), _at(0.0, 0.0))])
+    scene = scene_from_depth(depth, KINECT_V1, T)
+    rng = np.random.default_rng(1)
+    specks = np.c_[rng.uniform(-0.15, 0.15, (400, 2)), rng.uniform(0.02, 0.15, 400)]
+    specks = specks[np.linalg.norm(specks[:, :2], axis=1) > 0.08]
+    noisy = type(scene)(points=np.vstack([scene.points, specks]), frame=scene.frame,
+                        camera_position=scene.camera_position, camera_axis=scene.camera_axis,
+                        is_depth_image=True, single_view=False)
+    sp = plan_scene(noisy, PlanParams().replace(scene={"denoise": "none"}))
+    stages = {r["stage"]: r for r in sp.stages}
+    assert stages["cluster"]["dropped_small"] >= 200 and len(sp.objects) == 1
+
+
+def test_clutter_round_ends_by_the_rules():
+    pytest.importorskip("pybullet")
+    from pairgrasp.sim.clutter import MAX_FAILURES, baseline_grasp, run_round
+
+    rec = run_round(["random:10", "random:20", "random:30"], "packed", 4)
+    outcomes = [a["outcome"] for a in rec["attempts"]]
+    assert rec["placed"] >= 1 and rec["removed"] == outcomes.count("success")
+    assert rec["removed"] + rec["left"] <= rec["placed"]
+    # never more failures in a row than allowed, and the last attempt says why the round ended
+    run = 0
+    for o in outcomes:
+        run = 0 if o == "success" else run + 1
+        assert run <= MAX_FAILURES
+    assert rec["left"] == 0 or outcomes[-1] == "no grasp" or run == MAX_FAILURES
+    # the same seed: the same placement and cameras for the baseline
+    base = run_round(["random:10", "random:20", "random:30"], "packed", 4, method="baseline")
+    assert base["placed"] == rec["placed"] and base["camera"] == rec["camera"]
+    assert baseline_grasp is not None
