@@ -110,6 +110,13 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--gripper", metavar="NAME", choices=sorted(PRESETS), help="gripper preset")
     bm.add_argument("--config", metavar="TOML", help="planner parameters")
     bm.add_argument("--no-collision", action="store_true", help="plan without the collision check")
+    cl = bm.add_argument_group("clutter removal (the VGN protocol): with --scenario")
+    cl.add_argument("--scenario", choices=("pile", "packed"), action="append",
+                    help="pile (dropped onto each other) or packed (upright, 1-3 cm apart): rounds of "
+                         "clutter removal, pairgrasp beside a naive baseline; repeat for both")
+    cl.add_argument("--rounds", type=int, default=100, help="rounds per scenario (default 100)")
+    cl.add_argument("--per-round", type=int, default=5, help="objects per round (default 5)")
+    cl.add_argument("--no-baseline", action="store_true", help="run pairgrasp only")
 
     md = sub.add_parser("models", help="the model database for recognition")
     msub = md.add_subparsers(dest="models_command", required=True, metavar="ACTION")
@@ -375,6 +382,8 @@ def cmd_benchmark(args) -> int:
 
     if args.trials < 1 or args.workers < 1:
         raise InvalidParameter("--trials and --workers must be >= 1")
+    if args.scenario:
+        return _clutter_benchmark(args)
     strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
     bad = [s for s in strategies if s not in STRATEGIES]
     if bad or not strategies:
@@ -395,6 +404,29 @@ def cmd_benchmark(args) -> int:
 def cmd_config(args) -> int:
     params = load_params(args.config) if args.config else PlanParams()
     sys.stdout.write(dump_toml(params))
+    return 0
+
+
+def _clutter_benchmark(args) -> int:
+    import json
+
+    from .sim.clutter import clutter_chart, clutter_table, run_clutter
+
+    if args.rounds < 1 or not 1 <= args.per_round <= 20:
+        raise InvalidParameter("--rounds must be >= 1 and --per-round in 1..20")
+    methods = ("pairgrasp",) if args.no_baseline else ("pairgrasp", "baseline")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    reports = []
+    for scenario in dict.fromkeys(args.scenario):
+        report = run_clutter(scenario, args.rounds, args.per_round, seed=args.seed, mode=args.mode,
+                             methods=methods, workers=args.workers, params=_sim_params(args))
+        reports.append(report)
+        print(clutter_table(report))
+    (out / "clutter.json").write_text(json.dumps(reports, indent=1) + "\n")
+    clutter_chart(reports, out / "clutter.png")
+    print(f"wrote {out / 'clutter.json'} and {out / 'clutter.png'} "
+          f"({sum(r['wall_time_s'] for r in reports):.0f} s)")
     return 0
 
 

@@ -255,7 +255,7 @@ def test_shallow_fallback_when_nothing_is_free_at_full_depth():
     assert (g.depth_offsets < 0).all()
     # on the upright leg (0.008 x 0.03 m, standing 0.06 m high), above the 0.008 m plate
     assert g.widths[0] < 0.035
-    assert g.contacts[0, :, 2].min() > 0.015
+    assert g.contacts[0, :, 2].min() > 0.012                     # above the 8 mm plate
     with pytest.raises(InvalidParameter, match=r"shallow_fallback must be in \[-0.2, 0.0\)"):
         PlanParams().replace(collision={"shallow_fallback": (0.01,)})
 

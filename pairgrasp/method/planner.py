@@ -315,9 +315,11 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     m = max(m, 1)
     search = None if obstacles is None else _pose_search(obstacles, params, cloud, reach)
     seen = obstacles.seen if obstacles is not None and cp.unseen_landing < 1.0 else None
+    # in a scene of several objects: the others' points, to tell space hidden behind them
+    others = None if seen is None else obstacles.others_tree()
     rows: list[_Selected] = []
     unseen: list[_Selected] = []
-    checked = collided = n_checked = two = 0
+    checked = collided = n_checked = two = hidden = 0
     while True:
         best, th_i, th_j, ranking = best_pairs(scores, outline.points, normals, frame.centroid,
                                                strategy, m, **kwargs)
@@ -341,10 +343,16 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                     continue
                 T, tilt, back = found
                 row = dataclasses.replace(row, tilt=tilt, pose=T, offset=back)
-                if seen is not None and seen.landing_unseen(
-                        T, contacts + back * T[:3, 2], params.gripper) > cp.unseen_landing:
-                    unseen.append(row)
-                    continue
+                if seen is not None:
+                    zones = seen.landing_zones(T, contacts + back * T[:3, 2], params.gripper)
+                    if others is not None and seen.hidden_by(zones.reshape(-1, 3), others).any():
+                        # a fingertip would go down where a neighbour hides the space
+                        hidden += 1
+                        continue
+                    free = seen.seen_free(zones.reshape(-1, 3)).reshape(2, -1)
+                    if max(1.0 - free[0].mean(), 1.0 - free[1].mean()) > cp.unseen_landing:
+                        unseen.append(row)
+                        continue
             rows.append(row)
             if len(rows) == k:
                 break
@@ -359,6 +367,8 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     diag["n_rejected_collision"] = collided
     if labels is not None:
         diag["n_rejected_two_segments"] = two
+    if others is not None:
+        diag["n_rejected_hidden"] = hidden
     return _grasp_set(rows, outline, normals, scores)
 
 

@@ -21,6 +21,7 @@ from .._common import LENGTH_TOL
 
 MARGIN = 0.004        # m along the ray: a hit this much farther than a point sees it free
 LANDING_OFFSETS = (0.002, 0.005, 0.008)   # m outside the contact, along the closing axis
+OCCLUDER_RADIUS = 0.006   # m: a ray's hit this close to another object's point is that object
 
 
 @dataclass(frozen=True)
@@ -69,11 +70,10 @@ class SeenSpace:
         gap, idx = self.tree.query(d / r[:, None], k=1)
         return (gap <= self.angle) & (self.ranges[idx] > r + MARGIN)
 
-    def landing_unseen(self, T: np.ndarray, contacts: np.ndarray, gripper) -> float:
-        """The larger, over the two pads, of the fraction of its landing zone not seen free:
-        points LANDING_OFFSETS outside its contact along the closing axis, across the pad's
-        thickness, from the contact's height to the fingertip (gripper frame T, x closing,
-        z approach; contacts (2, 3), the -x pad's first)."""
+    def landing_zones(self, T: np.ndarray, contacts: np.ndarray, gripper) -> np.ndarray:
+        """(2, m, 3) points of each pad's landing zone: LANDING_OFFSETS outside its contact along
+        the closing axis, across the pad's thickness, from the contact's height to the fingertip
+        (gripper frame T, x closing, z approach; contacts (2, 3), the -x pad's first)."""
         x, y, z = T[:3, 0], T[:3, 1], T[:3, 2]
         o = np.asarray(LANDING_OFFSETS)
         ys = np.array([-0.5, 0.0, 0.5]) * gripper.finger_thickness
@@ -81,5 +81,27 @@ class SeenSpace:
         grid = (o[:, None, None, None] * x + ys[None, :, None, None] * y
                 + zs[None, None, :, None] * z).reshape(-1, 3)
         outward = grid - 2 * np.outer(grid @ x, x)    # the -x pad's zone: offsets along -x
-        unseen = ~self.seen_free(np.concatenate([contacts[0] + outward, contacts[1] + grid]))
-        return float(max(unseen[: len(grid)].mean(), unseen[len(grid):].mean()))
+        return np.stack([contacts[0] + outward, contacts[1] + grid])
+
+    def landing_unseen(self, T: np.ndarray, contacts: np.ndarray, gripper) -> float:
+        """The larger, over the two pads, of the fraction of its landing zone not seen free."""
+        zones = self.landing_zones(T, contacts, gripper)
+        unseen = ~self.seen_free(zones.reshape(-1, 3))
+        m = zones.shape[1]
+        return float(max(unseen[:m].mean(), unseen[m:].mean()))
+
+    def hidden_by(self, points: np.ndarray, other) -> np.ndarray:
+        """(n,) bool: the camera's ray toward each point was stopped short of it by a surface
+        point of another object (``other``: (M, 3) those objects' points, as a k-d tree), within
+        OCCLUDER_RADIUS: the space there is hidden behind a neighbour, not seen free."""
+        d = np.asarray(points, dtype=float) - self.camera
+        r = np.linalg.norm(d, axis=1)
+        u = d / r[:, None]
+        gap, idx = self.tree.query(u, k=1)
+        blocked = (gap <= self.angle) & (self.ranges[idx] < r - MARGIN)
+        out = np.zeros(len(d), dtype=bool)
+        if blocked.any() and other is not None and other.n:
+            hits = self.camera + self.tree.data[idx[blocked]] * self.ranges[idx[blocked], None]
+            near, _ = other.query(hits, k=1)
+            out[np.flatnonzero(blocked)] = near <= OCCLUDER_RADIUS
+        return out

@@ -69,6 +69,13 @@ class Obstacles:
             exempt=None if self.exempt is None else np.ascontiguousarray(self.exempt[idx]),
             local=True)
 
+    def others_tree(self) -> cKDTree | None:
+        """A k-d tree of the points that belong to other objects than the planned one (see
+        for_object), or None when there are none or no owners are known."""
+        if self.owner is None or self.exempt is None or not (~self.exempt).any():
+            return None
+        return cKDTree(self.points[~self.exempt])
+
     def for_object(self, k: int) -> "Obstacles":
         """The same obstacles for planning object ``k``: only its own (and unowned) points are
         exempt near its contacts."""
