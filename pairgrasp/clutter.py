@@ -10,16 +10,19 @@ Each object gets (support plane known; scene frame, metres):
 
 Each grasp gets ``clearance``: the distance from its two fingers (open, at the grasp pose) to the
 nearest point of any other object, capped at ``CLEARANCE_CAP``: a grasp with room around its
-fingers tolerates pose error without touching a neighbour.
+fingers tolerates pose error without touching a neighbour; and ``tilt``, its approach's angle
+from straight down (support plane known): grasps from the side hold less often (measured in the
+simulated cells: top-down grasps held in 90-98% of trials, grasps 30-45 degrees off vertical in
+67%, more than 60 degrees off in 43-60%).
 
 The scene score of a grasp is
 
     scene_score = score + CLEARANCE_WEIGHT * min(clearance, CLEARANCE_CAP) / CLEARANCE_CAP
-                  - COVERED_WEIGHT * covered
+                  - COVERED_WEIGHT * covered - TILT_WEIGHT * (1 - cos(tilt))
 
 with ``score`` the strategy's (C, A or B, 0-100): the paper's ranking within an object is kept,
 and between objects a fully covered one loses COVERED_WEIGHT points, a grasp with no room at all
-CLEARANCE_WEIGHT. Ties keep the objects' order.
+CLEARANCE_WEIGHT, one from the side (90 degrees) TILT_WEIGHT. Ties keep the objects' order.
 """
 from __future__ import annotations
 
@@ -36,6 +39,7 @@ COVER_HEIGHT = 0.01        # m, above
 CLEARANCE_CAP = 0.02       # m
 CLEARANCE_WEIGHT = 10.0    # score points for a grasp with CLEARANCE_CAP of room or more
 COVERED_WEIGHT = 50.0      # score points an object loses when another lies over all of it
+TILT_WEIGHT = 20.0         # score points a grasp from the side loses against one from above
 
 
 @dataclass(frozen=True)
@@ -124,5 +128,8 @@ def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None
     clear = np.concatenate(clear)
     scene = (grasps.scores + CLEARANCE_WEIGHT * np.minimum(clear, CLEARANCE_CAP) / CLEARANCE_CAP
              - COVERED_WEIGHT * covered[owners])
+    if plane is not None:
+        down = -np.asarray(plane[:3], dtype=float) / np.linalg.norm(plane[:3])
+        scene = scene - TILT_WEIGHT * (1.0 - np.clip(grasps.approach_axes @ down, -1.0, 1.0))
     order = np.lexsort((np.arange(len(scene)), -scene))
     return SceneRanking(grasps[order], owners[order], scene[order], clear[order], covered, heights)

@@ -34,9 +34,12 @@ def _view(meshes, *, azimuth=0.3, elevation=55.0, seed=1):
 
 @pytest.fixture(scope="module")
 def touching():
-    """A 5 x 5 x 10 cm box against a 6 x 6 x 4 cm one (x < 0 and x > 0): one Euclidean cluster;
-    the tall box's wall meets the low box's top at a sharp crease."""
-    return _view([(*box((0.05, 0.05, 0.10)), _at(-0.025, 0)), (*box((0.06, 0.06, 0.04)), _at(0.03, 0))])
+    """A 5 x 8 x 10 cm box against a 6 x 6 x 4 cm one (x < 0 and x > 0): one Euclidean cluster
+    11 x 8 cm, too wide for the gripper; the tall box's wall meets the low box's top at a
+    concave crease. (Not every view separates them: where the camera sees the tall box's wall
+    only edge-on, the crease is not in the view.)"""
+    return _view([(*box((0.05, 0.08, 0.10)), _at(-0.025, 0)), (*box((0.06, 0.06, 0.04)), _at(0.03, 0))],
+                 azimuth=1.0, elevation=50.0)
 
 
 def test_two_touching_boxes_come_out_as_two_objects(touching):

@@ -136,19 +136,21 @@ def plot_scene(path, sp, *, title: str = "") -> None:
     else:
         up = -np.asarray(sp.objects[sp.target].centroid - sp.camera_position, dtype=float)
     up /= np.linalg.norm(up)
-    a = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
+    ref = np.array([1.0, 0.0, 0.0]) if abs(up[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    a = ref - (ref @ up) * up                     # the frame's x seen from above, and y
     a /= np.linalg.norm(a)
     b = np.cross(up, a)
     flat = lambda q: np.column_stack([q @ a, q @ b])  # noqa: E731
-    fig, ax = plt.subplots(figsize=(7.0, 7.0), dpi=110)
+    fig, ax = plt.subplots(figsize=(7.0, 6.4), dpi=110)
     for k, o in enumerate(sp.objects):
         col = OBJECT_COLORS[k % len(OBJECT_COLORS)]
         uv = flat(o.points)
         ax.scatter(uv[:, 0], uv[:, 1], s=2, c=col, lw=0)
         cu = flat(o.centroid[None])[0]
         why = "" if o.result is not None else " (no grasp)" if o.planned else " (not planned)"
-        ax.annotate(f"object {k}{why}", cu, color=col, fontsize=8, xytext=(0, -14),
-                    textcoords="offset points", ha="center")
+        top = uv[np.argmax(uv[:, 1])] if len(uv) else cu
+        ax.annotate(f"object {k}{why}", (cu[0], top[1]), color=col, fontsize=8, xytext=(0, 6),
+                    textcoords="offset points", ha="center", va="bottom")
     grasps, owners = sp.grasps, sp.grasp_objects
     seen = {}
     for r, k in enumerate(owners):          # each object's first (best) grasp: its turn
@@ -166,11 +168,15 @@ def plot_scene(path, sp, *, title: str = "") -> None:
         ax.annotate(f"{turn + 1}", c.mean(axis=0), fontsize=12, fontweight="bold", color="white",
                     ha="center", va="center",
                     bbox=dict(boxstyle="circle,pad=0.2", fc=col, ec="black", lw=1))
-    ax.set_aspect("equal")
-    ax.set_xlabel("across the table [m]")
-    ax.set_ylabel("across the table [m]")
-    ax.set_title(title or f"{len(sp.objects)} objects, their best grasps; numbers: the order "
-                          "of execution", fontsize=9)
+    ax.plot([], [], "-", color="black", lw=3, label="each object's best grasp: the jaws")
+    ax.plot([], [], "o", color="#999999", ms=9, label="the order of execution (1 = grasps[0])")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.margins(0.15)
+    ax.set_xlabel(f"{sp.frame} x, seen from above [m]" if abs(up[2]) > 0.9 else "[m]")
+    ax.set_ylabel(f"{sp.frame} y [m]" if abs(up[2]) > 0.9 else "[m]")
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2)
+    ax.set_title(title or f"{len(sp.objects)} objects, their best grasps and the order of "
+                          "execution", fontsize=9)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

@@ -209,7 +209,8 @@ def split_touching(points: np.ndarray, clusters: list[np.ndarray], camera_positi
         lab = convex_segments(pts, camera_position, patch_size=patch_size,
                               concavity_tolerance=concavity_tolerance, min_size=min_size,
                               normals=normals)
-        if up is None or lab.max() == 0:
+        if up is None or lab.max() == 0 or footprint_width(pts, up) <= max_width:
+            # one object, or one that a gripper can take whole: kept whole, its contacts on one part
             objects.append(idx)
             labels.append(lab)
             parents.append(c)
