@@ -54,7 +54,7 @@ def main() -> None:
     args = ap.parse_args()
     data = scenes()
     run_once(data[0][1], data[0][2], PlanParams())  # load the compiled kernels
-    names = ["backproject", "valid", "workspace", "voxel", "plane", "denoise", "cluster", "target",
+    names = ["backproject", "valid", "workspace", "voxel", "plane", "denoise", "cluster", "split", "target",
              "segmentation", "plan", "total"]
     variants = [("voxel_size = 0.004 m (default)", {"scene": {"voxel_size": 0.004}}),
                 ("voxel_size = 0.003 m", {"scene": {"voxel_size": 0.003}}),

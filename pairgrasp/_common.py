@@ -117,6 +117,15 @@ def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int, *, seed=0,
     return pts
 
 
+def fibonacci_sphere(n: int) -> np.ndarray:
+    """n nearly evenly spread unit vectors (n, 3) (a Fibonacci lattice on the sphere)."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * k / n
+    phi = np.pi * (1.0 + 5 ** 0.5) * k
+    r = np.sqrt(1.0 - z ** 2)
+    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+
+
 def frame_from_axes(center: np.ndarray, closing: np.ndarray, approach: np.ndarray) -> np.ndarray:
     """Gripper poses (k, 4, 4): columns x = closing, y = z cross x, z = approach, origin = center.
 

@@ -282,15 +282,15 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
             viewpoint=scene.camera_position, reach=reach,
             labels=None if seg.labels is None else seg.labels[k],
             cluster=seg.parents[k] if seg.parents is not None else k))
-    ranking = rank_scene([o.result for o in objects], [o.points for o in objects], seg.support,
-                         params.gripper)
+    st.add("plan", sum(o.size for o in objects if o.planned))
     if plan_all and all(o.result is None for o in objects):
         raise NoGraspFound("no grasp on any of the {} objects: {}".format(
             len(objects), "; ".join(f"object {k}: {o.error}" for k, o in enumerate(objects))))
+    ranking = rank_scene([o.result for o in objects], [o.points for o in objects], seg.support,
+                         params.gripper)
     target = chosen if chosen is not None else int(ranking.objects[0]) if len(ranking) else 0
-    if chosen is None:
+    if chosen is None:       # the target: the object of the scene's best grasp
         st.add("target", len(clusters[target]), how=how)
-    st.add("plan", sum(o.size for o in objects if o.planned))
     timing = {r["stage"]: r["ms"] for r in st.rows}
     timing["total"] = 1000.0 * (time.perf_counter() - t0)
     return ScenePlan(objects=objects, target=target, frame=scene.frame,

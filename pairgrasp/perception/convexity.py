@@ -27,22 +27,14 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from .._common import to_pcd
-
-
-def _fibonacci_sphere(n: int) -> np.ndarray:
-    k = np.arange(n) + 0.5
-    z = 1.0 - 2.0 * k / n
-    phi = np.pi * (1.0 + 5 ** 0.5) * k
-    r = np.sqrt(1.0 - z ** 2)
-    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+from .._common import fibonacci_sphere, to_pcd
 
 
 NORMAL_BINS = 40                      # directions about 35 degrees apart
 MIN_PATCH = 5                         # points: a patch whose normal can be trusted
 SAME_OBJECT_LINKS = 0.5               # point links per point of the smaller part: one object
 FIT_LINKS = 0.25                      # ... or this many, when the two together fit the gripper
-_DIRECTIONS = _fibonacci_sphere(NORMAL_BINS)
+_DIRECTIONS = fibonacci_sphere(NORMAL_BINS)
 
 
 def point_normals(points: np.ndarray, camera_position: np.ndarray, *, radius: float) -> np.ndarray:
@@ -210,7 +202,10 @@ def split_touching(points: np.ndarray, clusters: list[np.ndarray], camera_positi
                               concavity_tolerance=concavity_tolerance, min_size=min_size,
                               normals=normals)
         if up is None or lab.max() == 0 or footprint_width(pts, up) <= max_width:
-            # one object, or one that a gripper can take whole: kept whole, its contacts on one part
+            # one object, or one a gripper can take whole: kept whole; its parts joined by a dense
+            # boundary are one, and a grasp's contacts stay on one of the rest
+            if lab.max() > 0:
+                lab = _relabel(lab, _merge_parts(pts, lab, link, lambda members: False))
             objects.append(idx)
             labels.append(lab)
             parents.append(c)
@@ -219,7 +214,7 @@ def split_touching(points: np.ndarray, clusters: list[np.ndarray], camera_positi
         def fits(members, pts=pts, lab=lab):
             return footprint_width(pts[np.isin(lab, members)], up) <= max_width
 
-        groups = _merge_parts(pts, normals, lab, link, fits)
+        groups = _merge_parts(pts, lab, link, fits)
         n_split += len(groups) > 1
         for members in sorted(groups, key=lambda g: -int(np.isin(lab, g).sum())):
             keep = np.isin(lab, members)
@@ -229,8 +224,15 @@ def split_touching(points: np.ndarray, clusters: list[np.ndarray], camera_positi
     return objects, labels, parents, n_split
 
 
-def _merge_parts(points: np.ndarray, normals: np.ndarray, lab: np.ndarray, link: float,
-                 fits) -> list[list[int]]:
+def _relabel(lab: np.ndarray, groups: list[list[int]]) -> np.ndarray:
+    """Labels 0..len(groups)-1: each segment label replaced by its group's index."""
+    out = np.empty_like(lab)
+    for g, members in enumerate(groups):
+        out[np.isin(lab, members)] = g
+    return out
+
+
+def _merge_parts(points: np.ndarray, lab: np.ndarray, link: float, fits) -> list[list[int]]:
     """Groups of segment labels: start from one group per segment and merge neighbouring groups,
     the most strongly linked pair first, when their boundary is long and dense (at least
     SAME_OBJECT_LINKS point links, pairs of points within ``link``, per point of the smaller
@@ -241,17 +243,15 @@ def _merge_parts(points: np.ndarray, normals: np.ndarray, lab: np.ndarray, link:
     pairs = cKDTree(points).query_pairs(link, output_type="ndarray")
     a, b = lab[pairs[:, 0]], lab[pairs[:, 1]]
     cross = a != b
-    lo, hi = np.minimum(a[cross], b[cross]), np.maximum(a[cross], b[cross])
-    bend = np.arccos(np.clip(np.einsum("ij,ij->i", normals[pairs[cross, 0]],
-                                       normals[pairs[cross, 1]]), -1.0, 1.0))
+    edges, counts = np.unique(np.stack([np.minimum(a[cross], b[cross]),
+                                        np.maximum(a[cross], b[cross])], axis=1),
+                              axis=0, return_counts=True)
+    links = {(int(s), int(t)): int(k) for (s, t), k in zip(edges.tolist(), counts.tolist())}
     size = {int(s): int(n) for s, n in zip(*np.unique(lab, return_counts=True))}
     group = {s: [s] for s in size}
-    bends: dict = {}               # per pair of neighbouring groups: the bends of its links
-    for u, v, w in zip(lo.tolist(), hi.tolist(), bend.tolist()):
-        bends.setdefault((u, v), []).append(w)
     refused: set = set()
     while True:
-        order = sorted(((len(ws) / min(size[s], size[t]), s, t) for (s, t), ws in bends.items()
+        order = sorted(((k / min(size[s], size[t]), s, t) for (s, t), k in links.items()
                         if (s, t) not in refused), reverse=True)
         if not order:
             return list(group.values())
@@ -262,9 +262,10 @@ def _merge_parts(points: np.ndarray, normals: np.ndarray, lab: np.ndarray, link:
         group[s], size[s] = group[s] + group[t], size[s] + size[t]
         del group[t], size[t]
         merged: dict = {}
-        for (u, v), ws in bends.items():
+        for (u, v), k in links.items():
             u, v = (s if u == t else u), (s if v == t else v)
             if u != v:
-                merged.setdefault((min(u, v), max(u, v)), []).extend(ws)
-        bends = merged
-        refused = {st for st in refused if st in bends and s not in st}
+                key = (min(u, v), max(u, v))
+                merged[key] = merged.get(key, 0) + k
+        links = merged
+        refused = {st for st in refused if st in links and s not in st}

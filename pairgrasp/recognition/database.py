@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._common import LENGTH_TOL, finite_rows, sample_surface, voxel_downsample
+from .._common import LENGTH_TOL, fibonacci_sphere, finite_rows, sample_surface, voxel_downsample
 from ..errors import PairgraspError
 from ..perception.cloud_io import CLOUD_SUFFIXES
 from .features import FPFH_SCALES, features
@@ -76,15 +76,6 @@ def _volume_centroid(v: np.ndarray, f: np.ndarray):
     return (signed[:, None] * tri.sum(axis=1) / 4.0).sum(axis=0) / vol
 
 
-def _fibonacci_sphere(n: int) -> np.ndarray:
-    """n nearly evenly spread unit vectors (n, 3)."""
-    k = np.arange(n) + 0.5
-    z = 1.0 - 2.0 * k / n
-    phi = np.pi * (1.0 + 5 ** 0.5) * k
-    r = np.sqrt(1.0 - z ** 2)
-    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
-
-
 def _raycasting(mesh):
     from .._common import o3d
 
@@ -100,7 +91,7 @@ def _outer_surface(mesh, pts: np.ndarray) -> np.ndarray:
     from .._common import o3d
 
     scene = _raycasting(mesh)
-    dirs = _fibonacci_sphere(64)
+    dirs = fibonacci_sphere(64)
     origins = np.repeat(pts, len(dirs), axis=0) + RAY_OFFSET * np.tile(dirs, (len(pts), 1))
     rays = np.hstack([origins, np.tile(dirs, (len(pts), 1))]).astype(np.float32)
     hit = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().reshape(len(pts), len(dirs))

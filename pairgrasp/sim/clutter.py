@@ -431,8 +431,8 @@ def clutter_chart(reports: list[dict], path) -> None:
                 cs.append(colors.get(row["method"], "#4C72B0"))
                 names.append(f"{rep['scenario']}\n{row['method']}")
         ax.bar(xs, hs, yerr=errs, capsize=4, color=cs)
-        for x, h in zip(xs, hs):
-            ax.text(x, h + 1, f"{h:.0f}%", ha="center", va="bottom", fontsize=8)
+        for x, h, up in zip(xs, hs, errs[1]):
+            ax.text(x, h + up + 1, f"{h:.0f}%", ha="center", va="bottom", fontsize=8)
         ax.set_xticks(xs, names, fontsize=7)
         ax.set_ylim(0, 105)
         ax.set_ylabel(label)
