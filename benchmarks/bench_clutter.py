@@ -46,7 +46,7 @@ def main() -> None:
                 ("touching objects not split", {"scene": {"split_touching": False}}),
                 ("full search per object", {"collision": {"scene_max_pairs": 400}})]
     plan_scene(scene_from_depth(data[0][0], KINECT_V1, data[0][1]))       # warm-up
-    stages = ["valid", "plane", "voxel", "denoise", "cluster", "split", "target"]
+    stages = ["valid", "plane", "voxel", "denoise", "cluster", "split", "plan", "target"]
     for label, change in variants:
         params = PlanParams().replace(**change)
         rows = []
@@ -63,7 +63,7 @@ def main() -> None:
               f"objects found median {statistics.median(r['objects'] for r in rows):.0f}")
         print("  median ms per stage: " + ", ".join(
             f"{s} {statistics.median(r[s] for r in rows):.1f}" for s in stages)
-            + "  (target = planning every object, and the ranking)")
+            + "  (plan: every object planned; target: the ranking across them)")
 
 
 if __name__ == "__main__":
