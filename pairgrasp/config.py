@@ -83,7 +83,7 @@ def _fail(name, what, value):
 def _number(name: str, value, md) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         _fail(name, "a number", value)
-    value = float(value)
+    shown, value = value, float(value)
     low, high = md["low"], md["high"]
     bad_low = low is not None and (value <= low if md["low_open"] else value < low)
     bad_high = high is not None and (value >= high if md["high_open"] else value > high)
@@ -91,7 +91,7 @@ def _number(name: str, value, md) -> float:
         lo = "(" if md["low_open"] else "["
         hi = ")" if md["high_open"] else "]"
         raise InvalidParameter(f"{name} must be in {lo}{low if low is not None else '-inf'}, "
-                               f"{high if high is not None else 'inf'}{hi}, got {value}")
+                               f"{high if high is not None else 'inf'}{hi}, got {shown}")
     return value
 
 
