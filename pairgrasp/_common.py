@@ -117,6 +117,15 @@ def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int, *, seed=0,
     return pts
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b of (..., 3) arrays: numpy's formula, without np.cross's per-call overhead (it
+    dominates for the few vectors of one contact pair)."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def fibonacci_sphere(n: int) -> np.ndarray:
     """n nearly evenly spread unit vectors (n, 3) (a Fibonacci lattice on the sphere)."""
     k = np.arange(n) + 0.5
@@ -135,7 +144,7 @@ def frame_from_axes(center: np.ndarray, closing: np.ndarray, approach: np.ndarra
     z = np.atleast_2d(approach)
     x = np.broadcast_to(closing, z.shape)
     T = np.zeros((len(z), 4, 4))
-    T[:, :3, 0], T[:, :3, 1], T[:, :3, 2] = x, np.cross(z, x), z
+    T[:, :3, 0], T[:, :3, 1], T[:, :3, 2] = x, cross(z, x), z
     T[:, :3, 3] = center
     T[:, 3, 3] = 1.0
     return T

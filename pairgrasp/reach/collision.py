@@ -8,12 +8,13 @@ a box corner lies below the support plane (so no approach ever comes from under 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .._common import finite_rows, frame_from_axes, numba, voxel_downsample
+from .._common import cross, finite_rows, frame_from_axes, numba, voxel_downsample
 from .gripper import box_corners, gripper_boxes
 
 
@@ -87,7 +88,7 @@ class Obstacles:
 def tilted_approaches(closing: np.ndarray, approach: np.ndarray, tilts) -> np.ndarray:
     """(t, 3) approach directions: ``approach`` (unit, orthogonal to ``closing``) rotated about the
     closing axis by each tilt (radians)."""
-    side = np.cross(closing, approach)
+    side = cross(closing, approach)
     t = np.asarray(tilts, dtype=float)[:, None]
     return np.cos(t) * approach + np.sin(t) * side
 
@@ -110,6 +111,17 @@ def first_free(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
     return None
 
 
+@functools.lru_cache(maxsize=64)
+def _boxes(gripper, approach_distance: float, clearance: float):
+    """The gripper's swept boxes (3, 2, 3) and their corners (24, 3), gripper frame (cached per
+    gripper: the same for every pose checked)."""
+    boxes = gripper_boxes(gripper, approach_distance=approach_distance, clearance=clearance)
+    boxes.setflags(write=False)
+    corners = box_corners(boxes).reshape(-1, 3)
+    corners.setflags(write=False)
+    return boxes, corners
+
+
 def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gripper, *,
                clearance: float, approach_distance: float, contact_radius: float,
                sweep_tolerance: float | None = None,
@@ -126,8 +138,7 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
     face met at an angle (all of it on that plane) is not mistaken for something in the way.
     Returns (t,) bool.
     """
-    boxes = gripper_boxes(gripper, approach_distance=approach_distance, clearance=clearance)
-    corners = box_corners(boxes).reshape(-1, 3)  # gripper frame
+    boxes, corners = _boxes(gripper, approach_distance, clearance)  # gripper frame
     t = len(poses)
     contacts = np.broadcast_to(contacts, (t, 2, 3))
     free = np.ones(t, dtype=bool)
@@ -284,8 +295,7 @@ def reachable_pose(search: PoseSearch, center: np.ndarray, closing: np.ndarray,
     obstacles, gripper, cp = search.obstacles, search.gripper, search.params
     surface, reach, up = search.surface, search.reach, search.up
     # what any pose of this pair can reach: the gripper's extent, plus the depth offsets
-    boxes = gripper_boxes(gripper, approach_distance=cp.approach_distance, clearance=cp.clearance)
-    extent = float(np.linalg.norm(box_corners(boxes).reshape(-1, 3), axis=1).max())
+    extent = float(np.linalg.norm(_boxes(gripper, cp.approach_distance, cp.clearance)[1], axis=1).max())
     obstacles = obstacles.near(center, extent + max(abs(o) for o in cp.depth_offsets) + 1e-3)
     kw = dict(clearance=cp.clearance, approach_distance=cp.approach_distance,
               contact_radius=cp.contact_radius,
