@@ -63,6 +63,17 @@ def test_cli_plot_and_html_and_view(tmp_path, capsys):
     assert main(["view", str(js), "--html", str(tmp_path / "v.html")]) == 0
     assert (tmp_path / "v.html").stat().st_size > 1_000_000     # the plotting library is embedded
     assert main(["compare", str(cloud), "--plot", str(tmp_path / "c.png")]) == 0
+    # strings from the document are escaped: a crafted frame or source cannot run a script
+    import json
+
+    doc = json.loads(js.read_text())
+    doc["frame"] = "</script><script>alert(1)</script>"
+    doc["source"] = "<img src=x onerror=alert(2)>"
+    js.write_text(json.dumps(doc))
+    assert main(["view", str(js), "--html", str(tmp_path / "x.html")]) == 0
+    page = (tmp_path / "x.html").read_text()
+    assert "<script>alert(1)" not in page and "<img src=x" not in page
+    assert "&lt;img src=x onerror=alert(2)&gt;" in page
 
 
 def test_html_page_renders_in_a_headless_browser(tmp_path):

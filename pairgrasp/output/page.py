@@ -21,6 +21,14 @@ def _gripper_lines(T: np.ndarray, gripper, width: float) -> np.ndarray:
     return np.asarray(segs)
 
 
+def _text(value) -> str:
+    """A document's string made safe for the page: HTML-escaped (also inside plotly's JSON, so
+    that no "</script>" can end its script element)."""
+    import html as _html
+
+    return _html.escape(str(value), quote=True)
+
+
 def plan_page(path, doc: dict, *, cloud: np.ndarray | None = None, scene: np.ndarray | None = None,
               gripper=None, k: int = 5, clouds: list | None = None) -> None:
     """A self-contained interactive 3D page (plotly, its JavaScript embedded: works offline) of a
@@ -85,12 +93,13 @@ def plan_page(path, doc: dict, *, cloud: np.ndarray | None = None, scene: np.nda
         fig.add_trace(go.Scatter3d(x=c[:, 0], y=c[:, 1], z=c[:, 2], mode="markers",
                                    marker=dict(size=5, color=col), showlegend=False,
                                    hovertext=hover, hoverinfo="text"))
-    fig.update_layout(scene=dict(aspectmode="data", xaxis_title=f"x [m] ({doc['frame']})",
+    frame, source = _text(doc.get("frame")), _text(doc.get("source") or "plan")
+    fig.update_layout(scene=dict(aspectmode="data", xaxis_title=f"x [m] ({frame})",
                                  yaxis_title="y [m]", zaxis_title="z [m]"),
                       margin=dict(l=0, r=0, t=30, b=0), height=650,
-                      title=f"pairgrasp: {doc.get('source') or 'plan'}, strategy {doc['strategy']}")
+                      title=f"pairgrasp: {source}, strategy {_text(doc.get('strategy'))}")
     table = "".join(
-        f"<tr><td>{g['rank']}</td><td>{g['indices'][0]}, {g['indices'][1]}</td>"
+        f"<tr><td>{int(g['rank'])}</td><td>{int(g['indices'][0])}, {int(g['indices'][1])}</td>"
         f"<td>{g['score_angle']:.2f}</td><td>{g['score_centroid']:.2f}</td><td>{g['score']:.2f}</td>"
         f"<td>{g['width']:.4f}</td><td>{g.get('mu_required', float('nan')):.3f}</td>"
         f"<td>{g.get('approach_tilt', 0.0):.2f}</td></tr>" for g in rows)
@@ -100,7 +109,7 @@ def plan_page(path, doc: dict, *, cloud: np.ndarray | None = None, scene: np.nda
 <style>body{{font-family:sans-serif;margin:12px}} table{{border-collapse:collapse}}
 td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}</style></head>
 <body>{body}
-<h3>Grasps (frame {doc['frame']}, metres, radians, scores 0-100)</h3>
+<h3>Grasps (frame {frame}, metres, radians, scores 0-100)</h3>
 <table><tr><th>rank</th><th>pair</th><th>A</th><th>B</th><th>score</th><th>width</th>
 <th>mu required</th><th>approach tilt</th></tr>{table}</table>
 </body></html>
