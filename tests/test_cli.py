@@ -157,3 +157,19 @@ def test_console_script_runs_without_traceback(tmp_path):
     r = subprocess.run([sys.executable, "-m", "pairgrasp.cli", "plan", str(tmp_path / "x.xyz")],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr and "not found" in r.stderr
+
+
+def test_json_is_written_whole_or_not_at_all(tmp_path, monkeypatch):
+    """A failure while writing (here: the final rename, as when the disk fills) leaves the earlier
+    plan in place and no temporary file behind."""
+    import os
+
+    from pairgrasp.output.report import write_json
+
+    out = tmp_path / "plan.json"
+    write_json(out, {"a": 1})
+    monkeypatch.setattr(os, "replace", lambda *a: (_ for _ in ()).throw(OSError(28, "No space left on device")))
+    with pytest.raises(OSError):
+        write_json(out, {"a": 2})
+    assert json.loads(out.read_text()) == {"a": 1}
+    assert [p.name for p in tmp_path.iterdir()] == ["plan.json"]
