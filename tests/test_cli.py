@@ -105,7 +105,7 @@ def test_empty_file(tmp_path, capsys):
 
 def test_unreadable_file(tmp_path, capsys):
     (tmp_path / "bad.ply").write_bytes(b"this is not a ply file\n\x00\x01")
-    assert_one_line_error(*run(["plan", tmp_path / "bad.ply"], capsys)[::2], "no points")
+    assert_one_line_error(*run(["plan", tmp_path / "bad.ply"], capsys)[::2], "not a PLY file")
     (tmp_path / "bad.npy").write_bytes(b"garbage")
     assert_one_line_error(*run(["plan", tmp_path / "bad.npy"], capsys)[::2], "cannot read")
 
@@ -173,3 +173,39 @@ def test_json_is_written_whole_or_not_at_all(tmp_path, monkeypatch):
         write_json(out, {"a": 2})
     assert json.loads(out.read_text()) == {"a": 1}
     assert [p.name for p in tmp_path.iterdir()] == ["plan.json"]
+
+
+@pytest.mark.parametrize("name,data,match", [
+    ("cut.ply", b"ply\nformat ascii 1.0\ncomment", "no complete header"),
+    ("info.ply", b"ply\nformat ascii 1.0\nobj_info", "no complete header"),
+    ("count.pcd", b"FIELDS x y z\nCOUNT 1 \x11 0\nDATA\n-", "COUNT must be whole numbers"),
+    ("short.ply", b"ply\nformat ascii 1.0\nelement vertex 8\nproperty float x\nproperty float y\n"
+                  b"property float z\nend_header\n0 0 0\n1 1 1\n", "truncated: its header declares 8"),
+    ("huge.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 100000000\nproperty float x\n"
+                 b"property float y\nproperty float z\nend_header\n" + bytes(48000), "more than the limit"),
+])
+def test_malformed_cloud_files_get_one_line_errors(tmp_path, capsys, name, data, match):
+    """Files that crashed Open3D's readers (segfault) or were read as if whole: the header is
+    checked first. Run in a subprocess, so that a crash fails the test, not the run."""
+    import subprocess
+    import sys
+
+    path = tmp_path / name
+    path.write_bytes(data)
+    run = subprocess.run([sys.executable, "-m", "pairgrasp.cli", "plan", str(path), "--quiet"],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2, (run.returncode, run.stderr)
+    assert match in run.stderr and len(run.stderr.strip().splitlines()) == 1
+
+
+def test_a_binary_ply_cut_in_half_is_refused(tmp_path):
+    from pairgrasp.errors import CloudFileError
+    from pairgrasp.perception.cloud_io import load_cloud
+
+    whole = tmp_path / "whole.ply"
+    save_cloud(whole, revolving_body_cloud(n=2000, seed=0))
+    assert load_cloud(whole).shape == (2000, 3)
+    half = tmp_path / "half.ply"
+    half.write_bytes(whole.read_bytes()[: whole.stat().st_size // 2])
+    with pytest.raises(CloudFileError, match="truncated"):
+        load_cloud(half)

@@ -14,6 +14,7 @@ import numpy as np
 from ..errors import CloudFileError, InvalidCloud
 
 CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".npy")
+MAX_POINTS = 50_000_000      # a cloud file declaring more is refused before it is read
 
 
 def load_cloud(path: str | Path) -> np.ndarray:
@@ -43,6 +44,11 @@ def load_cloud(path: str | Path) -> np.ndarray:
         except Exception as exc:  # numpy raises several kinds for corrupt files
             raise CloudFileError(f"cannot read {path} as a .npy array: {exc}") from None
         return as_points(arr, what=str(path))
+    # the header is checked first: Open3D crashes on some malformed files and reads truncated
+    # ones as whole (headers.py)
+    from .headers import check_pcd, check_ply
+
+    declared = {".ply": check_ply, ".pcd": check_pcd}.get(suffix, lambda p, m: None)(path, MAX_POINTS)
     from .._common import o3d
 
     try:
@@ -52,6 +58,8 @@ def load_cloud(path: str | Path) -> np.ndarray:
     points = np.asarray(pcd.points, dtype=np.float64)
     if len(points) == 0:
         raise CloudFileError(f"no points could be read from {path} (empty or not a valid {suffix} file)")
+    if declared is not None and len(points) != declared:
+        raise CloudFileError(f"{path} declares {declared} points but {len(points)} could be read")
     return points.reshape(-1, 3).copy()
 
 

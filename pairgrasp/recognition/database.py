@@ -115,6 +115,14 @@ def _load_model(path: Path, voxel_size: float, seed: int):
 
     suffix = path.suffix.lower()
     mesh = None
+    if suffix == ".ply":          # checked before Open3D reads it (perception/headers.py)
+        from ..perception.cloud_io import MAX_POINTS
+        from ..perception.headers import check_ply
+
+        try:
+            check_ply(path, MAX_POINTS)
+        except PairgraspError as exc:
+            raise ModelDatabaseError(f"unreadable model {path.name}: {exc}") from None
     if suffix in MESH_SUFFIXES:
         try:
             mesh = o3d.io.read_triangle_mesh(str(path))
