@@ -83,3 +83,20 @@ def test_intrinsics_file(tmp_path):
     f.write_text("{not json")
     with pytest.raises(CameraError, match="not readable JSON"):
         load_intrinsics(f)
+
+
+def test_a_truncated_depth_png_is_refused(tmp_path):
+    import numpy as np
+    import pytest
+
+    from pairgrasp.errors import CloudFileError
+    from pairgrasp.perception.camera import KINECT_V1, load_depth, save_depth_png
+
+    depth = np.full((480, 640), 0.8) + np.random.default_rng(0).normal(0, 0.002, (480, 640))
+    whole = tmp_path / "d.png"
+    save_depth_png(whole, depth, KINECT_V1)
+    assert np.isfinite(load_depth(whole, KINECT_V1)).all()
+    cut = tmp_path / "cut.png"
+    cut.write_bytes(whole.read_bytes()[: whole.stat().st_size // 2])
+    with pytest.raises(CloudFileError, match="truncated"):
+        load_depth(cut, KINECT_V1)

@@ -150,7 +150,9 @@ def load_depth(path: str | Path, intrinsics: Intrinsics) -> np.ndarray:
         raise CloudFileError(f"depth image is empty: {path}")
     if path.suffix.lower() == ".png":
         from .._common import o3d
+        from .headers import check_png
 
+        check_png(path)            # a truncated PNG decodes to part of an image, silently
         img = np.asarray(o3d.io.read_image(str(path)))
         if img.size == 0:
             raise CloudFileError(f"cannot read {path} as a PNG image")

@@ -169,3 +169,30 @@ def check_pcd(path: Path, max_points: int) -> int:
     elif data != "binary_compressed":
         raise CloudFileError(f"{path}: PCD DATA must be ascii, binary or binary_compressed, got {data!r}")
     return points
+
+
+def check_png(path: Path) -> None:
+    """Check a PNG's chunk structure before it is decoded: the signature, every chunk's CRC, and
+    the IEND chunk at the end (a truncated file decodes to part of an image without an error)."""
+    import struct
+    import zlib
+
+    data = path.read_bytes()
+    if data[:8] != b"\x89PNG\r\n\x1a\n":
+        raise CloudFileError(f"{path} is not a PNG file (bad signature)")
+    pos = 8
+    while True:
+        if pos + 12 > len(data):
+            raise CloudFileError(f"{path} is truncated: it ends inside a chunk, before IEND")
+        length, kind = struct.unpack(">I4s", data[pos:pos + 8])
+        end = pos + 12 + length
+        if end > len(data):
+            raise CloudFileError(f"{path} is truncated: its {kind.decode('latin-1')} chunk needs "
+                                 f"{length} bytes, {len(data) - pos - 12} are left")
+        crc = struct.unpack(">I", data[end - 4:end])[0]
+        if zlib.crc32(data[pos + 4:end - 4]) & 0xFFFFFFFF != crc:
+            raise CloudFileError(f"{path} is damaged: the CRC of its {kind.decode('latin-1')} "
+                                 "chunk does not match")
+        if kind == b"IEND":
+            return
+        pos = end
