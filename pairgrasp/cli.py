@@ -182,6 +182,7 @@ def cmd_plan(args) -> int:
     params = params_from_args(args)
     if bool(args.format) != bool(args.export):
         raise InvalidParameter("--format and --export go together (e.g. --format graspnet --export g.npy)")
+    _check_outputs(args)
     scene, sp, load_ms = run_planner(args, params, all_objects=args.all_objects)
     ranked = sp.how == "best" and len(sp.objects) > 1
     if not args.quiet:
@@ -235,6 +236,31 @@ def cmd_plan(args) -> int:
         if not args.quiet:
             print(f"wrote {args.export} ({args.format})")
     return 0
+
+
+# what each output option writes: the file endings it takes
+OUTPUT_SUFFIXES = {"json": (".json",), "plot": (".png", ".pdf", ".svg"), "html": (".html", ".htm"),
+                   "graspnet": (".npy",), "poses": (".npy", ".json")}
+
+
+def _check_outputs(args) -> None:
+    """Every output path checked before anything is planned or written: its ending fits what is
+    written there, and its folder exists."""
+    wanted = [("json", getattr(args, "json", None)), ("plot", getattr(args, "plot", None)),
+              ("html", getattr(args, "html", None))]
+    if getattr(args, "export", None):
+        wanted.append((args.format, args.export))
+    for what, name in wanted:
+        if not name:
+            continue
+        path = Path(name)
+        ok = OUTPUT_SUFFIXES[what]
+        if path.suffix.lower() not in ok:
+            flag = "--export" if what in ("graspnet", "poses") else f"--{what}"
+            raise InvalidParameter(f"{flag} {name}: the file must end in {' or '.join(ok)}")
+        folder = path.parent if str(path.parent) else Path(".")
+        if not folder.is_dir():
+            raise InvalidParameter(f"cannot write {name}: no folder {folder}")
 
 
 def cmd_compare(args) -> int:

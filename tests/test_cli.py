@@ -209,3 +209,16 @@ def test_a_binary_ply_cut_in_half_is_refused(tmp_path):
     half.write_bytes(whole.read_bytes()[: whole.stat().st_size // 2])
     with pytest.raises(CloudFileError, match="truncated"):
         load_cloud(half)
+
+
+def test_outputs_are_checked_before_anything_is_written(tmp_path, capsys):
+    cloud = tmp_path / "c.ply"
+    save_cloud(cloud, revolving_body_cloud(n=3000, seed=2))
+    js = tmp_path / "plan.json"
+    code, _, err = run(["plan", cloud, "--json", js, "--plot", tmp_path / "p.xyzabc"], capsys)
+    assert code == 2 and "--plot" in err and "must end in .png" in err and not js.exists()
+    code, _, err = run(["plan", cloud, "--json", js, "--format", "graspnet", "--export",
+                        tmp_path / "g.json"], capsys)
+    assert code == 2 and "must end in .npy" in err and not js.exists()
+    assert run(["plan", cloud, "--format", "graspnet", "--export", tmp_path / "g.NPY"], capsys)[0] == 0
+    assert (tmp_path / "g.NPY").exists() and not (tmp_path / "g.NPY.npy").exists()

@@ -50,16 +50,23 @@ def poses_from_graspnet(array: np.ndarray) -> np.ndarray:
     return T
 
 
+def _save_npy(path: Path, array: np.ndarray) -> None:
+    """np.save to exactly ``path`` (np.save given a name adds ".npy" unless it ends so in lower
+    case: g.NPY would become g.NPY.npy)."""
+    with path.open("wb") as fh:
+        np.save(fh, array)
+
+
 def write_export(path: str | Path, fmt: str, grasps, gripper, *, object_id=-1) -> None:
     """Write ``grasps`` as ``fmt`` ("graspnet": .npy; "poses": .npy or .json) to ``path``."""
     path = Path(path)
     if fmt == "graspnet":
         if path.suffix.lower() != ".npy":
             raise InvalidParameter(f"--format graspnet writes a .npy file, got {path.name}")
-        np.save(path, to_graspnet(grasps, gripper, object_id=object_id))
+        _save_npy(path, to_graspnet(grasps, gripper, object_id=object_id))
     elif fmt == "poses":
         if path.suffix.lower() == ".npy":
-            np.save(path, grasps.poses)
+            _save_npy(path, grasps.poses)
         else:
             path.write_text(json.dumps(grasps.poses.tolist(), indent=1) + "\n")
     else:
