@@ -318,6 +318,8 @@ def cmd_view(args) -> int:
     if not isinstance(doc, dict) or doc.get("schema") != "pairgrasp.plan/1":
         raise InvalidParameter(f"{path} is not a pairgrasp.plan/1 document")
     out = Path(args.html) if args.html else path.with_suffix(".html")
+    if out.resolve() == path.resolve():
+        raise InvalidParameter(f"view would overwrite its input {path}: give --html OUT.html")
     plan_page(out, doc)
     print(f"wrote {out}")
     return 0
