@@ -126,6 +126,14 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
+def plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit vectors (3,) spanning the plane normal to ``normal`` (3,), with a x b along it."""
+    n = np.asarray(normal, dtype=float) / np.linalg.norm(normal)
+    a = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    a /= np.linalg.norm(a)
+    return a, np.cross(n, a)
+
+
 def fibonacci_sphere(n: int) -> np.ndarray:
     """n nearly evenly spread unit vectors (n, 3) (a Fibonacci lattice on the sphere)."""
     k = np.arange(n) + 0.5

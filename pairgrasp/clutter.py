@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ._common import plane_basis
 from .method.grasps import GraspSet
 from .reach.gripper import gripper_boxes
 
@@ -67,9 +68,7 @@ def object_layers(clouds: list[np.ndarray], plane: np.ndarray | None):
     n = np.asarray(plane[:3], dtype=float)
     scale = np.linalg.norm(n)
     n, d = n / scale, float(plane[3]) / scale
-    a = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
-    a /= np.linalg.norm(a)
-    b = np.cross(n, a)
+    a, b = plane_basis(n)
     flat = [np.column_stack([c @ a, c @ b]) for c in clouds]
     height = [c @ n + d for c in clouds]
     covered = np.zeros(k)

@@ -572,7 +572,9 @@ def add_flags(parser, *, skip: tuple = ()) -> None:
         if name in skip or md["flag"] == "":
             continue
         title = f"[{group}] parameters" if group else "planning"
-        g = groups.get(title) or groups.setdefault(title, parser.add_argument_group(title))
+        if title not in groups:
+            groups[title] = parser.add_argument_group(title)
+        g = groups[title]
         default = getattr(getattr(defaults, group) if group else defaults, name)
         kw = dict(dest=f"{group or ''}__{name}", default=None, help=flag_help(name, md, default))
         kind = md["kind"]

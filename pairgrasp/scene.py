@@ -26,7 +26,7 @@ from .method.planner import PlanResult, plan
 from .perception.scene_input import SceneInput, load_scene, scene_from_cloud, scene_from_depth  # noqa: F401
 from .perception.segmentation import (PlaneFit, complete_to_support, crop_to_workspace, denoise,
                                       drop_invalid, euclidean_clusters, remove_support_plane,
-                                      select_target, voxel_downsample)
+                                      select_target, support_plane, voxel_downsample)
 from .clutter import SceneRanking, rank_scene
 from .perception.convexity import split_touching
 from .perception.visibility import SeenSpace
@@ -147,7 +147,7 @@ class Segmentation:
     @property
     def support(self) -> np.ndarray | None:
         """The support plane's (4,) coefficients when one was found, else None."""
-        return self.plane.plane if self.plane is not None and self.plane.support else None
+        return support_plane(self.plane)
 
 
 def segment(scene: SceneInput, params: PlanParams, *, segmented: bool = False) -> Segmentation:
@@ -201,17 +201,14 @@ def segment(scene: SceneInput, params: PlanParams, *, segmented: bool = False) -
     if not sp.split_touching:
         return Segmentation(mode, cloud, clusters, valid, fit, st, None,
                             list(range(len(clusters))), len(clusters))
+    support = support_plane(fit)
     objects, labels, parents, n_split = split_touching(
-        cloud, clusters, scene.camera_position, seg_up(fit), max_width=params.gripper.max_width,
+        cloud, clusters, scene.camera_position, None if support is None else support[:3],
+        max_width=params.gripper.max_width,
         min_size=sp.min_cluster_size, patch_size=sp.patch_size,
         concavity_tolerance=sp.concavity_tolerance)
     st.add("split", sum(len(c) for c in objects), objects=len(objects), split_clusters=n_split)
     return Segmentation(mode, cloud, objects, valid, fit, st, labels, parents, len(clusters))
-
-
-def seg_up(fit: PlaneFit | None) -> np.ndarray | None:
-    """The support plane's normal, or None."""
-    return fit.plane[:3] if fit is not None and fit.support else None
 
 
 def scene_obstacles(scene: SceneInput, seg: Segmentation, params: PlanParams) -> Obstacles | None:
@@ -299,12 +296,16 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
                      ranking=ranking, how="best" if chosen is None else how)
 
 
-def _unplanned(points: np.ndarray, seg: Segmentation, k: int, how: str) -> ObjectPlan:
+def _extent(points: np.ndarray) -> dict:
+    """An object's box and centroid (its finite points'), as ObjectPlan fields."""
     finite = finite_rows(points)
-    return ObjectPlan(points=points, bbox_min=finite.min(axis=0), bbox_max=finite.max(axis=0),
-                      centroid=finite.mean(axis=0), result=None, planned=False,
+    return dict(bbox_min=finite.min(axis=0), bbox_max=finite.max(axis=0), centroid=finite.mean(axis=0))
+
+
+def _unplanned(points: np.ndarray, seg: Segmentation, k: int, how: str) -> ObjectPlan:
+    return ObjectPlan(points=points, result=None, planned=False,
                       error=f"not planned: --target {how} plans one object",
-                      cluster=seg.parents[k] if seg.parents is not None else k)
+                      cluster=seg.parents[k] if seg.parents is not None else k, **_extent(points))
 
 
 def recognize_object(points: np.ndarray, models, params: PlanParams, viewpoint):
@@ -335,13 +336,12 @@ def plan_object(points: np.ndarray, planned: np.ndarray, params: PlanParams, obs
     """Plan on ``planned`` (the object's points, or their completion, or a recognised model's
     template); report the object's ``points``. ``labels``: a convex-segment label per point of
     ``planned`` when it is the object's points (a grasp's contacts must share one)."""
-    finite = finite_rows(points)
-    box = dict(bbox_min=finite.min(axis=0), bbox_max=finite.max(axis=0), centroid=finite.mean(axis=0))
+    box = _extent(points)
     centroid, record = None, None
     if labels is not None and len(labels) != len(planned):
         labels = None
     if models is not None:
-        template, centroid, record = recognize_object(finite, models, params, viewpoint)
+        template, centroid, record = recognize_object(finite_rows(points), models, params, viewpoint)
         if template is not None:
             planned, labels = template, None
     try:

@@ -148,7 +148,47 @@ def test_an_object_under_another_counts_as_covered():
     assert covered[0] == pytest.approx(0.36, abs=0.06)
     assert covered[1] == 0.0 and covered[2] == 0.0
     assert heights == pytest.approx([0.02, 0.06, 0.03])
-    assert COVERED_WEIGHT > 0
+
+
+def _one_grasp(score, center, approach):
+    """A GraspSet of one grasp: closing along x at ``center``, approaching along ``approach``."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    from pairgrasp._common import frame_from_axes
+    from pairgrasp.method.grasps import GraspSet
+
+    empty = GraspSet.empty()
+    fields = {f.name: np.zeros((1,) + getattr(empty, f.name).shape[1:])
+              for f in dataclasses.fields(GraspSet)}
+    T = frame_from_axes(np.asarray(center, float), np.array([1.0, 0, 0]), np.asarray(approach, float))
+    fields.update(scores=np.array([score]), poses=T, widths=np.array([0.03]),
+                  centers=T[:, :3, 3], approach_axes=T[:, :3, 2], indices=np.zeros((1, 2), int))
+    return SimpleNamespace(grasps=GraspSet(**fields))
+
+
+def test_the_scene_ranking_puts_the_covered_object_and_the_side_grasp_later():
+    """The ranking's own terms: a better-scored grasp on an object lying under another comes
+    after the one on top; a grasp from the side comes after one from above."""
+    from pairgrasp.clutter import TILT_WEIGHT, rank_scene
+    from pairgrasp.config import GripperParams
+
+    rng = np.random.default_rng(0)
+    bottom = np.c_[rng.uniform(-0.05, 0.05, (800, 2)), np.full(800, 0.02)]
+    top = np.c_[rng.uniform(-0.02, 0.02, (200, 2)), np.full(200, 0.06)]
+    table = np.array([0.0, 0.0, 1.0, 0.0])
+    down = [0.0, 0.0, -1.0]
+    results = [_one_grasp(90.0, [0.04, 0.04, 0.02], down), _one_grasp(85.0, [0.0, 0.0, 0.06], down)]
+    r = rank_scene(results, [bottom, top], table, GripperParams())
+    assert r.objects.tolist() == [1, 0]                   # covered: 0.36 x 50 points lost
+    assert r.scene_scores[1] == pytest.approx(90.0 + 10.0 * r.clearances[1] / 0.02
+                                              - COVERED_WEIGHT * r.covered[0])
+    far = np.c_[rng.uniform(0.3, 0.34, (200, 2)), np.full(200, 0.03)]
+    side = [0.0, 1.0, 0.0]
+    results = [_one_grasp(90.0, [0.0, 0.0, 0.06], side), _one_grasp(80.0, [0.32, 0.32, 0.03], down)]
+    r = rank_scene(results, [top, far], table, GripperParams())
+    assert r.objects.tolist() == [1, 0]                   # 90 - 20 from the side < 80 from above
+    assert r.scene_scores[1] == pytest.approx(90.0 + 10.0 - TILT_WEIGHT)
 
 
 def test_nothing_above_the_table_and_noise_clusters(tmp_path):

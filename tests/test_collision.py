@@ -281,3 +281,20 @@ def test_compiled_box_test_matches_a_plain_numpy_one():
         exempt = rng.random(n) < 0.7          # the others: a neighbour's points, never exempt
         hit = inside & (far | ~exempt[None])
         assert np.array_equal(_hits(R, c, pts, boxes, contacts, 0.02, exempt), hit.any(axis=1))
+
+
+def test_a_neighbours_points_are_obstacles_even_at_the_contacts():
+    """A 7 cm block, its +x contact 6 mm from the open finger's inner face, and points in that
+    gap within contact_radius of the contact. As the block's own those points are exempt (the
+    object where the pad is meant to touch it); as another object's they block the grasp."""
+    block = _box_cloud((0.07, 0.03, 0.06), center=[0, 0, 0.03])
+    rng = np.random.default_rng(3)
+    gap = np.c_[np.full(40, 0.041), rng.uniform(-0.003, 0.003, (40, 2)) + [0.0, 0.03]]
+    contacts = np.array([[-0.035, 0, 0.03], [0.035, 0, 0.03]])
+    pts = np.vstack([block, gap])
+    owner = np.r_[np.zeros(len(block), int), np.ones(len(gap), int)]
+    pose = _top_down([0, 0, 0.03])
+    assert free_poses(Obstacles.of(pts), pose, contacts, G, **KW)[0]                  # no owners
+    assert free_poses(Obstacles.of(pts, owner=np.zeros(len(pts), int)).for_object(0),
+                      pose, contacts, G, **KW)[0]                                         # its own
+    assert not free_poses(Obstacles.of(pts, owner=owner).for_object(0), pose, contacts, G, **KW)[0]

@@ -60,3 +60,23 @@ def test_planner_ranks_grasps_landing_on_unseen_ground_last():
     flags = [u > 0.5 for u in unseen]
     assert flags == sorted(flags)
     assert on.obstacles.seen is not None and off.obstacles.seen is None
+
+
+def test_a_landing_zone_behind_another_object_is_hidden():
+    """The cylinder seen from +x hides the space behind it: for a grasp of an object standing
+    there, the cylinder is another object and its pad's landing zone counts as hidden; with no
+    other object given, the same zone is only unseen."""
+    from scipy.spatial import cKDTree
+
+    sc, seen = _view()
+    g = GripperParams()
+    c = np.array([-R - 0.03, 0.0, 0.03])                  # behind the cylinder, from the camera
+    T = frame_from_axes(c, np.array([1.0, 0, 0]), np.array([0.0, 0, -1.0]))[0]
+    contacts = np.array([c - [0.015, 0, 0], c + [0.015, 0, 0]])
+    pts = sc.points[np.isfinite(sc.points).all(axis=1)]
+    cylinder_pts = pts[(np.hypot(pts[:, 0], pts[:, 1]) < R + 0.004) & (pts[:, 2] > 0.005)]
+    hidden, unseen = seen.landing(T, contacts, g, cKDTree(cylinder_pts))
+    assert hidden and unseen > 0.5
+    assert seen.landing(T, contacts, g) == (False, unseen)
+    far = np.array([0.5, 0.5, 0.5]) + cylinder_pts           # "other objects" elsewhere
+    assert not seen.landing(T, contacts, g, cKDTree(far))[0]

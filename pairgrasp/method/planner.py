@@ -312,11 +312,10 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     kwargs = dict(weight_angle=sc.weight_angle, weight_centroid=sc.weight_centroid,
                   max_contact_angle=sc.contact_angle_limit)
     m = k if obstacles is None else min(max(4 * k, 40), max_checks)
-    m = max(m, 1)
     search = None if obstacles is None else _pose_search(obstacles, params, cloud, reach)
     seen = obstacles.seen if obstacles is not None and cp.unseen_landing < 1.0 else None
     # in a scene of several objects: the others' points, to tell space hidden behind them
-    others = None if seen is None else obstacles.others_tree()
+    others = None if seen is None else obstacles.others
     rows: list[_Selected] = []
     unseen: list[_Selected] = []
     checked = collided = n_checked = two = hidden = 0
@@ -344,13 +343,12 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                 T, tilt, back = found
                 row = dataclasses.replace(row, tilt=tilt, pose=T, offset=back)
                 if seen is not None:
-                    zones = seen.landing_zones(T, contacts + back * T[:3, 2], params.gripper)
-                    if others is not None and seen.hidden_by(zones.reshape(-1, 3), others).any():
-                        # a fingertip would go down where a neighbour hides the space
+                    behind, unseen_part = seen.landing(T, contacts + back * T[:3, 2],
+                                                       params.gripper, others)
+                    if behind:      # a fingertip would go down where a neighbour hides the space
                         hidden += 1
                         continue
-                    free = seen.seen_free(zones.reshape(-1, 3)).reshape(2, -1)
-                    if max(1.0 - free[0].mean(), 1.0 - free[1].mean()) > cp.unseen_landing:
+                    if unseen_part > cp.unseen_landing:
                         unseen.append(row)
                         continue
             rows.append(row)

@@ -131,8 +131,11 @@ def plot_scene(path, sp, *, title: str = "") -> None:
     every object's points in its own colour, each object's best grasp drawn as its two jaws, and
     the execution order (1 = grasps[0], the scene's best) at each object's grasp."""
     plt = _plt()
-    if sp.plane is not None and sp.plane.support:
-        up = np.asarray(sp.plane.plane[:3], dtype=float)
+    from ..perception.segmentation import support_plane
+
+    support = support_plane(sp.plane)
+    if support is not None:
+        up = np.asarray(support[:3], dtype=float)
     else:
         up = -np.asarray(sp.objects[sp.target].centroid - sp.camera_position, dtype=float)
     up /= np.linalg.norm(up)

@@ -72,12 +72,10 @@ def plan_page(path, doc: dict, *, cloud: np.ndarray | None = None, scene: np.nda
         fig.add_trace(go.Scatter3d(x=[o[0]], y=[o[1]], z=[o[2]], mode="markers", name="centroid",
                                    marker=dict(size=6, color="black", symbol="cross")))
     # the k best, and every other object's best grasp
-    rows, firsts = doc["grasps"][:k], set()
-    for g in doc["grasps"]:
-        if g.get("object", 0) not in firsts:
-            firsts.add(g.get("object", 0))
-            if g not in rows:
-                rows = rows + [g]
+    firsts = {}
+    for r, g in enumerate(doc["grasps"]):
+        firsts.setdefault(g.get("object", 0), r)
+    rows = [g for r, g in enumerate(doc["grasps"]) if r < k or r in firsts.values()]
     for g in rows[::-1]:
         T = np.asarray(g["pose"])
         lines = _gripper_lines(T, gripper, min(gripper.max_opening, g["width"] + 0.01))

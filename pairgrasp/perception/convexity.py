@@ -27,7 +27,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from .._common import fibonacci_sphere, to_pcd
+from .._common import fibonacci_sphere, plane_basis, to_pcd
 
 
 NORMAL_BINS = 40                      # directions about 35 degrees apart
@@ -53,13 +53,14 @@ def point_normals(points: np.ndarray, camera_position: np.ndarray, *, radius: fl
 def convex_segments(points: np.ndarray, camera_position: np.ndarray, *, patch_size: float = 0.012,
                     link: float | None = None, normal_radius: float | None = None,
                     concavity_tolerance: float = np.radians(15.0), min_size: int = 40,
-                    normals: np.ndarray | None = None) -> np.ndarray:
+                    normals: np.ndarray | None = None, pairs: np.ndarray | None = None) -> np.ndarray:
     """Segment labels (N,) int64, 0..S-1 (largest segment first), of one cluster's points.
 
     points : (N, 3) float64, metres, scene frame; camera_position : (3,) the same frame.
     patch_size : the patches' voxel edge; link : how close points of two patches must come for
     the patches to be neighbours (default 0.6 patch_size); normal_radius : the point normals'
-    neighbourhood (default link; ``normals`` (N, 3): given instead); concavity_tolerance : radians, the
+    neighbourhood (default link; ``normals`` (N, 3): given instead; ``pairs`` (P, 2): the point
+    pairs within ``link``, given instead of searched); concavity_tolerance : radians, the
     largest concave bend still inside one object; min_size : points, the smallest segment kept
     apart.
     """
@@ -92,7 +93,8 @@ def convex_segments(points: np.ndarray, camera_position: np.ndarray, *, patch_si
     normal = np.stack([np.bincount(patch, normals[:, k] * big, m) for k in range(3)], axis=1)
     normal /= np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-12)
     # neighbouring patches: some point of one within ``link`` of some point of the other
-    pairs = cKDTree(points).query_pairs(link, output_type="ndarray")
+    if pairs is None:
+        pairs = cKDTree(points).query_pairs(link, output_type="ndarray")
     a, b = patch[pairs[:, 0]], patch[pairs[:, 1]]
     keep = a != b
     a, b = np.minimum(a[keep], b[keep]), np.maximum(a[keep], b[keep])
@@ -163,10 +165,8 @@ def footprint_width(points: np.ndarray, up: np.ndarray) -> float:
     rotating calipers on the convex hull of the projected points."""
     from scipy.spatial import ConvexHull, QhullError
 
-    up = np.asarray(up, dtype=float) / np.linalg.norm(up)
-    a = np.cross(up, [1.0, 0.0, 0.0] if abs(up[0]) < 0.9 else [0.0, 1.0, 0.0])
-    a /= np.linalg.norm(a)
-    uv = np.column_stack([points @ a, points @ np.cross(up, a)])
+    a, b = plane_basis(up)
+    uv = np.column_stack([points @ a, points @ b])
     try:
         hull = uv[ConvexHull(uv).vertices]
     except (QhullError, ValueError):
@@ -198,14 +198,15 @@ def split_touching(points: np.ndarray, clusters: list[np.ndarray], camera_positi
     for c, idx in enumerate(clusters):
         pts = points[idx]
         normals = point_normals(pts, camera_position, radius=link)
+        pairs = cKDTree(pts).query_pairs(link, output_type="ndarray")    # one search for both
         lab = convex_segments(pts, camera_position, patch_size=patch_size,
                               concavity_tolerance=concavity_tolerance, min_size=min_size,
-                              normals=normals)
+                              normals=normals, pairs=pairs)
         if up is None or lab.max() == 0 or footprint_width(pts, up) <= max_width:
             # one object, or one a gripper can take whole: kept whole; its parts joined by a dense
             # boundary are one, and a grasp's contacts stay on one of the rest
             if lab.max() > 0:
-                lab = _relabel(lab, _merge_parts(pts, lab, link, lambda members: False))
+                lab = _relabel(lab, _merge_parts(pairs, lab, lambda members: False))
             objects.append(idx)
             labels.append(lab)
             parents.append(c)
@@ -214,7 +215,7 @@ def split_touching(points: np.ndarray, clusters: list[np.ndarray], camera_positi
         def fits(members, pts=pts, lab=lab):
             return footprint_width(pts[np.isin(lab, members)], up) <= max_width
 
-        groups = _merge_parts(pts, lab, link, fits)
+        groups = _merge_parts(pairs, lab, fits)
         n_split += len(groups) > 1
         for members in sorted(groups, key=lambda g: -int(np.isin(lab, g).sum())):
             keep = np.isin(lab, members)
@@ -232,15 +233,14 @@ def _relabel(lab: np.ndarray, groups: list[list[int]]) -> np.ndarray:
     return out
 
 
-def _merge_parts(points: np.ndarray, lab: np.ndarray, link: float, fits) -> list[list[int]]:
+def _merge_parts(pairs: np.ndarray, lab: np.ndarray, fits) -> list[list[int]]:
     """Groups of segment labels: start from one group per segment and merge neighbouring groups,
     the most strongly linked pair first, when their boundary is long and dense (at least
-    SAME_OBJECT_LINKS point links, pairs of points within ``link``, per point of the smaller
+    SAME_OBJECT_LINKS point links, the (P, 2) ``pairs`` of neighbouring points, per point of the smaller
     group), or at least FIT_LINKS and the two together still ``fit`` the gripper. Parts of one
     object share a long, dense boundary; objects in contact touch along a short one. (Measured
     on simulated piles of pybullet_data objects: links per point across a boundary inside one
     object had a median of 0.55, between two objects 0.08, 90% of them below 0.4.)"""
-    pairs = cKDTree(points).query_pairs(link, output_type="ndarray")
     a, b = lab[pairs[:, 0]], lab[pairs[:, 1]]
     cross = a != b
     edges, counts = np.unique(np.stack([np.minimum(a[cross], b[cross]),

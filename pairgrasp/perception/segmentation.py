@@ -54,6 +54,11 @@ class PlaneFit:
     reason: str
 
 
+def support_plane(fit: PlaneFit | None) -> np.ndarray | None:
+    """The (4,) coefficients of a fit that is a support surface, else None."""
+    return fit.plane if fit is not None and fit.support else None
+
+
 def fit_plane(points: np.ndarray, viewpoint: np.ndarray, *, distance: float, iterations: int,
               seed: int, max_points: int = 4000) -> tuple[np.ndarray, np.ndarray]:
     """RANSAC plane (Open3D ``segment_plane``, seeded). Returns the plane (4,), oriented toward

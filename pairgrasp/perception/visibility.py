@@ -6,7 +6,7 @@ whether the camera saw it free: a ray ran close to it and hit something farther 
 
 Used by the collision check (beyond the paper): a pad lands where the planner thinks only if
 the object does not reach out beyond the contact there, and a single view cannot tell for the
-parts it does not see (the far side, below the silhouette). ``landing_unseen`` measures how much
+parts it does not see (the far side, below the silhouette). ``landing`` measures how much
 of each pad's landing zone (just outside its contact, from the contact's height to the
 fingertip) the camera saw free.
 """
@@ -62,12 +62,18 @@ class SeenSpace:
         spacing = float(np.median(tree.query(sample, k=2)[0][:, 1]))
         return cls(camera=cam, tree=tree, ranges=r, angle=2.0 * spacing)
 
-    def seen_free(self, points: np.ndarray) -> np.ndarray:
-        """(n,) bool: a ray passed within ``angle`` of each point and hit something more than
-        MARGIN beyond it."""
+    def _rays(self, points: np.ndarray):
+        """For each point (n, 3): its distance from the camera (n,), and the nearest ray's
+        angular gap (n,) and index (n,)."""
         d = np.asarray(points, dtype=float) - self.camera
         r = np.linalg.norm(d, axis=1)
         gap, idx = self.tree.query(d / r[:, None], k=1)
+        return r, gap, idx
+
+    def seen_free(self, points: np.ndarray) -> np.ndarray:
+        """(n,) bool: a ray passed within ``angle`` of each point and hit something more than
+        MARGIN beyond it."""
+        r, gap, idx = self._rays(points)
         return (gap <= self.angle) & (self.ranges[idx] > r + MARGIN)
 
     def landing_zones(self, T: np.ndarray, contacts: np.ndarray, gripper) -> np.ndarray:
@@ -83,25 +89,24 @@ class SeenSpace:
         outward = grid - 2 * np.outer(grid @ x, x)    # the -x pad's zone: offsets along -x
         return np.stack([contacts[0] + outward, contacts[1] + grid])
 
+    def landing(self, T: np.ndarray, contacts: np.ndarray, gripper, others=None) -> tuple[bool, float]:
+        """Where the pads of the grasp T would land (``landing_zones``), from one look-up of the
+        rays: (whether any of it is hidden behind another object, ``others``: a k-d tree of
+        their points, within OCCLUDER_RADIUS of the surface that stopped the ray; the larger,
+        over the two pads, of the fraction of its zone not seen free)."""
+        zones = self.landing_zones(T, contacts, gripper)
+        m = zones.shape[1]
+        r, gap, idx = self._rays(zones.reshape(-1, 3))
+        near = gap <= self.angle
+        free = near & (self.ranges[idx] > r + MARGIN)
+        unseen = float(max(1.0 - free[:m].mean(), 1.0 - free[m:].mean()))
+        blocked = near & (self.ranges[idx] < r - MARGIN)
+        hidden = False
+        if blocked.any() and others is not None and others.n:
+            hits = self.camera + self.tree.data[idx[blocked]] * self.ranges[idx[blocked], None]
+            hidden = bool((others.query(hits, k=1)[0] <= OCCLUDER_RADIUS).any())
+        return hidden, unseen
+
     def landing_unseen(self, T: np.ndarray, contacts: np.ndarray, gripper) -> float:
         """The larger, over the two pads, of the fraction of its landing zone not seen free."""
-        zones = self.landing_zones(T, contacts, gripper)
-        unseen = ~self.seen_free(zones.reshape(-1, 3))
-        m = zones.shape[1]
-        return float(max(unseen[:m].mean(), unseen[m:].mean()))
-
-    def hidden_by(self, points: np.ndarray, other) -> np.ndarray:
-        """(n,) bool: the camera's ray toward each point was stopped short of it by a surface
-        point of another object (``other``: (M, 3) those objects' points, as a k-d tree), within
-        OCCLUDER_RADIUS: the space there is hidden behind a neighbour, not seen free."""
-        d = np.asarray(points, dtype=float) - self.camera
-        r = np.linalg.norm(d, axis=1)
-        u = d / r[:, None]
-        gap, idx = self.tree.query(u, k=1)
-        blocked = (gap <= self.angle) & (self.ranges[idx] < r - MARGIN)
-        out = np.zeros(len(d), dtype=bool)
-        if blocked.any() and other is not None and other.n:
-            hits = self.camera + self.tree.data[idx[blocked]] * self.ranges[idx[blocked], None]
-            near, _ = other.query(hits, k=1)
-            out[np.flatnonzero(blocked)] = near <= OCCLUDER_RADIUS
-        return out
+        return self.landing(T, contacts, gripper)[1]

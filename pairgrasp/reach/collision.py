@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .._common import cross, finite_rows, frame_from_axes, numba, voxel_downsample
+from .._common import cross, frame_from_axes, numba, voxel_downsample
 from .gripper import box_corners, gripper_boxes
 
 
@@ -70,9 +70,10 @@ class Obstacles:
             exempt=None if self.exempt is None else np.ascontiguousarray(self.exempt[idx]),
             local=True)
 
-    def others_tree(self) -> cKDTree | None:
+    @functools.cached_property
+    def others(self) -> cKDTree | None:
         """A k-d tree of the points that belong to other objects than the planned one (see
-        for_object), or None when there are none or no owners are known."""
+        for_object), or None when there are none or no owners are known (built once)."""
         if self.owner is None or self.exempt is None or not (~self.exempt).any():
             return None
         return cKDTree(self.points[~self.exempt])

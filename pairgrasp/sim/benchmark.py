@@ -102,15 +102,20 @@ def _progress(on: bool, k: int, n: int, t0: float, unit: str = "trials") -> None
           f"{eta:.0f} s left ", end="" if tty else "\n", file=sys.stderr, flush=True)
 
 
+def failure_list(failures: dict) -> str:
+    """'dropped on lift 7, missed 2': the failure counts, commonest first ('-' for none)."""
+    return ", ".join(f"{k} {v}" for k, v in sorted(failures.items(), key=lambda kv: -kv[1])) or "-"
+
+
 def summary_table(report: dict) -> str:
     lines = [f"{'strategy':<10} {'rank':>4} {'trials':>6} {'success':>8} {'95% Wilson':>15} "
              f"{'plan ms (median)':>16}  failures"]
     for row in report["summary"]:
         lo, hi = row["wilson95"]
-        fails = ", ".join(f"{k} {v}" for k, v in sorted(row["failures"].items(), key=lambda kv: -kv[1]))
+        fails = failure_list(row["failures"])
         lines.append(f"{row['strategy']:<10} {row['rank']:>4} {row['trials']:>6} "
                      f"{100 * row['success_rate']:>7.1f}% {f'[{100 * lo:.1f}, {100 * hi:.1f}]':>15} "
-                     f"{row['planning_ms_median']:>16.1f}  {fails or '-'}")
+                     f"{row['planning_ms_median']:>16.1f}  {fails}")
     return "\n".join(lines)
 
 

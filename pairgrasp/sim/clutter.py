@@ -16,7 +16,6 @@ positions and contact points, the planned object by the camera's segmentation im
 """
 from __future__ import annotations
 
-import os
 import statistics
 import sys
 import time
@@ -29,7 +28,8 @@ from ..config import PlanParams
 from ..errors import PairgraspError
 from ..perception.camera import KINECT_V1
 from ..perception.scene_input import scene_from_depth
-from .world import FRICTION, TABLE_HALF, add_table, connect, pybullet, random_camera, render
+from .world import (FRICTION, TABLE_HALF, add_table, connect, pybullet, random_camera, render,
+                    urdf_path)
 
 SCENARIOS = ("pile", "packed")
 METHODS = ("pairgrasp", "baseline")
@@ -49,12 +49,7 @@ def object_pool() -> list[str]:
 
 def _load(cid: int, name: str, pos, orn) -> int:
     p, _ = pybullet()
-    if name.startswith("random:"):
-        k = int(name.split(":", 1)[1])
-        path = os.path.join("random_urdfs", f"{k:03d}", f"{k:03d}.urdf")
-    else:
-        path = {"mug": "objects/mug.urdf", "duck": "duck_vhacd.urdf", "teddy": "teddy_vhacd.urdf"}[name]
-    body = p.loadURDF(path, pos, orn, physicsClientId=cid)
+    body = p.loadURDF(urdf_path(name), pos, orn, physicsClientId=cid)
     p.changeDynamics(body, -1, lateralFriction=FRICTION, physicsClientId=cid)
     return body
 
@@ -194,7 +189,8 @@ def target_body(seg: np.ndarray, T: np.ndarray, T_cam: np.ndarray, bodies) -> in
     K = KINECT_V1
     u, v = int(round(K.fx * c[0] / c[2] + K.cx)), int(round(K.fy * c[1] / c[2] + K.cy))
     win = seg[max(0, v - 6):v + 7, max(0, u - 6):u + 7].ravel()
-    ids = [int(i) & ((1 << 24) - 1) for i in win if i >= 0 and (int(i) & ((1 << 24) - 1)) in bodies]
+    win = win[win >= 0] & ((1 << 24) - 1)          # the body id (links in the high bits)
+    ids = [int(i) for i in win if int(i) in bodies]
     return Counter(ids).most_common(1)[0][0] if ids else None
 
 
@@ -363,8 +359,7 @@ def run_clutter(scenario: str, rounds: int, per_round: int, *, seed: int = 0, mo
     summary = []
     for m in methods:
         rows = [x for x in results if x["method"] == m]
-        attempts = [a for x in rows for a in x["attempts"] if a["outcome"] != "no grasp"
-                    or "planning_ms" in a]
+        attempts = [a for x in rows for a in x["attempts"]]
         tried = [a for a in attempts if a["outcome"] != "no grasp"]
         ok = sum(a["outcome"] == "success" for a in tried)
         placed = sum(x["placed"] for x in rows)
@@ -389,17 +384,19 @@ def run_clutter(scenario: str, rounds: int, per_round: int, *, seed: int = 0, mo
 
 
 def clutter_table(report: dict) -> str:
+    from .benchmark import failure_list
+
     lines = [f"{report['scenario']}, {report['mode']} mode, {report['rounds']} rounds of "
              f"{report['per_round']} objects, seed {report['seed']}",
              f"{'method':<10} {'grasp success':>14} {'95% Wilson':>15} {'declutter':>10} "
              f"{'plan ms':>8}  failures"]
     for row in report["summary"]:
         lo, hi = row["wilson95"]
-        fails = ", ".join(f"{k} {v}" for k, v in sorted(row["failures"].items(), key=lambda kv: -kv[1]))
+        fails = failure_list(row["failures"])
         lines.append(f"{row['method']:<10} {100 * row['success_rate']:>6.1f}% ({row['successes']}/"
                      f"{row['attempts']}) {f'[{100 * lo:.1f}, {100 * hi:.1f}]':>15} "
                      f"{100 * row['declutter_rate']:>6.1f}% ({row['removed']}/{row['placed']}) "
-                     f"{row['planning_ms_median']:>6.0f}  {fails or '-'}")
+                     f"{row['planning_ms_median']:>6.0f}  {fails}")
     return "\n".join(lines)
 
 

@@ -104,6 +104,18 @@ def _lathe_parts(profile_mesh_scale: float, slices: int = 24):
             for a, b, ri in zip(edges[:-1], edges[1:], r)]
 
 
+URDF_OBJECTS = {"mug": "objects/mug.urdf", "duck": "duck_vhacd.urdf", "teddy": "teddy_vhacd.urdf"}
+
+
+def urdf_path(name: str) -> str | None:
+    """pybullet_data's URDF of a named object ('random:NNN' for its random_urdfs, mug, duck,
+    teddy), or None for the objects pairgrasp generates itself."""
+    if name.startswith("random:"):
+        k = int(name.split(":", 1)[1])
+        return os.path.join("random_urdfs", f"{k:03d}", f"{k:03d}.urdf")
+    return URDF_OBJECTS.get(name)
+
+
 def spawn_object(cid, name: str, rng) -> tuple[int, float]:
     """Load a named object ('random:NNN' for pybullet_data's random_urdfs) above the table in a
     random orientation. Returns (body id, mass in kg)."""
@@ -113,14 +125,11 @@ def spawn_object(cid, name: str, rng) -> tuple[int, float]:
     yaw = rng.uniform(0, 2 * np.pi)
     pos = [rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), 0.12]
     if name.startswith("random:"):
-        k = int(name.split(":", 1)[1])
         orn = p.getQuaternionFromEuler(rng.uniform(0, 2 * np.pi, 3).tolist())
-        body = p.loadURDF(os.path.join("random_urdfs", f"{k:03d}", f"{k:03d}.urdf"), pos, orn,
-                          physicsClientId=cid)
-    elif name in ("mug", "duck", "teddy"):
-        urdf = {"mug": "objects/mug.urdf", "duck": "duck_vhacd.urdf", "teddy": "teddy_vhacd.urdf"}[name]
+        body = p.loadURDF(urdf_path(name), pos, orn, physicsClientId=cid)
+    elif name in URDF_OBJECTS:
         orn = p.getQuaternionFromEuler([0, 0, yaw] if name == "mug" else [np.pi / 2, 0, yaw])
-        body = p.loadURDF(urdf, pos, orn, physicsClientId=cid)
+        body = p.loadURDF(urdf_path(name), pos, orn, physicsClientId=cid)
     else:
         color = [0.75, 0.45, 0.2, 1.0]
         if name == "revolving-body":
