@@ -106,6 +106,11 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--mode", choices=("hand", "arm"), default="hand")
     bm.add_argument("--top5", action="store_true",
                     help="execute each strategy's top-5 grasps (the paper's Table 2, measured)")
+    bm.add_argument("--conditions", default="nominal", metavar="LIST",
+                    help="the cells to run in (hand mode): nominal (50 N, friction 0.8, the hand as "
+                         "described, shakes about the vertical, closing and width axes), all (the "
+                         "sweep: force-30N, force-70N, friction-0.5, friction-1.0, tips+10mm, "
+                         "tips-10mm), or NAME,NAME,... (default nominal)")
     bm.add_argument("--out", default="benchmark-output", help="folder for the JSON and PNG")
     bm.add_argument("--gripper", metavar="NAME", choices=sorted(PRESETS), help="gripper preset")
     bm.add_argument("--config", metavar="TOML", help="planner parameters")
@@ -407,6 +412,7 @@ def cmd_benchmark(args) -> int:
     import json
 
     from .sim.benchmark import bar_chart, object_set, run_benchmark, summary_table
+    from .sim.cell import conditions
 
     if args.trials < 1 or args.workers < 1:
         raise InvalidParameter("--trials and --workers must be >= 1")
@@ -417,9 +423,13 @@ def cmd_benchmark(args) -> int:
     if bad or not strategies:
         raise InvalidParameter(f"--strategies must be from {', '.join(STRATEGIES)}, got {args.strategies!r}")
     objects = object_set(args.objects)
+    try:
+        cells = conditions(args.conditions)
+    except ValueError as exc:
+        raise InvalidParameter(f"--conditions: {exc}") from None
     report = run_benchmark(objects, args.trials, strategies, seed=args.seed, mode=args.mode,
                            workers=args.workers, ranks=range(5) if args.top5 else (0,),
-                           params=_sim_params(args))
+                           params=_sim_params(args), cells=cells)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "benchmark.json").write_text(json.dumps(report, indent=1) + "\n")

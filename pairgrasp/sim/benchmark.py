@@ -12,6 +12,7 @@ import sys
 import time
 from collections import Counter
 
+from .cell import NOMINAL
 from .trial import OUTCOMES, run_trial
 from .world import NAMED_OBJECTS
 
@@ -42,17 +43,22 @@ def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
 
 
 def _job(args):
-    name, seed, strategy, mode, rank, params = args
-    trial, _ = run_trial(name, seed, strategy=strategy, mode=mode, grasp_rank=rank, params=params)
-    return trial.to_dict()
+    name, seed, strategy, mode, rank, params, cell = args
+    trial, _ = run_trial(name, seed, strategy=strategy, mode=mode, grasp_rank=rank, params=params,
+                         cell=cell)
+    out = trial.to_dict()
+    out["condition"] = cell.name
+    return out
 
 
 def run_benchmark(objects: list[str], trials: int, strategies: list[str], *, seed: int = 0,
                   mode: str = "hand", workers: int = 1, ranks=(0,), params=None,
-                  progress: bool = True) -> dict:
-    """Run ``trials`` trials per strategy (and per rank in ``ranks``). Returns the report dict."""
-    jobs = [(objects[t % len(objects)], seed + t, s, mode, r, params)
-            for s in strategies for r in ranks for t in range(trials)]
+                  progress: bool = True, cells=(NOMINAL,)) -> dict:
+    """Run ``trials`` trials per strategy (and per rank in ``ranks``) in each condition of
+    ``cells`` (sim/cell.py: the same objects, poses and cameras in each). Returns the report
+    dict; its summary has a row per condition, strategy and rank."""
+    jobs = [(objects[t % len(objects)], seed + t, s, mode, r, params, c)
+            for c in cells for s in strategies for r in ranks for t in range(trials)]
     results = []
     t0 = time.perf_counter()
     if workers > 1:
@@ -69,21 +75,23 @@ def run_benchmark(objects: list[str], trials: int, strategies: list[str], *, see
     if progress and sys.stderr.isatty():
         print(file=sys.stderr)
     summary = []
-    for s in strategies:
-        for r in ranks:
-            rows = [x for x in results if x["strategy"] == s and x["grasp_rank"] == r]
-            ok = sum(x["outcome"] == "success" for x in rows)
-            lo, hi = wilson(ok, len(rows))
-            times = [x["planning_ms"] for x in rows]
-            summary.append({
-                "strategy": s, "rank": r + 1, "trials": len(rows), "successes": ok,
-                "success_rate": ok / len(rows) if rows else 0.0, "wilson95": [lo, hi],
-                "failures": {o: c for o, c in Counter(x["outcome"] for x in rows).items() if o != "success"},
-                "planning_ms_median": statistics.median(times) if times else 0.0,
-                "planning_ms_p90": sorted(times)[int(0.9 * (len(times) - 1))] if times else 0.0,
-            })
+    for cell, s, r in ((c, s, r) for c in cells for s in strategies for r in ranks):
+        rows = [x for x in results if x["strategy"] == s and x["grasp_rank"] == r
+                and x["condition"] == cell.name]
+        ok = sum(x["outcome"] == "success" for x in rows)
+        lo, hi = wilson(ok, len(rows))
+        times = [x["planning_ms"] for x in rows]
+        summary.append({
+            "condition": cell.name, "strategy": s, "rank": r + 1, "trials": len(rows),
+            "successes": ok, "success_rate": ok / len(rows) if rows else 0.0, "wilson95": [lo, hi],
+            "failures": {o: n for o, n in Counter(x["outcome"] for x in rows).items()
+                         if o != "success"},
+            "planning_ms_median": statistics.median(times) if times else 0.0,
+            "planning_ms_p90": sorted(times)[int(0.9 * (len(times) - 1))] if times else 0.0,
+        })
     return {"schema": "pairgrasp.benchmark/1", "mode": mode, "seed": seed, "objects": objects,
             "trials_per_strategy": trials, "strategies": strategies, "ranks": [r + 1 for r in ranks],
+            "conditions": [c.to_dict() for c in cells],
             "summary": summary, "trials": results, "wall_time_s": time.perf_counter() - t0,
             "outcomes": list(OUTCOMES)}
 
@@ -108,14 +116,21 @@ def failure_list(failures: dict) -> str:
 
 
 def summary_table(report: dict) -> str:
-    lines = [f"{'strategy':<10} {'rank':>4} {'trials':>6} {'success':>8} {'95% Wilson':>15} "
-             f"{'plan ms (median)':>16}  failures"]
+    """The summary as text: a row per condition, strategy and rank, the worst condition last."""
+    lines = [f"{'condition':<13} {'strategy':<10} {'rank':>4} {'trials':>6} {'success':>8} "
+             f"{'95% Wilson':>15} {'plan ms (median)':>16}  failures"]
     for row in report["summary"]:
         lo, hi = row["wilson95"]
         fails = failure_list(row["failures"])
-        lines.append(f"{row['strategy']:<10} {row['rank']:>4} {row['trials']:>6} "
+        lines.append(f"{row.get('condition', 'nominal'):<13} {row['strategy']:<10} {row['rank']:>4} {row['trials']:>6} "
                      f"{100 * row['success_rate']:>7.1f}% {f'[{100 * lo:.1f}, {100 * hi:.1f}]':>15} "
                      f"{row['planning_ms_median']:>16.1f}  {fails}")
+    if len(report.get("conditions", ())) > 1:
+        for s in report["strategies"]:
+            rows = [r for r in report["summary"] if r["strategy"] == s and r["rank"] == 1]
+            worst = min(rows, key=lambda r: r["success_rate"])
+            lines.append(f"worst condition for {s}: {worst['condition']} "
+                         f"{100 * worst['success_rate']:.1f}%")
     return "\n".join(lines)
 
 
@@ -127,7 +142,9 @@ def bar_chart(report: dict, path) -> None:
     import matplotlib.pyplot as plt
 
     rows = report["summary"]
-    labels = [f"{r['strategy']}\n#{r['rank']}" if len(report["ranks"]) > 1 else r["strategy"]
+    several = len(report.get("conditions", ())) > 1
+    labels = [(f"{r['condition']}\n" if several else "")
+              + (f"{r['strategy']}\n#{r['rank']}" if len(report["ranks"]) > 1 else r["strategy"])
               for r in rows]
     rates = [100 * r["success_rate"] for r in rows]
     err = [[100 * (r["success_rate"] - r["wilson95"][0]) for r in rows],

@@ -199,13 +199,15 @@ def execute_in_clutter(cid, table, bodies, target, params: PlanParams, T: np.nda
     """Approach, close, lift and shake the grasp T among ``bodies``. Returns (outcome, detail,
     the bodies lifted and held)."""
     from .arm import Arm, Unreachable
+    from .cell import CLUTTER
     from .hand import Hand
 
     p, _ = pybullet()
     d = params.collision.approach_distance
     try:
         hand = Arm(cid, params.gripper, T, table=table, approach_distance=d, lift=LIFT) \
-            if mode == "arm" else Hand(cid, params.gripper, T, approach_distance=d, lift=LIFT)
+            if mode == "arm" else Hand(cid, params.gripper, T, approach_distance=d, lift=LIFT,
+                                        cell=CLUTTER)
     except Unreachable as exc:
         return "unreachable by IK", str(exc), []
     try:

@@ -9,10 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .path import between, stations
-from .world import FRICTION, TIME_STEP, pybullet
+from .cell import NOMINAL, Cell
+from .path import between, stations, tilts
+from .world import TIME_STEP, pybullet
 
-GRIP_FORCE = 70.0        # N per finger motor: the Panda hand's continuous force
+GRIP_FORCE = 70.0        # N per finger motor: the Panda hand's continuous force (arm mode)
 CLOSE_SPEED = 0.05       # m/s per finger
 MOVE_FORCE = 2000.0      # N, what the arm may exert to move the hand
 
@@ -47,15 +48,19 @@ class Effector:
 
 
 class Hand(Effector):
-    """The floating hand at the pre-grasp of the grasp T (its frame), moved kinematically."""
+    """The floating hand at the pre-grasp of the grasp T (its frame), moved kinematically: the
+    ``gripper`` as described to the planner, built as the ``cell`` has it (its force, friction
+    and the fingers' real length, sim/cell.py)."""
 
     def __init__(self, cid: int, gripper, T: np.ndarray, *, approach_distance: float = 0.1,
-                 lift: float = 0.2):
+                 lift: float = 0.2, cell: Cell = NOMINAL):
         p, _ = pybullet()
-        self.p, self.cid, self.g = p, cid, gripper
+        self.p, self.cid, self.cell = p, cid, cell
+        self.g = g = cell.real_gripper(gripper)
+        self.force = cell.grip_force
         self.poses = stations(T, approach_distance, lift)
+        self.tilts = tilts(self.poses[2], cell.tilt_shake) if cell.tilt_shake else []
         T = self.poses[0]
-        g = gripper
         o = g.max_opening
         z_base = g.tip_depth - g.finger_length
         palm_half = [g.palm_span / 2, g.palm_width / 2, g.palm_depth / 2]
@@ -82,9 +87,9 @@ class Hand(Effector):
             linkParentIndices=[0, 0], linkJointTypes=[p.JOINT_PRISMATIC] * 2,
             linkJointAxis=[[1, 0, 0], [-1, 0, 0]], physicsClientId=cid)
         for j in (0, 1):
-            p.changeDynamics(self.body, j, lateralFriction=FRICTION, jointLowerLimit=0.0,
+            p.changeDynamics(self.body, j, lateralFriction=cell.friction, jointLowerLimit=0.0,
                              jointUpperLimit=o / 2, physicsClientId=cid)
-        p.changeDynamics(self.body, -1, lateralFriction=FRICTION, physicsClientId=cid)
+        p.changeDynamics(self.body, -1, lateralFriction=cell.friction, physicsClientId=cid)
         self.cons = p.createConstraint(self.body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0],
                                        T[:3, 3].tolist(), childFrameOrientation=quat_from_matrix(T[:3, :3]),
                                        physicsClientId=cid)
@@ -97,12 +102,12 @@ class Hand(Effector):
         for j in (0, 1):
             self.p.resetJointState(self.body, j, 0.0, physicsClientId=self.cid)
             self.p.setJointMotorControl2(self.body, j, self.p.POSITION_CONTROL, targetPosition=0.0,
-                                         force=GRIP_FORCE, physicsClientId=self.cid)
+                                         force=self.force, physicsClientId=self.cid)
 
     def close(self) -> None:
         for j in (0, 1):
             self.p.setJointMotorControl2(self.body, j, self.p.VELOCITY_CONTROL,
-                                         targetVelocity=CLOSE_SPEED, force=GRIP_FORCE,
+                                         targetVelocity=CLOSE_SPEED, force=self.force,
                                          physicsClientId=self.cid)
 
     def opening(self) -> float:
@@ -133,8 +138,14 @@ class Hand(Effector):
         self.move_to(self.poses[2], duration)
 
     def shake(self, turns: int, duration: float) -> None:
+        """``turns`` turns about the vertical each way, then the cell's tilts, each followed by
+        the way back to the lift pose."""
         for _ in range(turns):
             self.move_to(self.poses[3], duration)
             self.move_to(self.poses[4], duration)
         self.move_to(self.poses[2], duration)
+        for k in range(0, len(self.tilts), 2):
+            self.move_to(self.tilts[k], duration)
+            self.move_to(self.tilts[k + 1], 2 * duration)
+            self.move_to(self.poses[2], duration)
 

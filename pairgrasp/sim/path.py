@@ -1,6 +1,7 @@
 """The motion every simulated grasp goes through, hand or arm: from the pre-grasp (back along
 the approach) straight to the grasp, close, lift straight up, then the shake: turns of the hand
-about the vertical through its grasp centre, SHAKE each way, and back.
+about the vertical through its grasp centre, SHAKE each way, and back; with the floating hand
+then (sim/cell.py's tilt_shake) tilts about the closing axis and the pads' width axis.
 """
 from __future__ import annotations
 
@@ -9,13 +10,20 @@ import numpy as np
 SHAKE = 0.6    # rad: the shake turns the hand this far each way about the vertical
 
 
-def turned(T: np.ndarray, angle: float) -> np.ndarray:
-    """T turned by ``angle`` about the vertical through its origin (a shake's pose)."""
+def turned(T: np.ndarray, angle: float, axis=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """T turned by ``angle`` about ``axis`` (unit, world frame; default the vertical) through its
+    origin (a shake's pose)."""
     from scipy.spatial.transform import Rotation
 
     out = T.copy()
-    out[:3, :3] = Rotation.from_rotvec([0, 0, angle]).as_matrix() @ T[:3, :3]
+    out[:3, :3] = Rotation.from_rotvec(angle * np.asarray(axis, dtype=float)).as_matrix() @ T[:3, :3]
     return out
+
+
+def tilts(up: np.ndarray, angle: float) -> list[np.ndarray]:
+    """The tilting shake at the lift pose ``up``: +-angle about its closing axis, then +-angle
+    about its pads' width axis, each through the grasp centre."""
+    return [turned(up, s * angle, up[:3, k]) for k in (0, 1) for s in (1, -1)]
 
 
 def stations(T: np.ndarray, approach_distance: float, lift: float) -> list[np.ndarray]:

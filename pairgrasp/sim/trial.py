@@ -19,8 +19,9 @@ from ..errors import PairgraspError
 from ..perception.scene_input import scene_from_depth
 from ..scene import plan_scene
 from .arm import Arm, Reach, Unreachable
+from .cell import NOMINAL, Cell
 from .hand import GRIP_FORCE, Hand
-from .world import DENSITY, FRICTION, GRAVITY, build_world, pybullet, random_camera, render
+from .world import DENSITY, GRAVITY, build_world, pybullet, random_camera, render
 
 OUTCOMES = ("success", "no grasp", "unreachable by IK", "collision on approach", "missed",
             "dropped on lift", "dropped on shake")
@@ -54,8 +55,10 @@ class Trial:
         return asdict(self)
 
 
-def physics_summary(mass: float) -> dict:
-    return {"gravity": GRAVITY, "lateral_friction": FRICTION, "grip_force_per_finger_N": GRIP_FORCE,
+def physics_summary(mass: float, cell: Cell = NOMINAL, mode: str = "hand") -> dict:
+    return {"gravity": GRAVITY, "lateral_friction": cell.friction,
+            "grip_force_per_finger_N": cell.grip_force if mode == "hand" else GRIP_FORCE,
+            "condition": cell.to_dict(),
             "object_mass_kg": mass, "generated_object_density": DENSITY,
             "glue": "none: the object is held by contact friction only"}
 
@@ -69,9 +72,11 @@ def for_the_panda(params: PlanParams) -> PlanParams:
 
 
 def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: str = "hand",
-              params: PlanParams | None = None, grasp_rank: int = 0, keep_images: bool = False):
-    """Run one trial. Returns (Trial, extras) with extras holding the depth and colour images and
-    the plan when ``keep_images``."""
+              params: PlanParams | None = None, grasp_rank: int = 0, keep_images: bool = False,
+              cell: Cell = NOMINAL):
+    """Run one trial in the condition ``cell`` (sim/cell.py; arm mode: the Panda's own hand at
+    GRIP_FORCE, the cell's friction). Returns (Trial, extras) with extras holding the depth and
+    colour images and the plan when ``keep_images``."""
     if mode not in ("hand", "arm"):
         raise PairgraspError(f"mode must be hand or arm, got {mode!r}")
     p, _ = pybullet()
@@ -80,7 +85,7 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
                                               top_k=max(5, grasp_rank + 1))
     if mode == "arm":
         params = for_the_panda(params)
-    world = build_world(object_name, rng)
+    world = build_world(object_name, rng, cell.friction)
     cid = world.client
     try:
         pos0 = np.array(p.getBasePositionAndOrientation(world.obj, physicsClientId=cid)[0])
@@ -88,7 +93,7 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
         depth, rgb = render(cid, T_cam, seed=seed)
         trial = Trial(object=object_name, seed=seed, strategy=strategy, mode=mode, outcome="",
                       grasp_rank=grasp_rank, camera=T_cam.tolist(), object_mass=world.object_mass,
-                      physics=physics_summary(world.object_mass))
+                      physics=physics_summary(world.object_mass, cell, mode))
         extras = {"depth": depth, "rgb": rgb, "T_world_camera": T_cam} if keep_images else {}
         # arm mode: the planner checks each grasp against the Panda's inverse kinematics, as a
         # cell would against its robot (hand mode: a floating hand reaches everything)
@@ -120,26 +125,27 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
                        "approach_tilt": float(g.approach_tilts[0]),
                        "mu_required": float(g.mu_required[0]),
                        "centroid_distance": float(g.centroid_distances[0])}
-        trial.outcome, trial.detail = execute(world, params, T, mode=mode)
+        trial.outcome, trial.detail = execute(world, params, T, mode=mode, cell=cell)
         return trial, extras
     finally:
         p.disconnect(cid)
 
 
-def execute(world, params: PlanParams, T: np.ndarray, *, mode: str = "hand") -> tuple[str, str]:
+def execute(world, params: PlanParams, T: np.ndarray, *, mode: str = "hand",
+            cell: Cell = NOMINAL) -> tuple[str, str]:
     """Pre-grasp, straight approach, close, lift, shake. Returns (outcome, detail)."""
     try:
-        return _execute(world, params, T, mode)
+        return _execute(world, params, T, mode, cell)
     except Unreachable as exc:
         return "unreachable by IK", str(exc)
 
 
-def _execute(world, params, T, mode):
+def _execute(world, params, T, mode, cell):
     p, _ = pybullet()
     cid, obj = world.client, world.obj
     d = params.collision.approach_distance
     hand = Arm(cid, params.gripper, T, table=world.table, approach_distance=d, lift=LIFT) \
-        if mode == "arm" else Hand(cid, params.gripper, T, approach_distance=d, lift=LIFT)
+        if mode == "arm" else Hand(cid, params.gripper, T, approach_distance=d, lift=LIFT, cell=cell)
     start = np.array(p.getBasePositionAndOrientation(obj, physicsClientId=cid)[0])
 
     def obj_pos():

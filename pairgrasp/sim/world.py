@@ -116,7 +116,7 @@ def urdf_path(name: str) -> str | None:
     return URDF_OBJECTS.get(name)
 
 
-def spawn_object(cid, name: str, rng) -> tuple[int, float]:
+def spawn_object(cid, name: str, rng, friction: float = FRICTION) -> tuple[int, float]:
     """Load a named object ('random:NNN' for pybullet_data's random_urdfs) above the table in a
     random orientation. Returns (body id, mass in kg)."""
     p, pd = pybullet()
@@ -149,31 +149,31 @@ def spawn_object(cid, name: str, rng) -> tuple[int, float]:
         body, mass = _mesh_body(cid, v, f, parts, color)
         p.resetBasePositionAndOrientation(body, pos, p.getQuaternionFromEuler([0, 0, yaw]),
                                           physicsClientId=cid)
-        p.changeDynamics(body, -1, lateralFriction=FRICTION, physicsClientId=cid)
+        p.changeDynamics(body, -1, lateralFriction=friction, physicsClientId=cid)
         return body, mass
-    p.changeDynamics(body, -1, lateralFriction=FRICTION, physicsClientId=cid)
+    p.changeDynamics(body, -1, lateralFriction=friction, physicsClientId=cid)
     return body, float(p.getDynamicsInfo(body, -1, physicsClientId=cid)[0])
 
 
 TABLE_HALF = (0.4, 0.35, 0.015)   # m, half extents; the top at z = 0
 
 
-def add_table(cid: int) -> int:
+def add_table(cid: int, friction: float = FRICTION) -> int:
     """The table (a box, its top at z = 0) in client ``cid``."""
     p, _ = pybullet()
     col = p.createCollisionShape(p.GEOM_BOX, halfExtents=TABLE_HALF, physicsClientId=cid)
     vis = p.createVisualShape(p.GEOM_BOX, halfExtents=TABLE_HALF, rgbaColor=[0.6, 0.6, 0.6, 1],
                               physicsClientId=cid)
     table = p.createMultiBody(0, col, vis, [0, 0, -TABLE_HALF[2]], physicsClientId=cid)
-    p.changeDynamics(table, -1, lateralFriction=FRICTION, physicsClientId=cid)
+    p.changeDynamics(table, -1, lateralFriction=friction, physicsClientId=cid)
     return table
 
 
-def build_world(object_name: str, rng) -> World:
-    """Table + object, the object settled from its random drop."""
+def build_world(object_name: str, rng, friction: float = FRICTION) -> World:
+    """Table + object (lateral friction ``friction``), the object settled from its random drop."""
     cid = connect()
-    table = add_table(cid)
-    obj, mass = spawn_object(cid, object_name, rng)
+    table = add_table(cid, friction)
+    obj, mass = spawn_object(cid, object_name, rng, friction)
     settle(cid, obj)
     return World(client=cid, table=table, obj=obj, object_name=object_name, object_mass=mass)
 
