@@ -100,7 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--objects", default="default",
                     help="named, random (100 random_urdfs), default (both), or NAME,NAME,...")
     bm.add_argument("--trials", type=int, default=100, help="trials per strategy (default 100)")
-    bm.add_argument("--strategies", default="angle,centroid,combined")
+    bm.add_argument("--strategies", default="angle,centroid,combined,robust",
+                    help="comma-separated (default angle,centroid,combined,robust)")
     bm.add_argument("--seed", type=int, default=0)
     bm.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
     bm.add_argument("--mode", choices=("hand", "arm"), default="hand")

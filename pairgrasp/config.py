@@ -27,7 +27,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-STRATEGIES = ("combined", "angle", "centroid")
+STRATEGIES = ("combined", "angle", "centroid", "robust")
+PAPER_STRATEGIES = STRATEGIES[:3]
 HULLS = ("concave", "convex")
 NORMAL_SOURCES = ("auto", "cloud", "outline")
 OUTLINE_PLANES = ("support", "principal")
@@ -40,9 +41,12 @@ SEED_MAX = 2 ** 32 - 1       # numpy's and Open3D's seeds are 32-bit
 # name -> GripperParams fields. The presets approximate the real hands' outer dimensions, meant for
 # collision checking with a margin, not CAD models (reach/gripper.py draws the frame).
 PRESETS = {
-    # Robotiq 2F-85: 85 mm stroke, 22 mm wide pads; fingers reach about 60 mm beyond the body.
+    # Robotiq 2F-85: 85 mm stroke, 22 mm wide pads; fingers reach about 60 mm beyond the body,
+    # their tips 25 mm beyond the pads' centres (measured on a 2F-85-class hand in simulation;
+    # the first preset's 12 mm made the fingers touch the table: collision.tip_clearance covers
+    # +-10 mm of such error).
     "robotiq-2f85": dict(max_opening=0.085, finger_length=0.060, finger_width=0.012,
-                         finger_thickness=0.022, tip_depth=0.012, palm_depth=0.090,
+                         finger_thickness=0.022, tip_depth=0.025, palm_depth=0.090,
                          palm_span=0.150, palm_width=0.075),
     # Franka Emika Panda hand, from pybullet_data's panda.urdf collision meshes (in the frame of
     # its grasp target, 0.105 m in front of the flange): fingertips 7.4 mm beyond the target,
@@ -172,7 +176,7 @@ class GripperParams(_Group):
                                 low_open=True, high=10.0)
     finger_thickness: float = param(0.022, "the pad's width, across the closing axis", unit="m",
                                     low=0.0, low_open=True, high=10.0)
-    tip_depth: float = param(0.012, "how far the fingertips reach beyond the pads' centres",
+    tip_depth: float = param(0.025, "how far the fingertips reach beyond the pads' centres",
                              unit="m", low=0.0, high=10.0)
     palm_depth: float = param(0.090, "the hand body behind the fingers, along the approach",
                               unit="m", low=0.0, low_open=True, high=10.0)
@@ -247,6 +251,9 @@ class CollisionParams(_Group):
     sweep_tolerance: float = param(0.004, "closing sweep: how far outside the contact's tangent "
                                           "plane a point may be", unit="m", low=0.0, high=1.0)
     clearance: float = param(0.003, "margin around the gripper's boxes", unit="m", low=0.0, high=1.0)
+    tip_clearance: float = param(0.010, "fingertips kept this far from the table and the seen "
+                                 "surfaces (clearance included): covers fingers up to this much "
+                                 "longer than described", unit="m", low=0.0, high=1.0)
     approach_distance: float = param(0.10, "straight approach from the pre-grasp pose", unit="m",
                                      low=0.0, high=10.0)
     contact_radius: float = param(0.008, "object points this close to a contact are no obstacle",
@@ -322,7 +329,9 @@ class ScoreParams(_Group):
     friction : drops grasps that need more, mu_required = tan(max(theta_i, theta_j)) > mu.
     """
 
-    strategy: str = param("combined", "ranking: combined C = w_A A + w_B B, angle A, centroid B",
+    strategy: str = param("combined", "ranking: combined C = w_A A + w_B B, angle A, centroid B "
+                          "(the paper's three), robust: C weighed by the pads' 3D contact, "
+                          "robustness to pose error and gravity (reach/hold.py)",
                           choices=STRATEGIES)
     weight_angle: float = param(0.75, "w_A in C = w_A A + w_B B", low=0.0, high=1e6)
     weight_centroid: float = param(0.25, "w_B in C = w_A A + w_B B", low=0.0, high=1e6)

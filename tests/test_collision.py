@@ -246,7 +246,9 @@ def test_shallow_fallback_when_nothing_is_free_at_full_depth():
     scene, _ = tabletop_scene([workpiece("l-bracket")], seed=0)
     T = camera_on_sphere([0, 0, 0.02], 0.6, np.radians(50), 0.5)
     sc = scene_from_depth(scene.render(T, seed=1), KINECT_V1, T)
-    params = PlanParams().replace(gripper={"name": "franka"}, scene={"target": "axis"})
+    # (with the default 10 mm tip clearance no grasp of this hand clears the plate at all)
+    params = PlanParams().replace(gripper={"name": "franka"}, scene={"target": "axis"},
+                                  collision={"tip_clearance": 0.005})
     with pytest.raises(NoGraspFound, match="collide with the scene"):
         plan_scene(sc, params.replace(collision={"shallow_fallback": ()}))
     r = plan_scene(sc, params).result

@@ -8,11 +8,16 @@ from pairgrasp.method.planner import plan
 from scipy.spatial.transform import Rotation
 
 U = 0.085
+# the paper's method as published: no collision check (rotation invariance: the obstacles'
+# voxel thinning is axis-aligned; the approach: the paper's, before any tilt)
+PAPER = pairgrasp.PlanParams().replace(collision={"enabled": False})
 
 
 @pytest.fixture(scope="module")
 def body_result(revolving_body):
-    return plan(revolving_body, max_opening=U, top_k=5)
+    """The paper's method as published: no collision check (the demo body is a whole-object
+    cloud, and the 2F-85's palm, 35 mm behind the pads, would turn the approach)."""
+    return plan(revolving_body, max_opening=U, top_k=5, params=PAPER)
 
 
 def test_table2_phenomenon(body_result):
@@ -56,8 +61,8 @@ def test_rotation_translation_invariance(revolving_body):
     R = Rotation.random(random_state=11).as_matrix()
     t = np.array([0.3, -0.2, 0.9])
     vp = np.array([0.5, 0.5, -0.5])
-    a = plan(revolving_body, max_opening=U, viewpoint=vp)
-    b = plan(revolving_body @ R.T + t, max_opening=U, viewpoint=R @ vp + t)
+    a = plan(revolving_body, max_opening=U, viewpoint=vp, params=PAPER)
+    b = plan(revolving_body @ R.T + t, max_opening=U, viewpoint=R @ vp + t, params=PAPER)
     assert len(a.candidates) == len(b.candidates)
     assert np.allclose(a.grasps.scores, b.grasps.scores, atol=1e-6)
     T = np.eye(4)
@@ -84,7 +89,7 @@ def test_box_grasp_closes_across_the_narrow_side(small_box):
 
 @pytest.mark.parametrize("viewpoint", [(0.5, 0.3, 0.1), (-0.4, -0.6, 0.3)])
 def test_approach_points_from_the_viewpoint(revolving_body, viewpoint):
-    r = plan(revolving_body, max_opening=U, viewpoint=viewpoint)
+    r = plan(revolving_body, max_opening=U, viewpoint=viewpoint, params=PAPER)
     to_obj = r.frame.centroid - np.asarray(viewpoint)
     assert np.all(r.grasps.approach_axes @ to_obj > 0)
 

@@ -61,7 +61,7 @@ def test_table_is_removed_and_the_grasp_is_on_the_object(one_object):
 
 def test_target_is_nearest_the_optical_axis(three_objects):
     depth, T, placed = three_objects
-    sp = plan_scene(scene_from_depth(depth, KINECT_V1, T))
+    sp = plan_scene(scene_from_depth(depth, KINECT_V1, T), PlanParams().replace(scene={"target": "axis"}))
     assert sp.n_clusters == 3
     c = sp.objects[sp.target].centroid
     assert np.linalg.norm(c[:2] - placed[1][:2, 3]) < 0.03       # the middle one

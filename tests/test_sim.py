@@ -67,8 +67,8 @@ def test_known_bad_grasps_fail(case):
     p, _ = pybullet()
     world, pos, R = _box_world()
     try:
-        if case == "edge":       # the fingertips (12 mm beyond the centre) barely reach the top
-            center = pos + R @ [0.0, 0.0, 0.08 + 0.011]
+        if case == "edge":       # the fingertips (tip_depth beyond the centre) barely reach the top
+            center = pos + R @ [0.0, 0.0, 0.08 + PlanParams().gripper.tip_depth - 0.001]
             T = _pose(center, R[:, 1], np.array([0.0, 0.0, -1.0]))
         else:                    # across the 0.08 m height with an 0.085 m hand, from the side
             center = pos + R @ [0.0, 0.0, 0.04]

@@ -29,6 +29,12 @@ class GraspSet:
     depth_offsets : (k,) float64, metres the grasp was moved along its approach from the
         mid-depth contacts (> 0 deeper, < 0 shallower, 0 = not moved); contacts and centre moved
         with it.
+    robustness : (k,) float64 in [0, 1], the share of the grasp's 12 perturbed neighbours that
+        still pass (reach/hold.py); nan when not evaluated (strategies other than robust).
+    pad_widths : (k,) float64, metres: the width at which the pads first touch, from the cloud
+        points between them (reach/hold.py); nan when not evaluated.
+    moment_arms : (k,) float64, metres: gravity's arm about the closing line from the estimated
+        centre of mass (reach/hold.py); nan when not evaluated.
     """
 
     indices: np.ndarray
@@ -47,6 +53,9 @@ class GraspSet:
     approach_tilts: np.ndarray
     mu_required: np.ndarray
     depth_offsets: np.ndarray
+    robustness: np.ndarray
+    pad_widths: np.ndarray
+    moment_arms: np.ndarray
 
     def __len__(self) -> int:
         return len(self.scores)
@@ -71,7 +80,8 @@ class GraspSet:
                   "closing_axes": (0, 3), "approach_axes": (0, 3), "widths": (0,), "thetas": (0, 2),
                   "centroid_distances": (0,), "score_angle": (0,), "score_centroid": (0,),
                   "scores": (0,), "poses": (0, 4, 4), "approach_tilts": (0,), "mu_required": (0,),
-                  "depth_offsets": (0,)}
+                  "depth_offsets": (0,), "robustness": (0,), "pad_widths": (0,),
+                  "moment_arms": (0,)}
         return cls(**{k: np.zeros(s, dtype=np.int64 if k == "indices" else np.float64)
                       for k, s in shapes.items()})
 

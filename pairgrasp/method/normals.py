@@ -49,10 +49,13 @@ def outline_normals(outline: Outline, frame: ObjectFrame, *, k: int = 5) -> np.n
 
 
 def boundary_normals(points: np.ndarray, outline: Outline, frame: ObjectFrame, *,
-                     source: str = "cloud", k: int = 20, outline_k: int = 5) -> np.ndarray:
-    """Normals at the boundary points : (n, 3) unit, cloud frame, pointing out of the outline."""
+                     source: str = "cloud", k: int = 20, outline_k: int = 5,
+                     point_normals: np.ndarray | None = None) -> np.ndarray:
+    """Normals at the boundary points : (n, 3) unit, cloud frame, pointing out of the outline.
+    point_normals : the cloud's normals (cloud_normals) when already computed."""
     if source == "cloud":
-        normals = cloud_normals(points, k=k)[outline.index]
+        every = cloud_normals(points, k=k) if point_normals is None else point_normals
+        normals = every[outline.index].copy()
     else:
         normals = outline_normals(outline, frame, k=outline_k)
     normals = normals / np.linalg.norm(normals, axis=1, keepdims=True)

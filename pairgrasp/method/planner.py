@@ -20,15 +20,33 @@ from ..config import STRATEGIES, PlanParams
 from ..errors import InvalidCloud, NoGraspFound
 from ..perception.cloud_io import as_points, finite_points
 from ..reach.collision import Obstacles, PoseSearch
+from ..reach.hold import Holding, centre_of_mass
 from .boundary import Outline, extract_outline, min_outline_width
 from .frame import ObjectFrame, principal_frame, support_frame
 from .grasps import GraspSet
-from .normals import boundary_normals
+from .normals import boundary_normals, cloud_normals
 from .pairs import pair_blocks
 from .pose import approach_direction, grasp_poses
 from .scoring import PairScores, angle_score, best_pairs, centroid_score, score_candidates
 
 MIN_POINTS = 10
+MIN_WIDTH_VOXELS = 1.5      # pairs narrower than this many voxels are never returned
+ROBUST_POOL = 12            # the robust strategy weighs at least this many reachable grasps
+
+
+def min_width(params: PlanParams) -> float:
+    """The narrowest pair returned (m): gripper.min_width, and at least 1.5 voxels of the scene's
+    voxel grid (the resolution the object is seen at: a narrower 'pair' can be two samples of
+    one surface, or noise)."""
+    return max(params.gripper.min_width, MIN_WIDTH_VOXELS * params.scene.voxel_size)
+
+
+def _toward(normals: np.ndarray, points: np.ndarray, viewpoint: np.ndarray) -> np.ndarray:
+    """``normals`` turned to face ``viewpoint`` (the camera sees the outside of a surface)."""
+    flip = np.einsum("ij,ij->i", normals, viewpoint - points) < 0
+    out = normals.copy()
+    out[flip] *= -1.0
+    return out
 
 
 class _Timer:
@@ -129,11 +147,16 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     outline = extract_outline(pts, frame, hull=params.boundary.hull,
                               concave_ratio=params.boundary.concave_ratio)
     timer.lap("boundary")
+    robust = params.scoring.strategy == "robust"
+    point_normals = None
+    if robust or params.normals.source == "cloud":
+        point_normals = cloud_normals(pts, k=params.normals.k)
     normals = boundary_normals(pts, outline, frame, source=params.normals.source,
-                               k=params.normals.k, outline_k=params.normals.outline_k)
+                               k=params.normals.k, outline_k=params.normals.outline_k,
+                               point_normals=point_normals)
     timer.lap("normals")
     g = params.gripper
-    blocks = pair_blocks(outline.points, g.max_width, min_width=g.min_width)
+    blocks = pair_blocks(outline.points, g.max_width, min_width=min_width(params))
     timer.lap("pairs")
     n = len(outline)
     n_total = n * (n - 1) // 2
@@ -152,9 +175,11 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     elif obstacles is None:
         obstacles = Obstacles.of(pts)
     vertex_labels = None if labels is None else labels[outline.index]
+    if robust:
+        point_normals = _toward(point_normals, pts, np.asarray(params.viewpoint, dtype=float))
     grasps = _select(frame, outline, normals, scores, params, params.scoring.strategy,
                      params.top_k, obstacles, diag, pts, reach, labels=vertex_labels,
-                     max_checks=params.collision.max_pairs)
+                     max_checks=params.collision.max_pairs, point_normals=point_normals)
     cp = params.collision
     extra = tuple(o for o in cp.shallow_fallback if o not in cp.depth_offsets)
     if len(grasps) == 0 and obstacles is not None and extra:
@@ -164,7 +189,8 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         grasps = _select(frame, outline, normals, scores,
                          params.replace(collision={"depth_offsets": cp.depth_offsets + extra}),
                          params.scoring.strategy, params.top_k, obstacles, diag, pts, reach,
-                         max_checks=max(1, params.collision.max_pairs // 4), labels=vertex_labels)
+                         max_checks=max(1, params.collision.max_pairs // 4), labels=vertex_labels,
+                         point_normals=point_normals)
     timer.lap("pose")
     timing = dict(timer.ms)
     timing["total"] = float(sum(timing.values()))
@@ -250,7 +276,8 @@ def _explain_no_grasp(stage: str, params: PlanParams, diag: dict, outline: Outli
     return (f"no collision-free grasp: {diag['n_candidates']} pairs fit the gripper "
             f"({diag['n_rejected_width']} too wide), {diag['n_feasible']} have opposing normals "
             f"within the contact-angle / friction limit, and the {n_full} best of them "
-            f"collide with the scene{' or are out of reach' if reach is not None else ''} at every "
+            f"collide with the scene{' or are out of reach' if reach is not None else ''}"
+            f"{' or their pads would meet a slope, an edge or nothing' if params.scoring.strategy == 'robust' else ''} at every "
             f"one of the {len(params.collision.tilts)} approach directions tried"
             + (f" (the {diag['n_collision_checked']} best also up to {-min(extra):.3f} m shallower)"
                if diag.get("shallow_fallback") else "")
@@ -291,12 +318,16 @@ class _Selected:
     tilt: float
     pose: np.ndarray
     offset: float
+    robustness: float = float("nan")
+    pad_width: float = float("nan")
+    moment_arm: float = float("nan")
 
 
 def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: PairScores,
             params: PlanParams, strategy: str, k: int, obstacles: Obstacles | None,
             diag: dict, cloud: np.ndarray, reach=None,
-            max_checks: int = MAX_COLLISION_CHECKS, labels: np.ndarray | None = None) -> GraspSet:
+            max_checks: int = MAX_COLLISION_CHECKS, labels: np.ndarray | None = None,
+            point_normals: np.ndarray | None = None) -> GraspSet:
     """The k best pairs under ``strategy`` that the gripper can reach, as a GraspSet with poses.
 
     Pairs are taken in rank order; with obstacles, each one's approach directions are tried in
@@ -304,15 +335,31 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     Pairs whose pads would land on ground the camera did not see free come after all the others.
     labels : (n,) a segment label per outline vertex, or None: pairs across two segments are
     skipped (two touching objects).
+    strategy "robust": pairs are taken in the order of C, and each reachable one is weighed by
+    reach/hold.py (its pads' contact in 3D must pass; score = C x robustness x gravity factor)
+    among at least ROBUST_POOL of them; ``point_normals`` (N, 3) are the cloud's, facing the camera.
     """
     if strategy not in STRATEGIES:
         raise ValueError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
     sc, cp = params.scoring, params.collision
+    robust = strategy == "robust"
+    order = "combined" if robust else strategy
     approach = approach_direction(frame.plane_normal, frame.centroid, np.asarray(params.viewpoint))
     kwargs = dict(weight_angle=sc.weight_angle, weight_centroid=sc.weight_centroid,
                   max_contact_angle=sc.contact_angle_limit)
-    m = k if obstacles is None else min(max(4 * k, 40), max_checks)
-    search = None if obstacles is None else _pose_search(obstacles, params, cloud, reach)
+    want = max(k, ROBUST_POOL) if robust else k
+    m = want if obstacles is None else min(max(4 * want, 40), max_checks)
+    search = hold = None
+    if robust:      # the pads' 3D contact replaces the closing sweep, as a test of every pose
+        hold = _holding(cloud, point_normals, obstacles, params)
+        if obstacles is not None:
+            accept = hold.pads_ok if reach is None else (lambda T: hold.pads_ok(T) and reach(T))
+            search = _pose_search(obstacles, params.replace(collision={"closing_sweep": False}),
+                                  cloud, accept)
+            hold = dataclasses.replace(hold, search=search)
+    elif obstacles is not None:
+        search = _pose_search(obstacles, params, cloud, reach)
+    pad_fail: dict[str, int] = {}
     seen = obstacles.seen if obstacles is not None and cp.unseen_landing < 1.0 else None
     # in a scene of several objects: the others' points, to tell space hidden behind them
     others = None if seen is None else obstacles.others
@@ -321,7 +368,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     checked = collided = n_checked = two = hidden = 0
     while True:
         best, th_i, th_j, ranking = best_pairs(scores, outline.points, normals, frame.centroid,
-                                               strategy, m, **kwargs)
+                                               order, m, **kwargs)
         for r in range(checked, len(best)):
             i, j = scores.pairs[best[r]]
             if labels is not None and labels[i] != labels[j]:
@@ -342,6 +389,15 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                     continue
                 T, tilt, back = found
                 row = dataclasses.replace(row, tilt=tilt, pose=T, offset=back)
+            if hold is not None:
+                at = contacts + row.offset * row.pose[:3, 2]
+                pads, r_share, factor, arm = hold.evaluate(row.pose, at, normals[[i, j]])
+                if not pads.ok:
+                    pad_fail[pads.reason] = pad_fail.get(pads.reason, 0) + 1
+                    continue
+                row = dataclasses.replace(row, score=row.score * r_share * factor,
+                                          robustness=r_share, pad_width=pads.width, moment_arm=arm)
+            if search is not None:
                 if seen is not None:
                     behind, unseen_part = seen.landing(T, contacts + back * T[:3, 2],
                                                        params.gripper, others)
@@ -352,12 +408,17 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                         unseen.append(row)
                         continue
             rows.append(row)
-            if len(rows) == k:
+            if len(rows) == want:
                 break
         checked = len(best)
-        if len(rows) == k or len(best) < m or checked >= max_checks:
+        if len(rows) == want or len(best) < m or checked >= max_checks:
             break
         m = min(4 * m, max_checks)
+    if robust:
+        rows = sorted(rows, key=lambda r: -r.score)[:k]
+        unseen = sorted(unseen, key=lambda r: -r.score)
+        diag["n_rejected_pads"] = int(sum(pad_fail.values()))
+        diag["pad_failures"] = pad_fail
     rows += unseen[:k - len(rows)]
     diag["n_collision_checked"] = n_checked
     if seen is not None:
@@ -368,6 +429,21 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     if others is not None:
         diag["n_rejected_hidden"] = hidden
     return _grasp_set(rows, outline, normals, scores)
+
+
+def _holding(cloud: np.ndarray, point_normals: np.ndarray, obstacles: Obstacles | None,
+             params: PlanParams) -> Holding:
+    """What the robust strategy's hold test of this object's grasps shares (reach/hold.py)."""
+    plane = None if obstacles is None else obstacles.plane
+    up = None if plane is None else plane[:3] / np.linalg.norm(plane[:3])
+    if point_normals is None:
+        point_normals = _toward(cloud_normals(cloud, k=params.normals.k), cloud,
+                                np.asarray(params.viewpoint, dtype=float))
+    g = params.gripper
+    pad_kw = dict(max_angle=params.scoring.contact_angle_limit, min_width=min_width(params),
+                  max_width=g.max_width)
+    return Holding(cloud, point_normals, cKDTree(cloud), centre_of_mass(cloud, up, plane), up, g,
+                   pad_kw)
 
 
 def _pose_search(obstacles: Obstacles, params: PlanParams, cloud: np.ndarray, reach) -> PoseSearch:
@@ -402,4 +478,7 @@ def _grasp_set(rows: list[_Selected], outline: Outline, normals: np.ndarray,
         scores=np.array([r.score for r in rows]), poses=poses,
         approach_tilts=np.array([r.tilt for r in rows]), depth_offsets=offsets,
         mu_required=np.tan(np.maximum(th_i, th_j)),
+        robustness=np.array([r.robustness for r in rows]),
+        pad_widths=np.array([r.pad_width for r in rows]),
+        moment_arms=np.array([r.moment_arm for r in rows]),
     )

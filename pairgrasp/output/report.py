@@ -22,6 +22,11 @@ def _list(a) -> list:
     return np.asarray(a, dtype=float).tolist()
 
 
+def _number(v) -> float | None:
+    """A float for JSON, None for nan (not evaluated)."""
+    return None if not np.isfinite(v) else float(v)
+
+
 def grasp_records(grasps: GraspSet) -> list[dict]:
     """One dict per grasp, best first, with the JSON schema's keys."""
     out = []
@@ -44,6 +49,9 @@ def grasp_records(grasps: GraspSet) -> list[dict]:
             "approach_tilt": float(grasps.approach_tilts[k]),
             "mu_required": float(grasps.mu_required[k]),
             "depth_offset": float(grasps.depth_offsets[k]),
+            "robustness": _number(grasps.robustness[k]),
+            "pad_width": _number(grasps.pad_widths[k]),
+            "moment_arm": _number(grasps.moment_arms[k]),
         })
     return out
 

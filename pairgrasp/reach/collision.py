@@ -17,6 +17,9 @@ from scipy.spatial import cKDTree
 from .._common import cross, frame_from_axes, numba, voxel_downsample
 from .gripper import box_corners, gripper_boxes
 
+PAD_OVERLAP = 0.004   # m: a shallower pose keeps its contacts at least this far inside the pads
+TOP_DOWN_CONE = np.radians(20.0)   # approaches this close to the most downward one come first
+
 
 @dataclass(frozen=True)
 class Obstacles:
@@ -113,10 +116,11 @@ def first_free(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
 
 
 @functools.lru_cache(maxsize=64)
-def _boxes(gripper, approach_distance: float, clearance: float):
+def _boxes(gripper, approach_distance: float, clearance: float, tip_clearance: float = 0.0):
     """The gripper's swept boxes (3, 2, 3) and their corners (24, 3), gripper frame (cached per
     gripper: the same for every pose checked)."""
-    boxes = gripper_boxes(gripper, approach_distance=approach_distance, clearance=clearance)
+    boxes = gripper_boxes(gripper, approach_distance=approach_distance, clearance=clearance,
+                          tip_clearance=tip_clearance)
     boxes.setflags(write=False)
     corners = box_corners(boxes).reshape(-1, 3)
     corners.setflags(write=False)
@@ -126,7 +130,7 @@ def _boxes(gripper, approach_distance: float, clearance: float):
 def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gripper, *,
                clearance: float, approach_distance: float, contact_radius: float,
                sweep_tolerance: float | None = None,
-               contact_normals: np.ndarray | None = None) -> np.ndarray:
+               contact_normals: np.ndarray | None = None, tip_clearance: float = 0.0) -> np.ndarray:
     """Which of the (t, 4, 4) poses (one contact pair, several approaches) are collision-free.
 
     contacts : (2, 3), or (t, 2, 3) one pair per pose: the contact points; scene points within
@@ -137,9 +141,13 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
     contact_normals : (2, 3) the outward unit normals at the contacts: then "beyond the contact"
     means more than sweep_tolerance outside the surface's tangent plane there, so that a flat
     face met at an angle (all of it on that plane) is not mistaken for something in the way.
+    tip_clearance : the fingers are checked that much longer at the tip (clearance included),
+    against the support plane and the points (not in the closing sweep, which would leave no
+    grasp on most objects that widen towards the table): a real hand whose fingers reach up to
+    that much farther than described still clears the table and what was seen beside the object.
     Returns (t,) bool.
     """
-    boxes, corners = _boxes(gripper, approach_distance, clearance)  # gripper frame
+    boxes, corners = _boxes(gripper, approach_distance, clearance, tip_clearance)  # gripper frame
     t = len(poses)
     contacts = np.broadcast_to(contacts, (t, 2, 3))
     free = np.ones(t, dtype=bool)
@@ -276,6 +284,23 @@ class PoseSearch:
              contacts: np.ndarray, normals: np.ndarray | None = None):
         return reachable_pose(self, center, closing, approach, contacts, normals)
 
+    def local(self, center: np.ndarray, margin: float = 0.0) -> Obstacles:
+        """The obstacles any pose of a pair centred at ``center`` can reach (its depth offsets
+        and ``margin`` included)."""
+        cp = self.params
+        extent = float(np.linalg.norm(_boxes(self.gripper, cp.approach_distance, cp.clearance,
+                                             cp.tip_clearance)[1], axis=1).max())
+        return self.obstacles.near(center, extent + max(abs(o) for o in cp.depth_offsets)
+                                   + margin + 1e-3)
+
+    def check_kw(self, normals: np.ndarray | None = None) -> dict:
+        """free_poses' keyword arguments for this search (``normals``: the contacts' (2, 3))."""
+        cp = self.params
+        return dict(clearance=cp.clearance, approach_distance=cp.approach_distance,
+                    contact_radius=cp.contact_radius,
+                    sweep_tolerance=cp.sweep_tolerance if cp.closing_sweep else None,
+                    contact_normals=normals, tip_clearance=cp.tip_clearance)
+
 
 def reachable_pose(search: PoseSearch, center: np.ndarray, closing: np.ndarray,
                    approach: np.ndarray, contacts: np.ndarray, normals=None):
@@ -293,15 +318,10 @@ def reachable_pose(search: PoseSearch, center: np.ndarray, closing: np.ndarray,
     where both moved contacts stay within contact_radius of the ``surface`` k-d tree (the
     object's cloud).
     """
-    obstacles, gripper, cp = search.obstacles, search.gripper, search.params
+    gripper, cp = search.gripper, search.params
     surface, reach, up = search.surface, search.reach, search.up
-    # what any pose of this pair can reach: the gripper's extent, plus the depth offsets
-    extent = float(np.linalg.norm(_boxes(gripper, cp.approach_distance, cp.clearance)[1], axis=1).max())
-    obstacles = obstacles.near(center, extent + max(abs(o) for o in cp.depth_offsets) + 1e-3)
-    kw = dict(clearance=cp.clearance, approach_distance=cp.approach_distance,
-              contact_radius=cp.contact_radius,
-              sweep_tolerance=cp.sweep_tolerance if cp.closing_sweep else None,
-              contact_normals=normals)
+    obstacles = search.local(center)
+    kw = search.check_kw(normals)
 
     def first_ok(poses, contacts):
         start = 0
@@ -317,9 +337,33 @@ def reachable_pose(search: PoseSearch, center: np.ndarray, closing: np.ndarray,
 
     tilts = np.asarray(cp.tilts, dtype=float)
     dirs = tilted_approaches(closing, approach, tilts)
+    shallow = sorted((o for o in cp.depth_offsets if o < 0), reverse=True)
+    groups = [(np.arange(len(dirs)), shallow)]
     if up is not None and cp.prefer_top_down:
-        order = np.argsort(-np.round(dirs @ -np.asarray(up, dtype=float), 6), kind="stable")
-        tilts, dirs = tilts[order], dirs[order]
+        down = np.round(dirs @ -np.asarray(up, dtype=float), 6)
+        order = np.argsort(-down, kind="stable")
+        tilts, dirs, down = tilts[order], dirs[order], down[order]
+        # the approaches within TOP_DOWN_CONE of the most downward one come first, with the
+        # shallower poses that keep the contacts on the pads, before any steeper tilt (top-down
+        # grasps hold best: config.CollisionParams)
+        near = np.arccos(np.clip(down, -1, 1)) <= np.arccos(np.clip(down[0], -1, 1)) + TOP_DOWN_CONE
+        on_pads = [o for o in cp.shallow_fallback if -o <= gripper.tip_depth - PAD_OVERLAP]
+        groups = [(np.flatnonzero(near), sorted(set(shallow) | set(on_pads), reverse=True)),
+                  (np.flatnonzero(~near), shallow)]
+    for sel, steps in groups:
+        if len(sel):
+            found = _pose_among(tilts[sel], dirs[sel], center, closing, contacts, obstacles,
+                                gripper, cp, surface, reach, kw, first_ok, steps)
+            if found is not None:
+                return found
+    return None
+
+
+def _pose_among(tilts, dirs, center, closing, contacts, obstacles, gripper, cp, surface, reach,
+                kw, first_ok, shallow):
+    """reachable_pose's search among the approaches ``dirs`` (tilts their angles): mid-depth
+    first, then deeper; else the ``shallow`` offsets (< 0, nearest first), and the pose just
+    above the support plane."""
     base = frame_from_axes(center, closing, dirs)
     first = first_ok(base, contacts)
     if first is not None:
@@ -333,16 +377,37 @@ def reachable_pose(search: PoseSearch, center: np.ndarray, closing: np.ndarray,
                 if reach is None or reach(deeper[k]):
                     return deeper[k], float(tilts[first]), float(offs[k])
         return base[first], float(tilts[first]), 0.0
-    for off in sorted((o for o in cp.depth_offsets if o < 0), reverse=True):
-        moved = contacts[None] + off * dirs[:, None, :]
-        ok = np.ones(len(dirs), dtype=bool)
-        if surface is not None:
-            ok = (surface.query(moved.reshape(-1, 3), k=1)[0].reshape(-1, 2) <= cp.contact_radius).all(axis=1)
-        keep = np.flatnonzero(ok)
+    if not shallow:
+        return None
+    steps = [np.full(len(dirs), off) for off in shallow]
+    if obstacles.plane is not None:
+        # and per approach, the deepest pose whose (tip_clearance-longer) fingers clear the plane
+        # (a flat object: the tips just above the table, between the fixed steps)
+        n = obstacles.plane[:3]
+        corners = _boxes(gripper, cp.approach_distance, cp.clearance, cp.tip_clearance)[1]
+        low = np.einsum("tij,kj->tki", base[:, :3, :3], corners) + base[:, None, :3, 3]
+        height = (low @ n + obstacles.plane[3]).min(axis=1)
+        down = dirs @ n
+        with np.errstate(divide="ignore", invalid="ignore"):
+            exact = np.where(down < 0, height / -down - 1e-4, np.nan)
+        exact[~((exact < 0) & (exact >= shallow[-1]))] = np.nan
+        steps.append(exact)
+    for off in steps:
+        use = np.isfinite(off)
+        moved = contacts[None] + off[:, None, None] * dirs[:, None, :]
+        # the pads still hold the contacts (PAD_OVERLAP inside the tip), or the surface goes on
+        # where the moved contacts are (a tall side)
+        far = -off > gripper.tip_depth - PAD_OVERLAP
+        ask = far & use
+        if surface is not None and ask.any():
+            near = (surface.query(moved[ask].reshape(-1, 3), k=1)[0].reshape(-1, 2)
+                    <= cp.contact_radius).all(axis=1)
+            use[np.flatnonzero(ask)[~near]] = False
+        keep = np.flatnonzero(use)
         if not len(keep):
             continue
-        cand = frame_from_axes(center + off * dirs[keep], closing, dirs[keep])
+        cand = frame_from_axes(center + off[keep, None] * dirs[keep], closing, dirs[keep])
         hit = first_ok(cand, moved[keep])
         if hit is not None:
-            return cand[hit], float(tilts[keep[hit]]), float(off)
+            return cand[hit], float(tilts[keep[hit]]), float(off[keep[hit]])
     return None

@@ -20,10 +20,12 @@ import numpy as np
 BOX_EDGES = [(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1]
 
 def gripper_boxes(g, opening: float | None = None, *, approach_distance: float = 0.0,
-                  clearance: float = 0.0) -> np.ndarray:
+                  clearance: float = 0.0, tip_clearance: float = 0.0) -> np.ndarray:
     """Axis-aligned boxes (in the gripper frame) of the two fingers and the palm, open to
     ``opening`` (default g.max_opening), swept back along -z by ``approach_distance`` (the
-    straight approach from the pre-grasp pose) and grown by ``clearance`` on every side.
+    straight approach from the pre-grasp pose), grown by ``clearance`` on every side, and the
+    fingers ``tip_clearance`` longer at the tip (when more than ``clearance``): what a real
+    finger up to that much longer than described would reach.
 
     Returns (3, 2, 3) float64: [finger -x, finger +x, palm] x [min, max] x [x, y, z].
     """
@@ -40,6 +42,7 @@ def gripper_boxes(g, opening: float | None = None, *, approach_distance: float =
     boxes[:, 0, 2] -= approach_distance
     boxes[:, 0, :] -= clearance
     boxes[:, 1, :] += clearance
+    boxes[:2, 1, 2] += max(0.0, tip_clearance - clearance)
     return boxes
 
 

@@ -1,0 +1,205 @@
+"""Beyond the paper: whether a reachable grasp will hold (the ``robust`` strategy).
+
+The paper scores a pair by its two outline points. Here the whole pads are looked at, in 3D:
+
+1. ``pad_contact``: the object's points inside the region the fingers close over (|y| within
+   half the pad's width, z along the fingers' inner faces from their tips to the palm, gripper
+   frame) tell where each finger first touches, the true closing width, and the
+   surface normals over each contact patch. A grasp fails when nothing lies between the pads,
+   when the true width is narrower than the minimum or wider than the pair limit, or when a
+   patch's normals (where the camera saw that side) lean farther from the closing line than the
+   contact-angle limit: the pad would press on a slope or an edge and squeeze the object out.
+   This is GPD's closing-region test (ten Pas et al. 2017) with normals.
+2. ``robustness``: the share of the grasp's 12 perturbed neighbours (+-3 mm along each gripper
+   axis, +-5 degrees about the approach and the closing axes, the opening +-3 mm) that still
+   pass the collision check and the pad test: Dex-Net 2.0's robust quality (Mahler et al. 2017)
+   with a deterministic set of perturbations.
+3. ``gravity_factor``: how far the object's estimated centre of mass lies from the closing
+   line: horizontally (gravity turns the object about the line on the lift) and vertically (the
+   turn of a shake about the closing axis). 1 / (1 + arm / ARM_SCALE).
+
+``robust score = C x robustness x gravity_factor``, C the paper's combined score.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .collision import free_poses
+
+PATCH_DEPTH = 0.003       # m: points this close to a pad's first touch belong to its patch
+SEEN_SIDE = math.cos(math.radians(70))   # a patch normal facing its pad at least this much
+MIN_SEEN = 3              # patch points with such normals before their direction is trusted
+ARM_SCALE = 0.05          # m: the moment arm that halves the gravity factor
+SHIFT = 0.003             # m: the perturbations' translations and opening change
+TURN = math.radians(5.0)  # rad: the perturbations' rotations
+
+
+@dataclass(frozen=True)
+class PadContact:
+    """What the pads of one pose touch. ok : the grasp passes; reason : why not ('' when ok);
+    width : the true closing width (m, nan when nothing is between the pads); patch : points in
+    each pad's patch (-x pad, +x pad); angle : each patch's mean normal to the closing line
+    (rad, nan where that side was not seen)."""
+
+    ok: bool
+    reason: str
+    width: float
+    patch: tuple
+    angle: tuple
+
+
+def pad_contact(points: np.ndarray, normals: np.ndarray, T: np.ndarray, gripper, *,
+                max_angle: float, min_width: float, max_width: float,
+                opening: float | None = None) -> PadContact:
+    """The pads' contact for the gripper pose T (4, 4) on the object's ``points`` (N, 3) with
+    outward unit ``normals`` (N, 3), scene frame; see the module's step 1."""
+    o = gripper.max_opening if opening is None else opening
+    q = (points - T[:3, 3]) @ T[:3, :3]
+    inside = ((np.abs(q[:, 0]) <= o / 2) & (np.abs(q[:, 1]) <= gripper.finger_thickness / 2)
+              & (q[:, 2] <= gripper.tip_depth)
+              & (q[:, 2] >= gripper.tip_depth - gripper.finger_length))
+    if not inside.any():
+        return PadContact(False, "nothing between the pads", math.nan, (0, 0), (math.nan, math.nan))
+    x = q[inside, 0]
+    n = normals[inside] @ T[:3, :3]
+    lo, hi = float(x.min()), float(x.max())
+    width = hi - lo
+    patches, angles = [], []
+    for side, first in ((-1.0, lo), (1.0, hi)):
+        patch = (x <= first + PATCH_DEPTH) if side < 0 else (x >= first - PATCH_DEPTH)
+        facing = side * n[patch, 0]                 # how much each normal faces this pad
+        seen = facing >= SEEN_SIDE
+        patches.append(int(patch.sum()))
+        if seen.sum() >= MIN_SEEN:
+            mean = n[patch][seen].mean(axis=0)
+            angles.append(float(np.arccos(np.clip(side * mean[0] / np.linalg.norm(mean), -1, 1))))
+        else:
+            angles.append(math.nan)
+    reason = ""
+    if width < min_width:
+        reason = "narrower than the minimum width"
+    elif width > max_width:
+        reason = "wider than the pair limit"
+    elif any(a > max_angle for a in angles if not math.isnan(a)):
+        reason = "a pad on a slope or an edge"
+    return PadContact(not reason, reason, width, tuple(patches), tuple(angles))
+
+
+def neighbours(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The 12 perturbed neighbours of pose T: (12, 4, 4) poses and (12,) opening changes (m):
+    +-SHIFT along x, y, z of T's frame, +-TURN about its approach (z) and closing (x) axes, and
+    T itself with the opening +-SHIFT."""
+    R, c = T[:3, :3], T[:3, 3]
+    poses, opens = [], []
+    for axis in range(3):
+        for s in (1.0, -1.0):
+            P = T.copy()
+            P[:3, 3] = c + s * SHIFT * R[:, axis]
+            poses.append(P)
+            opens.append(0.0)
+    for axis in (2, 0):
+        for s in (1.0, -1.0):
+            a = s * TURN
+            k = R[:, axis]
+            K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+            rot = np.eye(3) + math.sin(a) * K + (1 - math.cos(a)) * K @ K
+            P = T.copy()
+            P[:3, :3] = rot @ R
+            poses.append(P)
+            opens.append(0.0)
+    for s in (1.0, -1.0):
+        poses.append(T.copy())
+        opens.append(s * SHIFT)
+    return np.stack(poses), np.array(opens)
+
+
+def robustness(T: np.ndarray, contacts: np.ndarray, contact_normals: np.ndarray, points, normals,
+               gripper, pad_kw: dict, search=None) -> float:
+    """The share of T's neighbours (``neighbours``) that pass ``pad_contact`` (``pad_kw``) on
+    ``points``/``normals`` and, given ``search`` (collision.PoseSearch), its collision check."""
+    poses, opens = neighbours(T)
+    ok = np.zeros(len(poses), dtype=bool)
+    local = None if search is None else search.local(T[:3, 3], SHIFT * 2)
+    for d in np.unique(opens):
+        sel = np.flatnonzero(opens == d)
+        g = gripper if d == 0 else dataclasses.replace(gripper, max_opening=gripper.max_opening + d)
+        free = np.ones(len(sel), dtype=bool) if local is None else \
+            free_poses(local, poses[sel], contacts, g, **search.check_kw(contact_normals))
+        for k, f in zip(sel, free):
+            ok[k] = f and pad_contact(points, normals, poses[k], g, **pad_kw).ok
+    return float(ok.mean())
+
+
+@dataclass(frozen=True)
+class Holding:
+    """What the hold test of one object's grasps shares: its ``points`` (N, 3) and outward unit
+    ``normals``, their k-d tree, the estimated centre of mass ``com``, the support plane's unit
+    normal ``up`` (or None), the gripper, pad_contact's limits ``pad_kw`` and the pose search
+    (collision.PoseSearch, or None: no collision check)."""
+
+    points: np.ndarray
+    normals: np.ndarray
+    tree: object
+    com: np.ndarray
+    up: np.ndarray | None
+    gripper: object
+    pad_kw: dict
+    search: object = None
+
+    def _near(self, T: np.ndarray):
+        g = self.gripper
+        reach = math.hypot(g.max_opening / 2 + 3 * SHIFT, g.finger_thickness,
+                           max(g.tip_depth, g.finger_length - g.tip_depth) + 3 * SHIFT)
+        idx = np.asarray(self.tree.query_ball_point(T[:3, 3], reach), dtype=np.int64)
+        return self.points[idx], self.normals[idx]
+
+    def pads_ok(self, T: np.ndarray) -> bool:
+        """Whether the pads' contact at pose T passes (the pose search's acceptance test)."""
+        pts, nrm = self._near(T)
+        return pad_contact(pts, nrm, T, self.gripper, **self.pad_kw).ok
+
+    def evaluate(self, T: np.ndarray, contacts: np.ndarray, contact_normals: np.ndarray):
+        """(PadContact at T, robustness, gravity factor, moment arm); robustness and the factor
+        are 0 when the pads fail at T itself."""
+        g = self.gripper
+        pts, nrm = self._near(T)
+        pads = pad_contact(pts, nrm, T, g, **self.pad_kw)
+        factor, arm = gravity_factor(T, self.com, self.up)
+        if not pads.ok:
+            return pads, 0.0, factor, arm
+        r = robustness(T, contacts, contact_normals, pts, nrm, g, self.pad_kw, self.search)
+        return pads, r, factor, arm
+
+
+def centre_of_mass(points: np.ndarray, up: np.ndarray | None, plane: np.ndarray | None) -> np.ndarray:
+    """The object's centre of mass, estimated from its seen points: their mean, and with a
+    support plane (a, b, c, d; ``up`` its unit normal) halfway between the plane and the
+    highest point above the mean (a single view sees the top, not the bottom)."""
+    com = points.mean(axis=0)
+    if up is None or plane is None:
+        return com
+    h = points @ plane[:3] / np.linalg.norm(plane[:3]) + plane[3] / np.linalg.norm(plane[:3])
+    h_mean = float(h.mean())
+    top = float(np.percentile(h, 98))
+    return com + (top / 2 - h_mean) * up
+
+
+def gravity_factor(T: np.ndarray, com: np.ndarray, up: np.ndarray | None) -> tuple[float, float]:
+    """(factor, arm): the moment arm (m) of gravity about the closing line of pose T, from the
+    centre of mass ``com``: the horizontal distance, and half the vertical one (a shake tilts
+    the line by up to 30 degrees); factor = 1 / (1 + arm / ARM_SCALE)."""
+    x = T[:3, 0]
+    r = com - T[:3, 3]
+    perp = r - (r @ x) * x
+    if up is None:
+        arm = float(np.linalg.norm(perp))
+    else:
+        v = float(perp @ up)
+        h = float(np.linalg.norm(perp - v * up))
+        arm = math.hypot(h, 0.5 * v)
+    return 1.0 / (1.0 + arm / ARM_SCALE), arm
+

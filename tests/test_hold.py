@@ -1,0 +1,130 @@
+"""Whether a grasp holds (reach/hold.py and the robust strategy): the pads' contact in 3D,
+robustness to pose error, gravity, the minimum width, flat objects."""
+import numpy as np
+import pytest
+
+from pairgrasp._common import frame_from_axes
+from pairgrasp.config import GripperParams, PlanParams
+from pairgrasp.method.planner import min_width
+from pairgrasp.reach.hold import neighbours, pad_contact, robustness
+from pairgrasp.scene import plan_scene, scene_from_depth
+from pairgrasp.synthetic.scenes import Scene, camera_on_sphere
+from pairgrasp.synthetic.shapes import box, lathe
+
+G = GripperParams()
+PAD = dict(max_angle=0.7, min_width=0.006, max_width=G.max_width)
+DOWN = np.array([0.0, 0.0, -1.0])
+
+
+def _lathe_cloud(profile, n=6000):
+    """Points and exact outward normals of a revolving body's side (about z)."""
+    rng = np.random.default_rng(0)
+    z = rng.uniform(profile[0][0], profile[-1][0], n)
+    phi = rng.uniform(0, 2 * np.pi, n)
+    (z0, r0), (z1, r1) = profile
+    r = r0 + (r1 - r0) * (z - z0) / (z1 - z0)
+    slope = -(r1 - r0) / (z1 - z0)                       # outward normal: (cos, sin, slope)
+    pts = np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+    nrm = np.column_stack([np.cos(phi), np.sin(phi), np.full(n, slope)])
+    return pts, nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+
+
+def _top_down(center):
+    return frame_from_axes(np.asarray(center, float), np.array([1.0, 0, 0]), DOWN)[0]
+
+
+def test_a_pad_landing_on_a_slope_below_the_contact_is_caught():
+    """A cone widening towards the table: the outline contact at the top rim is 2 cm across, but
+    the fingers reach down to where the side slopes at 45 degrees and touch there first."""
+    cone, cone_n = _lathe_cloud([(0.0, 0.04), (0.03, 0.01)])
+    can, can_n = _lathe_cloud([(0.0, 0.02), (0.06, 0.02)])
+    T = _top_down([0, 0, 0.03])                          # pad centres at the cone's top
+    slope = pad_contact(cone, cone_n, T, G, **PAD)
+    assert not slope.ok and slope.reason == "a pad on a slope or an edge"
+    assert slope.width > 0.05                            # first touch low on the cone, not at 2 cm
+    straight = pad_contact(can, can_n, _top_down([0, 0, 0.045]), G, **PAD)
+    assert straight.ok and straight.width == pytest.approx(0.04, abs=0.002)
+    assert all(a < 0.1 for a in straight.angle)
+
+
+def test_nothing_between_the_pads_and_too_narrow_fail():
+    can, can_n = _lathe_cloud([(0.0, 0.02), (0.06, 0.02)])
+    assert pad_contact(can, can_n, _top_down([0.2, 0, 0.045]), G, **PAD).reason == \
+        "nothing between the pads"
+    pin, pin_n = _lathe_cloud([(0.0, 0.002), (0.06, 0.002)])
+    assert pad_contact(pin, pin_n, _top_down([0, 0, 0.045]), G, **PAD).reason == \
+        "narrower than the minimum width"
+
+
+def test_perturbed_neighbours_of_an_edge_grasp_fail_and_lower_its_robustness():
+    """A 4 cm wide box's side faces: pads centred on the faces keep every neighbour; pads that
+    just reach over the box's end (1 mm of overlap along y) lose the neighbours moved off it."""
+    rng = np.random.default_rng(1)
+    n = 4000
+    y = rng.uniform(-0.03, 0.03, n)
+    z = rng.uniform(0.0, 0.05, n)
+    side = rng.choice([-1.0, 1.0], n)
+    pts = np.column_stack([0.02 * side, y, z])
+    nrm = np.column_stack([side, np.zeros(n), np.zeros(n)])
+    contacts = np.array([[-0.02, 0.0, 0.03], [0.02, 0.0, 0.03]])
+    normals = np.array([[-1.0, 0, 0], [1.0, 0, 0]])
+    centred = robustness(_top_down([0, 0, 0.03]), contacts, normals, pts, nrm, G, PAD)
+    edge_T = _top_down([0, 0.03 + G.finger_thickness / 2 - 0.001, 0.03])
+    assert pad_contact(pts, nrm, edge_T, G, **PAD).ok
+    edge = robustness(edge_T, contacts, normals, pts, nrm, G, PAD)
+    assert centred == 1.0
+    assert edge < centred
+    assert len(neighbours(edge_T)[0]) == 12
+
+
+def _render(meshes, seed=0, elevation=55.0):
+    scene = Scene.table()
+    for v, f in meshes:
+        scene.add(v, f)
+    T = camera_on_sphere([0, 0, 0.02], 0.6, np.radians(elevation), 0.7)
+    return scene.render(T, seed=seed), T
+
+
+def _plan(meshes, strategy="robust", seed=0):
+    from pairgrasp.perception.camera import KINECT_V1
+
+    depth, T = _render(meshes, seed)
+    return plan_scene(scene_from_depth(depth, KINECT_V1, T),
+                      PlanParams().replace(scoring={"strategy": strategy}))
+
+
+def test_a_flat_object_gets_a_grasp_with_the_fingertips_above_the_table():
+    """A 15 mm high plate: the fingertips (as described, and tip_clearance longer) stay above
+    the table."""
+    sp = _plan([box((0.10, 0.03, 0.015))])
+    g = sp.result.grasps
+    assert len(g)
+    T = g.poses[0]
+    p = PlanParams()
+    tips = T[:3, 3] + p.gripper.tip_depth * T[:3, 2]
+    # the table is z = 0 (the scene frame is the world frame here)
+    assert tips[2] > 0.0
+    assert tips[2] >= p.collision.tip_clearance - 1e-3
+    assert tips[2] < 0.015                               # and the pads still reach the plate
+
+
+def test_a_long_rod_is_grasped_near_its_centre_of_mass():
+    """A 24 cm rod lying on the table: the robust grasp is within a quarter of its length of the
+    rod's centre."""
+    v, f = box((0.24, 0.022, 0.022))
+    sp = _plan([(v, f)], seed=2)
+    c = sp.result.grasps.centers[0]
+    assert abs(c[0]) < 0.24 / 4
+    assert np.isfinite(sp.result.grasps.moment_arms[0])
+
+
+def test_pairs_narrower_than_the_minimum_width_are_never_returned():
+    """Two plates 3 mm apart: the gap's two faces would make a 3 mm pair."""
+    a, fa = box((0.06, 0.02, 0.03))
+    b, fb = box((0.06, 0.02, 0.03))
+    meshes = [(a + [0, -0.0115, 0], fa), (b + [0, 0.0115, 0], fb)]
+    p = PlanParams()
+    assert min_width(p) == pytest.approx(1.5 * p.scene.voxel_size)
+    for strategy in ("combined", "robust"):
+        sp = _plan(meshes, strategy)
+        assert (sp.grasps.widths >= min_width(p)).all()
