@@ -3,8 +3,9 @@ pixels) to a ranked grasp list, per stage and in total, median of repeated runs.
 
 Stages: back-projection (+ extrinsic), then plan_scene's valid / workspace / voxel / plane /
 denoise / cluster / target / plan. "segmentation" = everything before "plan".
-Also compares, in the same run, voxel sizes and the default without the visibility ranking
-(collision.unseen_landing = 1: no SeenSpace built, no landing zones checked).
+Also compares, in the same run, voxel sizes, the default without the visibility ranking
+(collision.unseen_landing = 1: no SeenSpace built, no landing zones checked), and the robust
+strategy (reach/hold.py) against the default combined one.
 
 Run:  python benchmarks/bench_scene.py [--repeats 21]
 """
@@ -51,6 +52,7 @@ def run_once(depth, T, params):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=21)
+    ap.add_argument("--only", help="run only the variants whose label contains this")
     args = ap.parse_args()
     data = scenes()
     run_once(data[0][1], data[0][2], PlanParams())  # load the compiled kernels
@@ -59,8 +61,12 @@ def main() -> None:
     variants = [("voxel_size = 0.004 m (default)", {"scene": {"voxel_size": 0.004}}),
                 ("voxel_size = 0.003 m", {"scene": {"voxel_size": 0.003}}),
                 ("voxel_size = 0.006 m", {"scene": {"voxel_size": 0.006}}),
-                ("default, no visibility ranking", {"collision": {"unseen_landing": 1.0}})]
+                ("default, no visibility ranking", {"collision": {"unseen_landing": 1.0}}),
+                ("--strategy robust (pads' 3D contact, 12 neighbours, gravity)",
+                 {"scoring": {"strategy": "robust"}})]
     for label, change in variants:
+        if args.only and args.only not in label and "default)" not in label:
+            continue
         params = PlanParams().replace(**change)
         print(f"\n{label}  (median of {args.repeats} runs, ms)")
         print(f"{'scene':<36}" + "".join(f"{n[:8]:>9}" for n in names) + f"{'A1':>7}{'B1':>7}")

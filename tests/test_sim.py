@@ -172,3 +172,24 @@ def test_arm_mode_plans_for_the_panda_hand_with_the_configured_pair_choices():
     g = for_the_panda(mine).gripper
     assert g.name == "franka" and g.max_opening == GripperParams.preset("franka").max_opening
     assert g.min_width == 0.01 and g.width_margin == 0.2
+
+
+def test_conditions_vary_the_cell_and_each_gets_its_row():
+    """--conditions: names parse (a bad one is named), the real hand differs from the described
+    one by tip_error at the tip only, and the report has a row per condition with the worst named."""
+    from pairgrasp.config import GripperParams
+    from pairgrasp.sim.benchmark import run_benchmark, summary_table
+    from pairgrasp.sim.cell import CONDITIONS, conditions
+
+    assert [c.name for c in conditions("all")] == list(CONDITIONS)
+    with pytest.raises(ValueError, match="unknown condition 'tips\\+5mm'"):
+        conditions("nominal,tips+5mm")
+    g = GripperParams()
+    longer = CONDITIONS["tips+10mm"].real_gripper(g)
+    assert longer.tip_depth == pytest.approx(g.tip_depth + 0.01)
+    assert longer.tip_depth - longer.finger_length == pytest.approx(g.tip_depth - g.finger_length)
+    cells = conditions("nominal,friction-0.5")
+    report = run_benchmark(["box"], 1, ["combined"], seed=3, cells=cells, progress=False)
+    assert [r["condition"] for r in report["summary"]] == ["nominal", "friction-0.5"]
+    assert [t["physics"]["lateral_friction"] for t in report["trials"]] == [0.8, 0.5]
+    assert "worst condition for combined" in summary_table(report)
