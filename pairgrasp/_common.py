@@ -156,3 +156,26 @@ def frame_from_axes(center: np.ndarray, closing: np.ndarray, approach: np.ndarra
     T[:, :3, 3] = center
     T[:, 3, 3] = 1.0
     return T
+
+
+def write_atomic(path, data: bytes) -> None:
+    """Write ``data`` to a temporary file beside ``path`` and rename it over ``path`` only when
+    complete: a failed write never leaves half a file or destroys the earlier one, and a symlink
+    at ``path`` is replaced, never written through. The file gets the permissions an ordinary
+    new file would (the umask's)."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

@@ -312,7 +312,7 @@ def cmd_models(args) -> int:
 def cmd_view(args) -> int:
     import json
 
-    from .output.page import plan_page
+    from .output.page import check_plan_document, plan_page
 
     path = Path(args.plan_json)
     try:
@@ -321,8 +321,11 @@ def cmd_view(args) -> int:
         raise InvalidParameter(f"plan file not found: {path}") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InvalidParameter(f"{path} is not a readable plan JSON: {exc}") from None
+    except RecursionError:
+        raise InvalidParameter(f"{path} is nested too deeply to be a plan JSON") from None
     if not isinstance(doc, dict) or doc.get("schema") != "pairgrasp.plan/1":
         raise InvalidParameter(f"{path} is not a pairgrasp.plan/1 document")
+    check_plan_document(doc)
     out = Path(args.html) if args.html else path.with_suffix(".html")
     if out.resolve() == path.resolve():
         raise InvalidParameter(f"view would overwrite its input {path}: give --html OUT.html")
@@ -386,6 +389,9 @@ def cmd_simulate(args) -> int:
     from .sim.trial import run_trial
     from .output.figures import draw_camera_view
 
+    from .sim.world import check_object
+
+    check_object(args.object)
     params = _sim_params(args)
     if args.rank < 1:
         raise InvalidParameter(f"--rank must be >= 1, got {args.rank}")
@@ -423,7 +429,11 @@ def cmd_benchmark(args) -> int:
     bad = [s for s in strategies if s not in STRATEGIES]
     if bad or not strategies:
         raise InvalidParameter(f"--strategies must be from {', '.join(STRATEGIES)}, got {args.strategies!r}")
-    objects = object_set(args.objects)
+    from .sim.world import check_object
+
+    objects = [check_object(o) for o in object_set(args.objects)]
+    if not objects:
+        raise InvalidParameter(f"--objects names no object: {args.objects!r}")
     try:
         cells = conditions(args.conditions)
     except ValueError as exc:
@@ -485,6 +495,13 @@ class _OneLine(logging.Handler):
 
 
 def main(argv: list[str] | None = None) -> int:
+    if argv is None:
+        # on the command line, Ctrl-C ends the process at once, even inside a native loop (Python's
+        # KeyboardInterrupt waits for Open3D or a compiled kernel to return: up to ~20 s); outputs
+        # are written atomically, so an interrupt never leaves half a file
+        import signal
+
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
     parser = build_parser()
     args = parser.parse_args(argv)
     warnings.showwarning = _one_line_warning

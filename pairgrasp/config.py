@@ -227,6 +227,12 @@ class CollisionParams(_Group):
         Measured in the simulation benchmark (docs/results.md): shallower grasps (up to -0.04)
         dropped more (60.6% against 80.7%); up to 4.5 cm deeper in 5 mm steps: arm mode 89.0%
         against 87.2% with (0.03, 0.02, 0.01, 0).
+    tip_clearance : the fingers are checked this much longer at the tip (box clearance included)
+        against the table and the points seen beside the object, so that a real hand whose
+        fingertips reach up to this much farther than described still clears them. A trade
+        (2F-85 preset, 218 simulated trials each, seed 5000): 0 mm -> hand as described 84.9%,
+        fingers 10 mm longer 42.7%, 10 mm shorter 55.5%; 5 mm (default) -> 84.4%, 58.3%, 52.8%;
+        10 mm -> 78.0%, 84.9%, 43.1% (the grasps sit higher, and shorter fingers hold less).
     unseen_landing : pairs whose chosen pose lands a pad on more ground the camera did not see
         free (perception/visibility.py) than this fraction are ranked after all the others. In a
         single view the far side below the silhouette is unseen; when an object widens there,
@@ -251,7 +257,7 @@ class CollisionParams(_Group):
     sweep_tolerance: float = param(0.004, "closing sweep: how far outside the contact's tangent "
                                           "plane a point may be", unit="m", low=0.0, high=1.0)
     clearance: float = param(0.003, "margin around the gripper's boxes", unit="m", low=0.0, high=1.0)
-    tip_clearance: float = param(0.010, "fingertips kept this far from the table and the seen "
+    tip_clearance: float = param(0.005, "fingertips kept this far from the table and the seen "
                                  "surfaces (clearance included): covers fingers up to this much "
                                  "longer than described", unit="m", low=0.0, high=1.0)
     approach_distance: float = param(0.10, "straight approach from the pre-grasp pose", unit="m",

@@ -106,6 +106,9 @@ class ScenePlan:
         return np.full(len(self.result.grasps), self.target)
 
 
+MIN_SCENE_POINTS = 10      # fewer valid points than this: no scene to segment
+
+
 class _Stages:
     def __init__(self):
         self.rows: list[dict] = []
@@ -161,6 +164,9 @@ def segment(scene: SceneInput, params: PlanParams, *, segmented: bool = False) -
     st.add("input", scene.n_input if scene.n_input is not None else len(scene.points))
     pts = valid = drop_invalid(scene.points)
     st.add("valid", len(pts))
+    if len(pts) < MIN_SCENE_POINTS:
+        raise SegmentationError(f"too few points: the scene holds {len(pts)} valid points of "
+                                f"{st.rows[0]['points']} (at least {MIN_SCENE_POINTS} needed)")
     pts = crop_to_workspace(pts, sp.workspace)
     st.add("workspace", len(pts))
     if len(pts) == 0:

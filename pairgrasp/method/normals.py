@@ -30,7 +30,7 @@ def cloud_normals(points: np.ndarray, *, k: int = 20) -> np.ndarray:
     """PCA normals of every point of ``points`` : (N, 3) float64, metres -> (N, 3) unit vectors."""
     from .._common import o3d, to_pcd
 
-    pcd = to_pcd(points)
+    pcd = to_pcd(points - points.mean(axis=0))     # centred: precision far from the origin
     pcd.estimate_normals(o3d.geometry.KDTreeSearchParamKNN(knn=int(min(k, len(points)))))
     return np.asarray(pcd.normals, dtype=np.float64).copy()
 

@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 
 from ..config import STRATEGIES, PlanParams
 from ..errors import InvalidCloud, NoGraspFound
-from ..perception.cloud_io import as_points, finite_points
+from ..perception.cloud_io import as_points, check_extent, finite_points
 from ..reach.collision import Obstacles, PoseSearch
 from ..reach.hold import Holding, centre_of_mass
 from .boundary import Outline, extract_outline, min_outline_width
@@ -214,6 +214,7 @@ def _validate(points, params: PlanParams) -> tuple[np.ndarray, np.ndarray, dict]
         dropped = f" ({finite.n_dropped} dropped as NaN/inf)" if finite.n_dropped else ""
         raise InvalidCloud(f"too few points: {len(pts)} finite points{dropped}; the outline and "
                            f"normals need at least {need}")
+    check_extent(pts, what="the object cloud")
     return pts, finite.index, {"n_input_points": int(len(raw)),
                                "n_nonfinite_dropped": finite.n_dropped, "n_points": int(len(pts))}
 

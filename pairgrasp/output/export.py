@@ -53,8 +53,13 @@ def poses_from_graspnet(array: np.ndarray) -> np.ndarray:
 def _save_npy(path: Path, array: np.ndarray) -> None:
     """np.save to exactly ``path`` (np.save given a name adds ".npy" unless it ends so in lower
     case: g.NPY would become g.NPY.npy)."""
-    with path.open("wb") as fh:
-        np.save(fh, array)
+    import io
+
+    from .._common import write_atomic
+
+    buf = io.BytesIO()
+    np.save(buf, array)
+    write_atomic(path, buf.getvalue())
 
 
 def write_export(path: str | Path, fmt: str, grasps, gripper, *, object_id=-1) -> None:
@@ -68,6 +73,8 @@ def write_export(path: str | Path, fmt: str, grasps, gripper, *, object_id=-1) -
         if path.suffix.lower() == ".npy":
             _save_npy(path, grasps.poses)
         else:
-            path.write_text(json.dumps(grasps.poses.tolist(), indent=1) + "\n")
+            from .._common import write_atomic
+
+            write_atomic(path, (json.dumps(grasps.poses.tolist(), indent=1) + "\n").encode())
     else:
         raise InvalidParameter(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")

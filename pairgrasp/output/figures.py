@@ -65,7 +65,7 @@ def draw_camera_view(path, depth: np.ndarray, rgb: np.ndarray | None, T_world_ca
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path)
+    _save(fig, path)
     plt.close(fig)
 
 
@@ -117,7 +117,7 @@ def plot_plane(path, result, *, k: int | None = None, title: str = "") -> np.nda
     fig.canvas.draw()
     xy = ax.transData.transform(outline.plane_coords)
     height = fig.canvas.get_width_height()[1]
-    fig.savefig(path)
+    _save(fig, path)
     plt.close(fig)
     return np.stack([xy[:, 0], height - xy[:, 1]], axis=1)
 
@@ -181,7 +181,7 @@ def plot_scene(path, sp, *, title: str = "") -> None:
     ax.set_title(title or f"{len(sp.objects)} objects, their best grasps and the order of "
                           "execution", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
+    _save(fig, path)
     plt.close(fig)
 
 
@@ -206,5 +206,18 @@ def plot_compare(path, result, k: int = 5) -> None:
     axes[0].legend(fontsize=8, loc="lower left")
     fig.suptitle("top pairs of each strategy (the paper's Table 2)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(path)
+    _save(fig, path)
     plt.close(fig)
+
+
+def _save(fig, path) -> None:
+    """Save a figure to ``path`` atomically (the format from its ending; PNG without one)."""
+    import io
+    from pathlib import Path
+
+    from .._common import write_atomic
+
+    buf = io.BytesIO()
+    suffix = Path(path).suffix.lower().lstrip(".")
+    fig.savefig(buf, format=suffix if suffix in fig.canvas.get_supported_filetypes() else "png")
+    write_atomic(path, buf.getvalue())

@@ -8,6 +8,69 @@ import numpy as np
 
 from ..reach.gripper import BOX_EDGES, box_corners, gripper_boxes
 from .figures import BOUNDARY_COLOR, OBJECT_COLORS, RANK_COLORS
+from .report import write_text_atomic
+
+
+def check_plan_document(doc) -> None:
+    """Raise InvalidParameter naming the first field of a ``pairgrasp.plan/1`` document that the
+    page cannot draw (missing, of the wrong type or shape, or not finite)."""
+    from ..errors import InvalidParameter
+
+    def bad(where, what):
+        raise InvalidParameter(f"not a valid pairgrasp.plan/1 document: {where} must be {what}")
+
+    def number(v, where, *, optional=False):
+        if v is None and optional:
+            return
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
+            bad(where, "a finite number")
+
+    def array(v, shape, where):
+        try:
+            a = np.asarray(v, dtype=np.float64)
+        except (TypeError, ValueError):
+            bad(where, f"numbers of shape {shape}")
+        if a.ndim != len(shape) or any(s is not None and n != s for n, s in zip(a.shape, shape)) \
+                or not np.isfinite(a).all():
+            bad(where, f"finite numbers of shape {tuple('n' if s is None else s for s in shape)}")
+
+    if not isinstance(doc, dict) or doc.get("schema") != "pairgrasp.plan/1":
+        bad("schema", "'pairgrasp.plan/1'")
+    for key in ("frame", "source", "strategy"):
+        if doc.get(key) is not None and not isinstance(doc[key], str):
+            bad(key, "a string")
+    if not isinstance(doc.get("object"), dict):
+        bad("object", "an object (its centroid, ...)")
+    if doc["object"].get("centroid") is not None:
+        array(doc["object"]["centroid"], (3,), "object.centroid")
+    if "gripper" in doc and not isinstance(doc["gripper"], dict):
+        bad("gripper", "an object of gripper fields")
+    if "boundary" in doc:
+        if not isinstance(doc["boundary"], dict) or "points" not in doc["boundary"]:
+            bad("boundary", "an object with points")
+        array(doc["boundary"]["points"], (None, 3), "boundary.points")
+    if not isinstance(doc.get("grasps"), list):
+        bad("grasps", "a list")
+    for r, g in enumerate(doc["grasps"]):
+        at = f"grasps[{r}]"
+        if not isinstance(g, dict):
+            bad(at, "an object")
+        array(g.get("pose"), (4, 4), f"{at}.pose")
+        array(g.get("contacts"), (2, 3), f"{at}.contacts")
+        idx = g.get("indices")
+        if not isinstance(idx, list) or len(idx) != 2 or \
+                not all(isinstance(i, int) and not isinstance(i, bool) for i in idx):
+            bad(f"{at}.indices", "two whole numbers")
+        rank = g.get("rank")
+        if not isinstance(rank, int) or isinstance(rank, bool) or rank < 1:
+            bad(f"{at}.rank", "a whole number >= 1")
+        for key in ("width", "score", "score_angle", "score_centroid"):
+            number(g.get(key), f"{at}.{key}")
+        for key in ("mu_required", "approach_tilt"):
+            number(g.get(key), f"{at}.{key}", optional=True)
+        obj = g.get("object", 0)
+        if not isinstance(obj, int) or isinstance(obj, bool) or obj < 0:
+            bad(f"{at}.object", "a whole number >= 0")
 
 
 def _gripper_lines(T: np.ndarray, gripper, width: float) -> np.ndarray:
@@ -42,6 +105,7 @@ def plan_page(path, doc: dict, *, cloud: np.ndarray | None = None, scene: np.nda
         raise PairgraspError("the 3D page needs plotly: pip install 'pairgrasp[viz]'") from None
     from ..config import GripperParams
 
+    check_plan_document(doc)
     if gripper is None:
         fields = {f: doc["gripper"][f] for f in GripperParams.__dataclass_fields__ if f in doc.get("gripper", {})}
         gripper = GripperParams(**fields)
@@ -81,7 +145,7 @@ def plan_page(path, doc: dict, *, cloud: np.ndarray | None = None, scene: np.nda
         lines = _gripper_lines(T, gripper, min(gripper.max_opening, g["width"] + 0.01))
         hover = (f"rank {g['rank']}, object {g.get('object', 0)}<br>score {g['score']:.2f}<br>A {g['score_angle']:.2f}"
                  f"<br>B {g['score_centroid']:.2f}<br>width {g['width']:.4f} m"
-                 f"<br>mu required {g.get('mu_required', float('nan')):.3f}")
+                 f"<br>mu required {g.get('mu_required') or float('nan'):.3f}")
         col = RANK_COLORS[(g["rank"] - 1) % len(RANK_COLORS)]
         fig.add_trace(go.Scatter3d(x=lines[:, 0], y=lines[:, 1], z=lines[:, 2], mode="lines",
                                    name=f"grasp #{g['rank']} ({g['score']:.1f})",
@@ -99,8 +163,8 @@ def plan_page(path, doc: dict, *, cloud: np.ndarray | None = None, scene: np.nda
     table = "".join(
         f"<tr><td>{int(g['rank'])}</td><td>{int(g['indices'][0])}, {int(g['indices'][1])}</td>"
         f"<td>{g['score_angle']:.2f}</td><td>{g['score_centroid']:.2f}</td><td>{g['score']:.2f}</td>"
-        f"<td>{g['width']:.4f}</td><td>{g.get('mu_required', float('nan')):.3f}</td>"
-        f"<td>{g.get('approach_tilt', 0.0):.2f}</td></tr>" for g in rows)
+        f"<td>{g['width']:.4f}</td><td>{g.get('mu_required') or float('nan'):.3f}</td>"
+        f"<td>{g.get('approach_tilt') or 0.0:.2f}</td></tr>" for g in rows)
     body = fig.to_html(full_html=False, include_plotlyjs=True)
     html = f"""<!DOCTYPE html>
 <html><head><meta charset="utf-8"><title>pairgrasp plan</title>
@@ -112,4 +176,4 @@ td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}</style></head>
 <th>mu required</th><th>approach tilt</th></tr>{table}</table>
 </body></html>
 """
-    Path(path).write_text(html)
+    write_text_atomic(path, html)

@@ -159,28 +159,22 @@ def scene_document(sp, *, include_boundary: bool = False, source: str | None = N
 
 
 def write_json(path: str | Path, doc: dict) -> None:
-    """Write ``doc`` as JSON, atomically: to a temporary file beside ``path``, renamed over it only
-    when complete (a failed write never leaves half a file or destroys the earlier one)."""
-    import os
-    import tempfile
+    """Write ``doc`` as JSON, atomically (write_text_atomic)."""
+    write_text_atomic(path, json.dumps(doc, indent=2, default=_default) + "\n")
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write ``text`` to a temporary file beside ``path``, renamed over it only when complete (a
+    failed write never leaves half a file or destroys the earlier one; a symlink at ``path`` is
+    replaced, never written through)."""
+    from .._common import write_atomic
 
     path = Path(path)
     if not (path.parent if str(path.parent) else Path(".")).is_dir():
         from ..errors import InvalidParameter
 
         raise InvalidParameter(f"cannot write {path}: no folder {path.parent}")
-    text = json.dumps(doc, indent=2, default=_default) + "\n"
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)              # as an ordinary new file would be
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(path, text.encode())
 
 
 def _default(o):

@@ -78,18 +78,27 @@ def load_intrinsics(path: str | Path) -> Intrinsics:
     if missing:
         raise CameraError(f"intrinsics file {path} lacks {', '.join(missing)}")
     try:
-        return Intrinsics(fx=float(data["fx"]), fy=float(data["fy"]), cx=float(data["cx"]),
-                          cy=float(data["cy"]), width=_as_int(data["width"], "width"),
+        return Intrinsics(fx=_as_float(data["fx"], "fx"), fy=_as_float(data["fy"], "fy"),
+                          cx=_as_float(data["cx"], "cx"), cy=_as_float(data["cy"], "cy"),
+                          width=_as_int(data["width"], "width"),
                           height=_as_int(data["height"], "height"),
-                          depth_scale=float(data["depth_scale"]))
-    except (TypeError, ValueError):
-        raise CameraError(f"intrinsics file {path}: fx, fy, cx, cy, depth_scale must be numbers") from None
+                          depth_scale=_as_float(data["depth_scale"], "depth_scale"))
+    except CameraError as exc:
+        raise CameraError(f"intrinsics file {path}: {str(exc).removeprefix('intrinsics: ')}") from None
+
+
+def _as_float(v, name) -> float:
+    """A JSON number (not a boolean, not a string) as a float."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise CameraError(f"intrinsics: {name} must be a number, got {v!r}")
+    return float(v)
 
 
 def _as_int(v, name):
-    if isinstance(v, bool) or float(v) != int(float(v)):
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) \
+            or float(v) != int(v):
         raise CameraError(f"intrinsics: {name} must be an integer, got {v!r}")
-    return int(float(v))
+    return int(v)
 
 
 def check_rigid_transform(T, *, what: str = "extrinsic", tol: float = RIGID_TOL) -> np.ndarray:

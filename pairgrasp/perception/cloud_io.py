@@ -80,8 +80,13 @@ def save_cloud(path: str | Path, points: np.ndarray) -> None:
         raise CloudFileError(f"cannot write {path}")
 
 
+MAX_COORDINATE = 1e4     # m: farther from the frame's origin is no cell (and loses precision)
+MIN_EXTENT = 1e-3        # m: a cloud smaller than this along every axis cannot be grasped
+
+
 def as_points(arr, *, what: str = "points") -> np.ndarray:
-    """Check that ``arr`` is (N, 3) numeric and return it as a float64 array (NaNs allowed).
+    """Check that ``arr`` is (N, 3) real numbers within +-MAX_COORDINATE m and return it as a
+    float64 array (NaNs allowed).
 
     An organised cloud of shape (H, W, 3) is flattened to (H*W, 3).
     """
@@ -89,13 +94,28 @@ def as_points(arr, *, what: str = "points") -> np.ndarray:
         a = np.asarray(arr)
     except Exception:
         raise InvalidCloud(f"{what} is not an array of numbers") from None
-    if a.dtype == object or not (np.issubdtype(a.dtype, np.number) or a.dtype == bool):
-        raise InvalidCloud(f"{what} must hold numbers, got dtype {a.dtype}")
+    if a.dtype == object or not np.issubdtype(a.dtype, np.number) or \
+            np.issubdtype(a.dtype, np.complexfloating):
+        raise InvalidCloud(f"{what} must hold real numbers, got dtype {a.dtype}")
     if a.ndim == 3 and a.shape[-1] == 3:
         a = a.reshape(-1, 3)
     if a.ndim != 2 or a.shape[1] != 3:
         raise InvalidCloud(f"{what} must have shape (N, 3), got {a.shape}")
-    return np.ascontiguousarray(a, dtype=np.float64)
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        far = np.abs(a) > MAX_COORDINATE
+    if far.any():
+        raise InvalidCloud(f"{what} has coordinates beyond +-{MAX_COORDINATE:g} m (largest "
+                           f"{float(np.abs(a[far]).max()):.3g}): give metres in a frame near the scene")
+    return a
+
+
+def check_extent(points: np.ndarray, *, what: str = "the cloud") -> None:
+    """InvalidCloud when the finite ``points`` (M, 3) span less than MIN_EXTENT along every
+    axis (a cloud in the wrong unit, or one point repeated)."""
+    if len(points) and float(np.ptp(points, axis=0).max()) < MIN_EXTENT:
+        raise InvalidCloud(f"{what} spans only {float(np.ptp(points, axis=0).max()):.3g} m: too "
+                           f"small for a gripper (coordinates must be metres)")
 
 
 @dataclass(frozen=True)

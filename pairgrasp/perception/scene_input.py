@@ -14,7 +14,7 @@ import numpy as np
 from ..errors import InvalidParameter
 from .camera import Intrinsics, check_depth, depth_to_valid_points, load_depth, load_extrinsic, \
     load_intrinsics, transform_points
-from .cloud_io import as_points, load_cloud
+from .cloud_io import as_points, check_extent, load_cloud
 
 
 @dataclass(frozen=True)
@@ -52,6 +52,7 @@ def scene_from_cloud(points, *, T_world_camera: np.ndarray | None = None,
     """A scene cloud file's points: in the camera frame when T_world_camera is given (then moved
     to world), else in its own frame with the sensor at ``viewpoint`` (default the origin)."""
     pts = as_points(points)
+    check_extent(pts[np.isfinite(pts).all(axis=1)], what="the scene cloud")
     if T_world_camera is not None:
         return _placed(pts, T_world_camera, "camera")
     vp = np.zeros(3) if viewpoint is None else np.asarray(viewpoint, dtype=float)
@@ -63,7 +64,8 @@ def _placed(pts, T, own_frame, is_depth_image=False, n_input=None) -> SceneInput
     if T is None:
         return SceneInput(pts, own_frame, np.zeros(3), np.array([0.0, 0.0, 1.0]), is_depth_image,
                           n_input, single_view=is_depth_image)
-    return SceneInput(points=transform_points(T, pts), frame="world", camera_position=T[:3, 3].copy(),
+    moved = as_points(transform_points(T, pts), what="the points placed by T_world_camera")
+    return SceneInput(points=moved, frame="world", camera_position=T[:3, 3].copy(),
                       camera_axis=T[:3, 2].copy(), is_depth_image=is_depth_image, n_input=n_input,
                       single_view=True)
 

@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .._common import LENGTH_TOL, fibonacci_sphere, finite_rows, sample_surface, voxel_downsample
+from .._common import (LENGTH_TOL, fibonacci_sphere, finite_rows, one_thread, sample_surface,
+                       voxel_downsample, write_atomic)
 from ..errors import PairgraspError
 from ..perception.cloud_io import CLOUD_SUFFIXES
 from .features import FPFH_SCALES, features
@@ -130,9 +131,17 @@ def _load_model(path: Path, voxel_size: float, seed: int):
             mesh = None
         if mesh is not None and len(mesh.triangles) == 0:
             mesh = None
+        if mesh is None and suffix not in CLOUD_SUFFIXES:
+            raise ModelDatabaseError(f"unreadable model {path.name}: no triangles could be read "
+                                     f"from this {suffix} file")
     if mesh is not None:
         v = np.asarray(mesh.vertices, dtype=np.float64)
         f = np.asarray(mesh.triangles, dtype=np.int64)
+        if not np.isfinite(v).all():
+            raise ModelDatabaseError(f"model {path.name} has NaN or infinite vertices")
+        if len(f) and (f.min() < 0 or f.max() >= len(v)):
+            raise ModelDatabaseError(f"model {path.name} has triangles with vertex indices "
+                                     f"outside its {len(v)} vertices")
         tri = v[f]
         area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
         n = int(np.clip(8 * area / voxel_size ** 2, 500, 200000))
@@ -189,10 +198,11 @@ def build_database(folder, *, params=None, voxel_size: float | None = None, seed
         if models is not None:
             return models, {"cache": "used", "path": str(cache), "models": len(models)}
     models, times = [], []
-    for p in files:
-        t0 = time.perf_counter()
-        models.append(_build_model(p, voxel_size, seed))
-        times.append(1000 * (time.perf_counter() - t0))
+    with one_thread():      # the same cache from the same files (Open3D's parallel sums differ)
+        for p in files:
+            t0 = time.perf_counter()
+            models.append(_build_model(p, voxel_size, seed))
+            times.append(1000 * (time.perf_counter() - t0))
     _write_cache(cache, key, hashes, models)
     return models, {"cache": "rebuilt", "reason": reason, "path": str(cache), "models": len(models),
                     "build_ms_per_model": times}
@@ -209,6 +219,8 @@ def _build_model(path: Path, voxel_size: float, seed: int) -> Model:
 def _read_cache(cache: Path, key: dict, hashes: dict):
     """(models, None) from a cache built with ``key`` from files with these ``hashes``, else
     (None, why not)."""
+    if cache.is_symlink():
+        return None, "the cache is a symbolic link (not trusted; replaced by a file)"
     if not cache.exists():
         return None, "no cache"
     try:
@@ -218,11 +230,20 @@ def _read_cache(cache: Path, key: dict, hashes: dict):
                 return None, "parameters changed"
             if meta.get("files") != hashes:
                 return None, "a model file changed"
-            return [Model(name=m["name"], points=z[f"p{k}"], normals=z[f"n{k}"],
-                          fpfh=z[f"f{k}"], centroid=z[f"c{k}"], centroid_kind=m["kind"])
-                    for k, m in enumerate(meta["models"])], None
+            models = [Model(name=m["name"], points=z[f"p{k}"], normals=z[f"n{k}"],
+                            fpfh=z[f"f{k}"], centroid=z[f"c{k}"], centroid_kind=m["kind"])
+                      for k, m in enumerate(meta["models"])]
     except Exception as exc:  # a corrupt cache is rebuilt, never trusted
         return None, f"cache unreadable ({type(exc).__name__})"
+    for m in models:
+        n = len(m.points)
+        ok = (m.points.shape == (n, 3) and m.normals.shape == (n, 3) and m.fpfh.ndim == 3
+              and m.fpfh.shape[2] == n and m.centroid.shape == (3,) and n >= MIN_MODEL_POINTS
+              and all(np.issubdtype(a.dtype, np.floating) and np.isfinite(a).all()
+                      for a in (m.points, m.normals, m.fpfh, m.centroid)))
+        if not ok:
+            return None, f"cache holds invalid arrays for model {m.name!r} (rebuilt)"
+    return models, None
 
 
 def _write_cache(cache: Path, key: dict, hashes: dict, models: list[Model]) -> None:
@@ -231,7 +252,11 @@ def _write_cache(cache: Path, key: dict, hashes: dict, models: list[Model]) -> N
         arrays.update({f"p{k}": m.points, f"n{k}": m.normals, f"f{k}": m.fpfh, f"c{k}": m.centroid})
     meta = {"params": key, "files": hashes,
             "models": [{"name": m.name, "kind": m.centroid_kind} for m in models]}
-    try:
-        np.savez_compressed(cache, meta=json.dumps(meta), **arrays)
+    import io
+
+    buf = io.BytesIO()
+    np.savez_compressed(buf, meta=json.dumps(meta), **arrays)
+    try:   # renamed over the cache when complete (a symlink there is replaced, not followed)
+        write_atomic(cache, buf.getvalue())
     except OSError:
         pass  # a read-only model folder: use the models without caching them

@@ -273,21 +273,22 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
     view = _View(points, viewpoint, params)
     if len(view.obs) < MIN_MODEL_POINTS:
         return None, []
-    view.prepare()
     # Open3D's RANSAC draws from one global generator: seeding it once, registering the models in
     # a fixed order and letting Open3D use one thread keeps the result the same whatever else the
-    # machine is doing (its parallel RANSAC interleaves the draws differently under load).
+    # machine is doing (its parallel RANSAC interleaves the draws differently under load, and its
+    # parallel sums in normals, FPFH and ICP add in a different order: 1e-13 apart).
     with one_thread():
+        view.prepare()
         o3d.utility.random.seed(int(seed))
         results = _first_pass(view, models)
         _recheck(view, models, results)
-    table = [row for _, row in results]
-    passing = _passing(view, results)
-    if not passing:
-        return None, table
-    _visible_coverage(view, models, results, passing)
-    k = _choose(results, passing)
-    T, row = results[k]
-    T = _refine(view, models[k], T)
+        table = [row for _, row in results]
+        passing = _passing(view, results)
+        if not passing:
+            return None, table
+        _visible_coverage(view, models, results, passing)
+        k = _choose(results, passing)
+        T, row = results[k]
+        T = _refine(view, models[k], T)
     return Match(model=models[k], pose=T, fitness=row["fitness"], rmse=row["rmse"],
                  coverage=row["coverage"], candidates=table), table

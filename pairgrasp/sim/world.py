@@ -107,6 +107,20 @@ def _lathe_parts(profile_mesh_scale: float, slices: int = 24):
 URDF_OBJECTS = {"mug": "objects/mug.urdf", "duck": "duck_vhacd.urdf", "teddy": "teddy_vhacd.urdf"}
 
 
+def check_object(name: str) -> str:
+    """``name`` if the simulation knows the object, else InvalidParameter naming the choices."""
+    from ..errors import InvalidParameter
+
+    if name.startswith("random:"):
+        k = name.split(":", 1)[1]
+        if k.isdigit() and 0 <= int(k) <= 999:
+            return name
+    elif name in NAMED_OBJECTS or name in URDF_OBJECTS:
+        return name
+    raise InvalidParameter(f"unknown object {name!r}: choose random:0 .. random:999 or one of "
+                           + ", ".join(NAMED_OBJECTS))
+
+
 def urdf_path(name: str) -> str | None:
     """pybullet_data's URDF of a named object ('random:NNN' for its random_urdfs, mug, duck,
     teddy), or None for the objects pairgrasp generates itself."""

@@ -1,0 +1,205 @@
+"""Hostile input (issue 16): the committed regression corpus (tests/fixtures/hostile, written by
+its make_corpus.py) and property-based fuzzing of every loader and of the planner's parameters.
+
+Native readers may crash the process, so the corpus and the loader fuzzing run in a child
+process: a segfault fails the test instead of the run.
+"""
+import json
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+FUZZ_EXAMPLES = 3000       # mutated files per run (derandomized: the same ones every run)
+CORPUS = Path(__file__).resolve().parent / "fixtures" / "hostile"
+
+RUNNER = textwrap.dedent('''
+    import contextlib, io, json, sys
+    from pairgrasp.cli import main
+    out = []
+    for case in json.load(open("cases.json")):
+        argv = [case["file"] if a == "FILE" else a for a in case["argv"]]
+        err = io.StringIO()
+        try:
+            with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+                rc = main(argv)
+        except SystemExit as exc:
+            rc = exc.code
+        except BaseException as exc:
+            rc, err = "raised", io.StringIO(f"{type(exc).__name__}: {exc}")
+        out.append({"file": case["file"], "rc": rc, "stderr": err.getvalue()})
+    print(json.dumps(out))
+''')
+
+
+def _workdir(tmp_path):
+    from pairgrasp.perception.camera import KINECT_V1
+    from pairgrasp.synthetic.scenes import camera_on_sphere, tabletop_scene
+    from pairgrasp.synthetic.shapes import box
+
+    for f in CORPUS.iterdir():
+        if f.name != "make_corpus.py":
+            shutil.copy(f, tmp_path / f.name)
+    rng = np.random.default_rng(0)
+    np.save(tmp_path / "demo-cloud.npy", rng.random((800, 3)) * [0.04, 0.03, 0.06])
+    scene, _ = tabletop_scene([box((0.05, 0.04, 0.08))], seed=0)
+    T = camera_on_sphere([0, 0, 0.04], 0.6, np.radians(50), 0.3)
+    np.save(tmp_path / "demo-depth.npy", scene.render(T, KINECT_V1, seed=0))
+    return tmp_path
+
+
+def test_the_regression_corpus_gives_one_line_errors(tmp_path):
+    cases = json.loads((CORPUS / "cases.json").read_text())
+    work = _workdir(tmp_path)
+    run = subprocess.run([sys.executable, "-c", RUNNER], cwd=work, capture_output=True, text=True,
+                         timeout=600)
+    assert run.returncode == 0, f"the corpus run crashed (exit {run.returncode}): {run.stderr[-2000:]}"
+    results = {r["file"]: r for r in json.loads(run.stdout.splitlines()[-1])}
+    bad = []
+    for case in cases:
+        r = results[case["file"]]
+        lines = r["stderr"].strip().splitlines()
+        if r["rc"] != 2 or len(lines) != 1 or not lines[0].startswith("pairgrasp: error: ") \
+                or case["error"] not in lines[0]:
+            bad.append(f"{case['file']}: exit {r['rc']}, stderr {r['stderr'].strip()[:300]!r}, "
+                       f"expected {case['error']!r}")
+    assert not bad, "\n".join(bad)
+    # nothing written by the failed commands (view's out.html, plan's default outputs)
+    assert not list(work.glob("*.html")) and not list(work.glob(".*.tmp"))
+    assert len(cases) >= 35
+
+
+FUZZ = textwrap.dedent('''
+    import json, os, sys
+    from hypothesis import given, settings, strategies as st, HealthCheck
+    from pairgrasp.errors import PairgraspError
+    from pairgrasp.perception.cloud_io import load_cloud
+    from pairgrasp.perception.camera import load_depth, load_intrinsics, KINECT_V1
+    from pairgrasp.config import load_params
+
+    SEEDS = {
+        ".ply": open("seed.ply", "rb").read(), ".pcd": open("seed.pcd", "rb").read(),
+        ".xyz": b"0 0 0\\n0.01 0 0\\n0 0.01 0\\n", ".npy": open("seed.npy", "rb").read(),
+        ".png": open("seed.png", "rb").read(),
+        ".json": json.dumps(KINECT_V1.to_dict()).encode(), ".toml": b"[gripper]\\nmax_opening = 0.08\\n",
+    }
+    bad = []
+
+    def load(suffix, data):
+        path = "case" + suffix
+        with open(path, "wb") as fh:
+            fh.write(data)
+        with open("last_case", "wb") as fh:          # what a crash was reading
+            fh.write(suffix.encode() + b"\\n" + data)
+        try:
+            if suffix == ".png":
+                load_depth(path, KINECT_V1)
+            elif suffix == ".json":
+                load_intrinsics(path)
+            elif suffix == ".toml":
+                load_params(path)
+            else:
+                load_cloud(path)
+        except PairgraspError as exc:
+            if "\\n" in str(exc):
+                bad.append(f"{suffix}: a message of several lines: {str(exc)[:200]!r}")
+        except Exception as exc:
+            bad.append(f"{suffix}: {type(exc).__name__}: {exc}"[:300])
+
+    @st.composite
+    def mutated(draw):
+        suffix = draw(st.sampled_from(sorted(SEEDS)))
+        data = bytearray(SEEDS[suffix])
+        for _ in range(draw(st.integers(1, 6))):
+            how = draw(st.sampled_from(["flip", "cut", "insert", "random"]))
+            k = draw(st.integers(0, max(0, len(data) - 1)))
+            if how == "flip" and data:
+                data[k] = draw(st.integers(0, 255))
+            elif how == "cut":
+                data = data[:k]
+            elif how == "insert":
+                data[k:k] = draw(st.binary(max_size=16))
+            else:
+                data = bytearray(draw(st.binary(max_size=200)))
+        return suffix, bytes(data)
+
+    @settings(max_examples=int(sys.argv[1]), deadline=None, derandomize=True, database=None,
+              suppress_health_check=list(HealthCheck))
+    @given(mutated())
+    def fuzz(case):
+        load(*case)
+
+    fuzz()
+    print(json.dumps(bad))
+''')
+
+
+def test_fuzzed_files_never_crash_a_loader(tmp_path):
+    """Random and mutated bytes of every input format (PLY, PCD, XYZ, NPY, depth PNG,
+    intrinsics JSON, TOML): each loader either reads them or raises a one-line PairgraspError."""
+    pytest.importorskip("hypothesis")
+    from pairgrasp.perception.camera import KINECT_V1, save_depth_png
+    from pairgrasp.perception.cloud_io import save_cloud
+
+    pts = np.random.default_rng(1).random((40, 3)) * 0.05
+    save_cloud(tmp_path / "seed.ply", pts)
+    save_cloud(tmp_path / "seed.pcd", pts)
+    np.save(tmp_path / "seed.npy", pts)
+    depth = np.full((KINECT_V1.height, KINECT_V1.width), 0.7)
+    save_depth_png(tmp_path / "seed.png", depth, KINECT_V1)
+    run = subprocess.run([sys.executable, "-c", FUZZ, str(FUZZ_EXAMPLES)], cwd=tmp_path, capture_output=True,
+                         text=True, timeout=900)
+    last = (tmp_path / "last_case").read_bytes()[:300] if (tmp_path / "last_case").exists() else b""
+    assert run.returncode == 0, f"a loader crashed (exit {run.returncode}) on {last!r}: {run.stderr[-1500:]}"
+    bad = json.loads(run.stdout.splitlines()[-1])
+    assert not bad, "\n".join(bad[:20])
+
+
+def test_random_parameters_plan_or_say_why():
+    """plan and plan_scene with random values of every declared parameter inside its range: a
+    GraspSet or a PairgraspError, nothing else."""
+    hypothesis = pytest.importorskip("hypothesis")
+    from hypothesis import given, settings, strategies as st
+
+    from pairgrasp.config import GROUPS, PlanParams, declared
+    from pairgrasp.errors import PairgraspError
+    from pairgrasp.method.planner import plan
+    from pairgrasp.synthetic.shapes import box
+    from pairgrasp._common import sample_surface
+
+    v, f = box((0.04, 0.03, 0.06))
+    cloud = sample_surface(v, f, 1500, seed=0)
+    fields = [(g, name, md) for g, name, md in declared()
+              if md["kind"] in ("float", "int", "bool") and g in ("gripper", "boundary", "normals",
+                                                                  "scoring", "collision")]
+
+    def value(md):
+        lo = md["low"] if md["low"] is not None else -10.0
+        hi = md["high"] if md["high"] is not None else 10.0
+        if md["kind"] == "bool":
+            return st.booleans()
+        if md["kind"] == "int":
+            return st.integers(int(np.ceil(lo)), int(min(hi, lo + 200)))
+        return st.floats(lo, min(hi, lo + 2.0), allow_nan=False)
+
+    @settings(max_examples=60, deadline=None, derandomize=True, database=None,
+              suppress_health_check=list(hypothesis.HealthCheck))
+    @given(st.data())
+    def check(data):
+        g, name, md = data.draw(st.sampled_from(fields))
+        try:
+            params = PlanParams().replace(**{g: {name: data.draw(value(md))}})
+        except PairgraspError:
+            return                                   # an open end of a range, or a cross-check
+        try:
+            r = plan(cloud, params=params)
+            assert len(r.grasps) >= 1
+        except PairgraspError:
+            pass
+
+    check()
+    assert GROUPS
