@@ -165,8 +165,9 @@ def segment(scene: SceneInput, params: PlanParams, *, segmented: bool = False) -
     pts = valid = drop_invalid(scene.points)
     st.add("valid", len(pts))
     if len(pts) < MIN_SCENE_POINTS:
-        raise SegmentationError(f"too few points: the scene holds {len(pts)} valid points of "
-                                f"{st.rows[0]['points']} (at least {MIN_SCENE_POINTS} needed)")
+        n_in = st.rows[0]["points"]
+        raise SegmentationError(f"too few points: {len(pts)} valid of {n_in} ({n_in - len(pts)} "
+                                f"dropped as NaN/inf or no reading); at least {MIN_SCENE_POINTS} needed")
     pts = crop_to_workspace(pts, sp.workspace)
     st.add("workspace", len(pts))
     if len(pts) == 0:

@@ -12,7 +12,6 @@ import textwrap
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 FUZZ_EXAMPLES = 3000       # mutated files per run (derandomized: the same ones every run)
 CORPUS = Path(__file__).resolve().parent / "fixtures" / "hostile"
@@ -141,7 +140,8 @@ FUZZ = textwrap.dedent('''
 def test_fuzzed_files_never_crash_a_loader(tmp_path):
     """Random and mutated bytes of every input format (PLY, PCD, XYZ, NPY, depth PNG,
     intrinsics JSON, TOML): each loader either reads them or raises a one-line PairgraspError."""
-    pytest.importorskip("hypothesis")
+    import hypothesis  # noqa: F401  (the child process uses it: fail here when it is missing)
+
     from pairgrasp.perception.camera import KINECT_V1, save_depth_png
     from pairgrasp.perception.cloud_io import save_cloud
 
@@ -162,7 +162,7 @@ def test_fuzzed_files_never_crash_a_loader(tmp_path):
 def test_random_parameters_plan_or_say_why():
     """plan and plan_scene with random values of every declared parameter inside its range: a
     GraspSet or a PairgraspError, nothing else."""
-    hypothesis = pytest.importorskip("hypothesis")
+    import hypothesis
     from hypothesis import given, settings, strategies as st
 
     from pairgrasp.config import GROUPS, PlanParams, declared

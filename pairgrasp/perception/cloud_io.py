@@ -103,7 +103,7 @@ def as_points(arr, *, what: str = "points") -> np.ndarray:
         raise InvalidCloud(f"{what} must have shape (N, 3), got {a.shape}")
     a = np.ascontiguousarray(a, dtype=np.float64)
     with np.errstate(invalid="ignore"):
-        far = np.abs(a) > MAX_COORDINATE
+        far = np.isfinite(a) & (np.abs(a) > MAX_COORDINATE)   # NaN/inf rows are dropped later
     if far.any():
         raise InvalidCloud(f"{what} has coordinates beyond +-{MAX_COORDINATE:g} m (largest "
                            f"{float(np.abs(a[far]).max()):.3g}): give metres in a frame near the scene")
