@@ -166,7 +166,8 @@ def run_planner(args, params: PlanParams, *, all_objects: bool = False):
 
     t0 = time.perf_counter()
     scene = load_scene(args.cloud, intrinsics=args.intrinsics, extrinsic=args.extrinsic,
-                       viewpoint=getattr(args, "__viewpoint", None))
+                       viewpoint=getattr(args, "__viewpoint", None),
+                       max_points=params.scene.max_points)
     if scene.frame == "cloud":
         # a cloud in its own frame: the sensor is at the configured viewpoint
         scene = dataclasses.replace(scene, camera_position=np.asarray(params.viewpoint, dtype=float))

@@ -378,6 +378,8 @@ class SceneParams(_Group):
         to the table make false width and false obstacles.
     """
 
+    max_points: int = param(50_000_000, "a cloud file with more points is refused before it is "
+                            "read", unit="points", low=1, high=10**10)
     workspace: tuple | None = param(None, "crop box xmin,ymin,zmin,xmax,ymax,zmax in the scene "
                                           "frame", unit="m", kind="box", optional=True,
                                     low=-1e4, high=1e4)

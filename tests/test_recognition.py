@@ -94,7 +94,28 @@ def test_same_input_same_match(db):
     pts, _, cam = single_view("t-profile", 7)
     a, _ = recognize(pts, models, viewpoint=cam[:3, 3])
     b, _ = recognize(pts.copy(), models, viewpoint=cam[:3, 3])
-    assert a.model.name == b.model.name and np.allclose(a.pose, b.pose)
+    assert a.model.name == b.model.name and np.array_equal(a.pose, b.pose)   # bit for bit
+    assert a.fitness == b.fitness and a.rmse == b.rmse
+
+
+def test_the_cache_never_follows_a_symlink_and_checks_its_arrays(db, tmp_path):
+    """A symlinked cache is replaced by a file (its target untouched); a cache with valid
+    metadata but NaN arrays is rebuilt, not trusted."""
+    own = tmp_path / "m"
+    write_builtin_models(own)
+    target = tmp_path / "elsewhere.npz"
+    target.write_bytes(b"keep me")
+    (own / CACHE_NAME).symlink_to(target)
+    _, info = build_database(own)
+    assert info["cache"] == "rebuilt" and "symbolic link" in info["reason"]
+    assert target.read_bytes() == b"keep me" and not (own / CACHE_NAME).is_symlink()
+    with np.load(own / CACHE_NAME, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    arrays["p0"] = np.full_like(arrays["p0"], np.nan)
+    np.savez_compressed(own / CACHE_NAME, **arrays)
+    _, info2 = build_database(own)
+    assert info2["cache"] == "rebuilt" and "invalid arrays" in info2["reason"]
+    assert build_database(own)[1]["cache"] == "used"
 
 
 def test_rotation_error_modulo_symmetry():

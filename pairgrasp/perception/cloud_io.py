@@ -17,8 +17,9 @@ CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".npy")
 MAX_POINTS = 50_000_000      # a cloud file declaring more is refused before it is read
 
 
-def load_cloud(path: str | Path) -> np.ndarray:
-    """Read a point cloud file.
+def load_cloud(path: str | Path, *, max_points: int = MAX_POINTS) -> np.ndarray:
+    """Read a point cloud file; one declaring more than ``max_points`` points is refused before
+    it is read.
 
     Returns
     -------
@@ -40,6 +41,14 @@ def load_cloud(path: str | Path) -> np.ndarray:
         raise CloudFileError(f"cloud file is empty: {path}")
     if suffix == ".npy":
         try:
+            shape = np.load(path, mmap_mode="r", allow_pickle=False).shape
+        except Exception as exc:  # numpy raises several kinds for corrupt files
+            raise CloudFileError(f"cannot read {path} as a .npy array: {exc}") from None
+        n = int(np.prod(shape[:-1])) if len(shape) > 1 else int(np.prod(shape))
+        if n > max_points:
+            raise CloudFileError(f"{path} holds {n} points, more than the limit of {max_points} "
+                                 "(--max-points)")
+        try:
             arr = np.load(path, allow_pickle=False)
         except Exception as exc:  # numpy raises several kinds for corrupt files
             raise CloudFileError(f"cannot read {path} as a .npy array: {exc}") from None
@@ -48,7 +57,7 @@ def load_cloud(path: str | Path) -> np.ndarray:
     # ones as whole (headers.py)
     from .headers import check_pcd, check_ply
 
-    declared = {".ply": check_ply, ".pcd": check_pcd}.get(suffix, lambda p, m: None)(path, MAX_POINTS)
+    declared = {".ply": check_ply, ".pcd": check_pcd}.get(suffix, lambda p, m: None)(path, max_points)
     from .._common import o3d
 
     try:

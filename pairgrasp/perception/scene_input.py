@@ -14,7 +14,7 @@ import numpy as np
 from ..errors import InvalidParameter
 from .camera import Intrinsics, check_depth, depth_to_valid_points, load_depth, load_extrinsic, \
     load_intrinsics, transform_points
-from .cloud_io import as_points, check_extent, load_cloud
+from .cloud_io import MAX_POINTS, as_points, check_extent, load_cloud
 
 
 @dataclass(frozen=True)
@@ -88,7 +88,8 @@ def is_depth_image(path: str | Path) -> tuple[bool, str]:
 
 
 def load_scene(path: str | Path, *, intrinsics: str | Path | None = None,
-               extrinsic: str | Path | None = None, viewpoint=None) -> SceneInput:
+               extrinsic: str | Path | None = None, viewpoint=None,
+               max_points: int = MAX_POINTS) -> SceneInput:
     """The scene in a file: a depth image (16-bit .png, or a 2-D .npy) with the ``intrinsics``
     file, or a cloud (.ply .pcd .xyz .npy), with the camera pose from the ``extrinsic`` file
     (T_world_camera) or, for a cloud without one, the sensor at ``viewpoint`` (3,) metres."""
@@ -105,4 +106,5 @@ def load_scene(path: str | Path, *, intrinsics: str | Path | None = None,
         return scene_from_depth(load_depth(path, intr), intr, T)
     if T is not None and viewpoint is not None:
         raise InvalidParameter("give either --extrinsic (the camera is the viewpoint) or --viewpoint, not both")
-    return scene_from_cloud(load_cloud(path), T_world_camera=T, viewpoint=viewpoint)
+    return scene_from_cloud(load_cloud(path, max_points=max_points), T_world_camera=T,
+                            viewpoint=viewpoint)
