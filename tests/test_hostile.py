@@ -203,3 +203,52 @@ def test_random_parameters_plan_or_say_why():
 
     check()
     assert GROUPS
+
+
+def test_random_scene_parameters_plan_or_say_why():
+    """plan_scene on a depth frame with random values of the scene group's parameters."""
+    import hypothesis
+    from hypothesis import given, settings, strategies as st
+
+    from pairgrasp.config import PlanParams, declared
+    from pairgrasp.errors import PairgraspError
+    from pairgrasp.perception.camera import KINECT_V1
+    from pairgrasp.scene import plan_scene, scene_from_depth
+    from pairgrasp.synthetic.scenes import camera_on_sphere, tabletop_scene
+    from pairgrasp.synthetic.shapes import box
+
+    scene, _ = tabletop_scene([box((0.05, 0.04, 0.08)), box((0.03, 0.06, 0.05))], seed=0)
+    T = camera_on_sphere([0, 0, 0.04], 0.6, np.radians(50), 0.3)
+    frame = scene_from_depth(scene.render(T, KINECT_V1, seed=0), KINECT_V1, T)
+    fields = [(name, md) for g, name, md in declared() if g == "scene"
+              and md["kind"] in ("float", "int", "bool", "str")]
+
+    def value(md):
+        if md["choices"]:
+            return st.sampled_from(md["choices"])
+        if md["kind"] == "bool":
+            return st.booleans()
+        lo = md["low"] if md["low"] is not None else 0.0
+        hi = md["high"] if md["high"] is not None else 10.0
+        if md["kind"] == "int":
+            return st.integers(int(np.ceil(lo)), int(min(hi, lo + 500)))
+        if md["kind"] == "str":
+            return st.text(max_size=8)
+        return st.floats(lo, min(hi, lo + 0.05), allow_nan=False)
+
+    @settings(max_examples=25, deadline=None, derandomize=True, database=None,
+              suppress_health_check=list(hypothesis.HealthCheck))
+    @given(st.data())
+    def check(data):
+        name, md = data.draw(st.sampled_from(fields))
+        try:
+            params = PlanParams().replace(scene={name: data.draw(value(md))})
+        except PairgraspError:
+            return
+        try:
+            sp = plan_scene(frame, params)
+            assert len(sp.grasps) >= 1
+        except PairgraspError:
+            pass
+
+    check()

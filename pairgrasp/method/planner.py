@@ -17,7 +17,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..config import STRATEGIES, PlanParams
-from ..errors import InvalidCloud, NoGraspFound
+from ..errors import InvalidCloud, InvalidParameter, NoGraspFound
 from ..perception.cloud_io import as_points, check_extent, finite_points
 from ..reach.collision import Obstacles, PoseSearch
 from ..reach.hold import Holding, centre_of_mass
@@ -135,6 +135,14 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         collision).
     """
     params = _merge(params or PlanParams(), max_opening, strategy, top_k, viewpoint)
+    if centroid is not None:
+        try:
+            c = np.asarray(centroid, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            c = np.zeros(0)
+        if c.shape != (3,) or not np.isfinite(c).all():
+            raise InvalidParameter(f"centroid must be 3 finite numbers (metres), got {centroid!r}")
+        centroid = c
     if params.normals.source == "auto":
         params = params.replace(normals={"source": "cloud"})
     timer = _Timer()
