@@ -252,3 +252,20 @@ def test_random_scene_parameters_plan_or_say_why():
             pass
 
     check()
+
+
+def test_a_cloud_far_from_the_origin_plans_like_one_at_it():
+    """Within the accepted range (1e4 m) the normals and the ranking do not depend on where the
+    frame's origin is (points are centred before PCA and normals)."""
+    import pairgrasp
+    from pairgrasp.synthetic.shapes import revolving_body_cloud
+
+    pts = revolving_body_cloud(n=5000, seed=3, noise=0.0002)
+    p = pairgrasp.PlanParams().replace(collision={"enabled": False})
+    vp = np.array([0.5, 0.5, -0.5])
+    off = np.array([5000.0, -3000.0, 2000.0])
+    a = pairgrasp.plan(pts, params=p, viewpoint=vp)
+    b = pairgrasp.plan(pts + off, params=p, viewpoint=vp + off)
+    assert (a.grasps.indices == b.grasps.indices).all()
+    assert np.allclose(a.grasps.scores, b.grasps.scores, atol=1e-6)
+    assert np.allclose(a.boundary_normals, b.boundary_normals, atol=1e-6)
