@@ -392,22 +392,23 @@ def _pose_among(tilts, dirs, center, closing, contacts, obstacles, gripper, cp, 
             exact = np.where(down < 0, height / -down - 1e-4, np.nan)
         exact[~((exact < 0) & (exact >= shallow[-1]))] = np.nan
         steps.append(exact)
-    for off in steps:
-        use = np.isfinite(off)
-        moved = contacts[None] + off[:, None, None] * dirs[:, None, :]
-        # the pads still hold the contacts (PAD_OVERLAP inside the tip), or the surface goes on
-        # where the moved contacts are (a tall side)
-        far = -off > gripper.tip_depth - PAD_OVERLAP
-        ask = far & use
-        if surface is not None and ask.any():
-            near = (surface.query(moved[ask].reshape(-1, 3), k=1)[0].reshape(-1, 2)
-                    <= cp.contact_radius).all(axis=1)
-            use[np.flatnonzero(ask)[~near]] = False
-        keep = np.flatnonzero(use)
-        if not len(keep):
-            continue
-        cand = frame_from_axes(center + off[keep, None] * dirs[keep], closing, dirs[keep])
+    # every shallower pose of every approach in one check, tried in order (offset, then approach)
+    off = np.concatenate(steps)
+    d = np.tile(dirs, (len(steps), 1))
+    t = np.tile(tilts, len(steps))
+    use = np.isfinite(off)
+    moved = contacts[None] + np.where(use, off, 0.0)[:, None, None] * d[:, None, :]
+    # the pads still hold the contacts (PAD_OVERLAP inside the tip), or the surface goes on where
+    # the moved contacts are (a tall side)
+    ask = use & (-np.where(use, off, 0.0) > gripper.tip_depth - PAD_OVERLAP)
+    if surface is not None and ask.any():
+        near = (surface.query(moved[ask].reshape(-1, 3), k=1)[0].reshape(-1, 2)
+                <= cp.contact_radius).all(axis=1)
+        use[np.flatnonzero(ask)[~near]] = False
+    keep = np.flatnonzero(use)
+    if len(keep):
+        cand = frame_from_axes(center + off[keep, None] * d[keep], closing, d[keep])
         hit = first_ok(cand, moved[keep])
         if hit is not None:
-            return cand[hit], float(tilts[keep[hit]]), float(off[keep[hit]])
+            return cand[hit], float(t[keep[hit]]), float(off[keep[hit]])
     return None
