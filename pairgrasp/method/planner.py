@@ -379,9 +379,11 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
         best, th_i, th_j, ranking = best_pairs(scores, outline.points, normals, frame.centroid,
                                                order, m, **kwargs)
         for r in range(checked, len(best)):
+            if search is not None and n_checked >= max_checks:
+                break
             i, j = scores.pairs[best[r]]
             if labels is not None and labels[i] != labels[j]:
-                two += 1
+                two += 1            # across two segments: skipped without using up the checks
                 continue
             contacts = outline.points[[i, j]]
             pose = grasp_poses(contacts[:1], contacts[1:], approach, frame.axes[:2])
@@ -420,9 +422,10 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
             if len(rows) == want:
                 break
         checked = len(best)
-        if len(rows) == want or len(best) < m or checked >= max_checks:
+        if len(rows) == want or len(best) < m or checked - two >= max_checks \
+                or (search is not None and n_checked >= max_checks):
             break
-        m = min(4 * m, max_checks)
+        m = min(4 * m, max_checks + two)
     if robust:
         rows = sorted(rows, key=lambda r: -r.score)[:k]
         unseen = sorted(unseen, key=lambda r: -r.score)
