@@ -13,11 +13,25 @@ from .config import (BoundaryParams, CollisionParams, GripperParams, NormalParam
                      RecognitionParams, SceneParams, ScoreParams, load_params)
 from .errors import (CameraError, CloudFileError, InvalidCloud, InvalidParameter, NoGraspFound,
                      PairgraspError, SegmentationError)
-from .method.grasps import GraspSet
-from .method.planner import PlanResult, plan
-from .perception.cloud_io import load_cloud, save_cloud
-from .perception.scene_input import SceneInput, load_scene, scene_from_cloud, scene_from_depth
-from .scene import ScenePlan, plan_scene
+# the rest on first use (PEP 562): `pairgrasp --help` need not load SciPy, numba and Open3D
+_LAZY = {
+    "GraspSet": "method.grasps", "PlanResult": "method.planner", "plan": "method.planner",
+    "load_cloud": "perception.cloud_io", "save_cloud": "perception.cloud_io",
+    "SceneInput": "perception.scene_input", "load_scene": "perception.scene_input",
+    "scene_from_cloud": "perception.scene_input", "scene_from_depth": "perception.scene_input",
+    "ScenePlan": "scene", "plan_scene": "scene",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        value = getattr(importlib.import_module(f".{_LAZY[name]}", __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'pairgrasp' has no attribute {name!r}")
+
 
 __version__ = "0.1.0"
 
@@ -28,3 +42,7 @@ __all__ = [
     "load_cloud", "save_cloud", "PairgraspError", "InvalidParameter", "CloudFileError",
     "InvalidCloud", "NoGraspFound", "CameraError", "SegmentationError", "__version__",
 ]
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_LAZY))
