@@ -315,8 +315,11 @@ def reachable_pose(search: PoseSearch, center: np.ndarray, closing: np.ndarray,
     bool, e.g. the robot's inverse kinematics; None accepts all) is then pushed as deep along
     itself as cp.depth_offsets allow (deepest first) while it stays free and accepted. Shallower
     offsets (< 0) are tried, nearest first, only when no approach is free at mid-depth, and only
-    where both moved contacts stay within contact_radius of the ``surface`` k-d tree (the
-    object's cloud).
+    where the contacts stay PAD_OVERLAP inside the pads or both moved contacts stay within
+    contact_radius of the ``surface`` k-d tree (the object's cloud); last, per approach, the pose
+    whose fingertips (tip_clearance longer) just clear the support plane. With a support plane
+    and cp.prefer_top_down, the approaches within TOP_DOWN_CONE of the most downward one are
+    searched first, shallower poses on the pads (cp.shallow_fallback) included, then the others.
     """
     gripper, cp = search.gripper, search.params
     surface, reach, up = search.surface, search.reach, search.up
