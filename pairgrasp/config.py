@@ -253,6 +253,8 @@ class CollisionParams(_Group):
     enabled: bool = param(True, "check the open gripper and its approach against the scene "
                                 "(--no-collision: the paper's plain ranking)", flag="--collision")
     prefer_top_down: bool = param(True, "with a support plane, try the most downward approach first")
+    shallow_top_down: bool = param(True, "try shallower near-vertical poses (contacts still on the "
+                                   "pads) before steeper tilts")
     closing_sweep: bool = param(True, "check the region each pad sweeps while closing")
     sweep_tolerance: float = param(0.004, "closing sweep: how far outside the contact's tangent "
                                           "plane a point may be", unit="m", low=0.0, high=1.0)

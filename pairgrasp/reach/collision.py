@@ -350,7 +350,8 @@ def reachable_pose(search: PoseSearch, center: np.ndarray, closing: np.ndarray,
         # shallower poses that keep the contacts on the pads, before any steeper tilt (top-down
         # grasps hold best: config.CollisionParams)
         near = np.arccos(np.clip(down, -1, 1)) <= np.arccos(np.clip(down[0], -1, 1)) + TOP_DOWN_CONE
-        on_pads = [o for o in cp.shallow_fallback if -o <= gripper.tip_depth - PAD_OVERLAP]
+        on_pads = [o for o in cp.shallow_fallback if -o <= gripper.tip_depth - PAD_OVERLAP] \
+            if cp.shallow_top_down else []
         groups = [(np.flatnonzero(near), sorted(set(shallow) | set(on_pads), reverse=True)),
                   (np.flatnonzero(~near), shallow)]
     for sel, steps in groups:
