@@ -313,7 +313,7 @@ def cmd_models(args) -> int:
 def cmd_view(args) -> int:
     import json
 
-    from .output.page import check_plan_document, plan_page
+    from .output.page import plan_page
 
     path = Path(args.plan_json)
     try:
@@ -326,7 +326,6 @@ def cmd_view(args) -> int:
         raise InvalidParameter(f"{path} is nested too deeply to be a plan JSON") from None
     if not isinstance(doc, dict) or doc.get("schema") != "pairgrasp.plan/1":
         raise InvalidParameter(f"{path} is not a pairgrasp.plan/1 document")
-    check_plan_document(doc)
     out = Path(args.html) if args.html else path.with_suffix(".html")
     if out.resolve() == path.resolve():
         raise InvalidParameter(f"view would overwrite its input {path}: give --html OUT.html")

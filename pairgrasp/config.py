@@ -28,7 +28,6 @@ else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
 STRATEGIES = ("combined", "angle", "centroid", "robust")
-PAPER_STRATEGIES = STRATEGIES[:3]
 HULLS = ("concave", "convex")
 NORMAL_SOURCES = ("auto", "cloud", "outline")
 OUTLINE_PLANES = ("support", "principal")

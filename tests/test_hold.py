@@ -128,3 +128,17 @@ def test_pairs_narrower_than_the_minimum_width_are_never_returned():
     for strategy in ("combined", "robust"):
         sp = _plan(meshes, strategy)
         assert (sp.grasps.widths >= min_width(p)).all()
+
+
+def test_gravity_weighs_a_grasp_far_from_the_centre_of_mass_down():
+    """The gravity factor: a closing line through the centre of mass scores 1, one 8 cm along
+    a rod from it less, and a centre of mass below the line counts half its height."""
+    from pairgrasp.reach.hold import ARM_SCALE, gravity_factor
+
+    up = np.array([0.0, 0.0, 1.0])
+    com = np.array([0.0, 0.0, 0.011])
+    centred, arm0 = gravity_factor(_top_down([0, 0, 0.011]), com, up)
+    far, arm = gravity_factor(_top_down([0, 0.08, 0.011]), com, up)   # closing along x
+    assert centred == pytest.approx(1.0) and arm0 == pytest.approx(0.0)
+    assert arm == pytest.approx(0.08) and far == pytest.approx(1 / (1 + 0.08 / ARM_SCALE))
+    assert gravity_factor(_top_down([0, 0, 0.051]), com, up)[1] == pytest.approx(0.02)

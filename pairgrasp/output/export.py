@@ -11,11 +11,13 @@
 """
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
 import numpy as np
 
+from .._common import write_atomic
 from ..errors import InvalidParameter
 
 GRASPNET_COLUMNS = 17
@@ -51,12 +53,8 @@ def poses_from_graspnet(array: np.ndarray) -> np.ndarray:
 
 
 def _save_npy(path: Path, array: np.ndarray) -> None:
-    """np.save to exactly ``path`` (np.save given a name adds ".npy" unless it ends so in lower
-    case: g.NPY would become g.NPY.npy)."""
-    import io
-
-    from .._common import write_atomic
-
+    """``array`` as .npy bytes, written atomically to exactly ``path`` (np.save given a name
+    would add ".npy" to g.NPY)."""
     buf = io.BytesIO()
     np.save(buf, array)
     write_atomic(path, buf.getvalue())
@@ -73,8 +71,6 @@ def write_export(path: str | Path, fmt: str, grasps, gripper, *, object_id=-1) -
         if path.suffix.lower() == ".npy":
             _save_npy(path, grasps.poses)
         else:
-            from .._common import write_atomic
-
             write_atomic(path, (json.dumps(grasps.poses.tolist(), indent=1) + "\n").encode())
     else:
         raise InvalidParameter(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")

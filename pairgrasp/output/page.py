@@ -25,6 +25,9 @@ def check_plan_document(doc) -> None:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v):
             bad(where, "a finite number")
 
+    def whole(v, low=0):
+        return isinstance(v, int) and not isinstance(v, bool) and v >= low
+
     def array(v, shape, where):
         try:
             a = np.asarray(v, dtype=np.float64)
@@ -58,18 +61,15 @@ def check_plan_document(doc) -> None:
         array(g.get("pose"), (4, 4), f"{at}.pose")
         array(g.get("contacts"), (2, 3), f"{at}.contacts")
         idx = g.get("indices")
-        if not isinstance(idx, list) or len(idx) != 2 or \
-                not all(isinstance(i, int) and not isinstance(i, bool) for i in idx):
+        if not isinstance(idx, list) or len(idx) != 2 or not all(whole(i) for i in idx):
             bad(f"{at}.indices", "two whole numbers")
-        rank = g.get("rank")
-        if not isinstance(rank, int) or isinstance(rank, bool) or rank < 1:
+        if not whole(g.get("rank"), 1):
             bad(f"{at}.rank", "a whole number >= 1")
         for key in ("width", "score", "score_angle", "score_centroid"):
             number(g.get(key), f"{at}.{key}")
         for key in ("mu_required", "approach_tilt"):
             number(g.get(key), f"{at}.{key}", optional=True)
-        obj = g.get("object", 0)
-        if not isinstance(obj, int) or isinstance(obj, bool) or obj < 0:
+        if not whole(g.get("object", 0)):
             bad(f"{at}.object", "a whole number >= 0")
 
 

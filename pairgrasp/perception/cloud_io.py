@@ -40,18 +40,15 @@ def load_cloud(path: str | Path, *, max_points: int = MAX_POINTS) -> np.ndarray:
     if path.stat().st_size == 0:
         raise CloudFileError(f"cloud file is empty: {path}")
     if suffix == ".npy":
-        try:
-            shape = np.load(path, mmap_mode="r", allow_pickle=False).shape
+        try:    # mapped, not read: its size is checked before any data is
+            arr = np.load(path, mmap_mode="r", allow_pickle=False)
         except Exception as exc:  # numpy raises several kinds for corrupt files
             raise CloudFileError(f"cannot read {path} as a .npy array: {exc}") from None
+        shape = arr.shape
         n = int(np.prod(shape[:-1])) if len(shape) > 1 else int(np.prod(shape))
         if n > max_points:
             raise CloudFileError(f"{path} holds {n} points, more than the limit of {max_points} "
                                  "(--max-points)")
-        try:
-            arr = np.load(path, allow_pickle=False)
-        except Exception as exc:  # numpy raises several kinds for corrupt files
-            raise CloudFileError(f"cannot read {path} as a .npy array: {exc}") from None
         return as_points(arr, what=str(path))
     # the header is checked first: Open3D crashes on some malformed files and reads truncated
     # ones as whole (headers.py)
@@ -122,9 +119,10 @@ def as_points(arr, *, what: str = "points") -> np.ndarray:
 def check_extent(points: np.ndarray, *, what: str = "the cloud") -> None:
     """InvalidCloud when the finite ``points`` (M, 3) span less than MIN_EXTENT along every
     axis (a cloud in the wrong unit, or one point repeated)."""
-    if len(points) and float(np.ptp(points, axis=0).max()) < MIN_EXTENT:
-        raise InvalidCloud(f"{what} spans only {float(np.ptp(points, axis=0).max()):.3g} m: too "
-                           f"small for a gripper (coordinates must be metres)")
+    span = float(np.ptp(points, axis=0).max()) if len(points) else MIN_EXTENT
+    if span < MIN_EXTENT:
+        raise InvalidCloud(f"{what} spans only {span:.3g} m: too small for a gripper "
+                           "(coordinates must be metres)")
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._common import finite_rows
 from ..errors import InvalidParameter
 from .camera import Intrinsics, check_depth, depth_to_valid_points, load_depth, load_extrinsic, \
     load_intrinsics, transform_points
@@ -52,7 +53,7 @@ def scene_from_cloud(points, *, T_world_camera: np.ndarray | None = None,
     """A scene cloud file's points: in the camera frame when T_world_camera is given (then moved
     to world), else in its own frame with the sensor at ``viewpoint`` (default the origin)."""
     pts = as_points(points)
-    check_extent(pts[np.isfinite(pts).all(axis=1)], what="the scene cloud")
+    check_extent(finite_rows(pts), what="the scene cloud")
     if T_world_camera is not None:
         return _placed(pts, T_world_camera, "camera")
     vp = np.zeros(3) if viewpoint is None else np.asarray(viewpoint, dtype=float)

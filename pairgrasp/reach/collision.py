@@ -127,6 +127,13 @@ def _boxes(gripper, approach_distance: float, clearance: float, tip_clearance: f
     return boxes, corners
 
 
+def _lowest(R: np.ndarray, c: np.ndarray, corners: np.ndarray, plane: np.ndarray) -> np.ndarray:
+    """(t,) the lowest of the gripper-frame ``corners`` (k, 3) above ``plane`` (a, b, c, d) at
+    each pose (rotations R (t, 3, 3), origins c (t, 3))."""
+    world = np.einsum("tij,kj->tki", R, corners) + c[:, None, :]
+    return (world @ plane[:3] + plane[3]).min(axis=1)
+
+
 def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gripper, *,
                clearance: float, approach_distance: float, contact_radius: float,
                sweep_tolerance: float | None = None,
@@ -154,9 +161,7 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
     R = poses[:, :3, :3]
     c = poses[:, :3, 3]
     if obstacles.plane is not None:
-        world = np.einsum("tij,kj->tki", R, corners) + c[:, None, :]
-        height = world @ obstacles.plane[:3] + obstacles.plane[3]
-        free &= (height >= 0).all(axis=1)
+        free &= _lowest(R, c, corners, obstacles.plane) >= 0
     if (obstacles.tree is not None or (obstacles.local and len(obstacles.points))) and free.any():
         if obstacles.local:
             idx = np.arange(len(obstacles.points))
@@ -387,11 +392,9 @@ def _pose_among(tilts, dirs, center, closing, contacts, obstacles, gripper, cp, 
     if obstacles.plane is not None:
         # and per approach, the deepest pose whose (tip_clearance-longer) fingers clear the plane
         # (a flat object: the tips just above the table, between the fixed steps)
-        n = obstacles.plane[:3]
         corners = _boxes(gripper, cp.approach_distance, cp.clearance, cp.tip_clearance)[1]
-        low = np.einsum("tij,kj->tki", base[:, :3, :3], corners) + base[:, None, :3, 3]
-        height = (low @ n + obstacles.plane[3]).min(axis=1)
-        down = dirs @ n
+        height = _lowest(base[:, :3, :3], base[:, :3, 3], corners, obstacles.plane)
+        down = dirs @ obstacles.plane[:3]
         with np.errstate(divide="ignore", invalid="ignore"):
             exact = np.where(down < 0, height / -down - 1e-4, np.nan)
         exact[~((exact < 0) & (exact >= shallow[-1]))] = np.nan
@@ -401,10 +404,11 @@ def _pose_among(tilts, dirs, center, closing, contacts, obstacles, gripper, cp, 
     d = np.tile(dirs, (len(steps), 1))
     t = np.tile(tilts, len(steps))
     use = np.isfinite(off)
-    moved = contacts[None] + np.where(use, off, 0.0)[:, None, None] * d[:, None, :]
+    off = np.where(use, off, 0.0)
+    moved = contacts[None] + off[:, None, None] * d[:, None, :]
     # the pads still hold the contacts (PAD_OVERLAP inside the tip), or the surface goes on where
     # the moved contacts are (a tall side)
-    ask = use & (-np.where(use, off, 0.0) > gripper.tip_depth - PAD_OVERLAP)
+    ask = use & (-off > gripper.tip_depth - PAD_OVERLAP)
     if surface is not None and ask.any():
         near = (surface.query(moved[ask].reshape(-1, 3), k=1)[0].reshape(-1, 2)
                 <= cp.contact_radius).all(axis=1)

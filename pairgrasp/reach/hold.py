@@ -27,6 +27,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from .collision import free_poses
 
@@ -103,12 +104,8 @@ def neighbours(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             opens.append(0.0)
     for axis in (2, 0):
         for s in (1.0, -1.0):
-            a = s * TURN
-            k = R[:, axis]
-            K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-            rot = np.eye(3) + math.sin(a) * K + (1 - math.cos(a)) * K @ K
             P = T.copy()
-            P[:3, :3] = rot @ R
+            P[:3, :3] = Rotation.from_rotvec(s * TURN * R[:, axis]).as_matrix() @ R
             poses.append(P)
             opens.append(0.0)
     for s in (1.0, -1.0):
@@ -163,8 +160,8 @@ class Holding:
         return pad_contact(pts, nrm, T, self.gripper, **self.pad_kw).ok
 
     def evaluate(self, T: np.ndarray, contacts: np.ndarray, contact_normals: np.ndarray):
-        """(PadContact at T, robustness, gravity factor, moment arm); robustness and the factor
-        are 0 when the pads fail at T itself."""
+        """(PadContact at T, robustness, gravity factor, moment arm); robustness is 0 when the
+        pads fail at T itself."""
         g = self.gripper
         pts, nrm = self._near(T)
         pads = pad_contact(pts, nrm, T, g, **self.pad_kw)

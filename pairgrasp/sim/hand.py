@@ -55,7 +55,7 @@ class Hand(Effector):
     def __init__(self, cid: int, gripper, T: np.ndarray, *, approach_distance: float = 0.1,
                  lift: float = 0.2, cell: Cell = NOMINAL):
         p, _ = pybullet()
-        self.p, self.cid, self.cell = p, cid, cell
+        self.p, self.cid = p, cid
         self.g = g = cell.real_gripper(gripper)
         self.force = cell.grip_force
         self.poses = stations(T, approach_distance, lift)
