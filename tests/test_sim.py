@@ -193,3 +193,28 @@ def test_conditions_vary_the_cell_and_each_gets_its_row():
     assert [r["condition"] for r in report["summary"]] == ["nominal", "friction-0.5"]
     assert [t["physics"]["lateral_friction"] for t in report["trials"]] == [0.8, 0.5]
     assert "worst condition for combined" in summary_table(report)
+
+
+def test_the_fingers_move_as_one_and_press_with_the_whole_pad():
+    # the hand 8 mm off the box's centre along the closing axis: the first finger to touch
+    # pushes the box until the other one touches, both having moved as far (a linkage), and
+    # each pad presses on the box's side at several points (not one Bullet point a finger)
+    from pairgrasp.sim.hand import Hand
+
+    p, _ = pybullet()
+    world, pos, R = _box_world()
+    try:
+        center = pos + R @ [0.0, 0.0, 0.05] + 0.008 * R[:, 1]
+        T = _pose(center, R[:, 1], np.array([0.0, 0.0, -1.0]))
+        hand = Hand(world.client, PlanParams().gripper, T)
+        hand.approach(1.0)
+        hand.close()
+        hand.wait(1.5)
+        q = [p.getJointState(hand.body, j, physicsClientId=world.client)[0] for j in (0, 1)]
+        assert q[0] == pytest.approx(q[1], abs=5e-4)
+        assert hand.opening() == pytest.approx(0.035, abs=0.002)
+        for j in (0, 1):
+            points = p.getContactPoints(hand.body, world.obj, j, -1, physicsClientId=world.client)
+            assert len(points) >= 3
+    finally:
+        p.disconnect(world.client)

@@ -25,6 +25,7 @@ class Cell:
     friction: float = 0.8             # lateral friction of pads, objects and table
     tip_error: float = 0.0            # m the real fingertips reach beyond the described ones
     tilt_shake: float = math.radians(30)   # rad about the closing axis and the width axis (0: none)
+    coupled: bool = True              # the fingers move as one (a linkage), or each on its own
 
     def real_gripper(self, described):
         """The hand that executes: ``described`` (config.GripperParams) with its fingers

@@ -16,6 +16,9 @@ from .world import TIME_STEP, pybullet
 GRIP_FORCE = 70.0        # N per finger motor: the Panda hand's continuous force (arm mode)
 CLOSE_SPEED = 0.05       # m/s per finger
 MOVE_FORCE = 2000.0      # N, what the arm may exert to move the hand
+COUPLING_FORCE = 500.0   # N the linkage between the fingers may carry
+PAD_RADIUS = 0.002       # m, the spheres that make a finger's pad
+PAD_GRID = (3, 7)        # spheres across the finger's thickness and along its length
 
 
 def quat_from_matrix(R: np.ndarray) -> list[float]:
@@ -47,6 +50,26 @@ class Effector:
         return bool(self.p.getContactPoints(self.body, body, physicsClientId=self.cid))
 
 
+def _finger_shape(p, cid, g, side: float, half, fz: float) -> int:
+    """One finger's collision shape: its box, recessed by PAD_RADIUS behind the pad's plane, and
+    a grid of small spheres whose inner surfaces lie in that plane (x = side * opening / 2). A
+    real pad presses over a patch; a box on a convex hull gets one or two of Bullet's contact
+    points, which let a held object pivot about the closing line and squeeze it askew. The
+    spheres give each touching part of the pad its own contact point."""
+    o, r = g.max_opening, PAD_RADIUS
+    x_box = side * (o / 2 + g.finger_width / 2 + r)
+    x_pad = side * (o / 2 + r)
+    ys = np.linspace(-(half[1] - r), half[1] - r, PAD_GRID[0])
+    zs = np.linspace(fz + half[2] - r, fz - half[2] + r, PAD_GRID[1])
+    spheres = [[x_pad, float(y), float(z)] for y in ys for z in zs]
+    n = 1 + len(spheres)
+    return p.createCollisionShapeArray(
+        [p.GEOM_BOX] + [p.GEOM_SPHERE] * len(spheres),
+        halfExtents=[half] + [[0, 0, 0]] * len(spheres), radii=[0.0] + [r] * len(spheres),
+        collisionFramePositions=[[x_box, 0.0, fz]] + spheres,
+        collisionFrameOrientations=[[0, 0, 0, 1]] * n, physicsClientId=cid)
+
+
 class Hand(Effector):
     """The floating hand at the pre-grasp of the grasp T (its frame), moved kinematically: the
     ``gripper`` as described to the planner, built as the ``cell`` has it (its force, friction
@@ -74,8 +97,7 @@ class Hand(Effector):
                        rgbaColor=[0.2, 0.2, 0.25, 1], physicsClientId=cid)
         fl = [-(o / 2 + g.finger_width / 2), 0.0, fz]
         fr = [o / 2 + g.finger_width / 2, 0.0, fz]
-        fcol = [col(p.GEOM_BOX, halfExtents=fing_half, collisionFramePosition=c, physicsClientId=cid)
-                for c in (fl, fr)]
+        fcol = [_finger_shape(p, cid, g, side, fing_half, fz) for side in (-1.0, 1.0)]
         fvis = [vis(p.GEOM_BOX, halfExtents=fing_half, visualFramePosition=c,
                     rgbaColor=[0.3, 0.3, 0.35, 1], physicsClientId=cid) for c in (fl, fr)]
         self.body = p.createMultiBody(
@@ -90,6 +112,13 @@ class Hand(Effector):
             p.changeDynamics(self.body, j, lateralFriction=cell.friction, jointLowerLimit=0.0,
                              jointUpperLimit=o / 2, physicsClientId=cid)
         p.changeDynamics(self.body, -1, lateralFriction=cell.friction, physicsClientId=cid)
+        if cell.coupled:
+            # the fingers move as one (the 2F-85's linkage, the Panda's mimic joint): a gear
+            # between the two prismatic joints keeps their openings equal
+            gear = p.createConstraint(self.body, 0, self.body, 1, p.JOINT_GEAR, [1, 0, 0],
+                                      [0, 0, 0], [0, 0, 0], physicsClientId=cid)
+            p.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=COUPLING_FORCE,
+                               physicsClientId=cid)
         self.cons = p.createConstraint(self.body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0],
                                        T[:3, 3].tolist(), childFrameOrientation=quat_from_matrix(T[:3, :3]),
                                        physicsClientId=cid)
