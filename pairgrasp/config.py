@@ -247,6 +247,14 @@ class CollisionParams(_Group):
     closing_sweep : the region each pad sweeps from the open jaw to its contact must hold no
         scene point more than sweep_tolerance outside the object's tangent plane at the contact,
         or the finger meets the object there first (arm mode 80.3% -> 81.7%).
+    pad_check : every strategy's poses must pass the pads' 3D contact test of the robust
+        strategy (reach/hold.py, pad_contact): where each finger first touches the object's
+        points over its whole inner face (also beyond the outline contact, at the fingertips),
+        the touched patch's normals must lie within the contact angle limit and the true width
+        within the pair's limits. The paper's ranking is kept; poses failing the test are skipped.
+        Off by default: measured (hand mode, combined, nominal cell) 85.8% against 89.4% without
+        it on 218 trials of seed 11, 85.1% against 87.4% on 436 trials of seed 21 (no grasp 24
+        against 9: it rejects poses on sides the camera saw at a slant).
     """
 
     enabled: bool = param(True, "check the open gripper and its approach against the scene "
@@ -255,6 +263,8 @@ class CollisionParams(_Group):
     shallow_top_down: bool = param(True, "try shallower near-vertical poses (contacts still on the "
                                    "pads) before steeper tilts")
     closing_sweep: bool = param(True, "check the region each pad sweeps while closing")
+    pad_check: bool = param(False, "the pads' first touch in 3D (reach/hold.py) must lie within "
+                                  "the contact angle limit and the pair's widths")
     sweep_tolerance: float = param(0.004, "closing sweep: how far outside the contact's tangent "
                                           "plane a point may be", unit="m", low=0.0, high=1.0)
     clearance: float = param(0.003, "margin around the gripper's boxes", unit="m", low=0.0, high=1.0)

@@ -142,3 +142,28 @@ def test_gravity_weighs_a_grasp_far_from_the_centre_of_mass_down():
     assert centred == pytest.approx(1.0) and arm0 == pytest.approx(0.0)
     assert arm == pytest.approx(0.08) and far == pytest.approx(1 / (1 + 0.08 / ARM_SCALE))
     assert gravity_factor(_top_down([0, 0, 0.051]), com, up)[1] == pytest.approx(0.02)
+
+
+def test_pad_check_keeps_only_poses_whose_pads_first_touch_within_the_contact_angle():
+    """A cone widening to the table, planned by the paper's combined ranking: with
+    collision.pad_check every returned pose passes the pads' 3D contact test on the object's
+    points; without it, one of the five does not (its fingertips meet the slope first)."""
+    from pairgrasp.method.normals import cloud_normals
+    from pairgrasp.perception.camera import KINECT_V1
+
+    v, f = lathe(((0.0, 0.035), (0.045, 0.012)), segments=48, rings=8)
+    depth, T = _render([(v, f)])
+    passed = {}
+    for on in (False, True):
+        p = PlanParams().replace(collision={"pad_check": on})
+        sp = plan_scene(scene_from_depth(depth, KINECT_V1, T), p)
+        pts = sp.objects[sp.target].points
+        n = cloud_normals(pts, k=p.normals.k)
+        n = np.where(((T[:3, 3] - pts) * n).sum(axis=1, keepdims=True) < 0, -n, n)
+        kw = dict(max_angle=p.scoring.contact_angle_limit, min_width=min_width(p),
+                  max_width=p.gripper.max_width)
+        g = sp.result.grasps
+        assert len(g) == 5
+        passed[on] = [pad_contact(pts, n, g.poses[k], p.gripper, **kw).ok for k in range(len(g))]
+    assert all(passed[True])
+    assert not all(passed[False])

@@ -183,7 +183,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     elif obstacles is None:
         obstacles = Obstacles.of(pts)
     vertex_labels = None if labels is None else labels[outline.index]
-    if robust:
+    if point_normals is not None and (robust or params.collision.pad_check):
         point_normals = _toward(point_normals, pts, np.asarray(params.viewpoint, dtype=float))
     grasps = _select(frame, outline, normals, scores, params, params.scoring.strategy,
                      params.top_k, obstacles, diag, pts, reach, labels=vertex_labels,
@@ -366,6 +366,11 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
             search = _pose_search(obstacles, params.replace(collision={"closing_sweep": False}),
                                   cloud, accept)
             hold = dataclasses.replace(hold, search=search)
+    elif obstacles is not None and cp.pad_check:
+        # the pads' first touch in 3D as a test of every pose (the ranking stays the strategy's)
+        hold = _holding(cloud, point_normals, obstacles, params)
+        accept = hold.pads_ok if reach is None else (lambda T: hold.pads_ok(T) and reach(T))
+        search = _pose_search(obstacles, params, cloud, accept)
     elif obstacles is not None:
         search = _pose_search(obstacles, params, cloud, reach)
     pad_fail: dict[str, int] = {}
@@ -400,7 +405,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                     continue
                 T, tilt, back = found
                 row = dataclasses.replace(row, tilt=tilt, pose=T, offset=back)
-            if hold is not None:
+            if robust and hold is not None:
                 at = contacts + row.offset * row.pose[:3, 2]
                 pads, r_share, factor, arm = hold.evaluate(row.pose, at, normals[[i, j]])
                 if not pads.ok:
