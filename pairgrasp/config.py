@@ -247,6 +247,10 @@ class CollisionParams(_Group):
     closing_sweep : the region each pad sweeps from the open jaw to its contact must hold no
         scene point more than sweep_tolerance outside the object's tangent plane at the contact,
         or the finger meets the object there first (arm mode 80.3% -> 81.7%).
+    pad_overlap : a shallower pose (a negative offset) keeps the contacts at least this far
+        inside the fingertips. Contacts 5 mm from the tips held 77% of 53 simulated grasps, 10 mm
+        and more 96% of 160 (seed 11); 10 mm instead of 4: 87.4% -> 92.0% (436 trials, seed 21).
+        Only when an object has no grasp at all is the pass repeated with 4 mm (flat objects).
     pad_check : every strategy's poses must pass the pads' 3D contact test of the robust
         strategy (reach/hold.py, pad_contact): where each finger first touches the object's
         points over its whole inner face (also beyond the outline contact, at the fingertips),
@@ -268,6 +272,9 @@ class CollisionParams(_Group):
     sweep_tolerance: float = param(0.004, "closing sweep: how far outside the contact's tangent "
                                           "plane a point may be", unit="m", low=0.0, high=1.0)
     clearance: float = param(0.003, "margin around the gripper's boxes", unit="m", low=0.0, high=1.0)
+    pad_overlap: float = param(0.010, "a shallower pose keeps its contacts at least this far "
+                               "inside the fingertips (the fallback for objects without any "
+                               "grasp: 4 mm)", unit="m", low=0.0, high=1.0)
     tip_clearance: float = param(0.005, "fingertips kept this far from the table and the seen "
                                  "surfaces (clearance included): covers fingers up to this much "
                                  "longer than described", unit="m", low=0.0, high=1.0)

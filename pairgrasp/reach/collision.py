@@ -17,7 +17,7 @@ from scipy.spatial import cKDTree
 from .._common import cross, frame_from_axes, numba, voxel_downsample
 from .gripper import box_corners, gripper_boxes
 
-PAD_OVERLAP = 0.004   # m: a shallower pose keeps its contacts at least this far inside the pads
+MIN_PAD_OVERLAP = 0.004   # m: cp.pad_overlap of the last pass for an object without a grasp
 TOP_DOWN_CONE = np.radians(20.0)   # approaches this close to the most downward one come first
 
 
@@ -320,7 +320,7 @@ def reachable_pose(search: PoseSearch, center: np.ndarray, closing: np.ndarray,
     bool, e.g. the robot's inverse kinematics; None accepts all) is then pushed as deep along
     itself as cp.depth_offsets allow (deepest first) while it stays free and accepted. Shallower
     offsets (< 0) are tried, nearest first, only when no approach is free at mid-depth, and only
-    where the contacts stay PAD_OVERLAP inside the pads or both moved contacts stay within
+    where the contacts stay cp.pad_overlap inside the pads or both moved contacts stay within
     contact_radius of the ``surface`` k-d tree (the object's cloud); last, per approach, the pose
     whose fingertips (tip_clearance longer) just clear the support plane. With a support plane
     and cp.prefer_top_down, the approaches within TOP_DOWN_CONE of the most downward one are
@@ -355,7 +355,7 @@ def reachable_pose(search: PoseSearch, center: np.ndarray, closing: np.ndarray,
         # shallower poses that keep the contacts on the pads, before any steeper tilt (top-down
         # grasps hold best: config.CollisionParams)
         near = np.arccos(np.clip(down, -1, 1)) <= np.arccos(np.clip(down[0], -1, 1)) + TOP_DOWN_CONE
-        on_pads = [o for o in cp.shallow_fallback if -o <= gripper.tip_depth - PAD_OVERLAP] \
+        on_pads = [o for o in cp.shallow_fallback if -o <= gripper.tip_depth - cp.pad_overlap] \
             if cp.shallow_top_down else []
         groups = [(np.flatnonzero(near), sorted(set(shallow) | set(on_pads), reverse=True)),
                   (np.flatnonzero(~near), shallow)]
@@ -406,9 +406,9 @@ def _pose_among(tilts, dirs, center, closing, contacts, obstacles, gripper, cp, 
     use = np.isfinite(off)
     off = np.where(use, off, 0.0)
     moved = contacts[None] + off[:, None, None] * d[:, None, :]
-    # the pads still hold the contacts (PAD_OVERLAP inside the tip), or the surface goes on where
+    # the pads still hold the contacts (cp.pad_overlap inside the tip), or the surface goes on where
     # the moved contacts are (a tall side)
-    ask = use & (-off > gripper.tip_depth - PAD_OVERLAP)
+    ask = use & (-off > gripper.tip_depth - cp.pad_overlap)
     if surface is not None and ask.any():
         near = (surface.query(moved[ask].reshape(-1, 3), k=1)[0].reshape(-1, 2)
                 <= cp.contact_radius).all(axis=1)
