@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pairgrasp.cli import main
-from pairgrasp.clutter import COVERED_WEIGHT, object_layers
+from pairgrasp.clutter import COVERED_WEIGHT, object_layers, rank_scene
 from pairgrasp.config import PlanParams
 from pairgrasp.errors import SegmentationError
 from pairgrasp.perception.camera import KINECT_V1, save_depth_png
@@ -231,3 +231,31 @@ def test_clutter_round_ends_by_the_rules():
     base = run_round(["random:10", "random:20", "random:30"], "packed", 4, method="baseline")
     assert base["placed"] == rec["placed"] and base["camera"] == rec["camera"]
     assert baseline_grasp is not None
+
+
+def test_grasps_on_the_fingertips_come_after_every_other_grasp_of_the_scene():
+    """Object 0's only grasp has its contacts 5 mm inside the fingertips (a last resort); object
+    1's grasp scores lower but holds with the pads: it comes first."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    from pairgrasp.method.grasps import GraspSet
+
+    g = PlanParams().gripper
+
+    def one(score, offset, x):
+        T = np.eye(4)
+        T[:3, :3] = np.diag([1.0, -1.0, -1.0])          # from straight above
+        T[:3, 3] = [x, 0.0, 0.05]
+        empty = GraspSet.empty()
+        f = {k.name: np.zeros((1,) + getattr(empty, k.name).shape[1:],
+                              dtype=getattr(empty, k.name).dtype) for k in dataclasses.fields(empty)}
+        f.update(poses=T[None], scores=np.array([score]), widths=np.array([0.03]),
+                 depth_offsets=np.array([offset]), approach_axes=T[None, :3, 2])
+        return SimpleNamespace(grasps=GraspSet(**f))
+
+    clouds = [np.random.default_rng(k).normal([0.3 * k, 0, 0.03], 0.01, (200, 3)) for k in (0, 1)]
+    results = [one(95.0, -(g.tip_depth - 0.005), 0.0), one(70.0, -0.01, 0.3)]
+    plane = np.array([0.0, 0.0, 1.0, 0.0])
+    assert list(rank_scene(results, clouds, plane, g, pad_overlap=0.010).objects) == [1, 0]
+    assert list(rank_scene(results, clouds, plane, g).objects) == [0, 1]
