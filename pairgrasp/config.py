@@ -228,10 +228,12 @@ class CollisionParams(_Group):
         against 87.2% with (0.03, 0.02, 0.01, 0).
     tip_clearance : the fingers are checked this much longer at the tip (box clearance included)
         against the table and the points seen beside the object, so that a real hand whose
-        fingertips reach up to this much farther than described still clears them. A trade
-        (2F-85 preset, 218 simulated trials each, seed 5000): 0 mm -> hand as described 84.9%,
-        fingers 10 mm longer 42.7%, 10 mm shorter 55.5%; 5 mm (default) -> 84.4%, 58.3%, 52.8%;
-        10 mm -> 78.0%, 84.9%, 43.1% (the grasps sit higher, and shorter fingers hold less).
+        fingertips reach up to this much farther than described still clears them. 10 mm, with
+        pad_overlap 15 mm, covers a hand +-10 mm off its description (2F-85 preset, seed 21,
+        218 simulated trials per cell: hand as described / fingers 10 mm longer / 10 mm shorter):
+        5 mm and 10 mm overlap 90.8% / 61.0% / 63.8%; 10 mm and 10 mm 88.5% / 89.9% / 53.2%;
+        10 mm and 15 mm 86.2% / 88.5% / 68.3%; the same with the last pass below (the default)
+        87.6% / 82.6% / 69.3%. For an object without any grasp the pass is repeated with 5 mm.
     unseen_landing : pairs whose chosen pose lands a pad on more ground the camera did not see
         free (perception/visibility.py) than this fraction are ranked after all the others. In a
         single view the far side below the silhouette is unseen; when an object widens there,
@@ -248,9 +250,12 @@ class CollisionParams(_Group):
         scene point more than sweep_tolerance outside the object's tangent plane at the contact,
         or the finger meets the object there first (arm mode 80.3% -> 81.7%).
     pad_overlap : a shallower pose (a negative offset) keeps the contacts at least this far
-        inside the fingertips. Contacts 5 mm from the tips held 77% of 53 simulated grasps, 10 mm
+        inside the fingertips, also on fingers up to 10 mm shorter than described (15 mm). With
+        the hand as described, contacts 5 mm from the tips held 77% of 53 simulated grasps, 10 mm
         and more 96% of 160 (seed 11); 10 mm instead of 4: 87.4% -> 92.0% (436 trials, seed 21).
-        Only when an object has no grasp at all is the pass repeated with 4 mm (flat objects).
+        When an object has no grasp at all, the pass is repeated with 4 mm and the tip clearance
+        5 mm (flat objects: the fingertips just above the table); in a scene such grasps come
+        after every other grasp (clutter.py).
     pad_check : every strategy's poses must pass the pads' 3D contact test of the robust
         strategy (reach/hold.py, pad_contact): where each finger first touches the object's
         points over its whole inner face (also beyond the outline contact, at the fingertips),
@@ -272,10 +277,10 @@ class CollisionParams(_Group):
     sweep_tolerance: float = param(0.004, "closing sweep: how far outside the contact's tangent "
                                           "plane a point may be", unit="m", low=0.0, high=1.0)
     clearance: float = param(0.003, "margin around the gripper's boxes", unit="m", low=0.0, high=1.0)
-    pad_overlap: float = param(0.010, "a shallower pose keeps its contacts at least this far "
-                               "inside the fingertips (the fallback for objects without any "
+    pad_overlap: float = param(0.015, "a shallower pose keeps its contacts at least this far "
+                               "inside the fingertips (for an object without any other "
                                "grasp: 4 mm)", unit="m", low=0.0, high=1.0)
-    tip_clearance: float = param(0.005, "fingertips kept this far from the table and the seen "
+    tip_clearance: float = param(0.010, "fingertips kept this far from the table and the seen "
                                  "surfaces (clearance included): covers fingers up to this much "
                                  "longer than described", unit="m", low=0.0, high=1.0)
     approach_distance: float = param(0.10, "straight approach from the pre-grasp pose", unit="m",

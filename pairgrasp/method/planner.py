@@ -19,7 +19,7 @@ from scipy.spatial import cKDTree
 from ..config import STRATEGIES, PlanParams
 from ..errors import InvalidCloud, InvalidParameter, NoGraspFound
 from ..perception.cloud_io import as_points, check_extent, finite_points
-from ..reach.collision import MIN_PAD_OVERLAP, Obstacles, PoseSearch
+from ..reach.collision import MIN_PAD_OVERLAP, MIN_TIP_CLEARANCE, Obstacles, PoseSearch
 from ..reach.hold import Holding, centre_of_mass
 from .boundary import Outline, extract_outline, min_outline_width
 from .frame import ObjectFrame, principal_frame, support_frame
@@ -191,13 +191,16 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     cp = params.collision
     extra = tuple(o for o in cp.shallow_fallback if o not in cp.depth_offsets)
     if len(grasps) == 0 and obstacles is not None and extra:
-        # none at full depth: shallower grasps (less of the pads on the object) beat none
+        # none at full depth: shallower grasps (less of the pads on the object, the tips nearer
+        # the table) beat none
         diag["n_collision_checked_full_depth"] = diag["n_collision_checked"]
         diag["shallow_fallback"] = True
         grasps = _select(frame, outline, normals, scores,
                          params.replace(collision={"depth_offsets": cp.depth_offsets + extra,
                                                    "pad_overlap": min(cp.pad_overlap,
-                                                                      MIN_PAD_OVERLAP)}),
+                                                                      MIN_PAD_OVERLAP),
+                                                   "tip_clearance": min(cp.tip_clearance,
+                                                                        MIN_TIP_CLEARANCE)}),
                          params.scoring.strategy, params.top_k, obstacles, diag, pts, reach,
                          max_checks=max(1, params.collision.max_pairs // 4), labels=vertex_labels,
                          point_normals=point_normals)
