@@ -79,6 +79,43 @@ def param(default=dataclasses.MISSING, help: str = "", *, unit: str = "", low=No
     return field(default=default, metadata={"param": md})
 
 
+TRANSFORM_SIZES = (0, 6, 7, 16)   # a "transform" parameter: unset, xyz + rpy, xyz + quaternion, 4x4
+
+
+def transform_from_values(values, name: str = "transform"):
+    """The 4x4 rigid transform (numpy float64) of a "transform" parameter's numbers: x y z roll
+    pitch yaw (rad; R = Rz(yaw) Ry(pitch) Rx(roll), fixed axes, as ROS's RPY), x y z qx qy qz qw
+    (a unit quaternion, scalar last), or 16 numbers (a 4x4 row by row, rotation orthonormal with
+    det +1, last row 0 0 0 1). None when ``values`` is empty. Raises InvalidParameter."""
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    v = np.asarray(values, dtype=float)
+    if v.size == 0:
+        return None
+    T = np.eye(4)
+    if v.size == 6:
+        T[:3, :3] = Rotation.from_euler("xyz", v[3:]).as_matrix()
+        T[:3, 3] = v[:3]
+    elif v.size == 7:
+        q = v[3:]
+        if abs(np.linalg.norm(q) - 1.0) > 1e-3:
+            raise InvalidParameter(f"{name}: the quaternion qx qy qz qw must have length 1, got "
+                                   f"{np.linalg.norm(q):.6g}")
+        T[:3, :3] = Rotation.from_quat(q / np.linalg.norm(q)).as_matrix()
+        T[:3, 3] = v[:3]
+    elif v.size == 16:
+        T = v.reshape(4, 4)
+        R = T[:3, :3]
+        if not np.allclose(T[3], [0, 0, 0, 1], atol=1e-9) or \
+                np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+            raise InvalidParameter(f"{name}: the 4x4 must be a rigid transform (rotation "
+                                   f"orthonormal with det +1, last row 0 0 0 1)")
+    else:
+        raise InvalidParameter(f"{name} must have 6, 7 or 16 numbers, got {v.size}")
+    return T
+
+
 def _fail(name, what, value):
     raise InvalidParameter(f"{name} must be {what}, got {value!r}")
 
@@ -125,10 +162,18 @@ def check_value(name: str, value, md: dict):
     # lists of numbers
     if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
         _fail(name, "a list of numbers", value)
+    if kind == "transform":
+        rows = list(value)
+        if len(rows) == 4 and all(hasattr(r, "__iter__") and not isinstance(r, (str, bytes))
+                                  for r in rows):
+            value = [v for r in rows for v in r]          # a 4x4 given as four rows
     values = tuple(_number(name, v, md) for v in value)
     size = {"box": 6, "point": 3}.get(kind)
     if size is not None and len(values) != size:
         _fail(name, f"{size} numbers", value)
+    if kind == "transform" and len(values) not in TRANSFORM_SIZES:
+        _fail(name, "empty (not set), x y z roll pitch yaw (6 numbers), x y z qx qy qz qw (7) "
+                    "or a 4x4 matrix (16, row by row)", value)
     if not values and md["nonempty"]:
         _fail(name, "a list of at least one number", value)
     return values
@@ -183,8 +228,14 @@ class GripperParams(_Group):
                              low_open=True, high=10.0)
     palm_width: float = param(0.075, "the hand body across the closing axis", unit="m", low=0.0,
                               low_open=True, high=10.0)
+    tcp_from_flange: tuple = param((), "the grasp centre in the robot's flange frame, "
+                                   "T_flange_tcp: x,y,z,roll,pitch,yaw or x,y,z,qx,qy,qz,qw or "
+                                   "16 numbers (4x4, row by row); set: every pose also in the "
+                                   "flange frame", unit="m, rad", kind="transform")
 
     def _check(self):
+        if self.tcp_from_flange:
+            transform_from_values(self.tcp_from_flange, "tcp_from_flange")
         if self.tip_depth > self.finger_length:
             raise InvalidParameter(f"tip_depth must be in [0, finger_length = {self.finger_length}], "
                                    f"got {self.tip_depth}")
@@ -285,6 +336,8 @@ class CollisionParams(_Group):
                                  "longer than described", unit="m", low=0.0, high=1.0)
     approach_distance: float = param(0.10, "straight approach from the pre-grasp pose", unit="m",
                                      low=0.0, high=10.0)
+    retreat_distance: float = param(0.10, "the retreat pose: this far back along the approach "
+                                    "from the grasp", unit="m", low=0.0, high=10.0)
     contact_radius: float = param(0.008, "object points this close to a contact are no obstacle",
                                   unit="m", low=0.0, high=1.0)
     tilts: tuple = param(help="approach tilts about the closing axis, tried in order", unit="rad",
@@ -579,20 +632,26 @@ def _show(value, md) -> str:
 
 
 def flag_help(name: str, md: dict, default) -> str:
+    if isinstance(default, tuple) and not default:
+        return f"{md['help']} (default: not set; {md['unit'] or 'no unit'})".replace("%", "%%")
     unit = f" {md['unit']}" if md["unit"] and default is not None else ""
     return f"{md['help']} (default {_show(default, md)}{unit})".replace("%", "%%")
 
 
 def _list_type(name: str, md: dict):
     size = {"box": 6, "point": 3}.get(md["kind"])
+    sizes = TRANSFORM_SIZES[1:] if md["kind"] == "transform" else None
 
     def parse(text: str) -> tuple[float, ...]:
         try:
             values = tuple(float(v) for v in text.split(","))
         except ValueError:
             values = ()
-        if not values or (size is not None and len(values) != size):
-            want = f"{size} comma-separated numbers" if size else "comma-separated numbers"
+        bad = not values or (size is not None and len(values) != size) or \
+            (sizes is not None and len(values) not in sizes)
+        if bad:
+            want = (f"{size} comma-separated numbers" if size else
+                    "6, 7 or 16 comma-separated numbers" if sizes else "comma-separated numbers")
             import argparse
 
             raise argparse.ArgumentTypeError(f"expected {want} ({md['unit'] or 'no unit'}), got {text!r}")

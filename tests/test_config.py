@@ -33,7 +33,8 @@ def _other_value(group, name, md, default):
             return [flag, "franka"], "franka"
         v = next(c for c in md["choices"] if c != default)
         return [flag, v], v
-    values = {"box": (-1.0, -1.0, -1.0, 1.0, 1.0, 1.0), "point": (0.0, 0.1, 0.2)}.get(kind)
+    values = {"box": (-1.0, -1.0, -1.0, 1.0, 1.0, 1.0), "point": (0.0, 0.1, 0.2),
+              "transform": (0.0, 0.0, 0.15, 0.0, 0.0, 0.5)}.get(kind)
     if values is None:
         values = (-0.01,) if name == "shallow_fallback" else (0.01, 0.0)
     return [flag + "=" + ",".join(repr(v) for v in values)], values   # "=": a leading minus

@@ -13,6 +13,7 @@ import numpy as np
 from ..method.grasps import GraspSet
 from ..method.planner import PlanResult
 from ..method.scoring import combined_score
+from .robot import robot_poses
 
 SCHEMA = "pairgrasp.plan/1"
 UNITS = {"length": "m", "angle": "rad", "score": "0-100 (the paper's scale)", "time": "ms"}
@@ -27,9 +28,11 @@ def _number(v) -> float | None:
     return None if not np.isfinite(v) else float(v)
 
 
-def grasp_records(grasps: GraspSet) -> list[dict]:
-    """One dict per grasp, best first, with the JSON schema's keys."""
+def grasp_records(grasps: GraspSet, params=None) -> list[dict]:
+    """One dict per grasp, best first, with the JSON schema's keys; with ``params`` (PlanParams)
+    also the robot-side poses (output/robot.py: quaternion, pre-grasp, retreat, flange)."""
     out = []
+    robot = robot_poses(grasps.poses, params) if params is not None else {}
     for k in range(len(grasps)):
         out.append({
             "rank": k + 1,
@@ -52,6 +55,7 @@ def grasp_records(grasps: GraspSet) -> list[dict]:
             "robustness": _number(grasps.robustness[k]),
             "pad_width": _number(grasps.pad_widths[k]),
             "moment_arm": _number(grasps.moment_arms[k]),
+            **{key: _list(v[k]) for key, v in robot.items()},
         })
     return out
 
@@ -76,7 +80,7 @@ def plan_document(result: PlanResult, *, include_boundary: bool = False, frame: 
                    "n_points": int(result.diagnostics.get("n_points", 0))},
         "candidates": {"count": int(len(result.candidates)),
                        "max_centroid_distance": float(result.candidates.d_max)},
-        "grasps": grasp_records(result.grasps),
+        "grasps": grasp_records(result.grasps, p),
         "diagnostics": result.diagnostics,
         "timing_ms": result.timing_ms,
     }
@@ -105,6 +109,7 @@ def scene_document(sp, *, include_boundary: bool = False, source: str | None = N
     ``height``; with all_objects also its own plan (object, candidates, grasps, diagnostics).
     """
     target = sp.objects[sp.target]
+    ref = target.result
     if target.result is not None:
         doc = plan_document(target.result, include_boundary=include_boundary, frame=sp.frame,
                             source=source)
@@ -115,7 +120,8 @@ def scene_document(sp, *, include_boundary: bool = False, source: str | None = N
                    candidates={"count": 0, "max_centroid_distance": 0.0})
         doc.pop("boundary", None)
     ranked = sp.how == "best" and sp.ranking is not None
-    records = grasp_records(sp.grasps) if (ranked or target.result is not None) else []
+    params = (target.result if target.result is not None else ref).params
+    records = grasp_records(sp.grasps, params) if (ranked or target.result is not None) else []
     for k, rec in enumerate(records):
         rec["object"] = int(sp.grasp_objects[k])
         if ranked:

@@ -1,0 +1,87 @@
+"""What the robot gets (output/robot.py): quaternions, pre-grasp and retreat poses, the flange
+frame through [gripper] tcp_from_flange."""
+import json
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from pairgrasp.cli import main
+from pairgrasp.config import PlanParams, transform_from_values
+from pairgrasp.errors import InvalidParameter
+from pairgrasp.method.planner import plan
+from pairgrasp.output.report import plan_document
+
+# the flange offset of a hand mounted 0.15 m in front of the flange, turned 45 degrees about it
+XYZ, RPY = [0.01, -0.02, 0.15], [0.0, 0.0, np.pi / 4]
+R = Rotation.from_euler("xyz", RPY)
+T_FLANGE_TCP = np.eye(4)
+T_FLANGE_TCP[:3, :3], T_FLANGE_TCP[:3, 3] = R.as_matrix(), XYZ
+
+
+@pytest.mark.parametrize("values", [
+    XYZ + RPY,
+    XYZ + list(R.as_quat()),
+    T_FLANGE_TCP.ravel().tolist(),
+    T_FLANGE_TCP.tolist(),                       # a TOML 4x4: four rows
+])
+def test_the_three_spellings_of_the_flange_offset_are_one_transform(values):
+    p = PlanParams().replace(gripper={"tcp_from_flange": values})
+    assert np.allclose(transform_from_values(p.gripper.tcp_from_flange), T_FLANGE_TCP, atol=1e-12)
+
+
+@pytest.mark.parametrize("values, message", [
+    ([0, 0, 0.1, 0, 0], "6 numbers"),
+    ([0, 0, 0.1, 0, 0, 0, 2.0], "length 1"),
+    (np.diag([1.0, 1.0, -1.0, 1.0]).ravel().tolist(), "rigid transform"),
+])
+def test_a_bad_flange_offset_is_named(values, message):
+    with pytest.raises(InvalidParameter, match=message):
+        PlanParams().replace(gripper={"tcp_from_flange": values})
+
+
+def test_flange_pre_grasp_retreat_and_quaternion_of_every_grasp(small_box):
+    p = PlanParams().replace(gripper={"tcp_from_flange": XYZ + RPY},
+                             collision={"approach_distance": 0.12, "retreat_distance": 0.07})
+    doc = plan_document(plan(small_box, params=p, viewpoint=(0.0, 0.0, 1.0)))
+    assert len(doc["grasps"]) == 5
+    for g in doc["grasps"]:
+        pose = np.array(g["pose"])
+        flange = np.array(g["pose_flange"])
+        assert np.allclose(flange @ T_FLANGE_TCP, pose, atol=1e-12)   # the TCP lands on the grasp
+        q = np.array(g["quaternion_xyzw"])
+        assert q[3] >= 0 and np.linalg.norm(q) == pytest.approx(1.0)
+        assert np.allclose(Rotation.from_quat(q).as_matrix(), pose[:3, :3], atol=1e-12)
+        assert np.allclose(Rotation.from_quat(g["quaternion_xyzw_flange"]).as_matrix(),
+                           flange[:3, :3], atol=1e-12)
+        z = pose[:3, 2]
+        for key, d in (("pre_grasp_pose", 0.12), ("retreat_pose", 0.07)):
+            T = np.array(g[key])
+            assert np.allclose(T[:3, :3], pose[:3, :3])
+            assert np.allclose(T[:3, 3], pose[:3, 3] - d * z, atol=1e-12)
+            assert np.allclose(np.array(g[key + "_flange"]) @ T_FLANGE_TCP, T, atol=1e-12)
+
+
+def test_without_a_flange_offset_no_flange_keys(small_box):
+    doc = plan_document(plan(small_box, viewpoint=(0.0, 0.0, 1.0)))
+    g = doc["grasps"][0]
+    assert "quaternion_xyzw" in g and "pre_grasp_pose" in g and "retreat_pose" in g
+    assert not any(k.endswith("_flange") for k in g)
+
+
+def test_flange_offset_from_the_command_line(tmp_path, capsys):
+    cloud = tmp_path / "box.npy"
+    from pairgrasp.synthetic.shapes import box
+    from pairgrasp._common import sample_surface
+
+    v, f = box((0.04, 0.12, 0.07))
+    np.save(cloud, sample_surface(v, f, 8000, seed=5, noise=0.0002))
+    out = tmp_path / "plan.json"
+    assert main(["plan", str(cloud), "--viewpoint", "0,0,1", "--tcp-from-flange",
+                 ",".join(str(v) for v in XYZ + RPY), "--json", str(out)]) == 0
+    g = json.loads(out.read_text())["grasps"][0]
+    assert np.allclose(np.array(g["pose_flange"]) @ T_FLANGE_TCP, np.array(g["pose"]), atol=1e-12)
+    with pytest.raises(SystemExit) as exit_:
+        main(["plan", str(cloud), "--tcp-from-flange", "1,2,3", "--json", str(out)])
+    assert exit_.value.code == 2
+    assert "6, 7 or 16 comma-separated numbers" in capsys.readouterr().err
