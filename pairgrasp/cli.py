@@ -14,7 +14,7 @@ import numpy as np
 
 from . import __version__
 from .config import PRESETS, STRATEGIES, PlanParams, add_flags, dump_toml, load_params, params_from_flags
-from .errors import InvalidParameter, PairgraspError
+from .errors import CameraError, InvalidParameter, PairgraspError
 from .output.export import FORMATS
 
 EXIT_ERROR = 2
@@ -28,10 +28,25 @@ def _add_planning_options(p: argparse.ArgumentParser, *, skip: tuple = ()) -> No
                         "prints every key)")
     g = p.add_argument_group("scene input (depth image or scene cloud)")
     g.add_argument("--intrinsics", metavar="FILE",
-                   help="JSON with fx, fy, cx, cy, width, height, depth_scale (needed for a depth image)")
+                   help="the camera's intrinsics (needed for a depth image): pairgrasp's JSON "
+                        "(fx fy cx cy width height depth_scale), a RealSense intrinsics JSON "
+                        "(ppx ppy; depth_scale in metres per unit), a ROS CameraInfo YAML (K or k) "
+                        "or camera_calibration YAML (camera_matrix), an Open3D "
+                        "PinholeCameraIntrinsic JSON (intrinsic_matrix); told by its keys")
+    u = g.add_mutually_exclusive_group()
+    u.add_argument("--depth-unit", metavar="M", type=float,
+                   help="metres per depth unit of an integer depth image (0.001: millimetres); "
+                        "overrides the intrinsics file's")
+    u.add_argument("--depth-scale", metavar="X", type=float,
+                   help="depth units per metre (1000: millimetres), the same thing the other way up")
     g.add_argument("--extrinsic", metavar="FILE",
-                   help="T_world_camera (camera to world, 4x4) as .npy or JSON key T_world_camera: "
+                   help="T_world_camera (camera to world): a 4x4 as .npy, text or JSON (key "
+                        "T_world_camera), or JSON translation + quaternion_xyzw/quaternion_wxyz: "
                         "grasps are then reported in the world frame")
+    g.add_argument("--strict", action="store_true",
+                   help="fail, not only warn, when the support plane says the extrinsic looks "
+                        "inverted (table normal more than 15 degrees from world +z, or the camera "
+                        "below the table)")
     g.add_argument("--segmented", action="store_true",
                    help="the cloud is one object already: skip plane removal, denoising, clustering")
     g.add_argument("--no-plane", action="store_true", help="do not look for a support plane (--plane none)")
@@ -167,7 +182,9 @@ def run_planner(args, params: PlanParams, *, all_objects: bool = False):
     t0 = time.perf_counter()
     scene = load_scene(args.cloud, intrinsics=args.intrinsics, extrinsic=args.extrinsic,
                        viewpoint=getattr(args, "__viewpoint", None),
-                       max_points=params.scene.max_points)
+                       max_points=params.scene.max_points,
+                       depth_unit=getattr(args, "depth_unit", None),
+                       depth_scale=getattr(args, "depth_scale", None))
     if scene.frame == "cloud":
         # a cloud in its own frame: the sensor is at the configured viewpoint
         scene = dataclasses.replace(scene, camera_position=np.asarray(params.viewpoint, dtype=float))
@@ -180,6 +197,14 @@ def run_planner(args, params: PlanParams, *, all_objects: bool = False):
     sp = plan_scene(scene, params, segmented=args.segmented, all_objects=all_objects,
                     models=models)
     sp.timing_ms["load"] = load_ms
+    if scene.frame == "world":
+        from .perception.camera import extrinsic_warnings
+
+        for warning in extrinsic_warnings(sp.plane, scene.camera_position):
+            if getattr(args, "strict", False):
+                raise CameraError(warning)
+            sp.warnings.append(warning)
+            print(f"pairgrasp: warning: {warning}", file=sys.stderr)
     return scene, sp, load_ms
 
 
@@ -214,8 +239,10 @@ def cmd_plan(args) -> int:
                               title="the scene's grasps, best first (clutter ranking: "
                                     "docs/schema.md)"))
     if args.json:
-        write_json(args.json, scene_document(sp, include_boundary=args.include_boundary,
-                                             source=str(args.cloud), all_objects=args.all_objects))
+        doc = scene_document(sp, include_boundary=args.include_boundary, source=str(args.cloud),
+                             all_objects=args.all_objects)
+        doc["scene"]["camera"] = scene.camera
+        write_json(args.json, doc)
         if not args.quiet:
             print(f"wrote {args.json}")
     if args.plot or args.html:

@@ -71,6 +71,8 @@ class ScenePlan:
     stages : one dict per stage: ``stage``, ``points`` kept, ``ms``, and stage details.
     plane : the support plane fit (None when not fitted). n_clusters : Euclidean clusters found.
     ranking : clutter.SceneRanking, every planned object's grasps in one list, best first.
+    warnings : one line each, what looked wrong but did not stop the plan (e.g. an extrinsic
+        that looks inverted: the CLI's --strict makes it an error).
     """
 
     objects: list[ObjectPlan]
@@ -84,6 +86,7 @@ class ScenePlan:
     timing_ms: dict = field(default_factory=dict)
     ranking: SceneRanking | None = None
     how: str = "best"
+    warnings: list = field(default_factory=list)
 
     @property
     def result(self) -> PlanResult:

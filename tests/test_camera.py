@@ -100,3 +100,140 @@ def test_a_truncated_depth_png_is_refused(tmp_path):
     cut.write_bytes(whole.read_bytes()[: whole.stat().st_size // 2])
     with pytest.raises(CloudFileError, match="truncated"):
         load_depth(cut, KINECT_V1)
+
+
+# ------------------------------------------------------------------ camera files as users have them
+FIXTURES = __import__("pathlib").Path(__file__).resolve().parent / "fixtures"
+FRAME = FIXTURES / "frame.png"
+CAM = json.loads((FIXTURES / "frame_camera.json").read_text())
+FX, FY, CX, CY, W, H = (CAM[k] for k in ("fx", "fy", "cx", "cy", "width", "height"))
+
+# real-shaped samples of each format (the values of the recorded frame's camera)
+SAMPLES = {
+    "realsense.json": json.dumps({"width": W, "height": H, "ppx": CX, "ppy": CY, "fx": FX,
+                                  "fy": FY, "model": "distortion.brown_conrady",
+                                  "coeffs": [0, 0, 0, 0, 0], "depth_scale": 0.001}),
+    "camera_info.yaml": f"""header:
+  frame_id: camera_color_optical_frame
+height: {H}
+width: {W}
+distortion_model: plumb_bob
+D: [0.0, 0.0, 0.0, 0.0, 0.0]
+K: [{FX}, 0.0, {CX}, 0.0, {FY}, {CY}, 0.0, 0.0, 1.0]
+R: [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
+P: [{FX}, 0.0, {CX}, 0.0, 0.0, {FY}, {CY}, 0.0, 0.0, 0.0, 1.0, 0.0]
+""",
+    "camera_info_ros2.yaml": f"""height: {H}
+width: {W}
+distortion_model: plumb_bob
+d: [0.0, 0.0, 0.0, 0.0, 0.0]
+k: [{FX}, 0.0, {CX}, 0.0, {FY}, {CY}, 0.0, 0.0, 1.0]
+""",
+    "ost.yaml": f"""image_width: {W}
+image_height: {H}
+camera_name: narrow_stereo
+camera_matrix:
+  rows: 3
+  cols: 3
+  data: [{FX}, 0, {CX}, 0, {FY}, {CY}, 0, 0, 1]
+distortion_model: plumb_bob
+distortion_coefficients:
+  rows: 1
+  cols: 5
+  data: [0, 0, 0, 0, 0]
+""",
+    "open3d.json": json.dumps({"width": W, "height": H,
+                               "intrinsic_matrix": [FX, 0, 0, 0, FY, 0, CX, CY, 1]}),
+}
+FORMATS = {"realsense.json": "realsense", "camera_info.yaml": "ros",
+           "camera_info_ros2.yaml": "ros", "ost.yaml": "camera_calibration",
+           "open3d.json": "open3d"}
+
+
+@pytest.mark.parametrize("name", sorted(SAMPLES))
+def test_each_intrinsics_format_gives_the_same_points(tmp_path, name):
+    from pairgrasp.perception.camera import load_intrinsics
+
+    path = tmp_path / name
+    path.write_text(SAMPLES[name])
+    ours = load_intrinsics(FIXTURES / "frame_camera.json")
+    unit = {} if name == "realsense.json" else {"depth_unit": 0.001}   # RealSense's file says it
+    theirs = load_intrinsics(path, **unit)
+    assert theirs.format == FORMATS[name] and ours.format == "pairgrasp"
+    assert theirs == ours
+    a = depth_to_points(load_depth(FRAME, ours), ours)
+    b = depth_to_points(load_depth(FRAME, theirs), theirs)
+    assert np.array_equal(np.isnan(a), np.isnan(b)) and np.allclose(a[~np.isnan(a)], b[~np.isnan(b)])
+
+
+def test_a_depth_unit_is_given_once_and_is_needed_for_integer_depth(tmp_path):
+    from pairgrasp.perception.camera import load_intrinsics
+
+    path = tmp_path / "camera_info.yaml"
+    path.write_text(SAMPLES["camera_info.yaml"])
+    with pytest.raises(CameraError, match="--depth-unit 0.001"):
+        load_depth(FRAME, load_intrinsics(path))             # ROS says nothing of the unit
+    assert load_intrinsics(path, depth_scale=1000).depth_scale == 1000.0
+    assert load_intrinsics(path, depth_unit=0.001).depth_scale == pytest.approx(1000.0)
+    with pytest.raises(CameraError, match="not both"):
+        load_intrinsics(path, depth_unit=0.001, depth_scale=1000)
+
+
+def test_a_realsense_depth_scale_given_as_units_per_metre_is_named(tmp_path):
+    from pairgrasp.perception.camera import load_intrinsics
+
+    path = tmp_path / "realsense.json"
+    path.write_text(SAMPLES["realsense.json"])
+    # the user passes RealSense's 0.001 where pairgrasp's units per metre are meant
+    with pytest.raises(CameraError, match=r"outside 0.1-10 m: the depth unit looks wrong.*"
+                                          r"--depth-scale 1000"):
+        load_depth(FRAME, load_intrinsics(path, depth_scale=0.001))
+
+
+def test_an_unknown_intrinsics_file_names_the_formats(tmp_path):
+    from pairgrasp.perception.camera import load_intrinsics
+
+    path = tmp_path / "cam.json"
+    path.write_text(json.dumps({"focal": 500}))
+    with pytest.raises(CameraError, match="RealSense intrinsics JSON.*CameraInfo"):
+        load_intrinsics(path)
+
+
+@pytest.mark.parametrize("order", ["quaternion_xyzw", "quaternion_wxyz"])
+def test_an_extrinsic_as_translation_and_quaternion(tmp_path, order):
+    from pairgrasp.perception.camera import read_extrinsic
+
+    T = np.array(CAM["T_world_camera"])
+    q = Rotation.from_matrix(T[:3, :3]).as_quat()
+    q = q if order == "quaternion_xyzw" else np.roll(q, 1)
+    path = tmp_path / "handeye.json"
+    path.write_text(json.dumps({"translation": T[:3, 3].tolist(), order: q.tolist()}))
+    got, fmt = read_extrinsic(path)
+    assert fmt == "json-quaternion" and np.allclose(got, T, atol=1e-12)
+    txt = tmp_path / "T.txt"
+    np.savetxt(txt, T)
+    assert np.allclose(read_extrinsic(txt)[0], T) and read_extrinsic(txt)[1] == "text"
+    path.write_text(json.dumps({"translation": [0, 0, 0], "quaternion": [0, 0, 0, 1]}))
+    with pytest.raises(CameraError, match="name the quaternion's order"):
+        read_extrinsic(path)
+
+
+def test_an_inverted_extrinsic_warns_and_fails_with_strict(tmp_path, capsys):
+    from pairgrasp.cli import main
+
+    T = np.array(CAM["T_world_camera"])
+    np.save(tmp_path / "inverted.npy", np.linalg.inv(T))
+    np.save(tmp_path / "right.npy", T)
+    args = ["plan", str(FRAME), "--intrinsics", str(FIXTURES / "frame_camera.json"), "--quiet"]
+    out = tmp_path / "plan.json"
+    assert main(args + ["--extrinsic", str(tmp_path / "right.npy"), "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert doc["warnings"] == [] and doc["scene"]["camera"] == {
+        "intrinsics_format": "pairgrasp", "depth_scale": 1000.0, "extrinsic_format": "npy"}
+    capsys.readouterr()
+    main(args + ["--extrinsic", str(tmp_path / "inverted.npy"), "--json", str(out)])
+    err = capsys.readouterr().err
+    assert "warning:" in err and "inverted" in err
+    assert "inverted" in json.loads(out.read_text())["warnings"][0]
+    assert main(args + ["--extrinsic", str(tmp_path / "inverted.npy"), "--strict"]) == 2
+    assert "error:" in capsys.readouterr().err

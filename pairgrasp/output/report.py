@@ -142,6 +142,7 @@ def scene_document(sp, *, include_boundary: bool = False, source: str | None = N
         "timing_ms": sp.timing_ms,
     }
     doc["diagnostics"]["stages"] = sp.stages
+    doc["warnings"] = list(sp.warnings)
     if ranked or all_objects:
         objs = []
         for k, o in enumerate(sp.objects):

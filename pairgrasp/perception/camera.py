@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +21,10 @@ DEPTH_IMAGE_SUFFIXES = (".png", ".npy")
 @dataclass(frozen=True)
 class Intrinsics:
     """Pinhole intrinsics. fx, fy, cx, cy : pixels; width, height : pixels;
-    depth_scale : depth units per metre (1000 for a 16-bit PNG in millimetres)."""
+    depth_scale : depth units per metre (1000 for a 16-bit PNG in millimetres).
+    format : the file format they were read from (INTRINSICS_FORMATS, "pairgrasp" when built);
+    depth_unit_given : False when neither the file nor the caller said what a depth unit is
+    (then an integer depth image is refused: its unit would be a guess)."""
 
     fx: float
     fy: float
@@ -30,6 +33,8 @@ class Intrinsics:
     width: int
     height: int
     depth_scale: float = 1000.0
+    format: str = field(default="pairgrasp", compare=False)
+    depth_unit_given: bool = field(default=True, compare=False)
 
     def __post_init__(self):
         for name in ("fx", "fy", "depth_scale"):
@@ -71,20 +76,130 @@ def _read_json(path: Path, what: str) -> dict:
     return data
 
 
-def load_intrinsics(path: str | Path) -> Intrinsics:
-    """Read fx, fy, cx, cy, width, height, depth_scale from a JSON file (other keys are ignored)."""
-    data = _read_json(Path(path), "intrinsics")
-    missing = [k for k in ("fx", "fy", "cx", "cy", "width", "height", "depth_scale") if k not in data]
-    if missing:
-        raise CameraError(f"intrinsics file {path} lacks {', '.join(missing)}")
+# the intrinsics file formats read, each told by its keys (load_intrinsics)
+INTRINSICS_FORMATS = {
+    "pairgrasp": "pairgrasp's JSON: fx fy cx cy width height depth_scale (units per metre)",
+    "realsense": "RealSense intrinsics JSON: fx fy ppx ppy width height, depth_scale in metres "
+                 "per unit as RealSense writes it",
+    "ros": "ROS sensor_msgs/CameraInfo (YAML or JSON): K (ROS 1) or k (ROS 2), width, height",
+    "camera_calibration": "ROS camera_calibration YAML: camera_matrix (rows, cols, data), "
+                          "image_width, image_height",
+    "open3d": "Open3D PinholeCameraIntrinsic JSON: width, height, intrinsic_matrix (column-major)",
+}
+DEPTH_RANGE = (0.1, 10.0)   # m: a depth camera's median depth outside this is a unit mistake
+
+
+def _read_mapping(path: Path, what: str) -> dict:
+    """A JSON or YAML file (by its ending: .yaml/.yml YAML) as a dict."""
+    if path.suffix.lower() not in (".yaml", ".yml"):
+        return _read_json(path, what)
     try:
-        return Intrinsics(fx=_as_float(data["fx"], "fx"), fy=_as_float(data["fy"], "fy"),
-                          cx=_as_float(data["cx"], "cx"), cy=_as_float(data["cy"], "cy"),
-                          width=_as_int(data["width"], "width"),
-                          height=_as_int(data["height"], "height"),
-                          depth_scale=_as_float(data["depth_scale"], "depth_scale"))
+        text = path.read_text()
+    except FileNotFoundError:
+        raise CameraError(f"{what} file not found: {path}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise CameraError(f"{what} file {path} is not readable: {exc}") from None
+    import yaml
+
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise CameraError(f"{what} file {path} is not readable YAML: "
+                          f"{str(exc).splitlines()[0]}") from None
+    if not isinstance(data, dict):
+        raise CameraError(f"{what} file {path} must hold a YAML mapping")
+    return data
+
+
+def _matrix3(values, name: str, *, column_major: bool = False) -> np.ndarray:
+    """A 3x3 camera matrix from 9 numbers (row-major, or column-major as Open3D writes it)."""
+    if isinstance(values, (str, bytes)) or not hasattr(values, "__iter__"):
+        raise CameraError(f"intrinsics: {name} must be 9 numbers, got {values!r}")
+    flat = [v for row in values for v in (row if hasattr(row, "__iter__") else [row])]
+    if len(flat) != 9:
+        raise CameraError(f"intrinsics: {name} must be 9 numbers, got {len(flat)}")
+    K = np.array([_as_float(v, name) for v in flat]).reshape(3, 3)
+    return K.T if column_major else K
+
+
+def intrinsics_format(data: dict) -> str:
+    """Which of INTRINSICS_FORMATS a file's keys say it is ("" for none)."""
+    if "intrinsic_matrix" in data:
+        return "open3d"
+    if "ppx" in data or "ppy" in data:
+        return "realsense"
+    if "camera_matrix" in data:
+        return "camera_calibration"
+    if "K" in data or "k" in data:
+        return "ros"
+    if "fx" in data:
+        return "pairgrasp"
+    return ""
+
+
+def load_intrinsics(path: str | Path, *, depth_unit: float | None = None,
+                    depth_scale: float | None = None) -> Intrinsics:
+    """Read the intrinsics from a file in one of INTRINSICS_FORMATS (told by its keys; other keys
+    are ignored). The depth unit: ``depth_unit`` metres per unit or ``depth_scale`` units per
+    metre when given (one of them; they override the file), else the file's (pairgrasp: units
+    per metre; RealSense: metres per unit); ROS and Open3D files have none."""
+    path = Path(path)
+    if depth_unit is not None and depth_scale is not None:
+        raise CameraError("give the depth unit once: --depth-unit (metres per unit) or "
+                          "--depth-scale (units per metre), not both")
+    for name, v in (("depth_unit", depth_unit), ("depth_scale", depth_scale)):
+        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise CameraError(f"{name} must be a positive number, got {v!r}")
+    data = _read_mapping(path, "intrinsics")
+    fmt = intrinsics_format(data)
+    if not fmt:
+        raise CameraError(f"intrinsics file {path}: not a format pairgrasp reads (keys "
+                          f"{', '.join(sorted(map(str, data))[:8]) or 'none'}); it reads "
+                          + "; ".join(INTRINSICS_FORMATS.values()))
+    need = {"pairgrasp": ("fx", "fy", "cx", "cy", "width", "height"),
+            "realsense": ("fx", "fy", "ppx", "ppy", "width", "height"),
+            "ros": ("width", "height"), "camera_calibration": ("camera_matrix", "image_width",
+                                                               "image_height"),
+            "open3d": ("intrinsic_matrix", "width", "height")}[fmt]
+    missing = [k for k in need if k not in data]
+    if missing:
+        raise CameraError(f"intrinsics file {path} ({fmt}) lacks {', '.join(missing)}")
+    try:
+        if fmt == "pairgrasp":
+            fx, fy, cx, cy = (_as_float(data[k], k) for k in ("fx", "fy", "cx", "cy"))
+        elif fmt == "realsense":
+            fx, fy, cx, cy = (_as_float(data[k], k) for k in ("fx", "fy", "ppx", "ppy"))
+        else:
+            if fmt == "ros":
+                K = _matrix3(data["K"] if "K" in data else data["k"], "K")
+            elif fmt == "camera_calibration":
+                cm = data["camera_matrix"]
+                K = _matrix3(cm.get("data") if isinstance(cm, dict) else cm, "camera_matrix")
+            else:
+                K = _matrix3(data["intrinsic_matrix"], "intrinsic_matrix", column_major=True)
+            fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+        w_key, h_key = ("image_width", "image_height") if fmt == "camera_calibration" else \
+            ("width", "height")
+        width, height = _as_int(data[w_key], w_key), _as_int(data[h_key], h_key)
+        scale, given = 1000.0, True
+        if depth_unit is not None:
+            scale = 1.0 / float(depth_unit)
+        elif depth_scale is not None:
+            scale = float(depth_scale)
+        elif fmt == "pairgrasp" and "depth_scale" in data:
+            scale = _as_float(data["depth_scale"], "depth_scale")
+        elif fmt == "realsense" and "depth_scale" in data:
+            unit = _as_float(data["depth_scale"], "depth_scale")
+            if not unit > 0:
+                raise CameraError(f"intrinsics: depth_scale must be a positive number, got {unit!r}")
+            scale = 1.0 / unit
+        else:
+            given = False
+        return Intrinsics(fx=float(fx), fy=float(fy), cx=float(cx), cy=float(cy), width=width,
+                          height=height, depth_scale=scale, format=fmt, depth_unit_given=given)
     except CameraError as exc:
-        raise CameraError(f"intrinsics file {path}: {str(exc).removeprefix('intrinsics: ')}") from None
+        raise CameraError(f"intrinsics file {path} ({fmt}): "
+                          f"{str(exc).removeprefix('intrinsics: ')}") from None
 
 
 def _as_float(v, name) -> float:
@@ -123,22 +238,101 @@ def check_rigid_transform(T, *, what: str = "extrinsic", tol: float = RIGID_TOL)
     return T
 
 
-def load_extrinsic(path: str | Path) -> np.ndarray:
-    """T_world_camera from a .npy (4x4) or a JSON file holding it under ``T_world_camera``."""
+EXTRINSIC_FORMATS = {
+    "npy": "a 4x4 .npy",
+    "text": "a 4x4 in a text file (.txt, .csv: four rows of four numbers)",
+    "json-matrix": "JSON with the 4x4 under T_world_camera",
+    "json-quaternion": "JSON with translation [x, y, z] (m) and quaternion_xyzw or "
+                       "quaternion_wxyz (a hand-eye calibration's result)",
+}
+
+
+def read_extrinsic(path: str | Path) -> tuple[np.ndarray, str]:
+    """(T_world_camera, the format it was in: EXTRINSIC_FORMATS) from a file."""
     path = Path(path)
-    if path.suffix.lower() == ".npy":
-        if not path.exists():
-            raise CameraError(f"extrinsic file not found: {path}")
+    if not path.exists():
+        raise CameraError(f"extrinsic file not found: {path}")
+    what = f"extrinsic {path.name}"
+    suffix = path.suffix.lower()
+    if suffix == ".npy":
         try:
             T = np.load(path, allow_pickle=False)
         except Exception as exc:
             raise CameraError(f"cannot read the extrinsic {path}: {exc}") from None
+        return check_rigid_transform(T, what=what), "npy"
+    if suffix in (".txt", ".csv"):
+        try:
+            T = np.loadtxt(path, delimiter="," if suffix == ".csv" else None, ndmin=2)
+        except Exception as exc:
+            raise CameraError(f"cannot read the extrinsic {path} as four rows of four numbers: "
+                              f"{str(exc).splitlines()[0] if str(exc) else exc}") from None
+        return check_rigid_transform(T, what=what), "text"
+    data = _read_json(path, "extrinsic")
+    if "T_world_camera" in data:
+        return check_rigid_transform(data["T_world_camera"], what=what), "json-matrix"
+    quats = [k for k in ("quaternion_xyzw", "quaternion_wxyz") if k in data]
+    if "translation" in data and len(quats) == 1:
+        return _from_quaternion(data["translation"], data[quats[0]], quats[0], what), \
+            "json-quaternion"
+    if "quaternion" in data or "rotation" in data or len(quats) > 1:
+        raise CameraError(f"{what}: name the quaternion's order: give it as quaternion_xyzw or "
+                          "quaternion_wxyz (one of them), with translation")
+    raise CameraError(f"extrinsic file {path} has no key T_world_camera (nor translation + "
+                      "quaternion_xyzw / quaternion_wxyz)")
+
+
+def _from_quaternion(t, q, order: str, what: str) -> np.ndarray:
+    try:
+        t = np.asarray(t, dtype=np.float64).reshape(-1)
+        q = np.asarray(q, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        raise CameraError(f"{what}: translation and {order} must be lists of numbers") from None
+    if t.shape != (3,) or q.shape != (4,):
+        raise CameraError(f"{what}: translation must be 3 numbers and {order} 4, got "
+                          f"{t.size} and {q.size}")
+    if not (np.isfinite(t).all() and np.isfinite(q).all()):
+        raise CameraError(f"{what} holds NaN or inf")
+    n = float(np.linalg.norm(q))
+    if abs(n - 1.0) > 1e-3:
+        raise CameraError(f"{what}: {order} must be a unit quaternion, its length is {n:.6g}")
+    from scipy.spatial.transform import Rotation
+
+    xyzw = q if order == "quaternion_xyzw" else np.roll(q, -1)
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_quat(xyzw / n).as_matrix()
+    T[:3, 3] = t
+    return T
+
+
+def load_extrinsic(path: str | Path) -> np.ndarray:
+    """T_world_camera from a file in one of EXTRINSIC_FORMATS."""
+    return read_extrinsic(path)[0]
+
+
+TABLE_TILT_LIMIT = math.radians(15.0)   # a support plane farther from world +z than this: warn
+
+
+def extrinsic_warnings(plane, camera_position) -> list[str]:
+    """What the fitted support plane (segmentation.PlaneFit, world frame) says about the
+    extrinsic: its normal more than TABLE_TILT_LIMIT from world +z, or the camera below it,
+    usually means the transform is inverted (camera-from-world given) or in another frame."""
+    if plane is None or not getattr(plane, "support", False):
+        return []
+    coef = np.asarray(plane.plane, dtype=float)
+    if not np.isfinite(coef).all():
+        return []
+    n = coef[:3] / np.linalg.norm(coef[:3])
+    height = float(np.dot(n, camera_position) + coef[3] / np.linalg.norm(coef[:3]))
+    if n[2] < 0 and height > 0:
+        where = "the camera is below the table in the world frame"
     else:
-        data = _read_json(path, "extrinsic")
-        if "T_world_camera" not in data:
-            raise CameraError(f"extrinsic file {path} has no key T_world_camera")
-        T = data["T_world_camera"]
-    return check_rigid_transform(T, what=f"extrinsic {path.name}")
+        tilt = math.degrees(math.acos(min(1.0, abs(float(n[2])))))
+        if tilt <= math.degrees(TABLE_TILT_LIMIT):
+            return []
+        where = (f"the table's normal is {tilt:.0f} degrees from world +z "
+                 f"({n[0]:.2f}, {n[1]:.2f}, {n[2]:.2f})")
+    return [f"{where}: the extrinsic may be inverted (camera-from-world given instead of "
+            "T_world_camera, camera to world) or in another frame; grasps are in that frame"]
 
 
 def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -168,6 +362,8 @@ def load_depth(path: str | Path, intrinsics: Intrinsics) -> np.ndarray:
         if img.ndim != 2 or img.dtype != np.uint16:
             raise CloudFileError(f"{path} must be a single-channel 16-bit PNG, got "
                                  f"{img.dtype} with shape {img.shape}")
+        _need_unit(intrinsics, path)
+        integer = True
         depth = img.astype(np.float64) / intrinsics.depth_scale
         depth[img == 0] = np.nan
     else:
@@ -177,13 +373,53 @@ def load_depth(path: str | Path, intrinsics: Intrinsics) -> np.ndarray:
             raise CloudFileError(f"cannot read {path} as a .npy array: {exc}") from None
         if arr.ndim != 2:
             raise CloudFileError(f"a depth .npy must be (H, W), got shape {arr.shape}")
-        if np.issubdtype(arr.dtype, np.integer):
+        integer = np.issubdtype(arr.dtype, np.integer)
+        if integer:
+            _need_unit(intrinsics, path)
             depth = arr.astype(np.float64) / intrinsics.depth_scale
         else:
             depth = arr.astype(np.float64)
         depth[~(depth > 0)] = np.nan
     check_depth(depth, intrinsics, what=str(path))
+    check_depth_unit(depth, intrinsics, what=str(path), integer=integer)
     return depth
+
+
+def _need_unit(intrinsics: Intrinsics, path: Path) -> None:
+    if not intrinsics.depth_unit_given:
+        raise CameraError(f"{path} holds integer depth units, and the intrinsics "
+                          f"({intrinsics.format}) do not say what a unit is: pass --depth-unit "
+                          "0.001 (metres per unit, millimetres) or --depth-scale 1000 (units per "
+                          "metre, the same)")
+
+
+def check_depth_unit(depth: np.ndarray, intrinsics: Intrinsics, *, what: str = "depth image",
+                     integer: bool = True) -> None:
+    """Refuse a depth image whose median reading lies outside DEPTH_RANGE in metres, naming the
+    unit that would have put it inside (a RealSense depth_scale, metres per unit, given as units
+    per metre is the usual mistake)."""
+    valid = depth[np.isfinite(depth)]
+    if not len(valid):
+        return
+    med = float(np.median(valid))
+    lo, hi = DEPTH_RANGE
+    if lo <= med <= hi:
+        return
+    if integer:
+        units = med * intrinsics.depth_scale
+        fits = [s for s in (1.0, 10.0, 100.0, 1000.0, 10000.0, 100000.0)
+                if lo <= units / s <= hi]
+        hint = (f"; with {fits[-1]:g} units per metre (--depth-scale {fits[-1]:g}, or "
+                f"--depth-unit {1 / fits[-1]:g} metres per unit) it would be "
+                f"{units / fits[-1]:.3g} m" if fits else "")
+        raise CameraError(
+            f"{what}: the median depth is {med:.4g} m with depth_scale {intrinsics.depth_scale:g} "
+            f"units per metre ({intrinsics.format} intrinsics), outside {lo:g}-{hi:g} m: the depth "
+            f"unit looks wrong{hint}. RealSense writes depth_scale in metres per unit (0.001); "
+            "pairgrasp's JSON in units per metre (1000)")
+    hint = " (millimetres saved as metres?)" if med > hi else ""
+    raise CameraError(f"{what}: the median depth is {med:.4g} m, outside {lo:g}-{hi:g} m: a float "
+                      f".npy depth image must hold metres{hint}")
 
 
 def check_depth(depth: np.ndarray, intrinsics: Intrinsics, *, what: str = "depth image") -> None:

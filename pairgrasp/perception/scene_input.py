@@ -6,15 +6,15 @@ camera's own frame (``camera``) for a depth image or the file's frame (``cloud``
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from .._common import finite_rows
 from ..errors import InvalidParameter
-from .camera import Intrinsics, check_depth, depth_to_valid_points, load_depth, load_extrinsic, \
-    load_intrinsics, transform_points
+from .camera import Intrinsics, check_depth, depth_to_valid_points, load_depth, load_intrinsics, \
+    read_extrinsic, transform_points
 from .cloud_io import MAX_POINTS, as_points, check_extent, load_cloud
 
 
@@ -29,6 +29,8 @@ class SceneInput:
         a cloud.
     single_view : one camera at camera_position saw all of it (a depth image, or a cloud in
         its camera's frame): then what it shows to be free space is known (visibility.py).
+    camera : what the camera files were (``intrinsics_format``, ``depth_scale`` units per metre,
+        ``extrinsic_format``), as load_scene read them; None otherwise.
     """
 
     points: np.ndarray
@@ -38,6 +40,7 @@ class SceneInput:
     is_depth_image: bool = False
     n_input: int | None = None
     single_view: bool = False
+    camera: dict | None = None
 
 
 def scene_from_depth(depth: np.ndarray, intrinsics: Intrinsics,
@@ -90,12 +93,15 @@ def is_depth_image(path: str | Path) -> tuple[bool, str]:
 
 def load_scene(path: str | Path, *, intrinsics: str | Path | None = None,
                extrinsic: str | Path | None = None, viewpoint=None,
-               max_points: int = MAX_POINTS) -> SceneInput:
+               max_points: int = MAX_POINTS, depth_unit: float | None = None,
+               depth_scale: float | None = None) -> SceneInput:
     """The scene in a file: a depth image (16-bit .png, or a 2-D .npy) with the ``intrinsics``
-    file, or a cloud (.ply .pcd .xyz .npy), with the camera pose from the ``extrinsic`` file
-    (T_world_camera) or, for a cloud without one, the sensor at ``viewpoint`` (3,) metres."""
+    file (its depth unit: ``depth_unit`` metres per unit or ``depth_scale`` units per metre
+    when given, else the file's), or a cloud (.ply .pcd .xyz .npy), with the camera pose from
+    the ``extrinsic`` file (T_world_camera) or, for a cloud without one, the sensor at
+    ``viewpoint`` (3,) metres."""
     path = Path(path)
-    T = load_extrinsic(extrinsic) if extrinsic else None
+    T, ext_format = read_extrinsic(extrinsic) if extrinsic else (None, None)
     depth, what = is_depth_image(path)
     if depth:
         if not intrinsics:
@@ -103,9 +109,13 @@ def load_scene(path: str | Path, *, intrinsics: str | Path | None = None,
                                    "(fx, fy, cx, cy, width, height, depth_scale)")
         if viewpoint is not None:
             raise InvalidParameter("--viewpoint is for cloud files; a depth image's viewpoint is the camera")
-        intr = load_intrinsics(intrinsics)
-        return scene_from_depth(load_depth(path, intr), intr, T)
+        intr = load_intrinsics(intrinsics, depth_unit=depth_unit, depth_scale=depth_scale)
+        scene = scene_from_depth(load_depth(path, intr), intr, T)
+        return replace(scene, camera={"intrinsics_format": intr.format,
+                                      "depth_scale": intr.depth_scale,
+                                      "extrinsic_format": ext_format})
     if T is not None and viewpoint is not None:
         raise InvalidParameter("give either --extrinsic (the camera is the viewpoint) or --viewpoint, not both")
-    return scene_from_cloud(load_cloud(path, max_points=max_points), T_world_camera=T,
-                            viewpoint=viewpoint)
+    scene = scene_from_cloud(load_cloud(path, max_points=max_points), T_world_camera=T,
+                             viewpoint=viewpoint)
+    return replace(scene, camera={"extrinsic_format": ext_format}) if ext_format else scene
