@@ -69,7 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "(16-bit .png, or .npy H x W float metres) with --intrinsics")
     p.add_argument("--include-boundary", action="store_true",
                    help="write the boundary points and normals into the JSON")
-    p.add_argument("--json", metavar="OUT.json", help="write the plan as JSON (schema pairgrasp.plan/1)")
+    p.add_argument("--json", metavar="OUT.json", help="write the plan as JSON (schema pairgrasp.plan/1); "
+                                                      "'-': to stdout, nothing else printed there")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
     p.add_argument("--all-objects", action="store_true",
                    help="plan on every object and write each one's own plan into the JSON's "
@@ -209,9 +210,11 @@ def run_planner(args, params: PlanParams, *, all_objects: bool = False):
 
 
 def cmd_plan(args) -> int:
-    from .output.report import grasp_table, scene_document, write_json
+    from .output.report import grasp_table, json_text, scene_document, write_json
 
     params = params_from_args(args)
+    if args.json == "-":
+        args.quiet = True            # stdout carries the document alone
     if bool(args.format) != bool(args.export):
         raise InvalidParameter("--format and --export go together (e.g. --format graspnet --export g.npy)")
     _check_outputs(args)
@@ -242,9 +245,12 @@ def cmd_plan(args) -> int:
         doc = scene_document(sp, include_boundary=args.include_boundary, source=str(args.cloud),
                              all_objects=args.all_objects)
         doc["scene"]["camera"] = scene.camera
-        write_json(args.json, doc)
-        if not args.quiet:
-            print(f"wrote {args.json}")
+        if args.json == "-":
+            sys.stdout.write(json_text(doc))
+        else:
+            write_json(args.json, doc)
+            if not args.quiet:
+                print(f"wrote {args.json}")
     if args.plot or args.html:
         from .output.figures import plot_plane, plot_scene
         from .output.page import plan_page
@@ -285,7 +291,7 @@ def _check_outputs(args) -> None:
     if getattr(args, "export", None):
         wanted.append((args.format, args.export))
     for what, name in wanted:
-        if not name:
+        if not name or (what == "json" and name == "-"):
             continue
         path = Path(name)
         ok = OUTPUT_SUFFIXES[what]

@@ -237,3 +237,13 @@ def test_an_inverted_extrinsic_warns_and_fails_with_strict(tmp_path, capsys):
     assert "inverted" in json.loads(out.read_text())["warnings"][0]
     assert main(args + ["--extrinsic", str(tmp_path / "inverted.npy"), "--strict"]) == 2
     assert "error:" in capsys.readouterr().err
+
+
+def test_json_to_stdout_is_the_document_alone(capsys):
+    from pairgrasp.cli import main
+
+    assert main(["plan", str(FRAME), "--intrinsics", str(FIXTURES / "frame_camera.json"),
+                 "--extrinsic", str(FIXTURES / "frame_camera.json"), "--json", "-"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["schema"] == "pairgrasp.plan/1" and len(doc["grasps"]) > 0
+    assert doc["scene"]["camera"]["extrinsic_format"] == "json-matrix"

@@ -165,9 +165,14 @@ def scene_document(sp, *, include_boundary: bool = False, source: str | None = N
     return doc
 
 
+def json_text(doc: dict) -> str:
+    """``doc`` as the JSON text pairgrasp writes."""
+    return json.dumps(doc, indent=2, default=_default) + "\n"
+
+
 def write_json(path: str | Path, doc: dict) -> None:
     """Write ``doc`` as JSON, atomically (write_text_atomic)."""
-    write_text_atomic(path, json.dumps(doc, indent=2, default=_default) + "\n")
+    write_text_atomic(path, json_text(doc))
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:
