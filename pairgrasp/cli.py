@@ -15,7 +15,7 @@ import numpy as np
 from . import __version__
 from .config import PRESETS, STRATEGIES, PlanParams, add_flags, dump_toml, load_params, params_from_flags
 from .errors import CameraError, InvalidParameter, PairgraspError
-from .output.export import FORMATS
+from .output.export import FORMATS, SUFFIXES as EXPORT_SUFFIXES
 
 EXIT_ERROR = 2
 
@@ -77,8 +77,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "objects (with --target best, the default, every object is planned anyway "
                         "and grasps holds all their grasps, ranked across the scene)")
     p.add_argument("--format", choices=FORMATS,
-                   help="also export the grasps: graspnet (GraspNet-1Billion 17-column .npy) or "
-                        "poses (4x4 matrices, .npy or .json); needs --export")
+                   help="also export the grasps: graspnet (GraspNet-1Billion 17-column .npy), "
+                        "poses (4x4 matrices, .npy or .json with frame, scores, widths), "
+                        "ros-poses (geometry_msgs/PoseStamped-shaped list) or moveit-grasps "
+                        "(moveit_msgs/Grasp-shaped list), both .yaml or .json; needs --export")
     p.add_argument("--export", metavar="FILE", help="where --format writes")
     p.add_argument("--plot", metavar="OUT.png",
                    help="a figure: for one object its outline plane (outline, normals, top pairs); "
@@ -272,7 +274,7 @@ def cmd_plan(args) -> int:
         from .output.export import write_export
 
         write_export(args.export, args.format, sp.grasps, params.gripper,
-                     object_id=sp.grasp_objects)
+                     object_id=sp.grasp_objects, params=params, frame=sp.frame)
         if not args.quiet:
             print(f"wrote {args.export} ({args.format})")
     return 0
@@ -280,7 +282,7 @@ def cmd_plan(args) -> int:
 
 # what each output option writes: the file endings it takes
 OUTPUT_SUFFIXES = {"json": (".json",), "plot": (".png", ".pdf", ".svg"), "html": (".html", ".htm"),
-                   "graspnet": (".npy",), "poses": (".npy", ".json")}
+                   **EXPORT_SUFFIXES}
 
 
 def _check_outputs(args) -> None:
@@ -296,7 +298,7 @@ def _check_outputs(args) -> None:
         path = Path(name)
         ok = OUTPUT_SUFFIXES[what]
         if path.suffix.lower() not in ok:
-            flag = "--export" if what in ("graspnet", "poses") else f"--{what}"
+            flag = "--export" if what in EXPORT_SUFFIXES else f"--{what}"
             raise InvalidParameter(f"{flag} {name}: the file must end in {' or '.join(ok)}")
         folder = path.parent if str(path.parent) else Path(".")
         if not folder.is_dir():

@@ -127,8 +127,10 @@ def test_graspnet_and_pose_exports_round_trip(small_box, tmp_path):
     assert np.allclose(R[:, :, 1], g.closing_axes)           # GraspNet y = closing direction
     assert np.allclose(np.linalg.det(R), 1.0)
     assert np.allclose(poses_from_graspnet(arr), g.poses)
-    write_export(tmp_path / "p.json", "poses", g, G)
-    assert np.allclose(np.array(json.loads((tmp_path / "p.json").read_text())), g.poses)
+    write_export(tmp_path / "p.json", "poses", g, G, frame="world")
+    doc = json.loads((tmp_path / "p.json").read_text())
+    assert doc["frame"] == "world" and np.allclose(np.array(doc["poses"]), g.poses)
+    assert np.allclose(doc["scores"], g.scores) and np.allclose(doc["widths"], g.widths)
     write_export(tmp_path / "p.npy", "poses", g, G)
     assert np.allclose(np.load(tmp_path / "p.npy"), g.poses)
 

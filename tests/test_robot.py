@@ -85,3 +85,91 @@ def test_flange_offset_from_the_command_line(tmp_path, capsys):
         main(["plan", str(cloud), "--tcp-from-flange", "1,2,3", "--json", str(out)])
     assert exit_.value.code == 2
     assert "6, 7 or 16 comma-separated numbers" in capsys.readouterr().err
+
+
+# the message definitions (ROS 2 Humble's .msg files, fields in order), quoted as data
+MSG = {
+    "geometry_msgs/PoseStamped": [("header", "std_msgs/Header"), ("pose", "geometry_msgs/Pose")],
+    "std_msgs/Header": [("stamp", "builtin_interfaces/Time"), ("frame_id", "string")],
+    "builtin_interfaces/Time": [("sec", "int32"), ("nanosec", "uint32")],
+    "geometry_msgs/Pose": [("position", "geometry_msgs/Point"),
+                           ("orientation", "geometry_msgs/Quaternion")],
+    "geometry_msgs/Point": [("x", "float64"), ("y", "float64"), ("z", "float64")],
+    "geometry_msgs/Quaternion": [("x", "float64"), ("y", "float64"), ("z", "float64"),
+                                 ("w", "float64")],
+    "geometry_msgs/Vector3": [("x", "float64"), ("y", "float64"), ("z", "float64")],
+    "geometry_msgs/Vector3Stamped": [("header", "std_msgs/Header"),
+                                     ("vector", "geometry_msgs/Vector3")],
+    "moveit_msgs/GripperTranslation": [("direction", "geometry_msgs/Vector3Stamped"),
+                                       ("desired_distance", "float32"),
+                                       ("min_distance", "float32")],
+    "trajectory_msgs/JointTrajectory": [("header", "std_msgs/Header"),
+                                        ("joint_names", "string[]"),
+                                        ("points", "trajectory_msgs/JointTrajectoryPoint[]")],
+    "moveit_msgs/Grasp": [("id", "string"),
+                          ("pre_grasp_posture", "trajectory_msgs/JointTrajectory"),
+                          ("grasp_posture", "trajectory_msgs/JointTrajectory"),
+                          ("grasp_pose", "geometry_msgs/PoseStamped"),
+                          ("grasp_quality", "float64"),
+                          ("pre_grasp_approach", "moveit_msgs/GripperTranslation"),
+                          ("post_grasp_retreat", "moveit_msgs/GripperTranslation"),
+                          ("post_place_retreat", "moveit_msgs/GripperTranslation"),
+                          ("max_contact_force", "float32"),
+                          ("allowed_touch_objects", "string[]")],
+}
+PRIMITIVE = {"string": str, "float64": float, "float32": float, "int32": int, "uint32": int}
+
+
+def _conforms(value, kind: str, path: str = ""):
+    if kind.endswith("[]"):
+        assert isinstance(value, list), path
+        for k, v in enumerate(value):
+            _conforms(v, kind[:-2], f"{path}[{k}]")
+    elif kind in PRIMITIVE:
+        assert isinstance(value, PRIMITIVE[kind]) and not isinstance(value, bool), path
+    else:
+        fields = MSG[kind]
+        assert isinstance(value, dict) and list(value) == [f for f, _ in fields], path
+        for f, t in fields:
+            _conforms(value[f], t, f"{path}.{f}")
+
+
+@pytest.mark.parametrize("fmt, ext, kind", [("ros-poses", "yaml", "geometry_msgs/PoseStamped"),
+                                            ("ros-poses", "json", "geometry_msgs/PoseStamped"),
+                                            ("moveit-grasps", "yaml", "moveit_msgs/Grasp"),
+                                            ("moveit-grasps", "json", "moveit_msgs/Grasp")])
+def test_ros_and_moveit_exports_carry_every_field_of_their_messages(tmp_path, small_box, fmt, ext,
+                                                                    kind):
+    import yaml
+
+    from pairgrasp.output.export import write_export
+
+    p = PlanParams().replace(gripper={"tcp_from_flange": XYZ + RPY})
+    result = plan(small_box, params=p, viewpoint=(0.0, 0.0, 1.0))
+    out = tmp_path / f"g.{ext}"
+    write_export(out, fmt, result.grasps, p.gripper, params=p, frame="base_link")
+    data = yaml.safe_load(out.read_text()) if ext == "yaml" else json.loads(out.read_text())
+    assert len(data) == len(result.grasps) == 5
+    for k, msg in enumerate(data):
+        _conforms(msg, kind)
+        pose = msg["grasp_pose"] if fmt == "moveit-grasps" else msg
+        assert pose["header"]["frame_id"] == "base_link"
+        o, t = pose["pose"]["orientation"], pose["pose"]["position"]
+        T = np.eye(4)
+        T[:3, :3] = Rotation.from_quat([o["x"], o["y"], o["z"], o["w"]]).as_matrix()
+        T[:3, 3] = [t["x"], t["y"], t["z"]]
+        # the flange's pose: with the mounting it puts the TCP on the grasp
+        assert np.allclose(T @ T_FLANGE_TCP, result.grasps.poses[k], atol=1e-9)
+        if fmt == "moveit-grasps":
+            v = msg["pre_grasp_approach"]["direction"]["vector"]
+            assert np.allclose([v["x"], v["y"], v["z"]], result.grasps.poses[k][:3, 2])
+            assert msg["pre_grasp_approach"]["desired_distance"] == p.collision.approach_distance
+            assert msg["grasp_quality"] == pytest.approx(result.grasps.scores[k] / 100)
+
+
+def test_an_export_ending_that_does_not_fit_its_format_is_refused(tmp_path):
+    from pairgrasp.output.export import check_export_path
+
+    with pytest.raises(InvalidParameter, match="moveit-grasps writes a .yaml or .yml or .json"):
+        check_export_path(tmp_path / "g.npy", "moveit-grasps")
+    check_export_path(tmp_path / "g.yml", "ros-poses")

@@ -7,7 +7,17 @@
   grasp centre (between the pads), depth = how far the fingertips reach beyond it (our
   tip_depth), height = the pad width (finger_thickness), width = the contact width, score = our
   0-100 score / 100.
-- Poses: the (k, 4, 4) matrices T_frame_gripper, as a .npy array or a JSON list.
+- Poses: the (k, 4, 4) matrices T_frame_gripper, as a .npy array, or in JSON with the frame,
+  scores, widths and objects.
+- ``ros-poses``: a list shaped like ``geometry_msgs/PoseStamped`` (header.frame_id,
+  pose.position, pose.orientation x y z w), YAML or JSON.
+- ``moveit-grasps``: a list shaped like ``moveit_msgs/Grasp`` (id, grasp_pose, grasp_quality,
+  pre_grasp_approach, post_grasp_retreat, post_place_retreat, max_contact_force 0, the
+  postures empty: pairgrasp does not know the hand's joints), YAML or JSON.
+
+In the ROS/MoveIt shapes the pose is the flange's when ``[gripper] tcp_from_flange`` is set (the
+pose of the link MoveIt's end effector is attached to), else the grasp centre's; the approach
+and retreat directions are unit vectors in the same frame as the pose (header.frame_id).
 """
 from __future__ import annotations
 
@@ -21,7 +31,9 @@ from .._common import write_atomic
 from ..errors import InvalidParameter
 
 GRASPNET_COLUMNS = 17
-FORMATS = ("graspnet", "poses")
+FORMATS = ("graspnet", "poses", "ros-poses", "moveit-grasps")
+SUFFIXES = {"graspnet": (".npy",), "poses": (".npy", ".json"),
+            "ros-poses": (".yaml", ".yml", ".json"), "moveit-grasps": (".yaml", ".yml", ".json")}
 
 
 def to_graspnet(grasps, gripper, *, object_id=-1) -> np.ndarray:
@@ -60,17 +72,89 @@ def _save_npy(path: Path, array: np.ndarray) -> None:
     write_atomic(path, buf.getvalue())
 
 
-def write_export(path: str | Path, fmt: str, grasps, gripper, *, object_id=-1) -> None:
-    """Write ``grasps`` as ``fmt`` ("graspnet": .npy; "poses": .npy or .json) to ``path``."""
+def _header(frame: str) -> dict:
+    """std_msgs/Header (ROS 2: no seq); the stamp left 0 (the plan has no clock)."""
+    return {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": frame}
+
+
+def _pose_msg(T: np.ndarray, q: np.ndarray, frame: str) -> dict:
+    """geometry_msgs/PoseStamped's fields for the 4x4 T with quaternion q (x, y, z, w)."""
+    return {"header": _header(frame),
+            "pose": {"position": dict(zip("xyz", (float(v) for v in T[:3, 3]))),
+                     "orientation": dict(zip("xyzw", (float(v) for v in q)))}}
+
+
+def _translation(direction: np.ndarray, distance: float, frame: str) -> dict:
+    """moveit_msgs/GripperTranslation's fields."""
+    return {"direction": {"header": _header(frame),
+                          "vector": dict(zip("xyz", (float(v) for v in direction)))},
+            "desired_distance": float(distance), "min_distance": float(distance)}
+
+
+def ros_messages(fmt: str, grasps, params, frame: str) -> list[dict]:
+    """The grasps as ``ros-poses`` or ``moveit-grasps`` (see the module docstring)."""
+    from .robot import robot_poses
+
+    robot = robot_poses(grasps.poses, params)
+    flange = "pose_flange" in robot
+    poses = robot["pose_flange"] if flange else grasps.poses
+    quats = robot["quaternion_xyzw_flange"] if flange else robot.get("quaternion_xyzw")
+    out = []
+    for k in range(len(grasps)):
+        msg = _pose_msg(poses[k], quats[k], frame)
+        if fmt == "ros-poses":
+            out.append(msg)
+            continue
+        z = grasps.poses[k][:3, 2]
+        cp = params.collision
+        out.append({"id": f"grasp_{k + 1}",
+                    "pre_grasp_posture": {"header": _header(frame), "joint_names": [], "points": []},
+                    "grasp_posture": {"header": _header(frame), "joint_names": [], "points": []},
+                    "grasp_pose": msg,
+                    "grasp_quality": float(grasps.scores[k]) / 100.0,
+                    "pre_grasp_approach": _translation(z, cp.approach_distance, frame),
+                    "post_grasp_retreat": _translation(-z, cp.retreat_distance, frame),
+                    "post_place_retreat": _translation(-z, cp.retreat_distance, frame),
+                    "max_contact_force": 0.0, "allowed_touch_objects": []})
+    return out
+
+
+def _text(path: Path, data) -> bytes:
+    if path.suffix.lower() in (".yaml", ".yml"):
+        import yaml
+
+        return yaml.safe_dump(data, sort_keys=False).encode()
+    return (json.dumps(data, indent=1) + "\n").encode()
+
+
+def check_export_path(path: str | Path, fmt: str) -> None:
+    """The format exists and the file's ending fits it (InvalidParameter otherwise)."""
+    if fmt not in FORMATS:
+        raise InvalidParameter(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    if Path(path).suffix.lower() not in SUFFIXES[fmt]:
+        raise InvalidParameter(f"--format {fmt} writes a {' or '.join(SUFFIXES[fmt])} file, "
+                               f"got {Path(path).name}")
+
+
+def write_export(path: str | Path, fmt: str, grasps, gripper, *, object_id=-1, params=None,
+                 frame: str = "world") -> None:
+    """Write ``grasps`` as ``fmt`` (FORMATS; the file ending per SUFFIXES) to ``path``; ``params``
+    (PlanParams, for the ROS/MoveIt shapes: distances and the flange) and ``frame`` (the name
+    in their headers and the poses JSON)."""
     path = Path(path)
+    check_export_path(path, fmt)
     if fmt == "graspnet":
-        if path.suffix.lower() != ".npy":
-            raise InvalidParameter(f"--format graspnet writes a .npy file, got {path.name}")
         _save_npy(path, to_graspnet(grasps, gripper, object_id=object_id))
     elif fmt == "poses":
         if path.suffix.lower() == ".npy":
             _save_npy(path, grasps.poses)
         else:
-            write_atomic(path, (json.dumps(grasps.poses.tolist(), indent=1) + "\n").encode())
+            objects = np.broadcast_to(np.asarray(object_id), (len(grasps),))
+            write_atomic(path, _text(path, {
+                "schema": "pairgrasp.poses/1", "frame": frame,
+                "poses": grasps.poses.tolist(), "scores": grasps.scores.tolist(),
+                "widths": grasps.widths.tolist(), "objects": [int(v) for v in objects]}))
     else:
-        raise InvalidParameter(f"--format must be one of {', '.join(FORMATS)}, got {fmt!r}")
+        from ..config import PlanParams
+
+        write_atomic(path, _text(path, ros_messages(fmt, grasps, params or PlanParams(), frame)))
