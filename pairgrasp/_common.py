@@ -57,6 +57,34 @@ def _numba():
     return numba
 
 
+KERNEL_MODULES = ("method/pairs.py", "method/scoring.py", "reach/collision.py")
+
+
+def kernels_cached() -> bool:
+    """Whether numba's on-disk cache holds compiled kernels of every module that has some (its
+    index files, ``__pycache__/<module>.<kernel>-<line>.py<ver>.nbi``, beside the module)."""
+    import sys
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent
+    tag = f"py{sys.version_info.major}{sys.version_info.minor}.nbi"
+    for rel in KERNEL_MODULES:
+        mod = here / rel
+        cache = mod.parent / "__pycache__"
+        if not any(cache.glob(f"{mod.stem}.*{tag}")):
+            return False
+    return True
+
+
+def announce_compile(stream=None) -> None:
+    """Say so, once, when the kernels are about to be compiled (the first run after install)."""
+    import sys
+
+    if not kernels_cached():
+        print("pairgrasp: compiling kernels (first run only, about 10 s)", file=stream or sys.stderr,
+              flush=True)
+
+
 def to_pcd(points, normals=None):
     """An Open3D PointCloud of (N, 3) points (and normals), as float64."""
     o3d = _open3d()

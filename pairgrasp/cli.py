@@ -180,8 +180,10 @@ def run_planner(args, params: PlanParams, *, all_objects: bool = False):
     """Load the input named on the command line and plan on it: (scene, ScenePlan, load ms)."""
     from .scene import plan_scene
 
+    from ._common import announce_compile
     from .perception.scene_input import load_scene
 
+    announce_compile()
     t0 = time.perf_counter()
     scene = load_scene(args.cloud, intrinsics=args.intrinsics, extrinsic=args.extrinsic,
                        viewpoint=getattr(args, "__viewpoint", None),
