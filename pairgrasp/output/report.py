@@ -200,10 +200,12 @@ def _default(o):
 def grasp_table(grasps: GraspSet, *, title: str | None = None, objects=None,
                 scene_scores=None) -> str:
     """A ranked text table: pair, theta (rad), A, d (m), B, score, width (m), the friction the
-    grasp needs, and the approach's tilt (rad) from the principal plane's normal; with
-    ``objects`` (and ``scene_scores``) also each grasp's object (and scene score) in front."""
+    grasp needs, the approach's tilt (rad) from the principal plane's normal, the grasp centre
+    (x, y, z, m) and the approach axis (unit) in the plan's frame; with ``objects`` (and
+    ``scene_scores``) also each grasp's object (and scene score) in front."""
     head = f"{'rank':>4}  {'pair':>11}  {'theta_i':>7} {'theta_j':>7}  {'A':>6}  {'d [m]':>7}  " \
-           f"{'B':>6}  {'score':>6}  {'width [m]':>9}  {'mu req':>6}  {'tilt':>6}"
+           f"{'B':>6}  {'score':>6}  {'width [m]':>9}  {'mu req':>6}  {'tilt':>6}  " \
+           f"{'centre x y z [m]':>26}  {'approach x y z':>20}"
     if objects is not None:
         head = f"{'obj':>3}  " + (f"{'scene':>6}  " if scene_scores is not None else "") + head
     lines = [title] if title else []
@@ -216,7 +218,9 @@ def grasp_table(grasps: GraspSet, *, title: str | None = None, objects=None,
             front + f"{k + 1:>4}  {f'({i}, {j})':>11}  {grasps.thetas[k, 0]:7.4f} {grasps.thetas[k, 1]:7.4f}  "
             f"{grasps.score_angle[k]:6.2f}  {grasps.centroid_distances[k]:7.4f}  "
             f"{grasps.score_centroid[k]:6.2f}  {grasps.scores[k]:6.2f}  {grasps.widths[k]:9.4f}  "
-            f"{grasps.mu_required[k]:6.3f}  {grasps.approach_tilts[k]:6.2f}"
+            f"{grasps.mu_required[k]:6.3f}  {grasps.approach_tilts[k]:6.2f}  "
+            + " ".join(f"{v:8.4f}" for v in grasps.centers[k]) + "  "
+            + " ".join(f"{v:6.3f}" for v in grasps.approach_axes[k])
         )
     return "\n".join(lines)
 
