@@ -64,9 +64,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = sub.add_parser("plan", help="rank grasps on an object or a scene (cloud or depth image)")
-    p.add_argument("cloud", metavar="INPUT",
+    p.add_argument("cloud", metavar="INPUT", nargs="+",
                    help="point cloud (.ply .pcd .xyz .npy N x 3, metres) or depth image "
-                        "(16-bit .png, or .npy H x W float metres) with --intrinsics")
+                        "(16-bit .png, or .npy H x W float metres) with --intrinsics; several "
+                        "(or a quoted glob such as 'frames/*.png'): planned one after another, "
+                        "--json then writes JSON Lines, one document per input")
     p.add_argument("--include-boundary", action="store_true",
                    help="write the boundary points and normals into the JSON")
     p.add_argument("--json", metavar="OUT.json", help="write the plan as JSON (schema pairgrasp.plan/1); "
@@ -213,7 +215,70 @@ def run_planner(args, params: PlanParams, *, all_objects: bool = False):
     return scene, sp, load_ms
 
 
+def _inputs(names: list[str]) -> list[str]:
+    """The inputs named, quoted globs expanded (sorted); a glob that matches nothing is an error."""
+    import glob
+
+    out = []
+    for name in names:
+        if any(ch in name for ch in "*?[") and not Path(name).exists():
+            hits = sorted(glob.glob(name))
+            if not hits:
+                raise InvalidParameter(f"no input matches {name}")
+            out.extend(hits)
+        else:
+            out.append(name)
+    return out
+
+
 def cmd_plan(args) -> int:
+    inputs = _inputs(args.cloud)
+    if len(inputs) == 1:
+        args.cloud = inputs[0]
+        return _plan_one(args)
+    return _plan_many(args, inputs)
+
+
+def _plan_many(args, inputs: list[str]) -> int:
+    """Several inputs, one after another: a line per input on stdout (or the JSON document per
+    line with --json, JSON Lines); an input that fails is recorded and the others go on. Exit 2
+    only when none has a grasp."""
+    from .output.report import json_line, scene_document, write_text_atomic
+
+    for flag in ("plot", "html", "export"):
+        if getattr(args, flag, None):
+            raise InvalidParameter(f"--{flag} takes one input; got {len(inputs)}")
+    params = params_from_args(args)
+    if args.json and args.json != "-":
+        _check_outputs(args)
+    lines, ok = [], 0
+    for name in inputs:
+        args.cloud = name
+        try:
+            scene, sp, _ = run_planner(args, params, all_objects=args.all_objects)
+        except PairgraspError as exc:
+            doc = {"schema": "pairgrasp.plan/1", "source": name, "error": str(exc), "grasps": []}
+            if not args.quiet and args.json != "-":
+                print(f"{name}: error: {exc}")
+        else:
+            doc = scene_document(sp, include_boundary=args.include_boundary, source=name,
+                                 all_objects=args.all_objects)
+            doc["scene"]["camera"] = scene.camera
+            ok += bool(doc["grasps"])
+            if not args.quiet and args.json != "-":
+                print(f"{name}: {len(doc['grasps'])} grasps, best score "
+                      f"{doc['grasps'][0]['score']:.2f}" if doc["grasps"] else f"{name}: no grasp")
+        lines.append(json_line(doc))
+    if args.json == "-":
+        sys.stdout.write("".join(line + "\n" for line in lines))
+    elif args.json:
+        write_text_atomic(args.json, "".join(line + "\n" for line in lines))
+        if not args.quiet:
+            print(f"wrote {args.json} ({len(lines)} lines)")
+    return 0 if ok else EXIT_ERROR
+
+
+def _plan_one(args) -> int:
     from .output.report import grasp_table, json_text, scene_document, write_json
 
     params = params_from_args(args)
@@ -283,7 +348,7 @@ def cmd_plan(args) -> int:
 
 
 # what each output option writes: the file endings it takes
-OUTPUT_SUFFIXES = {"json": (".json",), "plot": (".png", ".pdf", ".svg"), "html": (".html", ".htm"),
+OUTPUT_SUFFIXES = {"json": (".json", ".jsonl"), "plot": (".png", ".pdf", ".svg"), "html": (".html", ".htm"),
                    **EXPORT_SUFFIXES}
 
 

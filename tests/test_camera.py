@@ -247,3 +247,24 @@ def test_json_to_stdout_is_the_document_alone(capsys):
     doc = json.loads(capsys.readouterr().out)
     assert doc["schema"] == "pairgrasp.plan/1" and len(doc["grasps"]) > 0
     assert doc["scene"]["camera"]["extrinsic_format"] == "json-matrix"
+
+
+def test_a_glob_of_three_frames_gives_three_json_lines(tmp_path, capsys):
+    import shutil
+
+    from pairgrasp.cli import main
+
+    for name in ("a", "b", "c"):
+        shutil.copy(FRAME, tmp_path / f"{name}.png")
+    (tmp_path / "broken.png").write_bytes(b"not a png")
+    out = tmp_path / "plans.jsonl"
+    assert main(["plan", str(tmp_path / "[abc].png"), str(tmp_path / "broken.png"),
+                 "--intrinsics", str(FIXTURES / "frame_camera.json"), "--json", str(out)]) == 0
+    docs = [json.loads(line) for line in out.read_text().splitlines()]
+    assert [d["source"] for d in docs] == [str(tmp_path / f"{n}.png") for n in "abc"] + \
+        [str(tmp_path / "broken.png")]
+    assert all(len(d["grasps"]) > 0 for d in docs[:3])
+    assert docs[0]["grasps"] == docs[1]["grasps"]            # same frame, same plan
+    assert "PNG" in docs[3]["error"] and docs[3]["grasps"] == []
+    assert main(["plan", str(tmp_path / "*.npy"), "--json", str(out)]) == 2
+    assert "no input matches" in capsys.readouterr().err

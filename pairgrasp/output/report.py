@@ -170,6 +170,11 @@ def json_text(doc: dict) -> str:
     return json.dumps(doc, indent=2, default=_default) + "\n"
 
 
+def json_line(doc: dict) -> str:
+    """``doc`` as one line of JSON Lines (no newline)."""
+    return json.dumps(doc, default=_default)
+
+
 def write_json(path: str | Path, doc: dict) -> None:
     """Write ``doc`` as JSON, atomically (write_text_atomic)."""
     write_text_atomic(path, json_text(doc))
