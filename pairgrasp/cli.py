@@ -454,11 +454,10 @@ def cmd_demo(args) -> int:
     save_cloud(cloud, revolving_body_cloud(seed=0, noise=0.0002))
     print(f"demo 1/2: the paper's kind of object: a revolving body (20000 surface points, 0.2 mm "
           f"noise, 0.183 m tall), written to {cloud}")
-    print(f"$ pairgrasp plan {cloud} --max-opening {u} --json {out / 'plan_object.json'}")
-    cmd_plan(build_parser().parse_args(["plan", str(cloud), "--max-opening", u, "--json",
-                                        str(out / "plan_object.json"), "--include-boundary"]))
-    print(f"\n$ pairgrasp compare {cloud} --max-opening {u}")
-    cmd_compare(build_parser().parse_args(["compare", str(cloud), "--max-opening", u]))
+    _run_shown(["plan", str(cloud), "--max-opening", u, "--json", str(out / "plan_object.json"),
+                "--include-boundary"])
+    print()
+    _run_shown(["compare", str(cloud), "--max-opening", u])
 
     scene, _ = tabletop_scene([box((0.04, 0.05, 0.10)), revolving_body(0.55),
                                box((0.03, 0.07, 0.06))], seed=7)
@@ -468,11 +467,18 @@ def cmd_demo(args) -> int:
     cam_file.write_text(json.dumps({**KINECT_V1.to_dict(), "T_world_camera": T.tolist()}, indent=2))
     print(f"\ndemo 2/2: a Kinect-like 640x480 depth image of three objects on a table, written to "
           f"{depth_file}, with the intrinsics and the camera pose (T_world_camera) in {cam_file}")
-    print(f"$ pairgrasp plan {depth_file} --intrinsics {cam_file} --extrinsic {cam_file} "
-          f"--max-opening {u} --all-objects --json {out / 'plan_scene.json'}")
-    return cmd_plan(build_parser().parse_args([
-        "plan", str(depth_file), "--intrinsics", str(cam_file), "--extrinsic", str(cam_file),
-        "--max-opening", u, "--all-objects", "--json", str(out / "plan_scene.json")]))
+    return _run_shown(["plan", str(depth_file), "--intrinsics", str(cam_file), "--extrinsic",
+                       str(cam_file), "--max-opening", u, "--all-objects", "--json",
+                       str(out / "plan_scene.json")])
+
+
+def _run_shown(argv: list[str]) -> int:
+    """Print the exact command line, then run it (the demo's steps)."""
+    import shlex
+
+    print("$ pairgrasp " + " ".join(shlex.quote(a) for a in argv))
+    args = build_parser().parse_args(argv)
+    return COMMANDS[args.command](args)
 
 
 def _sim_params(args) -> PlanParams:
