@@ -432,6 +432,11 @@ def cmd_view(args) -> int:
     if out.resolve() == path.resolve():
         raise InvalidParameter(f"view would overwrite its input {path}: give --html OUT.html")
     plan_page(out, doc)
+    for key, what in (("boundary", "no boundary (plan with --include-boundary to draw the "
+                                   "outline and its normals)"),
+                      ("grasps", "no grasps to draw")):
+        if not doc.get(key):
+            print(f"pairgrasp: warning: {path} has {what}", file=sys.stderr)
     print(f"wrote {out}")
     return 0
 

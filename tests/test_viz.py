@@ -51,6 +51,8 @@ def test_compare_figure(result, tmp_path):
 
 
 def test_cli_plot_and_html_and_view(tmp_path, capsys):
+    import json
+
     cloud = tmp_path / "body.ply"
     save_cloud(cloud, revolving_body_cloud(n=6000, seed=1, noise=0.0002))
     png, html, js = tmp_path / "p.png", tmp_path / "p.html", tmp_path / "p.json"
@@ -60,11 +62,17 @@ def test_cli_plot_and_html_and_view(tmp_path, capsys):
     text = html.read_text()
     assert "plotly" in text.lower() and "<script" in text
     assert '<script src="http' not in text and "<script src='http" not in text   # nothing fetched
+    capsys.readouterr()
     assert main(["view", str(js), "--html", str(tmp_path / "v.html")]) == 0
     assert (tmp_path / "v.html").stat().st_size > 1_000_000     # the plotting library is embedded
+    assert "warning" not in capsys.readouterr().err
+    bare = json.loads(js.read_text())
+    del bare["boundary"]
+    (tmp_path / "bare.json").write_text(json.dumps(bare))
+    assert main(["view", str(tmp_path / "bare.json"), "--html", str(tmp_path / "b.html")]) == 0
+    assert "no boundary (plan with --include-boundary" in capsys.readouterr().err
     assert main(["compare", str(cloud), "--plot", str(tmp_path / "c.png")]) == 0
     # strings from the document are escaped: a crafted frame or source cannot run a script
-    import json
 
     doc = json.loads(js.read_text())
     doc["frame"] = "</script><script>alert(1)</script>"
