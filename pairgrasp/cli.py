@@ -328,8 +328,7 @@ def _plan_one(args) -> int:
             plot_scene(args.plot, sp, title=f"{Path(args.cloud).name}: {len(sp.objects)} objects, "
                                             "their best grasps and the order of execution")
         elif args.plot:
-            plot_plane(args.plot, sp.result, title=f"{Path(args.cloud).name}: outline plane, "
-                                                   f"strategy {params.scoring.strategy}")
+            plot_plane(args.plot, sp.result, title=Path(args.cloud).name)
         if args.html:
             doc = scene_document(sp, include_boundary=True, source=str(args.cloud))
             clouds = [o.points for o in sp.objects] if len(sp.objects) > 1 else [sp.result.cloud]

@@ -109,9 +109,13 @@ def plot_plane(path, result, *, k: int | None = None, title: str = "") -> np.nda
         ax.annotate(f"{r + 1}", c.mean(axis=0), color=col, fontsize=9, fontweight="bold",
                     xytext=(3, 3), textcoords="offset points")
     ax.set_aspect("equal")
-    ax.set_xlabel("first principal axis [m]")
-    ax.set_ylabel("second principal axis [m]")
-    ax.set_title(title or f"principal plane, strategy {result.strategy}", fontsize=10)
+    support = result.diagnostics.get("outline_plane") == "support"
+    plane = ("the plane through the centroid parallel to the table (support)" if support else
+             "the principal plane")
+    ax.set_xlabel(f"{'first in-plane' if support else 'first principal'} axis [m]")
+    ax.set_ylabel(f"{'second in-plane' if support else 'second principal'} axis [m]")
+    ax.set_title((f"{title}\n" if title else "") + f"outline in {plane}, strategy "
+                 f"{result.strategy}", fontsize=9)
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2)
     fig.tight_layout()
     fig.canvas.draw()
