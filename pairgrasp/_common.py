@@ -62,16 +62,19 @@ KERNEL_MODULES = ("method/pairs.py", "method/scoring.py", "reach/collision.py")
 
 def kernels_cached() -> bool:
     """Whether numba's on-disk cache holds compiled kernels of every module that has some (its
-    index files, ``__pycache__/<module>.<kernel>-<line>.py<ver>.nbi``, beside the module)."""
+    index files, ``__pycache__/<module>.<kernel>-<line>.py<ver>.nbi`` beside the module, or
+    under NUMBA_CACHE_DIR when that is set)."""
     import sys
     from pathlib import Path
 
     here = Path(__file__).resolve().parent
     tag = f"py{sys.version_info.major}{sys.version_info.minor}.nbi"
+    root = os.environ.get("NUMBA_CACHE_DIR")      # numba's cache moved elsewhere: look there
     for rel in KERNEL_MODULES:
         mod = here / rel
-        cache = mod.parent / "__pycache__"
-        if not any(cache.glob(f"{mod.stem}.*{tag}")):
+        found = Path(root).rglob(f"{mod.stem}.*{tag}") if root else \
+            (mod.parent / "__pycache__").glob(f"{mod.stem}.*{tag}")
+        if not any(found):
             return False
     return True
 

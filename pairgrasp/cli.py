@@ -207,7 +207,7 @@ def run_planner(args, params: PlanParams, *, all_objects: bool = False):
     if scene.frame == "world":
         from .perception.camera import extrinsic_warnings
 
-        for warning in extrinsic_warnings(sp.plane, scene.camera_position):
+        for warning in extrinsic_warnings(sp.plane):
             if getattr(args, "strict", False):
                 raise CameraError(warning)
             sp.warnings.append(warning)
@@ -243,39 +243,47 @@ def _plan_many(args, inputs: list[str]) -> int:
     """Several inputs, one after another: a line per input on stdout (or the JSON document per
     line with --json, JSON Lines); an input that fails is recorded and the others go on. Exit 2
     only when none has a grasp."""
-    from .output.report import json_line, scene_document, write_text_atomic
+    from .output.report import SCHEMA, json_line, write_text_atomic
 
     for flag in ("plot", "html", "export"):
         if getattr(args, flag, None):
             raise InvalidParameter(f"--{flag} takes one input; got {len(inputs)}")
     params = params_from_args(args)
-    if args.json and args.json != "-":
-        _check_outputs(args)
+    _check_outputs(args)
+    say = not args.quiet and args.json != "-"       # stdout may carry the JSON Lines
     lines, ok = [], 0
     for name in inputs:
         args.cloud = name
         try:
             scene, sp, _ = run_planner(args, params, all_objects=args.all_objects)
         except PairgraspError as exc:
-            doc = {"schema": "pairgrasp.plan/1", "source": name, "error": str(exc), "grasps": []}
-            if not args.quiet and args.json != "-":
+            doc = {"schema": SCHEMA, "source": name, "error": str(exc), "grasps": []}
+            if say:
                 print(f"{name}: error: {exc}")
         else:
-            doc = scene_document(sp, include_boundary=args.include_boundary, source=name,
-                                 all_objects=args.all_objects)
-            doc["scene"]["camera"] = scene.camera
+            doc = _document(args, scene, sp)
             ok += bool(doc["grasps"])
-            if not args.quiet and args.json != "-":
+            if say:
                 print(f"{name}: {len(doc['grasps'])} grasps, best score "
                       f"{doc['grasps'][0]['score']:.2f}" if doc["grasps"] else f"{name}: no grasp")
-        lines.append(json_line(doc))
+        lines.append(json_line(doc) + "\n")
     if args.json == "-":
-        sys.stdout.write("".join(line + "\n" for line in lines))
+        sys.stdout.write("".join(lines))
     elif args.json:
-        write_text_atomic(args.json, "".join(line + "\n" for line in lines))
+        write_text_atomic(args.json, "".join(lines))
         if not args.quiet:
             print(f"wrote {args.json} ({len(lines)} lines)")
     return 0 if ok else EXIT_ERROR
+
+
+def _document(args, scene, sp) -> dict:
+    """The plan document of the input args.cloud, with what its camera files were."""
+    from .output.report import scene_document
+
+    doc = scene_document(sp, include_boundary=args.include_boundary, source=str(args.cloud),
+                         all_objects=args.all_objects)
+    doc["scene"]["camera"] = scene.camera
+    return doc
 
 
 def _plan_one(args) -> int:
@@ -311,9 +319,7 @@ def _plan_one(args) -> int:
                               title="the scene's grasps, best first (clutter ranking: "
                                     "docs/schema.md)"))
     if args.json:
-        doc = scene_document(sp, include_boundary=args.include_boundary, source=str(args.cloud),
-                             all_objects=args.all_objects)
-        doc["scene"]["camera"] = scene.camera
+        doc = _document(args, scene, sp)
         if args.json == "-":
             sys.stdout.write(json_text(doc))
         else:

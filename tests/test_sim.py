@@ -197,8 +197,7 @@ def test_conditions_vary_the_cell_and_each_gets_its_row():
 
 def test_the_fingers_move_as_one_and_press_with_the_whole_pad():
     # the hand 8 mm off the box's centre along the closing axis: the first finger to touch
-    # pushes the box until the other one touches, both having moved as far (a linkage), and
-    # each pad presses on the box's side at several points (not one Bullet point a finger)
+    # pushes the box until the other one touches, both having moved as far (a linkage)
     from pairgrasp.sim.hand import Hand
 
     p, _ = pybullet()
@@ -213,8 +212,17 @@ def test_the_fingers_move_as_one_and_press_with_the_whole_pad():
         q = [p.getJointState(hand.body, j, physicsClientId=world.client)[0] for j in (0, 1)]
         assert q[0] == pytest.approx(q[1], abs=5e-4)
         assert hand.opening() == pytest.approx(0.035, abs=0.002)
-        for j in (0, 1):
-            points = p.getContactPoints(hand.body, world.obj, j, -1, physicsClientId=world.client)
-            assert len(points) >= 3
+    finally:
+        p.disconnect(world.client)
+    # a hexagonal prism (a convex mesh) grasped across its flats at its centre holds through the
+    # lift and the shakes (a box finger got one or two of Bullet's contact points: the prism
+    # pivoted about the closing line and fell)
+    world = build_world("hex-prism", np.random.default_rng(0))
+    try:
+        pos, orn = p.getBasePositionAndOrientation(world.obj, physicsClientId=world.client)
+        R = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
+        T = _pose(np.array(pos) + R @ [0.0, 0.0, 0.03], R[:, 1], np.array([0.0, 0.0, -1.0]))
+        outcome, detail = execute(world, PlanParams(), T)
+        assert outcome == "success", detail
     finally:
         p.disconnect(world.client)

@@ -19,7 +19,7 @@ from scipy.spatial import cKDTree
 from ..config import STRATEGIES, PlanParams
 from ..errors import InvalidCloud, InvalidParameter, NoGraspFound
 from ..perception.cloud_io import as_points, check_extent, finite_points
-from ..reach.collision import MIN_PAD_OVERLAP, MIN_TIP_CLEARANCE, Obstacles, PoseSearch
+from ..reach.collision import Obstacles, PoseSearch
 from ..reach.hold import Holding, centre_of_mass
 from .boundary import Outline, extract_outline, min_outline_width
 from .frame import ObjectFrame, principal_frame, support_frame
@@ -32,6 +32,9 @@ from .scoring import PairScores, angle_score, best_pairs, centroid_score, score_
 MIN_POINTS = 10
 MIN_WIDTH_VOXELS = 1.5      # pairs narrower than this many voxels are never returned
 ROBUST_POOL = 12            # the robust strategy weighs at least this many reachable grasps
+# the last pass for an object without any grasp: shallower poses with less of the pads on it
+MIN_PAD_OVERLAP = 0.004     # m, its collision.pad_overlap
+MIN_TIP_CLEARANCE = 0.005   # m, its collision.tip_clearance
 
 
 def min_width(params: PlanParams) -> float:
@@ -364,20 +367,19 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     want = max(k, ROBUST_POOL) if robust else k
     m = want if obstacles is None else min(max(4 * want, 40), max_checks)
     search = hold = None
-    if robust:      # the pads' 3D contact replaces the closing sweep, as a test of every pose
+    if robust or (obstacles is not None and cp.pad_check):
+        # the pads' 3D contact as a test of every pose (robust: instead of the closing sweep;
+        # pad_check: beside it, the ranking staying the strategy's)
         hold = _holding(cloud, point_normals, obstacles, params)
-        if obstacles is not None:
-            accept = hold.pads_ok if reach is None else (lambda T: hold.pads_ok(T) and reach(T))
-            search = _pose_search(obstacles, params.replace(collision={"closing_sweep": False}),
-                                  cloud, accept)
+    if obstacles is not None:
+        accept = reach
+        if hold is not None:
+            pads_ok = hold.pads_ok
+            accept = pads_ok if reach is None else (lambda T: pads_ok(T) and reach(T))
+        search = _pose_search(obstacles, params.replace(collision={"closing_sweep": False})
+                              if robust else params, cloud, accept)
+        if robust:
             hold = dataclasses.replace(hold, search=search)
-    elif obstacles is not None and cp.pad_check:
-        # the pads' first touch in 3D as a test of every pose (the ranking stays the strategy's)
-        hold = _holding(cloud, point_normals, obstacles, params)
-        accept = hold.pads_ok if reach is None else (lambda T: hold.pads_ok(T) and reach(T))
-        search = _pose_search(obstacles, params, cloud, accept)
-    elif obstacles is not None:
-        search = _pose_search(obstacles, params, cloud, reach)
     pad_fail: dict[str, int] = {}
     seen = obstacles.seen if obstacles is not None and cp.unseen_landing < 1.0 else None
     # in a scene of several objects: the others' points, to tell space hidden behind them

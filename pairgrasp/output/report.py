@@ -109,10 +109,9 @@ def scene_document(sp, *, include_boundary: bool = False, source: str | None = N
     ``height``; with all_objects also its own plan (object, candidates, grasps, diagnostics).
     """
     target = sp.objects[sp.target]
-    ref = target.result
-    if target.result is not None:
-        doc = plan_document(target.result, include_boundary=include_boundary, frame=sp.frame,
-                            source=source)
+    ref = target.result             # the plan that fills the top-level keys
+    if ref is not None:
+        doc = plan_document(ref, include_boundary=include_boundary, frame=sp.frame, source=source)
     else:  # all_objects, and the target itself has no grasp: its error is in objects[target]
         ref = next(o.result for o in sp.objects if o.result is not None)
         doc = plan_document(ref, frame=sp.frame, source=source)
@@ -120,8 +119,7 @@ def scene_document(sp, *, include_boundary: bool = False, source: str | None = N
                    candidates={"count": 0, "max_centroid_distance": 0.0})
         doc.pop("boundary", None)
     ranked = sp.how == "best" and sp.ranking is not None
-    params = (target.result if target.result is not None else ref).params
-    records = grasp_records(sp.grasps, params) if (ranked or target.result is not None) else []
+    records = grasp_records(sp.grasps, ref.params) if (ranked or target.result is not None) else []
     for k, rec in enumerate(records):
         rec["object"] = int(sp.grasp_objects[k])
         if ranked:

@@ -64,18 +64,6 @@ KINECT_V1 = Intrinsics(fx=525.0, fy=525.0, cx=319.5, cy=239.5, width=640, height
                        depth_scale=1000.0)
 
 
-def _read_json(path: Path, what: str) -> dict:
-    try:
-        data = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise CameraError(f"{what} file not found: {path}") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CameraError(f"{what} file {path} is not readable JSON: {exc}") from None
-    if not isinstance(data, dict):
-        raise CameraError(f"{what} file {path} must hold a JSON object")
-    return data
-
-
 # the intrinsics file formats read, each told by its keys (load_intrinsics)
 INTRINSICS_FORMATS = {
     "pairgrasp": "pairgrasp's JSON: fx fy cx cy width height depth_scale (units per metre)",
@@ -90,24 +78,32 @@ DEPTH_RANGE = (0.1, 10.0)   # m: a depth camera's median depth outside this is a
 
 
 def _read_mapping(path: Path, what: str) -> dict:
-    """A JSON or YAML file (by its ending: .yaml/.yml YAML) as a dict."""
-    if path.suffix.lower() not in (".yaml", ".yml"):
-        return _read_json(path, what)
+    """A JSON file, or YAML by its ending (.yaml, .yml), holding a mapping, as a dict."""
+    path = Path(path)
+    yaml_file = path.suffix.lower() in (".yaml", ".yml")
+    kind = "YAML" if yaml_file else "JSON"
     try:
         text = path.read_text()
     except FileNotFoundError:
         raise CameraError(f"{what} file not found: {path}") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise CameraError(f"{what} file {path} is not readable: {exc}") from None
-    import yaml
+        raise CameraError(f"{what} file {path} is not readable {kind}: {exc}") from None
+    if yaml_file:
+        import yaml
 
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise CameraError(f"{what} file {path} is not readable YAML: "
-                          f"{str(exc).splitlines()[0]}") from None
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise CameraError(f"{what} file {path} is not readable YAML: "
+                              f"{str(exc).splitlines()[0]}") from None
+    else:
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise CameraError(f"{what} file {path} is not readable JSON: {exc}") from None
     if not isinstance(data, dict):
-        raise CameraError(f"{what} file {path} must hold a YAML mapping")
+        shape = "YAML mapping" if yaml_file else "JSON object"
+        raise CameraError(f"{what} file {path} must hold a {shape}")
     return data
 
 
@@ -267,7 +263,7 @@ def read_extrinsic(path: str | Path) -> tuple[np.ndarray, str]:
             raise CameraError(f"cannot read the extrinsic {path} as four rows of four numbers: "
                               f"{str(exc).splitlines()[0] if str(exc) else exc}") from None
         return check_rigid_transform(T, what=what), "text"
-    data = _read_json(path, "extrinsic")
+    data = _read_mapping(path, "extrinsic")
     if "T_world_camera" in data:
         return check_rigid_transform(data["T_world_camera"], what=what), "json-matrix"
     quats = [k for k in ("quaternion_xyzw", "quaternion_wxyz") if k in data]
@@ -312,21 +308,20 @@ def load_extrinsic(path: str | Path) -> np.ndarray:
 TABLE_TILT_LIMIT = math.radians(15.0)   # a support plane farther from world +z than this: warn
 
 
-def extrinsic_warnings(plane, camera_position) -> list[str]:
-    """What the fitted support plane (segmentation.PlaneFit, world frame) says about the
-    extrinsic: its normal more than TABLE_TILT_LIMIT from world +z, or the camera below it,
-    usually means the transform is inverted (camera-from-world given) or in another frame."""
+def extrinsic_warnings(plane) -> list[str]:
+    """What the fitted support plane (segmentation.PlaneFit, world frame; its unit normal points
+    toward the camera) says about the extrinsic: the normal pointing down (the camera below the
+    table) or more than TABLE_TILT_LIMIT from world +z usually means the transform is inverted
+    (camera-from-world given) or in another frame."""
     if plane is None or not getattr(plane, "support", False):
         return []
-    coef = np.asarray(plane.plane, dtype=float)
-    if not np.isfinite(coef).all():
+    n = np.asarray(plane.plane, dtype=float)[:3]
+    if not np.isfinite(n).all():
         return []
-    n = coef[:3] / np.linalg.norm(coef[:3])
-    height = float(np.dot(n, camera_position) + coef[3] / np.linalg.norm(coef[:3]))
-    if n[2] < 0 and height > 0:
+    if n[2] < 0:
         where = "the camera is below the table in the world frame"
     else:
-        tilt = math.degrees(math.acos(min(1.0, abs(float(n[2])))))
+        tilt = math.degrees(math.acos(min(1.0, float(n[2]))))
         if tilt <= math.degrees(TABLE_TILT_LIMIT):
             return []
         where = (f"the table's normal is {tilt:.0f} degrees from world +z "

@@ -17,8 +17,6 @@ from scipy.spatial import cKDTree
 from .._common import cross, frame_from_axes, numba, voxel_downsample
 from .gripper import box_corners, gripper_boxes
 
-MIN_PAD_OVERLAP = 0.004   # m: cp.pad_overlap of the last pass for an object without a grasp
-MIN_TIP_CLEARANCE = 0.005  # m: cp.tip_clearance of that pass
 TOP_DOWN_CONE = np.radians(20.0)   # approaches this close to the most downward one come first
 
 
