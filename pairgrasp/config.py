@@ -409,6 +409,13 @@ class ScoreParams(_Group):
         default 0.7 rad (40 deg, mu = 0.84) leaves the paper's pairs untouched; pi/2 disables it.
         Scores (and D in eq. 12) are still computed over every candidate of eq. 2.
     friction : drops grasps that need more, mu_required = tan(max(theta_i, theta_j)) > mu.
+    safe_contact_angle : a stated filter beyond the paper, with a safety factor of 2 on friction:
+        pairs that need mu_required <= tan(0.38) = 0.4 (half of rubber pads' 0.8 on household
+        objects) are taken first, in the strategy's order; the others, in the same order, after
+        them (and alone when none of those is reachable). Applies to the collision-checked
+        selection: with --no-collision the paper's plain ranking stays. Contact normals come from a noisy single view, and the cell's
+        friction varies: in the simulated benchmark grasps needing mu > 0.4 held 79% of the time,
+        those needing less 94% (seed 21, 642 grasps).
     """
 
     strategy: str = param("combined", "ranking: combined C = w_A A + w_B B, angle A, centroid B "
@@ -422,6 +429,10 @@ class ScoreParams(_Group):
                                      high=math.pi / 2)
     friction: float | None = param(None, "contact friction coefficient mu: drop grasps needing more",
                                    low=0.0, low_open=True, high=1e6, kind="float", optional=True)
+    safe_contact_angle: float = param(0.38, "pairs with both contact normals within this angle of "
+                                            "the closing line are returned first, the others after "
+                                            "them (pi/2 = off)",
+                                      unit="rad", low=0.0, low_open=True, high=math.pi / 2)
 
     def _check(self):
         if self.weight_angle + self.weight_centroid <= 0:

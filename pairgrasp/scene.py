@@ -14,6 +14,7 @@ viewpoint that orients the approach axes.
 """
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -271,30 +272,38 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
         st.add("target", len(clusters[chosen]), how=how)
     plan_all = chosen is None or all_objects
     obstacles = scene_obstacles(scene, seg, params)
+    full_search = params.collision.max_pairs
     if plan_all and len(clusters) > 1:
         # every object is planned: each gets a shorter search (the scene's list has the others)
         params = params.replace(collision={"max_pairs": params.collision.scene_max_pairs})
-    objects = []
-    for k, idx in enumerate(clusters):
-        pts_k = seg.cloud[idx]
-        if not plan_all and k != chosen:
-            objects.append(_unplanned(pts_k, seg, k, how))
-            continue
+
+    def plan_k(k: int, params: PlanParams) -> ObjectPlan:
+        pts_k = seg.cloud[seg.clusters[k]]
         planned = pts_k
         if seg.support is not None and sp.complete == "support":
             planned = complete_to_support(pts_k, seg.support, step=max(sp.voxel_size, 0.003))
-        objects.append(plan_object(
+        return plan_object(
             pts_k, planned, params, None if obstacles is None else obstacles.for_object(k),
             raise_errors=chosen is not None and not all_objects, models=models,
             viewpoint=scene.camera_position, reach=reach,
             labels=None if seg.labels is None else seg.labels[k],
-            cluster=seg.parents[k] if seg.parents is not None else k))
+            cluster=seg.parents[k] if seg.parents is not None else k)
+
+    objects = [plan_k(k, params) if plan_all or k == chosen
+               else _unplanned(seg.cloud[idx], seg, k, how) for k, idx in enumerate(clusters)]
     st.add("plan", sum(o.size for o in objects if o.planned))
+    if plan_all and params.collision.max_pairs < full_search \
+            and all(o.result is None for o in objects if o.planned):
+        # the shorter searches found nothing: the objects get the full one before the scene has none
+        full = params.replace(collision={"max_pairs": full_search})
+        objects = [plan_k(k, full) if o.planned else o for k, o in enumerate(objects)]
+        st.add("plan-full-search", sum(o.size for o in objects if o.planned))
     if plan_all and all(o.result is None for o in objects):
         raise NoGraspFound("no grasp on any of the {} objects: {}".format(
             len(objects), "; ".join(f"object {k}: {o.error}" for k, o in enumerate(objects))))
+    safe = math.tan(params.scoring.safe_contact_angle) if params.collision.enabled else np.inf
     ranking = rank_scene([o.result for o in objects], [o.points for o in objects], seg.support,
-                         params.gripper, params.collision.pad_overlap)
+                         params.gripper, params.collision.pad_overlap, safe)
     target = chosen if chosen is not None else int(ranking.objects[0]) if len(ranking) else 0
     if chosen is None:       # the target: the object of the scene's best grasp
         st.add("target", len(clusters[target]), how=how)

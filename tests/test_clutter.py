@@ -8,7 +8,7 @@ import pytest
 from pairgrasp.cli import main
 from pairgrasp.clutter import COVERED_WEIGHT, object_layers, rank_scene
 from pairgrasp.config import PlanParams
-from pairgrasp.errors import SegmentationError
+from pairgrasp.errors import NoGraspFound, SegmentationError
 from pairgrasp.perception.camera import KINECT_V1, save_depth_png
 from pairgrasp.perception.scene_input import scene_from_depth
 from pairgrasp.scene import plan_scene, segment
@@ -259,3 +259,27 @@ def test_grasps_on_the_fingertips_come_after_every_other_grasp_of_the_scene():
     plane = np.array([0.0, 0.0, 1.0, 0.0])
     assert list(rank_scene(results, clouds, plane, g, pad_overlap=0.010).objects) == [1, 0]
     assert list(rank_scene(results, clouds, plane, g).objects) == [0, 1]
+
+
+def test_a_scene_gets_the_full_search_before_it_has_no_grasp(three_apart):
+    """Each object of a scene gets a short search (collision.scene_max_pairs pairs); when none of
+    them finds a grasp, every object is searched again with collision.max_pairs before the
+    scene is given up. Here a robot that refuses the first 2,000 poses it is asked about makes
+    every short search fail."""
+    depth, T = three_apart
+    scene = scene_from_depth(depth, KINECT_V1, T)
+    params = PlanParams().replace(collision={"scene_max_pairs": 2})
+    asked = []
+
+    def reach(pose):
+        asked.append(1)
+        return len(asked) > 2000
+
+    sp = plan_scene(scene, params, reach=reach)
+    stages = [r["stage"] for r in sp.stages]
+    assert "plan-full-search" in stages and len(sp.grasps) > 0
+    short = next(r for r in sp.stages if r["stage"] == "plan")
+    assert short["points"] > 0
+    asked.clear()
+    with pytest.raises(NoGraspFound):       # the same robot with no full search to fall back on
+        plan_scene(scene, params.replace(collision={"max_pairs": 2}), reach=reach)

@@ -128,3 +128,34 @@ def test_graspset_slicing(body_result):
     one = g[0]
     assert isinstance(one, pairgrasp.GraspSet) and len(one) == 1
     assert len(g[1:3]) == 2 and np.array_equal(g[1:3].scores, g.scores[1:3])
+
+
+def test_pairs_needing_more_friction_come_after_the_safe_ones():
+    """scoring.safe_contact_angle: with the collision check on, grasps whose contact normals lie
+    within it of the closing line come first; the others fill the list after them, and stand
+    alone when no safe pair is left."""
+    from scipy.spatial import ConvexHull
+
+    from pairgrasp.synthetic.shapes import sample_surface
+
+    v = np.array([[0.03 * np.cos(a), 0.03 * np.sin(a), z] for z in (0.0, 0.05)
+                  for a in np.arange(6) * np.pi / 3])            # a hexagonal prism
+    cloud = sample_surface(v, ConvexHull(v).simplices, 6000, seed=2, noise=0.0002)
+    base = pairgrasp.PlanParams().replace(top_k=12)
+
+    def mu(angle):
+        r = plan(cloud, max_opening=U, params=base.replace(scoring={"safe_contact_angle": angle}),
+                 viewpoint=[0.0, 0.0, 0.5])
+        return r.grasps.mu_required
+
+    def safe_after_unsafe(m, limit):
+        return bool(np.any((m[1:] <= limit) & (np.maximum.accumulate(m)[:-1] > limit)))
+
+    limit = np.tan(0.1)
+    plain, tiered = mu(np.pi / 2), mu(0.1)
+    assert safe_after_unsafe(plain, limit)          # C alone mixes them
+    assert 0 < np.sum(tiered <= limit) < len(tiered) == 12
+    assert not safe_after_unsafe(tiered, limit)
+    # with a threshold no pair meets, the grasps are still there: the tier only orders them
+    strict = mu(1e-6)
+    assert len(strict) == 12 and strict.min() > 1e-6

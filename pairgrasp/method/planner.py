@@ -188,9 +188,28 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     vertex_labels = None if labels is None else labels[outline.index]
     if point_normals is not None and (robust or params.collision.pad_check):
         point_normals = _toward(point_normals, pts, np.asarray(params.viewpoint, dtype=float))
-    grasps = _select(frame, outline, normals, scores, params, params.scoring.strategy,
-                     params.top_k, obstacles, diag, pts, reach, labels=vertex_labels,
-                     max_checks=params.collision.max_pairs, point_normals=point_normals)
+    sc = params.scoring
+    grasps, tried, budget = GraspSet.empty(), set(), params.collision.max_pairs
+    if sc.safe_contact_angle < sc.contact_angle_limit and obstacles is not None:
+        # first the pairs that hold with half the friction (config.ScoreParams)
+        grasps = _select(frame, outline, normals, scores,
+                         params.replace(scoring={"max_contact_angle": sc.safe_contact_angle}),
+                         sc.strategy, params.top_k, obstacles, diag, pts, reach,
+                         labels=vertex_labels, max_checks=budget, point_normals=point_normals,
+                         tried=tried)
+        diag["n_safe_friction_grasps"] = len(grasps)
+    if len(grasps) < params.top_k:
+        # then the others, after them, within what is left of the search (the pairs checked are
+        # not checked again)
+        n_safe = diag.get("n_collision_checked", 0) if tried else 0
+        collided = diag.get("n_rejected_collision", 0) if tried else 0
+        rest = _select(frame, outline, normals, scores, params, sc.strategy,
+                       params.top_k - len(grasps), obstacles, diag, pts, reach,
+                       labels=vertex_labels, max_checks=max(1, budget - n_safe),
+                       point_normals=point_normals, tried=tried)
+        grasps = GraspSet.concatenate([grasps, rest]) if len(grasps) else rest
+        diag["n_collision_checked"] += n_safe
+        diag["n_rejected_collision"] += collided
     cp = params.collision
     extra = tuple(o for o in cp.shallow_fallback if o not in cp.depth_offsets)
     if len(grasps) == 0 and obstacles is not None and extra:
@@ -344,14 +363,15 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
             params: PlanParams, strategy: str, k: int, obstacles: Obstacles | None,
             diag: dict, cloud: np.ndarray, reach=None,
             max_checks: int = MAX_COLLISION_CHECKS, labels: np.ndarray | None = None,
-            point_normals: np.ndarray | None = None) -> GraspSet:
+            point_normals: np.ndarray | None = None, tried: set | None = None) -> GraspSet:
     """The k best pairs under ``strategy`` that the gripper can reach, as a GraspSet with poses.
 
     Pairs are taken in rank order; with obstacles, each one's approach directions are tried in
     the configured order and the first collision-free one is used; pairs with none are skipped.
     Pairs whose pads would land on ground the camera did not see free come after all the others.
     labels : (n,) a segment label per outline vertex, or None: pairs across two segments are
-    skipped (two touching objects).
+    skipped (two touching objects). tried : candidate indices already checked by an earlier
+    call (skipped, not counted); every pair checked here is added to it.
     strategy "robust": pairs are taken in the order of C, and each reachable one is weighed by
     reach/hold.py (its pads' contact in 3D must pass; score = C x robustness x gravity factor)
     among at least ROBUST_POOL of them; ``point_normals`` (N, 3) are the cloud's, facing the camera.
@@ -386,7 +406,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     others = None if seen is None else obstacles.others
     rows: list[_Selected] = []
     unseen: list[_Selected] = []
-    checked = collided = n_checked = two = hidden = 0
+    checked = collided = n_checked = two = hidden = again = 0
     while True:
         best, th_i, th_j, ranking = best_pairs(scores, outline.points, normals, frame.centroid,
                                                order, m, **kwargs)
@@ -394,6 +414,11 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
             if search is not None and n_checked >= max_checks:
                 break
             i, j = scores.pairs[best[r]]
+            if tried is not None:
+                if best[r] in tried:
+                    again += 1      # checked by an earlier call: skipped like a two-segment pair
+                    continue
+                tried.add(int(best[r]))
             if labels is not None and labels[i] != labels[j]:
                 two += 1            # across two segments: skipped without using up the checks
                 continue
@@ -434,10 +459,10 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
             if len(rows) == want:
                 break
         checked = len(best)
-        if len(rows) == want or len(best) < m or checked - two >= max_checks \
+        if len(rows) == want or len(best) < m or checked - two - again >= max_checks \
                 or (search is not None and n_checked >= max_checks):
             break
-        m = min(4 * m, max_checks + two)
+        m = min(4 * m, max_checks + two + again)
     if robust:
         rows = sorted(rows, key=lambda r: -r.score)[:k]
         unseen = sorted(unseen, key=lambda r: -r.score)
