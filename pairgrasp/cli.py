@@ -107,7 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="mug, duck, teddy, revolving-body, box, l-bracket, t-profile, stepped-shaft, "
                          "hex-prism, or random:N (pybullet_data's random_urdfs, N = 0..999)")
     sm.add_argument("--seed", type=int, default=0, help="seeds the object's drop and the camera pose")
-    sm.add_argument("--strategy", choices=STRATEGIES, default="combined")
+    sm.add_argument("--strategy", choices=STRATEGIES, default="hold")
     sm.add_argument("--mode", choices=("hand", "arm"), default="hand",
                     help="hand: a floating gripper of the planner's geometry (fast); arm: the Franka "
                          "Panda arm and hand, moved by inverse kinematics")
@@ -120,8 +120,8 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--objects", default="default",
                     help="named, random (100 random_urdfs), default (both), or NAME,NAME,...")
     bm.add_argument("--trials", type=int, default=100, help="trials per strategy (default 100)")
-    bm.add_argument("--strategies", default="angle,centroid,combined,robust",
-                    help="comma-separated (default angle,centroid,combined,robust)")
+    bm.add_argument("--strategies", default="hold,angle,centroid,combined,robust",
+                    help="comma-separated (default hold,angle,centroid,combined,robust)")
     bm.add_argument("--seed", type=int, default=0)
     bm.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
     bm.add_argument("--mode", choices=("hand", "arm"), default="hand")

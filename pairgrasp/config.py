@@ -27,7 +27,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-STRATEGIES = ("combined", "angle", "centroid", "robust")
+STRATEGIES = ("combined", "angle", "centroid", "robust", "hold")
 HULLS = ("concave", "convex")
 NORMAL_SOURCES = ("auto", "cloud", "outline")
 OUTLINE_PLANES = ("support", "principal")
@@ -315,6 +315,14 @@ class CollisionParams(_Group):
         Off by default: measured (hand mode, combined, nominal cell) 85.8% against 89.4% without
         it on 218 trials of seed 11, 85.1% against 87.4% on 436 trials of seed 21 (no grasp 24
         against 9: it rejects poses on sides the camera saw at a slant).
+    touch_tolerance : the object's points inside the region the open pads close over (their
+        whole inner faces, reach/hold.py first_touch) tell the width at which the pads first
+        touch. When that is more than touch_tolerance wider than the pair's two outline points,
+        or a pad's first touch holds fewer than 3 points, the pads meet the object somewhere
+        else than planned (a bulge above or beside the outline, a rim): such grasps come after
+        the others of the object and of the scene (a ranking tier, not a filter). Measured on
+        the simulated single objects (hand mode, 216 grasps, seed 21): grasps within 5 mm held
+        95%, the others 78%.
     """
 
     enabled: bool = param(True, "check the open gripper and its approach against the scene "
@@ -325,6 +333,9 @@ class CollisionParams(_Group):
     closing_sweep: bool = param(True, "check the region each pad sweeps while closing")
     pad_check: bool = param(False, "the pads' first touch in 3D (reach/hold.py) must lie within "
                                   "the contact angle limit and the pair's widths")
+    touch_tolerance: float = param(1.0, "grasps whose pads first touch the object's points more "
+                                          "than this wider than the pair come after the others "
+                                          "(1 = off)", unit="m", low=0.0, high=1.0)
     sweep_tolerance: float = param(0.004, "closing sweep: how far outside the contact's tangent "
                                           "plane a point may be", unit="m", low=0.0, high=1.0)
     clearance: float = param(0.003, "margin around the gripper's boxes", unit="m", low=0.0, high=1.0)
@@ -403,6 +414,13 @@ class NormalParams(_Group):
 class ScoreParams(_Group):
     """Which score ranks the pairs (eqs. 8, 12, 14).
 
+    strategy : the default "hold" is beyond the paper: the normal angle A decides, except among
+        the pairs within 3 points of the best A (which the estimated normals cannot tell apart),
+        where the centroid distance B does (method/scoring.py best_pairs). Measured (hand mode,
+        nominal cell, 218 trials each, seeds 11 / 21): hold 93.1 / 94.0%, angle 93.1 / 94.0%,
+        combined 91.7 / 89.9%; a 24 cm rod: angle grasps it 9 cm from its centre, hold and
+        combined within 1 mm. ``--strategy combined|angle|centroid`` give the paper's rankings.
+
     max_contact_angle : beyond the paper, a pair is only *returned* when both contact normals
         are within this angle of the closing line: it rejects two points on the same side and
         cuts across a corner, which a parallel gripper holds only with friction mu >= 1. The
@@ -418,9 +436,10 @@ class ScoreParams(_Group):
         those needing less 94% (seed 21, 642 grasps).
     """
 
-    strategy: str = param("combined", "ranking: combined C = w_A A + w_B B, angle A, centroid B "
-                          "(the paper's three), robust: C weighed by the pads' 3D contact, "
-                          "robustness to pose error and gravity (reach/hold.py)",
+    strategy: str = param("hold", "ranking: combined C = w_A A + w_B B, angle A, centroid B "
+                          "(the paper's three); hold (default): A, and B among the pairs within "
+                          "3 points of the best A (method/scoring.py); robust: C weighed by the "
+                          "pads' 3D contact, robustness to pose error and gravity (reach/hold.py)",
                           choices=STRATEGIES)
     weight_angle: float = param(0.75, "w_A in C = w_A A + w_B B", low=0.0, high=1e6)
     weight_centroid: float = param(0.25, "w_B in C = w_A A + w_B B", low=0.0, high=1e6)

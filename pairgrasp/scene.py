@@ -303,7 +303,8 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
             len(objects), "; ".join(f"object {k}: {o.error}" for k, o in enumerate(objects))))
     safe = math.tan(params.scoring.safe_contact_angle) if params.collision.enabled else np.inf
     ranking = rank_scene([o.result for o in objects], [o.points for o in objects], seg.support,
-                         params.gripper, params.collision.pad_overlap, safe)
+                         params.gripper, params.collision.pad_overlap, safe,
+                         params.collision.touch_tolerance)
     target = chosen if chosen is not None else int(ranking.objects[0]) if len(ranking) else 0
     if chosen is None:       # the target: the object of the scene's best grasp
         st.add("target", len(clusters[target]), how=how)

@@ -5,11 +5,11 @@ import pytest
 
 from pairgrasp._common import frame_from_axes
 from pairgrasp.config import GripperParams, PlanParams
-from pairgrasp.method.planner import min_width
+from pairgrasp.method.planner import min_width, plan
 from pairgrasp.reach.hold import neighbours, pad_contact, robustness
 from pairgrasp.scene import plan_scene, scene_from_depth
 from pairgrasp.synthetic.scenes import Scene, camera_on_sphere
-from pairgrasp.synthetic.shapes import box, lathe
+from pairgrasp.synthetic.shapes import box, lathe, sample_surface
 
 G = GripperParams()
 PAD = dict(max_angle=0.7, min_width=0.006, max_width=G.max_width)
@@ -167,3 +167,26 @@ def test_pad_check_keeps_only_poses_whose_pads_first_touch_within_the_contact_an
         passed[on] = [pad_contact(pts, n, g.poses[k], p.gripper, **kw).ok for k in range(len(g))]
     assert all(passed[True])
     assert not all(passed[False])
+
+
+def test_the_default_hold_ranking_takes_a_long_rod_near_its_middle():
+    """Strategy "hold" (the default): A decides except within ANGLE_TOLERANCE of the best A,
+    where B does. On a 24 cm rod every pair across it has about the same A: angle alone takes
+    one anywhere along it, hold one near the middle; and the scores are H."""
+    from pairgrasp.method.scoring import ANGLE_TOLERANCE, HOLD_CENTROID_WEIGHT
+
+    v, f = box((0.24, 0.022, 0.022))
+    rod = sample_surface(v, f, 8000, seed=1, noise=0.0002)
+    params = PlanParams().replace(collision={"enabled": False}, top_k=20)
+    assert PlanParams().scoring.strategy == "hold"
+    hold = plan(rod, params=params, viewpoint=[0.0, 0.0, 0.6]).grasps
+    angle = plan(rod, params=params.replace(scoring={"strategy": "angle"}),
+                 viewpoint=[0.0, 0.0, 0.6]).grasps
+    assert abs(hold.centers[0, 0]) < 0.24 / 8
+    assert abs(angle.centers[0, 0]) > 0.24 / 8           # (so the test tells the two apart)
+    a_best = angle.score_angle[0]
+    assert np.allclose(hold.scores, np.minimum(hold.score_angle, a_best - ANGLE_TOLERANCE)
+                       + HOLD_CENTROID_WEIGHT * hold.score_centroid)
+    assert np.all(np.diff(hold.scores) <= 1e-9)
+    # no pair more than 2 x ANGLE_TOLERANCE below the best A outranks one within the tolerance
+    assert hold.score_angle[0] >= a_best - 2 * ANGLE_TOLERANCE

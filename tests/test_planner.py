@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 U = 0.085
 # the paper's method as published: no collision check (rotation invariance: the obstacles'
 # voxel thinning is axis-aligned; the approach: the paper's, before any tilt)
-PAPER = pairgrasp.PlanParams().replace(collision={"enabled": False})
+PAPER = pairgrasp.PlanParams().replace(collision={"enabled": False}, scoring={"strategy": "combined"})
 
 
 @pytest.fixture(scope="module")

@@ -20,6 +20,9 @@ from .._common import numba
 from .pairs import PairBlocks, _admissible
 
 HALF_PI = np.pi / 2
+ANGLE_TOLERANCE = 3.0        # A points (5.4 degrees of theta_i + theta_j): the "hold" strategy's
+# pairs this close to the best A are ranked by B, which counts at most as much
+HOLD_CENTROID_WEIGHT = ANGLE_TOLERANCE / 100.0
 
 
 # ---------------------------------------------------------------------------- single equations
@@ -181,15 +184,28 @@ def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, cent
     A pair is feasible when its outward normals oppose and theta_max <= max_contact_angle.
     Returns (index into the candidates (k,) int64, exact theta_i (k,), exact theta_j (k,), exact
     ranking score (k,)), best first.
+
+    Strategy "hold" (beyond the paper) ranks by H = min(A, A* - ANGLE_TOLERANCE) +
+    HOLD_CENTROID_WEIGHT B, A* the best feasible pair's A: the normal angle decides, except among
+    the pairs within ANGLE_TOLERANCE points of the best, which the estimated normals cannot tell
+    apart; among those the one nearest the centroid wins (on a long object: near its middle,
+    where gravity turns it least).
     """
-    w_a, w_b = {"angle": (1.0, 0.0), "centroid": (0.0, 1.0)}.get(
-        strategy, (weight_angle, weight_centroid))
+    w_a, w_b = {"angle": (1.0, 0.0), "centroid": (0.0, 1.0),
+                "hold": (1.0, HOLD_CENTROID_WEIGHT)}.get(strategy, (weight_angle, weight_centroid))
     m = len(scores)
     empty = np.empty(0, dtype=np.int64), np.empty(0), np.empty(0), np.empty(0)
     if m == 0 or k <= 0:
         return empty
+    cap = np.inf
+    if strategy == "hold":
+        top = best_pairs(scores, points, normals, centroid, "angle", 1,
+                         max_contact_angle=max_contact_angle)[3]
+        if len(top) == 0:
+            return empty
+        cap = float(top[0]) - ANGLE_TOLERANCE
     inv_d = 1.0 / scores.d_max if scores.d_max > 0 else 0.0
-    args = (scores.theta, scores.theta_max, scores.d, inv_d, w_a, w_b, max_contact_angle)
+    args = (scores.theta, scores.theta_max, scores.d, inv_d, w_a, w_b, max_contact_angle, cap)
     kth = _kth_best(*args, k)
     if not np.isfinite(kth):  # fewer than k feasible pairs: take them all
         kth = -np.finfo(np.float64).max
@@ -198,24 +214,27 @@ def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, cent
     cand = _at_least(*args, kth - margin)
     if len(cand) == 0:
         return empty
-    best = best_pairs_exact(scores, points, normals, cand, w_a, w_b, max_contact_angle, k)
+    best = best_pairs_exact(scores, points, normals, cand, w_a, w_b, max_contact_angle, k, cap)
     if len(best[0]) < k:
         # the exact angles may have pushed pairs at the feasibility limit out: rank every pair
         # that the fast pass found feasible
         everything = _at_least(*args, -np.finfo(np.float64).max)
         if len(everything) > len(cand):
             return best_pairs_exact(scores, points, normals, everything, w_a, w_b,
-                                    max_contact_angle, k)
+                                    max_contact_angle, k, cap)
     return best
 
 
-def best_pairs_exact(scores: PairScores, points, normals, cand, w_a, w_b, max_contact_angle, k):
-    """Exact scores of the candidates ``cand`` and the k best feasible ones (see best_pairs)."""
+def best_pairs_exact(scores: PairScores, points, normals, cand, w_a, w_b, max_contact_angle, k,
+                     angle_cap: float = np.inf):
+    """Exact scores of the candidates ``cand`` and the k best feasible ones (see best_pairs); A
+    counts at most ``angle_cap``."""
     pi_, pj_ = scores.pairs[cand, 0], scores.pairs[cand, 1]
     th_i, th_j = pair_angles(points[pi_], points[pj_], normals[pi_], normals[pj_])
     feasible = (np.maximum(th_i, th_j) <= max_contact_angle) & opposed(
         points[pi_], points[pj_], normals[pi_], normals[pj_])
-    exact = combined_score(angle_score(th_i + th_j), centroid_score(scores.d[cand], scores.d_max),
+    exact = combined_score(np.minimum(angle_score(th_i + th_j), angle_cap),
+                           centroid_score(scores.d[cand], scores.d_max),
                            weight_angle=w_a, weight_centroid=w_b)
     cand, th_i, th_j, exact = cand[feasible], th_i[feasible], th_j[feasible], exact[feasible]
     order = np.lexsort((pj_[feasible], pi_[feasible], -exact))[:k]
@@ -223,14 +242,14 @@ def best_pairs_exact(scores: PairScores, points, normals, cand, w_a, w_b, max_co
 
 
 @numba.njit(cache=True, inline="always")
-def _fast_score(theta, theta_max, d, inv_d, w_a, w_b, max_angle, t):
+def _fast_score(theta, theta_max, d, inv_d, w_a, w_b, max_angle, cap, t):
     if theta_max[t] > max_angle:
         return -np.inf
-    return w_a * (100.0 * (1.0 - theta[t] / np.pi)) + w_b * (100.0 * (1.0 - d[t] * inv_d))
+    return w_a * min(100.0 * (1.0 - theta[t] / np.pi), cap) + w_b * (100.0 * (1.0 - d[t] * inv_d))
 
 
 @numba.njit(cache=True, parallel=True)
-def _kth_best(theta, theta_max, d, inv_d, w_a, w_b, max_angle, k):
+def _kth_best(theta, theta_max, d, inv_d, w_a, w_b, max_angle, cap, k):
     """The k-th largest fast score (-inf when fewer than k pairs are feasible)."""
     n = theta.shape[0]
     chunks = 16
@@ -239,7 +258,7 @@ def _kth_best(theta, theta_max, d, inv_d, w_a, w_b, max_angle, k):
     for c in numba.prange(chunks):
         row = best[c]
         for t in range(c * size, min(n, (c + 1) * size)):
-            v = _fast_score(theta, theta_max, d, inv_d, w_a, w_b, max_angle, t)
+            v = _fast_score(theta, theta_max, d, inv_d, w_a, w_b, max_angle, cap, t)
             if v > row[k - 1]:
                 s = k - 1
                 while s > 0 and row[s - 1] < v:
@@ -251,7 +270,7 @@ def _kth_best(theta, theta_max, d, inv_d, w_a, w_b, max_angle, k):
 
 
 @numba.njit(cache=True, parallel=True)
-def _at_least(theta, theta_max, d, inv_d, w_a, w_b, max_angle, threshold):
+def _at_least(theta, theta_max, d, inv_d, w_a, w_b, max_angle, cap, threshold):
     """Indices of the feasible pairs whose fast score is >= threshold, in order."""
     n = theta.shape[0]
     chunks = 16
@@ -260,7 +279,7 @@ def _at_least(theta, theta_max, d, inv_d, w_a, w_b, max_angle, threshold):
     for c in numba.prange(chunks):
         m = 0
         for t in range(c * size, min(n, (c + 1) * size)):
-            if _fast_score(theta, theta_max, d, inv_d, w_a, w_b, max_angle, t) >= threshold:
+            if _fast_score(theta, theta_max, d, inv_d, w_a, w_b, max_angle, cap, t) >= threshold:
                 m += 1
         counts[c + 1] = m
     offsets = np.cumsum(counts)
@@ -268,7 +287,7 @@ def _at_least(theta, theta_max, d, inv_d, w_a, w_b, max_angle, threshold):
     for c in numba.prange(chunks):
         m = offsets[c]
         for t in range(c * size, min(n, (c + 1) * size)):
-            if _fast_score(theta, theta_max, d, inv_d, w_a, w_b, max_angle, t) >= threshold:
+            if _fast_score(theta, theta_max, d, inv_d, w_a, w_b, max_angle, cap, t) >= threshold:
                 out[m] = t
                 m += 1
     return out
