@@ -89,7 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "for a scene of several, the objects from above, each one's best grasp "
                         "and the order of execution")
     p.add_argument("--html", metavar="OUT.html",
-                   help="an interactive 3D page (works offline) of the scene, object and grasps")
+                   help="an interactive 3D page of the scene, object and grasps (works "
+                        "offline: plotly.min.js is written beside it)")
     _add_planning_options(p)
 
     c = sub.add_parser("compare", help="the paper's Table 2: top 5 pairs of each strategy")
@@ -339,7 +340,7 @@ def _plan_one(args) -> int:
             doc = scene_document(sp, include_boundary=True, source=str(args.cloud))
             clouds = [o.points for o in sp.objects] if len(sp.objects) > 1 else [sp.result.cloud]
             plan_page(args.html, doc, clouds=clouds, scene=scene.points, gripper=params.gripper,
-                      k=params.top_k)
+                      k=params.top_k, camera=(scene.intrinsics, scene.T_camera))
         if not args.quiet:
             print("wrote " + " and ".join(x for x in (args.plot, args.html) if x))
     if args.export:

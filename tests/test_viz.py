@@ -1,4 +1,5 @@
 """Pictures: the plane figure, the comparison figure, the interactive 3D page in a real browser."""
+import json
 import os
 import shutil
 
@@ -64,7 +65,11 @@ def test_cli_plot_and_html_and_view(tmp_path, capsys):
     assert '<script src="http' not in text and "<script src='http" not in text   # nothing fetched
     capsys.readouterr()
     assert main(["view", str(js), "--html", str(tmp_path / "v.html")]) == 0
-    assert (tmp_path / "v.html").stat().st_size > 1_000_000     # the plotting library is embedded
+    # the plotting library beside the pages (works offline), once for the folder
+    from pairgrasp.output.page import PLOTLY_JS
+
+    assert (tmp_path / PLOTLY_JS).stat().st_size > 1_000_000
+    assert f'<script src="{PLOTLY_JS}">' in (tmp_path / "v.html").read_text()
     assert "warning" not in capsys.readouterr().err
     bare = json.loads(js.read_text())
     del bare["boundary"]
@@ -115,3 +120,24 @@ def test_html_page_renders_in_a_headless_browser(tmp_path):
     img = imread(shot)[:, :, :3]
     colours = np.unique((img * 255).astype(np.uint8).reshape(-1, 3), axis=0)
     assert len(colours) > 200                 # a rendered plot, not a blank page
+
+
+def test_the_page_of_a_depth_frame_is_small_and_shows_the_camera(tmp_path):
+    """A 640 x 480 frame's 3D page stays under 2 MB (points thinned; the library beside it) and
+    draws the camera's view pyramid; each grasp's hover names its centre."""
+    from pairgrasp.perception.camera import KINECT_V1, save_depth_png
+    from pairgrasp.synthetic.scenes import camera_on_sphere, tabletop_scene
+    from pairgrasp.synthetic.shapes import box
+
+    scene, _ = tabletop_scene([box((0.04, 0.05, 0.10)), box((0.03, 0.07, 0.06))], seed=3)
+    T = camera_on_sphere([0.0, 0.0, 0.05], 0.6, np.radians(55.0), 0.4)
+    depth = scene.render(T, KINECT_V1, seed=3)
+    assert depth.shape == (480, 640)
+    save_depth_png(tmp_path / "d.png", depth, KINECT_V1)
+    (tmp_path / "cam.json").write_text(json.dumps({**KINECT_V1.to_dict(), "T_world_camera": T.tolist()}))
+    page = tmp_path / "p.html"
+    assert main(["plan", str(tmp_path / "d.png"), "--intrinsics", str(tmp_path / "cam.json"),
+                 "--extrinsic", str(tmp_path / "cam.json"), "--html", str(page), "--quiet"]) == 0
+    text = page.read_text()
+    assert page.stat().st_size < 2_000_000
+    assert "camera (view pyramid)" in text and "centre (" in text

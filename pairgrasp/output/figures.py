@@ -62,6 +62,13 @@ def draw_camera_view(path, depth: np.ndarray, rgb: np.ndarray | None, T_world_ca
         ax.set_ylim(img.shape[0], 0)
         ax.set_title(name, fontsize=9)
         ax.axis("off")
+    n = min(max_grasps, len(grasps))
+    if n:
+        axes[0].plot([], [], "-o", color="#ff3030", lw=2.0, ms=5,
+                     label="grasp #1: the open gripper's boxes, its contacts")
+        if n > 1:
+            axes[0].plot([], [], "-o", color="#ffd000", lw=0.8, ms=3, label=f"grasps #2-#{n}")
+        axes[0].legend(fontsize=7, loc="lower left", framealpha=0.85)
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
@@ -84,11 +91,11 @@ def plot_plane(path, result, *, k: int | None = None, title: str = "") -> np.nda
     plt = _plt()
     frame, outline, grasps = result.frame, result.boundary, result.grasps
     k = len(grasps) if k is None else min(k, len(grasps))
-    fig, ax = plt.subplots(figsize=(6.4, 7.2), dpi=110)
+    fig, ax = plt.subplots(figsize=(7.0, 5.6), dpi=110)
     if result.cloud is not None:
         uv = project_to_plane(result.cloud, frame)
         step = max(1, len(uv) // 20000)
-        ax.scatter(uv[::step, 0], uv[::step, 1], s=1, c="#b0b0b0", lw=0, label="cloud (projected)")
+        ax.scatter(uv[::step, 0], uv[::step, 1], s=2, c="#8a8a8a", lw=0, label="cloud (projected)")
     ring = np.vstack([outline.plane_coords, outline.plane_coords[:1]])
     ax.plot(ring[:, 0], ring[:, 1], "-", color=BOUNDARY_COLOR, lw=1.6, zorder=5,
             label=f"{outline.hull} hull ({len(outline)} vertices)")
@@ -100,14 +107,22 @@ def plot_plane(path, result, *, k: int | None = None, title: str = "") -> np.nda
         ax.plot([p0[0], p1[0]], [p0[1], p1[1]], "-", color="#17becf", lw=0.7)
     ax.plot([], [], "-", color="#17becf", lw=0.7, label="normals (in-plane part)")
     ax.plot(0, 0, "k+", ms=14, mew=2, label="centroid O")
+    placed: list = []
     for r in range(k - 1, -1, -1):
         c = project_to_plane(grasps.contacts[r], frame)
         col = RANK_COLORS[r % len(RANK_COLORS)]
         ax.plot(c[:, 0], c[:, 1], "-o", color=col, lw=2.2 if r == 0 else 1.2, ms=4,
                 label=f"#{r + 1}: score {grasps.scores[r]:.1f} (A {grasps.score_angle[r]:.1f}, "
                       f"B {grasps.score_centroid[r]:.1f})")
-        ax.annotate(f"{r + 1}", c.mean(axis=0), color=col, fontsize=9, fontweight="bold",
-                    xytext=(3, 3), textcoords="offset points")
+        # the rank at the pair's first contact, stacked beside the labels already placed there
+        at = c[0]
+        n_near = sum(1 for q in placed if np.linalg.norm(q - at) < 0.06 * span)
+        placed.append(at)
+        ax.annotate(f"{r + 1}", at, color=col, fontsize=9, fontweight="bold",
+                    xytext=(4 + 9 * n_near, -12), textcoords="offset points", zorder=7)
+    if k:
+        _draw_jaws(ax, result, frame)
+    _mark_camera(ax, result, frame, span)
     ax.set_aspect("equal")
     support = result.diagnostics.get("outline_plane") == "support"
     plane = ("the plane through the centroid parallel to the table (support)" if support else
@@ -124,6 +139,47 @@ def plot_plane(path, result, *, k: int | None = None, title: str = "") -> np.nda
     _save(fig, path)
     plt.close(fig)
     return np.stack([xy[:, 0], height - xy[:, 1]], axis=1)
+
+
+def _draw_jaws(ax, result, frame) -> None:
+    """The best grasp's two pads at its contacts, in the plane: each a rectangle
+    ``finger_width`` along the closing line (outside the contact) by ``finger_thickness``
+    across it."""
+    from matplotlib.patches import Polygon
+
+    g, T = result.params.gripper, result.grasps.poses[0]
+    to_plane = frame.axes[:2]
+    x = to_plane @ T[:3, 0]
+    x = x / max(float(np.linalg.norm(x)), LENGTH_TOL)
+    y = np.array([-x[1], x[0]])
+    for side, contact in zip((-1.0, 1.0), result.grasps.contacts[0]):
+        p = to_plane @ (contact - frame.centroid)
+        inner, outer = p, p + side * g.finger_width * x
+        half = 0.5 * g.finger_thickness * y
+        corners = np.array([inner - half, outer - half, outer + half, inner + half])
+        ax.add_patch(Polygon(corners, closed=True, fc="#2ca02c", ec="k", alpha=0.45, lw=0.8,
+                             zorder=6, label="the jaws of #1 at its contacts"
+                             if side < 0 else None))
+
+
+def _mark_camera(ax, result, frame, span: float) -> None:
+    """An arrow from the centroid toward the camera (its in-plane part), and whether the camera
+    is on the viewer's side of the figure."""
+    v = np.asarray(result.params.viewpoint, dtype=float) - frame.centroid
+    dist = float(np.linalg.norm(v))
+    if dist < LENGTH_TOL:
+        return
+    u = frame.axes[:2] @ v / dist
+    front = float(frame.axes[2] @ v) > 0
+    side = "in front of the page" if front else "behind the page"
+    label = f"toward the camera ({dist:.2f} m away, {side})"
+    if np.linalg.norm(u) > 0.05:
+        d = 0.35 * span * u / max(np.linalg.norm(u), LENGTH_TOL)
+        ax.annotate("", xy=(d[0], d[1]), xytext=(0.0, 0.0), zorder=8,
+                    arrowprops=dict(arrowstyle="->", color="#444444", lw=1.4))
+        ax.plot([], [], "-", color="#444444", lw=1.4, label=label + ", in-plane part")
+    else:
+        ax.plot([], [], "o", mfc="none", color="#444444", label=label + ", along the normal")
 
 
 OBJECT_COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf",

@@ -92,11 +92,32 @@ def _text(value) -> str:
     return _html.escape(str(value), quote=True)
 
 
+MAX_SCENE_POINTS = 15_000    # scene points drawn (every n-th): a 640x480 frame's page < 2 MB
+MAX_OBJECT_POINTS = 10_000   # per object
+PLOTLY_JS = "plotly.min.js"  # written beside the page once, shared by every page of the folder
+
+
+def _frustum(intrinsics, T: np.ndarray, depth: float) -> np.ndarray:
+    """The camera's view pyramid as a polyline (with NaN breaks), scene frame: the optical
+    centre to the image's four corners back-projected to ``depth`` metres."""
+    w, h = intrinsics.width, intrinsics.height
+    corners = np.array([[(u - intrinsics.cx) / intrinsics.fx, (v - intrinsics.cy) / intrinsics.fy, 1.0]
+                        for u, v in ((0, 0), (w, 0), (w, h), (0, h))]) * depth
+    world = corners @ T[:3, :3].T + T[:3, 3]
+    o, gap = T[:3, 3], np.full(3, np.nan)
+    lines = [world[[0, 1, 2, 3, 0]], gap[None]]
+    for c in world:
+        lines += [np.stack([o, c]), gap[None]]
+    return np.concatenate(lines)
+
+
 def plan_page(path, doc: dict, *, cloud: np.ndarray | None = None, scene: np.ndarray | None = None,
-              gripper=None, k: int = 5, clouds: list | None = None) -> None:
-    """A self-contained interactive 3D page (plotly, its JavaScript embedded: works offline) of a
-    ``pairgrasp.plan/1`` document: the scene and object points, the boundary, the top-k grasps as
-    gripper outlines with their scores on hover, and the scores table below."""
+              gripper=None, k: int = 5, clouds: list | None = None, camera=None) -> None:
+    """An interactive 3D page (plotly; works offline: its JavaScript is written once beside the
+    page as PLOTLY_JS) of a ``pairgrasp.plan/1`` document: the scene and object points (thinned
+    to MAX_SCENE_POINTS and MAX_OBJECT_POINTS), the boundary, the camera's view pyramid
+    (``camera``: (Intrinsics, T (4, 4) camera in the scene frame), when known), the top-k grasps
+    as gripper outlines with their centre and scores on hover, and the scores table below."""
     try:
         import plotly.graph_objects as go
     except ImportError:  # pragma: no cover
@@ -111,20 +132,28 @@ def plan_page(path, doc: dict, *, cloud: np.ndarray | None = None, scene: np.nda
         gripper = GripperParams(**fields)
     fig = go.Figure()
 
-    def pts_trace(p, name, color, size):
-        step = max(1, len(p) // 30000)
-        p = p[::step]
+    def pts_trace(p, name, color, size, most):
+        p = np.asarray(p, dtype=float)
+        p = np.round(p[np.isfinite(p).all(axis=1)][::max(1, -(-len(p) // most))], 4)  # 0.1 mm
         fig.add_trace(go.Scatter3d(x=p[:, 0], y=p[:, 1], z=p[:, 2], mode="markers", name=name,
                                    marker=dict(size=size, color=color), hoverinfo="skip"))
 
     if scene is not None and len(scene):
-        pts_trace(scene, "scene", "#bbbbbb", 1)
+        pts_trace(scene, "scene", "#bbbbbb", 1, MAX_SCENE_POINTS)
     if cloud is not None and len(cloud):
-        pts_trace(cloud, "object", "#4477aa", 2)
+        pts_trace(cloud, "object", "#4477aa", 2, MAX_OBJECT_POINTS)
     for j, c in enumerate(clouds or []):
         if len(c):
-            pts_trace(np.asarray(c), f"object {j}" if len(clouds) > 1 else "object",
-                      OBJECT_COLORS[j % len(OBJECT_COLORS)] if len(clouds) > 1 else "#4477aa", 2)
+            pts_trace(c, f"object {j}" if len(clouds) > 1 else "object",
+                      OBJECT_COLORS[j % len(OBJECT_COLORS)] if len(clouds) > 1 else "#4477aa", 2,
+                      MAX_OBJECT_POINTS)
+    if camera is not None and camera[0] is not None and scene is not None and len(scene):
+        intr, T_cam = camera
+        reach = float(np.nanmedian(np.linalg.norm(np.asarray(scene) - T_cam[:3, 3], axis=1)))
+        f = _frustum(intr, np.asarray(T_cam, dtype=float), 0.5 * reach)
+        fig.add_trace(go.Scatter3d(x=f[:, 0], y=f[:, 1], z=f[:, 2], mode="lines",
+                                   name="camera (view pyramid)", line=dict(color="#333333", width=2),
+                                   hoverinfo="skip"))
     if "boundary" in doc:
         b = np.asarray(doc["boundary"]["points"])
         b = np.vstack([b, b[:1]])
@@ -143,7 +172,9 @@ def plan_page(path, doc: dict, *, cloud: np.ndarray | None = None, scene: np.nda
     for g in rows[::-1]:
         T = np.asarray(g["pose"])
         lines = _gripper_lines(T, gripper, min(gripper.max_opening, g["width"] + 0.01))
-        hover = (f"rank {g['rank']}, object {g.get('object', 0)}<br>score {g['score']:.2f}<br>A {g['score_angle']:.2f}"
+        centre = ", ".join(f"{v:.3f}" for v in T[:3, 3])
+        hover = (f"rank {g['rank']}, object {g.get('object', 0)}<br>centre ({centre}) m"
+                 f"<br>score {g['score']:.2f}<br>A {g['score_angle']:.2f}"
                  f"<br>B {g['score_centroid']:.2f}<br>width {g['width']:.4f} m"
                  f"<br>mu required {g.get('mu_required') or float('nan'):.3f}")
         col = RANK_COLORS[(g["rank"] - 1) % len(RANK_COLORS)]
@@ -165,9 +196,11 @@ def plan_page(path, doc: dict, *, cloud: np.ndarray | None = None, scene: np.nda
         f"<td>{g['score_angle']:.2f}</td><td>{g['score_centroid']:.2f}</td><td>{g['score']:.2f}</td>"
         f"<td>{g['width']:.4f}</td><td>{g.get('mu_required') or float('nan'):.3f}</td>"
         f"<td>{g.get('approach_tilt') or 0.0:.2f}</td></tr>" for g in rows)
-    body = fig.to_html(full_html=False, include_plotlyjs=True)
+    body = fig.to_html(full_html=False, include_plotlyjs=False)
+    _write_plotly_js(Path(path).parent)
     html = f"""<!DOCTYPE html>
 <html><head><meta charset="utf-8"><title>pairgrasp plan</title>
+<script src="{PLOTLY_JS}"></script>
 <style>body{{font-family:sans-serif;margin:12px}} table{{border-collapse:collapse}}
 td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}</style></head>
 <body>{body}
@@ -177,3 +210,14 @@ td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}</style></head>
 </body></html>
 """
     write_text_atomic(path, html)
+
+
+def _write_plotly_js(folder: Path) -> None:
+    """plotly's JavaScript as PLOTLY_JS in ``folder``, unless the same one is there already."""
+    from plotly.offline import get_plotlyjs
+
+    js = get_plotlyjs()
+    target = folder / PLOTLY_JS
+    if target.is_file() and target.stat().st_size == len(js.encode("utf-8")):
+        return
+    write_text_atomic(target, js)

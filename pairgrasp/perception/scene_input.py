@@ -31,6 +31,8 @@ class SceneInput:
         its camera's frame): then what it shows to be free space is known (visibility.py).
     camera : what the camera files were (``intrinsics_format``, ``depth_scale`` units per metre,
         ``extrinsic_format``), as load_scene read them; None otherwise.
+    intrinsics, T_camera : a depth image's camera (its Intrinsics, and the (4, 4) pose of the
+        camera in the scene frame); None for a cloud.
     """
 
     points: np.ndarray
@@ -41,6 +43,8 @@ class SceneInput:
     n_input: int | None = None
     single_view: bool = False
     camera: dict | None = None
+    intrinsics: object = None
+    T_camera: np.ndarray | None = None
 
 
 def scene_from_depth(depth: np.ndarray, intrinsics: Intrinsics,
@@ -48,7 +52,9 @@ def scene_from_depth(depth: np.ndarray, intrinsics: Intrinsics,
     """Back-project a depth image (H, W, metres, NaN = no reading) into the scene frame."""
     check_depth(depth, intrinsics)
     pts = depth_to_valid_points(depth, intrinsics)
-    return _placed(pts, T_world_camera, "camera", is_depth_image=True, n_input=depth.size)
+    scene = _placed(pts, T_world_camera, "camera", is_depth_image=True, n_input=depth.size)
+    T = np.eye(4) if T_world_camera is None else np.asarray(T_world_camera, dtype=float)
+    return replace(scene, intrinsics=intrinsics, T_camera=T.copy())
 
 
 def scene_from_cloud(points, *, T_world_camera: np.ndarray | None = None,

@@ -52,7 +52,9 @@ class Trial:
         return self.outcome == "success"
 
     def to_dict(self) -> dict:
-        return asdict(self)
+        """The record; ``grasp_rank`` is 0-based (an index into the plan's grasps), ``rank`` the
+        same 1-based, as in the benchmark's summary and the plan JSON."""
+        return {**asdict(self), "rank": self.grasp_rank + 1}
 
 
 def physics_summary(mass: float, cell: Cell = NOMINAL, mode: str = "hand") -> dict:
