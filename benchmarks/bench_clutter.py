@@ -2,8 +2,8 @@
 each other (the clutter benchmark's "pile" rounds, first view), planned in one process after a
 warm-up, median and 90th percentile over the frames, stage by stage. Compares, in the same run,
 the default with touching objects not split (scene.split_touching = false) and with the full
-per-object search (collision.scene_max_pairs = 400) and without the safe-friction tier
-(scoring.safe_contact_angle = pi/2).
+per-object search (collision.scene_max_pairs = 400), without the safe-friction tier
+(scoring.safe_contact_angle = pi/2) and with the paper's combined ranking instead of hold.
 
 Run:  python benchmarks/bench_clutter.py [--frames 12]
 """
@@ -46,7 +46,8 @@ def main() -> None:
     variants = [("default", {}),
                 ("touching objects not split", {"scene": {"split_touching": False}}),
                 ("full search per object", {"collision": {"scene_max_pairs": 400}}),
-                ("no safe-friction tier", {"scoring": {"safe_contact_angle": np.pi / 2}})]
+                ("no safe-friction tier", {"scoring": {"safe_contact_angle": np.pi / 2}}),
+                ("the paper's combined ranking", {"scoring": {"strategy": "combined"}})]
     plan_scene(scene_from_depth(data[0][0], KINECT_V1, data[0][1]))       # warm-up
     stages = ["valid", "plane", "voxel", "denoise", "cluster", "split", "plan", "target"]
     for label, change in variants:

@@ -28,7 +28,8 @@ from .grasps import GraspSet
 from .normals import boundary_normals, cloud_normals
 from .pairs import pair_blocks
 from .pose import approach_direction, grasp_poses
-from .scoring import PairScores, angle_score, best_pairs, centroid_score, score_candidates
+from .scoring import (PairScores, angle_score, best_angle, best_pairs, centroid_score,
+                      score_candidates)
 
 MIN_POINTS = 10
 MIN_WIDTH_VOXELS = 1.5      # pairs narrower than this many voxels are never returned
@@ -405,6 +406,8 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                               if robust else params, cloud, accept)
         if robust:
             hold = dataclasses.replace(hold, search=search)
+    if order == "hold":         # A*, the same for every round below
+        kwargs["a_best"] = best_angle(scores, outline.points, normals, sc.contact_angle_limit)
     pad_fail: dict[str, int] = {}
     seen = obstacles.seen if obstacles is not None and cp.unseen_landing < 1.0 else None
     # in a scene of several objects: the others' points, to tell space hidden behind them

@@ -178,7 +178,7 @@ def _score_one(p, nrm, o, i, j, k, theta_out, theta_max_out, d_out):
 
 def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, centroid: np.ndarray,
                strategy: str, k: int, *, weight_angle: float = 0.75, weight_centroid: float = 0.25,
-               max_contact_angle: float = np.pi / 2):
+               max_contact_angle: float = np.pi / 2, a_best: float | None = None):
     """The k best feasible pairs under ``strategy``, exactly ranked.
 
     A pair is feasible when its outward normals oppose and theta_max <= max_contact_angle.
@@ -189,7 +189,7 @@ def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, cent
     HOLD_CENTROID_WEIGHT B, A* the best feasible pair's A: the normal angle decides, except among
     the pairs within ANGLE_TOLERANCE points of the best, which the estimated normals cannot tell
     apart; among those the one nearest the centroid wins (on a long object: near its middle,
-    where gravity turns it least).
+    where gravity turns it least). ``a_best``: A*, when the caller has it (:func:`best_angle`).
     """
     w_a, w_b = {"angle": (1.0, 0.0), "centroid": (0.0, 1.0),
                 "hold": (1.0, HOLD_CENTROID_WEIGHT)}.get(strategy, (weight_angle, weight_centroid))
@@ -199,11 +199,11 @@ def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, cent
         return empty
     cap = np.inf
     if strategy == "hold":
-        top = best_pairs(scores, points, normals, centroid, "angle", 1,
-                         max_contact_angle=max_contact_angle)[3]
-        if len(top) == 0:
+        if a_best is None:
+            a_best = best_angle(scores, points, normals, max_contact_angle)
+        if not np.isfinite(a_best):
             return empty
-        cap = float(top[0]) - ANGLE_TOLERANCE
+        cap = a_best - ANGLE_TOLERANCE
     inv_d = 1.0 / scores.d_max if scores.d_max > 0 else 0.0
     args = (scores.theta, scores.theta_max, scores.d, inv_d, w_a, w_b, max_contact_angle, cap)
     kth = _kth_best(*args, k)
@@ -223,6 +223,13 @@ def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, cent
             return best_pairs_exact(scores, points, normals, everything, w_a, w_b,
                                     max_contact_angle, k, cap)
     return best
+
+
+def best_angle(scores: PairScores, points, normals, max_contact_angle: float) -> float:
+    """A* (eq. 8): the best A of the feasible pairs (-inf when none is)."""
+    top = best_pairs(scores, points, normals, None, "angle", 1,
+                     max_contact_angle=max_contact_angle)[3]
+    return float(top[0]) if len(top) else -np.inf
 
 
 def best_pairs_exact(scores: PairScores, points, normals, cand, w_a, w_b, max_contact_angle, k,
