@@ -318,11 +318,12 @@ class CollisionParams(_Group):
     touch_tolerance : the object's points inside the region the open pads close over (their
         whole inner faces, reach/hold.py first_touch) tell the width at which the pads first
         touch. When that is more than touch_tolerance wider than the pair's two outline points,
-        or a pad's first touch holds fewer than 3 points, the pads meet the object somewhere
-        else than planned (a bulge above or beside the outline, a rim): such grasps come after
-        the others of the object and of the scene (a ranking tier, not a filter). Measured on
-        the simulated single objects (hand mode, 216 grasps, seed 21): grasps within 5 mm held
-        95%, the others 78%.
+        the pads meet the object somewhere else than planned (a bulge above or beside the
+        outline, a rim): such grasps come after the others of the object and of the scene (a
+        ranking tier, not a filter). Off (1 m) by default: of the simulated single objects'
+        executed grasps (hand mode, 216, seed 21) those within 5 mm held 95%, the others 78%,
+        but with the tier at 5 mm the grasps chosen instead did no better (seed 21: won 4, lost
+        4; seed 11: 92.2% against 91.7%) for 25 ms more planning.
     """
 
     enabled: bool = param(True, "check the open gripper and its approach against the scene "
