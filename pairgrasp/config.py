@@ -480,6 +480,12 @@ class SceneParams(_Group):
         gripper's largest pair is cut at its concave creases (perception/convexity.py, after
         LCCP) and the parts whose boundary says they are one object, or that together still fit
         the gripper, are merged back; in every object a grasp's two contacts lie on one part.
+    min_part_size : off by default. A 5-object pile's 640x480 frame gives 7 objects for 5 bodies
+        (bench_clutter frames, the simulation's body masks: 85 objects for 60 seen bodies, 28 of
+        them extra pieces of a body, 17 under 100 points); with 100 it gave 80 (23 pieces), but
+        clutter removal did no better (seed 7, 40 rounds: pile 97.5% / 97.0% against 98.0% /
+        97.5%, packed 95.6% / 98.0% against 95.6% / 98.5%) nor faster. Most extra pieces are
+        their own Euclidean clusters (an occluder cuts the object's view) or large.
     complete : "support" extrudes each object's visible points down to the support plane
         before planning; measured worse (67.0% against 80.7%, 109 trials): overhangs extruded
         to the table make false width and false obstacles.
@@ -515,6 +521,10 @@ class SceneParams(_Group):
                           choices=COMPLETIONS)
     split_touching: bool = param(True, "tell touching objects apart: cut clusters wider than the "
                                        "gripper at concave creases; a grasp's contacts on one part")
+    min_part_size: int = param(0, "touching objects: a part cut from a cluster with fewer "
+                                  "points joins its most linked neighbouring part (its own "
+                                  "contacts kept apart; 0 = off)", unit="points", low=0,
+                               high=10**9)
     patch_size: float = param(0.012, "touching objects: the convexity test's patch size", unit="m",
                               low=0.001, high=1.0)
     concavity_tolerance: float = param(0.26, "touching objects: the largest concave bend inside "

@@ -217,7 +217,7 @@ def segment(scene: SceneInput, params: PlanParams, *, segmented: bool = False) -
         cloud, clusters, scene.camera_position, None if support is None else support[:3],
         max_width=params.gripper.max_width,
         min_size=sp.min_cluster_size, patch_size=sp.patch_size,
-        concavity_tolerance=sp.concavity_tolerance)
+        concavity_tolerance=sp.concavity_tolerance, min_part=sp.min_part_size)
     st.add("split", sum(len(c) for c in objects), objects=len(objects), split_clusters=n_split)
     return Segmentation(mode, cloud, objects, valid, fit, st, labels, parents, len(clusters))
 

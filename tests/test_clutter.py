@@ -283,3 +283,20 @@ def test_a_scene_gets_the_full_search_before_it_has_no_grasp(three_apart):
     asked.clear()
     with pytest.raises(NoGraspFound):       # the same robot with no full search to fall back on
         plan_scene(scene, params.replace(collision={"max_pairs": 2}), reach=reach)
+
+
+def test_a_small_part_cut_from_a_cluster_joins_its_most_linked_neighbour():
+    """convexity._absorb_small: a part under min_part points joins the neighbouring part it
+    shares the most point links with; a part with no neighbour stays; big parts stay apart."""
+    from pairgrasp.perception.convexity import _absorb_small
+
+    lab = np.repeat([0, 1, 2, 3], [500, 300, 50, 30])
+    start = np.cumsum([0, 500, 300, 50])
+    # part 2 touches part 1 along 20 point pairs and part 0 along 5; part 3 touches nothing;
+    # parts 0 and 1 along 40
+    pairs = np.array([[start[2] + i, start[1] + i] for i in range(20)]
+                     + [[start[2] + i, start[0] + i] for i in range(5)]
+                     + [[start[0] + i, start[1] + 100 + i] for i in range(40)])
+    groups = _absorb_small([[0], [1], [2], [3]], pairs, lab, 100)
+    assert sorted(sorted(g) for g in groups) == [[0], [1, 2], [3]]
+    assert _absorb_small([[0], [1], [2], [3]], pairs, lab, 0) == [[0], [1], [2], [3]]

@@ -180,7 +180,8 @@ def footprint_width(points: np.ndarray, up: np.ndarray) -> float:
 
 def split_touching(points: np.ndarray, clusters: list[np.ndarray], camera_position: np.ndarray,
                    up: np.ndarray | None, *, max_width: float, min_size: int,
-                   patch_size: float = 0.012, concavity_tolerance: float = np.radians(15.0)):
+                   patch_size: float = 0.012, concavity_tolerance: float = np.radians(15.0),
+                   min_part: int = 0):
     """Objects from Euclidean clusters. Each cluster is cut into its convex segments, and
     neighbouring segments are merged back (``_merge_parts``) unless they meet along a short
     boundary (or a fairly short one while together too wide for the gripper, ``max_width``): touching
@@ -189,9 +190,12 @@ def split_touching(points: np.ndarray, clusters: list[np.ndarray], camera_positi
     kept on one segment.
 
     points : (N, 3) the clusters' cloud; clusters : index arrays into it; up : the support
-    plane's normal (3,), or None (then nothing is split). Returns (objects, labels, parents,
-    n_split): index arrays, (len(object),) int labels, the cluster each object came from, and
-    how many clusters were split.
+    plane's normal (3,), or None (then nothing is split). min_part : points; a part cut from a
+    cluster that is smaller joins the neighbouring part it shares the most point links with
+    (``_absorb_small``): mostly a piece of one object that an occluder or a crease cut off. Its
+    points keep their segment labels, so that no grasp closes across the two. Returns (objects,
+    labels, parents, n_split): index arrays, (len(object),) int labels, the cluster each object
+    came from, and how many clusters were split.
     """
     objects, labels, parents, n_split = [], [], [], 0
     link = 0.6 * patch_size
@@ -215,7 +219,7 @@ def split_touching(points: np.ndarray, clusters: list[np.ndarray], camera_positi
         def fits(members, pts=pts, lab=lab):
             return footprint_width(pts[np.isin(lab, members)], up) <= max_width
 
-        groups = _merge_parts(pairs, lab, fits)
+        groups = _absorb_small(_merge_parts(pairs, lab, fits), pairs, lab, min_part)
         n_split += len(groups) > 1
         for members in sorted(groups, key=lambda g: -int(np.isin(lab, g).sum())):
             keep = np.isin(lab, members)
@@ -223,6 +227,34 @@ def split_touching(points: np.ndarray, clusters: list[np.ndarray], camera_positi
             labels.append(lab[keep])
             parents.append(c)
     return objects, labels, parents, n_split
+
+
+def _absorb_small(groups: list[list[int]], pairs: np.ndarray, lab: np.ndarray,
+                  min_points: int) -> list[list[int]]:
+    """``groups`` (lists of segment labels) with every group of fewer than ``min_points`` points
+    merged into the neighbouring group it shares the most point links (``pairs``) with, smallest
+    first, until none is left that has a neighbour."""
+    groups = [list(g) for g in groups]
+    while len(groups) > 1:
+        of = np.full(int(lab.max()) + 1, -1, dtype=np.int64)
+        for k, g in enumerate(groups):
+            of[g] = k
+        size = np.bincount(of[lab], minlength=len(groups))
+        a, b = of[lab[pairs[:, 0]]], of[lab[pairs[:, 1]]]
+        cross = a != b
+        for k in np.argsort(size, kind="stable"):
+            if size[k] >= min_points:
+                return groups
+            touch = cross & ((a == k) | (b == k))
+            if touch.any():
+                other = np.where(a[touch] == k, b[touch], a[touch])
+                into = int(np.argmax(np.bincount(other, minlength=len(groups))))
+                groups[into] += groups[k]
+                del groups[k]
+                break
+        else:
+            return groups
+    return groups
 
 
 def _relabel(lab: np.ndarray, groups: list[list[int]]) -> np.ndarray:
