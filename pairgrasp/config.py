@@ -315,15 +315,6 @@ class CollisionParams(_Group):
         Off by default: measured (hand mode, combined, nominal cell) 85.8% against 89.4% without
         it on 218 trials of seed 11, 85.1% against 87.4% on 436 trials of seed 21 (no grasp 24
         against 9: it rejects poses on sides the camera saw at a slant).
-    touch_tolerance : the object's points inside the region the open pads close over (their
-        whole inner faces, reach/hold.py first_touch) tell the width at which the pads first
-        touch. When that is more than touch_tolerance wider than the pair's two outline points,
-        the pads meet the object somewhere else than planned (a bulge above or beside the
-        outline, a rim): such grasps come after the others of the object and of the scene (a
-        ranking tier, not a filter). Off (1 m) by default: of the simulated single objects'
-        executed grasps (hand mode, 216, seed 21) those within 5 mm held 95%, the others 78%,
-        but with the tier at 5 mm the grasps chosen instead did no better (seed 21: won 4, lost
-        4; seed 11: 92.2% against 91.7%) for 25 ms more planning.
     """
 
     enabled: bool = param(True, "check the open gripper and its approach against the scene "
@@ -334,9 +325,6 @@ class CollisionParams(_Group):
     closing_sweep: bool = param(True, "check the region each pad sweeps while closing")
     pad_check: bool = param(False, "the pads' first touch in 3D (reach/hold.py) must lie within "
                                   "the contact angle limit and the pair's widths")
-    touch_tolerance: float = param(1.0, "grasps whose pads first touch the object's points more "
-                                          "than this wider than the pair come after the others "
-                                          "(1 = off)", unit="m", low=0.0, high=1.0)
     sweep_tolerance: float = param(0.004, "closing sweep: how far outside the contact's tangent "
                                           "plane a point may be", unit="m", low=0.0, high=1.0)
     clearance: float = param(0.003, "margin around the gripper's boxes", unit="m", low=0.0, high=1.0)

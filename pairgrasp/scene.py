@@ -14,7 +14,6 @@ viewpoint that orients the approach axes.
 """
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
@@ -23,7 +22,7 @@ import numpy as np
 from ._common import finite_rows, log
 from .config import PlanParams
 from .errors import NoGraspFound, PairgraspError, SegmentationError
-from .method.planner import PlanResult, plan
+from .method.planner import PlanResult, plan, safe_friction
 from .perception.scene_input import SceneInput, load_scene, scene_from_cloud, scene_from_depth  # noqa: F401
 from .perception.segmentation import (PlaneFit, complete_to_support, crop_to_workspace, denoise,
                                       drop_invalid, euclidean_clusters, remove_support_plane,
@@ -301,10 +300,8 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
     if plan_all and all(o.result is None for o in objects):
         raise NoGraspFound("no grasp on any of the {} objects: {}".format(
             len(objects), "; ".join(f"object {k}: {o.error}" for k, o in enumerate(objects))))
-    safe = math.tan(params.scoring.safe_contact_angle) if params.collision.enabled else np.inf
     ranking = rank_scene([o.result for o in objects], [o.points for o in objects], seg.support,
-                         params.gripper, params.collision.pad_overlap, safe,
-                         params.collision.touch_tolerance)
+                         params.gripper, params.collision.pad_overlap, safe_friction(params))
     target = chosen if chosen is not None else int(ranking.objects[0]) if len(ranking) else 0
     if chosen is None:       # the target: the object of the scene's best grasp
         st.add("target", len(clusters[target]), how=how)

@@ -261,6 +261,23 @@ def test_grasps_on_the_fingertips_come_after_every_other_grasp_of_the_scene():
     assert list(rank_scene(results, clouds, plane, g).objects) == [0, 1]
 
 
+def test_grasps_needing_more_than_the_safe_friction_come_after_the_others():
+    """Object 0's grasp scores higher but needs mu 0.6; object 1's needs 0.1: with the safe
+    friction 0.4 object 1 comes first, without a limit the scores decide."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    g = PlanParams().gripper
+    results = []
+    for k, (score, mu) in enumerate([(95.0, 0.6), (70.0, 0.1)]):
+        one = _one_grasp(score, [0.3 * k, 0.0, 0.05], [0.0, 0.0, -1.0]).grasps
+        results.append(SimpleNamespace(grasps=dataclasses.replace(one, mu_required=np.array([mu]))))
+    clouds = [np.random.default_rng(k).normal([0.3 * k, 0, 0.03], 0.01, (200, 3)) for k in (0, 1)]
+    plane = np.array([0.0, 0.0, 1.0, 0.0])
+    assert list(rank_scene(results, clouds, plane, g, safe_friction=0.4).objects) == [1, 0]
+    assert list(rank_scene(results, clouds, plane, g).objects) == [0, 1]
+
+
 def test_a_scene_gets_the_full_search_before_it_has_no_grasp(three_apart):
     """Each object of a scene gets a short search (collision.scene_max_pairs pairs); when none of
     them finds a grasp, every object is searched again with collision.max_pairs before the

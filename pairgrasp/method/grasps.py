@@ -60,14 +60,9 @@ class GraspSet:
     def __len__(self) -> int:
         return len(self.scores)
 
-    def concerns(self, safe_friction: float = np.inf, touch_tolerance: float = np.inf) -> np.ndarray:
-        """(k,) int, how many of two doubts each grasp raises (0, 1 or 2): it needs a friction
-        coefficient above ``safe_friction``; its pads first touch the cloud more than
-        ``touch_tolerance`` metres wider than its pair (pad_widths; no doubt where not
-        evaluated)."""
-        slippery = self.mu_required > safe_friction + 1e-9
-        elsewhere = self.pad_widths - self.widths > touch_tolerance + 1e-9
-        return slippery.astype(np.int64) + elsewhere.astype(np.int64)
+    def slippery(self, safe_friction: float) -> np.ndarray:
+        """(k,) bool: the grasps that need a friction coefficient above ``safe_friction``."""
+        return self.mu_required > safe_friction + 1e-9
 
     def __getitem__(self, item) -> "GraspSet":
         """Index or slice; always returns a GraspSet (an int gives a set of one)."""

@@ -21,7 +21,7 @@ from ..config import STRATEGIES, PlanParams
 from ..errors import InvalidCloud, InvalidParameter, NoGraspFound
 from ..perception.cloud_io import as_points, check_extent, finite_points
 from ..reach.collision import Obstacles, PoseSearch
-from ..reach.hold import Holding, centre_of_mass, first_touch
+from ..reach.hold import Holding, centre_of_mass
 from .boundary import Outline, extract_outline, min_outline_width
 from .frame import ObjectFrame, principal_frame, support_frame
 from .grasps import GraspSet
@@ -37,6 +37,13 @@ ROBUST_POOL = 12            # the robust strategy weighs at least this many reac
 # the last pass for an object without any grasp: shallower poses with less of the pads on it
 MIN_PAD_OVERLAP = 0.004     # m, its collision.pad_overlap
 MIN_TIP_CLEARANCE = 0.005   # m, its collision.tip_clearance
+
+
+def safe_friction(params: PlanParams) -> float:
+    """The friction coefficient above which a grasp comes after the others (the safe-friction
+    tier, config.ScoreParams): tan(scoring.safe_contact_angle) with the collision check on, no
+    limit with it off (the paper's plain ranking)."""
+    return math.tan(params.scoring.safe_contact_angle) if params.collision.enabled else math.inf
 
 
 def min_width(params: PlanParams) -> float:
@@ -192,7 +199,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         point_normals = _toward(point_normals, pts, np.asarray(params.viewpoint, dtype=float))
     sc = params.scoring
     grasps, tried, budget = GraspSet.empty(), set(), params.collision.max_pairs
-    tiered = sc.safe_contact_angle < sc.contact_angle_limit and obstacles is not None
+    tiered = obstacles is not None and sc.safe_contact_angle < sc.contact_angle_limit
     if tiered:
         # first the pairs that hold with half the friction (config.ScoreParams)
         grasps = _select(frame, outline, normals, scores,
@@ -201,19 +208,16 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
                          labels=vertex_labels, max_checks=budget, point_normals=point_normals,
                          tried=tried)
         diag["n_safe_friction_grasps"] = len(grasps)
-    doubts = dict(safe_friction=math.tan(sc.safe_contact_angle) if tiered else np.inf,
-                  touch_tolerance=params.collision.touch_tolerance)
-    if np.count_nonzero(grasps.concerns(**doubts) == 0) < params.top_k:
-        # then the others, within what is left of the search (the pairs checked are not checked
-        # again); every grasp in the order of its doubts (GraspSet.concerns), then found
+    if len(grasps) < params.top_k:
+        # then the others, after them, within what is left of the search (the pairs checked are
+        # not checked again)
         n_safe = diag.get("n_collision_checked", 0) if tiered else 0
         collided = diag.get("n_rejected_collision", 0) if tiered else 0
         rest = _select(frame, outline, normals, scores, params, sc.strategy,
-                       params.top_k, obstacles, diag, pts, reach,
+                       params.top_k - len(grasps), obstacles, diag, pts, reach,
                        labels=vertex_labels, max_checks=max(1, budget - n_safe),
                        point_normals=point_normals, tried=tried)
         grasps = GraspSet.concatenate([grasps, rest]) if len(grasps) else rest
-        grasps = grasps[np.argsort(grasps.concerns(**doubts), kind="stable")[:params.top_k]]
         diag["n_collision_checked"] += n_safe
         diag["n_rejected_collision"] += collided
     cp = params.collision
@@ -414,7 +418,6 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     others = None if seen is None else obstacles.others
     rows: list[_Selected] = []
     unseen: list[_Selected] = []
-    elsewhere: list[_Selected] = []
     checked = collided = n_checked = two = hidden = again = 0
     while True:
         best, th_i, th_j, ranking = best_pairs(scores, outline.points, normals, frame.centroid,
@@ -454,12 +457,6 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                     continue
                 row = dataclasses.replace(row, score=row.score * r_share * factor,
                                           robustness=r_share, pad_width=pads.width, moment_arm=arm)
-            if search is not None and not robust and cp.touch_tolerance < 1.0:
-                width, _ = first_touch(cloud, row.pose, params.gripper)
-                row = dataclasses.replace(row, pad_width=width)
-                if width - pose["widths"][0] > cp.touch_tolerance:
-                    elsewhere.append(row)   # the pads would meet the object elsewhere: later
-                    continue
             if search is not None:
                 if seen is not None:
                     behind, unseen_part = seen.landing(T, contacts + back * T[:3, 2],
@@ -484,11 +481,9 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
         diag["n_rejected_pads"] = int(sum(pad_fail.values()))
         diag["pad_failures"] = pad_fail
     rows += unseen[:k - len(rows)]
-    rows += elsewhere[:k - len(rows)]
     diag["n_collision_checked"] = n_checked
     if seen is not None:
         diag["n_unseen_landing"] = len(unseen)
-    diag["n_touch_elsewhere"] = len(elsewhere)
     diag["n_rejected_collision"] = collided
     if labels is not None:
         diag["n_rejected_two_segments"] = two

@@ -233,28 +233,23 @@ def _absorb_small(groups: list[list[int]], pairs: np.ndarray, lab: np.ndarray,
                   min_points: int) -> list[list[int]]:
     """``groups`` (lists of segment labels) with every group of fewer than ``min_points`` points
     merged into the neighbouring group it shares the most point links (``pairs``) with, smallest
-    first, until none is left that has a neighbour."""
-    groups = [list(g) for g in groups]
-    while len(groups) > 1:
-        of = np.full(int(lab.max()) + 1, -1, dtype=np.int64)
-        for k, g in enumerate(groups):
-            of[g] = k
-        size = np.bincount(of[lab], minlength=len(groups))
-        a, b = of[lab[pairs[:, 0]]], of[lab[pairs[:, 1]]]
-        cross = a != b
-        for k in np.argsort(size, kind="stable"):
-            if size[k] >= min_points:
-                return groups
-            touch = cross & ((a == k) | (b == k))
-            if touch.any():
-                other = np.where(a[touch] == k, b[touch], a[touch])
-                into = int(np.argmax(np.bincount(other, minlength=len(groups))))
-                groups[into] += groups[k]
-                del groups[k]
-                break
-        else:
-            return groups
-    return groups
+    first, until none is left that has a neighbour (``_merge_small`` on the segments)."""
+    group_of = np.empty(int(lab.max()) + 1, dtype=np.int64)
+    for k, g in enumerate(groups):
+        group_of[g] = k
+    edges, links = _segment_links(pairs, lab)
+    merged = _merge_small(group_of, edges.reshape(-1, 2), links,
+                          np.bincount(lab, minlength=len(group_of)), min_points)
+    return [np.flatnonzero(merged == g).tolist() for g in np.unique(merged)]
+
+
+def _segment_links(pairs: np.ndarray, lab: np.ndarray):
+    """The neighbouring segments' label pairs (E, 2), smaller label first, and how many of the
+    point ``pairs`` (P, 2) link each (E,)."""
+    a, b = lab[pairs[:, 0]], lab[pairs[:, 1]]
+    cross = a != b
+    return np.unique(np.stack([np.minimum(a[cross], b[cross]), np.maximum(a[cross], b[cross])],
+                              axis=1), axis=0, return_counts=True)
 
 
 def _relabel(lab: np.ndarray, groups: list[list[int]]) -> np.ndarray:
@@ -273,11 +268,7 @@ def _merge_parts(pairs: np.ndarray, lab: np.ndarray, fits) -> list[list[int]]:
     object share a long, dense boundary; objects in contact touch along a short one. (Measured
     on simulated piles of pybullet_data objects: links per point across a boundary inside one
     object had a median of 0.55, between two objects 0.08, 90% of them below 0.4.)"""
-    a, b = lab[pairs[:, 0]], lab[pairs[:, 1]]
-    cross = a != b
-    edges, counts = np.unique(np.stack([np.minimum(a[cross], b[cross]),
-                                        np.maximum(a[cross], b[cross])], axis=1),
-                              axis=0, return_counts=True)
+    edges, counts = _segment_links(pairs, lab)
     links = {(int(s), int(t)): int(k) for (s, t), k in zip(edges.tolist(), counts.tolist())}
     size = {int(s): int(n) for s, n in zip(*np.unique(lab, return_counts=True))}
     group = {s: [s] for s in size}

@@ -53,37 +53,19 @@ class PadContact:
     angle: tuple
 
 
-def closing_region(points: np.ndarray, T: np.ndarray, gripper, opening: float | None = None):
-    """The object's ``points`` (N, 3, scene frame) that the open pads of pose T (4, 4) close over:
-    (a boolean mask (N,), their x along the closing axis (M,), gripper frame)."""
-    o = gripper.max_opening if opening is None else opening
-    q = (points - T[:3, 3]) @ T[:3, :3]
-    inside = ((np.abs(q[:, 0]) <= o / 2) & (np.abs(q[:, 1]) <= gripper.finger_thickness / 2)
-              & (q[:, 2] <= gripper.tip_depth)
-              & (q[:, 2] >= gripper.tip_depth - gripper.finger_length))
-    return inside, q[inside, 0]
-
-
-def first_touch(points: np.ndarray, T: np.ndarray, gripper) -> tuple[float, tuple]:
-    """Where the pads of pose T first touch the object's ``points``: (the true closing width,
-    metres, nan when nothing is between the pads; points within PATCH_DEPTH of each pad's first
-    touch, (-x pad, +x pad))."""
-    _, x = closing_region(points, T, gripper)
-    if not len(x):
-        return math.nan, (0, 0)
-    lo, hi = float(x.min()), float(x.max())
-    return hi - lo, (int(np.count_nonzero(x <= lo + PATCH_DEPTH)),
-                     int(np.count_nonzero(x >= hi - PATCH_DEPTH)))
-
-
 def pad_contact(points: np.ndarray, normals: np.ndarray, T: np.ndarray, gripper, *,
                 max_angle: float, min_width: float, max_width: float,
                 opening: float | None = None) -> PadContact:
     """The pads' contact for the gripper pose T (4, 4) on the object's ``points`` (N, 3) with
     outward unit ``normals`` (N, 3), scene frame; see the module's step 1."""
-    inside, x = closing_region(points, T, gripper, opening)
+    o = gripper.max_opening if opening is None else opening
+    q = (points - T[:3, 3]) @ T[:3, :3]
+    inside = ((np.abs(q[:, 0]) <= o / 2) & (np.abs(q[:, 1]) <= gripper.finger_thickness / 2)
+              & (q[:, 2] <= gripper.tip_depth)
+              & (q[:, 2] >= gripper.tip_depth - gripper.finger_length))
     if not inside.any():
         return PadContact(False, "nothing between the pads", math.nan, (0, 0), (math.nan, math.nan))
+    x = q[inside, 0]
     n = normals[inside] @ T[:3, :3]
     lo, hi = float(x.min()), float(x.max())
     width = hi - lo
