@@ -267,7 +267,7 @@ def test_shallow_fallback_when_nothing_is_free_at_full_depth():
 def test_compiled_box_test_matches_a_plain_numpy_one():
     from scipy.spatial.transform import Rotation
 
-    from pairgrasp.reach.collision import _hits
+    from pairgrasp.reach.collision import _free_many
 
     rng = np.random.default_rng(0)
     for case in range(30):
@@ -284,7 +284,12 @@ def test_compiled_box_test_matches_a_plain_numpy_one():
         far = (np.linalg.norm(pts[None, :, None, :] - contacts[:, None], axis=-1) > 0.02).all(axis=-1)
         exempt = rng.random(n) < 0.7          # the others: a neighbour's points, never exempt
         hit = inside & (far | ~exempt[None])
-        assert np.array_equal(_hits(R, c, pts, boxes, contacts, 0.02, exempt), hit.any(axis=1))
+        poses = np.tile(np.eye(4), (f, 1, 1))
+        poses[:, :3, :3], poses[:, :3, 3] = R, c
+        corners = np.zeros((0, 3))                         # no plane, no closing sweep
+        free = _free_many(poses, contacts, np.zeros((2, 3)), False, pts, exempt, boxes, corners,
+                          np.zeros(4), False, 0.02 ** 2, False, 0.0, 0.0, 0.0, 0.0, 0.0)
+        assert np.array_equal(~free, hit.any(axis=1))
 
 
 def test_a_neighbours_points_are_obstacles_even_at_the_contacts():

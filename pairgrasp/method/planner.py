@@ -422,6 +422,9 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     while True:
         best, th_i, th_j, ranking = best_pairs(scores, outline.points, normals, frame.centroid,
                                                order, m, **kwargs)
+        ij = scores.pairs[best[checked:]]          # the new pairs' poses, in one go
+        poses = grasp_poses(outline.points[ij[:, 0]], outline.points[ij[:, 1]], approach,
+                            frame.axes[:2])
         for r in range(checked, len(best)):
             if search is not None and n_checked >= max_checks:
                 break
@@ -435,17 +438,17 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                 two += 1            # across two segments: skipped without using up the checks
                 continue
             contacts = outline.points[[i, j]]
-            pose = grasp_poses(contacts[:1], contacts[1:], approach, frame.axes[:2])
-            row = _Selected(int(best[r]), th_i[r], th_j[r], ranking[r], 0.0, pose["poses"][0], 0.0)
+            p = r - checked
+            row = _Selected(int(best[r]), th_i[r], th_j[r], ranking[r], 0.0, poses["poses"][p], 0.0)
             if search is not None:
                 n_checked += 1
-                found = search.find(pose["centers"][0], pose["closing_axes"][0],
-                                    pose["approach_axes"][0], contacts, normals[[i, j]])
+                found = search.find(poses["centers"][p], poses["closing_axes"][p],
+                                    poses["approach_axes"][p], contacts, normals[[i, j]])
                 if found is None:
                     collided += 1
                     if "closest_miss" not in diag:
                         diag["closest_miss"] = (f"the best of them, pair ({i}, {j}) with score "
-                                                f"{ranking[r]:.2f}, width {pose['widths'][0]:.4f} m")
+                                                f"{ranking[r]:.2f}, width {poses['widths'][p]:.4f} m")
                     continue
                 T, tilt, back = found
                 row = dataclasses.replace(row, tilt=tilt, pose=T, offset=back)
@@ -474,7 +477,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
         if len(rows) == want or len(best) < m or checked - two - again >= max_checks \
                 or (search is not None and n_checked >= max_checks):
             break
-        m = min(4 * m, max_checks + two + again)
+        m *= 4          # pairs skipped above (two segments, checked before) do not count: grow fast
     if robust:
         rows = sorted(rows, key=lambda r: -r.score)[:k]
         unseen = sorted(unseen, key=lambda r: -r.score)

@@ -96,24 +96,6 @@ def tilted_approaches(closing: np.ndarray, approach: np.ndarray, tilts) -> np.nd
     return np.cos(t) * approach + np.sin(t) * side
 
 
-def first_free(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gripper, *,
-               batch: int = 24, **kw) -> int | None:
-    """Index of the first collision-free pose of (t, 4, 4) (one contact pair, its approaches in
-    order of preference; contacts (t, 2, 3)), or None; kw as free_poses. The first pose is tried
-    alone, since it is usually free."""
-    contacts = np.broadcast_to(contacts, (len(poses), 2, 3))
-    if free_poses(obstacles, poses[:1], contacts[:1], gripper, **kw)[0]:
-        return 0
-    start = 1
-    while start < len(poses):  # then in batches, so that a free pose early on ends the search
-        stop = min(len(poses), start + batch)
-        free = free_poses(obstacles, poses[start:stop], contacts[start:stop], gripper, **kw)
-        if free.any():
-            return start + int(np.argmax(free))
-        start = stop
-    return None
-
-
 @functools.lru_cache(maxsize=64)
 def _boxes(gripper, approach_distance: float, clearance: float, tip_clearance: float = 0.0):
     """The gripper's swept boxes (3, 2, 3) and their corners (24, 3), gripper frame (cached per
@@ -124,13 +106,6 @@ def _boxes(gripper, approach_distance: float, clearance: float, tip_clearance: f
     corners = box_corners(boxes).reshape(-1, 3)
     corners.setflags(write=False)
     return boxes, corners
-
-
-def _lowest(R: np.ndarray, c: np.ndarray, corners: np.ndarray, plane: np.ndarray) -> np.ndarray:
-    """(t,) the lowest of the gripper-frame ``corners`` (k, 3) above ``plane`` (a, b, c, d) at
-    each pose (rotations R (t, 3, 3), origins c (t, 3))."""
-    world = np.einsum("tij,kj->tki", R, corners) + c[:, None, :]
-    return (world @ plane[:3] + plane[3]).min(axis=1)
 
 
 def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gripper, *,
@@ -153,117 +128,132 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
     that much farther than described still clears the table and what was seen beside the object.
     Returns (t,) bool.
     """
-    boxes, corners = _boxes(gripper, approach_distance, clearance, tip_clearance)  # gripper frame
+    check = _Check.of(gripper, clearance=clearance, approach_distance=approach_distance,
+                      contact_radius=contact_radius, sweep_tolerance=sweep_tolerance,
+                      tip_clearance=tip_clearance, plane=obstacles.plane)
     t = len(poses)
-    contacts = np.broadcast_to(contacts, (t, 2, 3))
-    free = np.ones(t, dtype=bool)
-    R = poses[:, :3, :3]
-    c = poses[:, :3, 3]
-    if obstacles.plane is not None:
-        free &= _lowest(R, c, corners, obstacles.plane) >= 0
-    if (obstacles.tree is not None or (obstacles.local and len(obstacles.points))) and free.any():
-        if obstacles.local:
-            idx = np.arange(len(obstacles.points))
-        else:
-            mid = c.mean(axis=0)
-            reach = float(np.linalg.norm(corners, axis=1).max() + np.linalg.norm(c - mid, axis=1).max())
-            idx = np.asarray(obstacles.tree.query_ball_point(mid, reach), dtype=np.int64)
-        if len(idx):
-            pts = obstacles.points if obstacles.local else obstacles.points[idx]
-            exempt = np.ones(len(idx), dtype=np.bool_) if obstacles.exempt is None else \
-                np.ascontiguousarray(obstacles.exempt if obstacles.local else obstacles.exempt[idx])
-            where = np.flatnonzero(free)
-            free[where[_hits(R[where], c[where], pts, boxes, contacts[where],
-                             float(contact_radius), exempt)]] = False
-            if sweep_tolerance is not None and free.any():
-                fw = where[free[where]]
-                has_normals = contact_normals is not None
-                nrm = np.ascontiguousarray(contact_normals if has_normals else np.zeros((2, 3)),
-                                           dtype=np.float64)
-                z_tip, z_base = gripper.tip_depth, gripper.tip_depth - gripper.finger_length
-                free[fw[_swept(np.ascontiguousarray(R[fw]), np.ascontiguousarray(c[fw]), pts,
-                               np.ascontiguousarray(contacts[fw]), nrm, has_normals,
-                               float(sweep_tolerance), gripper.max_opening / 2,
-                               gripper.finger_thickness / 2, z_base, z_tip)]] = False
-    return free
+    poses = np.ascontiguousarray(poses, dtype=np.float64)
+    contacts = np.ascontiguousarray(np.broadcast_to(contacts, (t, 2, 3)), dtype=np.float64)
+    pts, exempt = _points_near(obstacles, poses[:, :3, 3], check.corners)
+    has_normals = contact_normals is not None
+    nrm = np.ascontiguousarray(contact_normals if has_normals else np.zeros((2, 3)), dtype=np.float64)
+    return _free_many(poses, contacts, nrm, has_normals, pts, exempt, *check.args)
+
+
+def _points_near(obstacles: Obstacles, origins: np.ndarray, corners: np.ndarray):
+    """The obstacle points (n, 3) and their exempt flags (n,) that gripper poses with these
+    origins (t, 3) can touch (all of them for local obstacles)."""
+    if obstacles.local or obstacles.tree is None:
+        pts = obstacles.points if len(obstacles.points) else np.zeros((0, 3))
+        idx = slice(None)
+    else:
+        mid = origins.mean(axis=0)
+        reach = float(np.linalg.norm(corners, axis=1).max() + np.linalg.norm(origins - mid, axis=1).max())
+        idx = np.asarray(obstacles.tree.query_ball_point(mid, reach), dtype=np.int64)
+        pts = obstacles.points[idx]
+    exempt = np.ones(len(pts), dtype=np.bool_) if obstacles.exempt is None else obstacles.exempt[idx]
+    return (np.ascontiguousarray(pts, dtype=np.float64).reshape(-1, 3),
+            np.ascontiguousarray(exempt, dtype=np.bool_))
+
+
+@dataclass(frozen=True)
+class _Check:
+    """What the collision test of one pose needs besides the pose, its contacts and the points:
+    the swept boxes and their corners (gripper frame), the support plane, the contacts' exempt
+    radius and the closing sweep's region (``args``: the kernels' trailing arguments)."""
+
+    boxes: np.ndarray
+    corners: np.ndarray
+    args: tuple
+
+    @classmethod
+    def of(cls, gripper, *, clearance: float, approach_distance: float, contact_radius: float,
+           sweep_tolerance: float | None, tip_clearance: float, plane) -> "_Check":
+        boxes, corners = _boxes(gripper, approach_distance, clearance, tip_clearance)
+        has_plane = plane is not None
+        pl = np.ascontiguousarray(plane if has_plane else np.zeros(4), dtype=np.float64)
+        z_tip, z_base = gripper.tip_depth, gripper.tip_depth - gripper.finger_length
+        args = (boxes, corners, pl, has_plane, float(contact_radius) ** 2,
+                sweep_tolerance is not None, float(sweep_tolerance or 0.0),
+                gripper.max_opening / 2, gripper.finger_thickness / 2, z_base, z_tip)
+        return cls(boxes, corners, args)
 
 
 # serial kernels: one contact pair's poses are a small job, and a parallel launch costs more
 # (about 0.15 ms with numba's workqueue layer) than the whole check
 @numba.njit(cache=True)
-def _swept(R, c, pts, contacts, normals, has_normals, tol, half_open, half_thick, z_base, z_tip):
-    """(f,) bool: a point of ``pts`` lies in the region a pad of pose f sweeps while closing
-    (|x| <= half_open, |y| <= half_thick, z in [z_base, z_tip]) and beyond its contact: more than
-    ``tol`` outside the contact's tangent plane (the -x pad's contact 0, the +x pad's contact 1;
-    ``normals`` (2, 3)), or without normals farther than half the contacts' distance along x
-    plus ``tol``. Each pose stops at its first such point."""
-    f_n, n_n = R.shape[0], pts.shape[0]
-    out = np.zeros(f_n, dtype=np.bool_)
-    for f in range(f_n):
-        half = 0.0
-        if not has_normals:
-            dx = contacts[f, 1, 0] - contacts[f, 0, 0]
-            dy = contacts[f, 1, 1] - contacts[f, 0, 1]
-            dz = contacts[f, 1, 2] - contacts[f, 0, 2]
-            half = 0.5 * abs(dx * R[f, 0, 0] + dy * R[f, 1, 0] + dz * R[f, 2, 0])
-        for n in range(n_n):
-            px, py, pz = pts[n, 0] - c[f, 0], pts[n, 1] - c[f, 1], pts[n, 2] - c[f, 2]
-            q0 = R[f, 0, 0] * px + R[f, 1, 0] * py + R[f, 2, 0] * pz
-            a0 = abs(q0)
-            if a0 > half_open:
-                continue
-            q1 = R[f, 0, 1] * px + R[f, 1, 1] * py + R[f, 2, 1] * pz
-            if abs(q1) > half_thick:
-                continue
-            q2 = R[f, 0, 2] * px + R[f, 1, 2] * py + R[f, 2, 2] * pz
-            if q2 < z_base or q2 > z_tip:
-                continue
+def _pose_free(R, c, contacts, normals, has_normals, pts, exempt, boxes, corners, plane,
+               has_plane, r2, sweep, tol, half_open, half_thick, z_base, z_tip, start=0):
+    """-1 when the gripper at rotation R (3, 3), origin c (3,) is free, else what it hits (-2 the
+    plane, n >= 0 point n; the points are scanned from ``start`` on, wrapping around, so that the
+    point that blocked a neighbouring pose is tried first). Free: every box corner on the
+    free side of the support ``plane`` (given ``has_plane``); no point of ``pts`` inside a box
+    unless it is ``exempt`` and within sqrt(r2) of one of the ``contacts`` (2, 3); and, given
+    ``sweep``, no point in the region a pad sweeps while closing (|x| <= half_open,
+    |y| <= half_thick, z in [z_base, z_tip]) beyond its contact: more than ``tol`` outside the
+    contact's tangent plane (the -x pad's contact 0, the +x pad's contact 1; ``normals`` (2, 3)),
+    or without normals farther than half the contacts' distance along x plus ``tol``."""
+    if has_plane:
+        for k in range(corners.shape[0]):
+            h = plane[3]
+            for i in range(3):
+                h += plane[i] * (R[i, 0] * corners[k, 0] + R[i, 1] * corners[k, 1]
+                                 + R[i, 2] * corners[k, 2] + c[i])
+            if h < 0.0:
+                return -2
+    half = 0.0
+    if sweep and not has_normals:
+        half = 0.5 * abs((contacts[1, 0] - contacts[0, 0]) * R[0, 0]
+                         + (contacts[1, 1] - contacts[0, 1]) * R[1, 0]
+                         + (contacts[1, 2] - contacts[0, 2]) * R[2, 0])
+    n_pts = pts.shape[0]
+    for m in range(n_pts):
+        n = m + start
+        if n >= n_pts:
+            n -= n_pts
+        px, py, pz = pts[n, 0] - c[0], pts[n, 1] - c[1], pts[n, 2] - c[2]
+        q0 = R[0, 0] * px + R[1, 0] * py + R[2, 0] * pz
+        q1 = R[0, 1] * px + R[1, 1] * py + R[2, 1] * pz
+        q2 = R[0, 2] * px + R[1, 2] * py + R[2, 2] * pz
+        inside = False
+        for b in range(boxes.shape[0]):
+            if (boxes[b, 0, 0] <= q0 <= boxes[b, 1, 0] and boxes[b, 0, 1] <= q1 <= boxes[b, 1, 1]
+                    and boxes[b, 0, 2] <= q2 <= boxes[b, 1, 2]):
+                inside = True
+                break
+        if inside:
+            near = False
+            if exempt[n]:
+                for k in range(2):
+                    dx = pts[n, 0] - contacts[k, 0]
+                    dy = pts[n, 1] - contacts[k, 1]
+                    dz = pts[n, 2] - contacts[k, 2]
+                    if dx * dx + dy * dy + dz * dz <= r2:
+                        near = True
+            if not near:
+                return n
+        if sweep and abs(q0) <= half_open and abs(q1) <= half_thick and z_base <= q2 <= z_tip:
             if has_normals:
                 k = 0 if q0 < 0 else 1
-                out_k = ((pts[n, 0] - contacts[f, k, 0]) * normals[k, 0]
-                         + (pts[n, 1] - contacts[f, k, 1]) * normals[k, 1]
-                         + (pts[n, 2] - contacts[f, k, 2]) * normals[k, 2])
-                beyond = out_k > tol
+                beyond = ((pts[n, 0] - contacts[k, 0]) * normals[k, 0]
+                          + (pts[n, 1] - contacts[k, 1]) * normals[k, 1]
+                          + (pts[n, 2] - contacts[k, 2]) * normals[k, 2]) > tol
             else:
-                beyond = a0 > half + tol
+                beyond = abs(q0) > half + tol
             if beyond:
-                out[f] = True
-                break
-    return out
+                return n
+    return -1
 
 
 @numba.njit(cache=True)
-def _hits(R, c, pts, boxes, contacts, contact_radius, exempt):
-    """(f,) bool: pose f (rotation R[f], origin c[f]) has a point of ``pts`` inside one of the
-    ``boxes`` (gripper frame) that is not an ``exempt`` point within contact_radius of its
-    contacts[f]. Each pose stops at its first such point."""
-    f_n, n_n, b_n = R.shape[0], pts.shape[0], boxes.shape[0]
-    out = np.zeros(f_n, dtype=np.bool_)
-    r2 = contact_radius * contact_radius
-    for f in range(f_n):
-        for n in range(n_n):
-            px, py, pz = pts[n, 0] - c[f, 0], pts[n, 1] - c[f, 1], pts[n, 2] - c[f, 2]
-            q0 = R[f, 0, 0] * px + R[f, 1, 0] * py + R[f, 2, 0] * pz
-            q1 = R[f, 0, 1] * px + R[f, 1, 1] * py + R[f, 2, 1] * pz
-            q2 = R[f, 0, 2] * px + R[f, 1, 2] * py + R[f, 2, 2] * pz
-            inside = False
-            for b in range(b_n):
-                if (boxes[b, 0, 0] <= q0 <= boxes[b, 1, 0] and boxes[b, 0, 1] <= q1 <= boxes[b, 1, 1]
-                        and boxes[b, 0, 2] <= q2 <= boxes[b, 1, 2]):
-                    inside = True
-                    break
-            if not inside:
-                continue
-            near = False
-            for k in range(2 if exempt[n] else 0):
-                dx = pts[n, 0] - contacts[f, k, 0]
-                dy = pts[n, 1] - contacts[f, k, 1]
-                dz = pts[n, 2] - contacts[f, k, 2]
-                if dx * dx + dy * dy + dz * dz <= r2:
-                    near = True
-            if not near:
-                out[f] = True
-                break
+def _free_many(poses, contacts, normals, has_normals, pts, exempt, boxes, corners, plane,
+               has_plane, r2, sweep, tol, half_open, half_thick, z_base, z_tip):
+    """(t,) bool: _pose_free of each pose (t, 4, 4) with its contacts (t, 2, 3)."""
+    out = np.zeros(poses.shape[0], dtype=np.bool_)
+    for f in range(poses.shape[0]):
+        out[f] = _pose_free(poses[f, :3, :3], poses[f, :3, 3], contacts[f], normals, has_normals,
+                            pts, exempt, boxes, corners, plane, has_plane, r2, sweep, tol,
+                            half_open, half_thick, z_base, z_tip) == -1
     return out
 
 
@@ -287,6 +277,11 @@ class PoseSearch:
     def find(self, center: np.ndarray, closing: np.ndarray, approach: np.ndarray,
              contacts: np.ndarray, normals: np.ndarray | None = None):
         return reachable_pose(self, center, closing, approach, contacts, normals)
+
+    @functools.cached_property
+    def kernel(self) -> "_SearchKernel":
+        """The compiled search's prepared arguments (built on the first pair)."""
+        return _SearchKernel.of(self)
 
     def local(self, center: np.ndarray, margin: float = 0.0) -> Obstacles:
         """The obstacles any pose of a pair centred at ``center`` can reach (its depth offsets
@@ -324,98 +319,209 @@ def reachable_pose(search: PoseSearch, center: np.ndarray, closing: np.ndarray,
     whose fingertips (tip_clearance longer) just clear the support plane. With a support plane
     and cp.prefer_top_down, the approaches within TOP_DOWN_CONE of the most downward one are
     searched first, shallower poses on the pads (cp.shallow_fallback) included, then the others.
+
+    The search runs compiled (_search_pair); a pose that ``reach`` refuses is banned and the
+    search run again, so that it goes on exactly where it would have.
     """
-    gripper, cp = search.gripper, search.params
-    surface, reach, up = search.surface, search.reach, search.up
-    obstacles = search.local(center)
-    kw = search.check_kw(normals)
-
-    def first_ok(poses, contacts):
-        start = 0
-        while start < len(poses):
-            c = contacts[start:] if contacts.ndim == 3 else contacts
-            f = first_free(obstacles, poses[start:], c, gripper, **kw)
-            if f is None:
-                return None
-            if reach is None or reach(poses[start + f]):
-                return start + f
-            start += f + 1
-        return None
-
-    tilts = np.asarray(cp.tilts, dtype=float)
-    dirs = tilted_approaches(closing, approach, tilts)
-    shallow = sorted((o for o in cp.depth_offsets if o < 0), reverse=True)
-    groups = [(np.arange(len(dirs)), shallow)]
-    if up is not None and cp.prefer_top_down:
-        down = np.round(dirs @ -np.asarray(up, dtype=float), 6)
-        order = np.argsort(-down, kind="stable")
-        tilts, dirs, down = tilts[order], dirs[order], down[order]
-        # the approaches within TOP_DOWN_CONE of the most downward one come first, with the
-        # shallower poses that keep the contacts on the pads, before any steeper tilt (top-down
-        # grasps hold best: config.CollisionParams)
-        near = np.arccos(np.clip(down, -1, 1)) <= np.arccos(np.clip(down[0], -1, 1)) + TOP_DOWN_CONE
-        on_pads = [o for o in cp.shallow_fallback if -o <= gripper.tip_depth - cp.pad_overlap] \
-            if cp.shallow_top_down else []
-        groups = [(np.flatnonzero(near), sorted(set(shallow) | set(on_pads), reverse=True)),
-                  (np.flatnonzero(~near), shallow)]
-    for sel, steps in groups:
-        if len(sel):
-            found = _pose_among(tilts[sel], dirs[sel], center, closing, contacts, obstacles,
-                                gripper, cp, surface, reach, kw, first_ok, steps)
-            if found is not None:
-                return found
-    return None
+    k = search.kernel
+    center = np.ascontiguousarray(center, dtype=np.float64)
+    closing = np.ascontiguousarray(closing, dtype=np.float64)
+    approach = np.ascontiguousarray(approach, dtype=np.float64)
+    contacts = np.ascontiguousarray(contacts, dtype=np.float64)
+    has_normals = normals is not None
+    nrm = np.ascontiguousarray(normals if has_normals else np.zeros((2, 3)), dtype=np.float64)
+    banned = np.zeros(len(k.tilts) * (len(k.offsets) + 1), dtype=np.bool_)
+    while True:
+        a, slot, off = _search_pair(center, closing, approach, contacts, nrm, has_normals, banned,
+                                    *k.args)
+        if a < 0:
+            return None
+        z = tilted_approaches(closing, approach, k.tilts[a:a + 1])
+        T = frame_from_axes(center + off * z[0], closing, z)[0]
+        if search.reach is None or search.reach(T):
+            return T, float(k.tilts[a]), float(off)
+        banned[a * (len(k.offsets) + 1) + slot] = True
 
 
-def _pose_among(tilts, dirs, center, closing, contacts, obstacles, gripper, cp, surface, reach,
-                kw, first_ok, shallow):
-    """reachable_pose's search among the approaches ``dirs`` (tilts their angles): mid-depth
-    first, then deeper; else the ``shallow`` offsets (< 0, nearest first), and the pose just
-    above the support plane."""
-    base = frame_from_axes(center, closing, dirs)
-    first = first_ok(base, contacts)
-    if first is not None:
-        z = dirs[first]
-        offs = np.array(sorted((o for o in cp.depth_offsets if o > 0), reverse=True))
-        if len(offs):                               # every deeper pose in one check
-            deeper = frame_from_axes(center + offs[:, None] * z, closing, np.tile(z, (len(offs), 1)))
-            free = free_poses(obstacles, deeper, contacts[None] + offs[:, None, None] * z,
-                              gripper, **kw)
-            for k in np.flatnonzero(free):          # deepest first
-                if reach is None or reach(deeper[k]):
-                    return deeper[k], float(tilts[first]), float(offs[k])
-        return base[first], float(tilts[first]), 0.0
-    if not shallow:
-        return None
-    steps = [np.full(len(dirs), off) for off in shallow]
-    if obstacles.plane is not None:
-        # and per approach, the deepest pose whose (tip_clearance-longer) fingers clear the plane
-        # (a flat object: the tips just above the table, between the fixed steps)
-        corners = _boxes(gripper, cp.approach_distance, cp.clearance, cp.tip_clearance)[1]
-        height = _lowest(base[:, :3, :3], base[:, :3, 3], corners, obstacles.plane)
-        down = dirs @ obstacles.plane[:3]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            exact = np.where(down < 0, height / -down - 1e-4, np.nan)
-        exact[~((exact < 0) & (exact >= shallow[-1]))] = np.nan
-        steps.append(exact)
-    # every shallower pose of every approach in one check, tried in order (offset, then approach)
-    off = np.concatenate(steps)
-    d = np.tile(dirs, (len(steps), 1))
-    t = np.tile(tilts, len(steps))
-    use = np.isfinite(off)
-    off = np.where(use, off, 0.0)
-    moved = contacts[None] + off[:, None, None] * d[:, None, :]
-    # the pads still hold the contacts (cp.pad_overlap inside the tip), or the surface goes on where
-    # the moved contacts are (a tall side)
-    ask = use & (-off > gripper.tip_depth - cp.pad_overlap)
-    if surface is not None and ask.any():
-        near = (surface.query(moved[ask].reshape(-1, 3), k=1)[0].reshape(-1, 2)
-                <= cp.contact_radius).all(axis=1)
-        use[np.flatnonzero(ask)[~near]] = False
-    keep = np.flatnonzero(use)
-    if len(keep):
-        cand = frame_from_axes(center + off[keep, None] * d[keep], closing, d[keep])
-        hit = first_ok(cand, moved[keep])
-        if hit is not None:
-            return cand[hit], float(t[keep[hit]]), float(off[keep[hit]])
-    return None
+@dataclass(frozen=True)
+class _SearchKernel:
+    """PoseSearch's arguments of _search_pair, prepared once per search: ``tilts`` (t,),
+    ``offsets`` (o,) = [0, the deeper ones deepest first, the shallower ones nearest first]
+    (slot o of an approach; slot o is the exact pose just above the plane) and ``args``."""
+
+    tilts: np.ndarray
+    offsets: np.ndarray
+    args: tuple
+
+    @classmethod
+    def of(cls, search: "PoseSearch") -> "_SearchKernel":
+        g, cp, obstacles = search.gripper, search.params, search.obstacles
+        check = _Check.of(g, clearance=cp.clearance, approach_distance=cp.approach_distance,
+                          contact_radius=cp.contact_radius,
+                          sweep_tolerance=cp.sweep_tolerance if cp.closing_sweep else None,
+                          tip_clearance=cp.tip_clearance, plane=obstacles.plane)
+        deeper = sorted((o for o in cp.depth_offsets if o > 0), reverse=True)
+        shallow = sorted({o for o in cp.depth_offsets if o < 0})
+        has_up = search.up is not None and cp.prefer_top_down
+        # near the most downward approach, also the shallower poses that keep the contacts on the
+        # pads (top-down grasps hold best: config.CollisionParams)
+        on_pads = {o for o in cp.shallow_fallback if -o <= g.tip_depth - cp.pad_overlap} \
+            if has_up and cp.shallow_top_down else set()
+        negative = sorted(set(shallow) | on_pads, reverse=True)
+        offsets = np.array([0.0, *deeper, *negative], dtype=np.float64)
+        neg_near = np.array([o in shallow or o in on_pads for o in negative], dtype=np.bool_)
+        neg_far = np.array([o in shallow for o in negative], dtype=np.bool_)
+        radius = float(np.linalg.norm(check.corners, axis=1).max()
+                       + max(abs(o) for o in cp.depth_offsets) + 1e-3)
+        pts, exempt = _points_near(dataclasses.replace(obstacles, local=True), None, check.corners)
+        surface = np.zeros((0, 3)) if search.surface is None else np.asarray(search.surface.data)
+        up = np.zeros(3) if search.up is None else np.asarray(search.up, dtype=np.float64)
+        tilts = np.asarray(cp.tilts, dtype=np.float64)
+        args = (tilts, offsets, len(deeper), neg_near, neg_far, up, has_up, TOP_DOWN_CONE,
+                float(g.tip_depth), float(cp.pad_overlap), float(cp.contact_radius), radius,
+                pts, exempt, np.ascontiguousarray(surface, dtype=np.float64),
+                search.surface is not None, *check.args)
+        return cls(tilts, offsets, args)
+
+
+@numba.njit(cache=True)
+def _frame(closing, z):
+    R = np.empty((3, 3))
+    R[:, 0] = closing
+    R[:, 2] = z
+    R[0, 1] = z[1] * closing[2] - z[2] * closing[1]
+    R[1, 1] = z[2] * closing[0] - z[0] * closing[2]
+    R[2, 1] = z[0] * closing[1] - z[1] * closing[0]
+    return R
+
+
+@numba.njit(cache=True)
+def _search_pair(center, closing, approach, contacts, normals, has_normals, banned, tilts,
+                 offsets, n_deeper, neg_near, neg_far, up, has_up, cone, tip_depth, pad_overlap,
+                 contact_radius, radius, all_pts, all_exempt, surface, has_surface, boxes,
+                 corners, plane, has_plane, r2, sweep, tol, half_open, half_thick, z_base, z_tip):
+    """reachable_pose's search, compiled: (approach index, offset slot, offset) of the first free
+    pose not ``banned`` (flat (t * (o + 1),) bool over approach x slot), or (-1, -1, 0)."""
+    # the points any pose of this pair can reach: within radius, and within the boxes' span along
+    # the closing axis (the same for every pose: they all turn about it and move across it)
+    r_sq = radius * radius
+    x_lo, x_hi = boxes[:, 0, 0].min(), boxes[:, 1, 0].max()
+    close = np.zeros(all_pts.shape[0], dtype=np.bool_)
+    for n in range(all_pts.shape[0]):
+        d0, d1, d2 = all_pts[n, 0] - center[0], all_pts[n, 1] - center[1], all_pts[n, 2] - center[2]
+        x = d0 * closing[0] + d1 * closing[1] + d2 * closing[2]
+        close[n] = x_lo <= x <= x_hi and d0 * d0 + d1 * d1 + d2 * d2 <= r_sq
+    pts = all_pts[close]
+    exempt = all_exempt[close]
+    surf = np.zeros((0, 3))
+    surf_ready = False
+    n_t, n_slots = tilts.shape[0], offsets.shape[0] + 1
+    side = np.array([closing[1] * approach[2] - closing[2] * approach[1],
+                     closing[2] * approach[0] - closing[0] * approach[2],
+                     closing[0] * approach[1] - closing[1] * approach[0]])
+    dirs = np.empty((n_t, 3))
+    for a in range(n_t):
+        dirs[a] = np.cos(tilts[a]) * approach + np.sin(tilts[a]) * side
+    group = np.zeros(n_t, dtype=np.int64)       # 0: searched first, 1: after
+    order = np.arange(n_t)
+    if has_up:
+        down = np.empty(n_t)
+        for a in range(n_t):
+            down[a] = -(dirs[a, 0] * up[0] + dirs[a, 1] * up[1] + dirs[a, 2] * up[2])
+        down = np.round(down, 6)
+        order = np.argsort(-down, kind="mergesort")
+        top = np.arccos(min(1.0, max(-1.0, down[order[0]]))) + cone
+        for a in range(n_t):
+            if np.arccos(min(1.0, max(-1.0, down[a]))) > top:
+                group[a] = 1
+    moved = np.empty((2, 3))
+    last = 0                # the point that blocked the pose before: tried first on the next
+    for g in range(2):
+        negs = neg_near if (has_up and g == 0) else neg_far
+        sel = np.array([a for a in order if group[a] == g], dtype=np.int64)
+        if sel.shape[0] == 0:
+            continue
+        first = -1
+        for a in sel:                                   # mid-depth, the first free approach
+            if banned[a * n_slots]:
+                continue
+            hit = _pose_free(_frame(closing, dirs[a]), center, contacts, normals, has_normals,
+                             pts, exempt, boxes, corners, plane, has_plane, r2, sweep, tol,
+                             half_open, half_thick, z_base, z_tip, last)
+            if hit == -1:
+                first = a
+                break
+            last = max(hit, 0)
+        if first >= 0:                                  # then as deep as it stays free
+            R = _frame(closing, dirs[first])
+            for o in range(1, 1 + n_deeper):
+                if banned[first * n_slots + o]:
+                    continue
+                moved[:, :] = contacts + offsets[o] * dirs[first]
+                hit = _pose_free(R, center + offsets[o] * dirs[first], moved, normals,
+                                 has_normals, pts, exempt, boxes, corners, plane, has_plane, r2,
+                                 sweep, tol, half_open, half_thick, z_base, z_tip, last)
+                if hit == -1:
+                    return first, o, offsets[o]
+                last = max(hit, 0)
+            return first, 0, 0.0
+        slots = [1 + n_deeper + i for i in range(negs.shape[0]) if negs[i]]
+        if len(slots) == 0:
+            continue
+        deepest = offsets[slots[-1]]
+        # the shallower poses, offset by offset (nearest first), then per approach the pose whose
+        # fingertips just clear the plane
+        for step in range(len(slots) + (1 if has_plane else 0)):
+            for a in sel:
+                R = _frame(closing, dirs[a])
+                if step < len(slots):
+                    slot = slots[step]
+                    off = offsets[slot]
+                else:
+                    slot = n_slots - 1
+                    down_a = dirs[a, 0] * plane[0] + dirs[a, 1] * plane[1] + dirs[a, 2] * plane[2]
+                    if not down_a < 0:
+                        continue
+                    height = np.inf
+                    for k in range(corners.shape[0]):
+                        h = plane[3]
+                        for i in range(3):
+                            h += plane[i] * (R[i, 0] * corners[k, 0] + R[i, 1] * corners[k, 1]
+                                             + R[i, 2] * corners[k, 2] + center[i])
+                        height = min(height, h)
+                    off = height / -down_a - 1e-4
+                    if not (off < 0 and off >= deepest):
+                        continue
+                if banned[a * n_slots + slot]:
+                    continue
+                moved[:, :] = contacts + off * dirs[a]
+                hit = _pose_free(R, center + off * dirs[a], moved, normals, has_normals, pts,
+                                 exempt, boxes, corners, plane, has_plane, r2, sweep, tol,
+                                 half_open, half_thick, z_base, z_tip, last)
+                if hit != -1:
+                    last = max(hit, 0)
+                    continue
+                if has_surface and -off > tip_depth - pad_overlap:
+                    # beyond the pads' overlap: the surface must go on where the moved contacts are
+                    if not surf_ready:
+                        near_c = np.zeros(surface.shape[0], dtype=np.bool_)
+                        for n in range(surface.shape[0]):
+                            d0 = surface[n, 0] - center[0]
+                            d1 = surface[n, 1] - center[1]
+                            d2 = surface[n, 2] - center[2]
+                            near_c[n] = d0 * d0 + d1 * d1 + d2 * d2 <= r_sq
+                        surf = surface[near_c]
+                        surf_ready = True
+                    on = 0
+                    for k in range(2):
+                        for n in range(surf.shape[0]):
+                            d0 = surf[n, 0] - moved[k, 0]
+                            d1 = surf[n, 1] - moved[k, 1]
+                            d2 = surf[n, 2] - moved[k, 2]
+                            if d0 * d0 + d1 * d1 + d2 * d2 <= contact_radius ** 2:
+                                on += 1
+                                break
+                    if on < 2:
+                        continue
+                return a, slot, off
+    return -1, -1, 0.0
