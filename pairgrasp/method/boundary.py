@@ -12,6 +12,7 @@ plane, and the choice changes nothing. Ties go to the hull vertex itself, then t
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -89,18 +90,33 @@ def extract_outline(points: np.ndarray, frame: ObjectFrame, *, hull: str = "conc
         spacing = np.linalg.norm(np.roll(ring, -1, axis=0) - ring, axis=1)
         snap_radius = 0.25 * float(np.median(spacing))
     depth = np.abs((points - frame.centroid) @ frame.axes[2])
-    picked = []
-    for i in idx:
-        near = np.asarray(tree.query_ball_point(uv[i], r=snap_radius), dtype=np.int64)
-        near = near if len(near) else np.array([i])
-        best = near[depth[near] <= depth[near].min() + LENGTH_TOL * scale]
-        picked.append(int(i) if i in best else int(best.min()))
-    idx = np.asarray(picked, dtype=np.int64)
+    idx = _snap(tree.query_ball_point(uv[idx], r=snap_radius), idx, depth, LENGTH_TOL * scale)
     _, first = np.unique(idx, return_index=True)
     idx = idx[np.sort(first)]
     if len(idx) < MIN_OUTLINE_VERTICES:
         raise InvalidCloud(f"degenerate shape: the outline has only {len(idx)} distinct vertices")
     return Outline(index=idx.astype(np.int64), points=points[idx], plane_coords=uv[idx], hull=hull)
+
+
+def _snap(balls: list, idx: np.ndarray, depth: np.ndarray, tol: float) -> np.ndarray:
+    """(n,) the point each hull vertex stands for: among the points in its ball (``balls`` the
+    k-d tree's lists of indices, each vertex ``idx`` its own point's ball) those within ``tol``
+    of the smallest ``depth``; the vertex's own point when it is one of them, else the lowest
+    index."""
+    n = len(idx)
+    sizes = np.fromiter(map(len, balls), dtype=np.int64, count=n)
+    near = np.concatenate([np.fromiter(itertools.chain.from_iterable(balls), dtype=np.int64,
+                                       count=int(sizes.sum())), idx])
+    owner = np.concatenate([np.repeat(np.arange(n), sizes), np.arange(n)])
+    order = np.argsort(owner, kind="stable")
+    near, owner = near[order], owner[order]
+    starts = np.searchsorted(owner, np.arange(n))
+    lowest = np.minimum.reduceat(depth[near], starts)
+    best = depth[near] <= lowest[owner] + tol
+    own = np.zeros(n, dtype=bool)
+    own[owner[best & (near == idx[owner])]] = True
+    first = np.minimum.reduceat(np.where(best, near, np.iinfo(np.int64).max), starts)
+    return np.where(own, idx, first).astype(np.int64)
 
 
 def min_outline_width(plane_coords: np.ndarray) -> float:
