@@ -75,18 +75,20 @@ def object_layers(clouds: list[np.ndarray], plane: np.ndarray | None):
     scale = np.linalg.norm(n)
     n, d = n / scale, float(plane[3]) / scale
     a, b = plane_basis(n)
-    flat = [np.column_stack([c @ a, c @ b]) for c in clouds]
-    height = [c @ n + d for c in clouds]
-    covered = np.zeros(k)
-    for i in range(k):
-        others = [j for j in range(k) if j != i]
-        if not others or not len(clouds[i]):
-            continue
-        uv = np.vstack([flat[j] for j in others])
-        h = np.concatenate([height[j] for j in others])
-        near = cKDTree(uv).query_ball_point(flat[i], COVER_RADIUS)
-        top = np.array([h[js].max() if js else -np.inf for js in near])
-        covered[i] = float(np.mean(top > height[i] + COVER_HEIGHT))
+    pts = np.vstack([np.asarray(c, dtype=float).reshape(-1, 3) for c in clouds])
+    owner = np.repeat(np.arange(k), [len(c) for c in clouds])
+    uv, h = np.column_stack([pts @ a, pts @ b]), pts @ n + d
+    height = np.split(h, np.cumsum([len(c) for c in clouds])[:-1])
+    # every pair of points within COVER_RADIUS across the table, in one k-d tree pass: a point is
+    # covered when another object's point of such a pair lies more than COVER_HEIGHT above it
+    tree = cKDTree(uv)
+    p, q = tree.query_pairs(COVER_RADIUS, output_type="ndarray").T
+    other = owner[p] != owner[q]
+    p, q = p[other], q[other]
+    under = np.zeros(len(pts), dtype=bool)
+    under[p[h[q] > h[p] + COVER_HEIGHT]] = True
+    under[q[h[p] > h[q] + COVER_HEIGHT]] = True
+    covered = np.array([under[owner == i].mean() if len(clouds[i]) else 0.0 for i in range(k)])
     return covered, np.array([h.max() if len(h) else np.nan for h in height])
 
 
@@ -101,14 +103,14 @@ def finger_clearance(poses: np.ndarray, widths: np.ndarray, gripper, others: np.
     s = np.linspace(0.0, 1.0, 3)
     t = np.linspace(0.0, 1.0, 5)
     grid = np.array([[x, y, z] for x in s for y in s for z in t])
-    out = np.empty(len(poses))
-    for g, (T, w) in enumerate(zip(poses, widths)):
+    world = []
+    for T, w in zip(poses, widths):
         opening = min(gripper.max_opening, float(w) + 2 * CLEARANCE_CAP)
         fingers = gripper_boxes(gripper, opening)[:2]
         pts = np.concatenate([lo + grid * (hi - lo) for lo, hi in fingers])
-        world = pts @ T[:3, :3].T + T[:3, 3]
-        out[g] = min(float(tree.query(world, k=1)[0].min()), CLEARANCE_CAP)
-    return out
+        world.append(pts @ T[:3, :3].T + T[:3, 3])
+    dist = tree.query(np.concatenate(world), k=1, distance_upper_bound=CLEARANCE_CAP)[0]
+    return np.minimum(dist.reshape(len(poses), -1).min(axis=1), CLEARANCE_CAP)
 
 
 def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None, gripper,

@@ -74,7 +74,11 @@ def convex_segments(points: np.ndarray, camera_position: np.ndarray, *, patch_si
     # directions), so that no patch straddles the crease where two objects meet
     keys = np.floor((points - points.min(axis=0)) / patch_size).astype(np.int64)
     bins = np.argmax(normals @ _DIRECTIONS.T, axis=1)
-    _, patch = np.unique(np.column_stack([keys, bins]), axis=0, return_inverse=True)
+    # one int64 per (voxel, bin), ordered as the rows would be (mixed radix): np.unique of a 1-D
+    # array is many times faster than of rows
+    span = keys.max(axis=0) + 1
+    code = ((keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]) * NORMAL_BINS + bins
+    _, patch = np.unique(code, return_inverse=True)
     patch = patch.ravel()
     # patches of a few points have unreliable normals and would bridge objects: their points
     # join the patch of their nearest point in a patch of at least MIN_PATCH points
@@ -98,7 +102,8 @@ def convex_segments(points: np.ndarray, camera_position: np.ndarray, *, patch_si
     a, b = patch[pairs[:, 0]], patch[pairs[:, 1]]
     keep = a != b
     a, b = np.minimum(a[keep], b[keep]), np.maximum(a[keep], b[keep])
-    edges, links = np.unique(np.stack([a, b], axis=1), axis=0, return_counts=True)
+    code, links = np.unique(a * m + b, return_counts=True)
+    edges = np.stack([code // m, code % m], axis=1)
     if len(edges) == 0:
         return np.zeros(n, dtype=np.int64)
     na, nb = normal[edges[:, 0]], normal[edges[:, 1]]
