@@ -175,7 +175,7 @@ def _admissible(p, i, j, r2, min2):
     return w2 > 0.0 and w2 <= r2 and w2 >= min2
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, nogil=True)
 def _count_block_pairs(p, blocks, r2, min2):
     counts = np.zeros(blocks.shape[0], dtype=np.int64)
     for b in numba.prange(blocks.shape[0]):

@@ -131,7 +131,7 @@ def score_candidates(points: np.ndarray, normals: np.ndarray, centroid: np.ndarr
                       d_max=float(d.max()) if m else 0.0)
 
 
-@numba.njit(cache=True, parallel=True, fastmath={"contract", "arcp"})
+@numba.njit(cache=True, nogil=True, fastmath={"contract", "arcp"})
 def _fill_and_score(p, nrm, perm, o, blocks, offsets, r2, min2, pairs, theta, theta_max, d_out):
     for b in numba.prange(blocks.shape[0]):
         sa, ea, sb, eb, same = blocks[b, 0], blocks[b, 1], blocks[b, 2], blocks[b, 3], blocks[b, 4]
@@ -258,7 +258,7 @@ def _fast_score(theta, theta_max, d, inv_d, w_a, w_b, max_angle, cap, t):
     return w_a * min(100.0 * (1.0 - theta[t] / np.pi), cap) + w_b * (100.0 * (1.0 - d[t] * inv_d))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _fast_scores(theta, theta_max, d, inv_d, w_a, w_b, max_angle, cap):
     """(n,) every pair's fast score (-inf: infeasible), serially."""
     out = np.empty(theta.shape[0])

@@ -245,7 +245,7 @@ def _pose_free(R, c, contacts, normals, has_normals, pts, exempt, boxes, corners
     return -1
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _free_many(poses, contacts, normals, has_normals, pts, exempt, boxes, corners, plane,
                has_plane, r2, sweep, tol, half_open, half_thick, z_base, z_tip):
     """(t,) bool: _pose_free of each pose (t, 4, 4) with its contacts (t, 2, 3)."""
@@ -395,7 +395,7 @@ def _frame(closing, z):
     return R
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _search_pair(center, closing, approach, contacts, normals, has_normals, banned, tilts,
                  offsets, n_deeper, neg_near, neg_far, up, has_up, cone, tip_depth, pad_overlap,
                  contact_radius, radius, all_pts, all_exempt, surface, has_surface, boxes,
