@@ -23,12 +23,14 @@ from pairgrasp.sim.clutter import build_round, object_pool
 from pairgrasp.sim.world import pybullet, random_camera, render
 
 
-def frames(n: int):
+def frames(n: int, objects: int = 5):
+    """n 640x480 depth frames (depth, T_world_camera, bodies placed) of ``objects`` dropped onto
+    each other."""
     pool = object_pool()
     out = []
     for k in range(n):
         rng = np.random.default_rng([5000, k])
-        names = [pool[i] for i in rng.choice(len(pool), size=5, replace=False)]
+        names = [pool[i] for i in rng.choice(len(pool), size=objects, replace=False)]
         rng = np.random.default_rng(5000 + k)
         cid, _, bodies = build_round(names, "pile", rng)
         T = random_camera(rng, [0.0, 0.0, 0.04])

@@ -164,6 +164,24 @@ def build_parser() -> argparse.ArgumentParser:
     cf.add_argument("--dump", action="store_true", help="print the full default TOML")
     cf.add_argument("--config", metavar="TOML", help="print this file's parameters (checked) instead")
 
+    sv = sub.add_parser("serve", help="a resident HTTP service: POST /plan answers with the plan "
+                                      "document (needs pip install \"pairgrasp[serve]\")",
+                        description="Load everything once and plan on each POST /plan (multipart: "
+                                    "depth + intrinsics [+ extrinsic], or cloud; params as JSON in "
+                                    "the TOML layout). GET /health, GET /config, OpenAPI at /docs. "
+                                    "docs/serve.md has a client.")
+    sv.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1; "
+                                                        "0.0.0.0 for every interface)")
+    sv.add_argument("--port", type=int, default=8000, help="port (default 8000)")
+    sv.add_argument("--workers", type=int, default=1, metavar="N",
+                    help="worker processes, each planning one request at a time (default 1)")
+    sv.add_argument("--config", metavar="TOML", help="the parameters every request starts from")
+    sv.add_argument("--models", metavar="DIR", help="model database: recognise each object")
+    sv.add_argument("--timeout", type=float, default=30.0, metavar="S",
+                    help="planning time limit per request, seconds (default 30): 504 after it")
+    sv.add_argument("--max-body-mb", type=float, default=64.0, metavar="MB",
+                    help="request size limit, megabytes (default 64): 413 over it")
+
     d = sub.add_parser("demo", help="plan on a built-in object and a built-in depth scene (no files needed)")
     d.add_argument("--out", default="demo-output", help="folder for the demo's files (default demo-output)")
     d.add_argument("--max-opening", type=float, default=0.085, metavar="U")
@@ -447,6 +465,17 @@ def cmd_view(args) -> int:
     return 0
 
 
+def cmd_serve(args) -> int:
+    from .service import serve
+
+    if args.workers < 1 or not 0 < args.port < 65536 or not args.timeout > 0 or not args.max_body_mb > 0:
+        raise InvalidParameter("serve: --workers >= 1, --port 1-65535, --timeout > 0 and "
+                               "--max-body-mb > 0")
+    serve(host=args.host, port=args.port, workers=args.workers, config=args.config,
+          models=args.models, timeout=args.timeout, max_bytes=int(args.max_body_mb * 1024 * 1024))
+    return 0
+
+
 def cmd_demo(args) -> int:
     """Write a built-in object cloud and a built-in tabletop depth scene, and plan on both."""
     import json
@@ -598,7 +627,7 @@ def _clutter_benchmark(args) -> int:
     return 0
 
 
-COMMANDS = {"config": cmd_config, "plan": cmd_plan, "compare": cmd_compare, "demo": cmd_demo, "simulate": cmd_simulate,
+COMMANDS = {"config": cmd_config, "plan": cmd_plan, "serve": cmd_serve, "compare": cmd_compare, "demo": cmd_demo, "simulate": cmd_simulate,
             "benchmark": cmd_benchmark, "view": cmd_view, "models": cmd_models}
 
 

@@ -16,6 +16,7 @@ LAYERS = [
     {"scene", "camera", "__init__"},
     {"output", "synthetic"},
     {"sim"},
+    {"service"},
     {"cli", "__main__"},
 ]
 
