@@ -31,7 +31,16 @@ def __getattr__(name: str):
 
 
 def _open3d():
-    """Import Open3D once, quietly, with an actionable message where its system library is missing."""
+    """Import Open3D once, quietly, with an actionable message where its system library is missing.
+
+    Open3D's package imports its plotly viewer (``open3d.visualization.draw_plotly``), and with it
+    dash and plotly, unconditionally: about 0.2 s of every one-shot command, for a viewer pairgrasp
+    never uses. When pairgrasp is the first to import Open3D, that one module is replaced by a
+    stand-in whose functions say how to get the real one (import open3d before pairgrasp)."""
+    import sys
+
+    if "open3d" not in sys.modules and "open3d.visualization.draw_plotly" not in sys.modules:
+        sys.modules["open3d.visualization.draw_plotly"] = _plotly_viewer_stand_in()
     try:
         import open3d as o3d
     except ImportError as exc:  # pragma: no cover - depends on the machine
@@ -44,6 +53,20 @@ def _open3d():
         o3d.utility.set_verbosity_level(o3d.utility.VerbosityLevel.Error)
         o3d._pairgrasp_quiet = True
     return o3d
+
+
+def _plotly_viewer_stand_in():
+    import types
+
+    module = types.ModuleType("open3d.visualization.draw_plotly",
+                              "pairgrasp did not load Open3D's plotly viewer (see _common._open3d)")
+
+    def unavailable(*args, **kwargs):
+        raise ImportError("Open3D's plotly viewer was not loaded because pairgrasp imported Open3D "
+                          "first; import open3d before pairgrasp to use it")
+
+    module.get_plotly_fig = module.draw_plotly = module.draw_plotly_server = unavailable
+    return module
 
 
 def _numba():

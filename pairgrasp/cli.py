@@ -3,10 +3,8 @@ write the result. Every PairgraspError becomes one line on stderr and exit code 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import logging
 import sys
-import time
 import warnings
 from pathlib import Path
 
@@ -14,7 +12,7 @@ import numpy as np
 
 from . import __version__
 from .config import PRESETS, STRATEGIES, PlanParams, add_flags, dump_toml, load_params, params_from_flags
-from .errors import CameraError, InvalidParameter, PairgraspError
+from .errors import InvalidParameter, PairgraspError
 from .output.export import FORMATS, SUFFIXES as EXPORT_SUFFIXES
 
 EXIT_ERROR = 2
@@ -125,6 +123,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="comma-separated (default hold,angle,centroid,combined,robust)")
     bm.add_argument("--seed", type=int, default=0)
     bm.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
+    bm.add_argument("--ray", nargs="?", const="", metavar="ADDRESS", help="run on Ray instead of local processes: no ADDRESS starts (or joins, with RAY_ADDRESS) a local Ray instance, 'auto' joins this machine's cluster, ray://HEAD:10001 connects through Ray Client (pip install \"pairgrasp[cluster]\"; every node needs pairgrasp)")
     bm.add_argument("--mode", choices=("hand", "arm"), default="hand")
     bm.add_argument("--top5", action="store_true",
                     help="execute each strategy's top-5 grasps (the paper's Table 2, measured)")
@@ -164,6 +163,24 @@ def build_parser() -> argparse.ArgumentParser:
     cf.add_argument("--dump", action="store_true", help="print the full default TOML")
     cf.add_argument("--config", metavar="TOML", help="print this file's parameters (checked) instead")
 
+    bt = sub.add_parser("batch", help="plan every frame of a dataset once, one JSON line each "
+                                      "(resumable; local processes or Ray)",
+                        description="Each input is a cloud, a depth image (with --intrinsics and "
+                                    "--extrinsic) or a folder holding depth.png (or depth.npy) and "
+                                    "its camera files (intrinsics.json|yaml, camera_info.yaml or "
+                                    "camera.json; extrinsic.json|npy|txt, T_world_camera.npy or "
+                                    "camera.json with T_world_camera). Every frame gets one line "
+                                    "in --out: its plan document with 'source', or 'error'. Frames "
+                                    "already in --out are skipped.")
+    bt.add_argument("inputs", nargs="+", metavar="INPUT", help="frames: files, folders, quoted globs")
+    bt.add_argument("--out", required=True, metavar="JSONL", help="the output, JSON Lines (appended)")
+    bt.add_argument("--workers", type=int, default=1, metavar="N", help="local worker processes (default 1)")
+    bt.add_argument("--ray", nargs="?", const="", metavar="ADDRESS", help="run on Ray instead of local processes: no ADDRESS starts (or joins, with RAY_ADDRESS) a local Ray instance, 'auto' joins this machine's cluster, ray://HEAD:10001 connects through Ray Client (pip install \"pairgrasp[cluster]\"; every node needs pairgrasp)")
+    bt.add_argument("--all-objects", action="store_true", help="each object's own plan too")
+    bt.add_argument("--include-boundary", action="store_true", help="the outline in each document")
+    bt.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    _add_planning_options(bt)
+
     sv = sub.add_parser("serve", help="a resident HTTP service: POST /plan answers with the plan "
                                       "document (needs pip install \"pairgrasp[serve]\")",
                         description="Load everything once and plan on each POST /plan (multipart: "
@@ -199,39 +216,25 @@ def params_from_args(args: argparse.Namespace) -> PlanParams:
 
 def run_planner(args, params: PlanParams, *, all_objects: bool = False):
     """Load the input named on the command line and plan on it: (scene, ScenePlan, load ms)."""
-    from .scene import plan_scene
-
     from ._common import announce_compile
-    from .perception.scene_input import load_scene
+    from .batch import Frame, plan_file
 
     announce_compile()
-    t0 = time.perf_counter()
-    scene = load_scene(args.cloud, intrinsics=args.intrinsics, extrinsic=args.extrinsic,
-                       viewpoint=getattr(args, "__viewpoint", None),
-                       max_points=params.scene.max_points,
-                       depth_unit=getattr(args, "depth_unit", None),
-                       depth_scale=getattr(args, "depth_scale", None))
-    if scene.frame == "cloud":
-        # a cloud in its own frame: the sensor is at the configured viewpoint
-        scene = dataclasses.replace(scene, camera_position=np.asarray(params.viewpoint, dtype=float))
-    load_ms = 1000.0 * (time.perf_counter() - t0)
     models = None
     if args.models:
         from .recognition import build_database
 
         models, _ = build_database(args.models, params=params.recognition, seed=params.scene.seed)
-    sp = plan_scene(scene, params, segmented=args.segmented, all_objects=all_objects,
-                    models=models)
-    sp.timing_ms["load"] = load_ms
-    if scene.frame == "world":
-        from .perception.camera import extrinsic_warnings
-
-        for warning in extrinsic_warnings(sp.plane):
-            if getattr(args, "strict", False):
-                raise CameraError(warning)
-            sp.warnings.append(warning)
-            print(f"pairgrasp: warning: {warning}", file=sys.stderr)
-    return scene, sp, load_ms
+    name = str(args.cloud)
+    scene, sp = plan_file(Frame(name, name, args.intrinsics, args.extrinsic), params,
+                          segmented=args.segmented, all_objects=all_objects, models=models,
+                          viewpoint=getattr(args, "__viewpoint", None),
+                          depth_unit=getattr(args, "depth_unit", None),
+                          depth_scale=getattr(args, "depth_scale", None),
+                          strict=getattr(args, "strict", False))
+    for warning in sp.warnings:
+        print(f"pairgrasp: warning: {warning}", file=sys.stderr)
+    return scene, sp, sp.timing_ms["load"]
 
 
 def _inputs(names: list[str]) -> list[str]:
@@ -297,12 +300,10 @@ def _plan_many(args, inputs: list[str]) -> int:
 
 def _document(args, scene, sp) -> dict:
     """The plan document of the input args.cloud, with what its camera files were."""
-    from .output.report import scene_document
+    from .batch import plan_document
 
-    doc = scene_document(sp, include_boundary=args.include_boundary, source=str(args.cloud),
+    return plan_document(scene, sp, include_boundary=args.include_boundary, source=str(args.cloud),
                          all_objects=args.all_objects)
-    doc["scene"]["camera"] = scene.camera
-    return doc
 
 
 def _plan_one(args) -> int:
@@ -465,6 +466,33 @@ def cmd_view(args) -> int:
     return 0
 
 
+def cmd_batch(args) -> int:
+    from .batch import BatchJob, find_frame, run_batch
+
+    if not str(args.out).endswith((".jsonl", ".json")):
+        raise InvalidParameter(f"--out {args.out}: the file must end in .jsonl")
+    params = params_from_args(args)
+    frames = [find_frame(name, args.intrinsics, args.extrinsic) for name in _inputs(args.inputs)]
+    if len({f.source for f in frames}) != len(frames):
+        raise InvalidParameter("an input is named twice: each frame once")
+    job = BatchJob(params, segmented=args.segmented, all_objects=args.all_objects,
+                   include_boundary=args.include_boundary,
+                   models=str(Path(args.models).resolve()) if args.models else None,
+                   depth_unit=args.depth_unit, depth_scale=args.depth_scale)
+    if not args.quiet:
+        from ._common import announce_compile
+
+        announce_compile()
+    counts = run_batch(frames, args.out, job, workers=args.workers, ray=args.ray,
+                       progress=not args.quiet)
+    if not args.quiet:
+        print(f"{counts['frames']} frames: {counts['skipped']} already in {args.out}, "
+              f"{counts['planned']} planned ({counts['with_grasps']} with grasps, "
+              f"{counts['failed']} without: their lines say why), "
+              f"{counts['frames_per_s']:.2f} frames/s")
+    return 0
+
+
 def cmd_serve(args) -> int:
     from .service import serve
 
@@ -588,7 +616,7 @@ def cmd_benchmark(args) -> int:
         raise InvalidParameter(f"--conditions: {exc}") from None
     report = run_benchmark(objects, args.trials, strategies, seed=args.seed, mode=args.mode,
                            workers=args.workers, ranks=range(5) if args.top5 else (0,),
-                           params=_sim_params(args), cells=cells)
+                           params=_sim_params(args), cells=cells, ray=args.ray)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "benchmark.json").write_text(json.dumps(report, indent=1) + "\n")
@@ -617,7 +645,8 @@ def _clutter_benchmark(args) -> int:
     reports = []
     for scenario in dict.fromkeys(args.scenario):
         report = run_clutter(scenario, args.rounds, args.per_round, seed=args.seed, mode=args.mode,
-                             methods=methods, workers=args.workers, params=_sim_params(args))
+                             methods=methods, workers=args.workers, params=_sim_params(args),
+                             ray=args.ray)
         reports.append(report)
         print(clutter_table(report))
     (out / "clutter.json").write_text(json.dumps(reports, indent=1) + "\n")
@@ -627,7 +656,7 @@ def _clutter_benchmark(args) -> int:
     return 0
 
 
-COMMANDS = {"config": cmd_config, "plan": cmd_plan, "serve": cmd_serve, "compare": cmd_compare, "demo": cmd_demo, "simulate": cmd_simulate,
+COMMANDS = {"config": cmd_config, "plan": cmd_plan, "serve": cmd_serve, "batch": cmd_batch, "compare": cmd_compare, "demo": cmd_demo, "simulate": cmd_simulate,
             "benchmark": cmd_benchmark, "view": cmd_view, "models": cmd_models}
 
 

@@ -103,9 +103,7 @@ class Planner:
 
     def plan(self, form: dict) -> dict:
         """The plan document for one request's fields (``form``: name -> bytes or str)."""
-        from .output.report import scene_document
-        from .perception.scene_input import load_scene
-        from .scene import plan_scene
+        from .batch import Frame, plan_document, plan_file
 
         unknown = sorted(set(form) - set(FIELDS))
         if unknown:
@@ -119,41 +117,25 @@ class Planner:
         if "depth" in form and not ("intrinsics" in form or "camera" in form):
             raise RequestError("a depth image needs its camera's intrinsics: field intrinsics "
                                "(or camera: one JSON with the intrinsics and T_world_camera)")
-        t0 = time.perf_counter()
+        all_objects = flags.get("all_objects", False)
+        source = "depth" if "depth" in form else "cloud"
         with tempfile.TemporaryDirectory(prefix="pairgrasp-serve-") as tmp:
             paths = _write_fields(Path(tmp), form)
+            frame = Frame(source, paths[source], paths.get("intrinsics"), paths.get("extrinsic"))
             try:
-                scene = load_scene(paths.get("depth") or paths["cloud"],
-                                   intrinsics=paths.get("intrinsics"),
-                                   extrinsic=paths.get("extrinsic"),
-                                   max_points=params.scene.max_points, **numbers)
+                with self.lock:
+                    scene, sp = plan_file(frame, params, segmented=flags.get("segmented", False),
+                                          all_objects=all_objects, models=self.models, **numbers)
+                    self.served += 1
             except PairgraspError as exc:
                 # the message names the request's fields, not the files they were written to
                 message = str(exc)
                 for field, path in paths.items():
                     message = message.replace(path, f"field {field}")
                 raise type(exc)(message) from None
-        load_ms = 1000.0 * (time.perf_counter() - t0)
-        if scene.frame == "cloud":
-            import dataclasses
-
-            import numpy as np
-
-            scene = dataclasses.replace(scene, camera_position=np.asarray(params.viewpoint, dtype=float))
-        all_objects = flags.get("all_objects", False)
-        with self.lock:
-            sp = plan_scene(scene, params, segmented=flags.get("segmented", False),
-                            all_objects=all_objects, models=self.models)
-            self.served += 1
-        sp.timing_ms["load"] = load_ms
-        if scene.frame == "world":
-            from .perception.camera import extrinsic_warnings
-
-            sp.warnings.extend(extrinsic_warnings(sp.plane))
-        doc = scene_document(sp, include_boundary=flags.get("include_boundary", False),
-                             source="depth" if "depth" in form else "cloud", all_objects=all_objects)
-        doc["scene"]["camera"] = scene.camera
-        return doc
+        return plan_document(scene, sp, source=source,
+                             include_boundary=flags.get("include_boundary", False),
+                             all_objects=all_objects)
 
     def _params(self, text) -> PlanParams:
         if text is None:

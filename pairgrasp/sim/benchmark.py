@@ -12,6 +12,7 @@ import sys
 import time
 from collections import Counter
 
+from ..parallel import map_jobs
 from .cell import NOMINAL
 from .trial import OUTCOMES, run_trial
 from .world import NAMED_OBJECTS
@@ -53,25 +54,15 @@ def _job(args):
 
 def run_benchmark(objects: list[str], trials: int, strategies: list[str], *, seed: int = 0,
                   mode: str = "hand", workers: int = 1, ranks=(0,), params=None,
-                  progress: bool = True, cells=(NOMINAL,)) -> dict:
+                  progress: bool = True, cells=(NOMINAL,), ray: str | None = None) -> dict:
     """Run ``trials`` trials per strategy (and per rank in ``ranks``) in each condition of
     ``cells`` (sim/cell.py: the same objects, poses and cameras in each). Returns the report
     dict; its summary has a row per condition, strategy and rank."""
     jobs = [(objects[t % len(objects)], seed + t, s, mode, r, params, c)
             for c in cells for s in strategies for r in ranks for t in range(trials)]
-    results = []
     t0 = time.perf_counter()
-    if workers > 1:
-        from multiprocessing import get_context
-
-        with get_context("spawn").Pool(workers) as pool:
-            for k, res in enumerate(pool.imap(_job, jobs, chunksize=2)):
-                results.append(res)
-                _progress(progress, k + 1, len(jobs), t0)
-    else:
-        for k, job in enumerate(jobs):
-            results.append(_job(job))
-            _progress(progress, k + 1, len(jobs), t0)
+    results = list(map_jobs(_job, jobs, workers=workers, ray=ray, progress=progress,
+                            unit="trials", chunksize=2))
     if progress and sys.stderr.isatty():
         print(file=sys.stderr)
     summary = []
@@ -94,20 +85,6 @@ def run_benchmark(objects: list[str], trials: int, strategies: list[str], *, see
             "conditions": [c.to_dict() for c in cells],
             "summary": summary, "trials": results, "wall_time_s": time.perf_counter() - t0,
             "outcomes": list(OUTCOMES)}
-
-
-def _progress(on: bool, k: int, n: int, t0: float, unit: str = "trials") -> None:
-    """A progress bar on stderr: redrawn in place on a terminal, a line per 10% elsewhere."""
-    if not on:
-        return
-    tty = sys.stderr.isatty()
-    if not tty and k != n and (10 * k) // n == (10 * (k - 1)) // n:
-        return
-    width = 30
-    filled = int(width * k / n)
-    eta = (time.perf_counter() - t0) / k * (n - k)
-    print(f"{chr(13) if tty else ''}[{'#' * filled}{'.' * (width - filled)}] {k}/{n} {unit}, "
-          f"{eta:.0f} s left ", end="" if tty else "\n", file=sys.stderr, flush=True)
 
 
 def failure_list(failures: dict) -> str:

@@ -331,11 +331,13 @@ def _round_job(job):
 
 
 def run_clutter(scenario: str, rounds: int, per_round: int, *, seed: int = 0, mode: str = "hand",
-                methods=METHODS, workers: int = 1, params=None, progress: bool = True) -> dict:
+                methods=METHODS, workers: int = 1, params=None, progress: bool = True,
+                ray: str | None = None) -> dict:
     """``rounds`` rounds of ``per_round`` objects for each method (same objects, placements and
     cameras). Returns the report: per method the grasp success rate (successes / attempts, 95%
     Wilson interval), the declutter rate (removed / placed), failure reasons, planning times."""
-    from .benchmark import _progress, wilson
+    from ..parallel import map_jobs
+    from .benchmark import wilson
 
     pool = object_pool()
     jobs = []
@@ -344,18 +346,9 @@ def run_clutter(scenario: str, rounds: int, per_round: int, *, seed: int = 0, mo
         names = [pool[k] for k in rng.choice(len(pool), size=per_round, replace=False)]
         for m in methods:
             jobs.append((names, scenario, seed * 100003 + r, m, mode, params))
-    results, t0 = [], time.perf_counter()
-    if workers > 1:
-        from multiprocessing import get_context
-
-        with get_context("spawn").Pool(workers) as mp:
-            for k, res in enumerate(mp.imap(_round_job, jobs)):
-                results.append(res)
-                _progress(progress, k + 1, len(jobs), t0, unit="rounds")
-    else:
-        for k, job in enumerate(jobs):
-            results.append(_round_job(job))
-            _progress(progress, k + 1, len(jobs), t0, unit="rounds")
+    t0 = time.perf_counter()
+    results = list(map_jobs(_round_job, jobs, workers=workers, ray=ray, progress=progress,
+                            unit="rounds"))
     if progress and sys.stderr.isatty():
         print(file=sys.stderr)
     summary = []

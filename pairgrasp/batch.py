@@ -1,0 +1,215 @@
+"""Frames from files to plan documents: one at a time (``plan_file``: the CLI's ``plan``, the
+service's ``POST /plan``), or a whole dataset (``run_batch``: ``pairgrasp batch``).
+
+A batch plans every frame once and appends one JSON line per frame to its output (JSON Lines:
+the ``pairgrasp.plan/1`` document with ``source``, or ``{"source", "error", "grasps": []}`` for a
+frame that failed), flushed line by line: run it again with the same output and the frames
+already there are skipped (resumable). Frames are spread over local worker processes
+(``workers``) or a Ray cluster (``ray``: parallel.py).
+
+A frame is a cloud file, a depth image (with the batch's ``--intrinsics`` and ``--extrinsic``),
+or a folder holding a depth image and its camera files (``find_frame``).
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .config import PlanParams
+from .errors import CameraError, InvalidParameter, PairgraspError
+
+DEPTH_NAMES = ("depth.png", "depth.npy")
+INTRINSICS_NAMES = ("intrinsics.json", "intrinsics.yaml", "intrinsics.yml", "camera_info.yaml",
+                    "camera.json")
+EXTRINSIC_NAMES = ("extrinsic.json", "extrinsic.npy", "extrinsic.txt", "T_world_camera.npy")
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One input: ``path`` (a cloud or a depth image), its camera files (or None), and ``source``
+    (what the output line names: the folder or the file)."""
+
+    source: str
+    path: str
+    intrinsics: str | None = None
+    extrinsic: str | None = None
+    error: str | None = None          # why the input is no frame (recorded as its line)
+
+
+def plan_file(frame: Frame, params: PlanParams, *, segmented: bool = False,
+              all_objects: bool = False, models=None, viewpoint=None, depth_unit=None,
+              depth_scale=None, strict: bool = False):
+    """Load one frame and plan on it: (scene, ScenePlan). A cloud in its own frame has the sensor
+    at params.viewpoint (or ``viewpoint``); in the world frame, what the support plane says about
+    the extrinsic is a warning in ScenePlan.warnings (an error with ``strict``)."""
+    from .perception.camera import extrinsic_warnings
+    from .perception.scene_input import load_scene
+    from .scene import plan_scene
+
+    t0 = time.perf_counter()
+    scene = load_scene(frame.path, intrinsics=frame.intrinsics, extrinsic=frame.extrinsic,
+                       viewpoint=viewpoint, max_points=params.scene.max_points,
+                       depth_unit=depth_unit, depth_scale=depth_scale)
+    if scene.frame == "cloud":
+        scene = dataclasses.replace(scene, camera_position=np.asarray(params.viewpoint, dtype=float))
+    load_ms = 1000.0 * (time.perf_counter() - t0)
+    sp = plan_scene(scene, params, segmented=segmented, all_objects=all_objects, models=models)
+    sp.timing_ms["load"] = load_ms
+    if scene.frame == "world":
+        for warning in extrinsic_warnings(sp.plane):
+            if strict:
+                raise CameraError(warning)
+            sp.warnings.append(warning)
+    return scene, sp
+
+
+def plan_document(scene, sp, *, source: str, include_boundary: bool = False,
+                  all_objects: bool = False) -> dict:
+    """The plan document of one frame, with what its camera files were."""
+    from .output.report import scene_document
+
+    doc = scene_document(sp, include_boundary=include_boundary, source=source,
+                         all_objects=all_objects)
+    doc["scene"]["camera"] = scene.camera
+    return doc
+
+
+def error_document(source: str, exc: Exception) -> dict:
+    """The line of a frame that failed: its one-line reason."""
+    from .output.report import SCHEMA
+
+    return {"schema": SCHEMA, "source": source, "error": str(exc), "grasps": []}
+
+
+def _first(folder: Path, names) -> str | None:
+    for name in names:
+        if (folder / name).is_file():
+            return str(folder / name)
+    return None
+
+
+def find_frame(name: str, intrinsics: str | None = None, extrinsic: str | None = None) -> Frame:
+    """The frame an input names (``error`` set when it names none): a file (cloud, or depth image
+    with the given camera files), or a folder with ``depth.png``/``depth.npy`` (or its only .png) and its camera: intrinsics in
+    ``intrinsics.json|yaml``, ``camera_info.yaml`` or ``camera.json``, T_world_camera in
+    ``extrinsic.json|npy|txt``, ``T_world_camera.npy`` or the ``camera.json`` holding both; the
+    given files stand in for what the folder lacks."""
+    path = Path(name)
+    if not path.is_dir():
+        return Frame(str(path), str(path), intrinsics, extrinsic)
+    depth = _first(path, DEPTH_NAMES)
+    if depth is None:
+        pngs = sorted(path.glob("*.png"))
+        if len(pngs) != 1:
+            return Frame(str(path), str(path), error=f"{path}: no depth image (depth.png or "
+                                                     "depth.npy, or a single .png) in the folder")
+        depth = str(pngs[0])
+    intr = _first(path, INTRINSICS_NAMES) or intrinsics
+    ext = _first(path, EXTRINSIC_NAMES)
+    camera = path / "camera.json"
+    if ext is None and camera.is_file() and "T_world_camera" in camera.read_text(errors="replace"):
+        ext = str(camera)
+    return Frame(str(path), depth, intr, ext or extrinsic)
+
+
+@dataclass(frozen=True)
+class BatchJob:
+    """What every frame of a batch is planned with (sent to each worker once per frame)."""
+
+    params: PlanParams
+    segmented: bool = False
+    all_objects: bool = False
+    include_boundary: bool = False
+    models: str | None = None
+    depth_unit: float | None = None
+    depth_scale: float | None = None
+
+
+_MODELS: dict = {}       # a worker's model databases, built once per folder
+
+
+def plan_line(task) -> str:
+    """One frame's output line (a worker's job: ``task`` = (Frame, BatchJob)); never raises for
+    a frame's own problems."""
+    from .output.report import json_line
+
+    frame, job = task
+    try:
+        if frame.error:
+            raise InvalidParameter(frame.error)
+        models = None
+        if job.models:
+            if job.models not in _MODELS:
+                from .recognition import build_database
+
+                _MODELS[job.models] = build_database(job.models, params=job.params.recognition,
+                                                     seed=job.params.scene.seed)[0]
+            models = _MODELS[job.models]
+        scene, sp = plan_file(frame, job.params, segmented=job.segmented,
+                              all_objects=job.all_objects, models=models,
+                              depth_unit=job.depth_unit, depth_scale=job.depth_scale)
+        doc = plan_document(scene, sp, source=frame.source, include_boundary=job.include_boundary,
+                            all_objects=job.all_objects)
+    except PairgraspError as exc:
+        doc = error_document(frame.source, exc)
+    except Exception as exc:     # one frame's fault must not stop the batch: recorded, one line
+        doc = error_document(frame.source, RuntimeError(
+            f"internal error: {type(exc).__name__}: {exc}".splitlines()[0]))
+    return json_line(doc)
+
+
+def done_sources(out: Path) -> set[str]:
+    """The sources already in an output file (its complete lines); a last line cut short by a
+    crash is removed, so that appending goes on from a clean end."""
+    if not out.is_file():
+        return set()
+    data = out.read_bytes()
+    if data and not data.endswith(b"\n"):
+        data = data[:data.rfind(b"\n") + 1]
+        out.write_bytes(data)
+    done = set()
+    for line in data.decode("utf-8", errors="replace").splitlines():
+        try:
+            done.add(json.loads(line)["source"])
+        except (json.JSONDecodeError, KeyError, TypeError):
+            continue
+    return done
+
+
+def run_batch(frames: list[Frame], out: str | Path, job: BatchJob, *, workers: int = 1,
+              ray: str | None = None, progress: bool = True) -> dict:
+    """Plan every frame not yet in ``out`` and append its line; returns the counts (frames,
+    skipped, planned, with_grasps, failed) and frames_per_s."""
+    from .parallel import map_jobs
+
+    out = Path(out)
+    if not out.parent.is_dir():
+        raise InvalidParameter(f"cannot write {out}: no folder {out.parent}")
+    done = done_sources(out)
+    todo = [f for f in frames if f.source not in done]
+    counts = {"frames": len(frames), "skipped": len(frames) - len(todo), "planned": 0,
+              "with_grasps": 0, "failed": 0}
+    t0 = time.perf_counter()
+    with out.open("a", encoding="utf-8") as fh:
+        for line in map_jobs(plan_line, [(f, job) for f in todo], workers=workers, ray=ray,
+                             progress=progress, unit="frames"):
+            fh.write(line + "\n")
+            fh.flush()
+            counts["planned"] += 1
+            doc = json.loads(line)
+            if "error" in doc:
+                counts["failed"] += 1
+            elif doc["grasps"]:
+                counts["with_grasps"] += 1
+    seconds = time.perf_counter() - t0
+    counts["seconds"] = seconds
+    counts["frames_per_s"] = counts["planned"] / seconds if seconds > 0 else 0.0
+    if progress and sys.stderr.isatty():
+        print(file=sys.stderr)
+    return counts

@@ -1,0 +1,98 @@
+"""`pairgrasp batch`: every frame once, one JSON line each, failures recorded, resumable; local
+worker processes and Ray give the same lines."""
+import json
+
+import numpy as np
+import pytest
+
+from pairgrasp.batch import BatchJob, find_frame, run_batch
+from pairgrasp.cli import main
+from pairgrasp.config import PlanParams
+from pairgrasp.perception.camera import KINECT_V1, save_depth_png
+from pairgrasp.perception.cloud_io import save_cloud
+from pairgrasp.synthetic.scenes import camera_on_sphere, tabletop_scene
+from pairgrasp.synthetic.shapes import box, revolving_body, revolving_body_cloud
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    root = tmp_path_factory.mktemp("dataset")
+    for k, objects in enumerate([[box((0.04, 0.05, 0.10)), revolving_body(0.55)],
+                                 [box((0.03, 0.07, 0.06))]]):
+        scene, _ = tabletop_scene(objects, seed=k)
+        T = camera_on_sphere([0.0, 0.0, 0.05], 0.65, np.radians(50.0), 0.4 * k)
+        folder = root / f"frame{k}"
+        folder.mkdir()
+        save_depth_png(folder / "depth.png", scene.render(T, KINECT_V1, seed=k), KINECT_V1)
+        if k == 0:       # one JSON with both, or two files
+            (folder / "camera.json").write_text(json.dumps({**KINECT_V1.to_dict(),
+                                                            "T_world_camera": T.tolist()}))
+        else:
+            (folder / "intrinsics.json").write_text(json.dumps(KINECT_V1.to_dict()))
+            np.save(folder / "extrinsic.npy", T)
+    save_cloud(root / "body.ply", revolving_body_cloud(n=5000, seed=2, noise=0.0002))
+    (root / "empty.ply").write_text("")
+    (root / "no_depth").mkdir()
+    return root
+
+
+def _inputs(root):
+    return [root / "frame0", root / "frame1", root / "body.ply", root / "empty.ply",
+            root / "no_depth"]
+
+
+def _lines(path):
+    return [json.loads(line) for line in path.read_text().splitlines()]
+
+
+def test_every_frame_once_with_failures_recorded_and_the_clis_grasps(dataset, tmp_path, capsys):
+    out = tmp_path / "results.jsonl"
+    assert main(["batch", *map(str, _inputs(dataset)), "--out", str(out), "--workers", "2"]) == 0
+    assert "5 frames: 0 already" in capsys.readouterr().out
+    lines = {d["source"]: d for d in _lines(out)}
+    assert len(lines) == 5
+    assert lines[str(dataset / "frame0")]["grasps"] and lines[str(dataset / "frame1")]["grasps"]
+    assert lines[str(dataset / "frame1")]["frame"] == "world"     # extrinsic.npy was found
+    assert lines[str(dataset / "body.ply")]["grasps"]
+    assert "empty" in lines[str(dataset / "empty.ply")]["error"]
+    assert "no depth image" in lines[str(dataset / "no_depth")]["error"]
+    one = tmp_path / "one.json"
+    assert main(["plan", str(dataset / "frame0" / "depth.png"), "--intrinsics",
+                 str(dataset / "frame0" / "camera.json"), "--extrinsic",
+                 str(dataset / "frame0" / "camera.json"), "--json", str(one), "--quiet"]) == 0
+    cli = json.loads(one.read_text())["grasps"]
+    got = lines[str(dataset / "frame0")]["grasps"]
+    assert [g["pose"] for g in got] == [g["pose"] for g in cli]
+
+
+def test_a_second_run_skips_what_is_done_and_mends_a_cut_last_line(dataset, tmp_path):
+    out = tmp_path / "results.jsonl"
+    frames = [find_frame(str(p)) for p in _inputs(dataset)]
+    job = BatchJob(PlanParams())
+    first = run_batch(frames[:3], out, job, progress=False)
+    assert first["planned"] == 3 and first["skipped"] == 0
+    again = run_batch(frames[:3], out, job, progress=False)
+    assert again["planned"] == 0 and again["skipped"] == 3 and len(_lines(out)) == 3
+    text = out.read_text()
+    out.write_text(text[:text.rstrip("\n").rfind("\n") + 1] + text.rstrip("\n").rsplit("\n", 1)[1][:40])
+    mended = run_batch(frames, out, job, progress=False)       # the cut frame and two new ones
+    assert mended["planned"] == 3 and mended["skipped"] == 2
+    assert sorted(d["source"] for d in _lines(out)) == sorted(f.source for f in frames)
+
+
+def test_ray_gives_the_same_lines_as_local_processes(dataset, tmp_path):
+    ray = pytest.importorskip("ray")
+    frames = [find_frame(str(p)) for p in _inputs(dataset)[:3]]
+    job = BatchJob(PlanParams())
+    local, remote = tmp_path / "local.jsonl", tmp_path / "ray.jsonl"
+    run_batch(frames, local, job, workers=2, progress=False)
+    try:
+        counts = run_batch(frames, remote, job, ray="", progress=False)
+    finally:
+        ray.shutdown()
+    assert counts["planned"] == 3
+
+    def grasps(path):
+        return {d["source"]: [g["pose"] for g in d["grasps"]] for d in _lines(path)}
+
+    assert grasps(local) == grasps(remote)
