@@ -229,9 +229,13 @@ def scene_obstacles(scene: SceneInput, seg: Segmentation, params: PlanParams) ->
         return None
     cloud, seen = seg.cloud, None
     if scene.single_view and params.collision.unseen_landing < 1.0 and len(cloud):
-        centre = cloud.mean(axis=0)
-        seen = SeenSpace.of(seg.valid, scene.camera_position, centre,
-                            float(np.linalg.norm(cloud - centre, axis=1).max()) + 0.05)
+        if scene.depth is not None:
+            # a depth image: its pixels are the rays (no k-d tree to build)
+            seen = SeenSpace.of_depth(scene.depth, scene.intrinsics, scene.T_camera)
+        else:
+            centre = cloud.mean(axis=0)
+            seen = SeenSpace.of(seg.valid, scene.camera_position, centre,
+                                float(np.linalg.norm(cloud - centre, axis=1).max()) + 0.05)
     owner = np.full(len(cloud), -1, dtype=np.int64)
     for k, idx in enumerate(seg.clusters):
         owner[idx] = k

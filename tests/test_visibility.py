@@ -80,3 +80,25 @@ def test_a_landing_zone_behind_another_object_is_hidden():
     assert seen.landing(T, contacts, g) == (False, unseen)
     far = np.array([0.5, 0.5, 0.5]) + cylinder_pts           # "other objects" elsewhere
     assert not seen.landing(T, contacts, g, cKDTree(far))[0]
+
+
+def test_a_depth_images_pixel_rays_tell_the_same_as_the_ray_tree():
+    """SeenSpace.of_depth (the image's own pixels, no k-d tree) against SeenSpace.of (a tree of
+    the observed points' rays), on points all over the scene and on landing zones."""
+    sc, tree = _view()
+    grid = SeenSpace.of_depth(sc.depth, sc.intrinsics, sc.T_camera)
+    assert grid.tree is None and np.allclose(grid.camera, tree.camera)
+    rng = np.random.default_rng(4)
+    pts = rng.uniform([-0.08, -0.08, 0.0], [0.08, 0.08, 0.12], size=(4000, 3))
+    a, b = tree.seen_free(pts), grid.seen_free(pts)
+    assert 0.2 < a.mean() < 0.9                              # a mix of seen and unseen
+    assert np.mean(a == b) > 0.99
+    r, _, idx = grid._rays(pts)
+    hit = grid._hits(idx)                                    # where each pixel's ray stopped
+    assert np.allclose(np.linalg.norm(hit - grid.camera, axis=1), grid.ranges[idx], atol=1e-9)
+    g = GripperParams()
+    c = np.array([0.0, 0.0, H / 2])
+    for closing in ([1.0, 0, 0], [0, 1.0, 0]):
+        T = frame_from_axes(c, np.array(closing), np.array([0.0, 0.0, -1.0]))[0]
+        contacts = np.array([c - R * np.array(closing), c + R * np.array(closing)])
+        assert tree.landing(T, contacts, g) == grid.landing(T, contacts, g)

@@ -32,7 +32,8 @@ class SceneInput:
     camera : what the camera files were (``intrinsics_format``, ``depth_scale`` units per metre,
         ``extrinsic_format``), as load_scene read them; None otherwise.
     intrinsics, T_camera : a depth image's camera (its Intrinsics, and the (4, 4) pose of the
-        camera in the scene frame); None for a cloud.
+        camera in the scene frame); None for a cloud. depth : the depth image itself (H, W)
+        metres, NaN = no reading; None for a cloud.
     """
 
     points: np.ndarray
@@ -45,6 +46,7 @@ class SceneInput:
     camera: dict | None = None
     intrinsics: object = None
     T_camera: np.ndarray | None = None
+    depth: np.ndarray | None = None
 
 
 def scene_from_depth(depth: np.ndarray, intrinsics: Intrinsics,
@@ -54,7 +56,7 @@ def scene_from_depth(depth: np.ndarray, intrinsics: Intrinsics,
     pts = depth_to_valid_points(depth, intrinsics)
     scene = _placed(pts, T_world_camera, "camera", is_depth_image=True, n_input=depth.size)
     T = np.eye(4) if T_world_camera is None else np.asarray(T_world_camera, dtype=float)
-    return replace(scene, intrinsics=intrinsics, T_camera=T.copy())
+    return replace(scene, intrinsics=intrinsics, T_camera=T.copy(), depth=depth)
 
 
 def scene_from_cloud(points, *, T_world_camera: np.ndarray | None = None,

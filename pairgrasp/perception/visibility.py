@@ -22,21 +22,28 @@ from .._common import LENGTH_TOL
 MARGIN = 0.004        # m along the ray: a hit this much farther than a point sees it free
 LANDING_OFFSETS = (0.002, 0.005, 0.008)   # m outside the contact, along the closing axis
 OCCLUDER_RADIUS = 0.006   # m: a ray's hit this close to another object's point is that object
+# pixel offsets within two pixels, nearest first: where a depth image's ray for a point is looked for
+_NEAR_PIXELS = sorted(((du, dv) for du in range(-2, 3) for dv in range(-2, 3) if du * du + dv * dv <= 4),
+                      key=lambda o: (o[0] ** 2 + o[1] ** 2, o))
 
 
 @dataclass(frozen=True)
 class SeenSpace:
-    """The rays of one view, restricted to a cone around the objects of interest.
+    """The rays of one view: restricted to a cone around the objects of interest and looked up in
+    a k-d tree of their directions (``of``: any single-view cloud), or the depth image's own
+    pixel grid (``of_depth``: a ray per pixel, looked up by projecting a point into the image).
 
-    camera : (3,) the camera's position; tree : k-d tree of the rays' unit directions;
-    ranges : (N,) each ray's measured distance; angle : radians, how close a ray must pass (two
-    median ray spacings).
+    camera : (3,) the camera's position; ranges : (N,) each ray's measured distance (NaN: no
+    reading); angle : radians, how close a ray must pass (two ray spacings). tree : k-d tree of
+    the rays' unit directions, or None for a depth image, whose ``grid`` is (intrinsics,
+    T_world_camera (4, 4)) and whose rays are its pixels, row-major.
     """
 
     camera: np.ndarray
-    tree: cKDTree
+    tree: cKDTree | None
     ranges: np.ndarray
     angle: float
+    grid: tuple | None = None
 
     @classmethod
     def of(cls, points: np.ndarray, camera, around: np.ndarray, radius: float) -> "SeenSpace | None":
@@ -60,13 +67,59 @@ class SeenSpace:
         spacing = float(np.median(tree.query(sample, k=2)[0][:, 1]))
         return cls(camera=cam, tree=tree, ranges=r, angle=2.0 * spacing)
 
+    @classmethod
+    def of_depth(cls, depth: np.ndarray, intrinsics, T_world_camera: np.ndarray) -> "SeenSpace | None":
+        """The rays of a depth image (H, W, metres, NaN or 0: no reading) with its camera; a
+        point's ray is the pixel it projects into, or the nearest pixel with a reading within
+        two pixels (what ``of`` finds with its angle of two ray spacings). None when fewer than
+        50 pixels have a reading."""
+        from .camera import depth_to_points
+
+        z = np.where(np.isfinite(depth) & (depth > 0), depth, np.nan)
+        if np.count_nonzero(np.isfinite(z)) < 50:
+            return None
+        rays = depth_to_points(z, intrinsics)
+        ranges = np.sqrt(np.einsum("ij,ij->i", rays, rays))
+        T = np.asarray(T_world_camera, dtype=float)
+        return cls(camera=T[:3, 3].copy(), tree=None, ranges=ranges, angle=1.0,
+                   grid=(intrinsics, T))
+
     def _rays(self, points: np.ndarray):
         """For each point (n, 3): its distance from the camera (n,), and the nearest ray's
-        angular gap (n,) and index (n,)."""
+        angular gap (n,) and index (n,) (a depth image's: 0 when a pixel with a reading is
+        within reach, else inf)."""
         d = np.asarray(points, dtype=float) - self.camera
         r = np.linalg.norm(d, axis=1)
-        gap, idx = self.tree.query(d / r[:, None], k=1)
-        return r, gap, idx
+        if self.tree is not None:
+            gap, idx = self.tree.query(d / r[:, None], k=1)
+            return r, gap, idx
+        intr, T = self.grid
+        cam = d @ T[:3, :3]                         # camera frame
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = intr.fx * cam[:, 0] / cam[:, 2] + intr.cx
+            v = intr.fy * cam[:, 1] / cam[:, 2] + intr.cy
+        front = cam[:, 2] > LENGTH_TOL
+        ui, vi = np.round(np.where(front, u, -1e6)), np.round(np.where(front, v, -1e6))
+        idx = np.zeros(len(d), dtype=np.int64)
+        found = np.zeros(len(d), dtype=bool)
+        for du, dv in _NEAR_PIXELS:                 # nearest first
+            x, y = ui + du, vi + dv
+            inside = ~found & (x >= 0) & (x < intr.width) & (y >= 0) & (y < intr.height)
+            flat = np.where(inside, y * intr.width + x, 0).astype(np.int64)
+            hit = inside & np.isfinite(self.ranges[flat])
+            idx[hit], found[hit] = flat[hit], True
+        return r, np.where(found, 0.0, np.inf), idx
+
+    def _hits(self, idx: np.ndarray) -> np.ndarray:
+        """(n, 3) where rays ``idx`` stopped, scene frame."""
+        if self.tree is not None:
+            return self.camera + self.tree.data[idx] * self.ranges[idx, None]
+        intr, T = self.grid
+        v, u = np.divmod(idx, intr.width)
+        z = self.ranges[idx] / np.sqrt(((u - intr.cx) / intr.fx) ** 2
+                                       + ((v - intr.cy) / intr.fy) ** 2 + 1.0)
+        cam = np.stack([(u - intr.cx) / intr.fx * z, (v - intr.cy) / intr.fy * z, z], axis=1)
+        return cam @ T[:3, :3].T + T[:3, 3]
 
     def seen_free(self, points: np.ndarray) -> np.ndarray:
         """(n,) bool: a ray passed within ``angle`` of each point and hit something more than
@@ -101,7 +154,7 @@ class SeenSpace:
         blocked = near & (self.ranges[idx] < r - MARGIN)
         hidden = False
         if blocked.any() and others is not None and others.n:
-            hits = self.camera + self.tree.data[idx[blocked]] * self.ranges[idx[blocked], None]
+            hits = self._hits(idx[blocked])
             hidden = bool((others.query(hits, k=1)[0] <= OCCLUDER_RADIUS).any())
         return hidden, unseen
 
