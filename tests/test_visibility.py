@@ -66,7 +66,10 @@ def test_a_landing_zone_behind_another_object_is_hidden():
     """The cylinder seen from +x hides the space behind it: for a grasp of an object standing
     there, the cylinder is another object and its pad's landing zone counts as hidden; with no
     other object given, the same zone is only unseen."""
-    from scipy.spatial import cKDTree
+    from pairgrasp.reach.collision import Obstacles
+
+    def others(pts):            # the points of object 1, seen from the planning of object 0
+        return Obstacles.of(pts, owner=np.ones(len(pts), dtype=int)).for_object(0).others_within
 
     sc, seen = _view()
     g = GripperParams()
@@ -75,11 +78,11 @@ def test_a_landing_zone_behind_another_object_is_hidden():
     contacts = np.array([c - [0.015, 0, 0], c + [0.015, 0, 0]])
     pts = sc.points[np.isfinite(sc.points).all(axis=1)]
     cylinder_pts = pts[(np.hypot(pts[:, 0], pts[:, 1]) < R + 0.004) & (pts[:, 2] > 0.005)]
-    hidden, unseen = seen.landing(T, contacts, g, cKDTree(cylinder_pts))
+    hidden, unseen = seen.landing(T, contacts, g, others(cylinder_pts))
     assert hidden and unseen > 0.5
     assert seen.landing(T, contacts, g) == (False, unseen)
     far = np.array([0.5, 0.5, 0.5]) + cylinder_pts           # "other objects" elsewhere
-    assert not seen.landing(T, contacts, g, cKDTree(far))[0]
+    assert not seen.landing(T, contacts, g, others(far))[0]
 
 
 def test_a_depth_images_pixel_rays_tell_the_same_as_the_ray_tree():

@@ -415,7 +415,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     pad_fail: dict[str, int] = {}
     seen = obstacles.seen if obstacles is not None and cp.unseen_landing < 1.0 else None
     # in a scene of several objects: the others' points, to tell space hidden behind them
-    others = None if seen is None else obstacles.others
+    others = None if seen is None or not obstacles.has_others else obstacles.others_within
     rows: list[_Selected] = []
     unseen: list[_Selected] = []
     checked = collided = n_checked = two = hidden = again = 0

@@ -142,9 +142,10 @@ class SeenSpace:
 
     def landing(self, T: np.ndarray, contacts: np.ndarray, gripper, others=None) -> tuple[bool, float]:
         """Where the pads of the grasp T would land (``landing_zones``), from one look-up of the
-        rays: (whether any of it is hidden behind another object, ``others``: a k-d tree of
-        their points, within OCCLUDER_RADIUS of the surface that stopped the ray; the larger,
-        over the two pads, of the fraction of its zone not seen free)."""
+        rays: (whether any of it is hidden behind another object: ``others(points, radius)``
+        says whether another object's point lies within OCCLUDER_RADIUS of the surface that
+        stopped the ray (collision.Obstacles.others_within); the larger, over the two pads, of
+        the fraction of its zone not seen free)."""
         zones = self.landing_zones(T, contacts, gripper)
         m = zones.shape[1]
         r, gap, idx = self._rays(zones.reshape(-1, 3))
@@ -153,9 +154,8 @@ class SeenSpace:
         unseen = float(max(1.0 - free[:m].mean(), 1.0 - free[m:].mean()))
         blocked = near & (self.ranges[idx] < r - MARGIN)
         hidden = False
-        if blocked.any() and others is not None and others.n:
-            hits = self._hits(idx[blocked])
-            hidden = bool((others.query(hits, k=1)[0] <= OCCLUDER_RADIUS).any())
+        if blocked.any() and others is not None:
+            hidden = bool(others(self._hits(idx[blocked]), OCCLUDER_RADIUS))
         return hidden, unseen
 
     def landing_unseen(self, T: np.ndarray, contacts: np.ndarray, gripper) -> float:

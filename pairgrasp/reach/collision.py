@@ -72,13 +72,18 @@ class Obstacles:
             exempt=None if self.exempt is None else np.ascontiguousarray(self.exempt[idx]),
             local=True)
 
-    @functools.cached_property
-    def others(self) -> cKDTree | None:
-        """A k-d tree of the points that belong to other objects than the planned one (see
-        for_object), or None when there are none or no owners are known (built once)."""
-        if self.owner is None or self.exempt is None or not (~self.exempt).any():
-            return None
-        return cKDTree(self.points[~self.exempt])
+    def others_within(self, points: np.ndarray, radius: float) -> bool:
+        """Whether a point of another object than the planned one (see for_object) lies within
+        ``radius`` of any of ``points`` (n, 3); False when no owners are known."""
+        if self.owner is None or self.exempt is None or self.tree is None or not len(points):
+            return False
+        near = self.tree.query_ball_point(np.asarray(points, dtype=float), radius)
+        return any(not self.exempt[i] for idx in near for i in idx)
+
+    @property
+    def has_others(self) -> bool:
+        """Whether some obstacle points belong to other objects than the planned one."""
+        return self.owner is not None and self.exempt is not None and bool((~self.exempt).any())
 
     def for_object(self, k: int) -> "Obstacles":
         """The same obstacles for planning object ``k``: only its own (and unowned) points are
