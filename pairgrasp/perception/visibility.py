@@ -23,8 +23,8 @@ MARGIN = 0.004        # m along the ray: a hit this much farther than a point se
 LANDING_OFFSETS = (0.002, 0.005, 0.008)   # m outside the contact, along the closing axis
 OCCLUDER_RADIUS = 0.006   # m: a ray's hit this close to another object's point is that object
 # pixel offsets within two pixels, nearest first: where a depth image's ray for a point is looked for
-_NEAR_PIXELS = sorted(((du, dv) for du in range(-2, 3) for dv in range(-2, 3) if du * du + dv * dv <= 4),
-                      key=lambda o: (o[0] ** 2 + o[1] ** 2, o))
+_NEAR_PIXELS = np.array(sorted(((du, dv) for du in range(-2, 3) for dv in range(-2, 3)
+                               if du * du + dv * dv <= 4), key=lambda o: (o[0] ** 2 + o[1] ** 2, o)))
 
 
 @dataclass(frozen=True)
@@ -100,15 +100,15 @@ class SeenSpace:
             v = intr.fy * cam[:, 1] / cam[:, 2] + intr.cy
         front = cam[:, 2] > LENGTH_TOL
         ui, vi = np.round(np.where(front, u, -1e6)), np.round(np.where(front, v, -1e6))
-        idx = np.zeros(len(d), dtype=np.int64)
-        found = np.zeros(len(d), dtype=bool)
-        for du, dv in _NEAR_PIXELS:                 # nearest first
-            x, y = ui + du, vi + dv
-            inside = ~found & (x >= 0) & (x < intr.width) & (y >= 0) & (y < intr.height)
-            flat = np.where(inside, y * intr.width + x, 0).astype(np.int64)
-            hit = inside & np.isfinite(self.ranges[flat])
-            idx[hit], found[hit] = flat[hit], True
-        return r, np.where(found, 0.0, np.inf), idx
+        x = ui[:, None] + _NEAR_PIXELS[:, 0]       # (n, 21) candidate pixels, nearest first
+        y = vi[:, None] + _NEAR_PIXELS[:, 1]
+        inside = (x >= 0) & (x < intr.width) & (y >= 0) & (y < intr.height)
+        flat = np.where(inside, y * intr.width + x, 0).astype(np.int64)
+        hit = inside & np.isfinite(self.ranges[flat])
+        first = np.argmax(hit, axis=1)
+        rows = np.arange(len(d))
+        found = hit[rows, first]
+        return r, np.where(found, 0.0, np.inf), np.where(found, flat[rows, first], 0)
 
     def _hits(self, idx: np.ndarray) -> np.ndarray:
         """(n, 3) where rays ``idx`` stopped, scene frame."""

@@ -439,7 +439,24 @@ def _search_pair(center, closing, approach, contacts, normals, has_normals, bann
         for a in range(n_t):
             if np.arccos(min(1.0, max(-1.0, down[a]))) > top:
                 group[a] = 1
+    # every approach's frame, and where it stands against the plane: the lowest box corner's
+    # height at mid-depth and how fast it drops per metre of offset (one number per approach,
+    # so that the plane test of any pose is O(1))
+    Rs = np.empty((n_t, 3, 3))
+    lowest = np.full(n_t, np.inf)
+    drop = np.zeros(n_t)
+    for a in range(n_t):
+        Rs[a] = _frame(closing, dirs[a])
+        if has_plane:
+            drop[a] = dirs[a, 0] * plane[0] + dirs[a, 1] * plane[1] + dirs[a, 2] * plane[2]
+            for k in range(corners.shape[0]):
+                h = plane[3]
+                for i in range(3):
+                    h += plane[i] * (Rs[a, i, 0] * corners[k, 0] + Rs[a, i, 1] * corners[k, 1]
+                                     + Rs[a, i, 2] * corners[k, 2] + center[i])
+                lowest[a] = min(lowest[a], h)
     moved = np.empty((2, 3))
+    c = np.empty(3)
     last = 0                # the point that blocked the pose before: tried first on the next
     for g in range(2):
         negs = neg_near if (has_up and g == 0) else neg_far
@@ -448,27 +465,30 @@ def _search_pair(center, closing, approach, contacts, normals, has_normals, bann
             continue
         first = -1
         for a in sel:                                   # mid-depth, the first free approach
-            if banned[a * n_slots]:
+            if banned[a * n_slots] or lowest[a] < 0.0:
                 continue
-            hit = _pose_free(_frame(closing, dirs[a]), center, contacts, normals, has_normals,
-                             pts, exempt, boxes, corners, plane, has_plane, r2, sweep, tol,
-                             half_open, half_thick, z_base, z_tip, last)
+            hit = _pose_free(Rs[a], center, contacts, normals, has_normals, pts, exempt, boxes,
+                             corners, plane, False, r2, sweep, tol, half_open, half_thick,
+                             z_base, z_tip, last)
             if hit == -1:
                 first = a
                 break
-            last = max(hit, 0)
+            last = hit
         if first >= 0:                                  # then as deep as it stays free
-            R = _frame(closing, dirs[first])
             for o in range(1, 1 + n_deeper):
-                if banned[first * n_slots + o]:
+                off = offsets[o]
+                if banned[first * n_slots + o] or lowest[first] + off * drop[first] < 0.0:
                     continue
-                moved[:, :] = contacts + offsets[o] * dirs[first]
-                hit = _pose_free(R, center + offsets[o] * dirs[first], moved, normals,
-                                 has_normals, pts, exempt, boxes, corners, plane, has_plane, r2,
-                                 sweep, tol, half_open, half_thick, z_base, z_tip, last)
+                for i in range(3):
+                    c[i] = center[i] + off * dirs[first, i]
+                    moved[0, i] = contacts[0, i] + off * dirs[first, i]
+                    moved[1, i] = contacts[1, i] + off * dirs[first, i]
+                hit = _pose_free(Rs[first], c, moved, normals, has_normals, pts, exempt, boxes,
+                                 corners, plane, False, r2, sweep, tol, half_open, half_thick,
+                                 z_base, z_tip, last)
                 if hit == -1:
-                    return first, o, offsets[o]
-                last = max(hit, 0)
+                    return first, o, off
+                last = hit
             return first, 0, 0.0
         slots = [1 + n_deeper + i for i in range(negs.shape[0]) if negs[i]]
         if len(slots) == 0:
@@ -478,33 +498,27 @@ def _search_pair(center, closing, approach, contacts, normals, has_normals, bann
         # fingertips just clear the plane
         for step in range(len(slots) + (1 if has_plane else 0)):
             for a in sel:
-                R = _frame(closing, dirs[a])
                 if step < len(slots):
                     slot = slots[step]
                     off = offsets[slot]
                 else:
                     slot = n_slots - 1
-                    down_a = dirs[a, 0] * plane[0] + dirs[a, 1] * plane[1] + dirs[a, 2] * plane[2]
-                    if not down_a < 0:
+                    if not drop[a] < 0:
                         continue
-                    height = np.inf
-                    for k in range(corners.shape[0]):
-                        h = plane[3]
-                        for i in range(3):
-                            h += plane[i] * (R[i, 0] * corners[k, 0] + R[i, 1] * corners[k, 1]
-                                             + R[i, 2] * corners[k, 2] + center[i])
-                        height = min(height, h)
-                    off = height / -down_a - 1e-4
+                    off = lowest[a] / -drop[a] - 1e-4
                     if not (off < 0 and off >= deepest):
                         continue
-                if banned[a * n_slots + slot]:
+                if banned[a * n_slots + slot] or lowest[a] + off * drop[a] < 0.0:
                     continue
-                moved[:, :] = contacts + off * dirs[a]
-                hit = _pose_free(R, center + off * dirs[a], moved, normals, has_normals, pts,
-                                 exempt, boxes, corners, plane, has_plane, r2, sweep, tol,
-                                 half_open, half_thick, z_base, z_tip, last)
+                for i in range(3):
+                    c[i] = center[i] + off * dirs[a, i]
+                    moved[0, i] = contacts[0, i] + off * dirs[a, i]
+                    moved[1, i] = contacts[1, i] + off * dirs[a, i]
+                hit = _pose_free(Rs[a], c, moved, normals, has_normals, pts, exempt, boxes,
+                                 corners, plane, False, r2, sweep, tol, half_open, half_thick,
+                                 z_base, z_tip, last)
                 if hit != -1:
-                    last = max(hit, 0)
+                    last = hit
                     continue
                 if has_surface and -off > tip_depth - pad_overlap:
                     # beyond the pads' overlap: the surface must go on where the moved contacts are
