@@ -191,6 +191,8 @@ def run_batch(frames: list[Frame], out: str | Path, job: BatchJob, *, workers: i
     out = Path(out)
     if not out.parent.is_dir():
         raise InvalidParameter(f"cannot write {out}: no folder {out.parent}")
+    if out.is_dir():
+        raise InvalidParameter(f"cannot write {out}: it is a folder")
     done = done_sources(out)
     todo = [f for f in frames if f.source not in done]
     counts = {"frames": len(frames), "skipped": len(frames) - len(todo), "planned": 0,

@@ -12,7 +12,7 @@ import numpy as np
 
 from . import __version__
 from .config import PRESETS, STRATEGIES, PlanParams, add_flags, dump_toml, load_params, params_from_flags
-from .errors import InvalidParameter, PairgraspError
+from .errors import InvalidParameter, NoGraspFound, PairgraspError
 from .output.export import FORMATS, SUFFIXES as EXPORT_SUFFIXES
 
 EXIT_ERROR = 2
@@ -490,6 +490,9 @@ def cmd_batch(args) -> int:
               f"{counts['planned']} planned ({counts['with_grasps']} with grasps, "
               f"{counts['failed']} without: their lines say why), "
               f"{counts['frames_per_s']:.2f} frames/s")
+    if counts["planned"] and not counts["with_grasps"]:
+        raise NoGraspFound(f"no frame of the {counts['planned']} planned has a grasp; their lines "
+                           f"in {args.out} say why")
     return 0
 
 

@@ -96,3 +96,14 @@ def test_ray_gives_the_same_lines_as_local_processes(dataset, tmp_path):
         return {d["source"]: [g["pose"] for g in d["grasps"]] for d in _lines(path)}
 
     assert grasps(local) == grasps(remote)
+
+
+def test_a_batch_where_no_frame_has_a_grasp_exits_2_with_one_line(dataset, tmp_path, capsys):
+    out = tmp_path / "bad.jsonl"
+    code = main(["batch", str(dataset / "empty.ply"), str(dataset / "no_depth"), "--out", str(out),
+                 "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "no frame of the 2 planned has a grasp" in err[0]
+    assert len(_lines(out)) == 2
+    assert main(["batch", str(dataset / "body.ply"), "--out", str(tmp_path), "--quiet"]) == 2
+    assert "must end in .jsonl" in capsys.readouterr().err
