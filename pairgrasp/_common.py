@@ -135,9 +135,13 @@ class one_thread:
 
 
 def finite_rows(points: np.ndarray) -> np.ndarray:
-    """The rows of ``points`` (N, 3) with no NaN or inf, as float64 (M, 3)."""
+    """The rows of ``points`` (N, 3) with no NaN or inf, as float64 (M, 3): ``points`` itself (not a
+    copy) when every row is finite."""
     points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    return points[np.isfinite(points).all(axis=1)]
+    finite = np.isfinite(points)
+    if finite.all():          # a depth image's points: no copy
+        return points
+    return points[finite.all(axis=1)]
 
 
 def voxel_downsample(points: np.ndarray, voxel_size: float) -> np.ndarray:

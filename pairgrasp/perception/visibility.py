@@ -73,13 +73,13 @@ class SeenSpace:
         point's ray is the pixel it projects into, or the nearest pixel with a reading within
         two pixels (what ``of`` finds with its angle of two ray spacings). None when fewer than
         50 pixels have a reading."""
-        from .camera import depth_to_points
-
         z = np.where(np.isfinite(depth) & (depth > 0), depth, np.nan)
         if np.count_nonzero(np.isfinite(z)) < 50:
             return None
-        rays = depth_to_points(z, intrinsics)
-        ranges = np.sqrt(np.einsum("ij,ij->i", rays, rays))
+        # a pixel's range: its depth times the length of its ray at unit depth
+        x = (np.arange(z.shape[1]) - intrinsics.cx) / intrinsics.fx
+        y = (np.arange(z.shape[0]) - intrinsics.cy) / intrinsics.fy
+        ranges = (z * np.sqrt(x[None, :] ** 2 + y[:, None] ** 2 + 1.0)).ravel()
         T = np.asarray(T_world_camera, dtype=float)
         return cls(camera=T[:3, 3].copy(), tree=None, ranges=ranges, angle=1.0,
                    grid=(intrinsics, T))
