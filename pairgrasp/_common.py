@@ -114,9 +114,12 @@ def announce_compile(stream=None) -> None:
 def to_pcd(points, normals=None):
     """An Open3D PointCloud of (N, 3) points (and normals), as float64."""
     o3d = _open3d()
-    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
+    # Open3D takes writeable C-ordered float64 only (a read-only input, e.g. np.load's, is copied)
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(
+        np.require(points, dtype=np.float64, requirements=["C", "W"])))
     if normals is not None:
-        pcd.normals = o3d.utility.Vector3dVector(np.asarray(normals, dtype=np.float64))
+        pcd.normals = o3d.utility.Vector3dVector(
+            np.require(normals, dtype=np.float64, requirements=["C", "W"]))
     return pcd
 
 
