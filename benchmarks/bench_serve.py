@@ -77,13 +77,16 @@ def main() -> None:
         return load_scene(pair[0], intrinsics=pair[1], extrinsic=pair[1])
 
     plan_scene(load(sets[5][0]))                    # warm-up
-    warm = {}
+    warm, stages = {}, {}
     for n, pairs in sets.items():
-        warm[n] = []
+        warm[n], stages[n] = [], []
         for pair in pairs:
             t0 = time.perf_counter()
-            plan_scene(load(pair))
+            scene = load(pair)
+            t1 = time.perf_counter()
+            sp = plan_scene(scene)
             warm[n].append(1000 * (time.perf_counter() - t0))
+            stages[n].append({"load": 1000 * (t1 - t0), **{r["stage"]: r["ms"] for r in sp.stages}})
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -112,6 +115,12 @@ def main() -> None:
     finally:
         server.terminate()
         server.wait(timeout=20)
+    print(f"\nwarm in-process, median ms per stage ({args.frames} frames each; load: PNG + camera "
+          "files to the scene cloud; plan: every object, obstacles and visibility included):")
+    names = ["load", "valid", "plane", "voxel", "denoise", "cluster", "split", "plan", "target"]
+    for n in sets:
+        print(f"  {n} object(s): " + ", ".join(
+            f"{k} {statistics.median(r.get(k, 0.0) for r in stages[n]):.1f}" for k in names))
     print(f"\nframe to ranked grasps, {args.frames} frames each (ms):")
     print("  objects  variant            p50     p95")
     for n in sets:
