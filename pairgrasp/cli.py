@@ -8,12 +8,10 @@ import sys
 import warnings
 from pathlib import Path
 
-import numpy as np
-
 from . import __version__
 from .config import PRESETS, STRATEGIES, PlanParams, add_flags, dump_toml, load_params, params_from_flags
 from .errors import InvalidParameter, NoGraspFound, PairgraspError
-from .output.export import FORMATS, SUFFIXES as EXPORT_SUFFIXES
+from .output.formats import FORMATS, SUFFIXES as EXPORT_SUFFIXES
 
 EXIT_ERROR = 2
 
@@ -430,7 +428,7 @@ def cmd_models(args) -> int:
     print(f"{args.dir}: {len(models)} models, {how}, cache {info['path']}")
     times = info.get("build_ms_per_model") or [None] * len(models)
     for m, t in zip(models, times):
-        ext = np.ptp(m.points, axis=0)
+        ext = m.points.max(axis=0) - m.points.min(axis=0)
         print(f"  {m.name:<20} {len(m.points):>6} points  extent {ext[0]:.3f} x {ext[1]:.3f} x "
               f"{ext[2]:.3f} m  centroid ({m.centroid_kind})"
               + (f"  built in {t:.0f} ms" if t is not None else ""))

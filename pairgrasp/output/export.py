@@ -29,11 +29,9 @@ import numpy as np
 
 from .._common import write_atomic
 from ..errors import InvalidParameter
+from .formats import FORMATS, SUFFIXES  # noqa: F401  (re-exported)
 
 GRASPNET_COLUMNS = 17
-FORMATS = ("graspnet", "poses", "ros-poses", "moveit-grasps")
-SUFFIXES = {"graspnet": (".npy",), "poses": (".npy", ".json"),
-            "ros-poses": (".yaml", ".yml", ".json"), "moveit-grasps": (".yaml", ".yml", ".json")}
 
 
 def to_graspnet(grasps, gripper, *, object_id=-1) -> np.ndarray:
