@@ -329,7 +329,10 @@ async def _parse_form(request, body: bytes) -> dict:
         if name in out:
             raise RequestError(f"field {name!r} given twice")
         if isinstance(value, UploadFile):
-            out[name] = (value.filename, await value.read())
+            data = await value.read()
+            # a file field keeps its name (its ending tells the format); the others are text
+            out[name] = (value.filename, data) if name in FILE_FIELDS else \
+                data.decode("utf-8", errors="replace")
         else:
             out[name] = value
     return out

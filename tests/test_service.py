@@ -88,12 +88,16 @@ def test_a_served_plan_is_the_clis_document(server, files, tmp_path, capsys):
     assert "served" in doc["timing_ms"]
 
 
-def test_parameters_and_a_cloud(server, files):
+def test_parameters_and_a_cloud(server, files, tmp_path):
     r = _plan(server, files, cloud=files / "body.ply", segmented="true",
               params=json.dumps({"gripper": {"max_opening": 0.1}, "top_k": 2}))
     assert r.status_code == 200, r.text
     doc = r.json()
     assert len(doc["grasps"]) == 2 and doc["gripper"]["max_opening"] == 0.1
+    params = tmp_path / "params.json"                  # the parameters sent as a file
+    params.write_text(json.dumps({"top_k": 3}))
+    r = _plan(server, files, cloud=files / "body.ply", segmented="true", params=params)
+    assert r.status_code == 200 and len(r.json()["grasps"]) == 3
 
 
 @pytest.mark.parametrize("fields, status, needle", [
