@@ -7,7 +7,14 @@ Prints: the right-model rate, and for the right matches the rate with rotation e
 (median) against 10 models; the database build time per model. Also compares, in the same run,
 the defaults with no axis hypotheses and with no re-tries.
 
-Run:  python benchmarks/bench_recognition.py [--views 10]
+With --catalogue N: a database of N models (the ten built-in ones, the same ten at 0.7x, the
+rest pybullet_data's random_urdfs meshes at their URDF scale), one view of each (seeds never
+tuned on), recognised with the size test only (the default) and with the prefilter registering
+the 8 nearest by view descriptor, in the same run: right model, ADD-S <= 5 mm among the right ones (the mean distance from each model point
+in the true pose to the nearest model point in the estimated one, as in YCB-Video), time per
+object median and p95, and every confusion (a 0.7x look-alike taken for its original or back).
+
+Run:  python benchmarks/bench_recognition.py [--views 10] [--catalogue 50]
 """
 from __future__ import annotations
 
@@ -27,10 +34,110 @@ from pairgrasp.recognition import build_database, recognize, rotation_error  # n
 from pairgrasp.synthetic.models import BUILTIN_MODELS, write_builtin_models  # noqa: E402
 
 
+def score(views, models, kwargs, pose_ok):
+    """Recognise each view (name, points, T_true, camera): (right, right with pose_ok(name,
+    match, T_true), times ms, confusions {"true->got": count})."""
+    right = good = 0
+    times, confusions = [], {}
+    for name, pts, T, cam in views:
+        t = time.perf_counter()
+        match, _ = recognize(pts, models, viewpoint=cam[:3, 3], **kwargs)
+        times.append(1000 * (time.perf_counter() - t))
+        got = match.model.name if match else "none"
+        if got != name:
+            confusions[f"{name}->{got}"] = confusions.get(f"{name}->{got}", 0) + 1
+            continue
+        right += 1
+        good += bool(pose_ok(name, match, T))
+    return right, good, times, confusions
+
+
+def _random_meshes(n: int):
+    """(name, vertices, faces) of pybullet_data's first random_urdfs meshes, at their URDF scale."""
+    import re
+
+    import pybullet_data
+
+    from pairgrasp._common import o3d
+
+    root = Path(pybullet_data.getDataPath()) / "random_urdfs"
+    out = []
+    for k in range(1000):
+        if len(out) == n:
+            break
+        urdf = root / f"{k:03d}" / f"{k:03d}.urdf"
+        if not urdf.is_file():
+            continue
+        scale = float(re.search(r'scale="([0-9.eE+-]+)', urdf.read_text()).group(1))
+        mesh = o3d.io.read_triangle_mesh(str(urdf.with_suffix(".obj")))
+        v, f = np.asarray(mesh.vertices) * scale, np.asarray(mesh.triangles)
+        if len(f) >= 4:
+            out.append((f"random-{k:03d}", v, f))
+    return out
+
+
+def catalogue(n: int) -> None:
+    from scipy.spatial import cKDTree
+
+    from pairgrasp.perception.camera import KINECT_V1, depth_to_valid_points, transform_points
+    from pairgrasp.synthetic.models import write_obj
+    from pairgrasp.synthetic.scenes import Scene, camera_on_sphere
+    from scipy.spatial.transform import Rotation
+
+    meshes = [(name, *BUILTIN_MODELS[name][0]()) for name in sorted(BUILTIN_MODELS)]
+    meshes += [(f"{name}-0.7x", v * 0.7, f) for name, v, f in list(meshes)]
+    meshes += _random_meshes(max(0, n - len(meshes)))
+    with tempfile.TemporaryDirectory() as d:
+        for name, v, f in meshes:        # each centred on its box: the model frame of the views
+            write_obj(Path(d) / f"{name}.obj", v - (v.min(axis=0) + v.max(axis=0)) / 2, f)
+        t0 = time.perf_counter()
+        models, _ = build_database(d, rebuild=True)
+        by_name = {m.name: m for m in models}
+        print(f"\ncatalogue: {len(models)} models (10 built-in, their 0.7x look-alikes, "
+              f"{len(models) - 20} random_urdfs), built in {time.perf_counter() - t0:.0f} s")
+        views = []
+        for k, (name, v, f) in enumerate(meshes):
+            rng = np.random.default_rng([7100, k])
+            T = np.eye(4)
+            T[:3, :3] = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+            T[:3, 3] = [0.0, 0.0, 0.1]
+            cam = camera_on_sphere([0, 0, 0.1], rng.uniform(0.5, 0.8), np.radians(rng.uniform(35, 70)),
+                                   rng.uniform(0, 2 * np.pi))
+            centred = v - (v.min(axis=0) + v.max(axis=0)) / 2
+            depth = Scene().add(centred, f, T=T).render(cam, seed=7100 + k)
+            pts = transform_points(cam, depth_to_valid_points(depth, KINECT_V1))
+            if len(pts) >= 50:
+                views.append((name, pts, T, cam))
+        print(f"{len(views)} views (one per model with at least 50 points seen)")
+        for label, kw in (("size test only (the default)", {}),
+                          ("prefilter: the 8 nearest registered", {"prefilter": 8})):
+            def add_s_ok(name, match, T):
+                m = by_name[name]
+                true = m.points @ T[:3, :3].T + T[:3, 3]
+                est = m.points @ match.pose[:3, :3].T + match.pose[:3, 3]
+                return float(cKDTree(est).query(true, k=1)[0].mean()) <= 0.005
+
+            right, good, times, confusions = score(views, models, kw, add_s_ok)
+            n_v = len(views)
+            times.sort()
+            print(f"{label}: right model {right}/{n_v} = {100 * right / n_v:.1f}%; ADD-S <= 5 mm "
+                  f"{good}/{right} = {100 * good / max(right, 1):.1f}% of those; time per object "
+                  f"median {statistics.median(times):.0f} ms, p95 {times[int(0.95 * (n_v - 1))]:.0f} ms")
+            looks = sum(v for k, v in confusions.items()
+                        if k.replace("-0.7x", "").split("->")[0] == k.replace("-0.7x", "").split("->")[1])
+            print(f"  look-alikes confused: {looks}; confusions: " +
+                  (", ".join(f"{k} {v}" for k, v in sorted(confusions.items())) or "none"))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--views", type=int, default=10, help="views per model")
+    ap.add_argument("--catalogue", type=int, default=0, metavar="N",
+                    help="also the N-model catalogue (at least 20), with and without the prefilter")
     args = ap.parse_args()
+    if args.catalogue:
+        catalogue(max(20, args.catalogue))
+        return
     with tempfile.TemporaryDirectory() as d:
         write_builtin_models(d)
         t0 = time.perf_counter()
@@ -45,20 +152,12 @@ def main() -> None:
         variants = (("defaults", {}), ("no axis hypotheses", {"axis_hypotheses": False}),
                     ("no re-tries", {"recheck": 0}))
         for label, kwargs in variants:
-            right = good = 0
-            times, confusions = [], {}
-            for name, pts, T, cam in data:
-                t = time.perf_counter()
-                match, _ = recognize(pts, models, viewpoint=cam[:3, 3], **kwargs)
-                times.append(1000 * (time.perf_counter() - t))
-                got = match.model.name if match else "none"
-                if got != name:
-                    confusions[f"{name}->{got}"] = confusions.get(f"{name}->{got}", 0) + 1
-                    continue
-                right += 1
+            def pose_ok(name, match, T):
                 er = rotation_error(match.pose[:3, :3], T[:3, :3], BUILTIN_MODELS[name][1])
                 et = np.linalg.norm(match.centroid() - (T[:3, :3] @ match.model.centroid + T[:3, 3]))
-                good += er <= np.radians(5) and et <= 0.005
+                return er <= np.radians(5) and et <= 0.005
+
+            right, good, times, confusions = score(data, models, kwargs, pose_ok)
             n = len(data)
             print(f"{label}: right model {right}/{n} = {100 * right / n:.1f}%; pose "
                   f"within 5 deg and 5 mm {good}/{right} = {100 * good / max(right, 1):.1f}% of those; "

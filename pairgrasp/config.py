@@ -541,6 +541,10 @@ class RecognitionParams(_Group):
         tries while no model yet explains the view (fitness >= 0.98, coverage >= 0.95).
     mutual_filter : keep only mutual FPFH nearest neighbours (measured worse: flat faces share
         features, so mutual matches are rare).
+    prefilter : before any registration a model smaller than the view is dropped (the view's
+        extent can never exceed the object's diameter); with prefilter = K > 0 only the K models
+        nearest by view descriptor are registered (registration/_prefilter). Measured on a
+        50-model catalogue: K = 8 2.7x faster but 82% right instead of 98%, so 0 by default.
     """
 
     voxel_size: float = param(0.005, "model and view sampling density", unit="m", low=0.0,
@@ -556,6 +560,8 @@ class RecognitionParams(_Group):
                          high=1000)
     axis_hypotheses: bool = param(True, "add the principal-axes pose hypotheses")
     mutual_filter: bool = param(False, "keep only mutual FPFH nearest neighbours")
+    prefilter: int = param(0, "register only this many models, the nearest by view descriptor "
+                              "(0: every model the size test keeps)", low=0, high=10**6)
 
 
 @dataclass(frozen=True)

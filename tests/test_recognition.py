@@ -144,3 +144,28 @@ def test_plan_with_models_uses_the_template(db, tmp_path, capsys):
     pose = np.array(rec["pose"])
     assert pose.shape == (4, 4) and pose[2, 2] > 0.95
     assert rec["centroid"][2] == pytest.approx(0.0268, abs=0.012)
+
+
+def test_a_smaller_look_alike_is_never_registered_and_the_prefilter_keeps_k(tmp_path):
+    """The box and the same box at 0.7x: a view of the full-size box is too large for the
+    look-alike, which the size test drops before any registration (its row says why); the
+    full-size box is recognised. With prefilter = 1 only one model is registered, and the
+    others' rows say they were not among the nearest."""
+    v, f = BUILTIN_MODELS["box"][0]()
+    write_obj(tmp_path / "box.obj", v, f)
+    write_obj(tmp_path / "box-0.7x.obj", v * 0.7, f)
+    v2, f2 = BUILTIN_MODELS["cylinder"][0]()
+    write_obj(tmp_path / "cylinder.obj", v2, f2)
+    models, _ = build_database(tmp_path)
+    hits = 0
+    for seed in (11, 12, 13):
+        pts, T, cam = single_view("box", seed)
+        match, table = recognize(pts, models, viewpoint=cam[:3, 3])
+        small = next(r for r in table if r["name"] == "box-0.7x")
+        assert "smaller than the view" in small["skipped"]
+        hits += match is not None and match.model.name == "box"
+        _, one = recognize(pts, models, viewpoint=cam[:3, 3], prefilter=1)
+        registered = [r for r in one if "skipped" not in r]
+        assert len(registered) == 1
+        assert any("not among the 1 nearest" in r.get("skipped", "") for r in one)
+    assert hits == 3

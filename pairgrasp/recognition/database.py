@@ -11,6 +11,7 @@ unreadable (never trusted blindly).
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import time
@@ -33,6 +34,9 @@ MIN_MODEL_POINTS = 50
 RAY_OFFSET = 1e-5           # metres: rays start this far off the surface they leave
 
 
+VIEW_DIRECTIONS = 24      # directions a model's view descriptors are taken from (the prefilter)
+
+
 class ModelDatabaseError(PairgraspError, ValueError):
     """A model folder that cannot be used (missing, empty, unreadable model, too few points)."""
 
@@ -48,6 +52,38 @@ class Model:
     fpfh: np.ndarray
     centroid: np.ndarray
     centroid_kind: str
+
+    @functools.cached_property
+    def diameter(self) -> float:
+        """The largest distance between two of its points, metres (computed once)."""
+        from .features import diameter
+
+        return diameter(self.points)
+
+    @functools.cached_property
+    def views(self) -> tuple[np.ndarray, np.ndarray]:
+        """What a camera sees of it from VIEW_DIRECTIONS directions, computed once: the pooled
+        FPFH histogram (features.pooled) of the points visible from each (D, scales, 33), and
+        their diameter (D,) metres."""
+        from .._common import fibonacci_sphere, to_pcd
+        from .features import diameter, pooled
+
+        c = self.points.mean(axis=0)
+        far = 10.0 * max(self.diameter, 1e-3)
+        pcd = to_pcd(self.points)
+        hists, sizes = [], []
+        for u in fibonacci_sphere(VIEW_DIRECTIONS):
+            cam = c + far * u
+            _, seen = pcd.hidden_point_removal(cam, 100.0 * far)
+            idx = np.asarray(seen, dtype=np.int64)
+            idx = idx[self.normals[idx] @ u > 0.0] if len(idx) > 20 else idx
+            if len(idx) < 10:
+                continue
+            hists.append(pooled(self.fpfh[:, :, idx]))
+            sizes.append(diameter(self.points[idx]))
+        if not hists:
+            return pooled(self.fpfh)[None], np.array([self.diameter])
+        return np.stack(hists), np.array(sizes)
 
 
 def _model_files(folder: Path) -> list[Path]:

@@ -28,3 +28,20 @@ def features(points: np.ndarray, voxel_size: float, *, toward: np.ndarray):
         for r, nn in FPFH_SCALES]
 
 
+def diameter(points: np.ndarray) -> float:
+    """The largest distance between two of the points (over their convex hull's vertices)."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        hull = points[ConvexHull(points).vertices]
+    except (QhullError, ValueError):
+        hull = points
+    d = hull[:, None, :] - hull[None, :, :]
+    return float(np.sqrt(np.einsum("ijk,ijk->ij", d, d).max()))
+
+
+def pooled(fpfh: np.ndarray) -> np.ndarray:
+    """A global descriptor of a view or a model: its FPFH histograms (scales, 33, N) pooled (the
+    mean over the points) per scale, each normalised to sum 1: (scales, 33)."""
+    h = np.asarray(fpfh, dtype=float).mean(axis=-1)
+    return h / np.maximum(h.sum(axis=-1, keepdims=True), 1e-12)

@@ -31,7 +31,7 @@ from scipy.spatial import cKDTree
 from .._common import finite_rows, one_thread, to_pcd, voxel_downsample
 from ..method.frame import principal_frame
 from .database import MIN_MODEL_POINTS, Model
-from .features import FPFH_SCALES, features
+from .features import FPFH_SCALES, diameter, features, pooled
 
 
 @dataclass(frozen=True)
@@ -182,6 +182,43 @@ def _settled(row: dict) -> bool:
     return row["fitness"] >= 0.98 and row["coverage"] >= 0.95
 
 
+SIZE_MARGIN = 2.0      # voxels: noise and sampling on the view's extent
+
+
+def _prefilter(view: _View, models: list[Model], keep: int):
+    """Which models get registered, cheapest evidence first: (indices, skipped rows).
+
+    Size: a view's largest extent can never exceed its object's diameter (within SIZE_MARGIN
+    voxels of noise), so a model smaller than the view is out. Shape and size together: each
+    other model is scored by its best view direction (Model.views): the chi-square distance
+    between the view's pooled FPFH histogram and that direction's, plus how far apart (log
+    ratio) the view's extent and that direction's are; the ``keep`` nearest are registered (0:
+    all). A scaled look-alike differs in extent, not in local shape."""
+    extent = diameter(view.obs)
+    rows, ranked = [], []
+    h_view = pooled(np.stack([np.asarray(f.data) for f in view.src_f]))
+    for k, m in enumerate(models):
+        if extent > m.diameter + SIZE_MARGIN * view.voxel:
+            rows.append({"name": m.name, "fitness": 0.0, "rmse": 0.0, "coverage": 0.0,
+                         "skipped": f"smaller than the view: diameter {m.diameter:.3f} m < the "
+                                    f"view's {extent:.3f} m"})
+            continue
+        if keep <= 0:
+            ranked.append((0.0, k))
+            continue
+        hists, sizes = m.views
+        shape = np.sum((hists - h_view) ** 2 / np.maximum(hists + h_view, 1e-12), axis=(1, 2))
+        size = np.abs(np.log(np.maximum(sizes, 1e-6) / max(extent, 1e-6)))
+        ranked.append((float((shape + size).min()), k))
+    ranked.sort()
+    chosen = sorted(k for _, k in (ranked if keep <= 0 else ranked[:keep]))
+    for dist, k in ranked[len(chosen):]:
+        rows.append({"name": models[k].name, "fitness": 0.0, "rmse": 0.0, "coverage": 0.0,
+                     "skipped": f"view descriptor distance {dist:.3f}: not among the {keep} "
+                                "nearest"})
+    return chosen, rows
+
+
 def _first_pass(view: _View, models: list[Model]) -> list:
     p = view.params
     results = []
@@ -279,10 +316,12 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
     # parallel sums in normals, FPFH and ICP add in a different order: 1e-13 apart).
     with one_thread():
         view.prepare()
+        chosen, skipped = _prefilter(view, models, params.prefilter)
+        models = [models[k] for k in chosen]
         o3d.utility.random.seed(int(seed))
         results = _first_pass(view, models)
         _recheck(view, models, results)
-        table = [row for _, row in results]
+        table = [row for _, row in results] + skipped
         passing = _passing(view, results)
         if not passing:
             return None, table
