@@ -9,8 +9,8 @@ the defaults with no axis hypotheses and with no re-tries.
 
 With --catalogue N: a database of N models (the ten built-in ones, the same ten at 0.7x, the
 rest pybullet_data's random_urdfs meshes at their URDF scale), one view of each (seeds never
-tuned on), recognised with the size test only (the default) and with the prefilter registering
-the 8 nearest by view descriptor, in the same run: right model, ADD-S <= 5 mm among the right ones (the mean distance from each model point
+tuned on), recognised with the prefilter registering the 8 nearest by view descriptor (the
+default) and with every model the size test keeps (prefilter = 0), in the same run: right model, ADD-S <= 5 mm among the right ones (the mean distance from each model point
 in the true pose to the nearest model point in the estimated one, as in YCB-Video), time per
 object median and p95, and every confusion (a 0.7x look-alike taken for its original or back).
 
@@ -109,8 +109,8 @@ def catalogue(n: int) -> None:
             if len(pts) >= 50:
                 views.append((name, pts, T, cam))
         print(f"{len(views)} views (one per model with at least 50 points seen)")
-        for label, kw in (("size test only (the default)", {}),
-                          ("prefilter: the 8 nearest registered", {"prefilter": 8})):
+        for label, kw in (("prefilter: the 8 nearest registered (default)", {}),
+                          ("every model the size test keeps", {"prefilter": 0})):
             def add_s_ok(name, match, T):
                 m = by_name[name]
                 true = m.points @ T[:3, :3].T + T[:3, 3]

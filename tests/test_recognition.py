@@ -169,3 +169,15 @@ def test_a_smaller_look_alike_is_never_registered_and_the_prefilter_keeps_k(tmp_
         assert len(registered) == 1
         assert any("not among the 1 nearest" in r.get("skipped", "") for r in one)
     assert hits == 3
+    small_hits = 0
+    for seed in (21, 22, 23):       # and the look-alike's views: the small box, not the big one
+        rng = np.random.default_rng(seed)
+        T = np.eye(4)
+        T[:3, :3] = Rotation.random(random_state=seed).as_matrix()
+        T[:3, 3] = [0.0, 0.0, 0.1]
+        cam = camera_on_sphere([0, 0, 0.1], rng.uniform(0.5, 0.7), np.radians(50), rng.uniform(0, 6))
+        depth = Scene().add(v * 0.7, f, T=T).render(cam, seed=seed)
+        pts = transform_points(cam, depth_to_valid_points(depth, KINECT_V1))
+        match, _ = recognize(pts, models, viewpoint=cam[:3, 3])
+        small_hits += match is not None and match.model.name == "box-0.7x"
+    assert small_hits == 3

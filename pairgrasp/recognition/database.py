@@ -61,29 +61,23 @@ class Model:
         return diameter(self.points)
 
     @functools.cached_property
-    def views(self) -> tuple[np.ndarray, np.ndarray]:
-        """What a camera sees of it from VIEW_DIRECTIONS directions, computed once: the pooled
-        FPFH histogram (features.pooled) of the points visible from each (D, scales, 33), and
-        their diameter (D,) metres."""
+    def views(self) -> np.ndarray:
+        """What a camera sees of it from VIEW_DIRECTIONS directions, computed once: the D2 shape
+        distribution (features.shape_distribution) of the points visible from each, (D, 40)."""
         from .._common import fibonacci_sphere, to_pcd
-        from .features import diameter, pooled
+        from .features import shape_distribution
 
         c = self.points.mean(axis=0)
         far = 10.0 * max(self.diameter, 1e-3)
         pcd = to_pcd(self.points)
-        hists, sizes = [], []
+        out = []
         for u in fibonacci_sphere(VIEW_DIRECTIONS):
-            cam = c + far * u
-            _, seen = pcd.hidden_point_removal(cam, 100.0 * far)
+            _, seen = pcd.hidden_point_removal(c + far * u, 100.0 * far)
             idx = np.asarray(seen, dtype=np.int64)
-            idx = idx[self.normals[idx] @ u > 0.0] if len(idx) > 20 else idx
-            if len(idx) < 10:
-                continue
-            hists.append(pooled(self.fpfh[:, :, idx]))
-            sizes.append(diameter(self.points[idx]))
-        if not hists:
-            return pooled(self.fpfh)[None], np.array([self.diameter])
-        return np.stack(hists), np.array(sizes)
+            idx = idx[self.normals[idx] @ u > 0.0]
+            if len(idx) >= 10:
+                out.append(shape_distribution(self.points[idx]))
+        return np.stack(out) if out else shape_distribution(self.points)[None]
 
 
 def _model_files(folder: Path) -> list[Path]:

@@ -40,8 +40,17 @@ def diameter(points: np.ndarray) -> float:
     return float(np.sqrt(np.einsum("ijk,ijk->ij", d, d).max()))
 
 
-def pooled(fpfh: np.ndarray) -> np.ndarray:
-    """A global descriptor of a view or a model: its FPFH histograms (scales, 33, N) pooled (the
-    mean over the points) per scale, each normalised to sum 1: (scales, 33)."""
-    h = np.asarray(fpfh, dtype=float).mean(axis=-1)
-    return h / np.maximum(h.sum(axis=-1, keepdims=True), 1e-12)
+D2_BINS = np.linspace(0.0, 0.4, 41)   # m: distances of point pairs (longer ones in the last bin)
+D2_PAIRS = 4000
+
+
+def shape_distribution(points: np.ndarray, seed: int = 0) -> np.ndarray:
+    """The D2 shape distribution (Osada et al. 2002): the histogram (40,) of the distances
+    between D2_PAIRS random pairs of the points (seeded), over D2_BINS, normalised to sum 1. It
+    describes the shape and the size at once, so a scaled look-alike differs."""
+    rng = np.random.default_rng(seed)
+    i = rng.integers(len(points), size=D2_PAIRS)
+    j = rng.integers(len(points), size=D2_PAIRS)
+    d = np.minimum(np.linalg.norm(points[i] - points[j], axis=1), D2_BINS[-1])
+    h, _ = np.histogram(d, bins=D2_BINS)
+    return h / max(h.sum(), 1)

@@ -31,7 +31,7 @@ from scipy.spatial import cKDTree
 from .._common import finite_rows, one_thread, to_pcd, voxel_downsample
 from ..method.frame import principal_frame
 from .database import MIN_MODEL_POINTS, Model
-from .features import FPFH_SCALES, diameter, features, pooled
+from .features import FPFH_SCALES, diameter, features, shape_distribution
 
 
 @dataclass(frozen=True)
@@ -191,12 +191,11 @@ def _prefilter(view: _View, models: list[Model], keep: int):
     Size: a view's largest extent can never exceed its object's diameter (within SIZE_MARGIN
     voxels of noise), so a model smaller than the view is out. Shape and size together: each
     other model is scored by its best view direction (Model.views): the chi-square distance
-    between the view's pooled FPFH histogram and that direction's, plus how far apart (log
-    ratio) the view's extent and that direction's are; the ``keep`` nearest are registered (0:
-    all). A scaled look-alike differs in extent, not in local shape."""
+    between the view's D2 shape distribution and that direction's; the ``keep`` nearest are
+    registered (0: all). A scaled look-alike differs in its distances, not in local shape."""
     extent = diameter(view.obs)
     rows, ranked = [], []
-    h_view = pooled(np.stack([np.asarray(f.data) for f in view.src_f]))
+    d2 = shape_distribution(view.obs)
     for k, m in enumerate(models):
         if extent > m.diameter + SIZE_MARGIN * view.voxel:
             rows.append({"name": m.name, "fitness": 0.0, "rmse": 0.0, "coverage": 0.0,
@@ -206,10 +205,8 @@ def _prefilter(view: _View, models: list[Model], keep: int):
         if keep <= 0:
             ranked.append((0.0, k))
             continue
-        hists, sizes = m.views
-        shape = np.sum((hists - h_view) ** 2 / np.maximum(hists + h_view, 1e-12), axis=(1, 2))
-        size = np.abs(np.log(np.maximum(sizes, 1e-6) / max(extent, 1e-6)))
-        ranked.append((float((shape + size).min()), k))
+        h = m.views
+        ranked.append((float(np.min(np.sum((h - d2) ** 2 / np.maximum(h + d2, 1e-12), axis=1))), k))
     ranked.sort()
     chosen = sorted(k for _, k in (ranked if keep <= 0 else ranked[:keep]))
     for dist, k in ranked[len(chosen):]:
