@@ -40,6 +40,8 @@ def test_cache_is_used_rebuilt_on_change_and_on_corruption(db, tmp_path):
     again, info2 = build_database(folder)
     assert info2["cache"] == "used" and [m.name for m in again] == [m.name for m in models]
     assert np.array_equal(again[0].fpfh, models[0].fpfh)
+    # the prefilter's view descriptors come from the cache, not computed again
+    assert "views" in again[0].__dict__ and np.array_equal(again[0].views, models[0].views)
     # a changed model file, changed parameters, a corrupt cache: rebuilt each time
     own = tmp_path / "m"
     write_builtin_models(own)

@@ -24,7 +24,7 @@ from .._common import (LENGTH_TOL, fibonacci_sphere, finite_rows, one_thread, sa
                        voxel_downsample, write_atomic)
 from ..errors import PairgraspError
 from ..perception.cloud_io import CLOUD_SUFFIXES
-from .features import FPFH_SCALES, features
+from .features import D2_BINS, D2_PAIRS, FPFH_SCALES, features
 
 CACHE_NAME = ".pairgrasp-models.npz"
 CACHE_VERSION = 2
@@ -62,8 +62,9 @@ class Model:
 
     @functools.cached_property
     def views(self) -> np.ndarray:
-        """What a camera sees of it from VIEW_DIRECTIONS directions, computed once: the D2 shape
-        distribution (features.shape_distribution) of the points visible from each, (D, 40)."""
+        """What a camera sees of it from VIEW_DIRECTIONS directions: the D2 shape distribution
+        (features.shape_distribution) of the points visible from each, (D, 40); computed once,
+        kept in the database's cache."""
         from .._common import fibonacci_sphere, to_pcd
         from .features import shape_distribution
 
@@ -219,7 +220,8 @@ def build_database(folder, *, params=None, voxel_size: float | None = None, seed
     folder = Path(folder)
     files = _model_files(folder)
     key = {"version": CACHE_VERSION, "voxel_size": voxel_size, "seed": seed,
-           "fpfh": [list(sc) for sc in FPFH_SCALES]}
+           "fpfh": [list(sc) for sc in FPFH_SCALES],
+           "views": [VIEW_DIRECTIONS, len(D2_BINS) - 1, float(D2_BINS[-1]), D2_PAIRS]}
     hashes = {p.name: _file_key(p) for p in files}
     cache = folder / CACHE_NAME
     reason = "rebuild asked"
@@ -263,6 +265,7 @@ def _read_cache(cache: Path, key: dict, hashes: dict):
             models = [Model(name=m["name"], points=z[f"p{k}"], normals=z[f"n{k}"],
                             fpfh=z[f"f{k}"], centroid=z[f"c{k}"], centroid_kind=m["kind"])
                       for k, m in enumerate(meta["models"])]
+            views = [z[f"v{k}"] for k in range(len(models))]
     except Exception as exc:  # a corrupt cache is rebuilt, never trusted
         return None, f"cache unreadable ({type(exc).__name__})"
     for m in models:
@@ -273,13 +276,19 @@ def _read_cache(cache: Path, key: dict, hashes: dict):
                       for a in (m.points, m.normals, m.fpfh, m.centroid)))
         if not ok:
             return None, f"cache holds invalid arrays for model {m.name!r} (rebuilt)"
+    for m, v in zip(models, views):
+        if not (v.ndim == 2 and v.shape[1] == len(D2_BINS) - 1 and len(v)
+                and np.issubdtype(v.dtype, np.floating) and np.isfinite(v).all()):
+            return None, f"cache holds invalid view descriptors for model {m.name!r} (rebuilt)"
+        m.__dict__["views"] = v          # Model.views, as computed when the cache was written
     return models, None
 
 
 def _write_cache(cache: Path, key: dict, hashes: dict, models: list[Model]) -> None:
     arrays = {}
     for k, m in enumerate(models):
-        arrays.update({f"p{k}": m.points, f"n{k}": m.normals, f"f{k}": m.fpfh, f"c{k}": m.centroid})
+        arrays.update({f"p{k}": m.points, f"n{k}": m.normals, f"f{k}": m.fpfh, f"c{k}": m.centroid,
+                       f"v{k}": m.views})
     meta = {"params": key, "files": hashes,
             "models": [{"name": m.name, "kind": m.centroid_kind} for m in models]}
     import io
