@@ -290,7 +290,7 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
             raise_errors=chosen is not None and not all_objects, models=models,
             viewpoint=scene.camera_position, reach=reach,
             labels=None if seg.labels is None else seg.labels[k],
-            cluster=seg.parents[k] if seg.parents is not None else k)
+            cluster=seg.parents[k] if seg.parents is not None else k, support=seg.support)
 
     objects = [plan_k(k, params) if plan_all or k == chosen
                else _unplanned(seg.cloud[idx], seg, k, how) for k, idx in enumerate(clusters)]
@@ -329,14 +329,14 @@ def _unplanned(points: np.ndarray, seg: Segmentation, k: int, how: str) -> Objec
                       cluster=seg.parents[k] if seg.parents is not None else k, **_extent(points))
 
 
-def recognize_object(points: np.ndarray, models, params: PlanParams, viewpoint):
-    """Recognition of one object against the database: (template points or None, its centroid or
-    None, the JSON record)."""
+def recognize_object(points: np.ndarray, models, params: PlanParams, viewpoint, support=None):
+    """Recognition of one object against the database (``support``: the plane it may stand on):
+    (template points or None, its centroid or None, the JSON record)."""
     from .recognition import recognize
 
     t0 = time.perf_counter()
     match, table = recognize(points, models, viewpoint=viewpoint, params=params.recognition,
-                             seed=params.scene.seed)
+                             seed=params.scene.seed, support=support)
     record = {"matched": match is not None, "candidates": table,
               "ms": 1000.0 * (time.perf_counter() - t0)}
     if match is None:
@@ -353,7 +353,7 @@ def recognize_object(points: np.ndarray, models, params: PlanParams, viewpoint):
 
 def plan_object(points: np.ndarray, planned: np.ndarray, params: PlanParams, obstacles, *,
                 raise_errors: bool, models=None, viewpoint=None, reach=None, labels=None,
-                cluster: int = 0) -> ObjectPlan:
+                cluster: int = 0, support=None) -> ObjectPlan:
     """Plan on ``planned`` (the object's points, or their completion, or a recognised model's
     template); report the object's ``points``. ``labels``: a convex-segment label per point of
     ``planned`` when it is the object's points (a grasp's contacts must share one)."""
@@ -362,7 +362,8 @@ def plan_object(points: np.ndarray, planned: np.ndarray, params: PlanParams, obs
     if labels is not None and len(labels) != len(planned):
         labels = None
     if models is not None:
-        template, centroid, record = recognize_object(finite_rows(points), models, params, viewpoint)
+        template, centroid, record = recognize_object(finite_rows(points), models, params, viewpoint,
+                                                      support)
         if template is not None:
             planned, labels = template, None
     try:

@@ -152,12 +152,13 @@ def test_a_smaller_look_alike_is_never_registered_and_the_prefilter_keeps_k(tmp_
     """The box and the same box at 0.7x: a view of the full-size box is too large for the
     look-alike, which the size test drops before any registration (its row says why); the
     full-size box is recognised. With prefilter = 1 only one model is registered, and the
-    others' rows say they were not among the nearest."""
+    others' rows say they were not among the nearest (of 4 left; 2 or fewer are all registered)."""
     v, f = BUILTIN_MODELS["box"][0]()
     write_obj(tmp_path / "box.obj", v, f)
     write_obj(tmp_path / "box-0.7x.obj", v * 0.7, f)
-    v2, f2 = BUILTIN_MODELS["cylinder"][0]()
-    write_obj(tmp_path / "cylinder.obj", v2, f2)
+    for other in ("cylinder", "hex-prism", "plate"):      # more than 2 x prefilter left
+        v2, f2 = BUILTIN_MODELS[other][0]()
+        write_obj(tmp_path / f"{other}.obj", v2, f2)
     models, _ = build_database(tmp_path)
     hits = 0
     for seed in (11, 12, 13):
@@ -183,3 +184,31 @@ def test_a_smaller_look_alike_is_never_registered_and_the_prefilter_keeps_k(tmp_
         match, _ = recognize(pts, models, viewpoint=cam[:3, 3])
         small_hits += match is not None and match.model.name == "box-0.7x"
     assert small_hits == 3
+
+
+def test_a_face_on_view_on_a_table_is_the_model_resting_there(db):
+    """A box lying flat seen from nearly straight above shows one face, which a plate floating
+    at its height fits as well; with the support plane the resting poses are hypotheses too and,
+    among near-equal fits, the pose resting on the table wins. The same box standing up, seen
+    from straight above, likewise (its top face fits several parts in free space)."""
+    from pairgrasp.config import PlanParams
+    from pairgrasp.perception.scene_input import scene_from_depth
+    from pairgrasp.scene import segment
+    from pairgrasp.synthetic.scenes import tabletop_scene
+    from pairgrasp.synthetic.shapes import box
+
+    _, models, _ = db
+    right = {}
+    for size, elev in (((0.05, 0.08, 0.035), 85), ((0.035, 0.05, 0.08), 89)):
+        for seed in range(3):
+            scene, _ = tabletop_scene([box(size)], seed=seed)
+            T = camera_on_sphere([0, 0, 0.02], 0.6, np.radians(elev), 0.3 * seed)
+            sc = scene_from_depth(scene.render(T, KINECT_V1, seed=seed), KINECT_V1, T)
+            seg = segment(sc, PlanParams())
+            pts = seg.cloud[seg.clusters[0]]
+            match, _ = recognize(pts, models, viewpoint=sc.camera_position, support=seg.support)
+            right[size] = right.get(size, 0) + (match is not None and match.model.name == "box")
+            if match is not None and match.model.name == "box":     # resting on the table
+                low = (match.template() @ seg.support[:3] + seg.support[3]).min()
+                assert abs(low) <= 0.012
+    assert right[(0.05, 0.08, 0.035)] == 3 and right[(0.035, 0.05, 0.08)] >= 2

@@ -74,8 +74,11 @@ class _View:
     """The observed view, prepared once: its points at the database resolution with normals and
     FPFH, k-d trees, its principal frame, and the thresholds (all lengths in metres)."""
 
-    def __init__(self, points: np.ndarray, viewpoint, params):
+    def __init__(self, points: np.ndarray, viewpoint, params, support=None):
         self.params = params
+        # the support plane (a, b, c, d), unit normal toward the camera, or None
+        self.support = None if support is None else np.asarray(support, dtype=np.float64) / \
+            np.linalg.norm(np.asarray(support, dtype=np.float64)[:3])
         self.voxel = params.voxel_size
         self.viewpoint = np.asarray(viewpoint, dtype=np.float64)
         self.obs = voxel_downsample(finite_rows(points), self.voxel)
@@ -162,6 +165,12 @@ def _axis_hypotheses(view: _View, m: Model, keep: int = 2):
     c_vis = np.where(count[:, None] >= 10, (facing.T @ m.points) / np.maximum(count, 1)[:, None],
                      m.centroid)
     t = c_vis - R @ view.frame.centroid                      # (24, 3)
+    return _best_hypotheses(view, m, R, t, keep)
+
+
+def _best_hypotheses(view: _View, m: Model, R: np.ndarray, t: np.ndarray, keep: int) -> list:
+    """Of the poses (R (H, 3, 3), t (H, 3): model from cloud), the ``keep`` that put most of a
+    sample of the view near the model, each through ICP (_evaluate)."""
     e, _ = view.model_tree(m).query(
         (np.einsum("pij,nj->pni", R, view.few) + t[:, None]).reshape(-1, 3), k=1)
     score = np.mean(e.reshape(len(R), -1) <= 2 * view.tight, axis=1)
@@ -171,6 +180,54 @@ def _axis_hypotheses(view: _View, m: Model, keep: int = 2):
         T[:3, :3], T[:3, 3] = R[p], t[p]
         best.append(_evaluate(view, m, T))
     return best
+
+
+YAWS = 12      # turns about the support's normal tried per resting axis
+
+
+def _support_hypotheses(view: _View, m: Model, keep: int = 2):
+    """Hypotheses from the support plane (an object on a table rests on a face): each of the
+    model's six principal directions pointing up, turned about the plane's normal in YAWS steps,
+    the model's lowest point on the plane and its camera-facing surface's centroid over the
+    view's; the ``keep`` that explain most of the view go through ICP. A face-on view (a box seen
+    from straight above) shows one face, which fits many models in some pose; resting on the
+    table, with its top where the view's top is, fits few."""
+    up, off = view.support[:3], view.support[3]
+    axes = principal_frame(m.points).axes
+    R_list = []
+    for a in (*axes, *(-axes)):             # the model axis that points up (model frame)
+        base = _rotation_between(a, up)
+        for k in range(YAWS):
+            R_list.append(_rotation_about(up, 2 * np.pi * k / YAWS) @ base)
+    R = np.array(R_list)                                      # (H, 3, 3) cloud from model
+    pts = np.einsum("hij,nj->hni", R, m.points)               # (H, N, 3)
+    nrm = np.einsum("hij,nj->hni", R, m.normals)
+    to_cam = view.viewpoint - view.frame.centroid
+    facing = (nrm @ to_cam > 0.3 * np.linalg.norm(to_cam)).astype(float)     # (H, N)
+    count = facing.sum(axis=1)
+    c_vis = np.where(count[:, None] >= 10,
+                     np.einsum("hn,hni->hi", facing, pts) / np.maximum(count, 1)[:, None],
+                     pts.mean(axis=1))
+    t = view.frame.centroid - c_vis                           # (H, 3) centroids over each other
+    t -= np.outer((pts @ up).min(axis=1) + t @ up + off, up)  # the lowest point on the plane
+    R_mc = np.transpose(R, (0, 2, 1))
+    return _best_hypotheses(view, m, R_mc, -np.einsum("hij,hj->hi", R_mc, t), keep)
+
+
+def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking unit vector a to unit vector b."""
+    v, c = np.cross(a, b), float(np.dot(a, b))
+    if c < -1.0 + 1e-9:             # opposite: half a turn about any axis normal to a
+        n = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+        return _rotation_about(n / np.linalg.norm(n), np.pi)
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx / (1.0 + c)
+
+
+def _rotation_about(u: np.ndarray, angle: float) -> np.ndarray:
+    """Rotation by ``angle`` about the unit axis u (Rodrigues)."""
+    ux = np.array([[0, -u[2], u[1]], [u[2], 0, -u[0]], [-u[1], u[0], 0]])
+    return np.eye(3) + np.sin(angle) * ux + (1 - np.cos(angle)) * ux @ ux
 
 
 def _key(row: dict):
@@ -192,7 +249,8 @@ def _prefilter(view: _View, models: list[Model], keep: int):
     voxels of noise), so a model smaller than the view is out. Shape and size together: each
     other model is scored by its best view direction (Model.views): the chi-square distance
     between the view's D2 shape distribution and that direction's; the ``keep`` nearest are
-    registered (0: all). A scaled look-alike differs in its distances, not in local shape."""
+    registered (0, or no more than 2 ``keep`` left: all). A scaled look-alike differs in its
+    distances, not in local shape."""
     extent = diameter(view.obs)
     rows, ranked = [], []
     d2 = shape_distribution(view.obs)
@@ -208,6 +266,8 @@ def _prefilter(view: _View, models: list[Model], keep: int):
         h = m.views
         ranked.append((float(np.min(np.sum((h - d2) ** 2 / np.maximum(h + d2, 1e-12), axis=1))), k))
     ranked.sort()
+    if len(ranked) <= 2 * keep:         # a small database: registering them all costs little
+        keep = 0
     chosen = sorted(k for _, k in (ranked if keep <= 0 else ranked[:keep]))
     for dist, k in ranked[len(chosen):]:
         rows.append({"name": models[k].name, "fitness": 0.0, "rmse": 0.0, "coverage": 0.0,
@@ -222,7 +282,12 @@ def _first_pass(view: _View, models: list[Model]) -> list:
     for m in models:
         tries = [_ransac(view, m, 0, p.restarts)] + (_axis_hypotheses(view, m, 1)
                                                     if p.axis_hypotheses else [])
-        results.append(max(tries, key=lambda r: _key(r[1])))
+        if view.support is not None:
+            tries += _support_hypotheses(view, m, 1)
+        top = max(r["fitness"] for _, r in tries)
+        # among near-equal fits, a pose resting on the support first (see _choose)
+        results.append(max(tries, key=lambda r: (r[1]["fitness"] >= top - 0.05 and
+                                                 _resting(view, m, r[0]), _key(r[1]))))
     return results
 
 
@@ -269,12 +334,28 @@ def _visible_coverage(view: _View, models: list[Model], results: list, passing: 
             row["coverage"] = float(np.mean(d <= view.dist))
 
 
-def _choose(results: list, passing: list[int]) -> int:
-    """The best explanation of the view (fitness), and among near-equals the model whose own
-    surface the view covers best (a big model explains a small object's points too)."""
+SUPPORT_TOL = 0.012    # m: a pose "rests on" the support plane when its lowest point is this near
+
+
+def _choose(view: _View, models: list[Model], results: list, passing: list[int]) -> int:
+    """The best explanation of the view (fitness), and among near-equals first a pose resting on
+    the support plane (when one is known: a face seen from above fits a plate floating at its
+    height as well as the box standing on the table), then the model whose own surface the view
+    covers best (a big model explains a small object's points too)."""
     top = max(results[k][1]["fitness"] for k in passing)
     near = [k for k in passing if results[k][1]["fitness"] >= top - 0.05]
-    return max(near, key=lambda k: (results[k][1]["coverage"], -results[k][1]["rmse"]))
+
+    return max(near, key=lambda k: (_resting(view, models[k], results[k][0]),
+                                    results[k][1]["coverage"], -results[k][1]["rmse"]))
+
+
+def _resting(view: _View, m: Model, T: np.ndarray) -> bool:
+    """Whether model m in pose T (T_cloud_model) rests on the support plane: its lowest point
+    within SUPPORT_TOL of it (False without a support plane)."""
+    if view.support is None:
+        return False
+    low = float(((m.points @ T[:3, :3].T + T[:3, 3]) @ view.support[:3]).min() + view.support[3])
+    return abs(low) <= SUPPORT_TOL
 
 
 def _refine(view: _View, m: Model, T: np.ndarray) -> np.ndarray:
@@ -289,7 +370,7 @@ def _refine(view: _View, m: Model, T: np.ndarray) -> np.ndarray:
 
 
 def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0.0),
-              params=None, seed: int = 0, **overrides) -> tuple[Match | None, list]:
+              params=None, seed: int = 0, support=None, **overrides) -> tuple[Match | None, list]:
     """The best model for the observed ``points`` (N, 3), seen from ``viewpoint`` (the camera,
     same frame), and its pose, or None when no model passes. Also returns every model's
     (name, fitness, rmse, coverage).
@@ -297,6 +378,8 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
     params : config.RecognitionParams (voxel_size must be the database's; min_fitness, max_rmse,
         ransac_iterations, restarts, recheck, axis_hypotheses, mutual_filter: see there);
         ``overrides`` replace single fields, e.g. ``recheck=0``. seed : seeds Open3D's RANSAC.
+    support : the support plane (a, b, c, d) the object stands on, its normal toward the camera,
+        or None: then resting poses on it are hypotheses too (_support_hypotheses).
     """
     from .._common import o3d
     from ..config import RecognitionParams
@@ -304,7 +387,7 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
     params = params or RecognitionParams()
     if overrides:
         params = RecognitionParams(**{**params.to_dict(), **overrides})
-    view = _View(points, viewpoint, params)
+    view = _View(points, viewpoint, params, support)
     if len(view.obs) < MIN_MODEL_POINTS:
         return None, []
     # Open3D's RANSAC draws from one global generator: seeding it once, registering the models in
@@ -323,7 +406,7 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
         if not passing:
             return None, table
         _visible_coverage(view, models, results, passing)
-        k = _choose(results, passing)
+        k = _choose(view, models, results, passing)
         T, row = results[k]
         T = _refine(view, models[k], T)
     return Match(model=models[k], pose=T, fitness=row["fitness"], rmse=row["rmse"],
