@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -212,6 +211,4 @@ def run_batch(frames: list[Frame], out: str | Path, job: BatchJob, *, workers: i
     seconds = time.perf_counter() - t0
     counts["seconds"] = seconds
     counts["frames_per_s"] = counts["planned"] / seconds if seconds > 0 else 0.0
-    if progress and sys.stderr.isatty():
-        print(file=sys.stderr)
     return counts

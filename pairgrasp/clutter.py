@@ -88,7 +88,8 @@ def object_layers(clouds: list[np.ndarray], plane: np.ndarray | None):
     under = np.zeros(len(pts), dtype=bool)
     under[p[h[q] > h[p] + COVER_HEIGHT]] = True
     under[q[h[p] > h[q] + COVER_HEIGHT]] = True
-    covered = np.array([under[owner == i].mean() if len(clouds[i]) else 0.0 for i in range(k)])
+    sizes = np.bincount(owner, minlength=k)
+    covered = np.bincount(owner, weights=under, minlength=k) / np.maximum(sizes, 1)
     return covered, np.array([h.max() if len(h) else np.nan for h in height])
 
 

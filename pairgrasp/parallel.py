@@ -48,6 +48,8 @@ def map_jobs(fn, jobs: list, *, workers: int = 1, ray: str | None = None, progre
     for k, result in enumerate(results):
         yield result
         progress_bar(progress, k + 1, len(jobs), t0, unit)
+    if progress and jobs and sys.stderr.isatty():
+        print(file=sys.stderr)          # the bar redrawn in place: end its line
 
 
 def _pool_map(fn, jobs, workers, chunksize):

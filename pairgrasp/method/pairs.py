@@ -178,7 +178,7 @@ def _admissible(p, i, j, r2, min2):
 @numba.njit(cache=True, nogil=True)
 def _count_block_pairs(p, blocks, r2, min2):
     counts = np.zeros(blocks.shape[0], dtype=np.int64)
-    for b in numba.prange(blocks.shape[0]):
+    for b in range(blocks.shape[0]):
         sa, ea, sb, eb, same = blocks[b, 0], blocks[b, 1], blocks[b, 2], blocks[b, 3], blocks[b, 4]
         c = 0
         for i in range(sa, ea):

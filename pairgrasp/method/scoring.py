@@ -133,7 +133,7 @@ def score_candidates(points: np.ndarray, normals: np.ndarray, centroid: np.ndarr
 
 @numba.njit(cache=True, nogil=True, fastmath={"contract", "arcp"})
 def _fill_and_score(p, nrm, perm, o, blocks, offsets, r2, min2, pairs, theta, theta_max, d_out):
-    for b in numba.prange(blocks.shape[0]):
+    for b in range(blocks.shape[0]):
         sa, ea, sb, eb, same = blocks[b, 0], blocks[b, 1], blocks[b, 2], blocks[b, 3], blocks[b, 4]
         k = offsets[b]
         for i in range(sa, ea):

@@ -36,7 +36,7 @@ class SeenSpace:
     camera : (3,) the camera's position; ranges : (N,) each ray's measured distance (NaN: no
     reading); angle : radians, how close a ray must pass (two ray spacings). tree : k-d tree of
     the rays' unit directions, or None for a depth image, whose ``grid`` is (intrinsics,
-    T_world_camera (4, 4)) and whose rays are its pixels, row-major.
+    T_world_camera (4, 4), depth (H*W,)) and whose rays are its pixels, row-major.
     """
 
     camera: np.ndarray
@@ -82,7 +82,7 @@ class SeenSpace:
         ranges = (z * np.sqrt(x[None, :] ** 2 + y[:, None] ** 2 + 1.0)).ravel()
         T = np.asarray(T_world_camera, dtype=float)
         return cls(camera=T[:3, 3].copy(), tree=None, ranges=ranges, angle=1.0,
-                   grid=(intrinsics, T))
+                   grid=(intrinsics, T, z.ravel()))
 
     def _rays(self, points: np.ndarray):
         """For each point (n, 3): its distance from the camera (n,), and the nearest ray's
@@ -93,7 +93,7 @@ class SeenSpace:
         if self.tree is not None:
             gap, idx = self.tree.query(d / r[:, None], k=1)
             return r, gap, idx
-        intr, T = self.grid
+        intr, T, _ = self.grid
         cam = d @ T[:3, :3]                         # camera frame
         with np.errstate(divide="ignore", invalid="ignore"):
             u = intr.fx * cam[:, 0] / cam[:, 2] + intr.cx
@@ -114,10 +114,9 @@ class SeenSpace:
         """(n, 3) where rays ``idx`` stopped, scene frame."""
         if self.tree is not None:
             return self.camera + self.tree.data[idx] * self.ranges[idx, None]
-        intr, T = self.grid
+        intr, T, depth = self.grid
         v, u = np.divmod(idx, intr.width)
-        z = self.ranges[idx] / np.sqrt(((u - intr.cx) / intr.fx) ** 2
-                                       + ((v - intr.cy) / intr.fy) ** 2 + 1.0)
+        z = depth[idx]
         cam = np.stack([(u - intr.cx) / intr.fx * z, (v - intr.cy) / intr.fy * z, z], axis=1)
         return cam @ T[:3, :3].T + T[:3, 3]
 

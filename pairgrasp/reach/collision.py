@@ -145,10 +145,11 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
     return _free_many(poses, contacts, nrm, has_normals, pts, exempt, *check.args)
 
 
-def _points_near(obstacles: Obstacles, origins: np.ndarray, corners: np.ndarray):
+def _points_near(obstacles: Obstacles, origins: np.ndarray | None = None, corners=None):
     """The obstacle points (n, 3) and their exempt flags (n,) that gripper poses with these
-    origins (t, 3) can touch (all of them for local obstacles)."""
-    if obstacles.local or obstacles.tree is None:
+    origins (t, 3) and box ``corners`` can touch (all of them for local obstacles, or without
+    origins)."""
+    if obstacles.local or obstacles.tree is None or origins is None:
         pts = obstacles.points if len(obstacles.points) else np.zeros((0, 3))
         idx = slice(None)
     else:
@@ -163,11 +164,11 @@ def _points_near(obstacles: Obstacles, origins: np.ndarray, corners: np.ndarray)
 
 @dataclass(frozen=True)
 class _Check:
-    """What the collision test of one pose needs besides the pose, its contacts and the points:
-    the swept boxes and their corners (gripper frame), the support plane, the contacts' exempt
-    radius and the closing sweep's region (``args``: the kernels' trailing arguments)."""
+    """What the collision test of one pose needs besides the pose, its contacts and the points
+    (``args``: the kernels' trailing arguments: the swept boxes and their corners, gripper frame,
+    the support plane, the contacts' exempt radius, the closing sweep's region); ``corners``
+    (24, 3) also on their own."""
 
-    boxes: np.ndarray
     corners: np.ndarray
     args: tuple
 
@@ -181,7 +182,7 @@ class _Check:
         args = (boxes, corners, pl, has_plane, float(contact_radius) ** 2,
                 sweep_tolerance is not None, float(sweep_tolerance or 0.0),
                 gripper.max_opening / 2, gripper.finger_thickness / 2, z_base, z_tip)
-        return cls(boxes, corners, args)
+        return cls(corners, args)
 
 
 # serial kernels: one contact pair's poses are a small job, and a parallel launch costs more
@@ -378,7 +379,7 @@ class _SearchKernel:
         neg_far = np.array([o in shallow for o in negative], dtype=np.bool_)
         radius = float(np.linalg.norm(check.corners, axis=1).max()
                        + max(abs(o) for o in cp.depth_offsets) + 1e-3)
-        pts, exempt = _points_near(dataclasses.replace(obstacles, local=True), None, check.corners)
+        pts, exempt = _points_near(obstacles)     # all: the kernel keeps each pair's own
         surface = np.zeros((0, 3)) if search.surface is None else np.asarray(search.surface.data)
         up = np.zeros(3) if search.up is None else np.asarray(search.up, dtype=np.float64)
         tilts = np.asarray(cp.tilts, dtype=np.float64)
@@ -398,6 +399,20 @@ def _frame(closing, z):
     R[1, 1] = z[2] * closing[0] - z[0] * closing[2]
     R[2, 1] = z[0] * closing[1] - z[1] * closing[0]
     return R
+
+
+@numba.njit(cache=True, inline="always")
+def _shifted_free(R, d, off, center, contacts, c, moved, normals, has_normals, pts, exempt, boxes,
+                  corners, plane, r2, sweep, tol, half_open, half_thick, z_base, z_tip, start):
+    """_pose_free of the pose (rotation R) moved ``off`` along its approach ``d`` (3,), its
+    contacts with it (written into the buffers c (3,) and moved (2, 3)); the plane is the
+    caller's to test."""
+    for i in range(3):
+        c[i] = center[i] + off * d[i]
+        moved[0, i] = contacts[0, i] + off * d[i]
+        moved[1, i] = contacts[1, i] + off * d[i]
+    return _pose_free(R, c, moved, normals, has_normals, pts, exempt, boxes, corners, plane, False,
+                      r2, sweep, tol, half_open, half_thick, z_base, z_tip, start)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -467,9 +482,9 @@ def _search_pair(center, closing, approach, contacts, normals, has_normals, bann
         for a in sel:                                   # mid-depth, the first free approach
             if banned[a * n_slots] or lowest[a] < 0.0:
                 continue
-            hit = _pose_free(Rs[a], center, contacts, normals, has_normals, pts, exempt, boxes,
-                             corners, plane, False, r2, sweep, tol, half_open, half_thick,
-                             z_base, z_tip, last)
+            hit = _shifted_free(Rs[a], dirs[a], 0.0, center, contacts, c, moved, normals,
+                                has_normals, pts, exempt, boxes, corners, plane, r2, sweep, tol,
+                                half_open, half_thick, z_base, z_tip, last)
             if hit == -1:
                 first = a
                 break
@@ -479,13 +494,9 @@ def _search_pair(center, closing, approach, contacts, normals, has_normals, bann
                 off = offsets[o]
                 if banned[first * n_slots + o] or lowest[first] + off * drop[first] < 0.0:
                     continue
-                for i in range(3):
-                    c[i] = center[i] + off * dirs[first, i]
-                    moved[0, i] = contacts[0, i] + off * dirs[first, i]
-                    moved[1, i] = contacts[1, i] + off * dirs[first, i]
-                hit = _pose_free(Rs[first], c, moved, normals, has_normals, pts, exempt, boxes,
-                                 corners, plane, False, r2, sweep, tol, half_open, half_thick,
-                                 z_base, z_tip, last)
+                hit = _shifted_free(Rs[first], dirs[first], off, center, contacts, c, moved,
+                                    normals, has_normals, pts, exempt, boxes, corners, plane, r2,
+                                    sweep, tol, half_open, half_thick, z_base, z_tip, last)
                 if hit == -1:
                     return first, o, off
                 last = hit
@@ -510,13 +521,9 @@ def _search_pair(center, closing, approach, contacts, normals, has_normals, bann
                         continue
                 if banned[a * n_slots + slot] or lowest[a] + off * drop[a] < 0.0:
                     continue
-                for i in range(3):
-                    c[i] = center[i] + off * dirs[a, i]
-                    moved[0, i] = contacts[0, i] + off * dirs[a, i]
-                    moved[1, i] = contacts[1, i] + off * dirs[a, i]
-                hit = _pose_free(Rs[a], c, moved, normals, has_normals, pts, exempt, boxes,
-                                 corners, plane, False, r2, sweep, tol, half_open, half_thick,
-                                 z_base, z_tip, last)
+                hit = _shifted_free(Rs[a], dirs[a], off, center, contacts, c, moved, normals,
+                                    has_normals, pts, exempt, boxes, corners, plane, r2, sweep,
+                                    tol, half_open, half_thick, z_base, z_tip, last)
                 if hit != -1:
                     last = hit
                     continue

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
 
 from .._common import finite_rows, one_thread, to_pcd, voxel_downsample
 from ..method.frame import principal_frame
@@ -194,12 +195,10 @@ def _support_hypotheses(view: _View, m: Model, keep: int = 2):
     table, with its top where the view's top is, fits few."""
     up, off = view.support[:3], view.support[3]
     axes = principal_frame(m.points).axes
-    R_list = []
-    for a in (*axes, *(-axes)):             # the model axis that points up (model frame)
-        base = _rotation_between(a, up)
-        for k in range(YAWS):
-            R_list.append(_rotation_about(up, 2 * np.pi * k / YAWS) @ base)
-    R = np.array(R_list)                                      # (H, 3, 3) cloud from model
+    yaws = Rotation.from_rotvec(np.outer(2 * np.pi * np.arange(YAWS) / YAWS, up)).as_matrix()
+    # the model axis a that points up (model frame), then each turn about the plane's normal
+    R = np.concatenate([yaws @ Rotation.align_vectors([up], [a])[0].as_matrix()
+                        for a in (*axes, *(-axes))])          # (H, 3, 3) cloud from model
     pts = np.einsum("hij,nj->hni", R, m.points)               # (H, N, 3)
     nrm = np.einsum("hij,nj->hni", R, m.normals)
     to_cam = view.viewpoint - view.frame.centroid
@@ -212,22 +211,6 @@ def _support_hypotheses(view: _View, m: Model, keep: int = 2):
     t -= np.outer((pts @ up).min(axis=1) + t @ up + off, up)  # the lowest point on the plane
     R_mc = np.transpose(R, (0, 2, 1))
     return _best_hypotheses(view, m, R_mc, -np.einsum("hij,hj->hi", R_mc, t), keep)
-
-
-def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The smallest rotation taking unit vector a to unit vector b."""
-    v, c = np.cross(a, b), float(np.dot(a, b))
-    if c < -1.0 + 1e-9:             # opposite: half a turn about any axis normal to a
-        n = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
-        return _rotation_about(n / np.linalg.norm(n), np.pi)
-    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + vx + vx @ vx / (1.0 + c)
-
-
-def _rotation_about(u: np.ndarray, angle: float) -> np.ndarray:
-    """Rotation by ``angle`` about the unit axis u (Rodrigues)."""
-    ux = np.array([[0, -u[2], u[1]], [u[2], 0, -u[0]], [-u[1], u[0], 0]])
-    return np.eye(3) + np.sin(angle) * ux + (1 - np.cos(angle)) * ux @ ux
 
 
 def _key(row: dict):
@@ -252,28 +235,25 @@ def _prefilter(view: _View, models: list[Model], keep: int):
     registered (0, or no more than 2 ``keep`` left: all). A scaled look-alike differs in its
     distances, not in local shape."""
     extent = diameter(view.obs)
-    rows, ranked = [], []
-    d2 = shape_distribution(view.obs)
+    rows, fit = [], []
     for k, m in enumerate(models):
         if extent > m.diameter + SIZE_MARGIN * view.voxel:
             rows.append({"name": m.name, "fitness": 0.0, "rmse": 0.0, "coverage": 0.0,
                          "skipped": f"smaller than the view: diameter {m.diameter:.3f} m < the "
                                     f"view's {extent:.3f} m"})
-            continue
-        if keep <= 0:
-            ranked.append((0.0, k))
-            continue
-        h = m.views
-        ranked.append((float(np.min(np.sum((h - d2) ** 2 / np.maximum(h + d2, 1e-12), axis=1))), k))
-    ranked.sort()
-    if len(ranked) <= 2 * keep:         # a small database: registering them all costs little
-        keep = 0
-    chosen = sorted(k for _, k in (ranked if keep <= 0 else ranked[:keep]))
-    for dist, k in ranked[len(chosen):]:
+        else:
+            fit.append(k)
+    if keep <= 0 or len(fit) <= 2 * keep:     # a small database: registering all costs little
+        return fit, rows
+    d2 = shape_distribution(view.obs)
+    ranked = sorted((float(np.min(np.sum((models[k].views - d2) ** 2
+                                         / np.maximum(models[k].views + d2, 1e-12), axis=1))), k)
+                    for k in fit)
+    for dist, k in ranked[keep:]:
         rows.append({"name": models[k].name, "fitness": 0.0, "rmse": 0.0, "coverage": 0.0,
                      "skipped": f"view descriptor distance {dist:.3f}: not among the {keep} "
                                 "nearest"})
-    return chosen, rows
+    return sorted(k for _, k in ranked[:keep]), rows
 
 
 def _first_pass(view: _View, models: list[Model]) -> list:
@@ -344,7 +324,6 @@ def _choose(view: _View, models: list[Model], results: list, passing: list[int])
     covers best (a big model explains a small object's points too)."""
     top = max(results[k][1]["fitness"] for k in passing)
     near = [k for k in passing if results[k][1]["fitness"] >= top - 0.05]
-
     return max(near, key=lambda k: (_resting(view, models[k], results[k][0]),
                                     results[k][1]["coverage"], -results[k][1]["rmse"]))
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import math
 import statistics
-import sys
 import time
 from collections import Counter
 
@@ -63,8 +62,6 @@ def run_benchmark(objects: list[str], trials: int, strategies: list[str], *, see
     t0 = time.perf_counter()
     results = list(map_jobs(_job, jobs, workers=workers, ray=ray, progress=progress,
                             unit="trials", chunksize=2))
-    if progress and sys.stderr.isatty():
-        print(file=sys.stderr)
     summary = []
     for cell, s, r in ((c, s, r) for c in cells for s in strategies for r in ranks):
         rows = [x for x in results if x["strategy"] == s and x["grasp_rank"] == r

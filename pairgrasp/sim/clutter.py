@@ -17,7 +17,6 @@ positions and contact points, the planned object by the camera's segmentation im
 from __future__ import annotations
 
 import statistics
-import sys
 import time
 from collections import Counter
 
@@ -349,8 +348,6 @@ def run_clutter(scenario: str, rounds: int, per_round: int, *, seed: int = 0, mo
     t0 = time.perf_counter()
     results = list(map_jobs(_round_job, jobs, workers=workers, ray=ray, progress=progress,
                             unit="rounds"))
-    if progress and sys.stderr.isatty():
-        print(file=sys.stderr)
     summary = []
     for m in methods:
         rows = [x for x in results if x["method"] == m]
