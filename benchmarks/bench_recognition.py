@@ -76,7 +76,7 @@ def _random_meshes(n: int):
     return out
 
 
-def catalogue(n: int) -> None:
+def catalogue(n: int, seed: int = 7100, variants=None) -> None:
     from scipy.spatial import cKDTree
 
     from pairgrasp.perception.camera import KINECT_V1, depth_to_valid_points, transform_points
@@ -97,20 +97,20 @@ def catalogue(n: int) -> None:
               f"{len(models) - 20} random_urdfs), built in {time.perf_counter() - t0:.0f} s")
         views = []
         for k, (name, v, f) in enumerate(meshes):
-            rng = np.random.default_rng([7100, k])
+            rng = np.random.default_rng([seed, k])
             T = np.eye(4)
             T[:3, :3] = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
             T[:3, 3] = [0.0, 0.0, 0.1]
             cam = camera_on_sphere([0, 0, 0.1], rng.uniform(0.5, 0.8), np.radians(rng.uniform(35, 70)),
                                    rng.uniform(0, 2 * np.pi))
             centred = v - (v.min(axis=0) + v.max(axis=0)) / 2
-            depth = Scene().add(centred, f, T=T).render(cam, seed=7100 + k)
+            depth = Scene().add(centred, f, T=T).render(cam, seed=seed + k)
             pts = transform_points(cam, depth_to_valid_points(depth, KINECT_V1))
             if len(pts) >= 50:
                 views.append((name, pts, T, cam))
         print(f"{len(views)} views (one per model with at least 50 points seen)")
-        for label, kw in (("prefilter: the 8 nearest registered (default)", {}),
-                          ("every model the size test keeps", {"prefilter": 0})):
+        for label, kw in variants or (("prefilter: the 8 nearest registered (default)", {}),
+                                      ("every model the size test keeps", {"prefilter": 0})):
             def add_s_ok(name, match, T):
                 m = by_name[name]
                 true = m.points @ T[:3, :3].T + T[:3, 3]
@@ -134,9 +134,10 @@ def main() -> None:
     ap.add_argument("--views", type=int, default=10, help="views per model")
     ap.add_argument("--catalogue", type=int, default=0, metavar="N",
                     help="also the N-model catalogue (at least 20), with and without the prefilter")
+    ap.add_argument("--seed", type=int, default=7100, help="the catalogue views' seed")
     args = ap.parse_args()
     if args.catalogue:
-        catalogue(max(20, args.catalogue))
+        catalogue(max(20, args.catalogue), args.seed)
         return
     with tempfile.TemporaryDirectory() as d:
         write_builtin_models(d)

@@ -24,8 +24,11 @@ with ``score`` the strategy's (C, A or B, 0-100): the paper's ranking within an 
 and between objects a fully covered one loses COVERED_WEIGHT points, a grasp with no room at all
 CLEARANCE_WEIGHT, one from the side (90 degrees) TILT_WEIGHT. Ties keep the objects' order.
 
-A grasp that needs more friction than ``tan(safe_contact_angle)`` (config.ScoreParams) comes
-after every grasp of the scene that needs less (each object's own list is in that order too).
+A grasp whose pads would press on less seen surface than ``min_pad_patch``
+(config.CollisionParams, reach/hold.py pad_patch_area) comes after the scene's other grasps of
+its friction tier (each object's own list is in that order too). A grasp that needs more
+friction than ``tan(safe_contact_angle)`` (config.ScoreParams) comes after every grasp of the
+scene that needs less.
 A grasp whose contacts lie less than ``pad_overlap`` (config.CollisionParams) inside the
 fingertips, the last resort of an object without any other grasp, comes after every other grasp
 of the scene (in the simulated piles such grasps held 62% of 13 times, the others 91% of 187).
@@ -115,11 +118,13 @@ def finger_clearance(poses: np.ndarray, widths: np.ndarray, gripper, others: np.
 
 
 def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None, gripper,
-               pad_overlap: float = 0.0, safe_friction: float = np.inf) -> SceneRanking:
+               pad_overlap: float = 0.0, safe_friction: float = np.inf,
+               min_pad_patch: float = 0.0) -> SceneRanking:
     """The grasps of every planned object (``results``: PlanResult or None per object; ``clouds``:
-    each object's points) in one list, best first by scene score; grasps that need a friction
-    coefficient above ``safe_friction`` after the others, and grasps whose contacts lie less
-    than ``pad_overlap`` (m) inside the fingertips after all of them."""
+    each object's points) in one list, best first by scene score; grasps whose pads' patch
+    (GraspSet.pad_patches) is smaller than ``min_pad_patch`` (m^2) after the others, grasps
+    that need a friction coefficient above ``safe_friction`` after those, and grasps whose
+    contacts lie less than ``pad_overlap`` (m) inside the fingertips after all of them."""
     covered, heights = object_layers(clouds, plane)
     sets, owners, clear = [], [], []
     for k, r in enumerate(results):
@@ -143,5 +148,7 @@ def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None
         down = -np.asarray(plane[:3], dtype=float) / np.linalg.norm(plane[:3])
         scene = scene - TILT_WEIGHT * (1.0 - np.clip(grasps.approach_axes @ down, -1.0, 1.0))
     on_tips = gripper.tip_depth + grasps.depth_offsets < pad_overlap - 1e-9
-    order = np.lexsort((np.arange(len(scene)), -scene, grasps.slippery(safe_friction), on_tips))
+    thin = grasps.pad_patches < min_pad_patch          # nan (not measured): not thin
+    order = np.lexsort((np.arange(len(scene)), -scene, thin, grasps.slippery(safe_friction),
+                        on_tips))
     return SceneRanking(grasps[order], owners[order], scene[order], clear[order], covered, heights)

@@ -315,6 +315,18 @@ class CollisionParams(_Group):
         Off by default: measured (hand mode, combined, nominal cell) 85.8% against 89.4% without
         it on 218 trials of seed 11, 85.1% against 87.4% on 436 trials of seed 21 (no grasp 24
         against 9: it rejects poses on sides the camera saw at a slant).
+    min_pad_patch : (m^2) the pads' contact patch (reach/hold.py pad_patch_area: the seen surface
+        within 3 mm of where each pad first touches, with the fingers tip_clearance shorter than
+        described); poses whose smaller patch is below this come after the others of their
+        object and tier, and of the scene (clutter.py); the search stops looking for larger
+        ones after 2 x top_k such poses. The smaller patch of the chosen grasp predicted the
+        outcome with fingers 10 mm shorter (hold, seed 7000: fewer than 3 points 2 of 18 held,
+        10-20 points 53 of 56), but ranking by it did not pay: 100 mm^2 (6 points at 4 mm) on
+        seed 21 nominal / tips-10mm / tips+10mm 94.5 / 73.4 / 87.2% against 94.0 / 72.5 / 86.7%
+        off (11 of 218 grasps changed; most low objects have no pose with a larger patch), and
+        with boundary.reachable_only on seed 8000 (unseen) 93.1 / 81.7 / 89.0% against 93.6 /
+        83.0 / 87.2% off; planning +9 ms median. Off (0) by default; grasps then carry no
+        measured patch (null).
     """
 
     enabled: bool = param(True, "check the open gripper and its approach against the scene "
@@ -334,6 +346,9 @@ class CollisionParams(_Group):
     tip_clearance: float = param(0.010, "fingertips kept this far from the table and the seen "
                                  "surfaces (clearance included): covers fingers up to this much "
                                  "longer than described", unit="m", low=0.0, high=1.0)
+    min_pad_patch: float = param(0.0, "poses whose smaller pad patch (seen surface the pads "
+                                 "press on, fingers tip_clearance shorter) is smaller come after "
+                                 "the others (0 = off)", unit="m^2", low=0.0, high=1.0)
     approach_distance: float = param(0.10, "straight approach from the pre-grasp pose", unit="m",
                                      low=0.0, high=10.0)
     retreat_distance: float = param(0.10, "the retreat pose: this far back along the approach "
@@ -364,6 +379,11 @@ class BoundaryParams(_Group):
 
     concave_ratio : shapely's ``concave_hull`` ratio, relative to the spread of Delaunay edge
         lengths, so it does not depend on the object's size or the cloud's density.
+    reachable_only : with a support plane, the outline is that of the points no lower than the
+        fingertips may go (collision.tip_clearance + clearance above the plane): what lies lower
+        the pads never touch. Measured with collision.min_pad_patch 100 mm^2 (hold, 218 trials):
+        seed 21 nominal / tips-10mm 95.4 / 73.9% against 94.5 / 73.4% without; with seed 8000
+        (unseen) see min_pad_patch: no gain. Off by default.
     outline_plane : "support" (default): with a known support plane (scene input), the outline's
         plane is parallel to it through the centroid, so that the outline is the footprint seen
         from above, pairs close horizontally and the approach can come straight down; with no
@@ -379,6 +399,9 @@ class BoundaryParams(_Group):
     outline_plane: str = param("support", "the outline's plane: support (parallel to the table "
                                           "when known) or principal (the paper's)",
                                choices=OUTLINE_PLANES)
+    reachable_only: bool = param(False, "with a support plane, the outline leaves out the points "
+                                        "below the lowest the fingertips go (the pads never "
+                                        "touch them)")
 
 
 @dataclass(frozen=True)

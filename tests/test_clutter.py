@@ -317,3 +317,24 @@ def test_a_small_part_cut_from_a_cluster_joins_its_most_linked_neighbour():
     groups = _absorb_small([[0], [1], [2], [3]], pairs, lab, 100)
     assert sorted(sorted(g) for g in groups) == [[0], [1, 2], [3]]
     assert _absorb_small([[0], [1], [2], [3]], pairs, lab, 0) == [[0], [1], [2], [3]]
+
+
+def test_grasps_with_small_pad_patches_come_after_the_others_across_the_scene():
+    """Object 0's grasp scores higher, but its pads press on 40 mm^2 of seen surface; object 1's
+    on 200 mm^2: with min_pad_patch 100 mm^2 object 1 comes first, without it the scores decide;
+    a patch not measured (nan) is not small."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    g = PlanParams().gripper
+    results = []
+    for k, (score, patch) in enumerate([(95.0, 40e-6), (70.0, 200e-6)]):
+        one = _one_grasp(score, [0.3 * k, 0.0, 0.05], [0.0, 0.0, -1.0]).grasps
+        results.append(SimpleNamespace(grasps=dataclasses.replace(one, pad_patches=np.array([patch]))))
+    clouds = [np.random.default_rng(k).normal([0.3 * k, 0, 0.03], 0.01, (200, 3)) for k in (0, 1)]
+    plane = np.array([0.0, 0.0, 1.0, 0.0])
+    assert list(rank_scene(results, clouds, plane, g, min_pad_patch=100e-6).objects) == [1, 0]
+    assert list(rank_scene(results, clouds, plane, g).objects) == [0, 1]
+    results[0] = SimpleNamespace(grasps=dataclasses.replace(results[0].grasps,
+                                                            pad_patches=np.array([np.nan])))
+    assert list(rank_scene(results, clouds, plane, g, min_pad_patch=100e-6).objects) == [0, 1]

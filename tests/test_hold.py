@@ -190,3 +190,94 @@ def test_the_default_hold_ranking_takes_a_long_rod_near_its_middle():
     assert np.all(np.diff(hold.scores) <= 1e-9)
     # no pair more than 2 x ANGLE_TOLERANCE below the best A outranks one within the tolerance
     assert hold.score_angle[0] >= a_best - 2 * ANGLE_TOLERANCE
+
+
+def _box_sides(height=0.04, half_width=0.02, spacing=0.001):
+    """A box's two side faces x = +-half_width, 6 cm along y, ``height`` high, on a grid."""
+    y, z = np.meshgrid(np.arange(-0.03, 0.03, spacing), np.arange(0.0, height, spacing))
+    y, z = y.ravel(), z.ravel()
+    return np.concatenate([np.column_stack([np.full(len(y), s * half_width), y, z])
+                           for s in (-1.0, 1.0)])
+
+
+def test_the_pads_patch_is_the_wall_the_shorter_pads_press_on():
+    """A 4 cm high box's side walls, a top-down pose with the fingertips 13 mm above the table:
+    each pad presses on 22 mm (the pad's width) x 27 mm of wall; with the fingers 10 mm shorter
+    than described on 17 mm; a pose 1 cm higher leaves them 7 mm; one beside the box nothing."""
+    from pairgrasp.reach.hold import pad_patch_area
+
+    s = 0.001
+    pts = _box_sides(spacing=s)
+    tips = 0.013
+    T = _top_down([0, 0, tips + G.tip_depth])
+    full = pad_patch_area(pts, T, G, spacing=s)
+    short = pad_patch_area(pts, T, G, spacing=s, shorter=0.010)
+    assert full == pytest.approx(G.finger_thickness * 0.027, rel=0.08)
+    assert short == pytest.approx(G.finger_thickness * 0.017, rel=0.1)
+    high = pad_patch_area(pts, _top_down([0, 0, tips + 0.01 + G.tip_depth]), G, spacing=s,
+                          shorter=0.010)
+    assert high == pytest.approx(G.finger_thickness * 0.007, rel=0.2)
+    assert pad_patch_area(pts, _top_down([0.2, 0, 0.04]), G, spacing=s) == 0.0
+
+
+def test_grasps_with_small_pad_patches_come_after_the_others():
+    """A bar, low at one end and tall at the other, on a table: each grasp's pad patch is
+    measured; with collision.min_pad_patch between the patches of the ranking's grasps, those
+    below it come after every other grasp (the search goes on for grasps above it), and without
+    the test the order is the ranking's."""
+    from pairgrasp.reach.collision import Obstacles
+
+    low, fl = box((0.08, 0.03, 0.010))
+    tall, ft = box((0.02, 0.03, 0.05))
+    pts = np.concatenate([sample_surface(low + [-0.01, 0, 0.005], fl, 6000, seed=1),
+                          sample_surface(tall + [0.04, 0, 0.025], ft, 3000, seed=2)])
+    pts = pts[pts[:, 2] > 0.001]                        # the table hides the bottom
+    obstacles = Obstacles.of(pts, np.array([0.0, 0.0, 1.0, 0.0]))
+
+    def grasps(min_patch):
+        p = PlanParams().replace(collision={"min_pad_patch": min_patch})
+        return plan(pts, params=p, viewpoint=[0, -0.3, 0.5], obstacles=obstacles).grasps
+
+    ranked = grasps(1e-9)
+    assert np.isfinite(ranked.pad_patches).all() and (ranked.pad_patches > 0).all()
+    cut = float(np.median(ranked.pad_patches))
+    small = ranked.pad_patches < cut
+    assert np.any(small[:-1] & ~small[1:])             # the ranking puts a small one first
+    assert np.isnan(grasps(0.0).pad_patches).all()      # 0: off
+    tested = grasps(cut)
+    small = tested.pad_patches < cut
+    assert not np.any(small[:-1] & ~small[1:])          # once small, small to the end
+    first = np.flatnonzero(ranked.pad_patches >= cut)[0]
+    assert np.allclose(tested.poses[0], ranked.poses[first])
+
+
+def test_the_reachable_outline_leaves_out_what_lies_below_the_fingertips():
+    """boundary.reachable_only: a cone widening to the table, planned on its cloud with the table
+    known: the outline's vertices all lie at least tip_clearance + clearance above the table
+    (the cone's widest part, below that, is out of the pads' reach), and the outline is
+    narrower than the whole footprint; a plate flatter than that keeps its whole outline."""
+    from pairgrasp.reach.collision import Obstacles
+
+    v, f = lathe(((0.0, 0.035), (0.045, 0.012)), segments=48, rings=8)
+    pts = sample_surface(v, f, 6000, seed=3)
+    pts = pts[pts[:, 2] > 0.001]
+    table = np.array([0.0, 0.0, 1.0, 0.0])
+    p = PlanParams()
+    lowest = p.collision.tip_clearance + p.collision.clearance
+
+    def outline(points, on):
+        from pairgrasp.method.frame import support_frame
+        from pairgrasp.method.planner import _outline
+
+        prm = p.replace(boundary={"reachable_only": on})
+        return _outline(points, support_frame(points, table[:3]), prm,
+                        Obstacles.of(points, table), {})
+
+    whole, reach = outline(pts, False), outline(pts, True)
+    assert whole.points[:, 2].min() < lowest
+    assert reach.points[:, 2].min() >= lowest - 1e-9
+    assert np.ptp(reach.plane_coords, axis=0).max() < np.ptp(whole.plane_coords, axis=0).max() - 0.01
+    pv, pf = box((0.06, 0.03, 0.008))
+    plate = sample_surface(pv + [0, 0, 0.004], pf, 3000, seed=4)
+    plate = plate[plate[:, 2] > 0.001]
+    assert len(outline(plate, True)) == len(outline(plate, False))

@@ -21,7 +21,7 @@ from ..config import STRATEGIES, PlanParams
 from ..errors import InvalidCloud, InvalidParameter, NoGraspFound
 from ..perception.cloud_io import as_points, check_extent, finite_points
 from ..reach.collision import Obstacles, PoseSearch
-from ..reach.hold import Holding, centre_of_mass
+from ..reach.hold import Holding, centre_of_mass, pad_patch_area
 from .boundary import Outline, extract_outline, min_outline_width
 from .frame import ObjectFrame, principal_frame, support_frame
 from .grasps import GraspSet
@@ -37,6 +37,8 @@ ROBUST_POOL = 12            # the robust strategy weighs at least this many reac
 # the last pass for an object without any grasp: shallower poses with less of the pads on it
 MIN_PAD_OVERLAP = 0.004     # m, its collision.pad_overlap
 MIN_TIP_CLEARANCE = 0.005   # m, its collision.tip_clearance
+THIN_POOL = 2               # reachable poses with small pad patches, per grasp asked for, after
+                            # which the search stops looking for larger ones
 
 
 def safe_friction(params: PlanParams) -> float:
@@ -164,8 +166,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     timer.lap("validate")
     frame = _frame(pts, params, obstacles, centroid, diag)
     timer.lap("frame")
-    outline = extract_outline(pts, frame, hull=params.boundary.hull,
-                              concave_ratio=params.boundary.concave_ratio)
+    outline = _outline(pts, frame, params, obstacles, diag)
     timer.lap("boundary")
     robust = params.scoring.strategy == "robust"
     point_normals = None
@@ -199,6 +200,8 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         point_normals = _toward(point_normals, pts, np.asarray(params.viewpoint, dtype=float))
     sc = params.scoring
     grasps, tried, budget = GraspSet.empty(), set(), params.collision.max_pairs
+    patches = None if obstacles is None or robust or params.collision.min_pad_patch <= 0 else \
+        _PatchTest.of(pts, g)
     tiered = obstacles is not None and sc.safe_contact_angle < sc.contact_angle_limit
     if tiered:
         # first the pairs that hold with half the friction (config.ScoreParams)
@@ -206,7 +209,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
                          params.replace(scoring={"max_contact_angle": sc.safe_contact_angle}),
                          sc.strategy, params.top_k, obstacles, diag, pts, reach,
                          labels=vertex_labels, max_checks=budget, point_normals=point_normals,
-                         tried=tried)
+                         tried=tried, patches=patches)
         diag["n_safe_friction_grasps"] = len(grasps)
     if len(grasps) < params.top_k:
         # then the others, after them, within what is left of the search (the pairs checked are
@@ -216,7 +219,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         rest = _select(frame, outline, normals, scores, params, sc.strategy,
                        params.top_k - len(grasps), obstacles, diag, pts, reach,
                        labels=vertex_labels, max_checks=max(1, budget - n_safe),
-                       point_normals=point_normals, tried=tried)
+                       point_normals=point_normals, tried=tried, patches=patches)
         grasps = GraspSet.concatenate([grasps, rest]) if len(grasps) else rest
         diag["n_collision_checked"] += n_safe
         diag["n_rejected_collision"] += collided
@@ -235,7 +238,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
                                                                         MIN_TIP_CLEARANCE)}),
                          params.scoring.strategy, params.top_k, obstacles, diag, pts, reach,
                          max_checks=max(1, params.collision.max_pairs // 4), labels=vertex_labels,
-                         point_normals=point_normals)
+                         point_normals=point_normals, patches=patches)
     timer.lap("pose")
     timing = dict(timer.ms)
     timing["total"] = float(sum(timing.values()))
@@ -262,6 +265,29 @@ def _validate(points, params: PlanParams) -> tuple[np.ndarray, np.ndarray, dict]
     check_extent(pts, what="the object cloud")
     return pts, finite.index, {"n_input_points": int(len(raw)),
                                "n_nonfinite_dropped": finite.n_dropped, "n_points": int(len(pts))}
+
+
+def _outline(pts: np.ndarray, frame: ObjectFrame, params: PlanParams, obstacles,
+             diag: dict) -> Outline:
+    """The object's outline (boundary.py); with boundary.reachable_only and a support plane, of
+    the points no lower above it than the fingertips may go (collision.tip_clearance plus the
+    clearance): what lies below them the pads never touch. All points when fewer than
+    MIN_POINTS are that high (a part flatter than the fingertips' clearance)."""
+    b = params.boundary
+    plane = None if obstacles is None else obstacles.plane
+    if b.reachable_only and plane is not None and params.collision.enabled:
+        n = np.linalg.norm(plane[:3])
+        lowest = params.collision.tip_clearance + params.collision.clearance
+        keep = np.flatnonzero(pts @ plane[:3] / n + plane[3] / n >= lowest)
+        if MIN_POINTS <= len(keep) < len(pts):
+            try:
+                part = extract_outline(pts[keep], frame, hull=b.hull, concave_ratio=b.concave_ratio)
+            except InvalidCloud:
+                part = None
+            if part is not None:
+                diag["n_outline_points_below_tips"] = int(len(pts) - len(keep))
+                return dataclasses.replace(part, index=keep[part.index])
+    return extract_outline(pts, frame, hull=b.hull, concave_ratio=b.concave_ratio)
 
 
 def _frame(pts: np.ndarray, params: PlanParams, obstacles, centroid, diag: dict) -> ObjectFrame:
@@ -367,13 +393,15 @@ class _Selected:
     robustness: float = float("nan")
     pad_width: float = float("nan")
     moment_arm: float = float("nan")
+    pad_patch: float = float("nan")
 
 
 def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: PairScores,
             params: PlanParams, strategy: str, k: int, obstacles: Obstacles | None,
             diag: dict, cloud: np.ndarray, reach=None,
             max_checks: int = MAX_COLLISION_CHECKS, labels: np.ndarray | None = None,
-            point_normals: np.ndarray | None = None, tried: set | None = None) -> GraspSet:
+            point_normals: np.ndarray | None = None, tried: set | None = None,
+            patches: "_PatchTest | None" = None) -> GraspSet:
     """The k best pairs under ``strategy`` that the gripper can reach, as a GraspSet with poses.
 
     Pairs are taken in rank order; with obstacles, each one's approach directions are tried in
@@ -418,6 +446,9 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     others = None if seen is None or not obstacles.has_others else obstacles.others_within
     rows: list[_Selected] = []
     unseen: list[_Selected] = []
+    thin: list[_Selected] = []          # small pad patches: after the others
+    patch = None if search is None or robust or cp.min_pad_patch <= 0 else \
+        patches or _PatchTest.of(cloud, params.gripper)
     checked = collided = n_checked = two = hidden = again = 0
     while True:
         best, th_i, th_j, ranking = best_pairs(scores, outline.points, normals, frame.centroid,
@@ -470,12 +501,20 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                     if unseen_part > cp.unseen_landing:
                         unseen.append(row)
                         continue
+            if patch is not None:
+                row = dataclasses.replace(row, pad_patch=patch.area(T, cp.tip_clearance))
+                if row.pad_patch < cp.min_pad_patch:
+                    thin.append(row)
+                    if len(thin) >= THIN_POOL * want:
+                        break       # enough to fall back on: larger patches are not coming
+                    continue
             rows.append(row)
             if len(rows) == want:
                 break
         checked = len(best)
         if len(rows) == want or len(best) < m or checked - two - again >= max_checks \
-                or (search is not None and n_checked >= max_checks):
+                or (search is not None and n_checked >= max_checks) \
+                or len(thin) >= THIN_POOL * want:
             break
         m *= 4          # pairs skipped above (two segments, checked before) do not count: grow fast
     if robust:
@@ -483,8 +522,10 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
         unseen = sorted(unseen, key=lambda r: -r.score)
         diag["n_rejected_pads"] = int(sum(pad_fail.values()))
         diag["pad_failures"] = pad_fail
-    rows += unseen[:k - len(rows)]
+    rows += (thin + unseen)[:k - len(rows)]
     diag["n_collision_checked"] = n_checked
+    if patch is not None:
+        diag["n_small_pad_patch"] = len(thin)
     if seen is not None:
         diag["n_unseen_landing"] = len(unseen)
     diag["n_rejected_collision"] = collided
@@ -493,6 +534,33 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     if others is not None:
         diag["n_rejected_hidden"] = hidden
     return _grasp_set(rows, outline, normals, scores)
+
+
+@dataclass(frozen=True)
+class _PatchTest:
+    """The pads' contact patches of an object's poses (reach/hold.py pad_patch_area): its
+    points, their k-d tree and spacing (the median distance to the nearest other point, over a
+    sample), the gripper and the radius around a pose's centre that holds its pads."""
+
+    points: np.ndarray
+    tree: cKDTree
+    spacing: float
+    gripper: object
+    reach: float
+
+    @classmethod
+    def of(cls, cloud: np.ndarray, gripper) -> "_PatchTest":
+        tree = cKDTree(cloud)
+        d, _ = tree.query(cloud[::max(1, len(cloud) // 500)], k=2)
+        reach = math.hypot(gripper.max_opening / 2, gripper.finger_thickness / 2,
+                           max(gripper.tip_depth, gripper.finger_length - gripper.tip_depth))
+        return cls(cloud, tree, float(np.median(d[:, 1])), gripper, reach)
+
+    def area(self, T: np.ndarray, shorter: float) -> float:
+        """The smaller pad patch at pose T (m^2), the fingers ``shorter`` m shorter."""
+        idx = self.tree.query_ball_point(T[:3, 3], self.reach)
+        return pad_patch_area(self.points[idx], T, self.gripper, spacing=self.spacing,
+                              shorter=shorter)
 
 
 def _holding(cloud: np.ndarray, point_normals: np.ndarray, obstacles: Obstacles | None,
@@ -545,4 +613,5 @@ def _grasp_set(rows: list[_Selected], outline: Outline, normals: np.ndarray,
         robustness=np.array([r.robustness for r in rows]),
         pad_widths=np.array([r.pad_width for r in rows]),
         moment_arms=np.array([r.moment_arm for r in rows]),
+        pad_patches=np.array([r.pad_patch for r in rows]),
     )

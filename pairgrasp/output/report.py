@@ -55,6 +55,7 @@ def grasp_records(grasps: GraspSet, params=None) -> list[dict]:
             "robustness": _number(grasps.robustness[k]),
             "pad_width": _number(grasps.pad_widths[k]),
             "moment_arm": _number(grasps.moment_arms[k]),
+            "pad_patch": _number(grasps.pad_patches[k]),
             **{key: _list(v[k]) for key, v in robot.items()},
         })
     return out

@@ -53,25 +53,50 @@ class PadContact:
     angle: tuple
 
 
+def _between_pads(points: np.ndarray, T: np.ndarray, gripper, opening: float | None,
+                  shorter: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """(inside (N,) bool, x (M,)): which ``points`` lie in the region the pads of pose T close
+    over (the fingers ``shorter`` m shorter at the tip than described), and those points' x
+    along the closing axis (gripper frame)."""
+    o = gripper.max_opening if opening is None else opening
+    q = (points - T[:3, 3]) @ T[:3, :3]
+    inside = ((np.abs(q[:, 0]) <= o / 2) & (np.abs(q[:, 1]) <= gripper.finger_thickness / 2)
+              & (q[:, 2] <= gripper.tip_depth - shorter)
+              & (q[:, 2] >= gripper.tip_depth - gripper.finger_length))
+    return inside, q[inside, 0]
+
+
+def _patches(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each pad's patch (-x pad, +x pad) as masks over x: the points within PATCH_DEPTH of where
+    that pad first touches."""
+    lo, hi = float(x.min()), float(x.max())
+    return x <= lo + PATCH_DEPTH, x >= hi - PATCH_DEPTH
+
+
+def pad_patch_area(points: np.ndarray, T: np.ndarray, gripper, *, spacing: float,
+                   shorter: float = 0.0) -> float:
+    """The smaller of the two pads' contact patches at pose T (m^2), estimated as its seen
+    points times ``spacing`` squared (the cloud's point spacing), with the fingers ``shorter``
+    m shorter at the tip than described: how much seen surface each pad will press on. 0 when
+    nothing lies between the pads."""
+    inside, x = _between_pads(points, T, gripper, None, shorter)
+    if not inside.any():
+        return 0.0
+    return float(min(m.sum() for m in _patches(x)) * spacing * spacing)
+
+
 def pad_contact(points: np.ndarray, normals: np.ndarray, T: np.ndarray, gripper, *,
                 max_angle: float, min_width: float, max_width: float,
                 opening: float | None = None) -> PadContact:
     """The pads' contact for the gripper pose T (4, 4) on the object's ``points`` (N, 3) with
     outward unit ``normals`` (N, 3), scene frame; see the module's step 1."""
-    o = gripper.max_opening if opening is None else opening
-    q = (points - T[:3, 3]) @ T[:3, :3]
-    inside = ((np.abs(q[:, 0]) <= o / 2) & (np.abs(q[:, 1]) <= gripper.finger_thickness / 2)
-              & (q[:, 2] <= gripper.tip_depth)
-              & (q[:, 2] >= gripper.tip_depth - gripper.finger_length))
+    inside, x = _between_pads(points, T, gripper, opening)
     if not inside.any():
         return PadContact(False, "nothing between the pads", math.nan, (0, 0), (math.nan, math.nan))
-    x = q[inside, 0]
     n = normals[inside] @ T[:3, :3]
-    lo, hi = float(x.min()), float(x.max())
-    width = hi - lo
+    width = float(x.max() - x.min())
     patches, angles = [], []
-    for side, first in ((-1.0, lo), (1.0, hi)):
-        patch = (x <= first + PATCH_DEPTH) if side < 0 else (x >= first - PATCH_DEPTH)
+    for side, patch in zip((-1.0, 1.0), _patches(x)):
         facing = side * n[patch, 0]                 # how much each normal faces this pad
         seen = facing >= SEEN_SIDE
         patches.append(int(patch.sum()))
