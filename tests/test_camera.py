@@ -25,6 +25,14 @@ def test_back_projection_by_hand():
     from pairgrasp.perception.camera import depth_to_valid_points
     valid = depth_to_valid_points(depth, intr)
     assert np.allclose(valid, pts.reshape(-1, 3)[np.isfinite(pts.reshape(-1, 3)).all(axis=1)])
+    # placed in the world in the same pass: the same rows, moved by T
+    from pairgrasp.perception.camera import depth_to_world_points, transform_points
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xyz", [0.4, -1.2, 2.0]).as_matrix()
+    T[:3, 3] = [0.3, -0.2, 0.9]
+    depth[1, 2] = np.inf                                 # no reading either
+    assert np.allclose(depth_to_world_points(depth, intr, T), transform_points(T, valid),
+                       atol=1e-12)
     # and the point projects back onto its pixel
     x, y, z = pts[2, 5]
     assert intr.fx * x / z + intr.cx == pytest.approx(5) and intr.fy * y / z + intr.cy == pytest.approx(2)

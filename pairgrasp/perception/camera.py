@@ -436,6 +436,24 @@ def depth_to_valid_points(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarr
     return np.stack([x, y, z], axis=1)
 
 
+def depth_to_world_points(depth: np.ndarray, intrinsics: Intrinsics, T: np.ndarray) -> np.ndarray:
+    """The pixels with a reading back-projected and placed by T (4, 4, T_world_camera) in one
+    pass -> (M, 3), the rows of :func:`depth_to_valid_points` moved by T: each coordinate is
+    z (R_i0 a + R_i1 b + R_i2) + t_i with a = (u - cx) / fx, b = (v - cy) / fy (half the time of
+    back-projecting, then transforming)."""
+    h, w = depth.shape
+    flat = depth.ravel()
+    idx = np.flatnonzero((flat > 0) & (flat < np.inf))       # NaN compares False
+    z = flat[idx]
+    a = ((np.arange(w) - intrinsics.cx) / intrinsics.fx)[idx % w]
+    b = ((np.arange(h) - intrinsics.cy) / intrinsics.fy)[idx // w]
+    R, t = np.asarray(T, dtype=np.float64)[:3, :3], np.asarray(T, dtype=np.float64)[:3, 3]
+    out = np.empty((len(z), 3))
+    for i in range(3):
+        out[:, i] = z * (R[i, 0] * a + R[i, 1] * b + R[i, 2]) + t[i]
+    return out
+
+
 def depth_to_points(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
     """Back-project a depth image (H, W) metres into camera-frame points (H*W, 3), row-major.
 

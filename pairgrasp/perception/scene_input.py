@@ -13,8 +13,8 @@ import numpy as np
 
 from .._common import finite_rows
 from ..errors import InvalidParameter
-from .camera import Intrinsics, check_depth, depth_to_valid_points, load_depth, load_intrinsics, \
-    read_extrinsic, transform_points
+from .camera import (Intrinsics, check_depth, depth_to_valid_points, depth_to_world_points,
+                     load_depth, load_intrinsics, read_extrinsic, transform_points)
 from .cloud_io import MAX_POINTS, as_points, check_extent, load_cloud
 
 
@@ -53,8 +53,13 @@ def scene_from_depth(depth: np.ndarray, intrinsics: Intrinsics,
                      T_world_camera: np.ndarray | None = None) -> SceneInput:
     """Back-project a depth image (H, W, metres, NaN = no reading) into the scene frame."""
     check_depth(depth, intrinsics)
-    pts = depth_to_valid_points(depth, intrinsics)
-    scene = _placed(pts, T_world_camera, "camera", is_depth_image=True, n_input=depth.size)
+    if T_world_camera is None:
+        scene = _placed(depth_to_valid_points(depth, intrinsics), None, "camera",
+                        is_depth_image=True, n_input=depth.size)
+    else:
+        T = np.asarray(T_world_camera, dtype=float)
+        scene = _placed(depth_to_world_points(depth, intrinsics, T), T, "camera",
+                        is_depth_image=True, n_input=depth.size, moved=True)
     T = np.eye(4) if T_world_camera is None else np.asarray(T_world_camera, dtype=float)
     return replace(scene, intrinsics=intrinsics, T_camera=T.copy(), depth=depth)
 
@@ -72,11 +77,14 @@ def scene_from_cloud(points, *, T_world_camera: np.ndarray | None = None,
                       camera_axis=np.array([0.0, 0.0, 1.0]))
 
 
-def _placed(pts, T, own_frame, is_depth_image=False, n_input=None) -> SceneInput:
+def _placed(pts, T, own_frame, is_depth_image=False, n_input=None, moved=False) -> SceneInput:
+    """The scene of ``pts`` in ``own_frame``, or placed in the world by T (``moved``: pts are
+    already in the world frame)."""
     if T is None:
         return SceneInput(pts, own_frame, np.zeros(3), np.array([0.0, 0.0, 1.0]), is_depth_image,
                           n_input, single_view=is_depth_image)
-    moved = as_points(transform_points(T, pts), what="the points placed by T_world_camera")
+    moved = as_points(pts if moved else transform_points(T, pts),
+                      what="the points placed by T_world_camera")
     return SceneInput(points=moved, frame="world", camera_position=T[:3, 3].copy(),
                       camera_axis=T[:3, 2].copy(), is_depth_image=is_depth_image, n_input=n_input,
                       single_view=True)
