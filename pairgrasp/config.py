@@ -379,6 +379,17 @@ class BoundaryParams(_Group):
 
     concave_ratio : shapely's ``concave_hull`` ratio, relative to the spread of Delaunay edge
         lengths, so it does not depend on the object's size or the cloud's density.
+    sections : beyond the paper's one outline, the outlines of this many cross-sections (the
+        points within section_thickness / 2 of heights spread evenly from the lowest the
+        fingertips go to the object's top; support plane known, outline_plane "support"; on a
+        single view's cloud completed down to the table, a section is the footprint of what lies
+        above it), their pairs scored and ranked with the outline's (a pair's two contacts on one
+        ring), each vertex snapped to the point nearest its section's plane: a bottle's neck, a
+        handle or a rim that the footprint hides (a bottle 10 cm wide has no grasp without them,
+        its neck with them). Measured (hold, 218 trials, sections = 4): seed 21 nominal /
+        tips-10mm 93.6 / 77.5% against 94.0 / 72.5% without; seed 8000 (unseen) nominal /
+        tips-10mm / tips+10mm 93.1 / 80.7 / 90.4% against 93.6 / 83.0 / 87.2%: no gain on the
+        rates, planning about +30 ms median. Off (0) by default.
     reachable_only : with a support plane, the outline is that of the points no lower than the
         fingertips may go (collision.tip_clearance + clearance above the plane): what lies lower
         the pads never touch. Measured with collision.min_pad_patch 100 mm^2 (hold, 218 trials):
@@ -399,6 +410,12 @@ class BoundaryParams(_Group):
     outline_plane: str = param("support", "the outline's plane: support (parallel to the table "
                                           "when known) or principal (the paper's)",
                                choices=OUTLINE_PLANES)
+    sections: int = param(0, "cross-sections at this many heights above the support plane, "
+                             "their pairs ranked with the outline's (0: the one outline)",
+                          low=0, high=50)
+    section_thickness: float = param(0.008, "the slab of points each cross-section is the "
+                                            "outline of", unit="m", low=0.0, low_open=True,
+                                     high=1.0)
     reachable_only: bool = param(False, "with a support plane, the outline leaves out the points "
                                         "below the lowest the fingertips go (the pads never "
                                         "touch them)")

@@ -281,3 +281,35 @@ def test_the_reachable_outline_leaves_out_what_lies_below_the_fingertips():
     plate = sample_surface(pv + [0, 0, 0.004], pf, 3000, seed=4)
     plate = plate[plate[:, 2] > 0.001]
     assert len(outline(plate, True)) == len(outline(plate, False))
+
+
+def test_cross_sections_find_a_grasp_the_footprint_outline_hides():
+    """boundary.sections: a bottle standing on the table, its body 10 cm across (wider than the
+    gripper) and its neck 26 mm: the one outline (the footprint) has no grasp; with four
+    cross-sections the neck is grasped, both contacts on one section, near the neck's height."""
+    from pairgrasp.errors import NoGraspFound
+    from pairgrasp.reach.collision import Obstacles
+
+    v, f = lathe(((0.0, 0.05), (0.12, 0.05), (0.15, 0.013), (0.20, 0.013)), segments=48,
+                 rings=16)
+    pts = sample_surface(v, f, 12000, seed=1)
+    pts = pts[pts[:, 2] > 0.001]
+    obstacles = Obstacles.of(pts, np.array([0.0, 0.0, 1.0, 0.0]))
+
+    def planned(sections):
+        return plan(pts, params=PlanParams().replace(boundary={"sections": sections}),
+                    viewpoint=[0, -0.4, 0.6], obstacles=obstacles)
+
+    with pytest.raises(NoGraspFound):
+        planned(0)
+    r = planned(4)
+    assert r.diagnostics["n_sections"] == 4 and len(r.boundary.parts) == 4
+    g = r.grasps
+    assert len(g) and np.all(g.widths < 0.03)
+    assert np.all(g.centers[:, 2] > 0.15)                 # at the neck, above the shoulder
+    ring = np.searchsorted(np.array(r.boundary.parts), g.indices, side="right")
+    assert np.all(ring[:, 0] == ring[:, 1]) and np.all(ring[:, 0] > 0)
+    from pairgrasp.output.report import plan_document
+    doc = plan_document(r, include_boundary=True)
+    assert doc["boundary"]["parts"] == list(r.boundary.parts)
+    assert len(doc["boundary"]["points"]) == len(r.boundary)

@@ -40,9 +40,25 @@ class Outline:
     points: np.ndarray
     plane_coords: np.ndarray
     hull: str
+    parts: tuple = ()       # where each further closed outline starts (boundary.sections)
 
     def __len__(self) -> int:
         return len(self.index)
+
+    def rings(self) -> list[slice]:
+        """The closed outlines this one holds, as slices of its vertices (one unless sections
+        were added, ``joined``)."""
+        starts = (0, *self.parts, len(self))
+        return [slice(a, b) for a, b in zip(starts[:-1], starts[1:])]
+
+    @staticmethod
+    def joined(outlines: list["Outline"]) -> "Outline":
+        """One Outline holding ``outlines`` one after the other (their rings in ``parts``)."""
+        sizes = np.cumsum([len(o) for o in outlines])
+        return Outline(index=np.concatenate([o.index for o in outlines]),
+                       points=np.concatenate([o.points for o in outlines]),
+                       plane_coords=np.concatenate([o.plane_coords for o in outlines]),
+                       hull=outlines[0].hull, parts=tuple(int(n) for n in sizes[:-1]))
 
 
 MIN_OUTLINE_VERTICES = 3

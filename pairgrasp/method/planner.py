@@ -172,9 +172,11 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     point_normals = None
     if robust or params.normals.source == "cloud":
         point_normals = cloud_normals(pts, k=params.normals.k)
-    normals = boundary_normals(pts, outline, frame, source=params.normals.source,
-                               k=params.normals.k, outline_k=params.normals.outline_k,
-                               point_normals=point_normals)
+    sections = _sections(pts, frame, params, obstacles)
+    if sections:
+        diag["n_sections"] = len(sections)
+        outline = Outline.joined([outline, *sections])
+    normals = _ring_normals(pts, outline, frame, params, point_normals)
     timer.lap("normals")
     g = params.gripper
     blocks = pair_blocks(outline.points, g.max_width, min_width=min_width(params))
@@ -187,6 +189,11 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     if blocks.count == 0:
         raise NoGraspFound(_explain_no_grasp("width", params, diag, outline))
     scores = score_candidates(outline.points, normals, frame.centroid, blocks)
+    if outline.parts:           # a pair's two contacts on one ring (outline or section)
+        ring = np.repeat(np.arange(len(outline.parts) + 1), np.diff((0, *outline.parts, n)))
+        same = ring[scores.pairs[:, 0]] == ring[scores.pairs[:, 1]]
+        diag["n_rejected_across_sections"] = int(len(same) - same.sum())
+        scores = scores.subset(same)
     _feasible(scores, params, diag)
     timer.lap("scoring")
     if diag["n_feasible"] == 0:
@@ -288,6 +295,61 @@ def _outline(pts: np.ndarray, frame: ObjectFrame, params: PlanParams, obstacles,
                 diag["n_outline_points_below_tips"] = int(len(pts) - len(keep))
                 return dataclasses.replace(part, index=keep[part.index])
     return extract_outline(pts, frame, hull=b.hull, concave_ratio=b.concave_ratio)
+
+
+def _ring_normals(pts: np.ndarray, outline: Outline, frame: ObjectFrame, params: PlanParams,
+                  point_normals: np.ndarray | None) -> np.ndarray:
+    """boundary_normals of each ring of ``outline`` (Outline.rings), in order: each ring's
+    outward side and outline neighbours are its own."""
+    nk = params.normals
+    out = []
+    for r in outline.rings():
+        ring = Outline(index=outline.index[r], points=outline.points[r],
+                       plane_coords=outline.plane_coords[r], hull=outline.hull)
+        out.append(boundary_normals(pts, ring, frame, source=nk.source, k=nk.k,
+                                    outline_k=nk.outline_k, point_normals=point_normals))
+    return np.concatenate(out)
+
+
+SECTION_POINTS = 30         # a cross-section needs at least this many points
+
+
+def _sections(pts: np.ndarray, frame: ObjectFrame, params: PlanParams, obstacles) -> list[Outline]:
+    """boundary.sections cross-sections of the object (support plane known, outline_plane
+    "support"): the outline of the points within boundary.section_thickness / 2 of each of
+    ``sections`` heights above the table, spread evenly from the lowest the fingertips go
+    (collision.tip_clearance + clearance) to the object's top, each vertex snapped to the point
+    nearest its section's plane (boundary.py), so that a pair on a section closes at that height:
+    a bottle's neck, a handle, a rim that the footprint outline hides. Sections with fewer than
+    SECTION_POINTS points or no area are left out."""
+    b = params.boundary
+    plane = None if obstacles is None else obstacles.plane
+    if b.sections <= 0 or plane is None or b.outline_plane != "support":
+        return []
+    n = np.linalg.norm(plane[:3])
+    up = plane[:3] / n
+    h = pts @ up + plane[3] / n
+    lowest = params.collision.tip_clearance + params.collision.clearance
+    top = float(np.percentile(h, 99))
+    half = b.section_thickness / 2
+    if top - lowest <= 2 * half:
+        return []
+    h_c = float(frame.centroid @ up + plane[3] / n)
+    # the section planes share the frame's axes; only its centroid moves along the normal
+    axis_sign = 1.0 if frame.axes[2] @ up >= 0 else -1.0
+    out = []
+    for z in lowest + half + (top - lowest - 2 * half) * (np.arange(b.sections) + 0.5) / b.sections:
+        keep = np.flatnonzero(np.abs(h - z) <= half)
+        if len(keep) < SECTION_POINTS:
+            continue
+        at = ObjectFrame(centroid=frame.centroid + axis_sign * (z - h_c) * frame.axes[2],
+                         axes=frame.axes, variances=frame.variances)
+        try:
+            ring = extract_outline(pts[keep], at, hull=b.hull, concave_ratio=b.concave_ratio)
+        except InvalidCloud:
+            continue
+        out.append(dataclasses.replace(ring, index=keep[ring.index]))
+    return out
 
 
 def _frame(pts: np.ndarray, params: PlanParams, obstacles, centroid, diag: dict) -> ObjectFrame:

@@ -87,6 +87,13 @@ class PairScores:
     def __len__(self) -> int:
         return len(self.pairs)
 
+    def subset(self, keep: np.ndarray) -> "PairScores":
+        """The pairs where ``keep`` (m,) bool holds, with D over them."""
+        d = self.d[keep]
+        return PairScores(pairs=self.pairs[keep], theta=self.theta[keep],
+                          theta_max=self.theta_max[keep], d=d,
+                          d_max=float(d.max()) if len(d) else 0.0)
+
     @property
     def score_angle(self) -> np.ndarray:
         return angle_score(self.theta)

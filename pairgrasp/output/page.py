@@ -155,8 +155,12 @@ def plan_page(path, doc: dict, *, cloud: np.ndarray | None = None, scene: np.nda
                                    name="camera (view pyramid)", line=dict(color="#333333", width=2),
                                    hoverinfo="skip"))
     if "boundary" in doc:
-        b = np.asarray(doc["boundary"]["points"])
-        b = np.vstack([b, b[:1]])
+        pts = np.asarray(doc["boundary"]["points"])
+        starts = [0, *doc["boundary"].get("parts", []), len(pts)]
+        # each closed ring (the outline, then any cross-sections), NaN rows between them
+        rings = [np.vstack([pts[a:b], pts[a:a + 1], np.full((1, 3), np.nan)])
+                 for a, b in zip(starts[:-1], starts[1:]) if b > a]
+        b = np.vstack(rings)
         fig.add_trace(go.Scatter3d(x=b[:, 0], y=b[:, 1], z=b[:, 2], mode="lines+markers",
                                    name="boundary", line=dict(color=BOUNDARY_COLOR, width=4),
                                    marker=dict(size=2, color=BOUNDARY_COLOR), hoverinfo="skip"))

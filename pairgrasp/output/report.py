@@ -88,7 +88,8 @@ def plan_document(result: PlanResult, *, include_boundary: bool = False, frame: 
     if include_boundary:
         doc["boundary"] = {"points": _list(result.boundary.points),
                            "normals": _list(result.boundary_normals),
-                           "cloud_index": [int(i) for i in result.boundary.index]}
+                           "cloud_index": [int(i) for i in result.boundary.index],
+                           "parts": list(result.boundary.parts)}
     return doc
 
 
