@@ -20,9 +20,15 @@ The scene score of a grasp is
     scene_score = score + CLEARANCE_WEIGHT * min(clearance, CLEARANCE_CAP) / CLEARANCE_CAP
                   - COVERED_WEIGHT * covered - TILT_WEIGHT * (1 - cos(tilt))
 
-with ``score`` the strategy's (C, A or B, 0-100): the paper's ranking within an object is kept,
-and between objects a fully covered one loses COVERED_WEIGHT points, a grasp with no room at all
-CLEARANCE_WEIGHT, one from the side (90 degrees) TILT_WEIGHT. Ties keep the objects' order.
+with ``score`` the strategy's (C, A or B, 0-100), and between objects a fully covered one loses
+COVERED_WEIGHT points, a grasp with no room at all CLEARANCE_WEIGHT, one from the side (90
+degrees) TILT_WEIGHT. Each object's own order (its planner's ranking, tiers and demotions: e.g. a
+pad landing where the camera saw no free space) is kept: along it the scene score is capped by
+the grasp before it, so the objects interleave but no grasp passes an earlier one of its object.
+Measured (hold, single objects, seed 21, 218 trials; grasps[0] executed, as `pairgrasp plan`
+returns it): nominal / fingers 10 mm shorter 92.2 / 73.9% when the scene score re-sorted each
+object's grasps, 93.6 / 76.6% with each object's order kept (the object's own first grasp: 94.0 /
+72.9%). Ties keep the objects' order.
 
 A grasp whose pads would press on less seen surface than ``min_pad_patch``
 (config.CollisionParams, reach/hold.py pad_patch_area) comes after the scene's other grasps of
@@ -148,6 +154,12 @@ def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None
         down = -np.asarray(plane[:3], dtype=float) / np.linalg.norm(plane[:3])
         scene = scene - TILT_WEIGHT * (1.0 - np.clip(grasps.approach_axes @ down, -1.0, 1.0))
     on_tips = gripper.tip_depth + grasps.depth_offsets < pad_overlap - 1e-9
+    # each object's own order (its planner's: tiers, demotions, ranking) is kept: along it a
+    # grasp's scene score is at most its predecessor's, so objects interleave by their grasps'
+    # scene scores but no object's later grasp passes its earlier one
+    for k in np.unique(owners):
+        at = np.flatnonzero(owners == k)
+        scene[at] = np.minimum.accumulate(scene[at])
     thin = grasps.pad_patches < min_pad_patch          # nan (not measured): not thin
     order = np.lexsort((np.arange(len(scene)), -scene, thin, grasps.slippery(safe_friction),
                         on_tips))

@@ -338,3 +338,25 @@ def test_grasps_with_small_pad_patches_come_after_the_others_across_the_scene():
     results[0] = SimpleNamespace(grasps=dataclasses.replace(results[0].grasps,
                                                             pad_patches=np.array([np.nan])))
     assert list(rank_scene(results, clouds, plane, g, min_pad_patch=100e-6).objects) == [0, 1]
+
+
+def test_each_objects_own_order_is_kept_in_the_scene_list():
+    """An object's planner puts a grasp it demoted (e.g. a pad landing where the camera saw no
+    free space) after its others, whatever its score: the scene list keeps that order, and still
+    interleaves the objects by score (object 1's 85 between object 0's 80 and its demoted 95)."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    from pairgrasp.method.grasps import GraspSet
+
+    g = PlanParams().gripper
+    sets = []
+    for k, scores in enumerate([(90.0, 80.0, 95.0), (85.0,)]):
+        one = [_one_grasp(s, [0.3 * k, 0.01 * j, 0.05], [0.0, 0.0, -1.0]).grasps
+               for j, s in enumerate(scores)]
+        sets.append(SimpleNamespace(grasps=GraspSet.concatenate(one)))
+    clouds = [np.random.default_rng(k).normal([0.3 * k, 0, 0.03], 0.01, (200, 3)) for k in (0, 1)]
+    r = rank_scene(sets, clouds, np.array([0.0, 0.0, 1.0, 0.0]), g)
+    assert list(r.objects) == [0, 1, 0, 0]
+    assert list(r.grasps.scores) == [90.0, 85.0, 80.0, 95.0]
+    assert np.all(np.diff(r.scene_scores) <= 0)

@@ -112,7 +112,8 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
                 trial.reach_checks = reach.calls
                 reach.close()
         trial.planning_ms = 1000 * (time.perf_counter() - t0)
-        grasps = sp.result.grasps
+        # what `pairgrasp plan` returns as "grasps": the scene's one list (one object or several)
+        grasps = sp.grasps
         if keep_images:
             extras["plan"] = sp
         if len(grasps) <= grasp_rank:
