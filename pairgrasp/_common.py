@@ -187,6 +187,14 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
+def plane_heights(points: np.ndarray, plane) -> np.ndarray:
+    """(N,) signed distances of ``points`` (N, 3) from ``plane`` (a, b, c, d; any scale), positive
+    on the side its normal points to (above a support plane whose normal faces the camera)."""
+    plane = np.asarray(plane, dtype=float)
+    s = np.linalg.norm(plane[:3])
+    return points @ (plane[:3] / s) + plane[3] / s
+
+
 def plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit vectors (3,) spanning the plane normal to ``normal`` (3,), with a x b along it."""
     n = np.asarray(normal, dtype=float) / np.linalg.norm(normal)

@@ -46,7 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ._common import plane_basis
+from ._common import plane_basis, plane_heights
 from .method.grasps import GraspSet
 from .reach.gripper import gripper_boxes
 
@@ -80,13 +80,10 @@ def object_layers(clouds: list[np.ndarray], plane: np.ndarray | None):
     k = len(clouds)
     if plane is None or k == 0:
         return np.zeros(k), np.full(k, np.nan)
-    n = np.asarray(plane[:3], dtype=float)
-    scale = np.linalg.norm(n)
-    n, d = n / scale, float(plane[3]) / scale
-    a, b = plane_basis(n)
+    a, b = plane_basis(np.asarray(plane[:3], dtype=float))
     pts = np.vstack([np.asarray(c, dtype=float).reshape(-1, 3) for c in clouds])
     owner = np.repeat(np.arange(k), [len(c) for c in clouds])
-    uv, h = np.column_stack([pts @ a, pts @ b]), pts @ n + d
+    uv, h = np.column_stack([pts @ a, pts @ b]), plane_heights(pts, plane)
     height = np.split(h, np.cumsum([len(c) for c in clouds])[:-1])
     # every pair of points within COVER_RADIUS across the table, in one k-d tree pass: a point is
     # covered when another object's point of such a pair lies more than COVER_HEIGHT above it

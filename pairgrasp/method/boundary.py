@@ -51,6 +51,11 @@ class Outline:
         starts = (0, *self.parts, len(self))
         return [slice(a, b) for a, b in zip(starts[:-1], starts[1:])]
 
+    def ring_index(self) -> np.ndarray:
+        """(n,) the ring (0: the outline, then each section) each vertex belongs to."""
+        return np.searchsorted(np.asarray(self.parts, dtype=np.int64), np.arange(len(self)),
+                               side="right")
+
     @staticmethod
     def joined(outlines: list["Outline"]) -> "Outline":
         """One Outline holding ``outlines`` one after the other (their rings in ``parts``)."""

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .._common import plane_heights
 from ..config import STRATEGIES, PlanParams
 from ..errors import InvalidCloud, InvalidParameter, NoGraspFound
 from ..perception.cloud_io import as_points, check_extent, finite_points
@@ -112,7 +113,8 @@ class PlanResult:
         of the outline, normals or pair scores)."""
         return _select(self.frame, self.boundary, self.boundary_normals, self.candidates,
                        self.params, strategy, k or self.params.top_k, self.obstacles, {},
-                       self.cloud, self.reach)
+                       self.cloud, self.reach,
+                       patches=_PatchTest.wanted(self.cloud, self.params, strategy, self.obstacles))
 
 
 def plan(points, *, max_opening: float | None = None, strategy: str | None = None,
@@ -172,11 +174,14 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     point_normals = None
     if robust or params.normals.source == "cloud":
         point_normals = cloud_normals(pts, k=params.normals.k)
-    sections = _sections(pts, frame, params, obstacles)
-    if sections:
-        diag["n_sections"] = len(sections)
-        outline = Outline.joined([outline, *sections])
-    normals = _ring_normals(pts, outline, frame, params, point_normals)
+    rings = [outline, *_sections(pts, frame, params, obstacles)]
+    nk = params.normals
+    normals = np.concatenate([boundary_normals(pts, ring, frame, source=nk.source, k=nk.k,
+                                               outline_k=nk.outline_k, point_normals=point_normals)
+                              for ring in rings])    # each ring's outward side is its own
+    if len(rings) > 1:
+        diag["n_sections"] = len(rings) - 1
+        outline = Outline.joined(rings)
     timer.lap("normals")
     g = params.gripper
     blocks = pair_blocks(outline.points, g.max_width, min_width=min_width(params))
@@ -190,7 +195,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         raise NoGraspFound(_explain_no_grasp("width", params, diag, outline))
     scores = score_candidates(outline.points, normals, frame.centroid, blocks)
     if outline.parts:           # a pair's two contacts on one ring (outline or section)
-        ring = np.repeat(np.arange(len(outline.parts) + 1), np.diff((0, *outline.parts, n)))
+        ring = outline.ring_index()
         same = ring[scores.pairs[:, 0]] == ring[scores.pairs[:, 1]]
         diag["n_rejected_across_sections"] = int(len(same) - same.sum())
         scores = scores.subset(same)
@@ -207,8 +212,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         point_normals = _toward(point_normals, pts, np.asarray(params.viewpoint, dtype=float))
     sc = params.scoring
     grasps, tried, budget = GraspSet.empty(), set(), params.collision.max_pairs
-    patches = None if obstacles is None or robust or params.collision.min_pad_patch <= 0 else \
-        _PatchTest.of(pts, g)
+    patches = _PatchTest.wanted(pts, params, sc.strategy, obstacles)
     tiered = obstacles is not None and sc.safe_contact_angle < sc.contact_angle_limit
     if tiered:
         # first the pairs that hold with half the friction (config.ScoreParams)
@@ -274,6 +278,12 @@ def _validate(points, params: PlanParams) -> tuple[np.ndarray, np.ndarray, dict]
                                "n_nonfinite_dropped": finite.n_dropped, "n_points": int(len(pts))}
 
 
+def _lowest_tip(params: PlanParams) -> float:
+    """The lowest the fingertips go above the support plane (m): collision.tip_clearance plus the
+    boxes' clearance."""
+    return params.collision.tip_clearance + params.collision.clearance
+
+
 def _outline(pts: np.ndarray, frame: ObjectFrame, params: PlanParams, obstacles,
              diag: dict) -> Outline:
     """The object's outline (boundary.py); with boundary.reachable_only and a support plane, of
@@ -283,9 +293,7 @@ def _outline(pts: np.ndarray, frame: ObjectFrame, params: PlanParams, obstacles,
     b = params.boundary
     plane = None if obstacles is None else obstacles.plane
     if b.reachable_only and plane is not None and params.collision.enabled:
-        n = np.linalg.norm(plane[:3])
-        lowest = params.collision.tip_clearance + params.collision.clearance
-        keep = np.flatnonzero(pts @ plane[:3] / n + plane[3] / n >= lowest)
+        keep = np.flatnonzero(plane_heights(pts, plane) >= _lowest_tip(params))
         if MIN_POINTS <= len(keep) < len(pts):
             try:
                 part = extract_outline(pts[keep], frame, hull=b.hull, concave_ratio=b.concave_ratio)
@@ -295,20 +303,6 @@ def _outline(pts: np.ndarray, frame: ObjectFrame, params: PlanParams, obstacles,
                 diag["n_outline_points_below_tips"] = int(len(pts) - len(keep))
                 return dataclasses.replace(part, index=keep[part.index])
     return extract_outline(pts, frame, hull=b.hull, concave_ratio=b.concave_ratio)
-
-
-def _ring_normals(pts: np.ndarray, outline: Outline, frame: ObjectFrame, params: PlanParams,
-                  point_normals: np.ndarray | None) -> np.ndarray:
-    """boundary_normals of each ring of ``outline`` (Outline.rings), in order: each ring's
-    outward side and outline neighbours are its own."""
-    nk = params.normals
-    out = []
-    for r in outline.rings():
-        ring = Outline(index=outline.index[r], points=outline.points[r],
-                       plane_coords=outline.plane_coords[r], hull=outline.hull)
-        out.append(boundary_normals(pts, ring, frame, source=nk.source, k=nk.k,
-                                    outline_k=nk.outline_k, point_normals=point_normals))
-    return np.concatenate(out)
 
 
 SECTION_POINTS = 30         # a cross-section needs at least this many points
@@ -326,17 +320,15 @@ def _sections(pts: np.ndarray, frame: ObjectFrame, params: PlanParams, obstacles
     plane = None if obstacles is None else obstacles.plane
     if b.sections <= 0 or plane is None or b.outline_plane != "support":
         return []
-    n = np.linalg.norm(plane[:3])
-    up = plane[:3] / n
-    h = pts @ up + plane[3] / n
-    lowest = params.collision.tip_clearance + params.collision.clearance
+    h = plane_heights(pts, plane)
+    lowest = _lowest_tip(params)
     top = float(np.percentile(h, 99))
     half = b.section_thickness / 2
     if top - lowest <= 2 * half:
         return []
-    h_c = float(frame.centroid @ up + plane[3] / n)
+    h_c = float(plane_heights(frame.centroid[None], plane)[0])
     # the section planes share the frame's axes; only its centroid moves along the normal
-    axis_sign = 1.0 if frame.axes[2] @ up >= 0 else -1.0
+    axis_sign = 1.0 if frame.axes[2] @ plane[:3] >= 0 else -1.0
     out = []
     for z in lowest + half + (top - lowest - 2 * half) * (np.arange(b.sections) + 0.5) / b.sections:
         keep = np.flatnonzero(np.abs(h - z) <= half)
@@ -509,8 +501,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     rows: list[_Selected] = []
     unseen: list[_Selected] = []
     thin: list[_Selected] = []          # small pad patches: after the others
-    patch = None if search is None or robust or cp.min_pad_patch <= 0 else \
-        patches or _PatchTest.of(cloud, params.gripper)
+    patch = patches if search is not None else None
     checked = collided = n_checked = two = hidden = again = 0
     while True:
         best, th_i, th_j, ranking = best_pairs(scores, outline.points, normals, frame.centroid,
@@ -609,6 +600,15 @@ class _PatchTest:
     spacing: float
     gripper: object
     reach: float
+
+    @classmethod
+    def wanted(cls, cloud: np.ndarray, params: PlanParams, strategy: str,
+               obstacles) -> "_PatchTest | None":
+        """The test when the poses are searched (obstacles), collision.min_pad_patch is on and
+        the strategy is not robust (which weighs the pads itself); else None."""
+        if obstacles is None or strategy == "robust" or params.collision.min_pad_patch <= 0:
+            return None
+        return cls.of(cloud, params.gripper)
 
     @classmethod
     def of(cls, cloud: np.ndarray, gripper) -> "_PatchTest":

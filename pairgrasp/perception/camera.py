@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -426,11 +426,18 @@ def check_depth(depth: np.ndarray, intrinsics: Intrinsics, *, what: str = "depth
         raise CameraError(f"{what} has no valid depth reading (all zero or NaN)")
 
 
+def _readings(depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(idx, z): the row-major pixel indices with a reading (finite, > 0) and their depths."""
+    flat = depth.ravel()
+    idx = np.flatnonzero((flat > 0) & (flat < np.inf))       # NaN compares False
+    return idx, flat[idx]
+
+
 def depth_to_valid_points(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
     """Back-project only the pixels with a reading -> (M, 3) camera-frame points, row-major order
     (the same rows as :func:`depth_to_points` without its NaN rows)."""
-    v, u = np.nonzero(np.isfinite(depth) & (depth > 0))
-    z = depth[v, u]
+    idx, z = _readings(depth)
+    v, u = np.divmod(idx, depth.shape[1])
     x = (u - intrinsics.cx) * (z / intrinsics.fx)
     y = (v - intrinsics.cy) * (z / intrinsics.fy)
     return np.stack([x, y, z], axis=1)
@@ -442,9 +449,7 @@ def depth_to_world_points(depth: np.ndarray, intrinsics: Intrinsics, T: np.ndarr
     z (R_i0 a + R_i1 b + R_i2) + t_i with a = (u - cx) / fx, b = (v - cy) / fy (half the time of
     back-projecting, then transforming)."""
     h, w = depth.shape
-    flat = depth.ravel()
-    idx = np.flatnonzero((flat > 0) & (flat < np.inf))       # NaN compares False
-    z = flat[idx]
+    idx, z = _readings(depth)
     a = ((np.arange(w) - intrinsics.cx) / intrinsics.fx)[idx % w]
     b = ((np.arange(h) - intrinsics.cy) / intrinsics.fy)[idx // w]
     R, t = np.asarray(T, dtype=np.float64)[:3, :3], np.asarray(T, dtype=np.float64)[:3, 3]

@@ -53,14 +53,14 @@ def scene_from_depth(depth: np.ndarray, intrinsics: Intrinsics,
                      T_world_camera: np.ndarray | None = None) -> SceneInput:
     """Back-project a depth image (H, W, metres, NaN = no reading) into the scene frame."""
     check_depth(depth, intrinsics)
-    if T_world_camera is None:
+    if T_world_camera is None:          # the points stay in the camera frame
         scene = _placed(depth_to_valid_points(depth, intrinsics), None, "camera",
                         is_depth_image=True, n_input=depth.size)
+        T = np.eye(4)
     else:
         T = np.asarray(T_world_camera, dtype=float)
         scene = _placed(depth_to_world_points(depth, intrinsics, T), T, "camera",
-                        is_depth_image=True, n_input=depth.size, moved=True)
-    T = np.eye(4) if T_world_camera is None else np.asarray(T_world_camera, dtype=float)
+                        is_depth_image=True, n_input=depth.size)
     return replace(scene, intrinsics=intrinsics, T_camera=T.copy(), depth=depth)
 
 
@@ -71,20 +71,20 @@ def scene_from_cloud(points, *, T_world_camera: np.ndarray | None = None,
     pts = as_points(points)
     check_extent(finite_rows(pts), what="the scene cloud")
     if T_world_camera is not None:
-        return _placed(pts, T_world_camera, "camera")
+        T = np.asarray(T_world_camera, dtype=float)
+        return _placed(transform_points(T, pts), T, "camera")
     vp = np.zeros(3) if viewpoint is None else np.asarray(viewpoint, dtype=float)
     return SceneInput(points=pts, frame="cloud", camera_position=vp,
                       camera_axis=np.array([0.0, 0.0, 1.0]))
 
 
-def _placed(pts, T, own_frame, is_depth_image=False, n_input=None, moved=False) -> SceneInput:
-    """The scene of ``pts`` in ``own_frame``, or placed in the world by T (``moved``: pts are
-    already in the world frame)."""
+def _placed(pts, T, own_frame, is_depth_image=False, n_input=None) -> SceneInput:
+    """The scene of ``pts``: in ``own_frame`` when T is None, else already placed in the world
+    by T (T_world_camera), which gives the camera's pose."""
     if T is None:
         return SceneInput(pts, own_frame, np.zeros(3), np.array([0.0, 0.0, 1.0]), is_depth_image,
                           n_input, single_view=is_depth_image)
-    moved = as_points(pts if moved else transform_points(T, pts),
-                      what="the points placed by T_world_camera")
+    moved = as_points(pts, what="the points placed by T_world_camera")
     return SceneInput(points=moved, frame="world", camera_position=T[:3, 3].copy(),
                       camera_axis=T[:3, 2].copy(), is_depth_image=is_depth_image, n_input=n_input,
                       single_view=True)

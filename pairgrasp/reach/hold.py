@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from .._common import plane_heights
 from .collision import free_poses
 
 PATCH_DEPTH = 0.003       # m: points this close to a pad's first touch belong to its patch
@@ -204,7 +205,7 @@ def centre_of_mass(points: np.ndarray, up: np.ndarray | None, plane: np.ndarray 
     com = points.mean(axis=0)
     if up is None or plane is None:
         return com
-    h = points @ plane[:3] / np.linalg.norm(plane[:3]) + plane[3] / np.linalg.norm(plane[:3])
+    h = plane_heights(points, plane)
     h_mean = float(h.mean())
     top = float(np.percentile(h, 98))
     return com + (top / 2 - h_mean) * up
