@@ -110,7 +110,9 @@ def catalogue(n: int, seed: int = 7100, variants=None) -> None:
                 views.append((name, pts, T, cam))
         print(f"{len(views)} views (one per model with at least 50 points seen)")
         for label, kw in variants or (("prefilter: the 8 nearest registered (default)", {}),
-                                      ("every model the size test keeps", {"prefilter": 0})):
+                                      ("every model the size test keeps", {"prefilter": 0}),
+                                      ("RANSAC 5000 iterations (before)",
+                                       {"ransac_iterations": 5000})):
             def add_s_ok(name, match, T):
                 m = by_name[name]
                 true = m.points @ T[:3, :3].T + T[:3, 3]
@@ -151,7 +153,8 @@ def main() -> None:
                  for j in range(args.views)]
         data = [(name, *single_view(name, seed)) for name, seed in views]
         variants = (("defaults", {}), ("no axis hypotheses", {"axis_hypotheses": False}),
-                    ("no re-tries", {"recheck": 0}))
+                    ("no re-tries", {"recheck": 0}),
+                    ("RANSAC 5000 iterations (before)", {"ransac_iterations": 5000}))
         for label, kwargs in variants:
             def pose_ok(name, match, T):
                 er = rotation_error(match.pose[:3, :3], T[:3, :3], BUILTIN_MODELS[name][1])

@@ -585,6 +585,11 @@ class RecognitionParams(_Group):
         extent can never exceed the object's diameter); then only the ``prefilter`` models nearest
         by view descriptor (the D2 shape distribution of what a camera sees of each model from 24
         directions) are registered; 0 registers all (registration/_prefilter).
+    ransac_iterations : Open3D's RANSAC runs them all (its 0.999 confidence rarely stops it on
+        FPFH matches): its time is proportional, 12 ms a run at 5000 against 7 at 2000. On the
+        50-model catalogue (bench_recognition.py --catalogue 50, three view seeds, 150 views):
+        3000 right in 145 / 150 with 5000 in 145 / 150 and 2000 in 143 / 150; time per object
+        median 267-276 ms against 299-320 ms with 5000.
     """
 
     voxel_size: float = param(0.005, "model and view sampling density", unit="m", low=0.0,
@@ -594,7 +599,7 @@ class RecognitionParams(_Group):
     max_rmse: float | None = param(None, "a match's largest inlier RMSE (default: voxel_size)",
                                    unit="m", low=0.0, low_open=True, high=1.0, kind="float",
                                    optional=True)
-    ransac_iterations: int = param(5000, "RANSAC iterations per run", low=1, high=10**7)
+    ransac_iterations: int = param(3000, "RANSAC iterations per run", low=1, high=10**7)
     restarts: int = param(1, "RANSAC runs per model in the first pass", low=1, high=1000)
     recheck: int = param(10, "best-fitting models re-tried while none explains the view", low=0,
                          high=1000)
