@@ -30,8 +30,9 @@ returns it): nominal / fingers 10 mm shorter 92.2 / 73.9% when the scene score r
 object's grasps, 93.6 / 76.6% with each object's order kept (the object's own first grasp: 94.0 /
 72.9%). Ties keep the objects' order.
 
-A grasp whose pads would press on less seen surface than ``min_pad_patch``
-(config.CollisionParams, reach/hold.py pad_patch_area) comes after the scene's other grasps of
+A grasp whose pads would press on less seen surface than ``min_pad_patch``, or first touch it
+less than ``min_touch_inset`` inside their tips (config.CollisionParams, reach/hold.py
+pad_touch) comes after the scene's other grasps of
 its friction tier (each object's own list is in that order too). A grasp that needs more
 friction than ``tan(safe_contact_angle)`` (config.ScoreParams) comes after every grasp of the
 scene that needs less.
@@ -122,10 +123,11 @@ def finger_clearance(poses: np.ndarray, widths: np.ndarray, gripper, others: np.
 
 def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None, gripper,
                pad_overlap: float = 0.0, safe_friction: float = np.inf,
-               min_pad_patch: float = 0.0) -> SceneRanking:
+               min_pad_patch: float = 0.0, min_touch_inset: float = 0.0) -> SceneRanking:
     """The grasps of every planned object (``results``: PlanResult or None per object; ``clouds``:
     each object's points) in one list, best first by scene score; grasps whose pads' patch
-    (GraspSet.pad_patches) is smaller than ``min_pad_patch`` (m^2) after the others, grasps
+    (GraspSet.pad_patches) is smaller than ``min_pad_patch`` (m^2) or whose first touch lies less
+    than ``min_touch_inset`` (m) inside the fingertips (GraspSet.pad_insets) after the others, grasps
     that need a friction coefficient above ``safe_friction`` after those, and grasps whose
     contacts lie less than ``pad_overlap`` (m) inside the fingertips after all of them."""
     covered, heights = object_layers(clouds, plane)
@@ -157,7 +159,8 @@ def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None
     for k in np.unique(owners):
         at = np.flatnonzero(owners == k)
         scene[at] = np.minimum.accumulate(scene[at])
-    thin = grasps.pad_patches < min_pad_patch          # nan (not measured): not thin
+    # nan (not measured): not thin
+    thin = (grasps.pad_patches < min_pad_patch) | (grasps.pad_insets < min_touch_inset)
     order = np.lexsort((np.arange(len(scene)), -scene, thin, grasps.slippery(safe_friction),
                         on_tips))
     return SceneRanking(grasps[order], owners[order], scene[order], clear[order], covered, heights)

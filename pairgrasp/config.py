@@ -325,8 +325,18 @@ class CollisionParams(_Group):
         seed 21 nominal / tips-10mm / tips+10mm 94.5 / 73.4 / 87.2% against 94.0 / 72.5 / 86.7%
         off (11 of 218 grasps changed; most low objects have no pose with a larger patch), and
         with boundary.reachable_only on seed 8000 (unseen) 93.1 / 81.7 / 89.0% against 93.6 /
-        83.0 / 87.2% off; planning +9 ms median. Off (0) by default; grasps then carry no
-        measured patch (null).
+        83.0 / 87.2% off; planning +9 ms median. Off (0) by default.
+    min_touch_inset : (m) where the pads first touch the object (reach/hold.py pad_touch, the
+        fingers tip_clearance shorter than described): the middle of the nearer-to-the-tip pad's
+        patch must lie at least this far inside the fingertips, or the pose comes after the
+        others of its object and tier, and of the scene (clutter.py). An object that widens
+        towards the table is first touched at the pads' lower edge; on fingers shorter than
+        described that edge meets the slope above and the squeeze pushes the object out. The
+        executed grasps of seeds 21 and 8000 (408 held with the hand as described): with fingers
+        10 mm shorter, an inset below 4 mm held 66% of 122, below 6 mm 79% of 248, 6 mm and
+        more 94% of 160. Seed 21 nominal / tips-10mm / tips+10mm: off 93.6 / 76.6 / 84.4%, 4 mm
+        94.0 / 79.4 / 83.9%, 6 mm 93.1 / 82.6 / 84.9%. Grasps carry their measured patch and
+        inset (JSON pad_patch, pad_inset) whenever this or min_pad_patch is on.
     """
 
     enabled: bool = param(True, "check the open gripper and its approach against the scene "
@@ -349,6 +359,9 @@ class CollisionParams(_Group):
     min_pad_patch: float = param(0.0, "poses whose smaller pad patch (seen surface the pads "
                                  "press on, fingers tip_clearance shorter) is smaller come after "
                                  "the others (0 = off)", unit="m^2", low=0.0, high=1.0)
+    min_touch_inset: float = param(0.006, "poses whose pads, tip_clearance shorter, first touch "
+                                   "the object less than this inside their tips come after the "
+                                   "others (0 = off)", unit="m", low=0.0, high=1.0)
     approach_distance: float = param(0.10, "straight approach from the pre-grasp pose", unit="m",
                                      low=0.0, high=10.0)
     retreat_distance: float = param(0.10, "the retreat pose: this far back along the approach "

@@ -204,7 +204,10 @@ def test_the_pads_patch_is_the_wall_the_shorter_pads_press_on():
     """A 4 cm high box's side walls, a top-down pose with the fingertips 13 mm above the table:
     each pad presses on 22 mm (the pad's width) x 27 mm of wall; with the fingers 10 mm shorter
     than described on 17 mm; a pose 1 cm higher leaves them 7 mm; one beside the box nothing."""
-    from pairgrasp.reach.hold import pad_patch_area
+    from pairgrasp.reach.hold import pad_touch
+
+    def pad_patch_area(*a, **k):
+        return pad_touch(*a, **k)[0]
 
     s = 0.001
     pts = _box_sides(spacing=s)
@@ -218,6 +221,26 @@ def test_the_pads_patch_is_the_wall_the_shorter_pads_press_on():
                           shorter=0.010)
     assert high == pytest.approx(G.finger_thickness * 0.007, rel=0.2)
     assert pad_patch_area(pts, _top_down([0.2, 0, 0.04]), G, spacing=s) == 0.0
+
+
+def test_a_pad_first_touching_at_its_tip_has_a_small_inset():
+    """A box's vertical walls are first touched over the whole overlap, the middle of the patch
+    well inside the fingertips; a cone widening towards the table is first touched at the pads'
+    lower edge, with the fingers 10 mm shorter too: its inset is near zero."""
+    from pairgrasp.reach.hold import pad_touch
+
+    s = 0.001
+    walls = _box_sides(height=0.06, spacing=s)
+    T = _top_down([0, 0, 0.013 + G.tip_depth])           # fingertips 13 mm above the table
+    _, inset = pad_touch(walls, T, G, spacing=s, shorter=0.010)
+    # the shorter pads reach from 23 mm above the table up: the patch's middle lies about half
+    # of the 22 mm of pad below the wall's top (60 mm) or the pad's base
+    assert inset > 0.008
+    cone, _ = _lathe_cloud([(0.0, 0.04), (0.06, 0.01)])
+    for shorter in (0.0, 0.010):
+        area, inset = pad_touch(cone, T, G, spacing=s, shorter=shorter)
+        assert area > 0 and 0.0 <= inset < 0.003
+    assert pad_touch(walls, _top_down([0.2, 0, 0.04]), G, spacing=s) == (0.0, -np.inf)
 
 
 def test_grasps_with_small_pad_patches_come_after_the_others():
@@ -235,7 +258,7 @@ def test_grasps_with_small_pad_patches_come_after_the_others():
     obstacles = Obstacles.of(pts, np.array([0.0, 0.0, 1.0, 0.0]))
 
     def grasps(min_patch):
-        p = PlanParams().replace(collision={"min_pad_patch": min_patch})
+        p = PlanParams().replace(collision={"min_pad_patch": min_patch, "min_touch_inset": 0.0})
         return plan(pts, params=p, viewpoint=[0, -0.3, 0.5], obstacles=obstacles).grasps
 
     ranked = grasps(1e-9)
@@ -248,6 +271,36 @@ def test_grasps_with_small_pad_patches_come_after_the_others():
     small = tested.pad_patches < cut
     assert not np.any(small[:-1] & ~small[1:])          # once small, small to the end
     first = np.flatnonzero(ranked.pad_patches >= cut)[0]
+    assert np.allclose(tested.poses[0], ranked.poses[first])
+
+
+def test_grasps_first_touched_near_the_fingertips_come_after_the_others():
+    """The same bar: with collision.min_touch_inset between the insets of the ranking's grasps
+    (fingers tip_clearance shorter), those below it come after every other grasp, the first
+    grasp being the ranking's first one above it; pad_inset is measured for every grasp."""
+    from pairgrasp.reach.collision import Obstacles
+
+    low, fl = box((0.08, 0.03, 0.010))
+    tall, ft = box((0.02, 0.03, 0.05))
+    pts = np.concatenate([sample_surface(low + [-0.01, 0, 0.005], fl, 6000, seed=1),
+                          sample_surface(tall + [0.04, 0, 0.025], ft, 3000, seed=2)])
+    pts = pts[pts[:, 2] > 0.001]
+    obstacles = Obstacles.of(pts, np.array([0.0, 0.0, 1.0, 0.0]))
+
+    def grasps(inset):
+        p = PlanParams().replace(collision={"min_touch_inset": inset}, top_k=8)
+        return plan(pts, params=p, viewpoint=[0, -0.3, 0.5], obstacles=obstacles).grasps
+
+    ranked = grasps(1e-9)
+    assert not np.isnan(ranked.pad_insets).any()
+    cut = float(np.median(ranked.pad_insets[np.isfinite(ranked.pad_insets)]))
+    near = ranked.pad_insets < cut
+    assert np.any(near[:-1] & ~near[1:])               # the ranking puts one near the tips first
+    assert np.isnan(grasps(0.0).pad_insets).all()      # 0: off
+    tested = grasps(cut)
+    near = tested.pad_insets < cut
+    assert not np.any(near[:-1] & ~near[1:])
+    first = np.flatnonzero(ranked.pad_insets >= cut)[0]
     assert np.allclose(tested.poses[0], ranked.poses[first])
 
 

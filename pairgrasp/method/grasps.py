@@ -36,7 +36,10 @@ class GraspSet:
     moment_arms : (k,) float64, metres: gravity's arm about the closing line from the estimated
         centre of mass (reach/hold.py); nan when not evaluated.
     pad_patches : (k,) float64, m^2: the smaller pad's contact patch of seen surface, with the
-        fingers collision.tip_clearance shorter than described (reach/hold.py pad_patch_area);
+        fingers collision.tip_clearance shorter than described (reach/hold.py pad_touch);
+        nan when not evaluated.
+    pad_insets : (k,) float64, metres: how far inside the fingertips (the same shorter fingers)
+        the middle of the nearer-to-the-tip pad's first touch lies (reach/hold.py pad_touch);
         nan when not evaluated.
     """
 
@@ -60,6 +63,7 @@ class GraspSet:
     pad_widths: np.ndarray
     moment_arms: np.ndarray
     pad_patches: np.ndarray
+    pad_insets: np.ndarray
 
     def __len__(self) -> int:
         return len(self.scores)
@@ -89,7 +93,7 @@ class GraspSet:
                   "centroid_distances": (0,), "score_angle": (0,), "score_centroid": (0,),
                   "scores": (0,), "poses": (0, 4, 4), "approach_tilts": (0,), "mu_required": (0,),
                   "depth_offsets": (0,), "robustness": (0,), "pad_widths": (0,),
-                  "moment_arms": (0,), "pad_patches": (0,)}
+                  "moment_arms": (0,), "pad_patches": (0,), "pad_insets": (0,)}
         return cls(**{k: np.zeros(s, dtype=np.int64 if k == "indices" else np.float64)
                       for k, s in shapes.items()})
 

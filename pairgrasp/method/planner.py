@@ -22,7 +22,7 @@ from ..config import STRATEGIES, PlanParams
 from ..errors import InvalidCloud, InvalidParameter, NoGraspFound
 from ..perception.cloud_io import as_points, check_extent, finite_points
 from ..reach.collision import Obstacles, PoseSearch
-from ..reach.hold import Holding, centre_of_mass, pad_patch_area
+from ..reach.hold import Holding, centre_of_mass, pad_touch
 from .boundary import Outline, extract_outline, min_outline_width
 from .frame import ObjectFrame, principal_frame, support_frame
 from .grasps import GraspSet
@@ -448,6 +448,7 @@ class _Selected:
     pad_width: float = float("nan")
     moment_arm: float = float("nan")
     pad_patch: float = float("nan")
+    pad_inset: float = float("nan")
 
 
 def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: PairScores,
@@ -555,8 +556,9 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                         unseen.append(row)
                         continue
             if patch is not None:
-                row = dataclasses.replace(row, pad_patch=patch.area(T, cp.tip_clearance))
-                if row.pad_patch < cp.min_pad_patch:
+                area, inset = patch.touch(T, cp.tip_clearance)
+                row = dataclasses.replace(row, pad_patch=area, pad_inset=inset)
+                if area < cp.min_pad_patch or inset < cp.min_touch_inset:
                     thin.append(row)
                     if len(thin) >= THIN_POOL * want:
                         break       # enough to fall back on: larger patches are not coming
@@ -591,7 +593,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
 
 @dataclass(frozen=True)
 class _PatchTest:
-    """The pads' contact patches of an object's poses (reach/hold.py pad_patch_area): its
+    """Where the pads of an object's poses first touch it (reach/hold.py pad_touch): its
     points, their k-d tree and spacing (the median distance to the nearest other point, over a
     sample), the gripper and the radius around a pose's centre that holds its pads."""
 
@@ -604,9 +606,12 @@ class _PatchTest:
     @classmethod
     def wanted(cls, cloud: np.ndarray, params: PlanParams, strategy: str,
                obstacles) -> "_PatchTest | None":
-        """The test when the poses are searched (obstacles), collision.min_pad_patch is on and
-        the strategy is not robust (which weighs the pads itself); else None."""
-        if obstacles is None or strategy == "robust" or params.collision.min_pad_patch <= 0:
+        """The test when the poses are searched (obstacles), collision.min_pad_patch or
+        min_touch_inset is on and the strategy is not robust (which weighs the pads itself);
+        else None."""
+        cp = params.collision
+        if obstacles is None or strategy == "robust" or (cp.min_pad_patch <= 0
+                                                         and cp.min_touch_inset <= 0):
             return None
         return cls.of(cloud, params.gripper)
 
@@ -618,11 +623,11 @@ class _PatchTest:
                            max(gripper.tip_depth, gripper.finger_length - gripper.tip_depth))
         return cls(cloud, tree, float(np.median(d[:, 1])), gripper, reach)
 
-    def area(self, T: np.ndarray, shorter: float) -> float:
-        """The smaller pad patch at pose T (m^2), the fingers ``shorter`` m shorter."""
+    def touch(self, T: np.ndarray, shorter: float) -> tuple[float, float]:
+        """(smaller pad patch m^2, smaller inset m) at pose T, the fingers ``shorter`` m
+        shorter (pad_touch)."""
         idx = self.tree.query_ball_point(T[:3, 3], self.reach)
-        return pad_patch_area(self.points[idx], T, self.gripper, spacing=self.spacing,
-                              shorter=shorter)
+        return pad_touch(self.points[idx], T, self.gripper, spacing=self.spacing, shorter=shorter)
 
 
 def _holding(cloud: np.ndarray, point_normals: np.ndarray, obstacles: Obstacles | None,
@@ -676,4 +681,5 @@ def _grasp_set(rows: list[_Selected], outline: Outline, normals: np.ndarray,
         pad_widths=np.array([r.pad_width for r in rows]),
         moment_arms=np.array([r.moment_arm for r in rows]),
         pad_patches=np.array([r.pad_patch for r in rows]),
+        pad_insets=np.array([r.pad_inset for r in rows]),
     )

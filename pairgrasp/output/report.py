@@ -56,6 +56,7 @@ def grasp_records(grasps: GraspSet, params=None) -> list[dict]:
             "pad_width": _number(grasps.pad_widths[k]),
             "moment_arm": _number(grasps.moment_arms[k]),
             "pad_patch": _number(grasps.pad_patches[k]),
+            "pad_inset": _number(grasps.pad_insets[k]),
             **{key: _list(v[k]) for key, v in robot.items()},
         })
     return out

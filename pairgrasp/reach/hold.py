@@ -74,16 +74,27 @@ def _patches(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return x <= lo + PATCH_DEPTH, x >= hi - PATCH_DEPTH
 
 
-def pad_patch_area(points: np.ndarray, T: np.ndarray, gripper, *, spacing: float,
-                   shorter: float = 0.0) -> float:
-    """The smaller of the two pads' contact patches at pose T (m^2), estimated as its seen
-    points times ``spacing`` squared (the cloud's point spacing), with the fingers ``shorter``
-    m shorter at the tip than described: how much seen surface each pad will press on. 0 when
-    nothing lies between the pads."""
+def pad_touch(points: np.ndarray, T: np.ndarray, gripper, *, spacing: float,
+              shorter: float = 0.0) -> tuple[float, float]:
+    """Where the pads of pose T first touch the object's ``points``, with the fingers ``shorter``
+    m shorter at the tip than described: (area, inset).
+
+    area : the smaller of the two pads' contact patches (m^2), estimated as its seen points
+        times ``spacing`` squared (the cloud's point spacing): how much seen surface each pad will
+        press on; 0 when nothing lies between the pads.
+    inset : the smaller, over the two pads, of how far the middle of its patch (the median of
+        its points along the approach) lies inside the fingertips (m); -inf when nothing lies
+        between the pads. An object that widens towards the table is first touched at the pads'
+        lower edge: on fingers shorter than described, that edge meets the slope above and the
+        squeeze pushes the object out (config.CollisionParams.min_touch_inset)."""
     inside, x = _between_pads(points, T, gripper, None, shorter)
     if not inside.any():
-        return 0.0
-    return float(min(m.sum() for m in _patches(x)) * spacing * spacing)
+        return 0.0, -math.inf
+    z = (points[inside] - T[:3, 3]) @ T[:3, 2]
+    tip = gripper.tip_depth - shorter
+    patches = _patches(x)
+    area = min(m.sum() for m in patches) * spacing * spacing
+    return float(area), float(min(tip - np.median(z[m]) for m in patches))
 
 
 def pad_contact(points: np.ndarray, normals: np.ndarray, T: np.ndarray, gripper, *,
