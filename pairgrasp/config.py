@@ -335,8 +335,12 @@ class CollisionParams(_Group):
         executed grasps of seeds 21 and 8000 (408 held with the hand as described): with fingers
         10 mm shorter, an inset below 4 mm held 66% of 122, below 6 mm 79% of 248, 6 mm and
         more 94% of 160. Seed 21 nominal / tips-10mm / tips+10mm: off 93.6 / 76.6 / 84.4%, 4 mm
-        94.0 / 79.4 / 83.9%, 6 mm 93.1 / 82.6 / 84.9%. Grasps carry their measured patch and
-        inset (JSON pad_patch, pad_inset) whenever this or min_pad_patch is on.
+        94.0 / 79.4 / 83.9%, 6 mm 93.1 / 82.6 / 84.9%; unseen seeds 9000 and 6000 with 6 mm:
+        93.6 / 79.4 / 84.4% -> 93.1 / 81.7 / 82.6% and 93.6 / 77.1 / 84.4% -> 91.7 / 79.4 /
+        83.9% (three seeds, 654 trials each: 93.6 / 77.7 / 84.4% -> 92.7 / 81.2 / 83.8%).
+        Inside a friction tier the inset outranks the friction a grasp needs: the nominal trials
+        lost went to grasps needing more. Grasps carry their measured patch and inset (JSON
+        pad_patch, pad_inset) whenever this or min_pad_patch is on.
     """
 
     enabled: bool = param(True, "check the open gripper and its approach against the scene "
