@@ -326,7 +326,7 @@ class CollisionParams(_Group):
         off (11 of 218 grasps changed; most low objects have no pose with a larger patch), and
         with boundary.reachable_only on seed 8000 (unseen) 93.1 / 81.7 / 89.0% against 93.6 /
         83.0 / 87.2% off; planning +9 ms median. Off (0) by default.
-    min_touch_inset : (m) where the pads first touch the object (reach/hold.py pad_touch, the
+    min_touch_inset : (m; off by default) where the pads first touch the object (reach/hold.py pad_touch, the
         fingers tip_clearance shorter than described): the middle of the nearer-to-the-tip pad's
         patch must lie at least this far inside the fingertips, or the pose comes after the
         others of its object and tier, and of the scene (clutter.py). An object that widens
@@ -339,8 +339,12 @@ class CollisionParams(_Group):
         93.6 / 79.4 / 84.4% -> 93.1 / 81.7 / 82.6% and 93.6 / 77.1 / 84.4% -> 91.7 / 79.4 /
         83.9% (three seeds, 654 trials each: 93.6 / 77.7 / 84.4% -> 92.7 / 81.2 / 83.8%).
         Inside a friction tier the inset outranks the friction a grasp needs: the nominal trials
-        lost went to grasps needing more. Grasps carry their measured patch and inset (JSON
-        pad_patch, pad_inset) whenever this or min_pad_patch is on.
+        lost went to grasps needing more. In clutter (hand, seed 3000, 100 rounds x 5) it cost
+        more: pile 94.8 -> 93.2%, packed 97.0 -> 94.3% (dropped on lift 12 -> 20 and 11 -> 21),
+        so it is off (0) by default; 0.006 trades about a point of nominal success for 3.5 with
+        a hand whose fingers may be up to 10 mm shorter than described. Grasps carry their
+        measured patch and inset (JSON pad_patch, pad_inset) whenever this or min_pad_patch is
+        on.
     """
 
     enabled: bool = param(True, "check the open gripper and its approach against the scene "
@@ -363,7 +367,7 @@ class CollisionParams(_Group):
     min_pad_patch: float = param(0.0, "poses whose smaller pad patch (seen surface the pads "
                                  "press on, fingers tip_clearance shorter) is smaller come after "
                                  "the others (0 = off)", unit="m^2", low=0.0, high=1.0)
-    min_touch_inset: float = param(0.006, "poses whose pads, tip_clearance shorter, first touch "
+    min_touch_inset: float = param(0.0, "poses whose pads, tip_clearance shorter, first touch "
                                    "the object less than this inside their tips come after the "
                                    "others (0 = off)", unit="m", low=0.0, high=1.0)
     approach_distance: float = param(0.10, "straight approach from the pre-grasp pose", unit="m",
