@@ -5,12 +5,14 @@ poses, recognised against all ten.
 Prints: the right-model rate, and for the right matches the rate with rotation error <= 5 degrees
 (modulo each model's symmetries) and centroid error <= 5 mm; recognition time per object
 (median) against 10 models; the database build time per model. Also compares, in the same run,
-the defaults with no axis hypotheses and with no re-tries.
+the defaults with no axis hypotheses, with no re-tries and with 5000 RANSAC iterations.
 
 With --catalogue N: a database of N models (the ten built-in ones, the same ten at 0.7x, the
 rest pybullet_data's random_urdfs meshes at their URDF scale), one view of each (seeds never
 tuned on), recognised with the prefilter registering the 8 nearest by view descriptor (the
-default) and with every model the size test keeps (prefilter = 0), in the same run: right model, ADD-S <= 5 mm among the right ones (the mean distance from each model point
+default), with every model the size test keeps (prefilter = 0) and with 5000 RANSAC
+iterations (the default until session 10, now 3000), in the same run: right model, ADD-S <= 5 mm
+among the right ones (the mean distance from each model point
 in the true pose to the nearest model point in the estimated one, as in YCB-Video), time per
 object median and p95, and every confusion (a 0.7x look-alike taken for its original or back).
 
