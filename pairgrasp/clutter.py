@@ -32,8 +32,8 @@ object's grasps, 93.6 / 76.6% with each object's order kept (the object's own fi
 
 A grasp whose pads would press on less seen surface than ``min_pad_patch``, or first touch it
 less than ``min_touch_inset`` inside their tips (config.CollisionParams, reach/hold.py
-pad_touch) comes after the scene's other grasps of
-its friction tier (each object's own list is in that order too). A grasp that needs more
+pad_touch) comes after the scene's other grasps of its friction tier (each object's own list is
+in that order too). A grasp that needs more
 friction than ``tan(safe_contact_angle)`` (config.ScoreParams) comes after every grasp of the
 scene that needs less.
 A grasp whose contacts lie less than ``pad_overlap`` (config.CollisionParams) inside the
@@ -126,9 +126,9 @@ def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None
                min_pad_patch: float = 0.0, min_touch_inset: float = 0.0) -> SceneRanking:
     """The grasps of every planned object (``results``: PlanResult or None per object; ``clouds``:
     each object's points) in one list, best first by scene score; grasps whose pads' patch
-    (GraspSet.pad_patches) is smaller than ``min_pad_patch`` (m^2) or whose first touch lies less
-    than ``min_touch_inset`` (m) inside the fingertips (GraspSet.pad_insets) after the others, grasps
-    that need a friction coefficient above ``safe_friction`` after those, and grasps whose
+    (GraspSet.pad_patches) is smaller than ``min_pad_patch`` (m^2) or whose first touch lies
+    less than ``min_touch_inset`` (m) inside the fingertips (GraspSet.pad_insets) after the
+    others, grasps that need a friction coefficient above ``safe_friction`` after those, and grasps whose
     contacts lie less than ``pad_overlap`` (m) inside the fingertips after all of them."""
     covered, heights = object_layers(clouds, plane)
     sets, owners, clear = [], [], []

@@ -326,8 +326,9 @@ class CollisionParams(_Group):
         off (11 of 218 grasps changed; most low objects have no pose with a larger patch), and
         with boundary.reachable_only on seed 8000 (unseen) 93.1 / 81.7 / 89.0% against 93.6 /
         83.0 / 87.2% off; planning +9 ms median. Off (0) by default.
-    min_touch_inset : (m; off by default) where the pads first touch the object (reach/hold.py pad_touch, the
-        fingers tip_clearance shorter than described): the middle of the nearer-to-the-tip pad's
+    min_touch_inset : (m; off by default) where the pads first touch the object (reach/hold.py
+        pad_touch, the fingers tip_clearance shorter than described): the middle of the
+        nearer-to-the-tip pad's
         patch must lie at least this far inside the fingertips, or the pose comes after the
         others of its object and tier, and of the scene (clutter.py). An object that widens
         towards the table is first touched at the pads' lower edge; on fingers shorter than

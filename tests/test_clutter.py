@@ -319,25 +319,30 @@ def test_a_small_part_cut_from_a_cluster_joins_its_most_linked_neighbour():
     assert _absorb_small([[0], [1], [2], [3]], pairs, lab, 0) == [[0], [1], [2], [3]]
 
 
-def test_grasps_with_small_pad_patches_come_after_the_others_across_the_scene():
-    """Object 0's grasp scores higher, but its pads press on 40 mm^2 of seen surface; object 1's
-    on 200 mm^2: with min_pad_patch 100 mm^2 object 1 comes first, without it the scores decide;
-    a patch not measured (nan) is not small."""
+@pytest.mark.parametrize("field, limit, small, large", [
+    ("pad_patches", {"min_pad_patch": 100e-6}, 40e-6, 200e-6),
+    ("pad_insets", {"min_touch_inset": 0.006}, 0.002, 0.012)])
+def test_grasps_with_small_pad_patches_come_after_the_others_across_the_scene(field, limit, small,
+                                                                              large):
+    """Object 0's grasp scores higher, but its pads press on 40 mm^2 of seen surface (or first
+    touch it 2 mm inside their tips); object 1's on 200 mm^2 (12 mm): with min_pad_patch 100 mm^2
+    (min_touch_inset 6 mm) object 1 comes first, without it the scores decide; a value not
+    measured (nan) is not small."""
     import dataclasses
     from types import SimpleNamespace
 
     g = PlanParams().gripper
     results = []
-    for k, (score, patch) in enumerate([(95.0, 40e-6), (70.0, 200e-6)]):
+    for k, (score, value) in enumerate([(95.0, small), (70.0, large)]):
         one = _one_grasp(score, [0.3 * k, 0.0, 0.05], [0.0, 0.0, -1.0]).grasps
-        results.append(SimpleNamespace(grasps=dataclasses.replace(one, pad_patches=np.array([patch]))))
+        results.append(SimpleNamespace(grasps=dataclasses.replace(one, **{field: np.array([value])})))
     clouds = [np.random.default_rng(k).normal([0.3 * k, 0, 0.03], 0.01, (200, 3)) for k in (0, 1)]
     plane = np.array([0.0, 0.0, 1.0, 0.0])
-    assert list(rank_scene(results, clouds, plane, g, min_pad_patch=100e-6).objects) == [1, 0]
+    assert list(rank_scene(results, clouds, plane, g, **limit).objects) == [1, 0]
     assert list(rank_scene(results, clouds, plane, g).objects) == [0, 1]
     results[0] = SimpleNamespace(grasps=dataclasses.replace(results[0].grasps,
-                                                            pad_patches=np.array([np.nan])))
-    assert list(rank_scene(results, clouds, plane, g, min_pad_patch=100e-6).objects) == [0, 1]
+                                                            **{field: np.array([np.nan])}))
+    assert list(rank_scene(results, clouds, plane, g, **limit).objects) == [0, 1]
 
 
 def test_each_objects_own_order_is_kept_in_the_scene_list():

@@ -360,7 +360,7 @@ def test_cross_sections_find_a_grasp_the_footprint_outline_hides():
     g = r.grasps
     assert len(g) and np.all(g.widths < 0.03)
     assert np.all(g.centers[:, 2] > 0.15)                 # at the neck, above the shoulder
-    ring = np.searchsorted(np.array(r.boundary.parts), g.indices, side="right")
+    ring = r.boundary.ring_index()[g.indices]
     assert np.all(ring[:, 0] == ring[:, 1]) and np.all(ring[:, 0] > 0)
     from pairgrasp.output.report import plan_document
     doc = plan_document(r, include_boundary=True)

@@ -501,7 +501,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     others = None if seen is None or not obstacles.has_others else obstacles.others_within
     rows: list[_Selected] = []
     unseen: list[_Selected] = []
-    thin: list[_Selected] = []          # small pad patches: after the others
+    thin: list[_Selected] = []          # small pad patches or insets: after the others
     patch = patches if search is not None else None
     checked = collided = n_checked = two = hidden = again = 0
     while True:
@@ -561,7 +561,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                 if area < cp.min_pad_patch or inset < cp.min_touch_inset:
                     thin.append(row)
                     if len(thin) >= THIN_POOL * want:
-                        break       # enough to fall back on: larger patches are not coming
+                        break       # enough to fall back on: better touches are not coming
                     continue
             rows.append(row)
             if len(rows) == want:

@@ -100,8 +100,7 @@ def plot_plane(path, result, *, k: int | None = None, title: str = "") -> np.nda
         ring = np.vstack([outline.plane_coords[r], outline.plane_coords[r][:1]])
         ax.plot(ring[:, 0], ring[:, 1], "-" if k == 0 else ":", color=BOUNDARY_COLOR,
                 lw=1.6 if k == 0 else 1.0, zorder=5,
-                label=f"{outline.hull} hull ({len(outline) if not outline.parts else r.stop} "
-                      "vertices)" if k == 0 else
+                label=f"{outline.hull} hull ({r.stop} vertices)" if k == 0 else
                 f"{len(outline.parts)} cross-sections" if k == 1 else None)
     n2 = result.boundary_normals @ frame.axes[:2].T
     n2 /= np.maximum(np.linalg.norm(n2, axis=1, keepdims=True), LENGTH_TOL)

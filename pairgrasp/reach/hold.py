@@ -56,15 +56,15 @@ class PadContact:
 
 def _between_pads(points: np.ndarray, T: np.ndarray, gripper, opening: float | None,
                   shorter: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """(inside (N,) bool, x (M,)): which ``points`` lie in the region the pads of pose T close
-    over (the fingers ``shorter`` m shorter at the tip than described), and those points' x
-    along the closing axis (gripper frame)."""
+    """(inside (N,) bool, q (M, 3)): which ``points`` lie in the region the pads of pose T close
+    over (the fingers ``shorter`` m shorter at the tip than described), and those points in the
+    gripper frame (x along the closing axis, z along the approach)."""
     o = gripper.max_opening if opening is None else opening
     q = (points - T[:3, 3]) @ T[:3, :3]
     inside = ((np.abs(q[:, 0]) <= o / 2) & (np.abs(q[:, 1]) <= gripper.finger_thickness / 2)
               & (q[:, 2] <= gripper.tip_depth - shorter)
               & (q[:, 2] >= gripper.tip_depth - gripper.finger_length))
-    return inside, q[inside, 0]
+    return inside, q[inside]
 
 
 def _patches(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -87,14 +87,13 @@ def pad_touch(points: np.ndarray, T: np.ndarray, gripper, *, spacing: float,
         between the pads. An object that widens towards the table is first touched at the pads'
         lower edge: on fingers shorter than described, that edge meets the slope above and the
         squeeze pushes the object out (config.CollisionParams.min_touch_inset)."""
-    inside, x = _between_pads(points, T, gripper, None, shorter)
+    inside, q = _between_pads(points, T, gripper, None, shorter)
     if not inside.any():
         return 0.0, -math.inf
-    z = (points[inside] - T[:3, 3]) @ T[:3, 2]
     tip = gripper.tip_depth - shorter
-    patches = _patches(x)
+    patches = _patches(q[:, 0])
     area = min(m.sum() for m in patches) * spacing * spacing
-    return float(area), float(min(tip - np.median(z[m]) for m in patches))
+    return float(area), float(min(tip - np.median(q[m, 2]) for m in patches))
 
 
 def pad_contact(points: np.ndarray, normals: np.ndarray, T: np.ndarray, gripper, *,
@@ -102,7 +101,8 @@ def pad_contact(points: np.ndarray, normals: np.ndarray, T: np.ndarray, gripper,
                 opening: float | None = None) -> PadContact:
     """The pads' contact for the gripper pose T (4, 4) on the object's ``points`` (N, 3) with
     outward unit ``normals`` (N, 3), scene frame; see the module's step 1."""
-    inside, x = _between_pads(points, T, gripper, opening)
+    inside, q = _between_pads(points, T, gripper, opening)
+    x = q[:, 0]
     if not inside.any():
         return PadContact(False, "nothing between the pads", math.nan, (0, 0), (math.nan, math.nan))
     n = normals[inside] @ T[:3, :3]
