@@ -1,8 +1,9 @@
 """Helpers shared by the stages: the heavy libraries loaded on first use, the package logger, named
 tolerances, and small array operations that several stages need (one definition each).
 
-``from ._common import o3d`` and ``from ._common import numba`` import Open3D / numba the first
-time they are asked for (PEP 562), so that modules which only mention them stay cheap to import.
+``from ._common import o3d`` imports Open3D the first time it is asked for (PEP 562), so that
+modules which only mention it stay cheap to import; numba is imported only to compile the kernels
+(kernels.py).
 """
 from __future__ import annotations
 
@@ -25,8 +26,6 @@ RIGID_TOL = 1e-6        # how far a rotation may be from orthonormal
 def __getattr__(name: str):
     if name == "o3d":
         return _open3d()
-    if name == "numba":
-        return _numba()
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
@@ -78,37 +77,6 @@ def _numba():
         # the installed TBB is too old.
         numba.config.THREADING_LAYER = "workqueue"
     return numba
-
-
-KERNEL_MODULES = ("method/pairs.py", "method/scoring.py", "reach/collision.py")
-
-
-def kernels_cached() -> bool:
-    """Whether numba's on-disk cache holds compiled kernels of every module that has some (its
-    index files, ``__pycache__/<module>.<kernel>-<line>.py<ver>.nbi`` beside the module, or
-    under NUMBA_CACHE_DIR when that is set)."""
-    import sys
-    from pathlib import Path
-
-    here = Path(__file__).resolve().parent
-    tag = f"py{sys.version_info.major}{sys.version_info.minor}.nbi"
-    root = os.environ.get("NUMBA_CACHE_DIR")      # numba's cache moved elsewhere: look there
-    for rel in KERNEL_MODULES:
-        mod = here / rel
-        found = Path(root).rglob(f"{mod.stem}.*{tag}") if root else \
-            (mod.parent / "__pycache__").glob(f"{mod.stem}.*{tag}")
-        if not any(found):
-            return False
-    return True
-
-
-def announce_compile(stream=None) -> None:
-    """Say so, once, when the kernels are about to be compiled (the first run after install)."""
-    import sys
-
-    if not kernels_cached():
-        print("pairgrasp: compiling kernels (first run only, about 10 s)", file=stream or sys.stderr,
-              flush=True)
 
 
 def to_pcd(points, normals=None):

@@ -214,10 +214,10 @@ def params_from_args(args: argparse.Namespace) -> PlanParams:
 
 def run_planner(args, params: PlanParams, *, all_objects: bool = False):
     """Load the input named on the command line and plan on it: (scene, ScenePlan, load ms)."""
-    from ._common import announce_compile
+    from .kernels import prepare
     from .batch import Frame, plan_file
 
-    announce_compile()
+    prepare()
     models = None
     if args.models:
         from .recognition import build_database
@@ -478,9 +478,9 @@ def cmd_batch(args) -> int:
                    models=str(Path(args.models).resolve()) if args.models else None,
                    depth_unit=args.depth_unit, depth_scale=args.depth_scale)
     if not args.quiet:
-        from ._common import announce_compile
+        from .kernels import prepare
 
-        announce_compile()
+        prepare()
     counts = run_batch(frames, args.out, job, workers=args.workers, ray=args.ray,
                        progress=not args.quiet)
     if not args.quiet:

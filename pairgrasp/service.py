@@ -86,14 +86,14 @@ class Planner:
         """Plan a built-in three-object depth scene: imports, compiled kernels and caches loaded."""
         import numpy as np
 
-        from ._common import announce_compile
+        from .kernels import prepare
         from .perception.camera import KINECT_V1
         from .perception.scene_input import scene_from_depth
         from .scene import plan_scene
         from .synthetic.scenes import camera_on_sphere, tabletop_scene
         from .synthetic.shapes import box, revolving_body
 
-        announce_compile()          # the first start after install compiles the kernels (~10 s)
+        prepare()       # the compiled kernels loaded (the first start after install builds them)
         t0 = time.perf_counter()
         scene, _ = tabletop_scene([box((0.04, 0.05, 0.10)), revolving_body(0.55),
                                    box((0.03, 0.07, 0.06))], seed=7)

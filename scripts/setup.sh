@@ -27,3 +27,5 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     echo "$want" > "$stamp"
 fi
 "$VENV/bin/python" -c "import open3d, shapely, numba, scipy; print('setup: ok (open3d', open3d.__version__ + ')')"
+# The kernels compiled ahead of time (about 30 s the first time; nothing to do when they are).
+"$VENV/bin/python" -m pairgrasp.kernels

@@ -222,12 +222,3 @@ def test_outputs_are_checked_before_anything_is_written(tmp_path, capsys):
     assert code == 2 and "must end in .npy" in err and not js.exists()
     assert run(["plan", cloud, "--format", "graspnet", "--export", tmp_path / "g.NPY"], capsys)[0] == 0
     assert (tmp_path / "g.NPY").exists() and not (tmp_path / "g.NPY.npy").exists()
-
-
-def test_the_first_run_says_it_compiles(monkeypatch, capsys):
-    import pairgrasp._common as common
-
-    monkeypatch.setattr(common, "KERNEL_MODULES", ("method/frame.py",))   # no kernels: no cache
-    assert not common.kernels_cached()
-    common.announce_compile()
-    assert "compiling kernels (first run only" in capsys.readouterr().err

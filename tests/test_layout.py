@@ -5,7 +5,7 @@ from pathlib import Path
 PKG = Path(__file__).resolve().parent.parent / "pairgrasp"
 # lowest first; a module may import its own layer and the ones before it
 LAYERS = [
-    {"_common", "errors", "config", "parallel"},
+    {"_common", "errors", "config", "parallel", "kernels"},
     {"perception"},
     {"method.frame", "method.boundary", "method.normals", "method.pairs", "method.scoring",
      "method.pose", "method.grasps"},

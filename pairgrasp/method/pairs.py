@@ -3,7 +3,7 @@
 The pairs are found with a k-d tree radius query, never by testing all n^2 pairs: SciPy's
 ``cKDTree`` partitions the boundary points; a dual-tree walk over its nodes drops every pair of
 nodes whose bounding boxes are farther apart than ``max_width`` and keeps the rest as blocks; a
-compiled kernel (numba, both cores) counts the admissible point pairs inside the kept blocks.
+compiled kernel (kernels.py) counts the admissible point pairs inside the kept blocks.
 scoring.score_candidates then writes and scores them in one pass over the same blocks (the only
 place the pairs are written out). The output is deterministic: the same points give the same
 pairs in the same order.
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .._common import numba
+from ..kernels import kernel
 
 LEAF_SIZE = 64
 
@@ -84,7 +84,7 @@ def _node_blocks(tree: cKDTree, ordered: np.ndarray, radius: float) -> np.ndarra
     return _walk(starts_a, ends_a, child, boxes, radius * radius, LEAF_SIZE)
 
 
-@numba.njit(cache=True)
+@kernel("float64[:, :, ::1]", "float64[:, ::1]", "int64[::1]", "int64[::1]")
 def _node_boxes(p, starts, ends):
     """(nodes, 2, 3) bounding boxes [mins, maxs] of each node's points."""
     out = np.empty((starts.shape[0], 2, 3))
@@ -100,7 +100,8 @@ def _node_boxes(p, starts, ends):
     return out
 
 
-@numba.njit(cache=True)
+@kernel("int64[:, ::1]", "int64[::1]", "int64[::1]", "int64[:, ::1]", "float64[:, :, ::1]", "float64",
+        "int64")
 def _walk(starts, ends, child, boxes, r2, leaf_size):
     out = np.empty((64, 5), dtype=np.int64)
     n_out = 0
@@ -166,7 +167,7 @@ def _walk(starts, ends, child, boxes, r2, leaf_size):
     return out[:n_out].copy()
 
 
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _admissible(p, i, j, r2, min2):
     dx = p[j, 0] - p[i, 0]
     dy = p[j, 1] - p[i, 1]
@@ -175,7 +176,7 @@ def _admissible(p, i, j, r2, min2):
     return w2 > 0.0 and w2 <= r2 and w2 >= min2
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel("int64[::1]", "float64[:, ::1]", "int64[:, ::1]", "float64", "float64")
 def _count_block_pairs(p, blocks, r2, min2):
     counts = np.zeros(blocks.shape[0], dtype=np.int64)
     for b in range(blocks.shape[0]):

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._common import numba
+from ..kernels import kernel
 from .pairs import PairBlocks, _admissible
 
 HALF_PI = np.pi / 2
@@ -111,7 +111,7 @@ _A0, _A1, _A2, _A3 = 1.5707963050, -0.2145988016, 0.0889789874, -0.0501743046
 _A4, _A5, _A6, _A7 = 0.0308918810, -0.0170881256, 0.0066700901, -0.0012624911
 
 
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _acos01(x):
     poly = _A0 + x * (_A1 + x * (_A2 + x * (_A3 + x * (_A4 + x * (_A5 + x * (_A6 + x * _A7))))))
     return np.sqrt(1.0 - x) * poly
@@ -138,7 +138,9 @@ def score_candidates(points: np.ndarray, normals: np.ndarray, centroid: np.ndarr
                       d_max=float(d.max()) if m else 0.0)
 
 
-@numba.njit(cache=True, nogil=True, fastmath={"contract", "arcp"})
+@kernel("void", "float64[:, ::1]", "float64[:, ::1]", "int64[::1]", "float64[::1]", "int64[:, ::1]",
+        "int64[::1]", "float64", "float64", "int32[:, ::1]", "float64[::1]", "float32[::1]",
+        "float64[::1]", fastmath={"contract", "arcp"})
 def _fill_and_score(p, nrm, perm, o, blocks, offsets, r2, min2, pairs, theta, theta_max, d_out):
     for b in range(blocks.shape[0]):
         sa, ea, sb, eb, same = blocks[b, 0], blocks[b, 1], blocks[b, 2], blocks[b, 3], blocks[b, 4]
@@ -157,7 +159,7 @@ def _fill_and_score(p, nrm, perm, o, blocks, offsets, r2, min2, pairs, theta, th
                 k += 1
 
 
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _score_one(p, nrm, o, i, j, k, theta_out, theta_max_out, d_out):
     """theta_i + theta_j, max(theta_i, theta_j) and d of the pair (i, j) into slot k."""
     vx = p[j, 0] - p[i, 0]
@@ -258,14 +260,15 @@ def best_pairs_exact(scores: PairScores, points, normals, cand, w_a, w_b, max_co
     return cand[order], th_i[order], th_j[order], exact[order]
 
 
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _fast_score(theta, theta_max, d, inv_d, w_a, w_b, max_angle, cap, t):
     if theta_max[t] > max_angle:
         return -np.inf
     return w_a * min(100.0 * (1.0 - theta[t] / np.pi), cap) + w_b * (100.0 * (1.0 - d[t] * inv_d))
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel("float64[::1]", "float64[::1]", "float32[::1]", "float64[::1]", "float64", "float64",
+        "float64", "float64", "float64")
 def _fast_scores(theta, theta_max, d, inv_d, w_a, w_b, max_angle, cap):
     """(n,) every pair's fast score (-inf: infeasible), serially."""
     out = np.empty(theta.shape[0])

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .._common import cross, frame_from_axes, numba, voxel_downsample
+from .._common import cross, frame_from_axes, voxel_downsample
+from ..kernels import kernel
 from .gripper import box_corners, gripper_boxes
 
 TOP_DOWN_CONE = np.radians(20.0)   # approaches this close to the most downward one come first
@@ -187,7 +188,7 @@ class _Check:
 
 # serial kernels: one contact pair's poses are a small job, and a parallel launch costs more
 # (about 0.15 ms with numba's workqueue layer) than the whole check
-@numba.njit(cache=True)
+@kernel()
 def _pose_free(R, c, contacts, normals, has_normals, pts, exempt, boxes, corners, plane,
                has_plane, r2, sweep, tol, half_open, half_thick, z_base, z_tip, start=0):
     """-1 when the gripper at rotation R (3, 3), origin c (3,) is free, else what it hits (-2 the
@@ -251,7 +252,10 @@ def _pose_free(R, c, contacts, normals, has_normals, pts, exempt, boxes, corners
     return -1
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel("boolean[::1]", "float64[:, :, ::1]", "readonly float64[:, :, ::1]", "float64[:, ::1]", "boolean",
+        "float64[:, ::1]", "boolean[::1]", "readonly float64[:, :, ::1]", "readonly float64[:, ::1]",
+        "float64[::1]", "boolean", "float64", "boolean", "float64", "float64", "float64", "float64",
+        "float64")
 def _free_many(poses, contacts, normals, has_normals, pts, exempt, boxes, corners, plane,
                has_plane, r2, sweep, tol, half_open, half_thick, z_base, z_tip):
     """(t,) bool: _pose_free of each pose (t, 4, 4) with its contacts (t, 2, 3)."""
@@ -390,7 +394,7 @@ class _SearchKernel:
         return cls(tilts, offsets, args)
 
 
-@numba.njit(cache=True)
+@kernel()
 def _frame(closing, z):
     R = np.empty((3, 3))
     R[:, 0] = closing
@@ -401,7 +405,7 @@ def _frame(closing, z):
     return R
 
 
-@numba.njit(cache=True, inline="always")
+@kernel(inline="always")
 def _shifted_free(R, d, off, center, contacts, c, moved, normals, has_normals, pts, exempt, boxes,
                   corners, plane, r2, sweep, tol, half_open, half_thick, z_base, z_tip, start):
     """_pose_free of the pose (rotation R) moved ``off`` along its approach ``d`` (3,), its
@@ -415,7 +419,12 @@ def _shifted_free(R, d, off, center, contacts, c, moved, normals, has_normals, p
                       r2, sweep, tol, half_open, half_thick, z_base, z_tip, start)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel("Tuple((int64, int64, float64))", "float64[::1]", "float64[::1]", "float64[::1]",
+        "float64[:, ::1]", "float64[:, ::1]", "boolean", "boolean[::1]", "float64[::1]", "float64[::1]", "int64",
+        "boolean[::1]", "boolean[::1]", "float64[::1]", "boolean", "float64", "float64", "float64", "float64",
+        "float64", "float64[:, ::1]", "boolean[::1]", "float64[:, ::1]", "boolean", "readonly float64[:, :, ::1]",
+        "readonly float64[:, ::1]", "float64[::1]", "boolean", "float64", "boolean", "float64", "float64", "float64",
+        "float64", "float64")
 def _search_pair(center, closing, approach, contacts, normals, has_normals, banned, tilts,
                  offsets, n_deeper, neg_near, neg_far, up, has_up, cone, tip_depth, pad_overlap,
                  contact_radius, radius, all_pts, all_exempt, surface, has_surface, boxes,
