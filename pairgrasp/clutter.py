@@ -42,6 +42,7 @@ of the scene (in the simulated piles such grasps held 62% of 13 times, the other
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -100,25 +101,34 @@ def object_layers(clouds: list[np.ndarray], plane: np.ndarray | None):
     return covered, np.array([h.max() if len(h) else np.nan for h in height])
 
 
-def finger_clearance(poses: np.ndarray, widths: np.ndarray, gripper, others: np.ndarray) -> np.ndarray:
+def finger_clearance(poses: np.ndarray, widths: np.ndarray, gripper, others) -> np.ndarray:
     """(G,) distance (metres, capped at CLEARANCE_CAP) from the fingers of each grasp pose
     (G, 4, 4), opened to its width + 2 x CLEARANCE_CAP (at most the gripper's opening), to the
-    nearest of ``others`` (M, 3)."""
-    if len(others) == 0 or len(poses) == 0:
+    nearest of ``others``: (M, 3) points, or a list of k-d trees (one per other object)."""
+    trees = others if isinstance(others, list) else [cKDTree(others)] if len(others) else []
+    if not trees or len(poses) == 0:
         return np.full(len(poses), CLEARANCE_CAP)
-    tree = cKDTree(others)
     # points on the two finger boxes: a 3 x 3 x 5 grid on each
-    s = np.linspace(0.0, 1.0, 3)
-    t = np.linspace(0.0, 1.0, 5)
-    grid = np.array([[x, y, z] for x in s for y in s for z in t])
+    grid = _finger_grid()
     world = []
     for T, w in zip(poses, widths):
         opening = min(gripper.max_opening, float(w) + 2 * CLEARANCE_CAP)
         fingers = gripper_boxes(gripper, opening)[:2]
         pts = np.concatenate([lo + grid * (hi - lo) for lo, hi in fingers])
         world.append(pts @ T[:3, :3].T + T[:3, 3])
-    dist = tree.query(np.concatenate(world), k=1, distance_upper_bound=CLEARANCE_CAP)[0]
+    world = np.concatenate(world)
+    dist = np.min([t.query(world, k=1, distance_upper_bound=CLEARANCE_CAP)[0] for t in trees],
+                  axis=0)
     return np.minimum(dist.reshape(len(poses), -1).min(axis=1), CLEARANCE_CAP)
+
+
+@functools.lru_cache(maxsize=1)
+def _finger_grid() -> np.ndarray:
+    s = np.linspace(0.0, 1.0, 3)
+    t = np.linspace(0.0, 1.0, 5)
+    grid = np.array([[x, y, z] for x in s for y in s for z in t])
+    grid.setflags(write=False)
+    return grid
 
 
 def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None, gripper,
@@ -132,11 +142,12 @@ def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None
     contacts lie less than ``pad_overlap`` (m) inside the fingertips after all of them."""
     covered, heights = object_layers(clouds, plane)
     sets, owners, clear = [], [], []
+    trees = [cKDTree(np.asarray(c, dtype=float).reshape(-1, 3)) if len(c) else None
+             for c in clouds]                   # each object's, built once
     for k, r in enumerate(results):
         if r is None or len(r.grasps) == 0:
             continue
-        others = [c for j, c in enumerate(clouds) if j != k and len(c)]
-        others = np.vstack(others) if others else np.zeros((0, 3))
+        others = [t for j, t in enumerate(trees) if j != k and t is not None]
         sets.append(r.grasps)
         owners.append(np.full(len(r.grasps), k))
         clear.append(finger_clearance(r.grasps.poses, r.grasps.widths, gripper, others))

@@ -137,13 +137,17 @@ def _array_checks(k: Kernel) -> list[tuple]:
 
 def _checked(fn, k: Kernel):
     """``fn`` (the compiled ``k``) behind a check of its arrays: the compiled module reads any
-    buffer it is given as the declared type."""
+    buffer it is given as the declared type. The array checked at a position in the previous
+    call is not checked again (the search passes the same prepared arrays to every pair)."""
     checks = _array_checks(k)
+    last = [None] * len(k.args)         # a reference, so that the identity test is sound
     ndarray = np.ndarray
 
     def call(*args):
         for i, dtype, ndim, c_order, readonly in checks:
             a = args[i]
+            if a is last[i]:
+                continue
             if (type(a) is not ndarray or (a.dtype is not dtype and a.dtype != dtype)
                     or a.ndim != ndim or (c_order and not a.flags.c_contiguous)
                     or (not readonly and not a.flags.writeable)):
@@ -152,6 +156,7 @@ def _checked(fn, k: Kernel):
                                 + (f"{a.dtype}, {a.ndim}-d, C order {a.flags.c_contiguous}, "
                                    f"writeable {a.flags.writeable}"
                                    if isinstance(a, ndarray) else type(a).__name__))
+            last[i] = a
         return fn(*args)
 
     call.__name__ = k.__name__
