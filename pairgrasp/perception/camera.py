@@ -14,6 +14,7 @@ import numpy as np
 
 from .._common import RIGID_TOL
 from ..errors import CameraError, CloudFileError
+from ..kernels import kernel
 
 DEPTH_IMAGE_SUFFIXES = (".png", ".npy")
 
@@ -445,17 +446,31 @@ def depth_to_valid_points(depth: np.ndarray, intrinsics: Intrinsics) -> np.ndarr
 
 def depth_to_world_points(depth: np.ndarray, intrinsics: Intrinsics, T: np.ndarray) -> np.ndarray:
     """The pixels with a reading back-projected and placed by T (4, 4, T_world_camera) in one
-    pass -> (M, 3), the rows of :func:`depth_to_valid_points` moved by T: each coordinate is
-    z (R_i0 a + R_i1 b + R_i2) + t_i with a = (u - cx) / fx, b = (v - cy) / fy (half the time of
-    back-projecting, then transforming)."""
-    h, w = depth.shape
-    idx, z = _readings(depth)
-    a = ((np.arange(w) - intrinsics.cx) / intrinsics.fx)[idx % w]
-    b = ((np.arange(h) - intrinsics.cy) / intrinsics.fy)[idx // w]
-    R, t = np.asarray(T, dtype=np.float64)[:3, :3], np.asarray(T, dtype=np.float64)[:3, 3]
-    out = np.empty((len(z), 3))
-    for i in range(3):
-        out[:, i] = z * (R[i, 0] * a + R[i, 1] * b + R[i, 2]) + t[i]
+    compiled pass -> (M, 3), the rows of :func:`depth_to_valid_points` moved by T: each
+    coordinate is z (R_i0 a + R_i1 b + R_i2) + t_i with a = (u - cx) / fx, b = (v - cy) / fy."""
+    flat = np.ascontiguousarray(depth, dtype=np.float64).ravel()
+    return _world_points(flat, int(depth.shape[1]), float(intrinsics.fx), float(intrinsics.fy),
+                         float(intrinsics.cx), float(intrinsics.cy),
+                         np.ascontiguousarray(np.asarray(T, dtype=np.float64)[:3]))
+
+
+@kernel("float64[:, ::1]", "readonly float64[::1]", "int64", "float64", "float64", "float64",
+        "float64", "readonly float64[:, ::1]")
+def _world_points(flat, w, fx, fy, cx, cy, T):
+    n = 0
+    for k in range(flat.shape[0]):
+        if flat[k] > 0.0 and flat[k] < np.inf:      # NaN compares False
+            n += 1
+    out = np.empty((n, 3))
+    m = 0
+    for k in range(flat.shape[0]):
+        z = flat[k]
+        if z > 0.0 and z < np.inf:
+            a = (k % w - cx) / fx
+            b = (k // w - cy) / fy
+            for i in range(3):
+                out[m, i] = z * (T[i, 0] * a + T[i, 1] * b + T[i, 2]) + T[i, 3]
+            m += 1
     return out
 
 
