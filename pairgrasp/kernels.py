@@ -1,8 +1,8 @@
-"""The compiled kernels: the inner loops of the depth image's back-projection, the pair search,
-the scoring and the collision check, compiled ahead of time.
+"""The compiled kernels: the inner loops of the depth image's back-projection, the rays' look-up,
+the pair search, the scoring and the collision check, compiled ahead of time.
 
-The loops are numba functions, declared in their stages (perception/camera.py, method/pairs.py,
-method/scoring.py, reach/collision.py) with ``@kernel(returns, *args)`` and numba's type names.
+The loops are numba functions, declared in their stages (perception/camera.py,
+perception/visibility.py, method/pairs.py, method/scoring.py, reach/collision.py) with ``@kernel(returns, *args)`` and numba's type names.
 Loading numba and its cached kernels costs about 0.6 s of every one-shot command (importing
 numba, setting up its compiler, reading the cache), so the kernels are compiled once, ahead of
 time, with numba's ``numba.pycc`` into one extension module that imports in milliseconds
@@ -41,8 +41,9 @@ from pathlib import Path
 import numpy as np
 
 FORMAT = 1                      # bump when the library's layout or this module's build changes
-KERNEL_MODULES = ("pairgrasp.perception.camera", "pairgrasp.method.pairs",
-                  "pairgrasp.method.scoring", "pairgrasp.reach.collision")
+KERNEL_MODULES = ("pairgrasp.perception.camera", "pairgrasp.perception.visibility",
+                  "pairgrasp.method.pairs", "pairgrasp.method.scoring",
+                  "pairgrasp.reach.collision")
 _ARRAY = re.compile(r"^(readonly\s+)?(\w+)\[([^\]]*)\]$")
 _DTYPES = {"float64": np.float64, "float32": np.float32, "int64": np.int64, "int32": np.int32,
            "bool_": np.bool_, "boolean": np.bool_}

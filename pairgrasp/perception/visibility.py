@@ -18,6 +18,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .._common import LENGTH_TOL
+from ..kernels import kernel
 
 MARGIN = 0.004        # m along the ray: a hit this much farther than a point sees it free
 LANDING_OFFSETS = (0.002, 0.005, 0.008)   # m outside the contact, along the closing axis
@@ -88,27 +89,17 @@ class SeenSpace:
         """For each point (n, 3): its distance from the camera (n,), and the nearest ray's
         angular gap (n,) and index (n,) (a depth image's: 0 when a pixel with a reading is
         within reach, else inf)."""
-        d = np.asarray(points, dtype=float) - self.camera
-        r = np.linalg.norm(d, axis=1)
         if self.tree is not None:
+            d = np.asarray(points, dtype=float) - self.camera
+            r = np.linalg.norm(d, axis=1)
             gap, idx = self.tree.query(d / r[:, None], k=1)
             return r, gap, idx
         intr, T, _ = self.grid
-        cam = d @ T[:3, :3]                         # camera frame
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = intr.fx * cam[:, 0] / cam[:, 2] + intr.cx
-            v = intr.fy * cam[:, 1] / cam[:, 2] + intr.cy
-        front = cam[:, 2] > LENGTH_TOL
-        ui, vi = np.round(np.where(front, u, -1e6)), np.round(np.where(front, v, -1e6))
-        x = ui[:, None] + _NEAR_PIXELS[:, 0]       # (n, 21) candidate pixels, nearest first
-        y = vi[:, None] + _NEAR_PIXELS[:, 1]
-        inside = (x >= 0) & (x < intr.width) & (y >= 0) & (y < intr.height)
-        flat = np.where(inside, y * intr.width + x, 0).astype(np.int64)
-        hit = inside & np.isfinite(self.ranges[flat])
-        first = np.argmax(hit, axis=1)
-        rows = np.arange(len(d))
-        found = hit[rows, first]
-        return r, np.where(found, 0.0, np.inf), np.where(found, flat[rows, first], 0)
+        r, found, idx = _grid_rays(np.ascontiguousarray(points, dtype=np.float64), self.camera,
+                                   np.ascontiguousarray(T[:3, :3]), float(intr.fx),
+                                   float(intr.fy), float(intr.cx), float(intr.cy),
+                                   int(intr.width), int(intr.height), self.ranges, _NEAR_PIXELS)
+        return r, np.where(found, 0.0, np.inf), idx
 
     def _hits(self, idx: np.ndarray) -> np.ndarray:
         """(n, 3) where rays ``idx`` stopped, scene frame."""
@@ -160,3 +151,47 @@ class SeenSpace:
     def landing_unseen(self, T: np.ndarray, contacts: np.ndarray, gripper) -> float:
         """The larger, over the two pads, of the fraction of its landing zone not seen free."""
         return self.landing(T, contacts, gripper)[1]
+
+
+@kernel("Tuple((float64[::1], boolean[::1], int64[::1]))", "readonly float64[:, ::1]",
+        "readonly float64[::1]", "readonly float64[:, ::1]", "float64", "float64", "float64",
+        "float64", "int64", "int64", "readonly float64[::1]", "readonly int64[:, ::1]")
+def _grid_rays(points, camera, R, fx, fy, cx, cy, width, height, ranges, near):
+    """SeenSpace._rays for a depth image's pixel grid, per point: its distance from the camera,
+    whether a pixel with a reading lies within reach (``near``: pixel offsets, nearest first)
+    and the first such pixel (0 when none)."""
+    n = points.shape[0]
+    r = np.empty(n)
+    found = np.zeros(n, dtype=np.bool_)
+    idx = np.zeros(n, dtype=np.int64)
+    for p in range(n):
+        d0 = points[p, 0] - camera[0]
+        d1 = points[p, 1] - camera[1]
+        d2 = points[p, 2] - camera[2]
+        r[p] = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        z = d0 * R[0, 2] + d1 * R[1, 2] + d2 * R[2, 2]      # camera frame
+        if not z > LENGTH_TOL:
+            continue                                        # behind the camera: no ray
+        u = _round_half_even(fx * (d0 * R[0, 0] + d1 * R[1, 0] + d2 * R[2, 0]) / z + cx)
+        v = _round_half_even(fy * (d0 * R[0, 1] + d1 * R[1, 1] + d2 * R[2, 1]) / z + cy)
+        for k in range(near.shape[0]):
+            x = u + near[k, 0]
+            y = v + near[k, 1]
+            if x < 0 or x >= width or y < 0 or y >= height:
+                continue
+            flat = int(y) * width + int(x)
+            if np.isfinite(ranges[flat]):
+                found[p] = True
+                idx[p] = flat
+                break
+    return r, found, idx
+
+
+@kernel(inline="always")
+def _round_half_even(x):
+    f = np.floor(x)
+    rest = x - f
+    if rest > 0.5 or (rest == 0.5 and f % 2.0 == 1.0):
+        f += 1.0
+    return f
+
