@@ -1,7 +1,9 @@
 """The planner in a robot loop: one-shot CLI against the resident service, in the same run.
 
 - one-shot: ``pairgrasp plan DEPTH --intrinsics CAM --extrinsic CAM --json OUT`` as a new process
-  (wall time, median of --oneshot runs), ``pairgrasp --help``, and ``import pairgrasp.cli``;
+  (wall time, median of --oneshot runs), the same with numba's JIT instead of the kernels
+  compiled ahead of time (kernels.py), the third-party imports alone, ``pairgrasp --help``, and
+  ``import pairgrasp.cli``;
 - warm in-process: plan_scene on each frame after a warm-up (PNG loaded, segmented, planned);
 - served: ``pairgrasp serve`` started as a process, the same frames POSTed over HTTP (httpx), p50 / p95
   of the client's round trip, and what the service adds over its own planning time.
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import socket
 import statistics
 import subprocess
@@ -48,9 +51,9 @@ def write_frames(folder: Path, n: int, objects: int):
     return out
 
 
-def wall(argv) -> float:
+def wall(argv, env=None) -> float:
     t0 = time.perf_counter()
-    subprocess.run(argv, check=False, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(argv, check=False, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     return 1000 * (time.perf_counter() - t0)
 
 
@@ -69,9 +72,22 @@ def main() -> None:
             str(tmp / "out.json"), "--quiet"]
     wall(plan)                                      # the kernels compiled and cached
     print(f"one-shot, median of {args.oneshot} runs (wall, new process each):")
-    print(f"  pairgrasp --help          {statistics.median(wall([*exe, '--help']) for _ in range(args.oneshot)):7.0f} ms")
-    print(f"  import pairgrasp.cli      {statistics.median(wall([sys.executable, '-c', 'import pairgrasp.cli']) for _ in range(args.oneshot)):7.0f} ms")
-    print(f"  pairgrasp plan (5 objects) {statistics.median(wall(plan) for _ in range(args.oneshot)):6.0f} ms")
+
+    def median_wall(argv, env=None) -> float:
+        return statistics.median(wall(argv, env) for _ in range(args.oneshot))
+
+    jit = {**os.environ, "PAIRGRASP_KERNELS": "jit"}
+    wall(plan, jit)                                 # numba's cache filled
+    floor = [sys.executable, "-c", "import numpy, scipy.spatial, scipy.sparse.csgraph, shapely; "
+             "from pairgrasp._common import _open3d; _open3d()"]
+    print(f"  pairgrasp --help           {median_wall([*exe, '--help']):6.0f} ms")
+    cli = [sys.executable, "-c", "import pairgrasp.cli"]
+    print(f"  import pairgrasp.cli       {median_wall(cli):6.0f} ms")
+    print(f"  pairgrasp plan (5 objects) {median_wall(plan):6.0f} ms")
+    print(f"  the same, numba's JIT      {median_wall(plan, jit):6.0f} ms  (PAIRGRASP_KERNELS=jit: "
+          "numba imported, its cached kernels loaded)")
+    print(f"  imports alone              {median_wall(floor):6.0f} ms  (numpy, SciPy's k-d tree "
+          "and graphs, shapely, Open3D: what every plan needs)")
 
     def load(pair):
         return load_scene(pair[0], intrinsics=pair[1], extrinsic=pair[1])

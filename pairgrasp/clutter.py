@@ -30,10 +30,13 @@ returns it): nominal / fingers 10 mm shorter 92.2 / 73.9% when the scene score r
 object's grasps, 93.6 / 76.6% with each object's order kept (the object's own first grasp: 94.0 /
 72.9%). Ties keep the objects' order.
 
-A grasp whose pads would press on less seen surface than ``min_pad_patch``, or first touch it
-less than ``min_touch_inset`` inside their tips (config.CollisionParams, reach/hold.py
-pad_touch) comes after the scene's other grasps of its friction tier (each object's own list is
-in that order too). A grasp that needs more
+A grasp whose pads would press on less seen surface than ``min_pad_patch`` (config.CollisionParams,
+reach/hold.py pad_touch) comes after the scene's other grasps of its friction tier (each object's
+own list is in that order too). A grasp whose pads first touch less than ``min_touch_inset``
+inside their tips comes after the other grasps of its object only (planner.py), not of the
+scene: with 6 mm, demoted across the scene, clutter removal (hand, seed 3000, 100 rounds x 5)
+fell from 94.8 / 97.0% (pile / packed, setting off) to 93.2 / 94.3%; demoted within each object,
+94.2 / 96.0%. A grasp that needs more
 friction than ``tan(safe_contact_angle)`` (config.ScoreParams) comes after every grasp of the
 scene that needs less.
 A grasp whose contacts lie less than ``pad_overlap`` (config.CollisionParams) inside the
@@ -133,13 +136,12 @@ def _finger_grid() -> np.ndarray:
 
 def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None, gripper,
                pad_overlap: float = 0.0, safe_friction: float = np.inf,
-               min_pad_patch: float = 0.0, min_touch_inset: float = 0.0) -> SceneRanking:
+               min_pad_patch: float = 0.0) -> SceneRanking:
     """The grasps of every planned object (``results``: PlanResult or None per object; ``clouds``:
     each object's points) in one list, best first by scene score; grasps whose pads' patch
-    (GraspSet.pad_patches) is smaller than ``min_pad_patch`` (m^2) or whose first touch lies
-    less than ``min_touch_inset`` (m) inside the fingertips (GraspSet.pad_insets) after the
-    others, grasps that need a friction coefficient above ``safe_friction`` after those, and grasps whose
-    contacts lie less than ``pad_overlap`` (m) inside the fingertips after all of them."""
+    (GraspSet.pad_patches) is smaller than ``min_pad_patch`` (m^2) after the others, grasps that
+    need a friction coefficient above ``safe_friction`` after those, and grasps whose contacts
+    lie less than ``pad_overlap`` (m) inside the fingertips after all of them."""
     covered, heights = object_layers(clouds, plane)
     sets, owners, clear = [], [], []
     trees = [cKDTree(np.asarray(c, dtype=float).reshape(-1, 3)) if len(c) else None
@@ -171,7 +173,7 @@ def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None
         at = np.flatnonzero(owners == k)
         scene[at] = np.minimum.accumulate(scene[at])
     # nan (not measured): not thin
-    thin = (grasps.pad_patches < min_pad_patch) | (grasps.pad_insets < min_touch_inset)
+    thin = grasps.pad_patches < min_pad_patch
     order = np.lexsort((np.arange(len(scene)), -scene, thin, grasps.slippery(safe_friction),
                         on_tips))
     return SceneRanking(grasps[order], owners[order], scene[order], clear[order], covered, heights)

@@ -328,24 +328,24 @@ class CollisionParams(_Group):
         83.0 / 87.2% off; planning +9 ms median. Off (0) by default.
     min_touch_inset : (m; off by default) where the pads first touch the object (reach/hold.py
         pad_touch, the fingers tip_clearance shorter than described): the middle of the
-        nearer-to-the-tip pad's
-        patch must lie at least this far inside the fingertips, or the pose comes after the
-        others of its object and tier, and of the scene (clutter.py). An object that widens
-        towards the table is first touched at the pads' lower edge; on fingers shorter than
-        described that edge meets the slope above and the squeeze pushes the object out. The
-        executed grasps of seeds 21 and 8000 (408 held with the hand as described): with fingers
-        10 mm shorter, an inset below 4 mm held 66% of 122, below 6 mm 79% of 248, 6 mm and
-        more 94% of 160. Seed 21 nominal / tips-10mm / tips+10mm: off 93.6 / 76.6 / 84.4%, 4 mm
-        94.0 / 79.4 / 83.9%, 6 mm 93.1 / 82.6 / 84.9%; unseen seeds 9000 and 6000 with 6 mm:
-        93.6 / 79.4 / 84.4% -> 93.1 / 81.7 / 82.6% and 93.6 / 77.1 / 84.4% -> 91.7 / 79.4 /
-        83.9% (three seeds, 654 trials each: 93.6 / 77.7 / 84.4% -> 92.7 / 81.2 / 83.8%).
+        nearer-to-the-tip pad's patch must lie at least this far inside the fingertips, or the
+        pose comes after the others of its object and tier (not of the scene: clutter.py). An
+        object that widens towards the table is first touched at the pads' lower edge; on
+        fingers shorter than described that edge meets the slope above and the squeeze pushes
+        the object out. The executed grasps of seeds 21 and 8000 (408 held with the hand as
+        described): with fingers 10 mm shorter, an inset below 4 mm held 66% of 122, below 6 mm
+        79% of 248, 6 mm and more 94% of 160. Seed 21 nominal / tips-10mm / tips+10mm: off 93.6
+        / 76.6 / 84.4%, 4 mm 94.0 / 79.4 / 83.9%, 6 mm 93.1 / 82.6 / 84.9%; unseen seeds 9000
+        and 6000 with 6 mm: 93.6 / 79.4 / 84.4% -> 93.1 / 81.7 / 82.6% and 93.6 / 77.1 / 84.4%
+        -> 91.7 / 79.4 / 83.9% (three seeds, 654 trials each: 93.6 / 77.7 / 84.4% -> 92.7 /
+        81.2 / 83.8%); the whole sweep of seed 6000 averages 87.4% off and 86.8% at 6 mm.
         Inside a friction tier the inset outranks the friction a grasp needs: the nominal trials
-        lost went to grasps needing more. In clutter (hand, seed 3000, 100 rounds x 5) it cost
-        more: pile 94.8 -> 93.2%, packed 97.0 -> 94.3% (dropped on lift 12 -> 20 and 11 -> 21),
-        so it is off (0) by default; 0.006 trades about a point of nominal success for 3.5 with
-        a hand whose fingers may be up to 10 mm shorter than described. Grasps carry their
-        measured patch and inset (JSON pad_patch, pad_inset) whenever this or min_pad_patch is
-        on.
+        lost went to grasps needing more. In clutter (hand, seed 3000, 100 rounds x 5, off: pile
+        94.8%, packed 97.0%) 6 mm gives 94.2% and 96.0%; demoted across the scene's objects as
+        well it gave 93.2% and 94.3% (dropped on lift 12 -> 20 and 11 -> 21). Off (0) by
+        default: 0.006 trades about a point of nominal success for 3.5 with a hand whose fingers
+        may be up to 10 mm shorter than described. Grasps carry their measured patch and inset
+        (JSON pad_patch, pad_inset) whenever this or min_pad_patch is on.
     """
 
     enabled: bool = param(True, "check the open gripper and its approach against the scene "

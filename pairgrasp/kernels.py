@@ -2,11 +2,11 @@
 the pair search, the scoring and the collision check, compiled ahead of time.
 
 The loops are numba functions, declared in their stages (perception/camera.py,
-perception/visibility.py, method/pairs.py, method/scoring.py, reach/collision.py) with ``@kernel(returns, *args)`` and numba's type names.
-Loading numba and its cached kernels costs about 0.6 s of every one-shot command (importing
-numba, setting up its compiler, reading the cache), so the kernels are compiled once, ahead of
-time, with numba's ``numba.pycc`` into one extension module that imports in milliseconds
-without numba:
+perception/visibility.py, method/pairs.py, method/scoring.py, reach/collision.py) with
+``@kernel(returns, *args)`` and numba's type names. Loading numba and its cached kernels costs
+about 0.6 s of every one-shot command (importing numba, setting up its compiler, reading the
+cache), so the kernels are compiled once, ahead of time, with numba's ``numba.pycc`` into one
+extension module that imports in milliseconds without numba:
 
 - ``python -m pairgrasp.kernels`` builds it (scripts/setup.sh runs it after the install); the
   first call of a kernel builds it when it is missing, saying so on stderr ("pairgrasp:
@@ -264,11 +264,7 @@ def _load():
                              capture_output=True, text=True, env=env)
         if run.returncode != 0 or not path.exists():
             why = (run.stderr.strip().splitlines() or ["no library written"])[-1]
-            try:
-                failed.parent.mkdir(parents=True, exist_ok=True)
-                failed.write_text(run.stderr)
-            except OSError:
-                pass
+            _remember_failure(failed, run.stderr)
             _warn(f"the kernels could not be compiled ahead of time ({why})")
     if not path.exists():
         return None
@@ -280,6 +276,16 @@ def _load():
         _warn(f"the compiled kernels in {path} do not load ({exc})")
         return None
     return module
+
+
+def _remember_failure(failed: Path, text: str) -> None:
+    """Write why the build failed beside where the library would be: later runs go straight
+    to the JIT (``python -m pairgrasp.kernels`` tries again)."""
+    try:
+        failed.parent.mkdir(parents=True, exist_ok=True)
+        failed.write_text(text)
+    except OSError:
+        pass
 
 
 def _warn(what: str) -> None:
@@ -363,8 +369,10 @@ def build(*, verbose: bool = False) -> Path:
             cc.output_dir = tmp
             cc.compile()
             os.replace(Path(tmp) / path.name, path)
-        for old in path.parent.glob("kernels_*"):   # libraries of earlier kernels
-            if old != path and not old.name.endswith(".lock"):
+        suffix = importlib.machinery.EXTENSION_SUFFIXES[0]
+        ours = (suffix, Path(suffix).with_suffix(".failed").name)
+        for old in path.parent.glob("kernels_*"):   # earlier kernels' (this Python's only)
+            if old != path and old.name.endswith(ours):
                 old.unlink(missing_ok=True)
     return path
 
@@ -380,7 +388,9 @@ def main(argv=None) -> int:
     try:
         path = build(verbose=args.verbose)
     except Exception as exc:        # one line, for the caller's warning
-        print(str(exc).splitlines()[0] if str(exc) else type(exc).__name__, file=sys.stderr)
+        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        _remember_failure(_path(key()).with_suffix(".failed"), why)
+        print(why, file=sys.stderr)
         return 1
     if not args.quiet:
         print(f"pairgrasp: kernels ready: {path}")

@@ -306,7 +306,7 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
             len(objects), "; ".join(f"object {k}: {o.error}" for k, o in enumerate(objects))))
     ranking = rank_scene([o.result for o in objects], [o.points for o in objects], seg.support,
                          params.gripper, params.collision.pad_overlap, safe_friction(params),
-                         params.collision.min_pad_patch, params.collision.min_touch_inset)
+                         params.collision.min_pad_patch)
     target = chosen if chosen is not None else int(ranking.objects[0]) if len(ranking) else 0
     if chosen is None:       # the target: the object of the scene's best grasp
         st.add("target", len(clusters[target]), how=how)

@@ -28,4 +28,6 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
 fi
 "$VENV/bin/python" -c "import open3d, shapely, numba, scipy; print('setup: ok (open3d', open3d.__version__ + ')')"
 # The kernels compiled ahead of time (about 30 s the first time; nothing to do when they are).
-"$VENV/bin/python" -m pairgrasp.kernels
+# Without a C compiler or Python's headers, numba's JIT runs them instead (slower to start).
+"$VENV/bin/python" -m pairgrasp.kernels ||
+    echo "setup: warning: kernels not compiled ahead of time; numba's JIT will run them" >&2

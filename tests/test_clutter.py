@@ -320,14 +320,13 @@ def test_a_small_part_cut_from_a_cluster_joins_its_most_linked_neighbour():
 
 
 @pytest.mark.parametrize("field, limit, small, large", [
-    ("pad_patches", {"min_pad_patch": 100e-6}, 40e-6, 200e-6),
-    ("pad_insets", {"min_touch_inset": 0.006}, 0.002, 0.012)])
+    ("pad_patches", {"min_pad_patch": 100e-6}, 40e-6, 200e-6)])
 def test_grasps_with_small_pad_patches_come_after_the_others_across_the_scene(field, limit, small,
                                                                               large):
-    """Object 0's grasp scores higher, but its pads press on 40 mm^2 of seen surface (or first
-    touch it 2 mm inside their tips); object 1's on 200 mm^2 (12 mm): with min_pad_patch 100 mm^2
-    (min_touch_inset 6 mm) object 1 comes first, without it the scores decide; a value not
-    measured (nan) is not small."""
+    """Object 0's grasp scores higher, but its pads press on 40 mm^2 of seen surface; object 1's
+    on 200 mm^2: with min_pad_patch 100 mm^2 object 1 comes first, without it the scores decide;
+    a value not measured (nan) is not small. (A small touch inset, collision.min_touch_inset,
+    orders an object's own grasps only: test_hold.py.)"""
     import dataclasses
     from types import SimpleNamespace
 

@@ -100,8 +100,8 @@ def _node_boxes(p, starts, ends):
     return out
 
 
-@kernel("int64[:, ::1]", "int64[::1]", "int64[::1]", "int64[:, ::1]", "float64[:, :, ::1]", "float64",
-        "int64")
+@kernel("int64[:, ::1]", "int64[::1]", "int64[::1]", "int64[:, ::1]", "float64[:, :, ::1]",
+        "float64", "int64")
 def _walk(starts, ends, child, boxes, r2, leaf_size):
     out = np.empty((64, 5), dtype=np.int64)
     n_out = 0

@@ -138,9 +138,9 @@ def score_candidates(points: np.ndarray, normals: np.ndarray, centroid: np.ndarr
                       d_max=float(d.max()) if m else 0.0)
 
 
-@kernel("void", "float64[:, ::1]", "float64[:, ::1]", "int64[::1]", "float64[::1]", "int64[:, ::1]",
-        "int64[::1]", "float64", "float64", "int32[:, ::1]", "float64[::1]", "float32[::1]",
-        "float64[::1]", fastmath={"contract", "arcp"})
+@kernel("void", "float64[:, ::1]", "float64[:, ::1]", "int64[::1]", "float64[::1]",
+        "int64[:, ::1]", "int64[::1]", "float64", "float64", "int32[:, ::1]", "float64[::1]",
+        "float32[::1]", "float64[::1]", fastmath={"contract", "arcp"})
 def _fill_and_score(p, nrm, perm, o, blocks, offsets, r2, min2, pairs, theta, theta_max, d_out):
     for b in range(blocks.shape[0]):
         sa, ea, sb, eb, same = blocks[b, 0], blocks[b, 1], blocks[b, 2], blocks[b, 3], blocks[b, 4]

@@ -252,10 +252,10 @@ def _pose_free(R, c, contacts, normals, has_normals, pts, exempt, boxes, corners
     return -1
 
 
-@kernel("boolean[::1]", "float64[:, :, ::1]", "readonly float64[:, :, ::1]", "float64[:, ::1]", "boolean",
-        "float64[:, ::1]", "boolean[::1]", "readonly float64[:, :, ::1]", "readonly float64[:, ::1]",
-        "float64[::1]", "boolean", "float64", "boolean", "float64", "float64", "float64", "float64",
-        "float64")
+@kernel("boolean[::1]", "float64[:, :, ::1]", "readonly float64[:, :, ::1]", "float64[:, ::1]",
+        "boolean", "float64[:, ::1]", "boolean[::1]", "readonly float64[:, :, ::1]",
+        "readonly float64[:, ::1]", "float64[::1]", "boolean", "float64", "boolean", "float64",
+        "float64", "float64", "float64", "float64")
 def _free_many(poses, contacts, normals, has_normals, pts, exempt, boxes, corners, plane,
                has_plane, r2, sweep, tol, half_open, half_thick, z_base, z_tip):
     """(t,) bool: _pose_free of each pose (t, 4, 4) with its contacts (t, 2, 3)."""
@@ -420,10 +420,11 @@ def _shifted_free(R, d, off, center, contacts, c, moved, normals, has_normals, p
 
 
 @kernel("Tuple((int64, int64, float64))", "float64[::1]", "float64[::1]", "float64[::1]",
-        "float64[:, ::1]", "float64[:, ::1]", "boolean", "boolean[::1]", "float64[::1]", "float64[::1]", "int64",
-        "boolean[::1]", "boolean[::1]", "float64[::1]", "boolean", "float64", "float64", "float64", "float64",
-        "float64", "float64[:, ::1]", "boolean[::1]", "float64[:, ::1]", "boolean", "readonly float64[:, :, ::1]",
-        "readonly float64[:, ::1]", "float64[::1]", "boolean", "float64", "boolean", "float64", "float64", "float64",
+        "float64[:, ::1]", "float64[:, ::1]", "boolean", "boolean[::1]", "float64[::1]",
+        "float64[::1]", "int64", "boolean[::1]", "boolean[::1]", "float64[::1]", "boolean",
+        "float64", "float64", "float64", "float64", "float64", "float64[:, ::1]", "boolean[::1]",
+        "float64[:, ::1]", "boolean", "readonly float64[:, :, ::1]", "readonly float64[:, ::1]",
+        "float64[::1]", "boolean", "float64", "boolean", "float64", "float64", "float64",
         "float64", "float64")
 def _search_pair(center, closing, approach, contacts, normals, has_normals, banned, tilts,
                  offsets, n_deeper, neg_near, neg_far, up, has_up, cone, tip_depth, pad_overlap,
