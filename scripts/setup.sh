@@ -27,6 +27,9 @@ if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
     echo "$want" > "$stamp"
 fi
 "$VENV/bin/python" -c "import open3d, shapely, numba, scipy; print('setup: ok (open3d', open3d.__version__ + ')')"
+# Byte-compiled once: where PYTHONDONTWRITEBYTECODE is set, every command would compile the
+# package's sources again.
+"$VENV/bin/python" -m compileall -q pairgrasp >/dev/null
 # The kernels compiled ahead of time (about 30 s the first time; nothing to do when they are).
 # Without a C compiler or Python's headers, numba's JIT runs them instead (slower to start).
 "$VENV/bin/python" -m pairgrasp.kernels ||
