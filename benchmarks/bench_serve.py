@@ -31,6 +31,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from bench_clutter import frames  # noqa: E402
 
+from pairgrasp.errors import PairgraspError  # noqa: E402
 from pairgrasp.perception.camera import KINECT_V1, save_depth_png  # noqa: E402
 from pairgrasp.perception.scene_input import load_scene  # noqa: E402
 from pairgrasp.scene import plan_scene  # noqa: E402
@@ -93,14 +94,19 @@ def main() -> None:
         return load_scene(pair[0], intrinsics=pair[1], extrinsic=pair[1])
 
     plan_scene(load(sets[5][0]))                    # warm-up
-    warm, stages = {}, {}
+    warm, stages, none = {}, {}, {}
     for n, pairs in sets.items():
-        warm[n], stages[n] = [], []
+        warm[n], stages[n], none[n] = [], [], 0
         for pair in pairs:
             t0 = time.perf_counter()
             scene = load(pair)
             t1 = time.perf_counter()
-            sp = plan_scene(scene)
+            try:
+                sp = plan_scene(scene)
+            except PairgraspError:          # a frame without a grasp is timed like the others
+                none[n] += 1
+                warm[n].append(1000 * (time.perf_counter() - t0))
+                continue
             warm[n].append(1000 * (time.perf_counter() - t0))
             stages[n].append({"load": 1000 * (t1 - t0), **{r["stage"]: r["ms"] for r in sp.stages}})
 
@@ -137,7 +143,8 @@ def main() -> None:
     for n in sets:
         print(f"  {n} object(s): " + ", ".join(
             f"{k} {statistics.median(r.get(k, 0.0) for r in stages[n]):.1f}" for k in names))
-    print(f"\nframe to ranked grasps, {args.frames} frames each (ms):")
+    print(f"\nframe to ranked grasps, {args.frames} frames each (ms; frames without a grasp: "
+          + ", ".join(f"{none[n]} of the {n}-object ones" for n in sets) + "):")
     print("  objects  variant            p50     p95")
     for n in sets:
         print(f"  {n:7d}  warm in-process  {pct(warm[n], 0.5):6.0f}  {pct(warm[n], 0.95):6.0f}")
