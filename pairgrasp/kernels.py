@@ -103,7 +103,11 @@ class Kernel:
     def _resolve(self):
         with _lock:
             if self._impl is None:
-                lib = library() if self.exported else None
+                if not self.exported:
+                    # a helper, compiled into the kernels that call it: called from Python it
+                    # runs as Python (it does not switch every kernel to the JIT)
+                    return self.dispatcher if _state.get("jit") else self.py_func
+                lib = library()
                 if lib is not None:
                     self._impl = _checked(getattr(lib, self.symbol), self)
                 else:

@@ -105,3 +105,62 @@ def test_a_depth_images_pixel_rays_tell_the_same_as_the_ray_tree():
         T = frame_from_axes(c, np.array(closing), np.array([0.0, 0.0, -1.0]))[0]
         contacts = np.array([c - R * np.array(closing), c + R * np.array(closing)])
         assert tree.landing(T, contacts, g) == grid.landing(T, contacts, g)
+
+
+def _rays_numpy(seen, points):
+    """The depth grid's ray look-up in plain numpy (what visibility._grid_rays compiles)."""
+    from pairgrasp.perception.visibility import _NEAR_PIXELS
+
+    intr, T, _ = seen.grid
+    d = points - seen.camera
+    cam = d @ T[:3, :3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = intr.fx * cam[:, 0] / cam[:, 2] + intr.cx
+        v = intr.fy * cam[:, 1] / cam[:, 2] + intr.cy
+    front = cam[:, 2] > 1e-12
+    x = np.round(np.where(front, u, -1e6))[:, None] + _NEAR_PIXELS[:, 0]
+    y = np.round(np.where(front, v, -1e6))[:, None] + _NEAR_PIXELS[:, 1]
+    inside = (x >= 0) & (x < intr.width) & (y >= 0) & (y < intr.height)
+    flat = np.where(inside, y * intr.width + x, 0).astype(np.int64)
+    hit = inside & np.isfinite(seen.ranges[flat])
+    first = np.argmax(hit, axis=1)
+    found = hit[np.arange(len(d)), first]
+    return (np.linalg.norm(d, axis=1), np.where(found, 0.0, np.inf),
+            np.where(found, flat[np.arange(len(d)), first], 0))
+
+
+def test_the_compiled_ray_look_up_is_the_numpy_one():
+    """The depth grid's rays, compiled, against the same look-up in numpy: points over the scene,
+    behind the camera, beyond the image's edges, and ones that project half-way between two
+    pixels. There the last bit of the projection decides (numpy's product and the kernel's sum
+    may round differently) and the two may take the neighbouring pixel; everywhere else they
+    agree exactly."""
+    sc, _ = _view()
+    grid = SeenSpace.of_depth(sc.depth, sc.intrinsics, sc.T_camera)
+    intr, T, _ = grid.grid
+    rng = np.random.default_rng(8)
+    pts = [rng.uniform([-0.3, -0.3, -0.1], [0.3, 0.3, 0.3], size=(3000, 3)),
+           grid.camera + rng.normal(0.0, 0.5, size=(300, 3)),           # some behind it
+           grid.camera + (T[:3, :3] @ np.array([0.0, 0.0, -1.0])) * 0.2]  # right behind it
+    # pixel centres and half-pixels back-projected at 0.6 m
+    uv = np.array([[u + du, v + dv] for u in (0, 10, 320, 639) for v in (0, 240, 479)
+                   for du in (-0.5, 0.0, 0.5) for dv in (-0.5, 0.0, 0.5)])
+    z = 0.6
+    cam = np.column_stack([(uv[:, 0] - intr.cx) / intr.fx * z, (uv[:, 1] - intr.cy) / intr.fy * z,
+                           np.full(len(uv), z)])
+    pts.append(cam @ T[:3, :3].T + T[:3, 3])
+    pts = np.vstack(pts)
+    r, gap, idx = grid._rays(pts)
+    r0, gap0, idx0 = _rays_numpy(grid, pts)
+    assert np.allclose(r, r0, rtol=0, atol=1e-12)
+    cam = (pts - grid.camera) @ T[:3, :3]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = intr.fx * cam[:, 0] / cam[:, 2] + intr.cx
+        v = intr.fy * cam[:, 1] / cam[:, 2] + intr.cy
+    tie = (np.abs(u - np.floor(u) - 0.5) < 1e-9) | (np.abs(v - np.floor(v) - 0.5) < 1e-9)
+    assert 0 < tie.sum() < len(pts) // 10
+    assert np.array_equal(gap[~tie], gap0[~tie]) and np.array_equal(idx[~tie], idx0[~tie])
+    both = tie & np.isfinite(gap) & np.isfinite(gap0)
+    assert (np.abs(idx[both] % intr.width - idx0[both] % intr.width) <= 1).all()
+    assert (np.abs(idx[both] // intr.width - idx0[both] // intr.width) <= 1).all()
+    assert 0.1 < np.isfinite(gap).mean() < 0.95          # found and not found both tested
