@@ -45,7 +45,6 @@ of the scene (in the simulated piles such grasps held 62% of 13 times, the other
 """
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -104,34 +103,27 @@ def object_layers(clouds: list[np.ndarray], plane: np.ndarray | None):
     return covered, np.array([h.max() if len(h) else np.nan for h in height])
 
 
-def finger_clearance(poses: np.ndarray, widths: np.ndarray, gripper, others) -> np.ndarray:
+def finger_clearance(poses: np.ndarray, widths: np.ndarray, gripper, others: list) -> np.ndarray:
     """(G,) distance (metres, capped at CLEARANCE_CAP) from the fingers of each grasp pose
     (G, 4, 4), opened to its width + 2 x CLEARANCE_CAP (at most the gripper's opening), to the
-    nearest of ``others``: (M, 3) points, or a list of k-d trees (one per other object)."""
-    trees = others if isinstance(others, list) else [cKDTree(others)] if len(others) else []
-    if not trees or len(poses) == 0:
+    nearest point of ``others``: the other objects' k-d trees."""
+    if not others or len(poses) == 0:
         return np.full(len(poses), CLEARANCE_CAP)
-    # points on the two finger boxes: a 3 x 3 x 5 grid on each
-    grid = _finger_grid()
     world = []
     for T, w in zip(poses, widths):
         opening = min(gripper.max_opening, float(w) + 2 * CLEARANCE_CAP)
         fingers = gripper_boxes(gripper, opening)[:2]
-        pts = np.concatenate([lo + grid * (hi - lo) for lo, hi in fingers])
+        pts = np.concatenate([lo + _FINGER_GRID * (hi - lo) for lo, hi in fingers])
         world.append(pts @ T[:3, :3].T + T[:3, 3])
     world = np.concatenate(world)
-    dist = np.min([t.query(world, k=1, distance_upper_bound=CLEARANCE_CAP)[0] for t in trees],
+    dist = np.min([t.query(world, k=1, distance_upper_bound=CLEARANCE_CAP)[0] for t in others],
                   axis=0)
     return np.minimum(dist.reshape(len(poses), -1).min(axis=1), CLEARANCE_CAP)
 
 
-@functools.lru_cache(maxsize=1)
-def _finger_grid() -> np.ndarray:
-    s = np.linspace(0.0, 1.0, 3)
-    t = np.linspace(0.0, 1.0, 5)
-    grid = np.array([[x, y, z] for x in s for y in s for z in t])
-    grid.setflags(write=False)
-    return grid
+# points on each finger box where the clearance is measured: a 3 x 3 x 5 grid
+_FINGER_GRID = np.array([[x, y, z] for x in np.linspace(0.0, 1.0, 3)
+                         for y in np.linspace(0.0, 1.0, 3) for z in np.linspace(0.0, 1.0, 5)])
 
 
 def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None, gripper,
@@ -172,8 +164,7 @@ def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None
     for k in np.unique(owners):
         at = np.flatnonzero(owners == k)
         scene[at] = np.minimum.accumulate(scene[at])
-    # nan (not measured): not thin
-    thin = grasps.pad_patches < min_pad_patch
+    thin = grasps.pad_patches < min_pad_patch          # nan (not measured): not thin
     order = np.lexsort((np.arange(len(scene)), -scene, thin, grasps.slippery(safe_friction),
                         on_tips))
     return SceneRanking(grasps[order], owners[order], scene[order], clear[order], covered, heights)

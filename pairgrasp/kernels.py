@@ -208,10 +208,16 @@ def _cpu() -> str:
     return "\n".join(keep)
 
 
+def _code_key(code) -> tuple:
+    """What a function's code object compiles from: its bytecode, names and constants (nested
+    code objects alike), without line numbers; a stable stand-in for its source (marshal's bytes
+    vary from process to process, and reading the source takes 2 ms per function)."""
+    return (code.co_code, code.co_names, code.co_varnames, code.co_argcount,
+            tuple(_code_key(c) if hasattr(c, "co_code") else repr(c) for c in code.co_consts))
+
+
 def key() -> str:
     """The hash that names the library (see the module's docstring)."""
-    import inspect
-
     _kernel_modules()
     h = hashlib.sha256()
     h.update(repr((FORMAT, sys.version, platform.machine(), np.__version__, _cpu())).encode())
@@ -223,7 +229,7 @@ def key() -> str:
                          for n, v in k.options.items())       # a set's order varies by process
         h.update(repr((k.__module__, k.__name__, k.returns, k.args, options,
                        sorted(consts.items()))).encode())
-        h.update(inspect.getsource(k.py_func).encode())
+        h.update(repr(_code_key(code)).encode())
     return h.hexdigest()[:16]
 
 
@@ -268,7 +274,8 @@ def _load():
                              capture_output=True, text=True, env=env)
         if run.returncode != 0 or not path.exists():
             why = (run.stderr.strip().splitlines() or ["no library written"])[-1]
-            _remember_failure(failed, run.stderr)
+            if not failed.exists():     # the build's main() writes it, unless it crashed
+                _remember_failure(failed, run.stderr)
             _warn(f"the kernels could not be compiled ahead of time ({why})")
     if not path.exists():
         return None

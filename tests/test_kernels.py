@@ -83,7 +83,7 @@ def test_a_wrong_array_is_refused_before_it_reaches_compiled_code():
         pairs._count_block_pairs(p, blocks.tolist(), 0.02 ** 2, 0.0)
 
 
-def test_the_librarys_name_follows_the_kernels_code():
+def test_the_librarys_name_follows_the_kernels_code_and_signature():
     assert kernels.key() == kernels.key()
     k = next(k for k in kernels._KERNELS if k.__name__ == "_count_block_pairs")
     before = kernels.key()
@@ -93,4 +93,15 @@ def test_the_librarys_name_follows_the_kernels_code():
         assert kernels.key() != before
     finally:
         k.args = old
+    assert kernels.key() == before
+    func = k.py_func
+
+    def edited(p, blocks, r2, min2):          # the same signature, another body
+        return np.zeros(blocks.shape[0], dtype=np.int64) + 1
+
+    try:
+        k.py_func = edited
+        assert kernels.key() != before
+    finally:
+        k.py_func = func
     assert kernels.key() == before

@@ -448,29 +448,22 @@ def depth_to_world_points(depth: np.ndarray, intrinsics: Intrinsics, T: np.ndarr
     """The pixels with a reading back-projected and placed by T (4, 4, T_world_camera) in one
     compiled pass -> (M, 3), the rows of :func:`depth_to_valid_points` moved by T: each
     coordinate is z (R_i0 a + R_i1 b + R_i2) + t_i with a = (u - cx) / fx, b = (v - cy) / fy."""
-    flat = np.ascontiguousarray(depth, dtype=np.float64).ravel()
-    return _world_points(flat, int(depth.shape[1]), float(intrinsics.fx), float(intrinsics.fy),
-                         float(intrinsics.cx), float(intrinsics.cy),
+    idx, z = _readings(depth)
+    return _world_points(idx, np.ascontiguousarray(z, dtype=np.float64), int(depth.shape[1]),
+                         float(intrinsics.fx), float(intrinsics.fy), float(intrinsics.cx),
+                         float(intrinsics.cy),
                          np.ascontiguousarray(np.asarray(T, dtype=np.float64)[:3]))
 
 
-@kernel("float64[:, ::1]", "readonly float64[::1]", "int64", "float64", "float64", "float64",
-        "float64", "readonly float64[:, ::1]")
-def _world_points(flat, w, fx, fy, cx, cy, T):
-    n = 0
-    for k in range(flat.shape[0]):
-        if flat[k] > 0.0 and flat[k] < np.inf:      # NaN compares False
-            n += 1
-    out = np.empty((n, 3))
-    m = 0
-    for k in range(flat.shape[0]):
-        z = flat[k]
-        if z > 0.0 and z < np.inf:
-            a = (k % w - cx) / fx
-            b = (k // w - cy) / fy
-            for i in range(3):
-                out[m, i] = z * (T[i, 0] * a + T[i, 1] * b + T[i, 2]) + T[i, 3]
-            m += 1
+@kernel("float64[:, ::1]", "readonly int64[::1]", "readonly float64[::1]", "int64", "float64",
+        "float64", "float64", "float64", "readonly float64[:, ::1]")
+def _world_points(idx, z, w, fx, fy, cx, cy, T):
+    out = np.empty((idx.shape[0], 3))
+    for m in range(idx.shape[0]):
+        a = (idx[m] % w - cx) / fx
+        b = (idx[m] // w - cy) / fy
+        for i in range(3):
+            out[m, i] = z[m] * (T[i, 0] * a + T[i, 1] * b + T[i, 2]) + T[i, 3]
     return out
 
 

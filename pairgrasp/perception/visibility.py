@@ -194,4 +194,3 @@ def _round_half_even(x):
     if rest > 0.5 or (rest == 0.5 and f % 2.0 == 1.0):
         f += 1.0
     return f
-
