@@ -183,9 +183,10 @@ def _install_jit(*, cache: bool = True, eager: bool = True) -> None:
     from ._common import _numba
 
     numba = _numba()
+    modules = _kernel_modules()         # first: every kernel declared
     for k in _KERNELS:
         k.dispatcher = numba.njit(**k.options, cache=cache)(k.py_func)
-    for module in _kernel_modules():
+    for module in modules:
         for name, value in list(vars(module).items()):
             if isinstance(value, Kernel):
                 setattr(module, name, value.dispatcher)

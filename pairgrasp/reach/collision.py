@@ -419,6 +419,20 @@ def _shifted_free(R, d, off, center, contacts, c, moved, normals, has_normals, p
                       r2, sweep, tol, half_open, half_thick, z_base, z_tip, start)
 
 
+@kernel(inline="always")
+def _reachable_points(all_pts, all_exempt, center, closing, boxes, r_sq):
+    """The points (and their exempt flags) any pose of a pair centred at ``center`` can reach:
+    within sqrt(r_sq), and within the boxes' span along the ``closing`` axis (the same for every
+    pose: they all turn about it and move across it)."""
+    x_lo, x_hi = boxes[:, 0, 0].min(), boxes[:, 1, 0].max()
+    close = np.zeros(all_pts.shape[0], dtype=np.bool_)
+    for n in range(all_pts.shape[0]):
+        d0, d1, d2 = all_pts[n, 0] - center[0], all_pts[n, 1] - center[1], all_pts[n, 2] - center[2]
+        x = d0 * closing[0] + d1 * closing[1] + d2 * closing[2]
+        close[n] = x_lo <= x <= x_hi and d0 * d0 + d1 * d1 + d2 * d2 <= r_sq
+    return all_pts[close], all_exempt[close]
+
+
 @kernel("Tuple((int64, int64, float64))", "float64[::1]", "float64[::1]", "float64[::1]",
         "float64[:, ::1]", "float64[:, ::1]", "boolean", "boolean[::1]", "float64[::1]",
         "float64[::1]", "int64", "boolean[::1]", "boolean[::1]", "float64[::1]", "boolean",
@@ -432,17 +446,12 @@ def _search_pair(center, closing, approach, contacts, normals, has_normals, bann
                  corners, plane, has_plane, r2, sweep, tol, half_open, half_thick, z_base, z_tip):
     """reachable_pose's search, compiled: (approach index, offset slot, offset) of the first free
     pose not ``banned`` (flat (t * (o + 1),) bool over approach x slot), or (-1, -1, 0)."""
-    # the points any pose of this pair can reach: within radius, and within the boxes' span along
-    # the closing axis (the same for every pose: they all turn about it and move across it)
     r_sq = radius * radius
-    x_lo, x_hi = boxes[:, 0, 0].min(), boxes[:, 1, 0].max()
-    close = np.zeros(all_pts.shape[0], dtype=np.bool_)
-    for n in range(all_pts.shape[0]):
-        d0, d1, d2 = all_pts[n, 0] - center[0], all_pts[n, 1] - center[1], all_pts[n, 2] - center[2]
-        x = d0 * closing[0] + d1 * closing[1] + d2 * closing[2]
-        close[n] = x_lo <= x <= x_hi and d0 * d0 + d1 * d1 + d2 * d2 <= r_sq
-    pts = all_pts[close]
-    exempt = all_exempt[close]
+    # the points any pose of this pair can reach, cropped before the first pose that clears the
+    # plane (most pairs that fail have none: their contacts lie too low for the pads)
+    pts = np.zeros((0, 3))
+    exempt = np.zeros(0, dtype=np.bool_)
+    cropped = False
     surf = np.zeros((0, 3))
     surf_ready = False
     n_t, n_slots = tilts.shape[0], offsets.shape[0] + 1
@@ -492,6 +501,9 @@ def _search_pair(center, closing, approach, contacts, normals, has_normals, bann
         for a in sel:                                   # mid-depth, the first free approach
             if banned[a * n_slots] or lowest[a] < 0.0:
                 continue
+            if not cropped:
+                pts, exempt = _reachable_points(all_pts, all_exempt, center, closing, boxes, r_sq)
+                cropped = True
             hit = _shifted_free(Rs[a], dirs[a], 0.0, center, contacts, c, moved, normals,
                                 has_normals, pts, exempt, boxes, corners, plane, r2, sweep, tol,
                                 half_open, half_thick, z_base, z_tip, last)
@@ -504,6 +516,9 @@ def _search_pair(center, closing, approach, contacts, normals, has_normals, bann
                 off = offsets[o]
                 if banned[first * n_slots + o] or lowest[first] + off * drop[first] < 0.0:
                     continue
+                if not cropped:
+                    pts, exempt = _reachable_points(all_pts, all_exempt, center, closing, boxes, r_sq)
+                    cropped = True
                 hit = _shifted_free(Rs[first], dirs[first], off, center, contacts, c, moved,
                                     normals, has_normals, pts, exempt, boxes, corners, plane, r2,
                                     sweep, tol, half_open, half_thick, z_base, z_tip, last)
@@ -531,6 +546,9 @@ def _search_pair(center, closing, approach, contacts, normals, has_normals, bann
                         continue
                 if banned[a * n_slots + slot] or lowest[a] + off * drop[a] < 0.0:
                     continue
+                if not cropped:
+                    pts, exempt = _reachable_points(all_pts, all_exempt, center, closing, boxes, r_sq)
+                    cropped = True
                 hit = _shifted_free(Rs[a], dirs[a], off, center, contacts, c, moved, normals,
                                     has_normals, pts, exempt, boxes, corners, plane, r2, sweep,
                                     tol, half_open, half_thick, z_base, z_tip, last)
