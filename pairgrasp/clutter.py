@@ -45,6 +45,8 @@ of the scene (in the simulated piles such grasps held 62% of 13 times, the other
 """
 from __future__ import annotations
 
+import itertools
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,22 +87,26 @@ def object_layers(clouds: list[np.ndarray], plane: np.ndarray | None):
     if plane is None or k == 0:
         return np.zeros(k), np.full(k, np.nan)
     a, b = plane_basis(np.asarray(plane[:3], dtype=float))
-    pts = np.vstack([np.asarray(c, dtype=float).reshape(-1, 3) for c in clouds])
-    owner = np.repeat(np.arange(k), [len(c) for c in clouds])
-    uv, h = np.column_stack([pts @ a, pts @ b]), plane_heights(pts, plane)
-    height = np.split(h, np.cumsum([len(c) for c in clouds])[:-1])
-    # every pair of points within COVER_RADIUS across the table, in one k-d tree pass: a point is
-    # covered when another object's point of such a pair lies more than COVER_HEIGHT above it
-    tree = cKDTree(uv)
-    p, q = tree.query_pairs(COVER_RADIUS, output_type="ndarray").T
-    other = owner[p] != owner[q]
-    p, q = p[other], q[other]
-    under = np.zeros(len(pts), dtype=bool)
-    under[p[h[q] > h[p] + COVER_HEIGHT]] = True
-    under[q[h[p] > h[q] + COVER_HEIGHT]] = True
-    sizes = np.bincount(owner, minlength=k)
-    covered = np.bincount(owner, weights=under, minlength=k) / np.maximum(sizes, 1)
-    return covered, np.array([h.max() if len(h) else np.nan for h in height])
+    clouds = [np.asarray(c, dtype=float).reshape(-1, 3) for c in clouds]
+    uvs = [np.column_stack([c @ a, c @ b]) for c in clouds]
+    heights = [plane_heights(c, plane) for c in clouds]
+    trees = [cKDTree(uv) if len(uv) else None for uv in uvs]
+    under = [np.zeros(len(c), dtype=bool) for c in clouds]
+    # the pairs of points of two objects within COVER_RADIUS across the table (one k-d tree
+    # pass per pair of objects whose footprints come that close): a point is covered when the
+    # other object's point of such a pair lies more than COVER_HEIGHT above it
+    for i, j in itertools.combinations(range(k), 2):
+        if trees[i] is None or trees[j] is None \
+                or (uvs[i].min(axis=0) > uvs[j].max(axis=0) + COVER_RADIUS).any() \
+                or (uvs[j].min(axis=0) > uvs[i].max(axis=0) + COVER_RADIUS).any():
+            continue
+        near = trees[i].sparse_distance_matrix(trees[j], COVER_RADIUS, output_type="ndarray")
+        p, q = near["i"], near["j"]
+        h_p, h_q = heights[i][p], heights[j][q]
+        under[i][p[h_q > h_p + COVER_HEIGHT]] = True
+        under[j][q[h_p > h_q + COVER_HEIGHT]] = True
+    covered = np.array([u.mean() if len(u) else 0.0 for u in under])
+    return covered, np.array([h.max() if len(h) else np.nan for h in heights])
 
 
 def finger_clearance(poses: np.ndarray, widths: np.ndarray, gripper, others: list) -> np.ndarray:

@@ -508,8 +508,8 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
         best, th_i, th_j, ranking = best_pairs(scores, outline.points, normals, frame.centroid,
                                                order, m, **kwargs)
         ij = scores.pairs[best[checked:]]          # the new pairs' poses, in one go
-        poses = grasp_poses(outline.points[ij[:, 0]], outline.points[ij[:, 1]], approach,
-                            frame.axes[:2])
+        pair_points, pair_normals = outline.points[ij], normals[ij]        # (n, 2, 3) each
+        poses = grasp_poses(pair_points[:, 0], pair_points[:, 1], approach, frame.axes[:2])
         for r in range(checked, len(best)):
             if search is not None and n_checked >= max_checks:
                 break
@@ -522,13 +522,12 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
             if labels is not None and labels[i] != labels[j]:
                 two += 1            # across two segments: skipped without using up the checks
                 continue
-            contacts = outline.points[[i, j]]
             p = r - checked
-            row = _Selected(int(best[r]), th_i[r], th_j[r], ranking[r], 0.0, poses["poses"][p], 0.0)
+            contacts = pair_points[p]
             if search is not None:
                 n_checked += 1
                 found = search.find(poses["centers"][p], poses["closing_axes"][p],
-                                    poses["approach_axes"][p], contacts, normals[[i, j]])
+                                    poses["approach_axes"][p], contacts, pair_normals[p])
                 if found is None:
                     collided += 1
                     if "closest_miss" not in diag:
@@ -536,10 +535,13 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                                                 f"{ranking[r]:.2f}, width {poses['widths'][p]:.4f} m")
                     continue
                 T, tilt, back = found
-                row = dataclasses.replace(row, tilt=tilt, pose=T, offset=back)
+                row = _Selected(int(best[r]), th_i[r], th_j[r], ranking[r], tilt, T, back)
+            else:
+                row = _Selected(int(best[r]), th_i[r], th_j[r], ranking[r], 0.0,
+                                poses["poses"][p], 0.0)
             if robust and hold is not None:
                 at = contacts + row.offset * row.pose[:3, 2]
-                pads, r_share, factor, arm = hold.evaluate(row.pose, at, normals[[i, j]])
+                pads, r_share, factor, arm = hold.evaluate(row.pose, at, pair_normals[p])
                 if not pads.ok:
                     pad_fail[pads.reason] = pad_fail.get(pads.reason, 0) + 1
                     continue

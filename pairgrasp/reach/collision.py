@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -79,7 +80,8 @@ class Obstacles:
         if self.owner is None or self.exempt is None or self.tree is None or not len(points):
             return False
         near = self.tree.query_ball_point(np.asarray(points, dtype=float), radius)
-        return any(not self.exempt[i] for idx in near for i in idx)
+        idx = np.fromiter(itertools.chain.from_iterable(near), dtype=np.int64)
+        return bool(len(idx)) and not self.exempt[idx].all()
 
     @property
     def has_others(self) -> bool:
