@@ -115,13 +115,12 @@ def finger_clearance(poses: np.ndarray, widths: np.ndarray, gripper, others: lis
     nearest point of ``others``: the other objects' k-d trees."""
     if not others or len(poses) == 0:
         return np.full(len(poses), CLEARANCE_CAP)
-    world = []
-    for T, w in zip(poses, widths):
-        opening = min(gripper.max_opening, float(w) + 2 * CLEARANCE_CAP)
-        fingers = gripper_boxes(gripper, opening)[:2]
-        pts = np.concatenate([lo + _FINGER_GRID * (hi - lo) for lo, hi in fingers])
-        world.append(pts @ T[:3, :3].T + T[:3, 3])
-    world = np.concatenate(world)
+    poses = np.asarray(poses, dtype=float)
+    opening = np.minimum(gripper.max_opening, np.asarray(widths, dtype=float) + 2 * CLEARANCE_CAP)
+    fingers = gripper_boxes(gripper, opening)[:, :2]          # (G, 2, [min, max], 3)
+    lo, hi = fingers[:, :, None, 0], fingers[:, :, None, 1]
+    pts = (lo + _FINGER_GRID * (hi - lo)).reshape(len(poses), -1, 3)
+    world = (np.einsum("gpj,gij->gpi", pts, poses[:, :3, :3]) + poses[:, None, :3, 3]).reshape(-1, 3)
     dist = np.min([t.query(world, k=1, distance_upper_bound=CLEARANCE_CAP)[0] for t in others],
                   axis=0)
     return np.minimum(dist.reshape(len(poses), -1).min(axis=1), CLEARANCE_CAP)

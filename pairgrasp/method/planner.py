@@ -212,6 +212,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         point_normals = _toward(point_normals, pts, np.asarray(params.viewpoint, dtype=float))
     sc = params.scoring
     grasps, tried, budget = GraspSet.empty(), set(), params.collision.max_pairs
+    searches: dict = {}
     patches = _PatchTest.wanted(pts, params, sc.strategy, obstacles)
     tiered = obstacles is not None and sc.safe_contact_angle < sc.contact_angle_limit
     if tiered:
@@ -220,7 +221,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
                          params.replace(scoring={"max_contact_angle": sc.safe_contact_angle}),
                          sc.strategy, params.top_k, obstacles, diag, pts, reach,
                          labels=vertex_labels, max_checks=budget, point_normals=point_normals,
-                         tried=tried, patches=patches)
+                         tried=tried, patches=patches, searches=searches)
         diag["n_safe_friction_grasps"] = len(grasps)
     if len(grasps) < params.top_k:
         # then the others, after them, within what is left of the search (the pairs checked are
@@ -230,7 +231,8 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         rest = _select(frame, outline, normals, scores, params, sc.strategy,
                        params.top_k - len(grasps), obstacles, diag, pts, reach,
                        labels=vertex_labels, max_checks=max(1, budget - n_safe),
-                       point_normals=point_normals, tried=tried, patches=patches)
+                       point_normals=point_normals, tried=tried, patches=patches,
+                       searches=searches)
         grasps = GraspSet.concatenate([grasps, rest]) if len(grasps) else rest
         diag["n_collision_checked"] += n_safe
         diag["n_rejected_collision"] += collided
@@ -456,7 +458,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
             diag: dict, cloud: np.ndarray, reach=None,
             max_checks: int = MAX_COLLISION_CHECKS, labels: np.ndarray | None = None,
             point_normals: np.ndarray | None = None, tried: set | None = None,
-            patches: "_PatchTest | None" = None) -> GraspSet:
+            patches: "_PatchTest | None" = None, searches: dict | None = None) -> GraspSet:
     """The k best pairs under ``strategy`` that the gripper can reach, as a GraspSet with poses.
 
     Pairs are taken in rank order; with obstacles, each one's approach directions are tried in
@@ -464,7 +466,8 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     Pairs whose pads would land on ground the camera did not see free come after all the others.
     labels : (n,) a segment label per outline vertex, or None: pairs across two segments are
     skipped (two touching objects). tried : candidate indices already checked by an earlier
-    call (skipped, not counted); every pair checked here is added to it.
+    call (skipped, not counted); every pair checked here is added to it. searches : the pose
+    searches of earlier calls on this object (by gripper and collision parameters), reused.
     strategy "robust": pairs are taken in the order of C, and each reachable one is weighed by
     reach/hold.py (its pads' contact in 3D must pass; score = C x robustness x gravity factor)
     among at least ROBUST_POOL of them; ``point_normals`` (N, 3) are the cloud's, facing the camera.
@@ -489,8 +492,14 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
         if hold is not None:
             pads_ok = hold.pads_ok
             accept = pads_ok if reach is None else (lambda T: pads_ok(T) and reach(T))
-        search = _pose_search(obstacles, params.replace(collision={"closing_sweep": False})
-                              if robust else params, cloud, accept)
+        key = (params.gripper, params.collision, robust)
+        if hold is None and searches is not None and key in searches:
+            search = searches[key]      # an earlier tier's: the same obstacles, gripper, checks
+        else:
+            search = _pose_search(obstacles, params.replace(collision={"closing_sweep": False})
+                                  if robust else params, cloud, accept)
+            if hold is None and searches is not None:
+                searches[key] = search
         if robust:
             hold = dataclasses.replace(hold, search=search)
     if order == "hold":         # A*, the same for every round below

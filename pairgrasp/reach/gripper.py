@@ -19,7 +19,7 @@ import numpy as np
 # the 12 edges of a box, as pairs of indices into box_corners' 8 corners
 BOX_EDGES = [(a, b) for a in range(8) for b in range(a + 1, 8) if bin(a ^ b).count("1") == 1]
 
-def gripper_boxes(g, opening: float | None = None, *, approach_distance: float = 0.0,
+def gripper_boxes(g, opening=None, *, approach_distance: float = 0.0,
                   clearance: float = 0.0, tip_clearance: float = 0.0) -> np.ndarray:
     """Axis-aligned boxes (in the gripper frame) of the two fingers and the palm, open to
     ``opening`` (default g.max_opening), swept back along -z by ``approach_distance`` (the
@@ -27,22 +27,23 @@ def gripper_boxes(g, opening: float | None = None, *, approach_distance: float =
     fingers ``tip_clearance`` longer at the tip (when more than ``clearance``): what a real
     finger up to that much longer than described would reach.
 
-    Returns (3, 2, 3) float64: [finger -x, finger +x, palm] x [min, max] x [x, y, z].
+    Returns (3, 2, 3) float64: [finger -x, finger +x, palm] x [min, max] x [x, y, z]; for an
+    array of openings (G,), (G, 3, 2, 3).
     """
-    o = g.max_opening if opening is None else opening
+    o = np.asarray(g.max_opening if opening is None else opening, dtype=np.float64)
     z_tip = g.tip_depth
     z_base = g.tip_depth - g.finger_length
     fy = g.finger_thickness / 2
-    boxes = np.array([
-        [[-(o / 2 + g.finger_width), -fy, z_base], [-o / 2, fy, z_tip]],
-        [[o / 2, -fy, z_base], [o / 2 + g.finger_width, fy, z_tip]],
-        [[-g.palm_span / 2, -g.palm_width / 2, z_base - g.palm_depth],
-         [g.palm_span / 2, g.palm_width / 2, z_base]],
-    ])
-    boxes[:, 0, 2] -= approach_distance
-    boxes[:, 0, :] -= clearance
-    boxes[:, 1, :] += clearance
-    boxes[:2, 1, 2] += max(0.0, tip_clearance - clearance)
+    boxes = np.empty(o.shape + (3, 2, 3))
+    boxes[..., 0, 0, 0], boxes[..., 0, 1, 0] = -(o / 2 + g.finger_width), -o / 2
+    boxes[..., 1, 0, 0], boxes[..., 1, 1, 0] = o / 2, o / 2 + g.finger_width
+    boxes[..., :2, 0, 1:], boxes[..., :2, 1, 1:] = (-fy, z_base), (fy, z_tip)
+    boxes[..., 2, 0, :] = -g.palm_span / 2, -g.palm_width / 2, z_base - g.palm_depth
+    boxes[..., 2, 1, :] = g.palm_span / 2, g.palm_width / 2, z_base
+    boxes[..., 0, 2] -= approach_distance
+    boxes[..., 0, :] -= clearance
+    boxes[..., 1, :] += clearance
+    boxes[..., :2, 1, 2] += max(0.0, tip_clearance - clearance)
     return boxes
 
 
