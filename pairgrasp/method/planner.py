@@ -10,6 +10,7 @@ why, with the counts of every step.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import time
 from dataclasses import dataclass, field
@@ -519,6 +520,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
         ij = scores.pairs[best[checked:]]          # the new pairs' poses, in one go
         pair_points, pair_normals = outline.points[ij], normals[ij]        # (n, 2, 3) each
         poses = grasp_poses(pair_points[:, 0], pair_points[:, 1], approach, frame.axes[:2])
+        ahead = _Lookahead(search, poses, pair_points, pair_normals)
         for r in range(checked, len(best)):
             if search is not None and n_checked >= max_checks:
                 break
@@ -534,9 +536,17 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
             p = r - checked
             contacts = pair_points[p]
             if search is not None:
+                if not ahead.knows(p):
+                    # the pairs from here on that this loop will search, in one compiled call up
+                    # to the first that has a pose (the tests above, without their counts)
+                    ahead.search(itertools.islice(
+                        (q - checked for q in range(r, len(best))
+                         if (tried is None or q == r or best[q] not in tried)
+                         and (labels is None or labels[scores.pairs[best[q], 0]]
+                              == labels[scores.pairs[best[q], 1]])),
+                        max(1, max_checks - n_checked)))
                 n_checked += 1
-                found = search.find(poses["centers"][p], poses["closing_axes"][p],
-                                    poses["approach_axes"][p], contacts, pair_normals[p])
+                found = ahead.found(p)
                 if found is None:
                     collided += 1
                     if "closest_miss" not in diag:
@@ -600,6 +610,33 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     if others is not None:
         diag["n_rejected_hidden"] = hidden
     return _grasp_set(rows, outline, normals, scores)
+
+
+class _Lookahead:
+    """The pose search of a batch of pairs (rows p of ``poses``, ``pair_points``,
+    ``pair_normals``) run ahead of _select's loop: ``search(rows)`` searches the rows in
+    turn, up to the first that has a pose; ``knows(p)``, whether row p's
+    answer is known since; ``found(p)``, that answer (PoseSearch.find's)."""
+
+    def __init__(self, search, poses: dict, pair_points: np.ndarray, pair_normals: np.ndarray):
+        self.pose_search = search
+        self.arrays = (poses["centers"], poses["closing_axes"], poses["approach_axes"],
+                       pair_points, pair_normals)
+        self.answers: dict = {}
+
+    def knows(self, p: int) -> bool:
+        return p in self.answers
+
+    def search(self, rows) -> None:
+        rows = list(rows)
+        q, found = self.pose_search.first(*self.arrays, np.array(rows, dtype=np.int64))
+        last = q if q >= 0 else len(rows) - 1
+        self.answers.update((p, None) for p in rows[:last + 1])
+        if q >= 0:
+            self.answers[rows[q]] = found
+
+    def found(self, p: int):
+        return self.answers[p]
 
 
 @dataclass(frozen=True)

@@ -290,6 +290,9 @@ class PoseSearch:
              contacts: np.ndarray, normals: np.ndarray | None = None):
         return reachable_pose(self, center, closing, approach, contacts, normals)
 
+    def first(self, centers, closings, approaches, contacts, normals, rows):
+        return first_reachable(self, centers, closings, approaches, contacts, normals, rows)
+
     @functools.cached_property
     def kernel(self) -> "_SearchKernel":
         """The compiled search's prepared arguments (built on the first pair)."""
@@ -332,38 +335,73 @@ def reachable_pose(search: PoseSearch, center: np.ndarray, closing: np.ndarray,
     and cp.prefer_top_down, the approaches within TOP_DOWN_CONE of the most downward one are
     searched first, shallower poses on the pads (cp.shallow_fallback) included, then the others.
 
-    The search runs compiled (_search_pair); a pose that ``reach`` refuses is banned and the
+    The search runs compiled (_search_first); a pose that ``reach`` refuses is banned and the
     search run again, so that it goes on exactly where it would have.
     """
     k = search.kernel
-    center = np.ascontiguousarray(center, dtype=np.float64)
-    closing = np.ascontiguousarray(closing, dtype=np.float64)
-    approach = np.ascontiguousarray(approach, dtype=np.float64)
-    contacts = np.ascontiguousarray(contacts, dtype=np.float64)
+    center, closing, approach = (np.ascontiguousarray(v, dtype=np.float64).reshape(3)
+                                 for v in (center, closing, approach))
+    contacts = np.ascontiguousarray(contacts, dtype=np.float64).reshape(2, 3)
     has_normals = normals is not None
     nrm = np.ascontiguousarray(normals if has_normals else np.zeros((2, 3)), dtype=np.float64)
     banned = np.zeros(len(k.tilts) * (len(k.offsets) + 1), dtype=np.bool_)
     while True:
-        a, slot, off = _search_pair(center, closing, approach, contacts, nrm, has_normals, banned,
-                                    *k.args)
-        if a < 0:
+        q, a, slot, off = _search_first(center[None], closing[None], approach[None],
+                                        contacts[None], nrm.reshape(1, 2, 3), has_normals,
+                                        _ONE_ROW, banned, *k.args)
+        if q < 0:
             return None
-        z = tilted_approaches(closing, approach, k.tilts[a:a + 1])
-        T = frame_from_axes(center + off * z[0], closing, z)[0]
+        T = k.pose(center, closing, approach, a, off)
         if search.reach is None or search.reach(T):
             return T, float(k.tilts[a]), float(off)
         banned[a * (len(k.offsets) + 1) + slot] = True
 
 
+def first_reachable(search: PoseSearch, centers: np.ndarray, closings: np.ndarray,
+                    approaches: np.ndarray, contacts: np.ndarray, normals: np.ndarray, rows):
+    """reachable_pose of the pairs ``rows`` (their rows of centers, closings, approaches (n, 3),
+    contacts and normals (n, 2, 3)) in turn, up to the first that has a pose: (its position in
+    ``rows``, reachable_pose's answer), or (-1, None) when none has one. The pairs before it
+    have none. The search runs compiled over all of them (_search_first); ``search.reach``
+    judges only the first free pose found, and the full search of that pair follows when it
+    refuses it."""
+    k = search.kernel
+    arrays = [np.ascontiguousarray(a, dtype=np.float64)
+              for a in (centers, closings, approaches, contacts, normals)]
+    q, a, slot, off = _search_first(*arrays, True, np.ascontiguousarray(rows, dtype=np.int64),
+                                    k.no_ban, *k.args)
+    if q < 0:
+        return -1, None
+    r = int(rows[q])
+    center, closing, approach = arrays[0][r], arrays[1][r], arrays[2][r]
+    T = k.pose(center, closing, approach, a, off)
+    if search.reach is None or search.reach(T):
+        return q, (T, float(k.tilts[a]), float(off))
+    return q, reachable_pose(search, center, closing, approach, arrays[3][r], arrays[4][r])
+
+
+_ONE_ROW = np.zeros(1, dtype=np.int64)
+
+
 @dataclass(frozen=True)
 class _SearchKernel:
-    """PoseSearch's arguments of _search_pair, prepared once per search: ``tilts`` (t,),
+    """PoseSearch's arguments of _search_first, prepared once per search: ``tilts`` (t,),
     ``offsets`` (o,) = [0, the deeper ones deepest first, the shallower ones nearest first]
     (slot o of an approach; slot o is the exact pose just above the plane) and ``args``."""
 
     tilts: np.ndarray
     offsets: np.ndarray
     args: tuple
+
+    @functools.cached_property
+    def no_ban(self) -> np.ndarray:
+        """No pose banned (_search_first's: it never writes it)."""
+        return np.zeros(len(self.tilts) * (len(self.offsets) + 1), dtype=np.bool_)
+
+    def pose(self, center, closing, approach, a: int, off: float) -> np.ndarray:
+        """The pose (4, 4) of approach ``a`` moved ``off`` along itself."""
+        z = tilted_approaches(closing, approach, self.tilts[a:a + 1])
+        return frame_from_axes(center + off * z[0], closing, z)[0]
 
     @classmethod
     def of(cls, search: "PoseSearch") -> "_SearchKernel":
@@ -427,27 +465,61 @@ def _reachable_points(all_pts, all_exempt, center, closing, boxes, r_sq):
     within sqrt(r_sq), and within the boxes' span along the ``closing`` axis (the same for every
     pose: they all turn about it and move across it)."""
     x_lo, x_hi = boxes[:, 0, 0].min(), boxes[:, 1, 0].max()
-    close = np.zeros(all_pts.shape[0], dtype=np.bool_)
+    keep = np.empty(all_pts.shape[0], dtype=np.int64)
+    m = 0
     for n in range(all_pts.shape[0]):
         d0, d1, d2 = all_pts[n, 0] - center[0], all_pts[n, 1] - center[1], all_pts[n, 2] - center[2]
         x = d0 * closing[0] + d1 * closing[1] + d2 * closing[2]
-        close[n] = x_lo <= x <= x_hi and d0 * d0 + d1 * d1 + d2 * d2 <= r_sq
-    return all_pts[close], all_exempt[close]
+        if x_lo <= x <= x_hi and d0 * d0 + d1 * d1 + d2 * d2 <= r_sq:
+            keep[m] = n
+            m += 1
+    pts = np.empty((m, 3))
+    exempt = np.empty(m, dtype=np.bool_)
+    for i in range(m):           # a loop: numba's boolean-mask indexing of rows is several times slower
+        n = keep[i]
+        pts[i, 0], pts[i, 1], pts[i, 2] = all_pts[n, 0], all_pts[n, 1], all_pts[n, 2]
+        exempt[i] = all_exempt[n]
+    return pts, exempt
 
 
-@kernel("Tuple((int64, int64, float64))", "float64[::1]", "float64[::1]", "float64[::1]",
-        "float64[:, ::1]", "float64[:, ::1]", "boolean", "boolean[::1]", "float64[::1]",
+@kernel("Tuple((int64, int64, int64, float64))", "float64[:, ::1]", "float64[:, ::1]",
+        "float64[:, ::1]", "float64[:, :, ::1]", "float64[:, :, ::1]", "boolean", "int64[::1]",
+        "boolean[::1]", "float64[::1]",
         "float64[::1]", "int64", "boolean[::1]", "boolean[::1]", "float64[::1]", "boolean",
         "float64", "float64", "float64", "float64", "float64", "float64[:, ::1]", "boolean[::1]",
         "float64[:, ::1]", "boolean", "readonly float64[:, :, ::1]", "readonly float64[:, ::1]",
         "float64[::1]", "boolean", "float64", "boolean", "float64", "float64", "float64",
         "float64", "float64")
-def _search_pair(center, closing, approach, contacts, normals, has_normals, banned, tilts,
-                 offsets, n_deeper, neg_near, neg_far, up, has_up, cone, tip_depth, pad_overlap,
-                 contact_radius, radius, all_pts, all_exempt, surface, has_surface, boxes,
-                 corners, plane, has_plane, r2, sweep, tol, half_open, half_thick, z_base, z_tip):
-    """reachable_pose's search, compiled: (approach index, offset slot, offset) of the first free
-    pose not ``banned`` (flat (t * (o + 1),) bool over approach x slot), or (-1, -1, 0)."""
+def _search_first(centers, closings, approaches, contacts, normals, has_normals, rows, banned,
+                  tilts, offsets, n_deeper, neg_near, neg_far, up, has_up, cone, tip_depth,
+                  pad_overlap, contact_radius, radius, all_pts, all_exempt, surface, has_surface,
+                  boxes, corners, plane, has_plane, r2, sweep, tol, half_open, half_thick, z_base,
+                  z_tip):
+    """reachable_pose's search, compiled, of the pairs ``rows`` (m,) in turn (their centres,
+    axes, contacts and normals are rows of the (n, ...) arrays) up to the first with a free pose
+    not ``banned`` (flat (t * (o + 1),) bool over approach x slot): (its position in ``rows``,
+    approach index, offset slot, offset), or (-1, -1, -1, 0) when none has one. One call for
+    many pairs: most pairs have none."""
+    for q in range(rows.shape[0]):
+        r = rows[q]
+        a, slot, off = _search_one(centers[r], closings[r], approaches[r], contacts[r], normals[r],
+                                   has_normals, banned, tilts, offsets, n_deeper, neg_near, neg_far, up,
+                                   has_up, cone, tip_depth, pad_overlap, contact_radius, radius,
+                                   all_pts, all_exempt, surface, has_surface, boxes, corners,
+                                   plane, has_plane, r2, sweep, tol, half_open, half_thick,
+                                   z_base, z_tip)
+        if a >= 0:
+            return q, a, slot, off
+    return -1, -1, -1, 0.0
+
+
+@kernel()
+def _search_one(center, closing, approach, contacts, normals, has_normals, banned, tilts,
+                offsets, n_deeper, neg_near, neg_far, up, has_up, cone, tip_depth, pad_overlap,
+                contact_radius, radius, all_pts, all_exempt, surface, has_surface, boxes,
+                corners, plane, has_plane, r2, sweep, tol, half_open, half_thick, z_base, z_tip):
+    """_search_first's search of one pair: (approach index, offset slot, offset), or
+    (-1, -1, 0)."""
     r_sq = radius * radius
     # the points any pose of this pair can reach, cropped before the first pose that clears the
     # plane (most pairs that fail have none: their contacts lie too low for the pads)
