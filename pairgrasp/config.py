@@ -651,8 +651,34 @@ class PlanParams(_Group):
                              unit="m", kind="point", low=-1e4, high=1e4)
 
     def replace(self, **changes: Any) -> "PlanParams":
-        """A copy with changes; nested groups take dicts, e.g. ``replace(gripper={"max_opening": 0.1})``."""
-        return _replace_nested(self, changes)
+        """A copy with changes; nested groups take dicts, e.g. ``replace(gripper={"max_opening": 0.1})``.
+        The same changes to the same parameters give the same (immutable) object again: a plan
+        asks for a few such variants per object, and checking every field each time costs more
+        than the rest of a small object's ranking."""
+        try:
+            key = (self, _frozen(changes))
+            out = _REPLACED.get(key)
+        except TypeError:                   # an unhashable value (an array): not remembered
+            return _replace_nested(self, changes)
+        if out is None:
+            out = _replace_nested(self, changes)
+            if len(_REPLACED) >= 512:
+                _REPLACED.clear()
+            _REPLACED[key] = out
+        return out
+
+
+_REPLACED: dict = {}
+
+
+def _frozen(value):
+    """A hashable stand-in for replace()'s changes (a TypeError for what has none)."""
+    if isinstance(value, Mapping):
+        return ("{}", tuple(sorted((k, _frozen(v)) for k, v in value.items())))
+    if isinstance(value, list):
+        return ("[]", tuple(_frozen(v) for v in value))
+    hash(value)
+    return (type(value), value)
 
 
 GROUPS = {f.name: f.default_factory for f in dataclasses.fields(PlanParams)

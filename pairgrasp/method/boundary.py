@@ -84,7 +84,7 @@ def extract_outline(points: np.ndarray, frame: ObjectFrame, *, hull: str = "conc
     """
     uv = project_to_plane(points, frame)
     # the hull needs each 2D spot once (stacked points project onto one another)
-    mp = shapely.multipoints(np.unique(uv, axis=0))
+    mp = shapely.multipoints(_unique_rows(uv))
     poly = None
     if hull == "concave":
         try:
@@ -117,6 +117,15 @@ def extract_outline(points: np.ndarray, frame: ObjectFrame, *, hull: str = "conc
     if len(idx) < MIN_OUTLINE_VERTICES:
         raise InvalidCloud(f"degenerate shape: the outline has only {len(idx)} distinct vertices")
     return Outline(index=idx.astype(np.int64), points=points[idx], plane_coords=uv[idx], hull=hull)
+
+
+def _unique_rows(uv: np.ndarray) -> np.ndarray:
+    """np.unique(uv, axis=0) for (n, 2) floats: the distinct rows, sorted by the first column,
+    then the second (a lexsort: np.unique sorts the rows as records, 3x slower)."""
+    rows = uv[np.lexsort((uv[:, 1], uv[:, 0]))]
+    keep = np.ones(len(rows), dtype=bool)
+    keep[1:] = (rows[1:] != rows[:-1]).any(axis=1)
+    return rows[keep]
 
 
 def _snap(balls: list, idx: np.ndarray, depth: np.ndarray, tol: float) -> np.ndarray:

@@ -12,6 +12,7 @@ final order and every reported number come from the exact values.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -93,6 +94,14 @@ class PairScores:
         return PairScores(pairs=self.pairs[keep], theta=self.theta[keep],
                           theta_max=self.theta_max[keep], d=d,
                           d_max=float(d.max()) if len(d) else 0.0)
+
+    @functools.cached_property
+    def exact_angles(self) -> dict:
+        """best_pairs_exact's memory of the pairs it scored (for one outline's points and
+        normals): theta_i, theta_j (m,), whether the normals oppose (m,) and which are known."""
+        m = len(self.pairs)
+        return {"points": None, "normals": None, "theta_i": np.empty(m), "theta_j": np.empty(m),
+                "opposed": np.zeros(m, dtype=bool), "known": np.zeros(m, dtype=bool)}
 
     @property
     def score_angle(self) -> np.ndarray:
@@ -249,9 +258,19 @@ def best_pairs_exact(scores: PairScores, points, normals, cand, w_a, w_b, max_co
     """Exact scores of the candidates ``cand`` and the k best feasible ones (see best_pairs); A
     counts at most ``angle_cap``."""
     pi_, pj_ = scores.pairs[cand, 0], scores.pairs[cand, 1]
-    th_i, th_j = pair_angles(points[pi_], points[pj_], normals[pi_], normals[pj_])
-    feasible = (np.maximum(th_i, th_j) <= max_contact_angle) & opposed(
-        points[pi_], points[pj_], normals[pi_], normals[pj_])
+    memo = scores.exact_angles          # the pairs scored before (each pair's own numbers)
+    if memo["points"] is not points or memo["normals"] is not normals:
+        memo.update(points=points, normals=normals)
+        memo["known"][:] = False
+    new = cand[~memo["known"][cand]]
+    if len(new):
+        ni, nj = scores.pairs[new, 0], scores.pairs[new, 1]
+        memo["theta_i"][new], memo["theta_j"][new] = pair_angles(points[ni], points[nj],
+                                                                 normals[ni], normals[nj])
+        memo["opposed"][new] = opposed(points[ni], points[nj], normals[ni], normals[nj])
+        memo["known"][new] = True
+    th_i, th_j = memo["theta_i"][cand], memo["theta_j"][cand]
+    feasible = (np.maximum(th_i, th_j) <= max_contact_angle) & memo["opposed"][cand]
     exact = combined_score(np.minimum(angle_score(th_i + th_j), angle_cap),
                            centroid_score(scores.d[cand], scores.d_max),
                            weight_angle=w_a, weight_centroid=w_b)
