@@ -12,6 +12,8 @@ fingertip) the camera saw free.
 """
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -78,9 +80,8 @@ class SeenSpace:
         if np.count_nonzero(np.isfinite(z)) < 50:
             return None
         # a pixel's range: its depth times the length of its ray at unit depth
-        x = (np.arange(z.shape[1]) - intrinsics.cx) / intrinsics.fx
-        y = (np.arange(z.shape[0]) - intrinsics.cy) / intrinsics.fy
-        ranges = (z * np.sqrt(x[None, :] ** 2 + y[:, None] ** 2 + 1.0)).ravel()
+        ranges = (z * _ray_lengths(z.shape, float(intrinsics.fx), float(intrinsics.fy),
+                                   float(intrinsics.cx), float(intrinsics.cy))).ravel()
         T = np.asarray(T_world_camera, dtype=float)
         return cls(camera=T[:3, 3].copy(), tree=None, ranges=ranges, angle=1.0,
                    grid=(intrinsics, T, z.ravel()))
@@ -123,12 +124,12 @@ class SeenSpace:
         (gripper frame T, x closing, z approach; contacts (2, 3), the -x pad's first)."""
         x, y, z = T[:3, 0], T[:3, 1], T[:3, 2]
         o = np.asarray(LANDING_OFFSETS)
-        ys = np.array([-0.5, 0.0, 0.5]) * gripper.finger_thickness
-        zs = np.array([0.0, 0.5, 1.0]) * gripper.tip_depth
-        grid = (o[:, None, None, None] * x + ys[None, :, None, None] * y
-                + zs[None, None, :, None] * z).reshape(-1, 3)
-        outward = grid - 2 * np.outer(grid @ x, x)    # the -x pad's zone: offsets along -x
-        return np.stack([contacts[0] + outward, contacts[1] + grid])
+        ys, zs = _landing_steps(gripper)
+        # the -x pad's zone: offsets along -x (the order of the sums is _landing_grid's)
+        return np.stack([contacts[k] + ((s * o[:, None, None, None] * x
+                                         + ys[None, :, None, None] * y)
+                                        + zs[None, None, :, None] * z).reshape(-1, 3)
+                         for k, s in ((0, -1.0), (1, 1.0))])
 
     def landing(self, T: np.ndarray, contacts: np.ndarray, gripper, others=None) -> tuple[bool, float]:
         """Where the pads of the grasp T would land (``landing_zones``), from one look-up of the
@@ -136,21 +137,87 @@ class SeenSpace:
         says whether another object's point lies within OCCLUDER_RADIUS of the surface that
         stopped the ray (collision.Obstacles.others_within); the larger, over the two pads, of
         the fraction of its zone not seen free)."""
-        zones = self.landing_zones(T, contacts, gripper)
-        m = zones.shape[1]
-        r, gap, idx = self._rays(zones.reshape(-1, 3))
-        near = gap <= self.angle
-        free = near & (self.ranges[idx] > r + MARGIN)
-        unseen = float(max(1.0 - free[:m].mean(), 1.0 - free[m:].mean()))
-        blocked = near & (self.ranges[idx] < r - MARGIN)
+        if self.grid is not None:           # a depth image: one compiled pass
+            intr, R, _ = self.grid
+            ys, zs = _landing_steps(gripper)
+            unseen, blocked = _landing_grid(
+                np.ascontiguousarray(T, dtype=np.float64),
+                np.ascontiguousarray(contacts, dtype=np.float64), _LANDING_OFFSETS, ys, zs,
+                self.camera, np.ascontiguousarray(R[:3, :3]), float(intr.fx), float(intr.fy),
+                float(intr.cx), float(intr.cy), int(intr.width), int(intr.height), self.ranges,
+                _NEAR_PIXELS, MARGIN)
+        else:
+            zones = self.landing_zones(T, contacts, gripper)
+            m = zones.shape[1]
+            r, gap, idx = self._rays(zones.reshape(-1, 3))
+            near = gap <= self.angle
+            free = near & (self.ranges[idx] > r + MARGIN)
+            unseen = float(max(1.0 - free[:m].mean(), 1.0 - free[m:].mean()))
+            blocked = idx[near & (self.ranges[idx] < r - MARGIN)]
         hidden = False
-        if blocked.any() and others is not None:
-            hidden = bool(others(self._hits(idx[blocked]), OCCLUDER_RADIUS))
+        if len(blocked) and others is not None:
+            hidden = bool(others(self._hits(blocked), OCCLUDER_RADIUS))
         return hidden, unseen
 
     def landing_unseen(self, T: np.ndarray, contacts: np.ndarray, gripper) -> float:
         """The larger, over the two pads, of the fraction of its landing zone not seen free."""
         return self.landing(T, contacts, gripper)[1]
+
+
+_LANDING_OFFSETS = np.array(LANDING_OFFSETS)
+_LANDING_OFFSETS.setflags(write=False)
+
+
+def _landing_steps(gripper) -> tuple[np.ndarray, np.ndarray]:
+    """A landing zone's steps across the pad's thickness (y) and from the contact's height to the
+    fingertip (z), metres."""
+    return (np.array([-0.5, 0.0, 0.5]) * gripper.finger_thickness,
+            np.array([0.0, 0.5, 1.0]) * gripper.tip_depth)
+
+
+@kernel("Tuple((float64, int64[::1]))", "float64[:, ::1]", "float64[:, ::1]",
+        "readonly float64[::1]", "float64[::1]", "float64[::1]", "readonly float64[::1]",
+        "readonly float64[:, ::1]", "float64", "float64", "float64", "float64", "int64", "int64",
+        "readonly float64[::1]", "readonly int64[:, ::1]", "float64")
+def _landing_grid(T, contacts, offsets, ys, zs, camera, R, fx, fy, cx, cy, width, height, ranges,
+                  near, margin):
+    """SeenSpace.landing for a depth image's pixel grid: (the larger, over the two pads, of the
+    fraction of the landing zone not seen free, the pixels whose rays stop more than ``margin``
+    before a zone point)."""
+    m = offsets.shape[0] * ys.shape[0] * zs.shape[0]
+    blocked = np.empty(2 * m, dtype=np.int64)
+    n_blocked = 0
+    unseen = 0.0
+    p = np.empty(3)
+    for k in range(2):
+        sign = -1.0 if k == 0 else 1.0
+        n_free = 0
+        for a in range(offsets.shape[0]):
+            for b in range(ys.shape[0]):
+                for c in range(zs.shape[0]):
+                    for i in range(3):
+                        p[i] = contacts[k, i] + ((sign * offsets[a] * T[i, 0] + ys[b] * T[i, 1])
+                                                 + zs[c] * T[i, 2])
+                    r, found, idx = _grid_ray(p, camera, R, fx, fy, cx, cy, width, height,
+                                              ranges, near)
+                    if found:
+                        if ranges[idx] > r + margin:
+                            n_free += 1
+                        elif ranges[idx] < r - margin:
+                            blocked[n_blocked] = idx
+                            n_blocked += 1
+        unseen = max(unseen, 1.0 - n_free / m)
+    return unseen, blocked[:n_blocked].copy()
+
+
+@functools.lru_cache(maxsize=4)
+def _ray_lengths(shape: tuple, fx: float, fy: float, cx: float, cy: float) -> np.ndarray:
+    """(H, W) each pixel's ray length at unit depth (the same for every frame of a camera)."""
+    x = (np.arange(shape[1]) - cx) / fx
+    y = (np.arange(shape[0]) - cy) / fy
+    out = np.sqrt(x[None, :] ** 2 + y[:, None] ** 2 + 1.0)
+    out.setflags(write=False)
+    return out
 
 
 @kernel("Tuple((float64[::1], boolean[::1], int64[::1]))", "readonly float64[:, ::1]",
@@ -165,26 +232,32 @@ def _grid_rays(points, camera, R, fx, fy, cx, cy, width, height, ranges, near):
     found = np.zeros(n, dtype=np.bool_)
     idx = np.zeros(n, dtype=np.int64)
     for p in range(n):
-        d0 = points[p, 0] - camera[0]
-        d1 = points[p, 1] - camera[1]
-        d2 = points[p, 2] - camera[2]
-        r[p] = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        z = d0 * R[0, 2] + d1 * R[1, 2] + d2 * R[2, 2]      # camera frame
-        if not z > LENGTH_TOL:
-            continue                                        # behind the camera: no ray
-        u = _round_half_even(fx * (d0 * R[0, 0] + d1 * R[1, 0] + d2 * R[2, 0]) / z + cx)
-        v = _round_half_even(fy * (d0 * R[0, 1] + d1 * R[1, 1] + d2 * R[2, 1]) / z + cy)
-        for k in range(near.shape[0]):
-            x = u + near[k, 0]
-            y = v + near[k, 1]
-            if x < 0 or x >= width or y < 0 or y >= height:
-                continue
-            flat = int(y) * width + int(x)
-            if np.isfinite(ranges[flat]):
-                found[p] = True
-                idx[p] = flat
-                break
+        r[p], found[p], idx[p] = _grid_ray(points[p], camera, R, fx, fy, cx, cy, width, height,
+                                           ranges, near)
     return r, found, idx
+
+
+@kernel(inline="always")
+def _grid_ray(point, camera, R, fx, fy, cx, cy, width, height, ranges, near):
+    """One point's _grid_rays: (distance, found, pixel)."""
+    d0 = point[0] - camera[0]
+    d1 = point[1] - camera[1]
+    d2 = point[2] - camera[2]
+    r = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    z = d0 * R[0, 2] + d1 * R[1, 2] + d2 * R[2, 2]          # camera frame
+    if not z > LENGTH_TOL:
+        return r, False, 0                                  # behind the camera: no ray
+    u = _round_half_even(fx * (d0 * R[0, 0] + d1 * R[1, 0] + d2 * R[2, 0]) / z + cx)
+    v = _round_half_even(fy * (d0 * R[0, 1] + d1 * R[1, 1] + d2 * R[2, 1]) / z + cy)
+    for k in range(near.shape[0]):
+        x = u + near[k, 0]
+        y = v + near[k, 1]
+        if x < 0 or x >= width or y < 0 or y >= height:
+            continue
+        flat = int(y) * width + int(x)
+        if np.isfinite(ranges[flat]):
+            return r, True, flat
+    return r, False, 0
 
 
 @kernel(inline="always")
