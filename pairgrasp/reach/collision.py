@@ -434,15 +434,15 @@ class _SearchKernel:
         return cls(tilts, offsets, args)
 
 
-@kernel()
-def _frame(closing, z):
-    R = np.empty((3, 3))
-    R[:, 0] = closing
-    R[:, 2] = z
+@kernel(inline="always")
+def _frame_into(R, closing, z):
+    """The gripper's rotation (3, 3) for closing axis x and approach z, written into R."""
+    for i in range(3):
+        R[i, 0] = closing[i]
+        R[i, 2] = z[i]
     R[0, 1] = z[1] * closing[2] - z[2] * closing[1]
     R[1, 1] = z[2] * closing[0] - z[0] * closing[2]
     R[2, 1] = z[0] * closing[1] - z[1] * closing[0]
-    return R
 
 
 @kernel(inline="always")
@@ -534,7 +534,9 @@ def _search_one(center, closing, approach, contacts, normals, has_normals, banne
                      closing[0] * approach[1] - closing[1] * approach[0]])
     dirs = np.empty((n_t, 3))
     for a in range(n_t):
-        dirs[a] = np.cos(tilts[a]) * approach + np.sin(tilts[a]) * side
+        ct, st = np.cos(tilts[a]), np.sin(tilts[a])
+        for i in range(3):
+            dirs[a, i] = ct * approach[i] + st * side[i]
     group = np.zeros(n_t, dtype=np.int64)       # 0: searched first, 1: after
     order = np.arange(n_t)
     if has_up:
@@ -554,7 +556,7 @@ def _search_one(center, closing, approach, contacts, normals, has_normals, banne
     lowest = np.full(n_t, np.inf)
     drop = np.zeros(n_t)
     for a in range(n_t):
-        Rs[a] = _frame(closing, dirs[a])
+        _frame_into(Rs[a], closing, dirs[a])
         if has_plane:
             drop[a] = dirs[a, 0] * plane[0] + dirs[a, 1] * plane[1] + dirs[a, 2] * plane[2]
             for k in range(corners.shape[0]):
