@@ -121,7 +121,12 @@ def finger_clearance(poses: np.ndarray, widths: np.ndarray, gripper, others: lis
     lo, hi = fingers[:, :, None, 0], fingers[:, :, None, 1]
     pts = (lo + _FINGER_GRID * (hi - lo)).reshape(len(poses), -1, 3)
     world = (np.einsum("gpj,gij->gpi", pts, poses[:, :3, :3]) + poses[:, None, :3, 3]).reshape(-1, 3)
-    dist = np.min([t.query(world, k=1, distance_upper_bound=CLEARANCE_CAP)[0] for t in others],
+    lo, hi = world.min(axis=0) - CLEARANCE_CAP, world.max(axis=0) + CLEARANCE_CAP
+    # an object whose box lies farther than the cap from the fingers' box is farther from each
+    near = [t for t in others if (t.maxes >= lo).all() and (t.mins <= hi).all()]
+    if not near:
+        return np.full(len(poses), CLEARANCE_CAP)
+    dist = np.min([t.query(world, k=1, distance_upper_bound=CLEARANCE_CAP)[0] for t in near],
                   axis=0)
     return np.minimum(dist.reshape(len(poses), -1).min(axis=1), CLEARANCE_CAP)
 
