@@ -544,7 +544,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
                          if (tried is None or q == r or best[q] not in tried)
                          and (labels is None or labels[scores.pairs[best[q], 0]]
                               == labels[scores.pairs[best[q], 1]])),
-                        max(1, max_checks - n_checked)))
+                        max(1, min(max_checks - n_checked, LOOKAHEAD))))
                 n_checked += 1
                 found = ahead.found(p)
                 if found is None:
@@ -610,6 +610,9 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     if others is not None:
         diag["n_rejected_hidden"] = hidden
     return _grasp_set(rows, outline, normals, scores)
+
+
+LOOKAHEAD = 16      # pairs searched in one compiled call at most (the next call goes on)
 
 
 class _Lookahead:
