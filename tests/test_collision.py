@@ -307,3 +307,44 @@ def test_a_neighbours_points_are_obstacles_even_at_the_contacts():
     assert free_poses(Obstacles.of(pts, owner=np.zeros(len(pts), int)).for_object(0),
                       pose, contacts, G, **KW)[0]                                         # its own
     assert not free_poses(Obstacles.of(pts, owner=owner).for_object(0), pose, contacts, G, **KW)[0]
+
+
+@pytest.mark.parametrize("refuse", [False, True])
+def test_batch_search_finds_the_first_pair_with_a_pose_as_one_by_one(refuse):
+    """first_reachable over a run of pairs answers as reachable_pose pair by pair: the first
+    pair that has a pose, and that pose (also when the robot refuses some poses)."""
+    from pairgrasp.config import CollisionParams
+    from pairgrasp.method.pose import grasp_poses
+    from pairgrasp.reach.collision import PoseSearch, first_reachable, reachable_pose
+
+    block = _box_cloud((0.04, 0.03, 0.06), center=[0, 0, 0.03], seed=1)
+    wall = _box_cloud((0.01, 0.10, 0.10), center=[0.075, 0, 0.0], seed=2)   # beside the block
+    table = np.array([0.0, 0.0, 1.0, 0.0])
+    obs = Obstacles.of(np.vstack([block, wall]), table,
+                       owner=np.r_[np.zeros(len(block)), np.ones(len(wall))].astype(int)).for_object(0)
+    reach = (lambda T: T[2, 2] < -0.95) if refuse else None          # only nearly top-down
+    search = PoseSearch(obs, G, CollisionParams(), up=np.array([0.0, 0, 1.0]), reach=reach)
+    rng = np.random.default_rng(3)
+    # contact pairs across the block at random heights and angles: some free, many not
+    h = rng.uniform(0.002, 0.06, 40)
+    a = rng.uniform(-0.6, 0.6, 40)
+    ci = np.stack([-0.02 * np.ones(40), 0.015 * np.sin(a), h], axis=1)
+    cj = np.stack([0.02 * np.ones(40), -0.015 * np.sin(a), h], axis=1)
+    poses = grasp_poses(ci, cj, np.array([0.0, 0, -1.0]), np.eye(3)[:2])
+    contacts = np.stack([ci, cj], axis=1)
+    normals = np.stack([np.tile([-1.0, 0, 0], (40, 1)), np.tile([1.0, 0, 0], (40, 1))], axis=1)
+    one = [reachable_pose(search, poses["centers"][p], poses["closing_axes"][p],
+                          poses["approach_axes"][p], contacts[p], normals[p]) for p in range(40)]
+    assert 0 < sum(f is not None for f in one) < 40                 # both kinds are there
+    start = 0
+    while start < 40:
+        rows = np.arange(start, 40)
+        q, found = first_reachable(search, poses["centers"], poses["closing_axes"],
+                                   poses["approach_axes"], contacts, normals, rows)
+        first = next((p for p in rows if one[p] is not None), None)
+        if first is None:
+            assert q == -1 and found is None
+            break
+        assert rows[q] == first
+        assert np.array_equal(found[0], one[first][0]) and found[1:] == one[first][1:]
+        start = first + 1
