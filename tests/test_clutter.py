@@ -364,3 +364,26 @@ def test_each_objects_own_order_is_kept_in_the_scene_list():
     assert list(r.objects) == [0, 1, 0, 0]
     assert list(r.grasps.scores) == [90.0, 85.0, 80.0, 95.0]
     assert np.all(np.diff(r.scene_scores) <= 0)
+
+
+def test_finger_clearance_measures_the_room_beside_the_fingers():
+    """A wall 8 mm beside the +x finger's outer face (the fingers opened to the width + 2 x the
+    cap) leaves 8 mm of room; an object far away changes nothing, and alone leaves the cap."""
+    from scipy.spatial import cKDTree
+
+    from pairgrasp.clutter import CLEARANCE_CAP, finger_clearance
+    from pairgrasp.config import GripperParams
+    from pairgrasp.reach.collision import frame_from_axes
+
+    g = GripperParams()
+    T = frame_from_axes(np.zeros(3), np.array([1.0, 0, 0]), np.array([0.0, 0, -1.0]))
+    width = 0.03
+    outer = min(g.max_opening, width + 2 * CLEARANCE_CAP) / 2 + g.finger_width
+    y, z = np.meshgrid(np.linspace(-0.05, 0.05, 101), np.linspace(-0.08, 0.05, 131))
+    wall = np.column_stack([np.full(y.size, outer + 0.008), y.ravel(), z.ravel()])
+    far = wall + [0.5, 0, 0]
+    near_room = finger_clearance(T, [width], g, [cKDTree(wall), cKDTree(far)])
+    assert near_room[0] == pytest.approx(0.008, abs=1e-9)
+    assert finger_clearance(T, [width], g, [cKDTree(far)])[0] == CLEARANCE_CAP
+    two = finger_clearance(np.stack([T[0], T[0]]), [width, width], g, [cKDTree(wall)])
+    assert np.allclose(two, 0.008)
