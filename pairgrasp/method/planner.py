@@ -521,30 +521,37 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
         pair_points, pair_normals = outline.points[ij], normals[ij]        # (n, 2, 3) each
         poses = grasp_poses(pair_points[:, 0], pair_points[:, 1], approach, frame.axes[:2])
         ahead = _Lookahead(search, poses, pair_points, pair_normals)
+
+        def skipped(q: int) -> str | None:
+            """Why the loop below skips pair q without a search: "again" (checked by an earlier
+            call), "two" (its contacts on two segments), or None."""
+            if tried is not None and best[q] in tried:
+                return "again"
+            a, b = scores.pairs[best[q]]
+            return "two" if labels is not None and labels[a] != labels[b] else None
+
         for r in range(checked, len(best)):
             if search is not None and n_checked >= max_checks:
                 break
-            i, j = scores.pairs[best[r]]
-            if tried is not None:
-                if best[r] in tried:
-                    again += 1      # checked by an earlier call: skipped like a two-segment pair
-                    continue
-                tried.add(int(best[r]))
-            if labels is not None and labels[i] != labels[j]:
-                two += 1            # across two segments: skipped without using up the checks
+            why = skipped(r)
+            if why == "again":
+                again += 1          # checked by an earlier call: skipped like a two-segment pair
                 continue
             p = r - checked
+            if search is not None and why is None and not ahead.knows(p):
+                # the pairs from here on that this loop will search, in one compiled call up to
+                # the first that has a pose
+                ahead.search(itertools.islice(
+                    (q - checked for q in range(r, len(best)) if skipped(q) is None),
+                    max(1, min(max_checks - n_checked, LOOKAHEAD))))
+            if tried is not None:
+                tried.add(int(best[r]))
+            if why == "two":
+                two += 1            # across two segments: skipped without using up the checks
+                continue
+            i, j = scores.pairs[best[r]]
             contacts = pair_points[p]
             if search is not None:
-                if not ahead.knows(p):
-                    # the pairs from here on that this loop will search, in one compiled call up
-                    # to the first that has a pose (the tests above, without their counts)
-                    ahead.search(itertools.islice(
-                        (q - checked for q in range(r, len(best))
-                         if (tried is None or q == r or best[q] not in tried)
-                         and (labels is None or labels[scores.pairs[best[q], 0]]
-                              == labels[scores.pairs[best[q], 1]])),
-                        max(1, min(max_checks - n_checked, LOOKAHEAD))))
                 n_checked += 1
                 found = ahead.found(p)
                 if found is None:
