@@ -97,8 +97,8 @@ def object_layers(clouds: list[np.ndarray], plane: np.ndarray | None):
     # other object's point of such a pair lies more than COVER_HEIGHT above it
     for i, j in itertools.combinations(range(k), 2):
         if trees[i] is None or trees[j] is None \
-                or (uvs[i].min(axis=0) > uvs[j].max(axis=0) + COVER_RADIUS).any() \
-                or (uvs[j].min(axis=0) > uvs[i].max(axis=0) + COVER_RADIUS).any():
+                or (trees[i].mins > trees[j].maxes + COVER_RADIUS).any() \
+                or (trees[j].mins > trees[i].maxes + COVER_RADIUS).any():
             continue
         near = trees[i].sparse_distance_matrix(trees[j], COVER_RADIUS, output_type="ndarray")
         p, q = near["i"], near["j"]
@@ -118,8 +118,8 @@ def finger_clearance(poses: np.ndarray, widths: np.ndarray, gripper, others: lis
     poses = np.asarray(poses, dtype=float)
     opening = np.minimum(gripper.max_opening, np.asarray(widths, dtype=float) + 2 * CLEARANCE_CAP)
     fingers = gripper_boxes(gripper, opening)[:, :2]          # (G, 2, [min, max], 3)
-    lo, hi = fingers[:, :, None, 0], fingers[:, :, None, 1]
-    pts = (lo + _FINGER_GRID * (hi - lo)).reshape(len(poses), -1, 3)
+    f_min, f_max = fingers[:, :, None, 0], fingers[:, :, None, 1]
+    pts = (f_min + _FINGER_GRID * (f_max - f_min)).reshape(len(poses), -1, 3)
     world = (np.einsum("gpj,gij->gpi", pts, poses[:, :3, :3]) + poses[:, None, :3, 3]).reshape(-1, 3)
     lo, hi = world.min(axis=0) - CLEARANCE_CAP, world.max(axis=0) + CLEARANCE_CAP
     # an object whose box lies farther than the cap from the fingers' box is farther from each

@@ -101,10 +101,18 @@ def test_a_depth_images_pixel_rays_tell_the_same_as_the_ray_tree():
     assert np.allclose(np.linalg.norm(hit - grid.camera, axis=1), grid.ranges[idx], atol=1e-9)
     g = GripperParams()
     c = np.array([0.0, 0.0, H / 2])
+
+    def blocked(points, radius):       # "another object stopped the ray" for every blocked ray
+        return len(points) > 0
+
+    hidden = []
     for closing in ([1.0, 0, 0], [0, 1.0, 0]):
         T = frame_from_axes(c, np.array(closing), np.array([0.0, 0.0, -1.0]))[0]
         contacts = np.array([c - R * np.array(closing), c + R * np.array(closing)])
         assert tree.landing(T, contacts, g) == grid.landing(T, contacts, g)
+        assert tree.landing(T, contacts, g, blocked) == grid.landing(T, contacts, g, blocked)
+        hidden.append(grid.landing(T, contacts, g, blocked)[0])
+    assert hidden[0]            # the far pad's zone lies behind the cylinder: its rays stop short
 
 
 def _rays_numpy(seen, points):

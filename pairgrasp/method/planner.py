@@ -493,14 +493,15 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
         if hold is not None:
             pads_ok = hold.pads_ok
             accept = pads_ok if reach is None else (lambda T: pads_ok(T) and reach(T))
-        key = (params.gripper, params.collision, robust)
-        if hold is None and searches is not None and key in searches:
-            search = searches[key]      # an earlier tier's: the same obstacles, gripper, checks
-        else:
+        # an earlier tier's search serves when it checks the same (no pad test of its own)
+        shared = searches if hold is None else None
+        key = (params.gripper, params.collision)
+        search = None if shared is None else shared.get(key)
+        if search is None:
             search = _pose_search(obstacles, params.replace(collision={"closing_sweep": False})
                                   if robust else params, cloud, accept)
-            if hold is None and searches is not None:
-                searches[key] = search
+            if shared is not None:
+                shared[key] = search
         if robust:
             hold = dataclasses.replace(hold, search=search)
     if order == "hold":         # A*, the same for every round below
@@ -514,6 +515,15 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     thin: list[_Selected] = []          # small pad patches or insets: after the others
     patch = patches if search is not None else None
     checked = collided = n_checked = two = hidden = again = 0
+
+    def skipped(q: int) -> str | None:
+        """Why the loop below skips pair q (of this round's ``best``) without a search: "again"
+        (checked by an earlier call), "two" (its contacts on two segments), or None."""
+        if tried is not None and best[q] in tried:
+            return "again"
+        a, b = scores.pairs[best[q]]
+        return "two" if labels is not None and labels[a] != labels[b] else None
+
     while True:
         best, th_i, th_j, ranking = best_pairs(scores, outline.points, normals, frame.centroid,
                                                order, m, **kwargs)
@@ -521,15 +531,6 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
         pair_points, pair_normals = outline.points[ij], normals[ij]        # (n, 2, 3) each
         poses = grasp_poses(pair_points[:, 0], pair_points[:, 1], approach, frame.axes[:2])
         ahead = _Lookahead(search, poses, pair_points, pair_normals)
-
-        def skipped(q: int) -> str | None:
-            """Why the loop below skips pair q without a search: "again" (checked by an earlier
-            call), "two" (its contacts on two segments), or None."""
-            if tried is not None and best[q] in tried:
-                return "again"
-            a, b = scores.pairs[best[q]]
-            return "two" if labels is not None and labels[a] != labels[b] else None
-
         for r in range(checked, len(best)):
             if search is not None and n_checked >= max_checks:
                 break

@@ -122,14 +122,9 @@ class SeenSpace:
         """(2, m, 3) points of each pad's landing zone: LANDING_OFFSETS outside its contact along
         the closing axis, across the pad's thickness, from the contact's height to the fingertip
         (gripper frame T, x closing, z approach; contacts (2, 3), the -x pad's first)."""
-        x, y, z = T[:3, 0], T[:3, 1], T[:3, 2]
-        o = np.asarray(LANDING_OFFSETS)
         ys, zs = _landing_steps(gripper)
-        # the -x pad's zone: offsets along -x (the order of the sums is _landing_grid's)
-        return np.stack([contacts[k] + ((s * o[:, None, None, None] * x
-                                         + ys[None, :, None, None] * y)
-                                        + zs[None, None, :, None] * z).reshape(-1, 3)
-                         for k, s in ((0, -1.0), (1, 1.0))])
+        return _zones(np.ascontiguousarray(T, dtype=np.float64),
+                      np.ascontiguousarray(contacts, dtype=np.float64), _LANDING_OFFSETS, ys, zs)
 
     def landing(self, T: np.ndarray, contacts: np.ndarray, gripper, others=None) -> tuple[bool, float]:
         """Where the pads of the grasp T would land (``landing_zones``), from one look-up of the
@@ -168,15 +163,46 @@ _LANDING_OFFSETS = np.array(LANDING_OFFSETS)
 _LANDING_OFFSETS.setflags(write=False)
 
 
+@functools.lru_cache(maxsize=8)
 def _landing_steps(gripper) -> tuple[np.ndarray, np.ndarray]:
     """A landing zone's steps across the pad's thickness (y) and from the contact's height to the
-    fingertip (z), metres."""
-    return (np.array([-0.5, 0.0, 0.5]) * gripper.finger_thickness,
-            np.array([0.0, 0.5, 1.0]) * gripper.tip_depth)
+    fingertip (z), metres (read-only: the same for every grasp of a gripper)."""
+    steps = (np.array([-0.5, 0.0, 0.5]) * gripper.finger_thickness,
+             np.array([0.0, 0.5, 1.0]) * gripper.tip_depth)
+    for a in steps:
+        a.setflags(write=False)
+    return steps
+
+
+@kernel(inline="always")
+def _zone_point(T, contacts, offsets, ys, zs, k, a, b, c, out):
+    """Pad k's landing-zone point (a, b, c) into ``out`` (3,): its contact, moved offsets[a]
+    outward along the closing axis (the -x pad's along -x), ys[b] across the pad and zs[c]
+    toward the fingertip (gripper frame T)."""
+    sign = -1.0 if k == 0 else 1.0
+    for i in range(3):
+        out[i] = contacts[k, i] + ((sign * offsets[a] * T[i, 0] + ys[b] * T[i, 1])
+                                   + zs[c] * T[i, 2])
+
+
+@kernel("float64[:, :, ::1]", "float64[:, ::1]", "float64[:, ::1]", "readonly float64[::1]",
+        "readonly float64[::1]", "readonly float64[::1]")
+def _zones(T, contacts, offsets, ys, zs):
+    """SeenSpace.landing_zones: (2, m, 3) every zone point (_zone_point) of each pad."""
+    n_b, n_c = ys.shape[0], zs.shape[0]
+    out = np.empty((2, offsets.shape[0] * n_b * n_c, 3))
+    for k in range(2):
+        for a in range(offsets.shape[0]):
+            for b in range(n_b):
+                for c in range(n_c):
+                    _zone_point(T, contacts, offsets, ys, zs, k, a, b, c,
+                                out[k, (a * n_b + b) * n_c + c])
+    return out
 
 
 @kernel("Tuple((float64, int64[::1]))", "float64[:, ::1]", "float64[:, ::1]",
-        "readonly float64[::1]", "float64[::1]", "float64[::1]", "readonly float64[::1]",
+        "readonly float64[::1]", "readonly float64[::1]", "readonly float64[::1]",
+        "readonly float64[::1]",
         "readonly float64[:, ::1]", "float64", "float64", "float64", "float64", "int64", "int64",
         "readonly float64[::1]", "readonly int64[:, ::1]", "float64")
 def _landing_grid(T, contacts, offsets, ys, zs, camera, R, fx, fy, cx, cy, width, height, ranges,
@@ -190,14 +216,11 @@ def _landing_grid(T, contacts, offsets, ys, zs, camera, R, fx, fy, cx, cy, width
     unseen = 0.0
     p = np.empty(3)
     for k in range(2):
-        sign = -1.0 if k == 0 else 1.0
         n_free = 0
         for a in range(offsets.shape[0]):
             for b in range(ys.shape[0]):
                 for c in range(zs.shape[0]):
-                    for i in range(3):
-                        p[i] = contacts[k, i] + ((sign * offsets[a] * T[i, 0] + ys[b] * T[i, 1])
-                                                 + zs[c] * T[i, 2])
+                    _zone_point(T, contacts, offsets, ys, zs, k, a, b, c, p)
                     r, found, idx = _grid_ray(p, camera, R, fx, fy, cx, cy, width, height,
                                               ranges, near)
                     if found:

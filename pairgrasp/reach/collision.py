@@ -460,6 +460,16 @@ def _shifted_free(R, d, off, center, contacts, c, moved, normals, has_normals, p
 
 
 @kernel(inline="always")
+def _crop_once(cropped, pts, exempt, all_pts, all_exempt, center, closing, boxes, r_sq):
+    """(pts, exempt, True): the pair's reachable points (_reachable_points), cropped unless
+    ``cropped`` says they are already."""
+    if cropped:
+        return pts, exempt, True
+    pts, exempt = _reachable_points(all_pts, all_exempt, center, closing, boxes, r_sq)
+    return pts, exempt, True
+
+
+@kernel(inline="always")
 def _reachable_points(all_pts, all_exempt, center, closing, boxes, r_sq):
     """The points (and their exempt flags) any pose of a pair centred at ``center`` can reach:
     within sqrt(r_sq), and within the boxes' span along the ``closing`` axis (the same for every
@@ -577,9 +587,8 @@ def _search_one(center, closing, approach, contacts, normals, has_normals, banne
         for a in sel:                                   # mid-depth, the first free approach
             if banned[a * n_slots] or lowest[a] < 0.0:
                 continue
-            if not cropped:
-                pts, exempt = _reachable_points(all_pts, all_exempt, center, closing, boxes, r_sq)
-                cropped = True
+            pts, exempt, cropped = _crop_once(cropped, pts, exempt, all_pts, all_exempt, center,
+                                                 closing, boxes, r_sq)
             hit = _shifted_free(Rs[a], dirs[a], 0.0, center, contacts, c, moved, normals,
                                 has_normals, pts, exempt, boxes, corners, plane, r2, sweep, tol,
                                 half_open, half_thick, z_base, z_tip, last)
@@ -592,9 +601,8 @@ def _search_one(center, closing, approach, contacts, normals, has_normals, banne
                 off = offsets[o]
                 if banned[first * n_slots + o] or lowest[first] + off * drop[first] < 0.0:
                     continue
-                if not cropped:
-                    pts, exempt = _reachable_points(all_pts, all_exempt, center, closing, boxes, r_sq)
-                    cropped = True
+                pts, exempt, cropped = _crop_once(cropped, pts, exempt, all_pts, all_exempt, center,
+                                                     closing, boxes, r_sq)
                 hit = _shifted_free(Rs[first], dirs[first], off, center, contacts, c, moved,
                                     normals, has_normals, pts, exempt, boxes, corners, plane, r2,
                                     sweep, tol, half_open, half_thick, z_base, z_tip, last)
@@ -622,9 +630,8 @@ def _search_one(center, closing, approach, contacts, normals, has_normals, banne
                         continue
                 if banned[a * n_slots + slot] or lowest[a] + off * drop[a] < 0.0:
                     continue
-                if not cropped:
-                    pts, exempt = _reachable_points(all_pts, all_exempt, center, closing, boxes, r_sq)
-                    cropped = True
+                pts, exempt, cropped = _crop_once(cropped, pts, exempt, all_pts, all_exempt, center,
+                                                     closing, boxes, r_sq)
                 hit = _shifted_free(Rs[a], dirs[a], off, center, contacts, c, moved, normals,
                                     has_normals, pts, exempt, boxes, corners, plane, r2, sweep,
                                     tol, half_open, half_thick, z_base, z_tip, last)
