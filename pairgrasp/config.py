@@ -36,6 +36,8 @@ PLANE_MODES = ("auto", "required", "none")
 TARGETS = ("best", "axis", "largest", "point")
 COMPLETIONS = ("none", "support")
 SEED_MAX = 2 ** 32 - 1       # numpy's and Open3D's seeds are 32-bit
+ANGLE_TOLERANCE = 3.0        # A points (5.4 degrees of theta_i + theta_j): the "hold" strategy's
+# pairs this close to the best A are ranked by B, which counts at most as much (method/scoring.py)
 
 # name -> GripperParams fields. The presets approximate the real hands' outer dimensions, meant for
 # collision checking with a margin, not CAD models (reach/gripper.py draws the frame).
@@ -317,8 +319,8 @@ class CollisionParams(_Group):
         against 9: it rejects poses on sides the camera saw at a slant).
     min_pad_patch : (m^2) the pads' contact patch (reach/hold.py pad_patch_area: the seen surface
         within 3 mm of where each pad first touches, with the fingers tip_clearance shorter than
-        described); poses whose smaller patch is below this come after the others of their
-        object and tier, and of the scene (clutter.py); the search stops looking for larger
+        described); poses whose smaller patch is below this lose thin_penalty points among the
+        others of their object and tier, and come after the scene's others (clutter.py); the search stops looking for larger
         ones after 2 x top_k such poses. The smaller patch of the chosen grasp predicted the
         outcome with fingers 10 mm shorter (hold, seed 7000: fewer than 3 points 2 of 18 held,
         10-20 points 53 of 56), but ranking by it did not pay: 100 mm^2 (6 points at 4 mm) on
@@ -326,26 +328,36 @@ class CollisionParams(_Group):
         off (11 of 218 grasps changed; most low objects have no pose with a larger patch), and
         with boundary.reachable_only on seed 8000 (unseen) 93.1 / 81.7 / 89.0% against 93.6 /
         83.0 / 87.2% off; planning +9 ms median. Off (0) by default.
-    min_touch_inset : (m; off by default) where the pads first touch the object (reach/hold.py
-        pad_touch, the fingers tip_clearance shorter than described): the middle of the
-        nearer-to-the-tip pad's patch must lie at least this far inside the fingertips, or the
-        pose comes after the others of its object and tier (not of the scene: clutter.py). An
-        object that widens towards the table is first touched at the pads' lower edge; on
-        fingers shorter than described that edge meets the slope above and the squeeze pushes
-        the object out. The executed grasps of seeds 21 and 8000 (408 held with the hand as
-        described): with fingers 10 mm shorter, an inset below 4 mm held 66% of 122, below 6 mm
-        79% of 248, 6 mm and more 94% of 160. Seed 21 nominal / tips-10mm / tips+10mm: off 93.6
-        / 76.6 / 84.4%, 4 mm 94.0 / 79.4 / 83.9%, 6 mm 93.1 / 82.6 / 84.9%; unseen seeds 9000
-        and 6000 with 6 mm: 93.6 / 79.4 / 84.4% -> 93.1 / 81.7 / 82.6% and 93.6 / 77.1 / 84.4%
-        -> 91.7 / 79.4 / 83.9% (three seeds, 654 trials each: 93.6 / 77.7 / 84.4% -> 92.7 /
-        81.2 / 83.8%); the whole sweep of seed 6000 averages 87.4% off and 86.8% at 6 mm.
-        Inside a friction tier the inset outranks the friction a grasp needs: the nominal trials
-        lost went to grasps needing more. In clutter (hand, seed 3000, 100 rounds x 5, off: pile
-        94.8%, packed 97.0%) 6 mm gives 94.2% and 96.0%; demoted across the scene's objects as
-        well it gave 93.2% and 94.3% (dropped on lift 12 -> 20 and 11 -> 21). Off (0) by
-        default: 0.006 trades about a point of nominal success for 3.5 with a hand whose fingers
-        may be up to 10 mm shorter than described. Grasps carry their measured patch and inset
-        (JSON pad_patch, pad_inset) whenever this or min_pad_patch is on.
+    min_touch_inset : (m) where the pads first touch the object (reach/hold.py pad_touch, the
+        fingers tip_clearance shorter than described): the middle of the nearer-to-the-tip pad's
+        patch should lie at least this far inside the fingertips; a pose below it loses
+        thin_penalty points of its ranking score among the others of its object and tier (not of
+        the scene: clutter.py). An object that widens towards the table is first touched at the
+        pads' lower edge; on fingers shorter than described that edge meets the slope above and
+        the squeeze pushes the object out. The executed grasps of seeds 21 and 8000 (408 held
+        with the hand as described): with fingers 10 mm shorter, an inset below 4 mm held 66% of
+        122, below 6 mm 79% of 248, 6 mm and more 94% of 160. As a hard tier (thin_penalty 0:
+        after all the others), seed 21 nominal / tips-10mm / tips+10mm: off 93.6 / 76.6 / 84.4%,
+        4 mm 94.0 / 79.4 / 83.9%, 6 mm 93.1 / 82.6 / 84.9%; three seeds (21, 9000, 6000; 654
+        trials each) 93.6 / 77.7 / 84.4% -> 92.7 / 81.2 / 83.8%, clutter (hand, seed 3000, 100
+        rounds x 5) pile 94.8 -> 94.2%, packed 97.0 -> 96.0%: inside a friction tier the inset
+        outranked the friction a grasp needs (the nominal trials lost went to grasps needing
+        more). Demoted across the scene's objects as well: 93.2% and 94.3%. 6 mm by default
+        (session 13), with the soft thin_penalty.
+    thin_penalty : the points of the ranking score (the strategy's, e.g. hold's H) that a pose
+        below min_pad_patch or min_touch_inset loses: it comes after the object's others of its
+        tier that score less than this below it, and before those lower still. 0: after all of
+        them (a hard tier). The default, ANGLE_TOLERANCE (3 points, 5.4 degrees of theta_i +
+        theta_j), is the band within which the hold ranking already treats the normal angle as
+        a tie: a first touch near the fingertips decides between grasps the normals cannot tell
+        apart, and does not buy a grasp whose contacts need much more friction. Measured with
+        min_touch_inset 6 mm (hold, 218 trials per row, nominal / tips-10mm / tips+10mm): seed 21
+        93.6 / 76.6 / 84.4% (off) -> 93.6 / 78.9 / 84.4% (won 1, lost 1 / won 5, lost 0 / won 1,
+        lost 1), seed 6000 93.6 / 77.1 / 84.4% -> 93.1 / 78.4 / 84.9% (0, 1 / 3, 0 / 1, 0);
+        clutter (hand, seed 3000, 100 rounds x 5) pile 94.8 -> 94.4% (474/502), declutter
+        95.8 -> 95.6%, packed 97.0 -> 97.0% (488/503), declutter 98.2 -> 98.2%. Grasps carry
+        their measured patch and inset (JSON pad_patch, pad_inset) whenever min_touch_inset or
+        min_pad_patch is on.
     """
 
     enabled: bool = param(True, "check the open gripper and its approach against the scene "
@@ -366,11 +378,15 @@ class CollisionParams(_Group):
                                  "surfaces (clearance included): covers fingers up to this much "
                                  "longer than described", unit="m", low=0.0, high=1.0)
     min_pad_patch: float = param(0.0, "poses whose smaller pad patch (seen surface the pads "
-                                 "press on, fingers tip_clearance shorter) is smaller come after "
-                                 "the others (0 = off)", unit="m^2", low=0.0, high=1.0)
-    min_touch_inset: float = param(0.0, "poses whose pads, tip_clearance shorter, first touch "
-                                   "the object less than this inside their tips come after the "
-                                   "others (0 = off)", unit="m", low=0.0, high=1.0)
+                                 "press on, fingers tip_clearance shorter) is smaller are demoted "
+                                 "by thin_penalty, and come after the scene's others (0 = off)",
+                                 unit="m^2", low=0.0, high=1.0)
+    min_touch_inset: float = param(0.006, "poses whose pads, tip_clearance shorter, first touch "
+                                   "the object less than this inside their tips are demoted by "
+                                   "thin_penalty (0 = off)", unit="m", low=0.0, high=1.0)
+    thin_penalty: float = param(ANGLE_TOLERANCE, "points of the ranking score a pose below "
+                                "min_pad_patch or min_touch_inset loses (0: it comes after all "
+                                "the object's others)", low=0.0, high=1000.0)
     approach_distance: float = param(0.10, "straight approach from the pre-grasp pose", unit="m",
                                      low=0.0, high=10.0)
     retreat_distance: float = param(0.10, "the retreat pose: this far back along the approach "

@@ -243,22 +243,30 @@ def test_a_pad_first_touching_at_its_tip_has_a_small_inset():
     assert pad_touch(walls, _top_down([0.2, 0, 0.04]), G, spacing=s) == (0.0, -np.inf)
 
 
-def test_grasps_with_small_pad_patches_come_after_the_others():
-    """A bar, low at one end and tall at the other, on a table: each grasp's pad patch is
-    measured; with collision.min_pad_patch between the patches of the ranking's grasps, those
-    below it come after every other grasp (the search goes on for grasps above it), and without
-    the test the order is the ranking's."""
+def _bar():
+    """A bar on a table, low at one end and tall at the other: its seen points (the table hides
+    the bottom) and the obstacles with the table plane."""
     from pairgrasp.reach.collision import Obstacles
 
     low, fl = box((0.08, 0.03, 0.010))
     tall, ft = box((0.02, 0.03, 0.05))
     pts = np.concatenate([sample_surface(low + [-0.01, 0, 0.005], fl, 6000, seed=1),
                           sample_surface(tall + [0.04, 0, 0.025], ft, 3000, seed=2)])
-    pts = pts[pts[:, 2] > 0.001]                        # the table hides the bottom
-    obstacles = Obstacles.of(pts, np.array([0.0, 0.0, 1.0, 0.0]))
+    pts = pts[pts[:, 2] > 0.001]
+    return pts, Obstacles.of(pts, np.array([0.0, 0.0, 1.0, 0.0]))
+
+
+def test_grasps_with_small_pad_patches_come_after_the_others():
+    """A bar, low at one end and tall at the other, on a table: each grasp's pad patch is
+    measured; with collision.min_pad_patch between the patches of the ranking's grasps (a hard
+    tier: thin_penalty 0), those below it come after every other grasp (the search goes on for
+    grasps above it), and without
+    the test the order is the ranking's."""
+    pts, obstacles = _bar()
 
     def grasps(min_patch):
-        p = PlanParams().replace(collision={"min_pad_patch": min_patch, "min_touch_inset": 0.0})
+        p = PlanParams().replace(collision={"min_pad_patch": min_patch, "min_touch_inset": 0.0,
+                                            "thin_penalty": 0.0})
         return plan(pts, params=p, viewpoint=[0, -0.3, 0.5], obstacles=obstacles).grasps
 
     ranked = grasps(1e-9)
@@ -276,19 +284,13 @@ def test_grasps_with_small_pad_patches_come_after_the_others():
 
 def test_grasps_first_touched_near_the_fingertips_come_after_the_others():
     """The same bar: with collision.min_touch_inset between the insets of the ranking's grasps
-    (fingers tip_clearance shorter), those below it come after every other grasp, the first
+    (fingers tip_clearance shorter) and a hard tier (thin_penalty 0), those below it come after every other grasp, the first
     grasp being the ranking's first one above it; pad_inset is measured for every grasp."""
-    from pairgrasp.reach.collision import Obstacles
-
-    low, fl = box((0.08, 0.03, 0.010))
-    tall, ft = box((0.02, 0.03, 0.05))
-    pts = np.concatenate([sample_surface(low + [-0.01, 0, 0.005], fl, 6000, seed=1),
-                          sample_surface(tall + [0.04, 0, 0.025], ft, 3000, seed=2)])
-    pts = pts[pts[:, 2] > 0.001]
-    obstacles = Obstacles.of(pts, np.array([0.0, 0.0, 1.0, 0.0]))
+    pts, obstacles = _bar()
 
     def grasps(inset):
-        p = PlanParams().replace(collision={"min_touch_inset": inset}, top_k=8)
+        p = PlanParams().replace(collision={"min_touch_inset": inset, "thin_penalty": 0.0},
+                                 top_k=8)
         return plan(pts, params=p, viewpoint=[0, -0.3, 0.5], obstacles=obstacles).grasps
 
     ranked = grasps(1e-9)
@@ -302,6 +304,29 @@ def test_grasps_first_touched_near_the_fingertips_come_after_the_others():
     assert not np.any(near[:-1] & ~near[1:])
     first = np.flatnonzero(ranked.pad_insets >= cut)[0]
     assert np.allclose(tested.poses[0], ranked.poses[first])
+
+
+def test_a_soft_tier_demotes_a_shallow_touch_by_its_penalty_only():
+    """The same bar, collision.min_touch_inset at the median inset: with thin_penalty P, a grasp
+    first touched near the fingertips comes after the others that score less than P below it,
+    and before those lower still (the grasps in the order of score - P for such a grasp); with
+    P = 0 (the hard tier) after every other grasp."""
+    pts, obstacles = _bar()
+
+    def grasps(inset, penalty):
+        p = PlanParams().replace(collision={"min_touch_inset": inset, "thin_penalty": penalty},
+                                 top_k=8)
+        return plan(pts, params=p, viewpoint=[0, -0.3, 0.5], obstacles=obstacles).grasps
+
+    ranked = grasps(1e-9, 0.0)
+    cut = float(np.median(ranked.pad_insets))
+    for penalty in (0.5, 3.0):
+        g = grasps(cut, penalty)
+        near = g.pad_insets < cut
+        assert np.all(np.diff(g.scores - penalty * near) <= 1e-9)
+    hard, soft = (grasps(cut, penalty).pad_insets < cut for penalty in (0.0, 0.5))
+    assert not np.any(hard[:-1] & ~hard[1:])            # hard: once near, near to the end
+    assert np.any(soft[:-1] & ~soft[1:])                # soft: a near one before a deeper one
 
 
 def test_the_reachable_outline_leaves_out_what_lies_below_the_fingertips():

@@ -232,7 +232,7 @@ def test_a_trial_executes_the_grasp_pairgrasp_plan_returns_first():
     """The grasp executed is the scene list's first (what `pairgrasp plan` returns as grasps[0]),
     not the target object's own first: in this frame the view cuts the object into two and the
     two differ."""
-    trial, extras = run_trial("random:60", 27, strategy="hold", keep_images=True)
+    trial, extras = run_trial("random:60", 35, strategy="hold", keep_images=True)
     sp = extras["plan"]
     assert len(sp.objects) == 2
     assert not np.allclose(sp.grasps.poses[0], sp.result.grasps.poses[0])

@@ -17,12 +17,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..config import ANGLE_TOLERANCE
 from ..kernels import kernel
 from .pairs import PairBlocks, _admissible
 
 HALF_PI = np.pi / 2
-ANGLE_TOLERANCE = 3.0        # A points (5.4 degrees of theta_i + theta_j): the "hold" strategy's
-# pairs this close to the best A are ranked by B, which counts at most as much
 HOLD_CENTROID_WEIGHT = ANGLE_TOLERANCE / 100.0
 
 
