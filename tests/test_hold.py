@@ -260,8 +260,7 @@ def test_grasps_with_small_pad_patches_come_after_the_others():
     """A bar, low at one end and tall at the other, on a table: each grasp's pad patch is
     measured; with collision.min_pad_patch between the patches of the ranking's grasps (a hard
     tier: thin_penalty 0), those below it come after every other grasp (the search goes on for
-    grasps above it), and without
-    the test the order is the ranking's."""
+    grasps above it), and without the test the order is the ranking's."""
     pts, obstacles = _bar()
 
     def grasps(min_patch):

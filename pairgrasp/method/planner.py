@@ -464,7 +464,10 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
 
     Pairs are taken in rank order; with obstacles, each one's approach directions are tried in
     the configured order and the first collision-free one is used; pairs with none are skipped.
-    Pairs whose pads would land on ground the camera did not see free come after all the others.
+    Pairs whose pads would land on ground the camera did not see free come after all the others;
+    poses whose pads would first touch near the fingertips or on a small patch (``patches``:
+    collision.min_touch_inset, min_pad_patch) lose collision.thin_penalty points of their score
+    (0: after all the others).
     labels : (n,) a segment label per outline vertex, or None: pairs across two segments are
     skipped (two touching objects). tried : candidate indices already checked by an earlier
     call (skipped, not counted); every pair checked here is added to it. searches : the pose
@@ -512,7 +515,7 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     others = None if seen is None or not obstacles.has_others else obstacles.others_within
     rows: list[_Selected] = []
     unseen: list[_Selected] = []
-    thin: list[_Selected] = []          # small pad patches or insets: after the others
+    thin: list[_Selected] = []          # small pad patches or insets: demoted (thin_penalty)
     patch = patches if search is not None else None
     checked = collided = n_checked = two = hidden = again = 0
 
