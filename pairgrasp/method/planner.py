@@ -609,16 +609,17 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
         unseen = sorted(unseen, key=lambda r: -r.score)
         diag["n_rejected_pads"] = int(sum(pad_fail.values()))
         diag["pad_failures"] = pad_fail
+    n_thin = len(thin)
     if cp.thin_penalty > 0 and thin:
-        # a soft tier: each such pose comes before the others that score more than the
-        # penalty below it (stable: the order within each kind is kept)
+        # a soft tier: each such pose comes after the others scoring less than the penalty
+        # below it, before those lower still (stable: the order within each kind is kept)
         demoted = {id(r) for r in thin}
         rows = sorted(rows + thin, key=lambda r: -(r.score - cp.thin_penalty * (id(r) in demoted)))
         rows, thin = rows[:k], []
     rows += (thin + unseen)[:k - len(rows)]
     diag["n_collision_checked"] = n_checked
     if patch is not None:
-        diag["n_small_pad_patch"] = len(thin)
+        diag["n_small_pad_patch"] = n_thin
     if seen is not None:
         diag["n_unseen_landing"] = len(unseen)
     diag["n_rejected_collision"] = collided
