@@ -46,6 +46,7 @@ def main() -> None:
     args = ap.parse_args()
     data = frames(args.frames)
     variants = [("default", {}),
+                ("no touch-inset tier", {"collision": {"min_touch_inset": 0.0}}),
                 ("touching objects not split", {"scene": {"split_touching": False}}),
                 ("full search per object", {"collision": {"scene_max_pairs": 400}}),
                 ("no safe-friction tier", {"scoring": {"safe_contact_angle": np.pi / 2}}),
