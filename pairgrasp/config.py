@@ -353,7 +353,9 @@ class CollisionParams(_Group):
         apart, and does not buy a grasp whose contacts need much more friction. Measured with
         min_touch_inset 6 mm (hold, 218 trials per row, nominal / tips-10mm / tips+10mm): seed 21
         93.6 / 76.6 / 84.4% (off) -> 93.6 / 78.9 / 84.4% (won 1, lost 1 / won 5, lost 0 / won 1,
-        lost 1), seed 6000 93.6 / 77.1 / 84.4% -> 93.1 / 78.4 / 84.9% (0, 1 / 3, 0 / 1, 0);
+        lost 1), seed 6000 93.6 / 77.1 / 84.4% -> 93.1 / 78.4 / 84.9% (0, 1 / 3, 0 / 1, 0), seed
+        9000 93.6 / 79.4 / 84.4% -> 94.0 / 80.7 / 83.9% (three seeds, 654 trials each: 93.6 /
+        77.7 / 84.4% -> 93.6 / 79.4 / 84.4%);
         clutter (hand, seed 3000, 100 rounds x 5) pile 94.8 -> 94.4% (474/502), declutter
         95.8 -> 95.6%, packed 97.0 -> 97.0% (488/503), declutter 98.2 -> 98.2%. Grasps carry
         their measured patch and inset (JSON pad_patch, pad_inset) whenever min_touch_inset or
