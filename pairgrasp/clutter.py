@@ -34,9 +34,10 @@ A grasp whose pads would press on less seen surface than ``min_pad_patch`` (conf
 reach/hold.py pad_touch) comes after the scene's other grasps of its friction tier (each object's
 own list is in that order too). A grasp whose pads first touch less than ``min_touch_inset``
 inside their tips is demoted among the other grasps of its object only (planner.py, by
-``thin_penalty``), not of the scene: with 6 mm, demoted across the scene, clutter removal (hand, seed 3000, 100 rounds x 5)
-fell from 94.8 / 97.0% (pile / packed, setting off) to 93.2 / 94.3%; demoted within each object,
-94.2 / 96.0%. A grasp that needs more
+``thin_penalty``), not of the scene: with 6 mm, demoted across the scene, clutter removal
+(hand, seed 3000, 100 rounds x 5) fell from 94.8 / 97.0% (pile / packed, setting off) to 93.2 /
+94.3%; demoted within each object, 94.2 / 96.0% (a hard tier), 94.4 / 97.0% (the soft
+thin_penalty, the default). A grasp that needs more
 friction than ``tan(safe_contact_angle)`` (config.ScoreParams) comes after every grasp of the
 scene that needs less.
 A grasp whose contacts lie less than ``pad_overlap`` (config.CollisionParams) inside the

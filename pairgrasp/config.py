@@ -320,8 +320,8 @@ class CollisionParams(_Group):
     min_pad_patch : (m^2) the pads' contact patch (reach/hold.py pad_patch_area: the seen surface
         within 3 mm of where each pad first touches, with the fingers tip_clearance shorter than
         described); poses whose smaller patch is below this lose thin_penalty points among the
-        others of their object and tier, and come after the scene's others (clutter.py); the search stops looking for larger
-        ones after 2 x top_k such poses. The smaller patch of the chosen grasp predicted the
+        others of their object and tier, and come after the scene's others (clutter.py); the
+        search stops looking for larger ones after 2 x top_k such poses. The smaller patch of the chosen grasp predicted the
         outcome with fingers 10 mm shorter (hold, seed 7000: fewer than 3 points 2 of 18 held,
         10-20 points 53 of 56), but ranking by it did not pay: 100 mm^2 (6 points at 4 mm) on
         seed 21 nominal / tips-10mm / tips+10mm 94.5 / 73.4 / 87.2% against 94.0 / 72.5 / 86.7%
@@ -355,11 +355,10 @@ class CollisionParams(_Group):
         93.6 / 76.6 / 84.4% (off) -> 93.6 / 78.9 / 84.4% (won 1, lost 1 / won 5, lost 0 / won 1,
         lost 1), seed 6000 93.6 / 77.1 / 84.4% -> 93.1 / 78.4 / 84.9% (0, 1 / 3, 0 / 1, 0), seed
         9000 93.6 / 79.4 / 84.4% -> 94.0 / 80.7 / 83.9% (three seeds, 654 trials each: 93.6 /
-        77.7 / 84.4% -> 93.6 / 79.4 / 84.4%);
-        clutter (hand, seed 3000, 100 rounds x 5) pile 94.8 -> 94.4% (474/502), declutter
-        95.8 -> 95.6%, packed 97.0 -> 97.0% (488/503), declutter 98.2 -> 98.2%. Grasps carry
-        their measured patch and inset (JSON pad_patch, pad_inset) whenever min_touch_inset or
-        min_pad_patch is on.
+        77.7 / 84.4% -> 93.6 / 79.4 / 84.4%); clutter (hand, seed 3000, 100 rounds x 5) pile
+        94.8 -> 94.4% (474/502), declutter 95.8 -> 95.6%, packed 97.0 -> 97.0% (488/503),
+        declutter 98.2 -> 98.2%. Grasps carry their measured patch and inset (JSON pad_patch,
+        pad_inset) whenever min_touch_inset or min_pad_patch is on.
     """
 
     enabled: bool = param(True, "check the open gripper and its approach against the scene "

@@ -613,9 +613,8 @@ def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: P
     if cp.thin_penalty > 0 and thin:
         # a soft tier: each such pose comes after the others scoring less than the penalty
         # below it, before those lower still (stable: the order within each kind is kept)
-        demoted = {id(r) for r in thin}
-        rows = sorted(rows + thin, key=lambda r: -(r.score - cp.thin_penalty * (id(r) in demoted)))
-        rows, thin = rows[:k], []
+        keyed = [(r.score, r) for r in rows] + [(r.score - cp.thin_penalty, r) for r in thin]
+        rows, thin = [r for _, r in sorted(keyed, key=lambda e: -e[0])][:k], []
     rows += (thin + unseen)[:k - len(rows)]
     diag["n_collision_checked"] = n_checked
     if patch is not None:

@@ -463,9 +463,8 @@ def _shifted_free(R, d, off, center, contacts, c, moved, normals, has_normals, p
 def _crop_once(cropped, pts, exempt, all_pts, all_exempt, center, closing, boxes, r_sq):
     """(pts, exempt, True): the pair's reachable points (_reachable_points), cropped unless
     ``cropped`` says they are already."""
-    if cropped:
-        return pts, exempt, True
-    pts, exempt = _reachable_points(all_pts, all_exempt, center, closing, boxes, r_sq)
+    if not cropped:
+        pts, exempt = _reachable_points(all_pts, all_exempt, center, closing, boxes, r_sq)
     return pts, exempt, True
 
 
