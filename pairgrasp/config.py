@@ -295,6 +295,16 @@ class CollisionParams(_Group):
     shallow_fallback : tried only when no pair has a free grasp with ``depth_offsets``: the
         selection is repeated with these added, so that a grasp with less of the pads on the
         object is returned rather than none (arm mode 89.0% -> 89.9%).
+    flat_pass : an object that the shallow fallback finds no grasp on either (flatter than the
+        fingertips' 5 mm there: a plate, a plank, scissors lying 8-12 mm high as the camera
+        sees them) is searched once more with the fingertips 2 mm above the table (clearance
+        included, tip_clearance), so that a hand as described takes it; such grasps come after
+        every other grasp of a scene (on the fingertips, clutter.py) and say so (diagnostics
+        flat_pass). A hand longer than described meets the table there; one shorter closes
+        above the object. Measured (hold, seeds 21, 6000, 9000, 218 trials each): the 6 trials
+        with no grasp (random:350, a 12 mm plank; the l-bracket lying on its plate) held 5 of 6
+        with the hand as described, and (as before) none with the fingers 10 mm longer or
+        shorter.
     prefer_top_down : with a known support plane, try the approaches in order of how straight
         down they point (gravity pulls the object along the fingers, not out between them):
         top-down approaches (within 25 degrees of vertical) succeeded in 98% of simulated
@@ -378,6 +388,8 @@ class CollisionParams(_Group):
     tip_clearance: float = param(0.010, "fingertips kept this far from the table and the seen "
                                  "surfaces (clearance included): covers fingers up to this much "
                                  "longer than described", unit="m", low=0.0, high=1.0)
+    flat_pass: bool = param(True, "an object the shallow fallback finds nothing on either is "
+                                  "searched once more with the fingertips 2 mm above the table")
     min_pad_patch: float = param(0.0, "poses whose smaller pad patch (seen surface the pads "
                                  "press on, fingers tip_clearance shorter) is smaller are demoted "
                                  "by thin_penalty, and come after the scene's others (0 = off)",

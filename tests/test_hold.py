@@ -108,6 +108,26 @@ def test_a_flat_object_gets_a_grasp_with_the_fingertips_above_the_table():
     assert tips[2] < 0.015                               # and the pads still reach the plate
 
 
+def test_a_plate_flatter_than_the_fingertips_clearance_gets_a_grasp_in_the_flat_pass():
+    """An 8 mm high plate: no pose with the fingertips the shallow fallback's 5 mm above the
+    table reaches it; the flat pass takes it with the tips nearer the table, still above it,
+    and says so."""
+    from pairgrasp.errors import NoGraspFound
+    from pairgrasp.method.planner import FLAT_TIP_CLEARANCE
+    from pairgrasp.perception.camera import KINECT_V1
+
+    depth, T_cam = _render([box((0.10, 0.03, 0.008))], 0)
+    sc = scene_from_depth(depth, KINECT_V1, T_cam)
+    p = PlanParams().replace(scoring={"strategy": "hold"})
+    with pytest.raises(NoGraspFound, match="shallower"):
+        plan_scene(sc, p.replace(collision={"flat_pass": False}))
+    r = plan_scene(sc, p).result
+    assert r.diagnostics["flat_pass"] is True and r.diagnostics["shallow_fallback"] is True
+    T = r.grasps.poses[0]
+    tips = T[:3, 3] + p.gripper.tip_depth * T[:3, 2]
+    assert FLAT_TIP_CLEARANCE - 1e-3 <= tips[2] < 0.008
+
+
 def test_a_long_rod_is_grasped_near_its_centre_of_mass():
     """A 24 cm rod lying on the table: the robust grasp is within a quarter of its length of the
     rod's centre."""

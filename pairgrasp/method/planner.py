@@ -39,6 +39,8 @@ ROBUST_POOL = 12            # the robust strategy weighs at least this many reac
 # the last pass for an object without any grasp: shallower poses with less of the pads on it
 MIN_PAD_OVERLAP = 0.004     # m, its collision.pad_overlap
 MIN_TIP_CLEARANCE = 0.005   # m, its collision.tip_clearance
+FLAT_TIP_CLEARANCE = 0.002  # m, the same for an object that pass finds nothing on either
+                            # (collision.flat_pass): flatter than the fingertips' clearance
 THIN_POOL = 2               # reachable poses with small pad patches, per grasp asked for, after
                             # which the search stops looking for larger ones
 
@@ -239,17 +241,22 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         diag["n_rejected_collision"] += collided
     cp = params.collision
     extra = tuple(o for o in cp.shallow_fallback if o not in cp.depth_offsets)
-    if len(grasps) == 0 and obstacles is not None and extra:
+    passes = [("shallow_fallback", MIN_TIP_CLEARANCE)]
+    if cp.flat_pass:
+        passes.append(("flat_pass", FLAT_TIP_CLEARANCE))
+    for flag, tip_clearance in passes:
+        if len(grasps) or obstacles is None or not extra:
+            break
         # none at full depth: shallower grasps (less of the pads on the object, the tips nearer
-        # the table) beat none
-        diag["n_collision_checked_full_depth"] = diag["n_collision_checked"]
-        diag["shallow_fallback"] = True
+        # the table) beat none; an object flatter than that: the fingertips just above the table
+        diag.setdefault("n_collision_checked_full_depth", diag["n_collision_checked"])
+        diag[flag] = True
         grasps = _select(frame, outline, normals, scores,
                          params.replace(collision={"depth_offsets": cp.depth_offsets + extra,
                                                    "pad_overlap": min(cp.pad_overlap,
                                                                       MIN_PAD_OVERLAP),
                                                    "tip_clearance": min(cp.tip_clearance,
-                                                                        MIN_TIP_CLEARANCE)}),
+                                                                        tip_clearance)}),
                          params.scoring.strategy, params.top_k, obstacles, diag, pts, reach,
                          max_checks=max(1, params.collision.max_pairs // 4), labels=vertex_labels,
                          point_normals=point_normals, patches=patches)
@@ -408,7 +415,9 @@ def _explain_no_grasp(stage: str, params: PlanParams, diag: dict, outline: Outli
             f"collide with the scene{' or are out of reach' if reach is not None else ''}"
             f"{' or their pads would meet a slope, an edge or nothing' if params.scoring.strategy == 'robust' else ''} at every "
             f"one of the {len(params.collision.tilts)} approach directions tried"
-            + (f" (the {diag['n_collision_checked']} best also up to {-min(extra):.3f} m shallower)"
+            + (f" (the {diag['n_collision_checked']} best also up to {-min(extra):.3f} m shallower"
+               + (f", the fingertips down to {FLAT_TIP_CLEARANCE:.3f} m above the table"
+                  if diag.get("flat_pass") else "") + ")"
                if diag.get("shallow_fallback") else "")
             + f" ({diag.get('closest_miss', '')})")
 
