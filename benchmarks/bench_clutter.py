@@ -47,6 +47,7 @@ def main() -> None:
     data = frames(args.frames)
     variants = [("default", {}),
                 ("no touch-inset tier", {"collision": {"min_touch_inset": 0.0}}),
+                ("4 cross-sections", {"boundary": {"sections": 4}}),
                 ("touching objects not split", {"scene": {"split_touching": False}}),
                 ("full search per object", {"collision": {"scene_max_pairs": 400}}),
                 ("no safe-friction tier", {"scoring": {"safe_contact_angle": np.pi / 2}}),

@@ -461,9 +461,11 @@ class BoundaryParams(_Group):
     outline_plane: str = param("support", "the outline's plane: support (parallel to the table "
                                           "when known) or principal (the paper's)",
                                choices=OUTLINE_PLANES)
-    sections: int = param(0, "cross-sections at this many heights above the support plane, "
+    sections: int = param(4, "cross-sections at this many heights above the support plane, "
                              "their pairs ranked with the outline's (0: the one outline)",
                           low=0, high=50)
+    scene_sections: int = param(0, "the same, for each object when a scene's objects are all "
+                                   "planned (target best, several objects)", low=0, high=50)
     section_thickness: float = param(0.008, "the slab of points each cross-section is the "
                                             "outline of", unit="m", low=0.0, low_open=True,
                                      high=1.0)

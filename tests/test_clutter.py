@@ -302,6 +302,24 @@ def test_a_scene_gets_the_full_search_before_it_has_no_grasp(three_apart):
         plan_scene(scene, params.replace(collision={"max_pairs": 2}), reach=reach)
 
 
+def test_each_object_of_a_scene_gets_boundary_scene_sections(three_apart):
+    """When every object of a frame is planned, each gets boundary.scene_sections cross-sections
+    (0 by default: the footprint only), not boundary.sections; one object alone gets
+    boundary.sections."""
+    depth, T = three_apart
+    scene = scene_from_depth(depth, KINECT_V1, T)
+
+    def sections(params):
+        sp = plan_scene(scene, params)
+        assert len(sp.objects) == 3
+        return [o.result.diagnostics.get("n_sections", 0) for o in sp.objects if o.result]
+
+    assert sections(PlanParams()) == [0, 0, 0]
+    assert all(n > 0 for n in sections(PlanParams().replace(boundary={"scene_sections": 4})))
+    one = plan_scene(scene, PlanParams().replace(scene={"target": "axis"}))
+    assert one.result.diagnostics["n_sections"] > 0
+
+
 def test_a_small_part_cut_from_a_cluster_joins_its_most_linked_neighbour():
     """convexity._absorb_small: a part under min_part points joins the neighbouring part it
     shares the most point links with; a part with no neighbour stays; big parts stay apart."""

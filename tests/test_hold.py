@@ -165,17 +165,20 @@ def test_gravity_weighs_a_grasp_far_from_the_centre_of_mass_down():
 
 
 def test_pad_check_keeps_only_poses_whose_pads_first_touch_within_the_contact_angle():
-    """A cone widening to the table, planned by the paper's combined ranking: with
+    """A cone widening to the table, planned on its footprint alone (boundary.sections 0): with
     collision.pad_check every returned pose passes the pads' 3D contact test on the object's
-    points; without it, one of the five does not (its fingertips meet the slope first)."""
+    points; without it, one of the five does not (its fingertips meet the slope first). With the
+    cross-sections (the default) all five pass without the check: the sections' pairs close
+    higher on the cone."""
     from pairgrasp.method.normals import cloud_normals
     from pairgrasp.perception.camera import KINECT_V1
 
     v, f = lathe(((0.0, 0.035), (0.045, 0.012)), segments=48, rings=8)
     depth, T = _render([(v, f)])
     passed = {}
-    for on in (False, True):
-        p = PlanParams().replace(collision={"pad_check": on})
+    for on in (False, True, "sections"):
+        p = PlanParams().replace(collision={"pad_check": on is True},
+                                 boundary={"sections": 4 if on == "sections" else 0})
         sp = plan_scene(scene_from_depth(depth, KINECT_V1, T), p)
         pts = sp.objects[sp.target].points
         n = cloud_normals(pts, k=p.normals.k)
@@ -187,6 +190,7 @@ def test_pad_check_keeps_only_poses_whose_pads_first_touch_within_the_contact_an
         passed[on] = [pad_contact(pts, n, g.poses[k], p.gripper, **kw).ok for k in range(len(g))]
     assert all(passed[True])
     assert not all(passed[False])
+    assert all(passed["sections"])
 
 
 def test_the_default_hold_ranking_takes_a_long_rod_near_its_middle():
@@ -406,6 +410,16 @@ def test_cross_sections_find_a_grasp_the_footprint_outline_hides():
     assert np.all(g.centers[:, 2] > 0.15)                 # at the neck, above the shoulder
     ring = r.boundary.ring_index()[g.indices]
     assert np.all(ring[:, 0] == ring[:, 1]) and np.all(ring[:, 0] > 0)
+    # every candidate pair lies on one ring, and each ring's pairs within the widths are all there
+    ring = r.boundary.ring_index()[r.candidates.pairs]
+    assert np.all(ring[:, 0] == ring[:, 1])
+    lo, hi = min_width(r.params), r.params.gripper.max_width
+    within = 0
+    for part in r.boundary.rings():
+        q = r.boundary.points[part]
+        w = np.linalg.norm(q[:, None] - q[None], axis=2)[np.triu_indices(len(q), 1)]
+        within += int(((w >= lo) & (w <= hi)).sum())
+    assert len(r.candidates) == within
     from pairgrasp.output.report import plan_document
     doc = plan_document(r, include_boundary=True)
     assert doc["boundary"]["parts"] == list(r.boundary.parts)

@@ -187,21 +187,22 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         outline = Outline.joined(rings)
     timer.lap("normals")
     g = params.gripper
-    blocks = pair_blocks(outline.points, g.max_width, min_width=min_width(params))
+    # a pair's two contacts lie on one ring (the outline, or one section): each ring is paired
+    # on its own
+    slices = outline.rings()
+    blocks = [pair_blocks(outline.points[r], g.max_width, min_width=min_width(params))
+              for r in slices]
     timer.lap("pairs")
-    n = len(outline)
-    n_total = n * (n - 1) // 2
-    diag.update({"n_outline_vertices": n, "hull": params.boundary.hull,
+    n_total = sum((r.stop - r.start) * (r.stop - r.start - 1) // 2 for r in slices)
+    count = sum(b.count for b in blocks)
+    diag.update({"n_outline_vertices": len(outline), "hull": params.boundary.hull,
                  "normal_source": params.normals.source, "n_pairs_considered": n_total,
-                 "n_candidates": blocks.count, "n_rejected_width": int(n_total - blocks.count)})
-    if blocks.count == 0:
+                 "n_candidates": count, "n_rejected_width": int(n_total - count)})
+    if count == 0:
         raise NoGraspFound(_explain_no_grasp("width", params, diag, outline))
-    scores = score_candidates(outline.points, normals, frame.centroid, blocks)
-    if outline.parts:           # a pair's two contacts on one ring (outline or section)
-        ring = outline.ring_index()
-        same = ring[scores.pairs[:, 0]] == ring[scores.pairs[:, 1]]
-        diag["n_rejected_across_sections"] = int(len(same) - same.sum())
-        scores = scores.subset(same)
+    scores = PairScores.concatenate(
+        [score_candidates(outline.points[r], normals[r], frame.centroid, b)
+         for r, b in zip(slices, blocks)], [r.start for r in slices])
     _feasible(scores, params, diag)
     timer.lap("scoring")
     if diag["n_feasible"] == 0:

@@ -94,6 +94,19 @@ class PairScores:
                           theta_max=self.theta_max[keep], d=d,
                           d_max=float(d.max()) if len(d) else 0.0)
 
+    @staticmethod
+    def concatenate(parts: list["PairScores"], starts: list[int]) -> "PairScores":
+        """One PairScores of ``parts``, each scored on its own slice of the boundary points
+        (starting at ``starts``): its pair indices shifted by its start, D over them all."""
+        if len(parts) == 1 and starts[0] == 0:
+            return parts[0]
+        d = np.concatenate([p.d for p in parts])
+        return PairScores(pairs=np.concatenate([p.pairs + np.int32(s)
+                                                for p, s in zip(parts, starts)]),
+                          theta=np.concatenate([p.theta for p in parts]),
+                          theta_max=np.concatenate([p.theta_max for p in parts]), d=d,
+                          d_max=float(d.max()) if len(d) else 0.0)
+
     @functools.cached_property
     def exact_angles(self) -> dict:
         """best_pairs_exact's memory of the pairs it scored (for one outline's points and
