@@ -1,7 +1,8 @@
 """Clutter frames to ranked grasps: 640x480 depth images of 5 pybullet_data objects dropped onto
 each other (the clutter benchmark's "pile" rounds, first view), planned in one process after a
 warm-up, median and 90th percentile over the frames, stage by stage. Compares, in the same run,
-the default with touching objects not split (scene.split_touching = false) and with the full
+the default with touching objects not split (scene.split_touching = false), with each object's
+four cross-sections (boundary.scene_sections = 4) and with the full
 per-object search (collision.scene_max_pairs = 400), without the safe-friction tier
 (scoring.safe_contact_angle = pi/2) and with the paper's combined ranking instead of hold.
 
@@ -47,7 +48,7 @@ def main() -> None:
     data = frames(args.frames)
     variants = [("default", {}),
                 ("no touch-inset tier", {"collision": {"min_touch_inset": 0.0}}),
-                ("4 cross-sections", {"boundary": {"sections": 4}}),
+                ("4 cross-sections per object", {"boundary": {"scene_sections": 4}}),
                 ("touching objects not split", {"scene": {"split_touching": False}}),
                 ("full search per object", {"collision": {"scene_max_pairs": 400}}),
                 ("no safe-friction tier", {"scoring": {"safe_contact_angle": np.pi / 2}}),

@@ -4,7 +4,8 @@ pixels) to a ranked grasp list, per stage and in total, median of repeated runs.
 Stages: back-projection (+ extrinsic), then plan_scene's valid / workspace / voxel / plane /
 denoise / cluster / target / plan. "segmentation" = everything before "plan".
 Also compares, in the same run, voxel sizes, the default without the visibility ranking
-(collision.unseen_landing = 1: no SeenSpace built, no landing zones checked), and the robust
+(collision.unseen_landing = 1: no SeenSpace built, no landing zones checked), without the four
+cross-sections (boundary.sections = 0), and the robust
 strategy (reach/hold.py) against the default combined one.
 
 Run:  python benchmarks/bench_scene.py [--repeats 21]
@@ -62,6 +63,7 @@ def main() -> None:
                 ("voxel_size = 0.003 m", {"scene": {"voxel_size": 0.003}}),
                 ("voxel_size = 0.006 m", {"scene": {"voxel_size": 0.006}}),
                 ("default, no visibility ranking", {"collision": {"unseen_landing": 1.0}}),
+                ("default, no cross-sections (boundary.sections = 0)", {"boundary": {"sections": 0}}),
                 ("--strategy robust (pads' 3D contact, 12 neighbours, gravity)",
                  {"scoring": {"strategy": "robust"}})]
     for label, change in variants:

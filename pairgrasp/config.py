@@ -437,10 +437,24 @@ class BoundaryParams(_Group):
         above it), their pairs scored and ranked with the outline's (a pair's two contacts on one
         ring), each vertex snapped to the point nearest its section's plane: a bottle's neck, a
         handle or a rim that the footprint hides (a bottle 10 cm wide has no grasp without them,
-        its neck with them). Measured (hold, 218 trials, sections = 4): seed 21 nominal /
-        tips-10mm 93.6 / 77.5% against 94.0 / 72.5% without; seed 8000 (unseen) nominal /
-        tips-10mm / tips+10mm 93.1 / 80.7 / 90.4% against 93.6 / 83.0 / 87.2%: no gain on the
-        rates, planning about +30 ms median. Off (0) by default.
+        its neck with them); each ring is paired on its own. On low objects the sections'
+        contacts lie higher than the footprint's, so that a grasp at full depth (fingertips
+        tip_clearance above the table) exists where the footprint had only the shallow fallback;
+        on tall ones they close above a base that widens. Session 14 (hold, 218 trials per row,
+        nominal / tips-10mm / tips+10mm, against sections 0 with the same code): every object
+        with 4, seeds 21, 6000 and 12000 (the last not used while developing) 93.6 / 78.9 /
+        84.4% -> 94.5 / 80.3 / 91.3%, 93.1 / 78.4 / 84.9% -> 92.2 / 82.1 / 87.6%, 95.0 / 78.0
+        / 85.8% -> 94.5 / 81.2 / 87.2% (three seeds: 93.9 / 78.4 / 85.0% -> 93.7 / 81.2 /
+        88.7%); as shipped (scene_sections 0, so only frames seen as one object change: 63 of
+        218 grasps) seed 12000 95.0 / 78.0 / 85.8% -> 95.4 / 79.4 / 88.5% (won 2, lost 1 /
+        10, 7 / 11, 5). With earlier defaults (seeds 21 and 8000) they had measured no gain.
+        Median planning per trial 50.9 -> 49.2 ms nominal (seed 12000's runs, the simulations
+        on both cores). 4 by default.
+    scene_sections : the same when a frame's objects are all planned (target best, several
+        objects; also an object the segmentation cut into parts): sections cost about 5 ms per
+        object (a 5-object pile frame 132 -> 177 ms median, benchmarks/bench_clutter.py), beyond
+        issue 12's 150 ms, so 0 by default (each object's footprint only, as its search is
+        shortened to collision.scene_max_pairs).
     reachable_only : with a support plane, the outline is that of the points no lower than the
         fingertips may go (collision.tip_clearance + clearance above the plane): what lies lower
         the pads never touch. Measured with collision.min_pad_patch 100 mm^2 (hold, 218 trials):
