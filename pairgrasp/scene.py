@@ -275,7 +275,7 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
         st.add("target", len(clusters[chosen]), how=how)
     plan_all = chosen is None or all_objects
     obstacles = scene_obstacles(scene, seg, params)
-    full_search = params.collision.max_pairs
+    full_max_pairs = params.collision.max_pairs
     if plan_all and len(clusters) > 1:
         # every object is planned: each gets a shorter search and its own number of
         # cross-sections (the scene's list has the others)
@@ -297,11 +297,11 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
     objects = [plan_k(k, params) if plan_all or k == chosen
                else _unplanned(seg.cloud[idx], seg, k, how) for k, idx in enumerate(clusters)]
     st.add("plan", sum(o.size for o in objects if o.planned))
-    if plan_all and params.collision.max_pairs < full_search \
+    if plan_all and params.collision.max_pairs < full_max_pairs \
             and all(o.result is None for o in objects if o.planned):
         # the shorter searches found nothing: the objects get the full one (of the same
         # candidates) before the scene has none
-        full = params.replace(collision={"max_pairs": full_search})
+        full = params.replace(collision={"max_pairs": full_max_pairs})
         objects = [plan_k(k, full) if o.planned else o for k, o in enumerate(objects)]
         st.add("plan-full-search", sum(o.size for o in objects if o.planned))
     if plan_all and all(o.result is None for o in objects):

@@ -42,4 +42,4 @@ def kernel_scores(points, normals, centroid, pairs) -> PairScores:
     order = np.array([index[(min(a, b), max(a, b))] for a, b in np.asarray(pairs).tolist()])
     assert len(order) == len(s.pairs)
     return PairScores(pairs=s.pairs[order], theta=s.theta[order], theta_max=s.theta_max[order],
-                      d=s.d[order], d_max=s.d_max)
+                      d=s.d[order])

@@ -75,24 +75,25 @@ class PairScores:
         where the outward normals do not oppose along the line (n_i . PiPj >= 0 or
         n_j . PiPj <= 0): two fingers pushing the same way cannot squeeze the object.
     d : (m,) float64, metres, distance from the centroid to the pair's line (eq. 10).
-    d_max : float, metres, D = max(d) (0 when there are no pairs).
     """
 
     pairs: np.ndarray
     theta: np.ndarray
     theta_max: np.ndarray
     d: np.ndarray
-    d_max: float
 
     def __len__(self) -> int:
         return len(self.pairs)
 
+    @functools.cached_property
+    def d_max(self) -> float:
+        """Metres, D = max(d) over these pairs (0 when there are none)."""
+        return float(self.d.max()) if len(self.d) else 0.0
+
     def subset(self, keep: np.ndarray) -> "PairScores":
         """The pairs where ``keep`` (m,) bool holds, with D over them."""
-        d = self.d[keep]
         return PairScores(pairs=self.pairs[keep], theta=self.theta[keep],
-                          theta_max=self.theta_max[keep], d=d,
-                          d_max=float(d.max()) if len(d) else 0.0)
+                          theta_max=self.theta_max[keep], d=self.d[keep])
 
     @staticmethod
     def concatenate(parts: list["PairScores"], starts: list[int]) -> "PairScores":
@@ -100,12 +101,11 @@ class PairScores:
         (starting at ``starts``): its pair indices shifted by its start, D over them all."""
         if len(parts) == 1 and starts[0] == 0:
             return parts[0]
-        d = np.concatenate([p.d for p in parts])
         return PairScores(pairs=np.concatenate([p.pairs + np.int32(s)
                                                 for p, s in zip(parts, starts)]),
                           theta=np.concatenate([p.theta for p in parts]),
-                          theta_max=np.concatenate([p.theta_max for p in parts]), d=d,
-                          d_max=float(d.max()) if len(d) else 0.0)
+                          theta_max=np.concatenate([p.theta_max for p in parts]),
+                          d=np.concatenate([p.d for p in parts]))
 
     @functools.cached_property
     def exact_angles(self) -> dict:
@@ -155,8 +155,7 @@ def score_candidates(points: np.ndarray, normals: np.ndarray, centroid: np.ndarr
         _fill_and_score(blocks.ordered, np.ascontiguousarray(nrm[blocks.perm]), blocks.perm,
                         np.ascontiguousarray(centroid, dtype=np.float64), blocks.blocks,
                         blocks.offsets, blocks.r2, blocks.min2, pairs, theta, theta_max, d)
-    return PairScores(pairs=pairs, theta=theta, theta_max=theta_max, d=d,
-                      d_max=float(d.max()) if m else 0.0)
+    return PairScores(pairs=pairs, theta=theta, theta_max=theta_max, d=d)
 
 
 @kernel("void", "float64[:, ::1]", "float64[:, ::1]", "int64[::1]", "float64[::1]",
