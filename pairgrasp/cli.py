@@ -134,6 +134,11 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--gripper", metavar="NAME", choices=sorted(PRESETS), help="gripper preset")
     bm.add_argument("--config", metavar="TOML", help="planner parameters")
     bm.add_argument("--no-collision", action="store_true", help="plan without the collision check")
+    bm.add_argument("--against", metavar="JSON",
+                    help="a stored benchmark.json to re-run paired: every trial planned again with "
+                         "this run's planner parameters (--config, --gripper, --no-collision), only "
+                         "those whose grasp changed executed; its objects, seed, trials, strategies, "
+                         "ranks, mode and conditions are used (their flags are ignored)")
     cl = bm.add_argument_group("clutter removal (the VGN protocol): with --scenario")
     cl.add_argument("--scenario", choices=("pile", "packed"), action="append",
                     help="pile (dropped onto each other) or packed (upright, 1-3 cm apart): rounds of "
@@ -602,6 +607,8 @@ def cmd_benchmark(args) -> int:
         raise InvalidParameter("--trials and --workers must be >= 1")
     if args.scenario:
         return _clutter_benchmark(args)
+    if args.against:
+        return _paired_benchmark(args)
     strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
     bad = [s for s in strategies if s not in STRATEGIES]
     if bad or not strategies:
@@ -623,6 +630,34 @@ def cmd_benchmark(args) -> int:
     (out / "benchmark.json").write_text(json.dumps(report, indent=1) + "\n")
     bar_chart(report, out / "benchmark.png")
     print(summary_table(report))
+    print(f"wrote {out / 'benchmark.json'} and {out / 'benchmark.png'} ({report['wall_time_s']:.0f} s)")
+    return 0
+
+
+def _paired_benchmark(args) -> int:
+    import json
+
+    from .sim.benchmark import bar_chart, paired_table, run_against, summary_table
+
+    path = Path(args.against)
+    try:
+        base = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise InvalidParameter(f"--against: cannot read {path} as JSON: {exc}") from None
+    if not isinstance(base, dict) or base.get("schema") != "pairgrasp.benchmark/1" \
+            or not base.get("trials"):
+        raise InvalidParameter(f"--against: {path} is not a single-object benchmark report "
+                               "(schema pairgrasp.benchmark/1 with trials)")
+    report = run_against(base, params=_sim_params(args), workers=args.workers, ray=args.ray)
+    report["against"]["path"] = str(path)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "benchmark.json").write_text(json.dumps(report, indent=1) + "\n")
+    bar_chart(report, out / "benchmark.png")
+    print(summary_table(report))
+    print(f"paired against {path}: {report['against']['changed']} of {len(base['trials'])} "
+          "trials changed their grasp and were executed again")
+    print(paired_table(report))
     print(f"wrote {out / 'benchmark.json'} and {out / 'benchmark.png'} ({report['wall_time_s']:.0f} s)")
     return 0
 

@@ -222,3 +222,19 @@ def test_outputs_are_checked_before_anything_is_written(tmp_path, capsys):
     assert code == 2 and "must end in .npy" in err and not js.exists()
     assert run(["plan", cloud, "--format", "graspnet", "--export", tmp_path / "g.NPY"], capsys)[0] == 0
     assert (tmp_path / "g.NPY").exists() and not (tmp_path / "g.NPY.npy").exists()
+
+
+@pytest.mark.parametrize("content,match", [
+    (b"", "cannot read"),
+    (b"{\"schema\": \"pairgrasp.clutter/1\"}", "not a single-object benchmark report"),
+])
+def test_benchmark_against_a_bad_report_is_a_one_line_error(tmp_path, capsys, content, match):
+    path = tmp_path / "benchmark.json"
+    path.write_bytes(content)
+    code, _, err = run(["benchmark", "--against", path, "--out", tmp_path / "out"], capsys)
+    assert_one_line_error(code, err, match)
+
+
+def test_benchmark_against_a_missing_report_is_a_one_line_error(tmp_path, capsys):
+    code, _, err = run(["benchmark", "--against", tmp_path / "none.json"], capsys)
+    assert_one_line_error(code, err, "none.json")

@@ -237,3 +237,32 @@ def test_a_trial_executes_the_grasp_pairgrasp_plan_returns_first():
     assert len(sp.objects) == 2
     assert not np.allclose(sp.grasps.poses[0], sp.result.grasps.poses[0])
     assert np.allclose(trial.grasp["pose"], sp.grasps.poses[0])
+
+
+def test_a_paired_rerun_executes_only_the_trials_whose_grasp_changed():
+    """benchmark --against: the same planner changes nothing; another one re-executes exactly the
+    trials whose grasp moved, each as a trial of its own would end, and counts won and lost."""
+    from pairgrasp.config import PlanParams
+    from pairgrasp.sim.benchmark import run_against, same_grasp
+
+    base = run_benchmark(["box", "random:3", "random:60"], 3, ["hold"], seed=4, progress=False)
+    again = run_against(base, progress=False)
+    assert again["against"]["changed"] == 0
+    assert [t["outcome"] for t in again["trials"]] == [t["outcome"] for t in base["trials"]]
+    # fingertips never pushed deeper than mid-depth, no shallower top-down poses first
+    other = PlanParams().replace(collision={"depth_offsets": (0.0,), "shallow_top_down": False})
+    paired = run_against(base, params=other, progress=False)
+    moved = [k for k, (a, b) in enumerate(zip(base["trials"], paired["trials"]))
+             if not same_grasp(a, b)]
+    assert paired["against"]["changed"] == len(moved) >= 1
+    for k, (a, b) in enumerate(zip(base["trials"], paired["trials"])):
+        alone, _ = run_trial(a["object"], a["seed"], strategy="hold", params=other)
+        assert same_grasp(b, alone.to_dict())
+        if k in moved:
+            assert b["outcome"] == alone.outcome
+        else:
+            assert b["outcome"] == a["outcome"]
+    row, = paired["against"]["rows"]
+    assert row["before"] == base["summary"][0]["successes"]
+    assert row["after"] == paired["summary"][0]["successes"]
+    assert row["after"] - row["before"] == row["won"] - row["lost"] and row["changed"] == len(moved)

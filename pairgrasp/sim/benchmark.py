@@ -3,6 +3,8 @@ planning times; and the paper's Table 2 measured (the top-5 pairs of each strate
 
 Trial t of a strategy uses object ``objects[t % len(objects)]`` and seed ``seed + t``, so every
 strategy faces the same objects, poses and cameras, and the same seed gives the same numbers.
+``run_against`` re-runs a stored report paired: only the trials whose grasp a change of the
+planner's parameters moves are executed again (``pairgrasp benchmark --against``).
 """
 from __future__ import annotations
 
@@ -12,7 +14,7 @@ import time
 from collections import Counter
 
 from ..parallel import map_jobs
-from .cell import NOMINAL
+from .cell import NOMINAL, Cell
 from .trial import OUTCOMES, run_trial
 from .world import NAMED_OBJECTS
 
@@ -43,9 +45,9 @@ def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
 
 
 def _job(args):
-    name, seed, strategy, mode, rank, params, cell = args
+    name, seed, strategy, mode, rank, params, cell, *plan_only = args
     trial, _ = run_trial(name, seed, strategy=strategy, mode=mode, grasp_rank=rank, params=params,
-                         cell=cell)
+                         cell=cell, execute_grasp=not plan_only)
     out = trial.to_dict()
     out["condition"] = cell.name
     return out
@@ -62,6 +64,11 @@ def run_benchmark(objects: list[str], trials: int, strategies: list[str], *, see
     t0 = time.perf_counter()
     results = list(map_jobs(_job, jobs, workers=workers, ray=ray, progress=progress,
                             unit="trials", chunksize=2))
+    return _report(results, objects, trials, strategies, seed, mode, ranks, cells,
+                   time.perf_counter() - t0)
+
+
+def _report(results, objects, trials, strategies, seed, mode, ranks, cells, wall: float) -> dict:
     summary = []
     for cell, s, r in ((c, s, r) for c in cells for s in strategies for r in ranks):
         rows = [x for x in results if x["strategy"] == s and x["grasp_rank"] == r
@@ -80,8 +87,83 @@ def run_benchmark(objects: list[str], trials: int, strategies: list[str], *, see
     return {"schema": "pairgrasp.benchmark/1", "mode": mode, "seed": seed, "objects": objects,
             "trials_per_strategy": trials, "strategies": strategies, "ranks": [r + 1 for r in ranks],
             "conditions": [c.to_dict() for c in cells],
-            "summary": summary, "trials": results, "wall_time_s": time.perf_counter() - t0,
+            "summary": summary, "trials": results, "wall_time_s": wall,
             "outcomes": list(OUTCOMES)}
+
+
+POSE_TOL = 1e-9     # two trials' grasp poses closer than this (every entry) are the same grasp
+
+
+def same_grasp(a: dict, b: dict) -> bool:
+    """Whether two trial records (run_benchmark's) have the same executed grasp: neither has one,
+    or both poses agree to POSE_TOL in every entry."""
+    pa, pb = (a.get("grasp") or {}).get("pose"), (b.get("grasp") or {}).get("pose")
+    if pa is None or pb is None:
+        return pa is None and pb is None
+    diff = [abs(x - y) for ra, rb in zip(pa, pb) for x, y in zip(ra, rb)]
+    return max(diff) <= POSE_TOL
+
+
+def run_against(base: dict, *, params=None, workers: int = 1, progress: bool = True,
+                ray: str | None = None) -> dict:
+    """A paired re-run of a stored report ``base`` (run_benchmark's, loaded from its JSON) with
+    the planner parameters ``params``: every trial is planned again in its own condition, and
+    only the trials whose grasp changed (same_grasp) are executed; the others keep their stored
+    outcome. A change's effect is then measured on the trials it touches, in minutes instead of
+    a whole run (the simulation is deterministic: the same grasp has the same outcome).
+
+    Returns a report like run_benchmark's (its planning times are this run's), with "against":
+    {"changed": the number of changed trials, "rows": per summary row, its stored and new
+    successes, the trials changed, won (failed before, succeed now) and lost}."""
+    cells = [Cell(**c) for c in base.get("conditions") or [NOMINAL.to_dict()]]
+    by_name = {c.name: c for c in cells}
+    mode = base["mode"]
+    stored = base["trials"]
+
+    def job(x, plan_only):
+        cell = by_name[x.get("condition", NOMINAL.name)]
+        return (x["object"], x["seed"], x["strategy"], mode, x["grasp_rank"], params, cell,
+                *((True,) if plan_only else ()))
+
+    t0 = time.perf_counter()
+    planned = list(map_jobs(_job, [job(x, True) for x in stored], workers=workers, ray=ray,
+                            progress=progress, unit="plans", chunksize=2))
+    changed = [k for k, (x, y) in enumerate(zip(stored, planned)) if not same_grasp(x, y)]
+    executed = list(map_jobs(_job, [job(stored[k], False) for k in changed], workers=workers,
+                             ray=ray, progress=progress, unit="trials", chunksize=1))
+    results = [dict(x, planning_ms=y["planning_ms"]) for x, y in zip(stored, planned)]
+    for k, x in zip(changed, executed):
+        results[k] = x
+    ranks = [r - 1 for r in base["ranks"]]
+    report = _report(results, base["objects"], base["trials_per_strategy"], base["strategies"],
+                     base["seed"], mode, ranks, cells, time.perf_counter() - t0)
+    rows = []
+    for row in report["summary"]:
+        key = (row["condition"], row["strategy"], row["rank"] - 1)
+        mine = [k for k, x in enumerate(stored)
+                if (x.get("condition", NOMINAL.name), x["strategy"], x["grasp_rank"]) == key]
+        was = [stored[k]["outcome"] == "success" for k in mine]
+        now = [results[k]["outcome"] == "success" for k in mine]
+        rows.append({"condition": row["condition"], "strategy": row["strategy"], "rank": row["rank"],
+                     "before": sum(was), "after": sum(now),
+                     "changed": len(set(mine) & set(changed)),
+                     "won": sum(n and not w for w, n in zip(was, now)),
+                     "lost": sum(w and not n for w, n in zip(was, now))})
+    report["against"] = {"changed": len(changed), "rows": rows}
+    return report
+
+
+def paired_table(report: dict) -> str:
+    """run_against's comparison as text: a row per condition, strategy and rank."""
+    lines = [f"{'condition':<13} {'strategy':<10} {'rank':>4} {'trials':>6} {'before':>8} "
+             f"{'after':>8} {'changed':>8} {'won':>4} {'lost':>4}"]
+    n = {(r["condition"], r["strategy"], r["rank"]): r["trials"] for r in report["summary"]}
+    for r in report["against"]["rows"]:
+        t = n[(r["condition"], r["strategy"], r["rank"])]
+        lines.append(f"{r['condition']:<13} {r['strategy']:<10} {r['rank']:>4} {t:>6} "
+                     f"{100 * r['before'] / t:>7.1f}% {100 * r['after'] / t:>7.1f}% "
+                     f"{r['changed']:>8} {r['won']:>4} {r['lost']:>4}")
+    return "\n".join(lines)
 
 
 def failure_list(failures: dict) -> str:

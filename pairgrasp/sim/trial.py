@@ -25,6 +25,7 @@ from .world import DENSITY, GRAVITY, build_world, pybullet, random_camera, rende
 
 OUTCOMES = ("success", "no grasp", "unreachable by IK", "collision on approach", "missed",
             "dropped on lift", "dropped on shake")
+NOT_EXECUTED = "not executed"   # run_trial's outcome when asked to plan only
 LIFT = 0.20            # m
 PUSH_LIMIT = 0.02      # m the object may move during the approach
 
@@ -75,10 +76,11 @@ def for_the_panda(params: PlanParams) -> PlanParams:
 
 def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: str = "hand",
               params: PlanParams | None = None, grasp_rank: int = 0, keep_images: bool = False,
-              cell: Cell = NOMINAL):
+              cell: Cell = NOMINAL, execute_grasp: bool = True):
     """Run one trial in the condition ``cell`` (sim/cell.py; arm mode: the Panda's own hand at
     GRIP_FORCE, the cell's friction). Returns (Trial, extras) with extras holding the depth and
-    colour images and the plan when ``keep_images``."""
+    colour images and the plan when ``keep_images``. ``execute_grasp`` False: plan only (the
+    outcome is NOT_EXECUTED unless there is no grasp)."""
     if mode not in ("hand", "arm"):
         raise PairgraspError(f"mode must be hand or arm, got {mode!r}")
     p, _ = pybullet()
@@ -128,6 +130,9 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
                        "approach_tilt": float(g.approach_tilts[0]),
                        "mu_required": float(g.mu_required[0]),
                        "centroid_distance": float(g.centroid_distances[0])}
+        if not execute_grasp:
+            trial.outcome = NOT_EXECUTED
+            return trial, extras
         trial.outcome, trial.detail = execute(world, params, T, mode=mode, cell=cell)
         return trial, extras
     finally:
