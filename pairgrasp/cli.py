@@ -129,7 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the cells to run in (hand mode): nominal (50 N, friction 0.8, the hand as "
                          "described, shakes about the vertical, closing and width axes), all (the "
                          "sweep: force-30N, force-70N, friction-0.5, friction-1.0, tips+10mm, "
-                         "tips-10mm), or NAME,NAME,... (default nominal)")
+                         "tips-10mm), or NAME,NAME,... of those and two-cameras (a second camera "
+                         "opposite the first, both views fused into one cloud) (default nominal)")
     bm.add_argument("--out", default="benchmark-output", help="folder for the JSON and PNG")
     bm.add_argument("--gripper", metavar="NAME", choices=sorted(PRESETS), help="gripper preset")
     bm.add_argument("--config", metavar="TOML", help="planner parameters")

@@ -179,9 +179,10 @@ def test_conditions_vary_the_cell_and_each_gets_its_row():
     one by tip_error at the tip only, and the report has a row per condition with the worst named."""
     from pairgrasp.config import GripperParams
     from pairgrasp.sim.benchmark import run_benchmark, summary_table
-    from pairgrasp.sim.cell import CONDITIONS, conditions
+    from pairgrasp.sim.cell import CONDITIONS, SWEEP, conditions
 
-    assert [c.name for c in conditions("all")] == list(CONDITIONS)
+    assert [c.name for c in conditions("all")] == [c.name for c in SWEEP]
+    assert set(CONDITIONS) - {c.name for c in SWEEP} == {"two-cameras"}
     with pytest.raises(ValueError, match="unknown condition 'tips\\+5mm'"):
         conditions("nominal,tips+5mm")
     g = GripperParams()
@@ -266,3 +267,29 @@ def test_a_paired_rerun_executes_only_the_trials_whose_grasp_changed():
     assert row["before"] == base["summary"][0]["successes"]
     assert row["after"] == paired["summary"][0]["successes"]
     assert row["after"] - row["before"] == row["won"] - row["lost"] and row["changed"] == len(moved)
+
+
+def test_the_two_camera_cell_plans_from_both_views_fused():
+    """Cell cameras 2: a second camera at the same distance and elevation on the opposite side;
+    the planner gets what either camera saw (more of the object than the first view alone),
+    and the trial records both cameras."""
+    from pairgrasp.sim.cell import CONDITIONS
+    from pairgrasp.sim.world import opposite_camera
+    from pairgrasp.synthetic.scenes import camera_on_sphere
+
+    target = np.array([0.01, -0.02, 0.04])
+    T = camera_on_sphere(target, 0.6, np.radians(50), 0.3)
+    assert np.allclose(opposite_camera(T, target),
+                       camera_on_sphere(target, 0.6, np.radians(50), 0.3 + np.pi))
+    one, ex1 = run_trial("box", 5, strategy="hold", keep_images=True)
+    two, ex2 = run_trial("box", 5, strategy="hold", keep_images=True,
+                         cell=CONDITIONS["two-cameras"])
+    assert one.camera == two.camera and one.second_camera == []
+    T1, T2 = np.array(two.camera), np.array(two.second_camera)
+    assert T2[2, 3] == pytest.approx(T1[2, 3])
+    # mirrored through the vertical line where the first camera's axis meets the target height
+    at = T1[:3, 3] + (0.04 - T1[2, 3]) / T1[2, 2] * T1[:3, 2]
+    assert np.allclose(T1[:2, 3] + T2[:2, 3], 2 * at[:2], atol=1e-9)
+    assert ex2["plan"].frame == "cloud" and ex1["plan"].frame != "cloud"
+    assert sum(o.size for o in ex2["plan"].objects) > 1.3 * sum(o.size for o in ex1["plan"].objects)
+    assert two.outcome == "success"

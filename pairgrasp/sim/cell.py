@@ -7,7 +7,10 @@ A ``Cell`` is one such condition; ``CONDITIONS`` the named sweep of ``pairgrasp 
 and after the lift a shake about the vertical (SHAKE, sim/path.py) then +-30 degrees about the
 closing axis and about the pads' width axis. ``tip_error`` > 0: the simulated fingers are that
 much longer than described (their tips reach farther beyond the pads' centres; the pads stay where
-the planner put them), < 0 shorter.
+the planner put them), < 0 shorter. ``cameras`` 2: a second camera looks from the opposite side
+(world.opposite_camera), and the planner gets both depth images fused into one scene cloud in
+the world frame, as a cell with two calibrated cameras would hand it (not part of the sweep
+``all``, which varies the cell around one camera).
 """
 from __future__ import annotations
 
@@ -26,6 +29,7 @@ class Cell:
     tip_error: float = 0.0            # m the real fingertips reach beyond the described ones
     tilt_shake: float = math.radians(30)   # rad about the closing axis and the width axis (0: none)
     coupled: bool = True              # the fingers move as one (a linkage), or each on its own
+    cameras: int = 1                  # 2: a second camera opposite the first, both views fused
 
     def real_gripper(self, described):
         """The hand that executes: ``described`` (config.GripperParams) with its fingers
@@ -49,16 +53,18 @@ CONDITIONS = {c.name: c for c in (
     Cell("tips+10mm", tip_error=0.010),
     Cell("tips-10mm", tip_error=-0.010),
 )}
+SWEEP = list(CONDITIONS.values())       # --conditions all
+CONDITIONS["two-cameras"] = Cell("two-cameras", cameras=2)
 # the clutter protocol (VGN's): lift and a shake about the vertical, at the force its numbers
 # were measured with (docs/simulation.md)
 CLUTTER = Cell("clutter", grip_force=70.0, tilt_shake=0.0)
 
 
 def conditions(spec: str) -> list[Cell]:
-    """'nominal', 'all' (the sweep), or a comma-separated list of CONDITIONS' names (a spec
-    with a bad name raises ValueError naming the choices)."""
+    """'nominal', 'all' (the sweep: SWEEP), or a comma-separated list of CONDITIONS' names (a
+    spec with a bad name raises ValueError naming the choices)."""
     if spec == "all":
-        return list(CONDITIONS.values())
+        return list(SWEEP)
     names = [s.strip() for s in spec.split(",") if s.strip()]
     bad = [n for n in names if n not in CONDITIONS]
     if bad or not names:

@@ -16,16 +16,17 @@ import numpy as np
 from ..perception.camera import KINECT_V1
 from ..config import PlanParams
 from ..errors import PairgraspError
-from ..perception.scene_input import scene_from_depth
+from ..perception.scene_input import scene_from_cloud, scene_from_depth
 from ..scene import plan_scene
 from .arm import Arm, Reach, Unreachable
 from .cell import NOMINAL, Cell
 from .hand import GRIP_FORCE, Hand
-from .world import DENSITY, GRAVITY, build_world, pybullet, random_camera, render
+from .world import DENSITY, GRAVITY, build_world, opposite_camera, pybullet, random_camera, render
 
 OUTCOMES = ("success", "no grasp", "unreachable by IK", "collision on approach", "missed",
             "dropped on lift", "dropped on shake")
 NOT_EXECUTED = "not executed"   # run_trial's outcome when asked to plan only
+SECOND_VIEW_SEED = 7919         # added to a trial's seed for its second camera's noise
 LIFT = 0.20            # m
 PUSH_LIMIT = 0.02      # m the object may move during the approach
 
@@ -44,6 +45,7 @@ class Trial:
     reach_checks: int = 0
     grasp_rank: int = 0
     camera: list = field(default_factory=list)
+    second_camera: list = field(default_factory=list)
     grasp: dict = field(default_factory=dict)
     object_mass: float = 0.0
     physics: dict = field(default_factory=dict)
@@ -93,18 +95,24 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
     cid = world.client
     try:
         pos0 = np.array(p.getBasePositionAndOrientation(world.obj, physicsClientId=cid)[0])
-        T_cam = random_camera(rng, [pos0[0], pos0[1], 0.04])
+        target = [pos0[0], pos0[1], 0.04]
+        T_cam = random_camera(rng, target)
         depth, rgb = render(cid, T_cam, seed=seed)
         trial = Trial(object=object_name, seed=seed, strategy=strategy, mode=mode, outcome="",
                       grasp_rank=grasp_rank, camera=T_cam.tolist(), object_mass=world.object_mass,
                       physics=physics_summary(world.object_mass, cell, mode))
         extras = {"depth": depth, "rgb": rgb, "T_world_camera": T_cam} if keep_images else {}
+        views = [(depth, T_cam)]
+        if cell.cameras == 2:
+            T_two = opposite_camera(T_cam, target)
+            views.append((render(cid, T_two, seed=seed + SECOND_VIEW_SEED)[0], T_two))
+            trial.second_camera = T_two.tolist()
         # arm mode: the planner checks each grasp against the Panda's inverse kinematics, as a
         # cell would against its robot (hand mode: a floating hand reaches everything)
         reach = Reach(params.collision.approach_distance, LIFT) if mode == "arm" else None
         t0 = time.perf_counter()
         try:
-            sp = plan_scene(scene_from_depth(depth, KINECT_V1, T_cam), params, reach=reach)
+            sp = plan_scene(_scene(views), params, reach=reach)
         except PairgraspError as exc:
             trial.planning_ms = 1000 * (time.perf_counter() - t0)
             trial.outcome, trial.detail = "no grasp", str(exc)
@@ -137,6 +145,15 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
         return trial, extras
     finally:
         p.disconnect(cid)
+
+
+def _scene(views):
+    """What the planner is given: the one depth image, or every view's points fused into one
+    cloud in the world frame, seen from the first camera."""
+    if len(views) == 1:
+        return scene_from_depth(views[0][0], KINECT_V1, views[0][1])
+    pts = np.concatenate([scene_from_depth(d, KINECT_V1, T).points for d, T in views])
+    return scene_from_cloud(pts, viewpoint=views[0][1][:3, 3])
 
 
 def execute(world, params: PlanParams, T: np.ndarray, *, mode: str = "hand",

@@ -209,6 +209,16 @@ def random_camera(rng, target) -> np.ndarray:
                             rng.uniform(0, 2 * np.pi))
 
 
+def opposite_camera(T_world_camera: np.ndarray, target) -> np.ndarray:
+    """T_world_camera of a second camera looking at ``target`` from the opposite side: the same
+    distance and elevation as ``T_world_camera``'s, its azimuth turned by pi about the vertical."""
+    target = np.asarray(target, dtype=float)
+    v = np.asarray(T_world_camera, dtype=float)[:3, 3] - target
+    dist = float(np.linalg.norm(v))
+    return camera_on_sphere(target, dist, float(np.arcsin(v[2] / dist)),
+                            float(np.arctan2(v[1], v[0])) + np.pi)
+
+
 def render(cid, T_world_camera: np.ndarray, intrinsics: Intrinsics = KINECT_V1, *, seed=0,
            noise: bool = True, dropout: float = 0.01, near: float = 0.05, far: float = 3.0,
            segmentation: bool = False):
