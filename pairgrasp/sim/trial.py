@@ -1,5 +1,6 @@
 """One simulated grasp trial: settle an object on the table, look at it with a random eye-to-hand
-depth camera, plan from the depth image alone, execute, and name the outcome.
+depth camera, plan from the depth image alone (in the two-cameras cell, from it and a second
+camera's image fused into one cloud), execute, and name the outcome.
 
 Outcomes: "success", or a failure: "no grasp" (the planner found none), "unreachable by IK" (arm
 mode: the Panda cannot put its hand at the pre-grasp, grasp or lift pose), "collision on approach"
