@@ -599,9 +599,7 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_benchmark(args) -> int:
-    import json
-
-    from .sim.benchmark import bar_chart, object_set, run_benchmark, summary_table
+    from .sim.benchmark import object_set, run_benchmark
     from .sim.cell import conditions
 
     if args.trials < 1 or args.workers < 1:
@@ -626,11 +624,22 @@ def cmd_benchmark(args) -> int:
     report = run_benchmark(objects, args.trials, strategies, seed=args.seed, mode=args.mode,
                            workers=args.workers, ranks=range(5) if args.top5 else (0,),
                            params=_sim_params(args), cells=cells, ray=args.ray)
-    out = Path(args.out)
+    return _write_benchmark(report, Path(args.out))
+
+
+def _write_benchmark(report: dict, out: Path, *notes: str) -> int:
+    """Write a benchmark report's JSON and PNG into ``out`` and print its summary (then
+    ``notes``, one per line)."""
+    import json
+
+    from .sim.benchmark import bar_chart, summary_table
+
     out.mkdir(parents=True, exist_ok=True)
     (out / "benchmark.json").write_text(json.dumps(report, indent=1) + "\n")
     bar_chart(report, out / "benchmark.png")
     print(summary_table(report))
+    for line in notes:
+        print(line)
     print(f"wrote {out / 'benchmark.json'} and {out / 'benchmark.png'} ({report['wall_time_s']:.0f} s)")
     return 0
 
@@ -638,7 +647,7 @@ def cmd_benchmark(args) -> int:
 def _paired_benchmark(args) -> int:
     import json
 
-    from .sim.benchmark import bar_chart, paired_table, run_against, summary_table
+    from .sim.benchmark import paired_table, run_against
 
     path = Path(args.against)
     try:
@@ -651,16 +660,10 @@ def _paired_benchmark(args) -> int:
                                "(schema pairgrasp.benchmark/1 with trials)")
     report = run_against(base, params=_sim_params(args), workers=args.workers, ray=args.ray)
     report["against"]["path"] = str(path)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "benchmark.json").write_text(json.dumps(report, indent=1) + "\n")
-    bar_chart(report, out / "benchmark.png")
-    print(summary_table(report))
-    print(f"paired against {path}: {report['against']['changed']} of {len(base['trials'])} "
-          "trials changed their grasp and were executed again")
-    print(paired_table(report))
-    print(f"wrote {out / 'benchmark.json'} and {out / 'benchmark.png'} ({report['wall_time_s']:.0f} s)")
-    return 0
+    return _write_benchmark(
+        report, Path(args.out),
+        f"paired against {path}: {report['against']['changed']} of {len(base['trials'])} trials "
+        "changed their grasp and were executed again", paired_table(report))
 
 
 def cmd_config(args) -> int:

@@ -13,6 +13,8 @@ import statistics
 import time
 from collections import Counter
 
+import numpy as np
+
 from ..parallel import map_jobs
 from .cell import NOMINAL, Cell
 from .trial import OUTCOMES, run_trial
@@ -45,9 +47,9 @@ def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
 
 
 def _job(args):
-    name, seed, strategy, mode, rank, params, cell, *plan_only = args
+    name, seed, strategy, mode, rank, params, cell, execute = args
     trial, _ = run_trial(name, seed, strategy=strategy, mode=mode, grasp_rank=rank, params=params,
-                         cell=cell, execute_grasp=not plan_only)
+                         cell=cell, execute_grasp=execute)
     out = trial.to_dict()
     out["condition"] = cell.name
     return out
@@ -59,7 +61,7 @@ def run_benchmark(objects: list[str], trials: int, strategies: list[str], *, see
     """Run ``trials`` trials per strategy (and per rank in ``ranks``) in each condition of
     ``cells`` (sim/cell.py: the same objects, poses and cameras in each). Returns the report
     dict; its summary has a row per condition, strategy and rank."""
-    jobs = [(objects[t % len(objects)], seed + t, s, mode, r, params, c)
+    jobs = [(objects[t % len(objects)], seed + t, s, mode, r, params, c, True)
             for c in cells for s in strategies for r in ranks for t in range(trials)]
     t0 = time.perf_counter()
     results = list(map_jobs(_job, jobs, workers=workers, ray=ray, progress=progress,
@@ -100,8 +102,7 @@ def same_grasp(a: dict, b: dict) -> bool:
     pa, pb = (a.get("grasp") or {}).get("pose"), (b.get("grasp") or {}).get("pose")
     if pa is None or pb is None:
         return pa is None and pb is None
-    diff = [abs(x - y) for ra, rb in zip(pa, pb) for x, y in zip(ra, rb)]
-    return max(diff) <= POSE_TOL
+    return bool(np.abs(np.subtract(pa, pb)).max() <= POSE_TOL)
 
 
 def run_against(base: dict, *, params=None, workers: int = 1, progress: bool = True,
@@ -120,16 +121,15 @@ def run_against(base: dict, *, params=None, workers: int = 1, progress: bool = T
     mode = base["mode"]
     stored = base["trials"]
 
-    def job(x, plan_only):
-        cell = by_name[x.get("condition", NOMINAL.name)]
-        return (x["object"], x["seed"], x["strategy"], mode, x["grasp_rank"], params, cell,
-                *((True,) if plan_only else ()))
+    def job(x, execute):
+        return (x["object"], x["seed"], x["strategy"], mode, x["grasp_rank"], params,
+                by_name[x.get("condition", NOMINAL.name)], execute)
 
     t0 = time.perf_counter()
-    planned = list(map_jobs(_job, [job(x, True) for x in stored], workers=workers, ray=ray,
+    planned = list(map_jobs(_job, [job(x, False) for x in stored], workers=workers, ray=ray,
                             progress=progress, unit="plans", chunksize=2))
     changed = [k for k, (x, y) in enumerate(zip(stored, planned)) if not same_grasp(x, y)]
-    executed = list(map_jobs(_job, [job(stored[k], False) for k in changed], workers=workers,
+    executed = list(map_jobs(_job, [job(stored[k], True) for k in changed], workers=workers,
                              ray=ray, progress=progress, unit="trials", chunksize=1))
     results = [dict(x, planning_ms=y["planning_ms"]) for x, y in zip(stored, planned)]
     for k, x in zip(changed, executed):
@@ -137,18 +137,18 @@ def run_against(base: dict, *, params=None, workers: int = 1, progress: bool = T
     ranks = [r - 1 for r in base["ranks"]]
     report = _report(results, base["objects"], base["trials_per_strategy"], base["strategies"],
                      base["seed"], mode, ranks, cells, time.perf_counter() - t0)
-    rows = []
-    for row in report["summary"]:
-        key = (row["condition"], row["strategy"], row["rank"] - 1)
-        mine = [k for k, x in enumerate(stored)
-                if (x.get("condition", NOMINAL.name), x["strategy"], x["grasp_rank"]) == key]
-        was = [stored[k]["outcome"] == "success" for k in mine]
-        now = [results[k]["outcome"] == "success" for k in mine]
-        rows.append({"condition": row["condition"], "strategy": row["strategy"], "rank": row["rank"],
-                     "before": sum(was), "after": sum(now),
-                     "changed": len(set(mine) & set(changed)),
-                     "won": sum(n and not w for w, n in zip(was, now)),
-                     "lost": sum(w and not n for w, n in zip(was, now))})
+    # per summary row (condition, strategy, 0-based rank): before, after, changed, won, lost
+    counts = {(r["condition"], r["strategy"], r["rank"] - 1): [0, 0, 0, 0, 0]
+              for r in report["summary"]}
+    moved = set(changed)
+    for k, (x, y) in enumerate(zip(stored, results)):
+        c = counts[(y["condition"], y["strategy"], y["grasp_rank"])]
+        was, now = x["outcome"] == "success", y["outcome"] == "success"
+        for i, v in enumerate((was, now, k in moved, now and not was, was and not now)):
+            c[i] += v
+    rows = [{"condition": cond, "strategy": s, "rank": r + 1,
+             **dict(zip(("before", "after", "changed", "won", "lost"), c))}
+            for (cond, s, r), c in counts.items()]
     report["against"] = {"changed": len(changed), "rows": rows}
     return report
 

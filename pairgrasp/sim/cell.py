@@ -44,7 +44,7 @@ class Cell:
 
 
 NOMINAL = Cell()
-CONDITIONS = {c.name: c for c in (
+SWEEP = (                               # --conditions all
     NOMINAL,
     Cell("force-30N", grip_force=30.0),
     Cell("force-70N", grip_force=70.0),
@@ -52,9 +52,8 @@ CONDITIONS = {c.name: c for c in (
     Cell("friction-1.0", friction=1.0),
     Cell("tips+10mm", tip_error=0.010),
     Cell("tips-10mm", tip_error=-0.010),
-)}
-SWEEP = list(CONDITIONS.values())       # --conditions all
-CONDITIONS["two-cameras"] = Cell("two-cameras", cameras=2)
+)
+CONDITIONS = {c.name: c for c in (*SWEEP, Cell("two-cameras", cameras=2))}
 # the clutter protocol (VGN's): lift and a shake about the vertical, at the force its numbers
 # were measured with (docs/simulation.md)
 CLUTTER = Cell("clutter", grip_force=70.0, tilt_shake=0.0)
