@@ -32,13 +32,15 @@ EXTRINSIC_NAMES = ("extrinsic.json", "extrinsic.npy", "extrinsic.txt", "T_world_
 @dataclass(frozen=True)
 class Frame:
     """One input: ``path`` (a cloud or a depth image), its camera files (or None), and ``source``
-    (what the output line names: the folder or the file)."""
+    (what the output line names: the folder or the file); ``views``: the depth images of more
+    calibrated cameras of the same scene, each with its intrinsics and extrinsic file."""
 
     source: str
     path: str
     intrinsics: str | None = None
     extrinsic: str | None = None
     error: str | None = None          # why the input is no frame (recorded as its line)
+    views: tuple = ()                 # more cameras: (depth, intrinsics, extrinsic) file names
 
 
 def plan_file(frame: Frame, params: PlanParams, *, segmented: bool = False,
@@ -48,13 +50,18 @@ def plan_file(frame: Frame, params: PlanParams, *, segmented: bool = False,
     at params.viewpoint (or ``viewpoint``); in the world frame, what the support plane says about
     the extrinsic is a warning in ScenePlan.warnings (an error with ``strict``)."""
     from .perception.camera import extrinsic_warnings
-    from .perception.scene_input import load_scene
+    from .perception.scene_input import fuse_views, load_scene
     from .scene import plan_scene
 
     t0 = time.perf_counter()
     scene = load_scene(frame.path, intrinsics=frame.intrinsics, extrinsic=frame.extrinsic,
                        viewpoint=viewpoint, max_points=params.scene.max_points,
                        depth_unit=depth_unit, depth_scale=depth_scale)
+    if frame.views:
+        scene = fuse_views([_main_view(scene, frame)] + [
+            _view(load_scene(depth, intrinsics=intr, extrinsic=ext, depth_unit=depth_unit,
+                             depth_scale=depth_scale), depth)
+            for depth, intr, ext in frame.views])
     if scene.frame == "cloud":
         scene = dataclasses.replace(scene, camera_position=np.asarray(params.viewpoint, dtype=float))
     load_ms = 1000.0 * (time.perf_counter() - t0)
@@ -66,6 +73,23 @@ def plan_file(frame: Frame, params: PlanParams, *, segmented: bool = False,
                 raise CameraError(warning)
             sp.warnings.append(warning)
     return scene, sp
+
+
+def _main_view(scene, frame: Frame):
+    """The first of several views: a depth image with its camera's pose."""
+    if scene.depth is None:
+        raise InvalidParameter(f"--view adds cameras to a depth image; {frame.path} is a cloud")
+    if scene.frame != "world":
+        raise InvalidParameter(f"--view needs --extrinsic for {frame.path}: every camera's "
+                               "T_world_camera, in one world frame")
+    return scene
+
+
+def _view(scene, path: str):
+    """One more camera's view: a depth image with its camera's pose."""
+    if scene.depth is None:
+        raise InvalidParameter(f"--view {path}: not a depth image (a 16-bit .png or a 2-D .npy)")
+    return scene
 
 
 def plan_document(scene, sp, *, source: str, include_boundary: bool = False,

@@ -52,6 +52,16 @@ def _add_planning_options(p: argparse.ArgumentParser, *, skip: tuple = ()) -> No
     add_flags(p, skip=skip)
 
 
+def _add_view_option(p: argparse.ArgumentParser) -> None:
+    """--view: another calibrated camera's depth image of the same scene (plan and compare)."""
+    p.add_argument("--view", nargs=3, action="append", metavar=("DEPTH", "INTRINSICS", "EXTRINSIC"),
+                   help="another camera's depth image of the same scene, taken at the same time, "
+                        "with its own intrinsics and T_world_camera (the same world frame as "
+                        "INPUT's --extrinsic); repeat for more cameras. Their points are fused "
+                        "with INPUT's, and what each camera saw to be free tells where the pads "
+                        "may land. INPUT must be a depth image with --intrinsics and --extrinsic")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="pairgrasp",
@@ -88,12 +98,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="an interactive 3D page of the scene, object and grasps (works "
                         "offline: plotly.min.js is written beside it)")
     _add_planning_options(p)
+    _add_view_option(p)
 
     c = sub.add_parser("compare", help="the paper's Table 2: top 5 pairs of each strategy")
     c.add_argument("cloud", metavar="INPUT", help="as for plan: an object or scene cloud, or a depth image")
     c.add_argument("--top-k", type=int, default=5, help="pairs per strategy (default 5)")
     c.add_argument("--plot", metavar="OUT.png", help="the three strategies' A, B, C as grouped bars")
     _add_planning_options(c, skip=("top_k", "strategy"))
+    _add_view_option(c)
 
     v = sub.add_parser("view", help="an interactive 3D page of a plan JSON")
     v.add_argument("plan_json", metavar="PLAN.json")
@@ -130,7 +142,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "described, shakes about the vertical, closing and width axes), all (the "
                          "sweep: force-30N, force-70N, friction-0.5, friction-1.0, tips+10mm, "
                          "tips-10mm), or NAME,NAME,... of those and two-cameras (a second camera "
-                         "opposite the first, both views fused into one cloud) (default nominal)")
+                         "opposite the first, both depth images fused as plan --view fuses them); "
+                         "NAME+two-cameras (or all+two-cameras) is that cell with the second "
+                         "camera (default nominal)")
     bm.add_argument("--out", default="benchmark-output", help="folder for the JSON and PNG")
     bm.add_argument("--gripper", metavar="NAME", choices=sorted(PRESETS), help="gripper preset")
     bm.add_argument("--config", metavar="TOML", help="planner parameters")
@@ -230,7 +244,8 @@ def run_planner(args, params: PlanParams, *, all_objects: bool = False):
 
         models, _ = build_database(args.models, params=params.recognition, seed=params.scene.seed)
     name = str(args.cloud)
-    scene, sp = plan_file(Frame(name, name, args.intrinsics, args.extrinsic), params,
+    views = tuple(tuple(v) for v in getattr(args, "view", None) or ())
+    scene, sp = plan_file(Frame(name, name, args.intrinsics, args.extrinsic, views=views), params,
                           segmented=args.segmented, all_objects=all_objects, models=models,
                           viewpoint=getattr(args, "__viewpoint", None),
                           depth_unit=getattr(args, "depth_unit", None),
@@ -259,6 +274,8 @@ def _inputs(names: list[str]) -> list[str]:
 
 def cmd_plan(args) -> int:
     inputs = _inputs(args.cloud)
+    if args.view and len(inputs) > 1:
+        raise InvalidParameter(f"--view adds cameras to one INPUT; got {len(inputs)} inputs")
     if len(inputs) == 1:
         args.cloud = inputs[0]
         return _plan_one(args)

@@ -29,7 +29,7 @@ from .perception.segmentation import (PlaneFit, complete_to_support, crop_to_wor
                                       select_target, support_plane, voxel_downsample)
 from .clutter import SceneRanking, rank_scene
 from .perception.convexity import split_touching
-from .perception.visibility import SeenSpace
+from .perception.visibility import SeenSpace, SeenViews
 from .reach.collision import Obstacles
 
 
@@ -222,13 +222,18 @@ def segment(scene: SceneInput, params: PlanParams, *, segmented: bool = False) -
 
 
 def scene_obstacles(scene: SceneInput, seg: Segmentation, params: PlanParams) -> Obstacles | None:
-    """Everything that stands in the scene (all clusters, stray points too) and the table; from a
-    single view also what the camera saw to be free, where the gripper's pads would land. None
+    """Everything that stands in the scene (all clusters, stray points too) and the table; from
+    depth images also what the cameras saw to be free, where the gripper's pads would land. None
     with the collision check off, or for a one-object cloud (the planner uses its own points)."""
     if not params.collision.enabled or seg.mode == "segmented":
         return None
     cloud, seen = seg.cloud, None
-    if scene.single_view and params.collision.unseen_landing < 1.0 and len(cloud):
+    if scene.views and params.collision.unseen_landing < 1.0 and len(cloud):
+        # several cameras: space any of them saw free is free
+        views = [SeenSpace.of_depth(v.depth, v.intrinsics, v.T_camera) for v in scene.views]
+        views = tuple(v for v in views if v is not None)     # (a view with no readings: none)
+        seen = SeenViews(views) if views else None
+    elif scene.single_view and params.collision.unseen_landing < 1.0 and len(cloud):
         if scene.depth is not None:
             # a depth image: its pixels are the rays (no k-d tree to build)
             seen = SeenSpace.of_depth(scene.depth, scene.intrinsics, scene.T_camera)

@@ -276,3 +276,44 @@ def test_a_glob_of_three_frames_gives_three_json_lines(tmp_path, capsys):
     assert "PNG" in docs[3]["error"] and docs[3]["grasps"] == []
     assert main(["plan", str(tmp_path / "*.npy"), "--json", str(out)]) == 2
     assert "no input matches" in capsys.readouterr().err
+
+
+def test_a_second_camera_is_fused_with_view_and_bad_views_are_one_line_errors(tmp_path, capsys):
+    """plan INPUT --view DEPTH INTRINSICS EXTRINSIC: two calibrated cameras of one scene planned
+    as one (the document counts the views and has more points); a view that is no depth image,
+    an INPUT that is a cloud or has no extrinsic, and --view with several inputs are refused."""
+    from pairgrasp.cli import main
+    from pairgrasp.perception.cloud_io import save_cloud
+    from pairgrasp.synthetic.scenes import camera_on_sphere, tabletop_scene
+    from pairgrasp.synthetic.shapes import box
+
+    scene, _ = tabletop_scene([box((0.04, 0.05, 0.07))], seed=3)
+    files = []
+    for k, azimuth in enumerate((0.4, 0.4 + np.pi)):
+        T = camera_on_sphere([0.0, 0.0, 0.035], 0.6, np.radians(50.0), azimuth)
+        save_depth_png(tmp_path / f"d{k}.png", scene.render(T, KINECT_V1, seed=k), KINECT_V1)
+        (tmp_path / f"c{k}.json").write_text(json.dumps({**KINECT_V1.to_dict(),
+                                                         "T_world_camera": T.tolist()}))
+        files.append((str(tmp_path / f"d{k}.png"), str(tmp_path / f"c{k}.json")))
+    (d0, c0), (d1, c1) = files
+    one, two = tmp_path / "one.json", tmp_path / "two.json"
+    assert main(["plan", d0, "--intrinsics", c0, "--extrinsic", c0, "--json", str(one)]) == 0
+    assert main(["plan", d0, "--intrinsics", c0, "--extrinsic", c0, "--view", d1, c1, c1,
+                 "--json", str(two)]) == 0
+    a, b = json.loads(one.read_text()), json.loads(two.read_text())
+    assert b["frame"] == "world" and len(b["grasps"]) > 0
+    assert b["scene"]["camera"]["views"] == 2 and "views" not in a["scene"]["camera"]
+    assert b["objects"][0]["cluster"]["size"] > 1.3 * a["objects"][0]["cluster"]["size"]
+    capsys.readouterr()
+    save_cloud(tmp_path / "c.ply", np.random.default_rng(0).uniform(size=(500, 3)))
+    bad = [([d0, "--intrinsics", c0, "--extrinsic", c0, "--view", str(tmp_path / "c.ply"), c1, c1],
+            "not a depth image"),
+           ([str(tmp_path / "c.ply"), "--view", d1, c1, c1], "is a cloud"),
+           ([d0, "--intrinsics", c0, "--view", d1, c1, c1], "needs --extrinsic"),
+           ([d0, d1, "--intrinsics", c0, "--view", d1, c1, c1], "one INPUT"),
+           ([d0, "--intrinsics", c0, "--extrinsic", c0, "--view", d1, str(tmp_path / "none.json"),
+             c1], "none.json")]
+    for argv, needle in bad:
+        assert main(["plan", *argv]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("pairgrasp: error: ") and needle in err[0], err

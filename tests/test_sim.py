@@ -1,4 +1,6 @@
 """The pybullet simulation: the camera's depth, and grasps that should and should not hold."""
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -185,6 +187,15 @@ def test_conditions_vary_the_cell_and_each_gets_its_row():
     assert set(CONDITIONS) - {c.name for c in SWEEP} == {"two-cameras"}
     with pytest.raises(ValueError, match="unknown condition 'tips\\+5mm'"):
         conditions("nominal,tips+5mm")
+    # a cell of the sweep with the second camera: the same cell otherwise
+    two = conditions("all+two-cameras")
+    assert [c.name for c in two[:2]] == ["two-cameras", "force-30N+two-cameras"]
+    assert all(c.cameras == 2 for c in two)
+    assert [dataclasses.replace(c, name="", cameras=1) for c in two] == \
+        [dataclasses.replace(c, name="") for c in SWEEP]
+    assert conditions("tips-10mm+two-cameras")[0].tip_error == -0.01
+    with pytest.raises(ValueError, match="unknown condition 'two-cameras\\+two-cameras'"):
+        conditions("two-cameras+two-cameras")
     g = GripperParams()
     longer = CONDITIONS["tips+10mm"].real_gripper(g)
     assert longer.tip_depth == pytest.approx(g.tip_depth + 0.01)
@@ -271,8 +282,8 @@ def test_a_paired_rerun_executes_only_the_trials_whose_grasp_changed():
 
 def test_the_two_camera_cell_plans_from_both_views_fused():
     """Cell cameras 2: a second camera at the same distance and elevation on the opposite side;
-    the planner gets what either camera saw (more of the object than the first view alone),
-    and the trial records both cameras."""
+    the planner gets what either camera saw (more of the object than the first view alone, and
+    both cameras' rays), and the trial records both cameras."""
     from pairgrasp.sim.cell import CONDITIONS
     from pairgrasp.sim.world import opposite_camera
     from pairgrasp.synthetic.scenes import camera_on_sphere
@@ -290,6 +301,8 @@ def test_the_two_camera_cell_plans_from_both_views_fused():
     # mirrored through the vertical line where the first camera's axis meets the target height
     at = T1[:3, 3] + (0.04 - T1[2, 3]) / T1[2, 2] * T1[:3, 2]
     assert np.allclose(T1[:2, 3] + T2[:2, 3], 2 * at[:2], atol=1e-9)
-    assert ex2["plan"].frame == "cloud" and ex1["plan"].frame != "cloud"
+    assert ex2["plan"].frame == ex1["plan"].frame == "world"
+    seen = ex2["plan"].result.obstacles.seen          # both cameras' rays for the landing test
+    assert [v.camera.tolist() for v in seen.views] == [T1[:3, 3].tolist(), T2[:3, 3].tolist()]
     assert sum(o.size for o in ex2["plan"].objects) > 1.3 * sum(o.size for o in ex1["plan"].objects)
     assert two.outcome == "success"

@@ -172,3 +172,65 @@ def test_the_compiled_ray_look_up_is_the_numpy_one():
     assert (np.abs(idx[both] % intr.width - idx0[both] % intr.width) <= 1).all()
     assert (np.abs(idx[both] // intr.width - idx0[both] // intr.width) <= 1).all()
     assert 0.1 < np.isfinite(gap).mean() < 0.95          # found and not found both tested
+
+
+def _views():
+    """The cylinder seen from +x (as _view) and from -x, each as its depth image."""
+    scene, _ = tabletop_scene([cylinder(R, H)], seed=0)
+    out = []
+    for k, azimuth in enumerate((0.0, np.pi)):
+        T = camera_on_sphere([0, 0, H / 2], 0.6, np.radians(45), azimuth)
+        out.append(scene_from_depth(scene.render(T, seed=1 + k), KINECT_V1, T))
+    return out
+
+
+def test_several_views_see_free_what_any_of_them_saw_free():
+    """SeenViews: the space behind the cylinder from the first camera, which the second camera
+    faces, is seen free; inside the cylinder nothing is; the far pad's landing zone that one
+    view cannot see is seen by the two; one view alone answers as its SeenSpace."""
+    from pairgrasp.perception.visibility import SeenViews
+
+    a, b = (SeenSpace.of_depth(s.depth, s.intrinsics, s.T_camera) for s in _views())
+    two = SeenViews((a, b))
+    behind = np.array([[-R - 0.01, 0, H / 2], [-R - 0.005, 0.01, 0.02]])   # -x side, outside
+    inside = np.array([[0, 0, H / 2], [0.01, 0, 0.03]])
+    assert not a.seen_free(behind).any() and b.seen_free(behind).all()
+    assert two.seen_free(behind).all() and not two.seen_free(inside).any()
+    g = GripperParams()
+    c = np.array([0.0, 0.0, H / 2])
+    along = frame_from_axes(c, np.array([1.0, 0, 0]), np.array([0.0, 0.0, -1.0]))[0]
+    contacts = np.array([[-R, 0, H / 2], [R, 0, H / 2]])
+    assert a.landing_unseen(along, contacts, g) > 0.5
+    assert two.landing_unseen(along, contacts, g) < 0.2
+
+    asked = []
+
+    def blocked(points, radius):       # "another object stopped the ray" for every blocked ray
+        asked.append(len(points))
+        return len(points) > 0
+
+    assert a.landing(along, contacts, g, blocked)[0]
+    # the zone points whose rays stopped short: only those no camera saw free are asked about
+    assert two.landing(along, contacts, g, blocked)[1] == two.landing_unseen(along, contacts, g)
+    assert 0 < asked[1] < asked[0] / 4
+    for T in (along, frame_from_axes(c, np.array([0, 1.0, 0]), np.array([0.0, 0.0, -1.0]))[0]):
+        assert SeenViews((a,)).landing(T, contacts, g, blocked) == a.landing(T, contacts, g, blocked)
+
+
+def test_fused_views_keep_each_camera_and_plan_with_their_seen_space():
+    """fuse_views: the points of both images, the first camera as the scene's, both views kept;
+    the planner's landing test then uses both cameras' rays."""
+    from pairgrasp.perception.scene_input import fuse_views, scene_from_cloud
+    from pairgrasp.perception.visibility import SeenViews
+
+    first, second = _views()
+    fused = fuse_views([first, second])
+    assert len(fused.points) == len(first.points) + len(second.points)
+    assert np.allclose(fused.camera_position, first.camera_position) and not fused.single_view
+    assert fused.views == (first, second) and fuse_views([first]) is first
+    plan = plan_scene(fused, PlanParams()).result
+    assert isinstance(plan.obstacles.seen, SeenViews) and len(plan.obstacles.seen.views) == 2
+    g = plan.grasps
+    assert plan.obstacles.seen.landing_unseen(g.poses[0], g.contacts[0], plan.params.gripper) <= 0.5
+    with pytest.raises(Exception, match="view 2 is not a depth image"):
+        fuse_views([first, scene_from_cloud(second.points)])

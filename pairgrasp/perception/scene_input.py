@@ -34,6 +34,8 @@ class SceneInput:
     intrinsics, T_camera : a depth image's camera (its Intrinsics, and the (4, 4) pose of the
         camera in the scene frame); None for a cloud. depth : the depth image itself (H, W)
         metres, NaN = no reading; None for a cloud.
+    views : several cameras' depth images fused (``fuse_views``): each camera's own scene, the
+        first's first (whose camera the fields above describe); () for one view.
     """
 
     points: np.ndarray
@@ -47,6 +49,7 @@ class SceneInput:
     intrinsics: object = None
     T_camera: np.ndarray | None = None
     depth: np.ndarray | None = None
+    views: tuple = ()
 
 
 def scene_from_depth(depth: np.ndarray, intrinsics: Intrinsics,
@@ -62,6 +65,27 @@ def scene_from_depth(depth: np.ndarray, intrinsics: Intrinsics,
         scene = _placed(depth_to_world_points(depth, intrinsics, T), T, "camera",
                         is_depth_image=True, n_input=depth.size)
     return replace(scene, intrinsics=intrinsics, T_camera=T.copy(), depth=depth)
+
+
+def fuse_views(scenes) -> SceneInput:
+    """One scene from the depth images of several calibrated cameras taken at the same time
+    (each ``scene_from_depth`` with its T_world_camera, all in one world frame): their points
+    together, the first camera as the scene's camera, and every view kept (``views``) so that
+    what each camera saw free is known (visibility.SeenViews)."""
+    scenes = tuple(scenes)
+    if not scenes:
+        raise InvalidParameter("no views to fuse")
+    for k, sc in enumerate(scenes):
+        if sc.depth is None or sc.frame != "world":
+            raise InvalidParameter(f"view {k + 1} is not a depth image placed in the world frame: "
+                                   "each view needs its intrinsics and T_world_camera")
+    if len(scenes) == 1:
+        return scenes[0]
+    first = scenes[0]
+    camera = None if first.camera is None else {**first.camera, "views": len(scenes)}
+    return replace(first, points=np.concatenate([sc.points for sc in scenes]),
+                   n_input=sum(sc.n_input for sc in scenes), single_view=False, views=scenes,
+                   camera=camera)
 
 
 def scene_from_cloud(points, *, T_world_camera: np.ndarray | None = None,

@@ -1,4 +1,4 @@
-"""What a single view shows to be empty: the space its camera's rays passed through.
+"""What a view shows to be empty: the space its camera's rays passed through.
 
 A depth camera measures, along each ray, the distance to the first surface; everything on the
 ray before it is free, everything behind it unknown. ``SeenSpace`` answers, for any point,
@@ -115,8 +115,14 @@ class SeenSpace:
     def seen_free(self, points: np.ndarray) -> np.ndarray:
         """(n,) bool: a ray passed within ``angle`` of each point and hit something more than
         MARGIN beyond it."""
+        return self.looks(points)[0]
+
+    def looks(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """What this camera saw of each point (n, 3): (seen free (n,) bool, its ray stopped
+        more than MARGIN before the point (n,) bool, that ray's index (n,))."""
         r, gap, idx = self._rays(points)
-        return (gap <= self.angle) & (self.ranges[idx] > r + MARGIN)
+        near = gap <= self.angle
+        return near & (self.ranges[idx] > r + MARGIN), near & (self.ranges[idx] < r - MARGIN), idx
 
     def landing_zones(self, T: np.ndarray, contacts: np.ndarray, gripper) -> np.ndarray:
         """(2, m, 3) points of each pad's landing zone: LANDING_OFFSETS outside its contact along
@@ -143,12 +149,9 @@ class SeenSpace:
                 _NEAR_PIXELS, MARGIN)
         else:
             zones = self.landing_zones(T, contacts, gripper)
-            m = zones.shape[1]
-            r, gap, idx = self._rays(zones.reshape(-1, 3))
-            near = gap <= self.angle
-            free = near & (self.ranges[idx] > r + MARGIN)
-            unseen = float(max(1.0 - free[:m].mean(), 1.0 - free[m:].mean()))
-            blocked = idx[near & (self.ranges[idx] < r - MARGIN)]
+            free, stopped, idx = self.looks(zones.reshape(-1, 3))
+            unseen = _unseen_share(free, zones.shape[1])
+            blocked = idx[stopped]
         hidden = False
         if len(blocked) and others is not None:
             hidden = bool(others(self._hits(blocked), OCCLUDER_RADIUS))
@@ -157,6 +160,49 @@ class SeenSpace:
     def landing_unseen(self, T: np.ndarray, contacts: np.ndarray, gripper) -> float:
         """The larger, over the two pads, of the fraction of its landing zone not seen free."""
         return self.landing(T, contacts, gripper)[1]
+
+
+@dataclass(frozen=True)
+class SeenViews:
+    """What several calibrated cameras saw to be free, their views in one scene frame: a point is
+    seen free when any camera saw it free. The same ``landing`` as SeenSpace's (the planner
+    takes either), with the views' rays looked up point by point.
+
+    views : the cameras' SeenSpace, the first camera's first.
+    """
+
+    views: tuple
+
+    def seen_free(self, points: np.ndarray) -> np.ndarray:
+        """(n,) bool: some camera saw each point free."""
+        return np.logical_or.reduce([v.seen_free(points) for v in self.views])
+
+    def landing(self, T: np.ndarray, contacts: np.ndarray, gripper, others=None) -> tuple[bool, float]:
+        """SeenSpace.landing over all the views: a zone point is seen free when any camera saw
+        it free; it is hidden behind another object when no camera saw it free and a camera's
+        ray to it stopped at another object's surface."""
+        zones = self.views[0].landing_zones(T, contacts, gripper)
+        points = zones.reshape(-1, 3)
+        looks = [v.looks(points) for v in self.views]
+        free = np.logical_or.reduce([f for f, _, _ in looks])
+        hidden = False
+        if others is not None and not free.all():
+            for view, (_, stopped, idx) in zip(self.views, looks):
+                blocked = idx[stopped & ~free]
+                if len(blocked) and others(view._hits(blocked), OCCLUDER_RADIUS):
+                    hidden = True
+                    break
+        return hidden, _unseen_share(free, zones.shape[1])
+
+    def landing_unseen(self, T: np.ndarray, contacts: np.ndarray, gripper) -> float:
+        """The larger, over the two pads, of the fraction of its landing zone not seen free."""
+        return self.landing(T, contacts, gripper)[1]
+
+
+def _unseen_share(free: np.ndarray, m: int) -> float:
+    """The larger, over the two pads (``free``: the -x pad's m zone points, then the other's),
+    of the fraction of the landing zone not seen free."""
+    return float(max(1.0 - free[:m].mean(), 1.0 - free[m:].mean()))
 
 
 _LANDING_OFFSETS = np.array(LANDING_OFFSETS)

@@ -8,9 +8,10 @@ and after the lift a shake about the vertical (SHAKE, sim/path.py) then +-30 deg
 closing axis and about the pads' width axis. ``tip_error`` > 0: the simulated fingers are that
 much longer than described (their tips reach farther beyond the pads' centres; the pads stay where
 the planner put them), < 0 shorter. ``cameras`` 2: a second camera looks from the opposite side
-(world.opposite_camera), and the planner gets both depth images fused into one scene cloud in
-the world frame, as a cell with two calibrated cameras would hand it (not part of the sweep
-``all``, which varies the cell around one camera).
+(world.opposite_camera), and the planner gets both depth images fused in the world frame, each
+camera's rays kept (perception.scene_input.fuse_views), as ``pairgrasp plan --view`` gets a cell's
+two calibrated cameras (not part of the sweep ``all``, which varies the cell around one camera;
+'NAME+two-cameras' is a cell of the sweep with it).
 """
 from __future__ import annotations
 
@@ -59,14 +60,35 @@ CONDITIONS = {c.name: c for c in (*SWEEP, Cell("two-cameras", cameras=2))}
 CLUTTER = Cell("clutter", grip_force=70.0, tilt_shake=0.0)
 
 
+TWO_CAMERAS = "+two-cameras"      # a condition name's suffix: the same cell with a second camera
+
+
 def conditions(spec: str) -> list[Cell]:
-    """'nominal', 'all' (the sweep: SWEEP), or a comma-separated list of CONDITIONS' names (a
-    spec with a bad name raises ValueError naming the choices)."""
-    if spec == "all":
-        return list(SWEEP)
-    names = [s.strip() for s in spec.split(",") if s.strip()]
-    bad = [n for n in names if n not in CONDITIONS]
-    if bad or not names:
-        raise ValueError(f"unknown condition {bad[0] if bad else spec!r}: choose 'all' or from "
+    """'nominal', 'all' (the sweep: SWEEP), or a comma-separated list of CONDITIONS' names; a
+    name of the sweep with TWO_CAMERAS appended ('tips-10mm+two-cameras', or 'all+two-cameras'
+    for the whole sweep) is that cell with the second camera (``two_cameras``). A spec with a
+    bad name raises ValueError naming the choices."""
+    whole = {"all": [c.name for c in SWEEP], "all" + TWO_CAMERAS: [c.name + TWO_CAMERAS for c in SWEEP]}
+    names = [n for s in spec.split(",") if s.strip() for n in whole.get(s.strip(), [s.strip()])]
+    sweep = {c.name: c for c in SWEEP}
+    cells = []
+    for name in names:
+        if name in CONDITIONS:
+            cells.append(CONDITIONS[name])
+        elif name.endswith(TWO_CAMERAS) and name[:-len(TWO_CAMERAS)] in sweep:
+            cells.append(two_cameras(sweep[name[:-len(TWO_CAMERAS)]]))
+        else:
+            raise ValueError(f"unknown condition {name!r}: choose 'all' or from "
+                             + ", ".join(repr(n) for n in CONDITIONS)
+                             + f", or a name of the sweep with {TWO_CAMERAS!r} appended")
+    if not cells:
+        raise ValueError(f"unknown condition {spec!r}: choose 'all' or from "
                          + ", ".join(repr(n) for n in CONDITIONS))
-    return [CONDITIONS[n] for n in names]
+    return cells
+
+
+def two_cameras(cell: Cell) -> Cell:
+    """``cell`` with a second camera opposite the first (the nominal one is 'two-cameras')."""
+    if cell.name == NOMINAL.name:
+        return CONDITIONS["two-cameras"]
+    return dataclasses.replace(cell, name=cell.name + TWO_CAMERAS, cameras=2)

@@ -1,6 +1,6 @@
 """One simulated grasp trial: settle an object on the table, look at it with a random eye-to-hand
 depth camera, plan from the depth image alone (in the two-cameras cell, from it and a second
-camera's image fused into one cloud), execute, and name the outcome.
+camera's depth image fused, each camera's rays kept), execute, and name the outcome.
 
 Outcomes: "success", or a failure: "no grasp" (the planner found none), "unreachable by IK" (arm
 mode: the Panda cannot put its hand at the pre-grasp, grasp or lift pose), "collision on approach"
@@ -17,7 +17,7 @@ import numpy as np
 from ..perception.camera import KINECT_V1
 from ..config import PlanParams
 from ..errors import PairgraspError
-from ..perception.scene_input import scene_from_cloud, scene_from_depth
+from ..perception.scene_input import fuse_views, scene_from_depth
 from ..scene import plan_scene
 from .arm import Arm, Reach, Unreachable
 from .cell import NOMINAL, Cell
@@ -149,12 +149,10 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
 
 
 def _scene(views):
-    """What the planner is given: the one depth image, or every view's points fused into one
-    cloud in the world frame, seen from the first camera."""
-    if len(views) == 1:
-        return scene_from_depth(views[0][0], KINECT_V1, views[0][1])
-    pts = np.concatenate([scene_from_depth(d, KINECT_V1, T).points for d, T in views])
-    return scene_from_cloud(pts, viewpoint=views[0][1][:3, 3])
+    """What the planner is given: the one depth image, or every view's depth image fused
+    (fuse_views: their points together, each camera's rays kept), as ``pairgrasp plan --view``
+    gets them."""
+    return fuse_views([scene_from_depth(d, KINECT_V1, T) for d, T in views])
 
 
 def execute(world, params: PlanParams, T: np.ndarray, *, mode: str = "hand",
