@@ -78,10 +78,10 @@ def plan_file(frame: Frame, params: PlanParams, *, segmented: bool = False,
 def _main_view(scene, frame: Frame):
     """The first of several views: a depth image with its camera's pose."""
     if scene.depth is None:
-        raise InvalidParameter(f"--view adds cameras to a depth image; {frame.path} is a cloud")
+        raise InvalidParameter(f"more cameras (--view) go with a depth image; {frame.path} is a cloud")
     if scene.frame != "world":
-        raise InvalidParameter(f"--view needs --extrinsic for {frame.path}: every camera's "
-                               "T_world_camera, in one world frame")
+        raise InvalidParameter(f"{frame.path} needs --extrinsic: with more cameras (--view) every "
+                               "camera's T_world_camera is needed, in one world frame")
     return scene
 
 

@@ -9,7 +9,9 @@ start (so the first request is as fast as the others) and then answers:
   reads; ``camera`` stands for both when one JSON holds the intrinsics and T_world_camera), or
   ``cloud`` (``.ply .pcd .xyz .npy``); optional ``params`` (JSON, the TOML layout: ``{"gripper":
   {"max_opening": 0.085}, "scene": {"target": "largest"}}``), ``segmented``, ``all_objects``,
-  ``include_boundary`` (true/false), ``depth_unit`` or ``depth_scale``. The answer is the
+  ``include_boundary`` (true/false), ``depth_unit`` or ``depth_scale``; more calibrated cameras
+  of the same scene as ``depth_2`` with ``camera_2`` (or ``intrinsics_2`` and ``extrinsic_2``),
+  ``depth_3`` ... (``pairgrasp plan --view``). The answer is the
   ``pairgrasp.plan/1`` document of ``pairgrasp plan --json`` (docs/schema.md).
 - ``GET /health``: ``{"status": "ok", ...}``; ``GET /config``: the parameters every request starts
   from; ``GET /docs``: the OpenAPI page.
@@ -42,6 +44,10 @@ TIMEOUT_S = 30.0                      # default planning time limit per request
 FILE_FIELDS = ("depth", "cloud", "intrinsics", "extrinsic", "camera")
 FLAG_FIELDS = ("segmented", "all_objects", "include_boundary")
 NUMBER_FIELDS = ("depth_unit", "depth_scale")
+MAX_VIEWS = 8                         # cameras per request: depth, then depth_2 .. depth_8
+# more cameras of the same scene: field_K for K = 2 .. MAX_VIEWS, as the first camera's fields
+VIEW_FIELDS = tuple(f"{f}_{k}" for k in range(2, MAX_VIEWS + 1)
+                    for f in ("depth", "intrinsics", "extrinsic", "camera"))
 FIELDS = (*FILE_FIELDS, "params", *FLAG_FIELDS, *NUMBER_FIELDS)
 SUFFIXES = {"depth": (".png", ".npy"), "cloud": (".ply", ".pcd", ".xyz", ".npy")}
 # environment variables that carry `pairgrasp serve`'s options to worker processes
@@ -107,9 +113,11 @@ class Planner:
         """The plan document for one request's fields (``form``: name -> bytes or str)."""
         from .batch import Frame, plan_document, plan_file
 
-        unknown = sorted(set(form) - set(FIELDS))
+        unknown = sorted(set(form) - set(FIELDS) - set(VIEW_FIELDS))
         if unknown:
-            raise RequestError(f"unknown field {unknown[0]!r}; known: {', '.join(FIELDS)}")
+            raise RequestError(f"unknown field {unknown[0]!r}; known: {', '.join(FIELDS)}, and "
+                               f"depth_K, camera_K (or intrinsics_K, extrinsic_K) for more "
+                               f"cameras, K = 2 .. {MAX_VIEWS}")
         params = self._params(form.get("params"))
         flags = {k: _flag(k, form[k]) for k in FLAG_FIELDS if k in form}
         numbers = {k: _number(k, form[k]) for k in NUMBER_FIELDS if k in form}
@@ -123,7 +131,8 @@ class Planner:
         source = "depth" if "depth" in form else "cloud"
         with tempfile.TemporaryDirectory(prefix="pairgrasp-serve-") as tmp:
             paths = _write_fields(Path(tmp), form)
-            frame = Frame(source, paths[source], paths.get("intrinsics"), paths.get("extrinsic"))
+            frame = Frame(source, paths[source], paths.get("intrinsics"), paths.get("extrinsic"),
+                          views=_views(paths))
             try:
                 with self.lock:
                     scene, sp = plan_file(frame, params, segmented=flags.get("segmented", False),
@@ -201,9 +210,10 @@ def _suffix(field: str, filename: str | None, data: bytes) -> str:
 
 
 def _write_fields(folder: Path, form: dict) -> dict:
-    """Each file field written to ``folder`` under a name its loader reads: field -> path."""
+    """Each file field written to ``folder`` under a name its loader reads: field -> path (a
+    ``camera`` field stands for the intrinsics, and the extrinsic when it holds one)."""
     paths = {}
-    for field in FILE_FIELDS:
+    for field in (*FILE_FIELDS, *VIEW_FIELDS):
         if field not in form:
             continue
         value = form[field]
@@ -213,16 +223,34 @@ def _write_fields(folder: Path, form: dict) -> dict:
         data = value.encode() if isinstance(value, str) else value
         if not data:
             raise RequestError(f"{field} is empty")
-        path = folder / f"{field}{_suffix(field, filename, data)}"
+        path = folder / f"{field}{_suffix(field.split('_')[0], filename, data)}"
         path.write_bytes(data)
         paths[field] = str(path)
-    camera = paths.pop("camera", None)
-    if camera:
-        paths.setdefault("intrinsics", camera)
-        text = Path(camera).read_bytes()
-        if b"T_world_camera" in text or b"translation" in text:
-            paths.setdefault("extrinsic", camera)
+    for k in ("", *(f"_{k}" for k in range(2, MAX_VIEWS + 1))):
+        camera = paths.pop("camera" + k, None)
+        if camera:
+            paths.setdefault("intrinsics" + k, camera)
+            text = Path(camera).read_bytes()
+            if b"T_world_camera" in text or b"translation" in text:
+                paths.setdefault("extrinsic" + k, camera)
     return paths
+
+
+def _views(paths: dict) -> tuple:
+    """The request's more cameras: (depth, intrinsics, extrinsic) paths of each depth_K."""
+    views = []
+    for k in range(2, MAX_VIEWS + 1):
+        fields = [f"depth_{k}", f"intrinsics_{k}", f"extrinsic_{k}"]
+        given = [f for f in fields if f in paths]
+        if not given:
+            continue
+        if "depth" not in paths:
+            raise RequestError(f"{given[0]}: more cameras go with a depth image (field depth)")
+        if len(given) < 3:
+            raise RequestError(f"camera {k} needs {', '.join(f for f in fields if f not in paths)}"
+                               f" (or camera_{k}: one JSON with the intrinsics and T_world_camera)")
+        views.append(tuple(paths[f] for f in fields))
+    return tuple(views)
 
 
 def create_app(planner: Planner | None = None, *, timeout: float = TIMEOUT_S,
@@ -322,8 +350,8 @@ async def _parse_form(request, body: bytes) -> dict:
         return {"type": "http.request", "body": body, "more_body": False}
 
     try:
-        form = await Request(request.scope, receive).form(max_files=len(FILE_FIELDS),
-                                                           max_fields=len(FIELDS))
+        form = await Request(request.scope, receive).form(
+            max_files=len(FILE_FIELDS) + len(VIEW_FIELDS), max_fields=len(FIELDS) + len(VIEW_FIELDS))
     except Exception as exc:
         raise RequestError(f"the multipart body cannot be read: {exc}".splitlines()[0]) from None
     out = {}
@@ -333,7 +361,7 @@ async def _parse_form(request, body: bytes) -> dict:
         if isinstance(value, UploadFile):
             data = await value.read()
             # a file field keeps its name (its ending tells the format); the others are text
-            out[name] = (value.filename, data) if name in FILE_FIELDS else \
+            out[name] = (value.filename, data) if name in FILE_FIELDS or name in VIEW_FIELDS else \
                 data.decode("utf-8", errors="replace")
         else:
             out[name] = value

@@ -309,7 +309,7 @@ def test_a_second_camera_is_fused_with_view_and_bad_views_are_one_line_errors(tm
     bad = [([d0, "--intrinsics", c0, "--extrinsic", c0, "--view", str(tmp_path / "c.ply"), c1, c1],
             "not a depth image"),
            ([str(tmp_path / "c.ply"), "--view", d1, c1, c1], "is a cloud"),
-           ([d0, "--intrinsics", c0, "--view", d1, c1, c1], "needs --extrinsic"),
+           ([d0, "--intrinsics", c0, "--view", d1, c1, c1], "d0.png needs --extrinsic"),
            ([d0, d1, "--intrinsics", c0, "--view", d1, c1, c1], "one INPUT"),
            ([d0, "--intrinsics", c0, "--extrinsic", c0, "--view", d1, str(tmp_path / "none.json"),
              c1], "none.json")]

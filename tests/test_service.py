@@ -38,6 +38,10 @@ def files(tmp_path_factory):
     empty, _ = tabletop_scene([], seed=3)
     save_depth_png(d / "table.png", empty.render(T, KINECT_V1, seed=3), KINECT_V1)
     save_cloud(d / "body.ply", revolving_body_cloud(n=6000, seed=1, noise=0.0002))
+    T2 = camera_on_sphere([0.0, 0.0, 0.05], 0.65, np.radians(50.0), -0.3 + np.pi)   # opposite
+    save_depth_png(d / "depth_2.png", scene.render(T2, KINECT_V1, seed=8), KINECT_V1)
+    (d / "camera_2.json").write_text(json.dumps({**KINECT_V1.to_dict(), "T_world_camera": T2.tolist()}))
+    (d / "intrinsics.json").write_text(json.dumps(KINECT_V1.to_dict()))
     return d
 
 
@@ -86,6 +90,34 @@ def test_a_served_plan_is_the_clis_document(server, files, tmp_path, capsys):
         assert a["object"] == b["object"]
         assert np.allclose(a["pose"], b["pose"], atol=1e-9)
     assert "served" in doc["timing_ms"]
+
+
+def test_a_second_camera_is_the_clis_view(server, files, tmp_path):
+    """depth_2 with camera_2: the document of plan --view; a second camera without its pose, or
+    beside a cloud, is a one-line 400."""
+    r = _plan(server, files, depth=files / "depth.png", camera=files / "camera.json",
+              depth_2=files / "depth_2.png", camera_2=files / "camera_2.json")
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    assert doc["scene"]["camera"]["views"] == 2
+    out = tmp_path / "cli.json"
+    cam, cam2 = str(files / "camera.json"), str(files / "camera_2.json")
+    assert main(["plan", str(files / "depth.png"), "--intrinsics", cam, "--extrinsic", cam,
+                 "--view", str(files / "depth_2.png"), cam2, cam2, "--json", str(out), "--quiet"]) == 0
+    cli = json.loads(out.read_text())
+    assert len(doc["grasps"]) == len(cli["grasps"]) > 0
+    assert all(np.allclose(a["pose"], b["pose"], atol=1e-9) for a, b in zip(doc["grasps"], cli["grasps"]))
+    for fields, needle in [(dict(depth=files / "depth.png", camera=files / "camera.json",
+                                 depth_2=files / "depth_2.png", camera_2=files / "intrinsics.json"),
+                            "camera 2 needs extrinsic_2"),
+                           (dict(cloud=files / "body.ply", depth_2=files / "depth_2.png",
+                                 camera_2=files / "camera_2.json"), "go with a depth image"),
+                           (dict(depth=files / "depth.png", camera=files / "camera.json",
+                                 depth_9=files / "depth_2.png"), "unknown field 'depth_9'")]:
+        r = _plan(server, files, **fields)
+        assert r.status_code == 400, r.text
+        message = r.json()["error"]
+        assert needle in message and "\n" not in message and "pairgrasp-serve-" not in message
 
 
 def test_parameters_and_a_cloud(server, files, tmp_path):
