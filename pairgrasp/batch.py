@@ -8,7 +8,7 @@ already there are skipped (resumable). Frames are spread over local worker proce
 (``workers``) or a Ray cluster (``ray``: parallel.py).
 
 A frame is a cloud file, a depth image (with the batch's ``--intrinsics`` and ``--extrinsic``),
-or a folder holding a depth image and its camera files (``find_frame``).
+or a folder holding a depth image and its camera files, and perhaps more cameras' (``find_frame``).
 """
 from __future__ import annotations
 
@@ -27,6 +27,7 @@ DEPTH_NAMES = ("depth.png", "depth.npy")
 INTRINSICS_NAMES = ("intrinsics.json", "intrinsics.yaml", "intrinsics.yml", "camera_info.yaml",
                     "camera.json")
 EXTRINSIC_NAMES = ("extrinsic.json", "extrinsic.npy", "extrinsic.txt", "T_world_camera.npy")
+MAX_VIEWS = 8          # cameras per frame folder: depth.png, then depth_2.png .. depth_8.png
 
 
 @dataclass(frozen=True)
@@ -122,7 +123,9 @@ def find_frame(name: str, intrinsics: str | None = None, extrinsic: str | None =
     with the given camera files), or a folder with ``depth.png``/``depth.npy`` (or its only .png) and its camera: intrinsics in
     ``intrinsics.json|yaml``, ``camera_info.yaml`` or ``camera.json``, T_world_camera in
     ``extrinsic.json|npy|txt``, ``T_world_camera.npy`` or the ``camera.json`` holding both; the
-    given files stand in for what the folder lacks."""
+    given files stand in for what the folder lacks. More cameras of the same scene:
+    ``depth_2.png`` with ``camera_2.json`` (or ``intrinsics_2.json`` and ``extrinsic_2.npy``, the
+    same names with ``_2``), ``depth_3.png`` ... (as ``pairgrasp plan --view``)."""
     path = Path(name)
     if not path.is_dir():
         return Frame(str(path), str(path), intrinsics, extrinsic)
@@ -133,12 +136,30 @@ def find_frame(name: str, intrinsics: str | None = None, extrinsic: str | None =
             return Frame(str(path), str(path), error=f"{path}: no depth image (depth.png or "
                                                      "depth.npy, or a single .png) in the folder")
         depth = str(pngs[0])
-    intr = _first(path, INTRINSICS_NAMES) or intrinsics
-    ext = _first(path, EXTRINSIC_NAMES)
-    camera = path / "camera.json"
+    intr, ext = _camera_files(path)
+    views = []
+    for k in range(2, MAX_VIEWS + 1):
+        more = _first(path, [n.replace(".", f"_{k}.") for n in DEPTH_NAMES])
+        if more is None:
+            continue
+        files = _camera_files(path, f"_{k}")
+        if None in files:
+            return Frame(str(path), str(path), error=f"{path}: {Path(more).name} has no "
+                         f"camera_{k}.json (or intrinsics_{k}.json and extrinsic_{k}.npy|txt|json)")
+        views.append((more, *files))
+    return Frame(str(path), depth, intr or intrinsics, ext or extrinsic, views=tuple(views))
+
+
+def _camera_files(folder: Path, k: str = "") -> tuple[str | None, str | None]:
+    """A folder's intrinsics and extrinsic files for its camera ``k`` ('' the first, '_2' ...),
+    camera{k}.json standing for both when it holds T_world_camera."""
+    names = [n.replace(".", f"{k}.") for n in INTRINSICS_NAMES]
+    intr = _first(folder, names)
+    ext = _first(folder, [n.replace(".", f"{k}.") for n in EXTRINSIC_NAMES])
+    camera = folder / f"camera{k}.json"
     if ext is None and camera.is_file() and "T_world_camera" in camera.read_text(errors="replace"):
         ext = str(camera)
-    return Frame(str(path), depth, intr, ext or extrinsic)
+    return intr, ext
 
 
 @dataclass(frozen=True)

@@ -107,3 +107,33 @@ def test_a_batch_where_no_frame_has_a_grasp_exits_2_with_one_line(dataset, tmp_p
     assert len(_lines(out)) == 2
     assert main(["batch", str(dataset / "body.ply"), "--out", str(tmp_path), "--quiet"]) == 2
     assert "must end in .jsonl" in capsys.readouterr().err
+
+
+def test_a_frame_folder_with_a_second_camera_is_planned_as_plan_view(dataset, tmp_path):
+    """depth_2.png with camera_2.json (or intrinsics_2.json and extrinsic_2.npy) beside a frame's
+    own: the line is the document of plan --view; a second image without its camera is the
+    frame's error."""
+    import shutil
+
+    scene, _ = tabletop_scene([box((0.04, 0.05, 0.10)), revolving_body(0.55)], seed=0)
+    T2 = camera_on_sphere([0.0, 0.0, 0.05], 0.65, np.radians(50.0), np.pi)
+    two, split, bad = tmp_path / "two", tmp_path / "split", tmp_path / "bad"
+    for folder in (two, split, bad):
+        shutil.copytree(dataset / "frame0", folder)
+        save_depth_png(folder / "depth_2.png", scene.render(T2, KINECT_V1, seed=9), KINECT_V1)
+    (two / "camera_2.json").write_text(json.dumps({**KINECT_V1.to_dict(), "T_world_camera": T2.tolist()}))
+    (split / "intrinsics_2.json").write_text(json.dumps(KINECT_V1.to_dict()))
+    np.save(split / "extrinsic_2.npy", T2)
+    (bad / "intrinsics_2.json").write_text(json.dumps(KINECT_V1.to_dict()))
+    out = tmp_path / "results.jsonl"
+    assert main(["batch", str(two), str(split), str(bad), "--out", str(out)]) == 0
+    lines = {d["source"]: d for d in _lines(out)}
+    cli = tmp_path / "cli.json"
+    cam, cam2 = str(two / "camera.json"), str(two / "camera_2.json")
+    assert main(["plan", str(two / "depth.png"), "--intrinsics", cam, "--extrinsic", cam,
+                 "--view", str(two / "depth_2.png"), cam2, cam2, "--json", str(cli), "--quiet"]) == 0
+    want = [g["pose"] for g in json.loads(cli.read_text())["grasps"]]
+    assert want and [g["pose"] for g in lines[str(two)]["grasps"]] == want
+    assert [g["pose"] for g in lines[str(split)]["grasps"]] == want
+    assert lines[str(two)]["scene"]["camera"]["views"] == 2
+    assert "depth_2.png has no camera_2.json" in lines[str(bad)]["error"]
