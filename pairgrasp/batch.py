@@ -49,9 +49,10 @@ def plan_file(frame: Frame, params: PlanParams, *, segmented: bool = False,
               depth_scale=None, strict: bool = False):
     """Load one frame and plan on it: (scene, ScenePlan). A cloud in its own frame has the sensor
     at params.viewpoint (or ``viewpoint``); in the world frame, what the support plane says about
-    the extrinsic is a warning in ScenePlan.warnings (an error with ``strict``)."""
+    the extrinsic, and with more cameras whether they agree on the table, is a warning in
+    ScenePlan.warnings (an error with ``strict``)."""
     from .perception.camera import extrinsic_warnings
-    from .perception.scene_input import fuse_views, load_scene
+    from .perception.scene_input import fuse_views, load_scene, view_warnings
     from .scene import plan_scene
 
     t0 = time.perf_counter()
@@ -69,7 +70,10 @@ def plan_file(frame: Frame, params: PlanParams, *, segmented: bool = False,
     sp = plan_scene(scene, params, segmented=segmented, all_objects=all_objects, models=models)
     sp.timing_ms["load"] = load_ms
     if scene.frame == "world":
-        for warning in extrinsic_warnings(sp.plane):
+        sc = params.scene
+        warnings = extrinsic_warnings(sp.plane) + view_warnings(
+            scene, distance=sc.plane_distance, iterations=sc.plane_iterations, seed=sc.seed)
+        for warning in warnings:
             if strict:
                 raise CameraError(warning)
             sp.warnings.append(warning)

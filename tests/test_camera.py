@@ -280,7 +280,8 @@ def test_a_glob_of_three_frames_gives_three_json_lines(tmp_path, capsys):
 
 def test_a_second_camera_is_fused_with_view_and_bad_views_are_one_line_errors(tmp_path, capsys):
     """plan INPUT --view DEPTH INTRINSICS EXTRINSIC: two calibrated cameras of one scene planned
-    as one (the document counts the views and has more points); a view that is no depth image,
+    as one (the document counts the views and has more points); a view with a wrong extrinsic
+    is a warning (an error with --strict); a view that is no depth image,
     an INPUT that is a cloud or has no extrinsic, and --view with several inputs are refused."""
     from pairgrasp.cli import main
     from pairgrasp.perception.cloud_io import save_cloud
@@ -304,6 +305,19 @@ def test_a_second_camera_is_fused_with_view_and_bad_views_are_one_line_errors(tm
     assert b["frame"] == "world" and len(b["grasps"]) > 0
     assert b["scene"]["camera"]["views"] == 2 and "views" not in a["scene"]["camera"]
     assert b["objects"][0]["cluster"]["size"] > 1.3 * a["objects"][0]["cluster"]["size"]
+    assert b["warnings"] == []
+    # the second camera's extrinsic 3 cm off along x, or 2 cm too high: the cameras disagree
+    T1 = np.array(json.loads((tmp_path / "c1.json").read_text())["T_world_camera"])
+    for shift, needle in (([0.03, 0, 0], "where the first camera saw free space"),
+                          ([0, 0, 0.02], "20 mm off the first camera's")):
+        np.save(tmp_path / "wrong.npy", T1 + np.pad(np.array(shift)[:, None], ((0, 1), (3, 0))))
+        wrong = [d0, "--intrinsics", c0, "--extrinsic", c0, "--view", d1, c1,
+                 str(tmp_path / "wrong.npy"), "--quiet"]
+        assert main(["plan", *wrong, "--json", str(two)]) == 0
+        warning, = json.loads(two.read_text())["warnings"]
+        assert warning.startswith("camera 2: ") and needle in warning, warning
+        assert "extrinsic may be wrong" in warning
+        assert main(["plan", *wrong, "--strict"]) == 2
     capsys.readouterr()
     save_cloud(tmp_path / "c.ply", np.random.default_rng(0).uniform(size=(500, 3)))
     bad = [([d0, "--intrinsics", c0, "--extrinsic", c0, "--view", str(tmp_path / "c.ply"), c1, c1],

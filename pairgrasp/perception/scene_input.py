@@ -6,6 +6,7 @@ camera's own frame (``camera``) for a depth image or the file's frame (``cloud``
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -86,6 +87,60 @@ def fuse_views(scenes) -> SceneInput:
     return replace(first, points=np.concatenate([sc.points for sc in scenes]),
                    n_input=sum(sc.n_input for sc in scenes), single_view=False, views=scenes,
                    camera=camera)
+
+
+VIEW_TILT_LIMIT = math.radians(5.0)   # two cameras' tables further apart than this, or
+VIEW_OFFSET_LIMIT = 0.01              # than this (m), warn that an extrinsic may be wrong
+VIEW_FREE_LIMIT = 0.2                 # or when more of a camera's points above the table lie
+                                      # where the first camera saw free space
+VIEW_CHECK_POINTS = 20000             # points per view the check looks at
+
+
+def view_warnings(scene: SceneInput, *, distance: float, iterations: int, seed: int) -> list[str]:
+    """Whether the cameras of a fused scene agree on the scene, a warning for each camera that
+    does not (its extrinsic is then likely wrong, or in another world frame):
+
+    - its own dominant plane (segmentation.fit_plane, as the support plane is fitted) is more
+      than VIEW_TILT_LIMIT off the first camera's in direction, or lies more than
+      VIEW_OFFSET_LIMIT from it where that camera sees it;
+    - more than VIEW_FREE_LIMIT of its points above the first camera's table (more than twice
+      ``distance``) lie where the first camera's rays passed through free space (objects put
+      where the first camera saw nothing).
+
+    [] for one view."""
+    from .segmentation import fit_plane
+    from .visibility import SeenSpace
+
+    if len(scene.views) < 2:
+        return []
+    # every view's points thinned evenly to at most VIEW_CHECK_POINTS: plenty for a share
+    points = [p[::max(1, len(p) // VIEW_CHECK_POINTS)] for p in (finite_rows(v.points) for v in scene.views)]
+    fits = [fit_plane(p, v.camera_position, distance=distance, iterations=iterations, seed=seed)
+            if len(p) >= 3 else (None, None) for p, v in zip(points, scene.views)]
+    first = fits[0][0]
+    first_view = scene.views[0]
+    seen = SeenSpace.of_depth(first_view.depth, first_view.intrinsics, first_view.T_camera)
+    if first is None or seen is None:
+        return []
+    out = []
+    for k, (pts, (plane, inliers)) in enumerate(zip(points[1:], fits[1:]), start=2):
+        why = []
+        if plane is not None and inliers.any():
+            tilt = math.acos(min(1.0, abs(float(plane[:3] @ first[:3]))))
+            offset = float(np.median(np.abs(pts[inliers] @ first[:3] + first[3])))
+            if tilt > VIEW_TILT_LIMIT or offset > VIEW_OFFSET_LIMIT:
+                why.append(f"its table is {math.degrees(tilt):.0f} degrees and {1000 * offset:.0f} "
+                           "mm off the first camera's")
+        above = pts[pts @ first[:3] + first[3] > 2.0 * distance]
+        if len(above) >= 30:
+            free = float(seen.seen_free(above).mean())
+            if free > VIEW_FREE_LIMIT:
+                why.append(f"{100 * free:.0f}% of what it sees above the table lies where the "
+                           "first camera saw free space")
+        if why:
+            out.append(f"camera {k}: {'; '.join(why)}: its extrinsic may be wrong (every camera's "
+                       "T_world_camera must be in the same world frame)")
+    return out
 
 
 def scene_from_cloud(points, *, T_world_camera: np.ndarray | None = None,
