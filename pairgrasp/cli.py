@@ -121,6 +121,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="hand: a floating gripper of the planner's geometry (fast); arm: the Franka "
                          "Panda arm and hand, moved by inverse kinematics")
     sm.add_argument("--rank", type=int, default=1, help="execute the grasp of this rank (default 1)")
+    sm.add_argument("--condition", default="nominal", metavar="NAME",
+                    help="the cell, as one of benchmark's --conditions (e.g. tips-10mm, "
+                         "two-cameras, friction-0.5+two-cameras; default nominal)")
     sm.add_argument("--out", default="sim-output", help="folder for the PNG and JSON (default sim-output)")
     sm.add_argument("--gripper", metavar="NAME", choices=sorted(PRESETS), help="gripper preset")
     sm.add_argument("--config", metavar="TOML", help="planner parameters")
@@ -595,8 +598,9 @@ def cmd_simulate(args) -> int:
     params = _sim_params(args)
     if args.rank < 1:
         raise InvalidParameter(f"--rank must be >= 1, got {args.rank}")
+    cell = _one_condition(args.condition)
     trial, extras = run_trial(args.object, args.seed, strategy=args.strategy, mode=args.mode,
-                              params=params, grasp_rank=args.rank - 1, keep_images=True)
+                              params=params, grasp_rank=args.rank - 1, keep_images=True, cell=cell)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     stem = f"{args.object.replace(':', '_')}_seed{args.seed}_{args.strategy}"
@@ -609,10 +613,23 @@ def cmd_simulate(args) -> int:
                      grasps, params.gripper,
                      title=f"{args.object}, seed {args.seed}, {args.strategy}: {trial.outcome}")
     (out / f"{stem}.json").write_text(json.dumps(trial.to_dict(), indent=2) + "\n")
-    print(f"{args.object} seed {args.seed} {args.strategy} ({args.mode} mode): {trial.outcome}"
+    print(f"{args.object} seed {args.seed} {args.strategy} ({args.mode} mode, {cell.name}): {trial.outcome}"
           + (f" ({trial.detail})" if trial.detail else "") + f"; planning {trial.planning_ms:.1f} ms")
     print(f"wrote {png} and {out / (stem + '.json')}")
     return 0
+
+
+def _one_condition(name: str):
+    """The cell --condition names (sim/cell.py)."""
+    from .sim.cell import conditions
+
+    try:
+        cells = conditions(name)
+    except ValueError as exc:
+        raise InvalidParameter(f"--condition: {exc}") from None
+    if len(cells) != 1:
+        raise InvalidParameter(f"--condition takes one cell, got {len(cells)}: {name}")
+    return cells[0]
 
 
 def cmd_benchmark(args) -> int:
