@@ -164,6 +164,9 @@ def build_parser() -> argparse.ArgumentParser:
     cl.add_argument("--rounds", type=int, default=100, help="rounds per scenario (default 100)")
     cl.add_argument("--per-round", type=int, default=5, help="objects per round (default 5)")
     cl.add_argument("--no-baseline", action="store_true", help="run pairgrasp only")
+    cl.add_argument("--cameras", type=int, choices=(1, 2), default=1,
+                    help="2: a second camera opposite the first, its view fused as plan --view "
+                         "(pairgrasp only; the baseline keeps to the first camera) (default 1)")
 
     md = sub.add_parser("models", help="the model database for recognition")
     msub = md.add_subparsers(dest="models_command", required=True, metavar="ACTION")
@@ -720,7 +723,7 @@ def _clutter_benchmark(args) -> int:
     for scenario in dict.fromkeys(args.scenario):
         report = run_clutter(scenario, args.rounds, args.per_round, seed=args.seed, mode=args.mode,
                              methods=methods, workers=args.workers, params=_sim_params(args),
-                             ray=args.ray)
+                             ray=args.ray, cameras=args.cameras)
         reports.append(report)
         print(clutter_table(report))
     (out / "clutter.json").write_text(json.dumps(reports, indent=1) + "\n")

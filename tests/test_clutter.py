@@ -231,6 +231,11 @@ def test_clutter_round_ends_by_the_rules():
     base = run_round(["random:10", "random:20", "random:30"], "packed", 4, method="baseline")
     assert base["placed"] == rec["placed"] and base["camera"] == rec["camera"]
     assert baseline_grasp is not None
+    # a second camera: opposite the first, the same placement, and the round still by the rules
+    two = run_round(["random:10", "random:20", "random:30"], "packed", 4, cameras=2)
+    assert two["placed"] == rec["placed"] and two["cameras"][0] == rec["camera"]
+    assert len(two["cameras"]) == 2 and two["cameras"][1][2][3] == pytest.approx(rec["camera"][2][3])
+    assert two["removed"] == [a["outcome"] for a in two["attempts"]].count("success") >= 1
 
 
 def test_grasps_on_the_fingertips_come_after_every_other_grasp_of_the_scene():

@@ -45,6 +45,7 @@ class Cell:
 
 
 NOMINAL = Cell()
+SECOND_VIEW_SEED = 7919         # added to a frame's render seed for the second camera's noise
 SWEEP = (                               # --conditions all
     NOMINAL,
     Cell("force-30N", grip_force=30.0),

@@ -26,9 +26,10 @@ from .._common import frame_from_axes
 from ..config import PlanParams
 from ..errors import PairgraspError
 from ..perception.camera import KINECT_V1
-from ..perception.scene_input import scene_from_depth
-from .world import (FRICTION, TABLE_HALF, add_table, connect, pybullet, random_camera, render,
-                    urdf_path)
+from ..perception.scene_input import fuse_views, scene_from_depth
+from .cell import SECOND_VIEW_SEED
+from .world import (FRICTION, TABLE_HALF, add_table, connect, opposite_camera, pybullet,
+                    random_camera, render, urdf_path)
 
 SCENARIOS = ("pile", "packed")
 METHODS = ("pairgrasp", "baseline")
@@ -122,12 +123,15 @@ def build_round(names: list[str], scenario: str, rng):
 
 
 # ---------------------------------------------------------------------------- the two planners
-def pairgrasp_grasp(depth, T_cam, params: PlanParams, reach=None):
-    """pairgrasp's grasps[0] for the frame (the default scene-wide ranking), or None with why."""
+def pairgrasp_grasp(views, params: PlanParams, reach=None):
+    """pairgrasp's grasps[0] for the frame (the default scene-wide ranking), or None with why;
+    ``views``: each camera's (depth, T_world_camera), the first camera's first (fused as
+    ``pairgrasp plan --view``)."""
     from ..scene import plan_scene
 
     try:
-        sp = plan_scene(scene_from_depth(depth, KINECT_V1, T_cam), params, reach=reach)
+        sp = plan_scene(fuse_views([scene_from_depth(d, KINECT_V1, T) for d, T in views]), params,
+                        reach=reach)
     except PairgraspError as exc:
         return None, str(exc)
     g = sp.grasps
@@ -136,14 +140,16 @@ def pairgrasp_grasp(depth, T_cam, params: PlanParams, reach=None):
     return g.poses[0], ""
 
 
-def baseline_grasp(depth, T_cam, params: PlanParams, reach=None):
+def baseline_grasp(views, params: PlanParams, reach=None):
     """The naive baseline: pairgrasp's segmentation (plane, voxel grid, denoising, Euclidean
     clusters, no splitting), then the highest cluster whose narrowest horizontal width (its 2nd
     to 98th percentile along the footprint's minor principal axis) fits the gripper, grasped top
     down across that width at its centroid, 2 cm below its top (at least 3 mm above the table
-    with the fingertips). No collision check."""
+    with the fingertips). No collision check. The first camera's view only (``views`` as
+    pairgrasp_grasp's)."""
     from ..scene import segment
 
+    depth, T_cam = views[0]
     scene = scene_from_depth(depth, KINECT_V1, T_cam)
     try:
         seg = segment(scene, params.replace(scene={"split_touching": False}))
@@ -271,9 +277,11 @@ def _attempt(p, cid, table, bodies, target, params, hand, d):
 
 # ---------------------------------------------------------------------------- one round
 def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pairgrasp",
-              mode: str = "hand", params: PlanParams | None = None) -> dict:
+              mode: str = "hand", params: PlanParams | None = None, cameras: int = 1) -> dict:
     """One round of clutter removal; the same ``seed`` and ``names`` give the same placement and
-    cameras for either method. Returns the round's record (JSON-ready)."""
+    cameras for either method (``cameras`` 2: a second one opposite the first, whose view
+    pairgrasp gets too; the baseline keeps to the first). Returns the round's record
+    (JSON-ready)."""
     from .trial import for_the_panda
 
     p, _ = pybullet()
@@ -283,6 +291,7 @@ def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pair
         params = for_the_panda(params)
     cid, table, bodies = build_round(names, scenario, rng)
     T_cam = random_camera(rng, [0.0, 0.0, 0.04])
+    cams = [T_cam] + ([opposite_camera(T_cam, [0.0, 0.0, 0.04])] if cameras == 2 else [])
     plan = pairgrasp_grasp if method == "pairgrasp" else baseline_grasp
     reach = None
     if mode == "arm":
@@ -291,20 +300,23 @@ def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pair
         reach = Reach(params.collision.approach_distance, LIFT)
     record = {"scenario": scenario, "method": method, "mode": mode, "seed": seed,
               "objects": [bodies[b] for b in bodies], "placed": len(bodies), "attempts": [],
-              "camera": T_cam.tolist()}
+              "camera": T_cam.tolist(), "cameras": [T.tolist() for T in cams]}
     failures = 0
     try:
         step = 0
         while bodies and failures < MAX_FAILURES:
-            depth, _, seg = render(cid, T_cam, seed=seed * 100 + step, segmentation=True)
+            shots = [render(cid, Tc, seed=seed * 100 + step + k * SECOND_VIEW_SEED,
+                            segmentation=True) for k, Tc in enumerate(cams)]
             step += 1
             t0 = time.perf_counter()
-            T, why = plan(depth, T_cam, params, reach)
+            T, why = plan([(d, Tc) for (d, _, _), Tc in zip(shots, cams)], params, reach)
             ms = 1000.0 * (time.perf_counter() - t0)
             if T is None:
                 record["attempts"].append({"outcome": "no grasp", "detail": why, "planning_ms": ms})
                 break
-            target = target_body(seg, T, T_cam, bodies)
+            # the object it goes for: as the first camera sees it, else the second
+            target = next((b for b in (target_body(seg, T, Tc, bodies)
+                                       for (_, _, seg), Tc in zip(shots, cams)) if b is not None), None)
             outcome, detail, lifted = execute_in_clutter(cid, table, bodies, target, params, T,
                                                          mode=mode)
             record["attempts"].append({"outcome": outcome, "detail": detail, "planning_ms": ms,
@@ -325,16 +337,17 @@ def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pair
 
 
 def _round_job(job):
-    names, scenario, seed, method, mode, params = job
-    return run_round(names, scenario, seed, method=method, mode=mode, params=params)
+    names, scenario, seed, method, mode, params, cameras = job
+    return run_round(names, scenario, seed, method=method, mode=mode, params=params, cameras=cameras)
 
 
 def run_clutter(scenario: str, rounds: int, per_round: int, *, seed: int = 0, mode: str = "hand",
                 methods=METHODS, workers: int = 1, params=None, progress: bool = True,
-                ray: str | None = None) -> dict:
+                ray: str | None = None, cameras: int = 1) -> dict:
     """``rounds`` rounds of ``per_round`` objects for each method (same objects, placements and
-    cameras). Returns the report: per method the grasp success rate (successes / attempts, 95%
-    Wilson interval), the declutter rate (removed / placed), failure reasons, planning times."""
+    cameras; ``cameras`` 2: a second one opposite the first, for pairgrasp). Returns the report:
+    per method the grasp success rate (successes / attempts, 95% Wilson interval), the declutter
+    rate (removed / placed), failure reasons, planning times."""
     from ..parallel import map_jobs
     from .benchmark import wilson
 
@@ -344,7 +357,7 @@ def run_clutter(scenario: str, rounds: int, per_round: int, *, seed: int = 0, mo
         rng = np.random.default_rng([seed, r])
         names = [pool[k] for k in rng.choice(len(pool), size=per_round, replace=False)]
         for m in methods:
-            jobs.append((names, scenario, seed * 100003 + r, m, mode, params))
+            jobs.append((names, scenario, seed * 100003 + r, m, mode, params, cameras))
     t0 = time.perf_counter()
     results = list(map_jobs(_round_job, jobs, workers=workers, ray=ray, progress=progress,
                             unit="rounds"))
@@ -370,7 +383,7 @@ def run_clutter(scenario: str, rounds: int, per_round: int, *, seed: int = 0, mo
             "planning_ms_median": statistics.median(times) if times else 0.0,
         })
     return {"schema": "pairgrasp.clutter/1", "scenario": scenario, "mode": mode, "seed": seed,
-            "rounds": rounds, "per_round": per_round, "methods": list(methods),
+            "rounds": rounds, "per_round": per_round, "methods": list(methods), "cameras": cameras,
             "summary": summary, "rounds_detail": results, "wall_time_s": time.perf_counter() - t0,
             "outcomes": list(OUTCOMES)}
 
@@ -379,7 +392,8 @@ def clutter_table(report: dict) -> str:
     from .benchmark import failure_list
 
     lines = [f"{report['scenario']}, {report['mode']} mode, {report['rounds']} rounds of "
-             f"{report['per_round']} objects, seed {report['seed']}",
+             f"{report['per_round']} objects, seed {report['seed']}"
+             + (", two cameras for pairgrasp" if report.get("cameras", 1) == 2 else ""),
              f"{'method':<10} {'grasp success':>14} {'95% Wilson':>15} {'declutter':>10} "
              f"{'plan ms':>8}  failures"]
     for row in report["summary"]:

@@ -20,14 +20,13 @@ from ..errors import PairgraspError
 from ..perception.scene_input import fuse_views, scene_from_depth
 from ..scene import plan_scene
 from .arm import Arm, Reach, Unreachable
-from .cell import NOMINAL, Cell
+from .cell import NOMINAL, SECOND_VIEW_SEED, Cell
 from .hand import GRIP_FORCE, Hand
 from .world import DENSITY, GRAVITY, build_world, opposite_camera, pybullet, random_camera, render
 
 OUTCOMES = ("success", "no grasp", "unreachable by IK", "collision on approach", "missed",
             "dropped on lift", "dropped on shake")
 NOT_EXECUTED = "not executed"   # run_trial's outcome when asked to plan only
-SECOND_VIEW_SEED = 7919         # added to a trial's seed for its second camera's noise
 LIFT = 0.20            # m
 PUSH_LIMIT = 0.02      # m the object may move during the approach
 
