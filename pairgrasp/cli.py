@@ -622,14 +622,19 @@ def cmd_simulate(args) -> int:
     return 0
 
 
-def _one_condition(name: str):
-    """The cell --condition names (sim/cell.py)."""
+def _conditions(spec: str, flag: str) -> list:
+    """The cells a flag names (sim/cell.py conditions), a bad name a one-line error."""
     from .sim.cell import conditions
 
     try:
-        cells = conditions(name)
+        return conditions(spec)
     except ValueError as exc:
-        raise InvalidParameter(f"--condition: {exc}") from None
+        raise InvalidParameter(f"{flag}: {exc}") from None
+
+
+def _one_condition(name: str):
+    """The cell --condition names."""
+    cells = _conditions(name, "--condition")
     if len(cells) != 1:
         raise InvalidParameter(f"--condition takes one cell, got {len(cells)}: {name}")
     return cells[0]
@@ -637,12 +642,14 @@ def _one_condition(name: str):
 
 def cmd_benchmark(args) -> int:
     from .sim.benchmark import object_set, run_benchmark
-    from .sim.cell import conditions
 
     if args.trials < 1 or args.workers < 1:
         raise InvalidParameter("--trials and --workers must be >= 1")
     if args.scenario:
         return _clutter_benchmark(args)
+    if args.cameras != 1:
+        raise InvalidParameter("--cameras is for clutter rounds (--scenario); single objects take "
+                               "--conditions two-cameras (or NAME+two-cameras)")
     if args.against:
         return _paired_benchmark(args)
     strategies = [s.strip() for s in args.strategies.split(",") if s.strip()]
@@ -654,10 +661,7 @@ def cmd_benchmark(args) -> int:
     objects = [check_object(o) for o in object_set(args.objects)]
     if not objects:
         raise InvalidParameter(f"--objects names no object: {args.objects!r}")
-    try:
-        cells = conditions(args.conditions)
-    except ValueError as exc:
-        raise InvalidParameter(f"--conditions: {exc}") from None
+    cells = _conditions(args.conditions, "--conditions")
     report = run_benchmark(objects, args.trials, strategies, seed=args.seed, mode=args.mode,
                            workers=args.workers, ranks=range(5) if args.top5 else (0,),
                            params=_sim_params(args), cells=cells, ray=args.ray)

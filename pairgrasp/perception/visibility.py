@@ -8,7 +8,8 @@ Used by the collision check (beyond the paper): a pad lands where the planner th
 the object does not reach out beyond the contact there, and a single view cannot tell for the
 parts it does not see (the far side, below the silhouette). ``landing`` measures how much
 of each pad's landing zone (just outside its contact, from the contact's height to the
-fingertip) the camera saw free.
+fingertip) the camera saw free. ``SeenViews`` answers the same for several calibrated cameras of
+one scene (``pairgrasp plan --view``): free where any of them saw it free.
 """
 from __future__ import annotations
 
