@@ -34,6 +34,7 @@ import time
 from pathlib import Path
 
 from . import __version__
+from .batch import MAX_VIEWS          # cameras per request: depth, then depth_2 .. depth_8
 from .config import PlanParams, load_params, params_from_dict
 from .errors import InvalidParameter, NoGraspFound, PairgraspError, SegmentationError
 
@@ -44,7 +45,6 @@ TIMEOUT_S = 30.0                      # default planning time limit per request
 FILE_FIELDS = ("depth", "cloud", "intrinsics", "extrinsic", "camera")
 FLAG_FIELDS = ("segmented", "all_objects", "include_boundary")
 NUMBER_FIELDS = ("depth_unit", "depth_scale")
-MAX_VIEWS = 8                         # cameras per request: depth, then depth_2 .. depth_8
 # more cameras of the same scene: field_K for K = 2 .. MAX_VIEWS, as the first camera's fields
 VIEW_FIELDS = tuple(f"{f}_{k}" for k in range(2, MAX_VIEWS + 1)
                     for f in ("depth", "intrinsics", "extrinsic", "camera"))

@@ -114,7 +114,7 @@ def view_warnings(scene: SceneInput, *, distance: float, iterations: int, seed: 
     if len(scene.views) < 2:
         return []
     # every view's points thinned evenly to at most VIEW_CHECK_POINTS: plenty for a share
-    points = [p[::max(1, len(p) // VIEW_CHECK_POINTS)] for p in (finite_rows(v.points) for v in scene.views)]
+    points = [finite_rows(v.points[::max(1, len(v.points) // VIEW_CHECK_POINTS)]) for v in scene.views]
     fits = [fit_plane(p, v.camera_position, distance=distance, iterations=iterations, seed=seed)
             if len(p) >= 3 else (None, None) for p, v in zip(points, scene.views)]
     first = fits[0][0]

@@ -26,7 +26,7 @@ from .._common import frame_from_axes
 from ..config import PlanParams
 from ..errors import PairgraspError
 from ..perception.camera import KINECT_V1
-from ..perception.scene_input import fuse_views, scene_from_depth
+from ..perception.scene_input import scene_from_depth
 from .cell import SECOND_VIEW_SEED
 from .world import (FRICTION, TABLE_HALF, add_table, connect, opposite_camera, pybullet,
                     random_camera, render, urdf_path)
@@ -125,13 +125,12 @@ def build_round(names: list[str], scenario: str, rng):
 # ---------------------------------------------------------------------------- the two planners
 def pairgrasp_grasp(views, params: PlanParams, reach=None):
     """pairgrasp's grasps[0] for the frame (the default scene-wide ranking), or None with why;
-    ``views``: each camera's (depth, T_world_camera), the first camera's first (fused as
-    ``pairgrasp plan --view``)."""
+    ``views``: each camera's (depth, T_world_camera), the first camera's first (trial.views_scene)."""
     from ..scene import plan_scene
+    from .trial import views_scene
 
     try:
-        sp = plan_scene(fuse_views([scene_from_depth(d, KINECT_V1, T) for d, T in views]), params,
-                        reach=reach)
+        sp = plan_scene(views_scene(views), params, reach=reach)
     except PairgraspError as exc:
         return None, str(exc)
     g = sp.grasps
@@ -291,7 +290,9 @@ def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pair
         params = for_the_panda(params)
     cid, table, bodies = build_round(names, scenario, rng)
     T_cam = random_camera(rng, [0.0, 0.0, 0.04])
-    cams = [T_cam] + ([opposite_camera(T_cam, [0.0, 0.0, 0.04])] if cameras == 2 else [])
+    # the second camera is pairgrasp's only: the baseline plans from the first (no second render)
+    cams = [T_cam] + ([opposite_camera(T_cam, [0.0, 0.0, 0.04])]
+                      if cameras == 2 and method == "pairgrasp" else [])
     plan = pairgrasp_grasp if method == "pairgrasp" else baseline_grasp
     reach = None
     if mode == "arm":

@@ -112,7 +112,7 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
         reach = Reach(params.collision.approach_distance, LIFT) if mode == "arm" else None
         t0 = time.perf_counter()
         try:
-            sp = plan_scene(_scene(views), params, reach=reach)
+            sp = plan_scene(views_scene(views), params, reach=reach)
         except PairgraspError as exc:
             trial.planning_ms = 1000 * (time.perf_counter() - t0)
             trial.outcome, trial.detail = "no grasp", str(exc)
@@ -147,10 +147,10 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
         p.disconnect(cid)
 
 
-def _scene(views):
-    """What the planner is given: the one depth image, or every view's depth image fused
-    (fuse_views: their points together, each camera's rays kept), as ``pairgrasp plan --view``
-    gets them."""
+def views_scene(views):
+    """What the planner is given from the simulated cameras' (depth, T_world_camera), the first
+    camera's first: the one depth image, or every view's depth image fused (fuse_views: their
+    points together, each camera's rays kept), as ``pairgrasp plan --view`` gets them."""
     return fuse_views([scene_from_depth(d, KINECT_V1, T) for d, T in views])
 
 
