@@ -389,7 +389,18 @@ class CollisionParams(_Group):
                                  "surfaces (clearance included): covers fingers up to this much "
                                  "longer than described", unit="m", low=0.0, high=1.0)
     flat_pass: bool = param(True, "an object the shallow fallback finds nothing on either is "
-                                  "searched once more with the fingertips 2 mm above the table")
+                                  "searched once more with the fingertips flat_tip_clearance "
+                                  "above the table")
+    fallback_pad_overlap: float = param(0.004, "the shallow fallback's pad_overlap (its poses "
+                                        "keep the contacts this far inside the fingertips)",
+                                        unit="m", low=0.0, high=1.0)
+    fallback_tip_clearance: float = param(0.005, "the shallow fallback's tip_clearance", unit="m",
+                                          low=0.0, high=1.0)
+    flat_tip_clearance: float = param(0.002, "the flat pass's tip_clearance (an object flatter "
+                                      "than the fallback's)", unit="m", low=0.0, high=1.0)
+    demoted_pool: int = param(2, "demoted poses (min_touch_inset, min_pad_patch) per grasp asked "
+                              "for, after which an object's search stops looking for better "
+                              "touches", low=1, high=1000)
     min_pad_patch: float = param(0.0, "poses whose smaller pad patch (seen surface the pads "
                                  "press on, fingers tip_clearance shorter) is smaller are demoted "
                                  "by thin_penalty, and come after the scene's others (0 = off)",
@@ -548,6 +559,8 @@ class ScoreParams(_Group):
                                             "the closing line are returned first, the others after "
                                             "them (pi/2 = off)",
                                       unit="rad", low=0.0, low_open=True, high=math.pi / 2)
+    robust_pool: int = param(12, "strategy robust: reachable grasps weighed (at least) before the "
+                             "best are taken", low=1, high=10**4)
 
     def _check(self):
         if self.weight_angle + self.weight_centroid <= 0:

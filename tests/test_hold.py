@@ -113,7 +113,6 @@ def test_a_plate_flatter_than_the_fingertips_clearance_gets_a_grasp_in_the_flat_
     table reaches it; the flat pass takes it with the tips nearer the table, still above it,
     and says so."""
     from pairgrasp.errors import NoGraspFound
-    from pairgrasp.method.planner import FLAT_TIP_CLEARANCE
     from pairgrasp.perception.camera import KINECT_V1
 
     depth, T_cam = _render([box((0.10, 0.03, 0.008))], 0)
@@ -125,7 +124,7 @@ def test_a_plate_flatter_than_the_fingertips_clearance_gets_a_grasp_in_the_flat_
     assert r.diagnostics["flat_pass"] is True and r.diagnostics["shallow_fallback"] is True
     T = r.grasps.poses[0]
     tips = T[:3, 3] + p.gripper.tip_depth * T[:3, 2]
-    assert FLAT_TIP_CLEARANCE - 1e-3 <= tips[2] < 0.008
+    assert p.collision.flat_tip_clearance - 1e-3 <= tips[2] < 0.008
 
 
 def test_a_long_rod_is_grasped_near_its_centre_of_mass():

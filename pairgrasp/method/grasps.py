@@ -41,6 +41,10 @@ class GraspSet:
     pad_insets : (k,) float64, metres: how far inside the fingertips (the same shorter fingers)
         the middle of the nearer-to-the-tip pad's first touch lies (reach/hold.py pad_touch);
         nan when not evaluated.
+    landing_unseen : (k,) float64 in [0, 1], the larger unseen share of the pads' landing zones
+        (perception/visibility.py); nan when not measured.
+    tiers : (k, 4) int64, each grasp's tier under the ranking policy (method/policy.py):
+        (depth, friction, landing, pads), 0 the best of each.
     """
 
     indices: np.ndarray
@@ -64,6 +68,15 @@ class GraspSet:
     moment_arms: np.ndarray
     pad_patches: np.ndarray
     pad_insets: np.ndarray
+    landing_unseen: np.ndarray | None = None
+    tiers: np.ndarray | None = None
+
+    def __post_init__(self):
+        k = len(self.scores)
+        if self.landing_unseen is None:
+            object.__setattr__(self, "landing_unseen", np.full(k, np.nan))
+        if self.tiers is None:
+            object.__setattr__(self, "tiers", np.zeros((k, 4), dtype=np.int64))
 
     def __len__(self) -> int:
         return len(self.scores)
@@ -93,8 +106,9 @@ class GraspSet:
                   "centroid_distances": (0,), "score_angle": (0,), "score_centroid": (0,),
                   "scores": (0,), "poses": (0, 4, 4), "approach_tilts": (0,), "mu_required": (0,),
                   "depth_offsets": (0,), "robustness": (0,), "pad_widths": (0,),
-                  "moment_arms": (0,), "pad_patches": (0,), "pad_insets": (0,)}
-        return cls(**{k: np.zeros(s, dtype=np.int64 if k == "indices" else np.float64)
+                  "moment_arms": (0,), "pad_patches": (0,), "pad_insets": (0,),
+                  "landing_unseen": (0,), "tiers": (0, 4)}
+        return cls(**{k: np.zeros(s, dtype=np.int64 if k in ("indices", "tiers") else np.float64)
                       for k, s in shapes.items()})
 
     @property

@@ -1,70 +1,37 @@
 """The driver: from one object's point cloud to a ranked list of grasps, as named steps.
 
 ``plan``: validate -> ``_frame`` (frame.py: PCA, or the support-parallel plane) -> outline
-(boundary.py) -> boundary normals (normals.py) -> candidate pairs (pairs.py) -> scores A, B, C
-(scoring.py) -> ``_feasible`` (opposing normals, contact angle, friction) -> ``_select``: the best
-pairs in rank order, each posed (pose.py) and checked for reachability (reach/collision.py),
-with the shallow fallback -> a GraspSet. When a step leaves nothing, ``_explain_no_grasp`` says
-why, with the counts of every step.
+(boundary.py) and ``_rings`` (its cross-sections, the boundary normals: normals.py) ->
+``_candidates``: the pairs (pairs.py) scored A, B, C (scoring.py), ``_feasible`` (opposing
+normals, contact angle, friction) -> ``select``: the candidates examined in the strategy's order,
+each test filling its column of the candidate table (candidates.py: pose search, pads, landing,
+touch), put in order by the one ranking policy (policy.py) -> a GraspSet. When a step leaves
+nothing, ``_explain_no_grasp`` says why, with the counts of every step.
 """
 from __future__ import annotations
 
 import dataclasses
-import itertools
-import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .._common import plane_heights
 from ..config import STRATEGIES, PlanParams
 from ..errors import InvalidCloud, InvalidParameter, NoGraspFound
 from ..perception.cloud_io import as_points, check_extent, finite_points
-from ..reach.collision import Obstacles, PoseSearch
-from ..reach.hold import Holding, centre_of_mass, pad_touch
+from ..reach.collision import Obstacles
 from .boundary import Outline, extract_outline, min_outline_width
+from .candidates import (CandidateTable, Context, PatchTest, Pool, grasp_set, min_width, toward,
+                         walk)
 from .frame import ObjectFrame, principal_frame, support_frame
 from .grasps import GraspSet
 from .normals import boundary_normals, cloud_normals
 from .pairs import pair_blocks
-from .pose import approach_direction, grasp_poses
-from .scoring import (PairScores, angle_score, best_angle, best_pairs, centroid_score,
-                      score_candidates)
+from .policy import Policy, safe_friction  # noqa: F401  (safe_friction: its old home)
+from .scoring import PairScores, score_candidates
 
 MIN_POINTS = 10
-MIN_WIDTH_VOXELS = 1.5      # pairs narrower than this many voxels are never returned
-ROBUST_POOL = 12            # the robust strategy weighs at least this many reachable grasps
-# the last pass for an object without any grasp: shallower poses with less of the pads on it
-MIN_PAD_OVERLAP = 0.004     # m, its collision.pad_overlap
-MIN_TIP_CLEARANCE = 0.005   # m, its collision.tip_clearance
-FLAT_TIP_CLEARANCE = 0.002  # m, the same for an object that pass finds nothing on either
-                            # (collision.flat_pass): flatter than the fingertips' clearance
-THIN_POOL = 2               # reachable poses with small pad patches, per grasp asked for, after
-                            # which the search stops looking for larger ones
-
-
-def safe_friction(params: PlanParams) -> float:
-    """The friction coefficient above which a grasp comes after the others (the safe-friction
-    tier, config.ScoreParams): tan(scoring.safe_contact_angle) with the collision check on, no
-    limit with it off (the paper's plain ranking)."""
-    return math.tan(params.scoring.safe_contact_angle) if params.collision.enabled else math.inf
-
-
-def min_width(params: PlanParams) -> float:
-    """The narrowest pair returned (m): gripper.min_width, and at least 1.5 voxels of the scene's
-    voxel grid (the resolution the object is seen at: a narrower 'pair' can be two samples of
-    one surface, or noise)."""
-    return max(params.gripper.min_width, MIN_WIDTH_VOXELS * params.scene.voxel_size)
-
-
-def _toward(normals: np.ndarray, points: np.ndarray, viewpoint: np.ndarray) -> np.ndarray:
-    """``normals`` turned to face ``viewpoint`` (the camera sees the outside of a surface)."""
-    flip = np.einsum("ij,ij->i", normals, viewpoint - points) < 0
-    out = normals.copy()
-    out[flip] *= -1.0
-    return out
 
 
 class _Timer:
@@ -91,6 +58,8 @@ class PlanResult:
     obstacles : what the collision check tested against (None when it is off).
     cloud : (N, 3) the finite points planned on.
     reach : the reachability test the grasps passed (None: none).
+    table : candidates.CandidateTable, every candidate examined, with each test's column.
+    context : what the candidates' tests shared (for :meth:`ranked`).
     diagnostics : dict of counts (points, outline vertices, pairs considered / rejected ...).
     timing_ms : dict, milliseconds per stage and ``total``.
     """
@@ -106,6 +75,8 @@ class PlanResult:
     obstacles: Obstacles | None = None
     cloud: np.ndarray | None = None
     reach: object = None
+    table: CandidateTable | None = None
+    context: Context | None = None
 
     @property
     def strategy(self) -> str:
@@ -113,11 +84,12 @@ class PlanResult:
 
     def ranked(self, strategy: str, k: int | None = None) -> GraspSet:
         """The best ``k`` grasps under another strategy, from the same candidates (no recomputation
-        of the outline, normals or pair scores)."""
-        return _select(self.frame, self.boundary, self.boundary_normals, self.candidates,
-                       self.params, strategy, k or self.params.top_k, self.obstacles, {},
-                       self.cloud, self.reach,
-                       patches=_PatchTest.wanted(self.cloud, self.params, strategy, self.obstacles))
+        of the outline, normals or pair scores), chosen as :func:`plan` chooses them."""
+        ctx = self.context
+        params = self.params.replace(scoring={"strategy": strategy})
+        ctx = dataclasses.replace(ctx, tried=set(), patches=PatchTest.wanted(
+            self.cloud, params, strategy, self.obstacles))
+        return select(ctx, params, strategy, k or self.params.top_k, {})
 
 
 def plan(points, *, max_opening: float | None = None, strategy: str | None = None,
@@ -154,14 +126,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         collision).
     """
     params = _merge(params or PlanParams(), max_opening, strategy, top_k, viewpoint)
-    if centroid is not None:
-        try:
-            c = np.asarray(centroid, dtype=np.float64).reshape(-1)
-        except (TypeError, ValueError):
-            c = np.zeros(0)
-        if c.shape != (3,) or not np.isfinite(c).all():
-            raise InvalidParameter(f"centroid must be 3 finite numbers (metres), got {centroid!r}")
-        centroid = c
+    centroid = _checked_centroid(centroid)
     if params.normals.source == "auto":
         params = params.replace(normals={"source": "cloud"})
     timer = _Timer()
@@ -173,22 +138,67 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     timer.lap("frame")
     outline = _outline(pts, frame, params, obstacles, diag)
     timer.lap("boundary")
+    outline, normals, point_normals = _rings(pts, frame, outline, params, obstacles, diag)
+    timer.lap("normals")
+    scores = _candidates(outline, normals, frame, params, diag, timer)
+    if not params.collision.enabled:
+        obstacles = None
+    elif obstacles is None:
+        obstacles = Obstacles.of(pts)
     robust = params.scoring.strategy == "robust"
+    if point_normals is not None and (robust or params.collision.pad_check):
+        point_normals = toward(point_normals, pts, np.asarray(params.viewpoint, dtype=float))
+    ctx = Context(frame, outline, normals, scores, pts, obstacles, reach,
+                  None if labels is None else labels[outline.index], point_normals,
+                  PatchTest.wanted(pts, params, params.scoring.strategy, obstacles))
+    grasps = select(ctx, params, params.scoring.strategy, params.top_k, diag)
+    table = diag.pop("_table")
+    timer.lap("pose")
+    timing = dict(timer.ms)
+    timing["total"] = float(sum(timing.values()))
+    if len(grasps) == 0:
+        raise NoGraspFound(_explain_no_grasp("collision", params, diag, outline, reach=reach))
+    return PlanResult(grasps=grasps, frame=frame, boundary=outline, boundary_normals=normals,
+                      candidates=scores, params=params, diagnostics=diag, timing_ms=timing,
+                      obstacles=obstacles, cloud=pts, reach=reach, table=table, context=ctx)
+
+
+def _checked_centroid(centroid):
+    if centroid is None:
+        return None
+    try:
+        c = np.asarray(centroid, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        c = np.zeros(0)
+    if c.shape != (3,) or not np.isfinite(c).all():
+        raise InvalidParameter(f"centroid must be 3 finite numbers (metres), got {centroid!r}")
+    return c
+
+
+def _rings(pts: np.ndarray, frame: ObjectFrame, outline: Outline, params: PlanParams, obstacles,
+           diag: dict):
+    """The outline and its cross-sections as one Outline of rings, the normals at their vertices
+    (each ring's outward side its own) and the cloud's normals (None when not estimated)."""
     point_normals = None
-    if robust or params.normals.source == "cloud":
+    if params.scoring.strategy == "robust" or params.normals.source == "cloud":
         point_normals = cloud_normals(pts, k=params.normals.k)
     rings = [outline, *_sections(pts, frame, params, obstacles)]
     nk = params.normals
     normals = np.concatenate([boundary_normals(pts, ring, frame, source=nk.source, k=nk.k,
                                                outline_k=nk.outline_k, point_normals=point_normals)
-                              for ring in rings])    # each ring's outward side is its own
+                              for ring in rings])
     if len(rings) > 1:
         diag["n_sections"] = len(rings) - 1
         outline = Outline.joined(rings)
-    timer.lap("normals")
+    return outline, normals, point_normals
+
+
+def _candidates(outline: Outline, normals: np.ndarray, frame: ObjectFrame, params: PlanParams,
+                diag: dict, timer: "_Timer") -> PairScores:
+    """Every pair of one ring no wider than the gripper allows (eqs. 1-2; each ring is paired on
+    its own: a pair's two contacts lie on one ring), scored (eqs. 3-15), with the counts of why
+    pairs were dropped; NoGraspFound when none fits or none is feasible."""
     g = params.gripper
-    # a pair's two contacts lie on one ring (the outline, or one section): each ring is paired
-    # on its own
     slices = outline.rings()
     blocks = [pair_blocks(outline.points[r], g.max_width, min_width=min_width(params))
               for r in slices]
@@ -207,70 +217,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     timer.lap("scoring")
     if diag["n_feasible"] == 0:
         raise NoGraspFound(_explain_no_grasp("normals", params, diag, outline, scores))
-    if not params.collision.enabled:
-        obstacles = None
-    elif obstacles is None:
-        obstacles = Obstacles.of(pts)
-    vertex_labels = None if labels is None else labels[outline.index]
-    if point_normals is not None and (robust or params.collision.pad_check):
-        point_normals = _toward(point_normals, pts, np.asarray(params.viewpoint, dtype=float))
-    sc = params.scoring
-    grasps, tried, budget = GraspSet.empty(), set(), params.collision.max_pairs
-    searches: dict = {}
-    patches = _PatchTest.wanted(pts, params, sc.strategy, obstacles)
-    tiered = obstacles is not None and sc.safe_contact_angle < sc.contact_angle_limit
-    if tiered:
-        # first the pairs that hold with half the friction (config.ScoreParams)
-        grasps = _select(frame, outline, normals, scores,
-                         params.replace(scoring={"max_contact_angle": sc.safe_contact_angle}),
-                         sc.strategy, params.top_k, obstacles, diag, pts, reach,
-                         labels=vertex_labels, max_checks=budget, point_normals=point_normals,
-                         tried=tried, patches=patches, searches=searches)
-        diag["n_safe_friction_grasps"] = len(grasps)
-    if len(grasps) < params.top_k:
-        # then the others, after them, within what is left of the search (the pairs checked are
-        # not checked again)
-        n_safe = diag.get("n_collision_checked", 0) if tiered else 0
-        collided = diag.get("n_rejected_collision", 0) if tiered else 0
-        rest = _select(frame, outline, normals, scores, params, sc.strategy,
-                       params.top_k - len(grasps), obstacles, diag, pts, reach,
-                       labels=vertex_labels, max_checks=max(1, budget - n_safe),
-                       point_normals=point_normals, tried=tried, patches=patches,
-                       searches=searches)
-        grasps = GraspSet.concatenate([grasps, rest]) if len(grasps) else rest
-        diag["n_collision_checked"] += n_safe
-        diag["n_rejected_collision"] += collided
-    cp = params.collision
-    extra = tuple(o for o in cp.shallow_fallback if o not in cp.depth_offsets)
-    passes = [("shallow_fallback", MIN_TIP_CLEARANCE)]
-    if cp.flat_pass:
-        passes.append(("flat_pass", FLAT_TIP_CLEARANCE))
-    for flag, tip_clearance in passes:
-        if len(grasps) or obstacles is None or not extra:
-            break
-        # none at full depth: shallower grasps (less of the pads on the object, the tips nearer
-        # the table) beat none; an object flatter than that: the fingertips just above the table
-        diag.setdefault("n_collision_checked_full_depth", diag["n_collision_checked"])
-        diag[flag] = True
-        grasps = _select(frame, outline, normals, scores,
-                         params.replace(collision={"depth_offsets": cp.depth_offsets + extra,
-                                                   "pad_overlap": min(cp.pad_overlap,
-                                                                      MIN_PAD_OVERLAP),
-                                                   "tip_clearance": min(cp.tip_clearance,
-                                                                        tip_clearance)}),
-                         params.scoring.strategy, params.top_k, obstacles, diag, pts, reach,
-                         max_checks=max(1, params.collision.max_pairs // 4), labels=vertex_labels,
-                         point_normals=point_normals, patches=patches)
-    timer.lap("pose")
-    timing = dict(timer.ms)
-    timing["total"] = float(sum(timing.values()))
-    if len(grasps) == 0:
-        raise NoGraspFound(_explain_no_grasp("collision", params, diag, outline, reach=reach,
-                                             extra=extra))
-    diag.pop("n_collision_checked_full_depth", None)
-    return PlanResult(grasps=grasps, frame=frame, boundary=outline, boundary_normals=normals,
-                      candidates=scores, params=params, diagnostics=diag, timing_ms=timing,
-                      obstacles=obstacles, cloud=pts, reach=reach)
+    return scores
 
 
 def _validate(points, params: PlanParams) -> tuple[np.ndarray, np.ndarray, dict]:
@@ -386,7 +333,7 @@ def _feasible(scores: PairScores, params: PlanParams, diag: dict) -> None:
 
 
 def _explain_no_grasp(stage: str, params: PlanParams, diag: dict, outline: Outline,
-                      scores: PairScores | None = None, *, reach=None, extra=()) -> str:
+                      scores: PairScores | None = None, *, reach=None) -> str:
     """The one-line reason that ``stage`` ("width", "normals" or "collision") left no grasp, with
     the counts of every step before it."""
     g = params.gripper
@@ -409,15 +356,18 @@ def _explain_no_grasp(stage: str, params: PlanParams, diag: dict, outline: Outli
                 f"more than max_contact_angle = {params.scoring.max_contact_angle:.3f} rad from the "
                 f"closing line and {diag['n_rejected_friction']} need more friction than mu = "
                 f"{params.scoring.friction} ({closest}); smallest outline width {width:.4f} m")
-    n_full = diag.get("n_collision_checked_full_depth", diag["n_collision_checked"])
+    n_full = diag["n_collision_checked"]
+    cp = params.collision
+    extra = tuple(o for o in cp.shallow_fallback if o not in cp.depth_offsets)
     return (f"no collision-free grasp: {diag['n_candidates']} pairs fit the gripper "
             f"({diag['n_rejected_width']} too wide), {diag['n_feasible']} have opposing normals "
             f"within the contact-angle / friction limit, and the {n_full} best of them "
             f"collide with the scene{' or are out of reach' if reach is not None else ''}"
             f"{' or their pads would meet a slope, an edge or nothing' if params.scoring.strategy == 'robust' else ''} at every "
             f"one of the {len(params.collision.tilts)} approach directions tried"
-            + (f" (the {diag['n_collision_checked']} best also up to {-min(extra):.3f} m shallower"
-               + (f", the fingertips down to {FLAT_TIP_CLEARANCE:.3f} m above the table"
+            + (f" (the {diag.get('n_collision_checked_fallback', 0)} best also up to "
+               f"{-min(extra):.3f} m shallower"
+               + (f", the fingertips down to {cp.flat_tip_clearance:.3f} m above the table"
                   if diag.get("flat_pass") else "") + ")"
                if diag.get("shallow_fallback") else "")
             + f" ({diag.get('closest_miss', '')})")
@@ -442,322 +392,89 @@ def _merge(params: PlanParams, max_opening, strategy, top_k, viewpoint) -> PlanP
     return params.replace(**changes) if changes else params
 
 
-MAX_COLLISION_CHECKS = 400
-
-
-@dataclass(frozen=True)
-class _Selected:
-    """One selected pair: its index in the candidates, exact contact angles (rad), ranking score,
-    approach tilt (rad), pose T (4, 4) and depth offset along the approach (m)."""
-
-    candidate: int
-    theta_i: float
-    theta_j: float
-    score: float
-    tilt: float
-    pose: np.ndarray
-    offset: float
-    robustness: float = float("nan")
-    pad_width: float = float("nan")
-    moment_arm: float = float("nan")
-    pad_patch: float = float("nan")
-    pad_inset: float = float("nan")
-
-
-def _select(frame: ObjectFrame, outline: Outline, normals: np.ndarray, scores: PairScores,
-            params: PlanParams, strategy: str, k: int, obstacles: Obstacles | None,
-            diag: dict, cloud: np.ndarray, reach=None,
-            max_checks: int = MAX_COLLISION_CHECKS, labels: np.ndarray | None = None,
-            point_normals: np.ndarray | None = None, tried: set | None = None,
-            patches: "_PatchTest | None" = None, searches: dict | None = None) -> GraspSet:
-    """The k best pairs under ``strategy`` that the gripper can reach, as a GraspSet with poses.
-
-    Pairs are taken in rank order; with obstacles, each one's approach directions are tried in
-    the configured order and the first collision-free one is used; pairs with none are skipped.
-    Pairs whose pads would land on ground the camera did not see free come after all the others;
-    poses whose pads would first touch near the fingertips or on a small patch (``patches``:
-    collision.min_touch_inset, min_pad_patch) lose collision.thin_penalty points of their score
-    (0: after all the others).
-    labels : (n,) a segment label per outline vertex, or None: pairs across two segments are
-    skipped (two touching objects). tried : candidate indices already checked by an earlier
-    call (skipped, not counted); every pair checked here is added to it. searches : the pose
-    searches of earlier calls on this object (by gripper and collision parameters), reused.
-    strategy "robust": pairs are taken in the order of C, and each reachable one is weighed by
-    reach/hold.py (its pads' contact in 3D must pass; score = C x robustness x gravity factor)
-    among at least ROBUST_POOL of them; ``point_normals`` (N, 3) are the cloud's, facing the camera.
-    """
+def select(ctx: Context, params: PlanParams, strategy: str, k: int, diag: dict) -> GraspSet:
+    """The k best grasps of one object under ``strategy``: its candidate pairs examined pool by
+    pool (candidates.py), the rows put in order by the ranking policy (policy.py). Fills
+    ``diag`` with the counts of every test and returns the grasps, best first; the table is
+    kept in ``diag["_table"]`` for ``--explain``."""
     if strategy not in STRATEGIES:
         raise ValueError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
+    policy = Policy.of(params)
+    table = CandidateTable()
     sc, cp = params.scoring, params.collision
-    robust = strategy == "robust"
-    order = "combined" if robust else strategy
-    approach = approach_direction(frame.plane_normal, frame.centroid, np.asarray(params.viewpoint))
-    kwargs = dict(weight_angle=sc.weight_angle, weight_centroid=sc.weight_centroid,
-                  max_contact_angle=sc.contact_angle_limit)
-    want = max(k, ROBUST_POOL) if robust else k
-    m = want if obstacles is None else min(max(4 * want, 40), max_checks)
-    search = hold = None
-    if robust or (obstacles is not None and cp.pad_check):
-        # the pads' 3D contact as a test of every pose (robust: instead of the closing sweep;
-        # pad_check: beside it, the ranking staying the strategy's)
-        hold = _holding(cloud, point_normals, obstacles, params)
-    if obstacles is not None:
-        accept = reach
-        if hold is not None:
-            pads_ok = hold.pads_ok
-            accept = pads_ok if reach is None else (lambda T: pads_ok(T) and reach(T))
-        # an earlier tier's search serves when it checks the same (no pad test of its own)
-        shared = searches if hold is None else None
-        key = (params.gripper, params.collision)
-        search = None if shared is None else shared.get(key)
-        if search is None:
-            search = _pose_search(obstacles, params.replace(collision={"closing_sweep": False})
-                                  if robust else params, cloud, accept)
-            if shared is not None:
-                shared[key] = search
-        if robust:
-            hold = dataclasses.replace(hold, search=search)
-    if order == "hold":         # A*, the same for every round below
-        kwargs["a_best"] = best_angle(scores, outline.points, normals, sc.contact_angle_limit)
-    pad_fail: dict[str, int] = {}
-    seen = obstacles.seen if obstacles is not None and cp.unseen_landing < 1.0 else None
-    # in a scene of several objects: the others' points, to tell space hidden behind them
-    others = None if seen is None or not obstacles.has_others else obstacles.others_within
-    rows: list[_Selected] = []
-    unseen: list[_Selected] = []
-    thin: list[_Selected] = []          # small pad patches or insets: demoted (thin_penalty)
-    patch = patches if search is not None else None
-    checked = collided = n_checked = two = hidden = again = 0
-
-    def skipped(q: int) -> str | None:
-        """Why the loop below skips pair q (of this round's ``best``) without a search: "again"
-        (checked by an earlier call), "two" (its contacts on two segments), or None."""
-        if tried is not None and best[q] in tried:
-            return "again"
-        a, b = scores.pairs[best[q]]
-        return "two" if labels is not None and labels[a] != labels[b] else None
-
-    while True:
-        best, th_i, th_j, ranking = best_pairs(scores, outline.points, normals, frame.centroid,
-                                               order, m, **kwargs)
-        ij = scores.pairs[best[checked:]]          # the new pairs' poses, in one go
-        pair_points, pair_normals = outline.points[ij], normals[ij]        # (n, 2, 3) each
-        poses = grasp_poses(pair_points[:, 0], pair_points[:, 1], approach, frame.axes[:2])
-        ahead = _Lookahead(search, poses, pair_points, pair_normals)
-        for r in range(checked, len(best)):
-            if search is not None and n_checked >= max_checks:
-                break
-            why = skipped(r)
-            if why == "again":
-                again += 1          # checked by an earlier call: skipped like a two-segment pair
-                continue
-            p = r - checked
-            if search is not None and why is None and not ahead.knows(p):
-                # the pairs from here on that this loop will search, in one compiled call up to
-                # the first that has a pose
-                ahead.search(itertools.islice(
-                    (q - checked for q in range(r, len(best)) if skipped(q) is None),
-                    max(1, min(max_checks - n_checked, LOOKAHEAD))))
-            if tried is not None:
-                tried.add(int(best[r]))
-            if why == "two":
-                two += 1            # across two segments: skipped without using up the checks
-                continue
-            i, j = scores.pairs[best[r]]
-            contacts = pair_points[p]
-            if search is not None:
-                n_checked += 1
-                found = ahead.found(p)
-                if found is None:
-                    collided += 1
-                    if "closest_miss" not in diag:
-                        diag["closest_miss"] = (f"the best of them, pair ({i}, {j}) with score "
-                                                f"{ranking[r]:.2f}, width {poses['widths'][p]:.4f} m")
-                    continue
-                T, tilt, back = found
-                row = _Selected(int(best[r]), th_i[r], th_j[r], ranking[r], tilt, T, back)
-            else:
-                row = _Selected(int(best[r]), th_i[r], th_j[r], ranking[r], 0.0,
-                                poses["poses"][p], 0.0)
-            if robust and hold is not None:
-                at = contacts + row.offset * row.pose[:3, 2]
-                pads, r_share, factor, arm = hold.evaluate(row.pose, at, pair_normals[p])
-                if not pads.ok:
-                    pad_fail[pads.reason] = pad_fail.get(pads.reason, 0) + 1
-                    continue
-                row = dataclasses.replace(row, score=row.score * r_share * factor,
-                                          robustness=r_share, pad_width=pads.width, moment_arm=arm)
-            if search is not None:
-                if seen is not None:
-                    behind, unseen_part = seen.landing(T, contacts + back * T[:3, 2],
-                                                       params.gripper, others)
-                    if behind:      # a fingertip would go down where a neighbour hides the space
-                        hidden += 1
-                        continue
-                    if unseen_part > cp.unseen_landing:
-                        unseen.append(row)
-                        continue
-            if patch is not None:
-                area, inset = patch.touch(T, cp.tip_clearance)
-                row = dataclasses.replace(row, pad_patch=area, pad_inset=inset)
-                if area < cp.min_pad_patch or inset < cp.min_touch_inset:
-                    thin.append(row)
-                    if len(thin) >= THIN_POOL * want:
-                        break       # enough to fall back on: better touches are not coming
-                    continue
-            rows.append(row)
-            if len(rows) == want:
-                break
-        checked = len(best)
-        if len(rows) == want or len(best) < m or checked - two - again >= max_checks \
-                or (search is not None and n_checked >= max_checks) \
-                or len(thin) >= THIN_POOL * want:
+    if ctx.obstacles is not None and sc.safe_contact_angle < sc.contact_angle_limit:
+        # first the pairs that hold with half the friction (config.ScoreParams)
+        safe = params.replace(scoring={"max_contact_angle": sc.safe_contact_angle})
+        walk(ctx, Pool("safe friction", safe, 0, k, cp.max_pairs), strategy, table, policy)
+    n_safe = _n_grasps(table)
+    if n_safe < k:
+        # then the others, after them, within what is left of the search (the pairs examined are
+        # not examined again)
+        left = max(1, cp.max_pairs - table.count(pool="safe friction") +
+                   table.count(pool="safe friction", status="two segments"))
+        walk(ctx, Pool("all", params, 0, k - n_safe, left), strategy, table, policy)
+    extra = tuple(o for o in cp.shallow_fallback if o not in cp.depth_offsets)
+    for depth, (name, tips) in enumerate(_fallbacks(params), start=1):
+        if _n_grasps(table) or ctx.obstacles is None or not extra:
             break
-        m *= 4          # pairs skipped above (two segments, checked before) do not count: grow fast
-    if robust:
-        rows = sorted(rows, key=lambda r: -r.score)[:k]
-        unseen = sorted(unseen, key=lambda r: -r.score)
-        diag["n_rejected_pads"] = int(sum(pad_fail.values()))
-        diag["pad_failures"] = pad_fail
-    n_thin = len(thin)
-    if cp.thin_penalty > 0 and thin:
-        # a soft tier: each such pose comes after the others scoring less than the penalty
-        # below it, before those lower still (stable: the order within each kind is kept)
-        keyed = [(r.score, r) for r in rows] + [(r.score - cp.thin_penalty, r) for r in thin]
-        rows, thin = [r for _, r in sorted(keyed, key=lambda e: -e[0])][:k], []
-    rows += (thin + unseen)[:k - len(rows)]
-    diag["n_collision_checked"] = n_checked
-    if patch is not None:
-        diag["n_small_pad_patch"] = n_thin
-    if seen is not None:
-        diag["n_unseen_landing"] = len(unseen)
-    diag["n_rejected_collision"] = collided
-    if labels is not None:
-        diag["n_rejected_two_segments"] = two
-    if others is not None:
-        diag["n_rejected_hidden"] = hidden
-    return _grasp_set(rows, outline, normals, scores)
+        # none at full depth: shallower grasps (less of the pads on the object, the tips nearer
+        # the table) beat none; an object flatter than that: the fingertips just above the table
+        diag[name] = True
+        shallow = params.replace(collision={
+            "depth_offsets": cp.depth_offsets + extra,
+            "pad_overlap": min(cp.pad_overlap, cp.fallback_pad_overlap),
+            "tip_clearance": min(cp.tip_clearance, tips)})
+        walk(dataclasses.replace(ctx, tried=set()),
+             Pool(name, shallow, depth, k, max(1, cp.max_pairs // 4)), strategy, table, policy)
+    _count(table, ctx, params, diag)
+    rows = policy.order(table)[:k]
+    diag["n_safe_friction_grasps"] = int(np.count_nonzero(table.friction_safe[rows]))
+    diag["_table"] = table
+    return grasp_set(ctx, table, rows, policy)
 
 
-LOOKAHEAD = 16      # pairs searched in one compiled call at most (the next call goes on)
-
-
-class _Lookahead:
-    """The pose search of a batch of pairs (rows p of ``poses``, ``pair_points``,
-    ``pair_normals``) run ahead of _select's loop: ``search(rows)`` searches the rows in
-    turn, up to the first that has a pose; ``knows(p)``, whether row p's
-    answer is known since; ``found(p)``, that answer (PoseSearch.find's)."""
-
-    def __init__(self, search, poses: dict, pair_points: np.ndarray, pair_normals: np.ndarray):
-        self.pose_search = search
-        self.arrays = (poses["centers"], poses["closing_axes"], poses["approach_axes"],
-                       pair_points, pair_normals)
-        self.answers: dict = {}
-
-    def knows(self, p: int) -> bool:
-        return p in self.answers
-
-    def search(self, rows) -> None:
-        rows = list(rows)
-        q, found = self.pose_search.first(*self.arrays, np.array(rows, dtype=np.int64))
-        last = q if q >= 0 else len(rows) - 1
-        self.answers.update((p, None) for p in rows[:last + 1])
-        if q >= 0:
-            self.answers[rows[q]] = found
-
-    def found(self, p: int):
-        return self.answers[p]
-
-
-@dataclass(frozen=True)
-class _PatchTest:
-    """Where the pads of an object's poses first touch it (reach/hold.py pad_touch): its
-    points, their k-d tree and spacing (the median distance to the nearest other point, over a
-    sample), the gripper and the radius around a pose's centre that holds its pads."""
-
-    points: np.ndarray
-    tree: cKDTree
-    spacing: float
-    gripper: object
-    reach: float
-
-    @classmethod
-    def wanted(cls, cloud: np.ndarray, params: PlanParams, strategy: str,
-               obstacles) -> "_PatchTest | None":
-        """The test when the poses are searched (obstacles), collision.min_pad_patch or
-        min_touch_inset is on and the strategy is not robust (which weighs the pads itself);
-        else None."""
-        cp = params.collision
-        if obstacles is None or strategy == "robust" or (cp.min_pad_patch <= 0
-                                                         and cp.min_touch_inset <= 0):
-            return None
-        return cls.of(cloud, params.gripper)
-
-    @classmethod
-    def of(cls, cloud: np.ndarray, gripper) -> "_PatchTest":
-        tree = cKDTree(cloud)
-        d, _ = tree.query(cloud[::max(1, len(cloud) // 500)], k=2)
-        reach = math.hypot(gripper.max_opening / 2, gripper.finger_thickness / 2,
-                           max(gripper.tip_depth, gripper.finger_length - gripper.tip_depth))
-        return cls(cloud, tree, float(np.median(d[:, 1])), gripper, reach)
-
-    def touch(self, T: np.ndarray, shorter: float) -> tuple[float, float]:
-        """(smaller pad patch m^2, smaller inset m) at pose T, the fingers ``shorter`` m
-        shorter (pad_touch)."""
-        idx = self.tree.query_ball_point(T[:3, 3], self.reach)
-        return pad_touch(self.points[idx], T, self.gripper, spacing=self.spacing, shorter=shorter)
-
-
-def _holding(cloud: np.ndarray, point_normals: np.ndarray, obstacles: Obstacles | None,
-             params: PlanParams) -> Holding:
-    """What the robust strategy's hold test of this object's grasps shares (reach/hold.py)."""
-    plane = None if obstacles is None else obstacles.plane
-    up = None if plane is None else plane[:3] / np.linalg.norm(plane[:3])
-    if point_normals is None:
-        point_normals = _toward(cloud_normals(cloud, k=params.normals.k), cloud,
-                                np.asarray(params.viewpoint, dtype=float))
-    g = params.gripper
-    pad_kw = dict(max_angle=params.scoring.contact_angle_limit, min_width=min_width(params),
-                  max_width=g.max_width)
-    return Holding(cloud, point_normals, cKDTree(cloud), centre_of_mass(cloud, up, plane), up, g,
-                   pad_kw)
-
-
-def _pose_search(obstacles: Obstacles, params: PlanParams, cloud: np.ndarray, reach) -> PoseSearch:
+def _fallbacks(params: PlanParams) -> list[tuple[str, float]]:
+    """The fallback pools and their fingertips' clearance: the shallow fallback, then (with
+    collision.flat_pass) the flat pass."""
     cp = params.collision
-    # the cloud's k-d tree is only needed to keep shallower re-posed grasps on the object
-    shallower = any(o < 0 for o in cp.depth_offsets)
-    up = None if obstacles.plane is None else obstacles.plane[:3] / np.linalg.norm(obstacles.plane[:3])
-    return PoseSearch(obstacles, params.gripper, cp, cKDTree(cloud) if shallower else None,
-                      reach, up)
+    out = [("shallow_fallback", cp.fallback_tip_clearance)]
+    if cp.flat_pass:
+        out.append(("flat_pass", cp.flat_tip_clearance))
+    return out
 
 
-def _grasp_set(rows: list[_Selected], outline: Outline, normals: np.ndarray,
-               scores: PairScores) -> GraspSet:
-    if not rows:
-        return GraspSet.empty()
-    cidx = np.array([r.candidate for r in rows])
-    th_i = np.array([r.theta_i for r in rows])
-    th_j = np.array([r.theta_j for r in rows])
-    poses = np.stack([r.pose for r in rows])
-    idx = scores.pairs[cidx]
-    offsets = np.array([r.offset for r in rows])
-    moved = offsets[:, None] * poses[:, :3, 2]         # re-posed grasps carry their contacts along
-    p_i, p_j = outline.points[idx[:, 0]] + moved, outline.points[idx[:, 1]] + moved
-    return GraspSet(
-        indices=idx, contacts=np.stack([p_i, p_j], axis=1),
-        normals=np.stack([normals[idx[:, 0]], normals[idx[:, 1]]], axis=1),
-        centers=poses[:, :3, 3].copy(), closing_axes=poses[:, :3, 0].copy(),
-        approach_axes=poses[:, :3, 2].copy(), widths=np.linalg.norm(p_j - p_i, axis=1),
-        thetas=np.stack([th_i, th_j], axis=1), centroid_distances=scores.d[cidx],
-        score_angle=angle_score(th_i + th_j),
-        score_centroid=centroid_score(scores.d[cidx], scores.d_max),
-        scores=np.array([r.score for r in rows]), poses=poses,
-        approach_tilts=np.array([r.tilt for r in rows]), depth_offsets=offsets,
-        mu_required=np.tan(np.maximum(th_i, th_j)),
-        robustness=np.array([r.robustness for r in rows]),
-        pad_widths=np.array([r.pad_width for r in rows]),
-        moment_arms=np.array([r.moment_arm for r in rows]),
-        pad_patches=np.array([r.pad_patch for r in rows]),
-        pad_insets=np.array([r.pad_inset for r in rows]),
-    )
+def _n_grasps(table: CandidateTable) -> int:
+    return table.count(status="")
+
+
+def _count(table: CandidateTable, ctx: Context, params: PlanParams, diag: dict) -> None:
+    """Each test's counts over the table, into ``diag``."""
+    searched = np.isin(table.status, ["", "collision", "hidden", "pads"]) if ctx.obstacles \
+        is not None else np.zeros(len(table), dtype=bool)
+    full = table.depth_pass == 0
+    diag["n_collision_checked"] = int(np.count_nonzero(searched & full))
+    diag["n_rejected_collision"] = table.count(status="collision")
+    if not full.all():
+        diag["n_collision_checked_fallback"] = int(np.count_nonzero(searched & ~full))
+    policy = Policy.of(params)
+    ok = table.status == ""
+    if ctx.patches is not None and ctx.obstacles is not None:
+        diag["n_small_pad_patch"] = int(np.count_nonzero(
+            ok & policy.thin(table.pad_patch, table.pad_inset)))
+    if ctx.obstacles is not None and ctx.obstacles.seen is not None \
+            and params.collision.unseen_landing < 1.0:
+        diag["n_unseen_landing"] = int(np.count_nonzero(ok & policy.unseen(table.landing_unseen)))
+        if ctx.obstacles.has_others:
+            diag["n_rejected_hidden"] = table.count(status="hidden")
+    if ctx.labels is not None:
+        diag["n_rejected_two_segments"] = table.count(status="two segments")
+    if params.scoring.strategy == "robust":
+        reasons = table.pads_reason[table.status == "pads"]
+        diag["n_rejected_pads"] = int(len(reasons))
+        diag["pad_failures"] = {str(r): int(n) for r, n in zip(*np.unique(reasons, return_counts=True))}
+    missed = np.flatnonzero(table.status == "collision")
+    if len(missed):
+        r = missed[0]
+        i, j = ctx.scores.pairs[table.candidate[r]]
+        diag["closest_miss"] = (f"the best of them, pair ({i}, {j}) with score "
+                                f"{table.score[r]:.2f}, width {table.width[r]:.4f} m")

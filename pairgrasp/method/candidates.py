@@ -1,0 +1,486 @@
+"""The candidate table: every candidate grasp of one object that was examined, one row each, one
+column per test, in the order the pairs were examined (the strategy's, best first).
+
+The pairs are examined in the strategy's order (scoring.best_pairs) in *pools*: with the
+safe-friction tier on, first the pairs within scoring.safe_contact_angle, then the others; when
+none of those has a pose, the shallow fallback and the flat pass (policy.py's ``depth`` tier).
+Each examined pair is one row, and each test is a named function that fills its columns for the
+row it is given:
+
+- :func:`test_segments`: its contacts on two segments (touching objects): rejected;
+- :func:`test_pose` (collision): the first collision-free approach of the pose search
+  (reach/collision.py), searched ahead in batches (``_Lookahead``): tilt, pose, depth offset;
+- :func:`test_pads` (strategy robust): the pads' 3D contact must pass (reach/hold.py); the
+  score becomes C x robustness x gravity factor;
+- :func:`test_landing`: the unseen share of the pads' landing zones (perception/visibility.py),
+  rejected when a neighbour hides it;
+- :func:`test_patch`: where the pads first touch (reach/hold.py pad_touch): patch and inset.
+
+A pool's walk stops when nothing later can come first (``want`` rows of its first tier), when
+collision.demoted_pool x ``want`` demoted poses are in hand (better touches are not coming), or
+when collision.max_pairs pose searches are spent. policy.py orders the rows.
+"""
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..config import PlanParams
+from ..reach.collision import Obstacles, PoseSearch
+from ..reach.hold import Holding, centre_of_mass, pad_touch
+from .boundary import Outline
+from .frame import ObjectFrame
+from .grasps import GraspSet
+from .normals import cloud_normals
+from .policy import Policy
+from .pose import approach_direction, grasp_poses
+from .scoring import PairScores, angle_score, best_angle, best_pairs, centroid_score
+
+LOOKAHEAD = 16      # pairs pose-searched in one compiled call at most (speed only: same answers)
+MIN_WIDTH_VOXELS = 1.5      # pairs narrower than this many voxels are never returned
+
+# the table's columns: name -> (dtype, value of a row that never got there)
+COLUMNS = {
+    "candidate": (np.int64, -1),          # index into the PairScores
+    "pool": (object, ""),                 # which walk examined it
+    "depth_pass": (np.int64, 0),          # 0 full depth, 1 shallow fallback, 2 flat pass
+    "theta_i": (np.float64, np.nan), "theta_j": (np.float64, np.nan),
+    "mu_required": (np.float64, np.nan),  # tan(max(theta_i, theta_j))
+    "friction_safe": (bool, True),        # both contact angles within safe_contact_angle
+    "width": (np.float64, np.nan),        # |PiPj|, m
+    "score": (np.float64, np.nan),        # the strategy's (robust: weighed)
+    "status": (object, ""),               # "" or the hard reject (policy.REJECTS)
+    "tilt": (np.float64, np.nan), "offset": (np.float64, np.nan),
+    "robustness": (np.float64, np.nan), "pad_width": (np.float64, np.nan),
+    "moment_arm": (np.float64, np.nan),
+    "landing_unseen": (np.float64, np.nan),   # share of a pad's landing zone not seen free
+    "pad_patch": (np.float64, np.nan), "pad_inset": (np.float64, np.nan),
+    "pads_reason": (object, ""),
+}
+
+
+class CandidateTable:
+    """One row per examined candidate (see the module docstring); columns as numpy arrays
+    (``table.score`` ...), poses in ``table.pose`` (n, 4, 4; NaN where none was found)."""
+
+    def __init__(self):
+        self._cols = {name: [] for name in COLUMNS}
+        self._poses: list = []
+        self._arrays: dict | None = None
+
+    def __len__(self) -> int:
+        return len(self._poses)
+
+    def add(self, pose=None, **values) -> int:
+        """A new row (the columns not given take their 'never got there' value); its index."""
+        for name, (_, missing) in COLUMNS.items():
+            self._cols[name].append(values.pop(name, missing))
+        if values:
+            raise KeyError(f"no such column: {sorted(values)}")
+        self._poses.append(np.full((4, 4), np.nan) if pose is None else pose)
+        self._arrays = None
+        return len(self._poses) - 1
+
+    def set(self, row: int, **values) -> None:
+        for name, v in values.items():
+            self._cols[name][row] = v
+        self._arrays = None
+
+    def set_pose(self, row: int, pose: np.ndarray) -> None:
+        self._poses[row] = pose
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        if name.startswith("_") or name not in COLUMNS and name != "pose":
+            raise AttributeError(name)
+        if self._arrays is None:
+            self._arrays = {n: np.array(v, dtype=COLUMNS[n][0]) for n, v in self._cols.items()}
+            self._arrays["pose"] = (np.stack(self._poses) if self._poses
+                                    else np.zeros((0, 4, 4)))
+        return self._arrays[name]
+
+    def count(self, pool: str | None = None, **where) -> int:
+        """How many rows (of ``pool``) have the given column values."""
+        ok = np.ones(len(self), dtype=bool) if pool is None else self.pool == pool
+        for name, v in where.items():
+            ok &= getattr(self, name) == v
+        return int(np.count_nonzero(ok))
+
+
+def min_width(params: PlanParams) -> float:
+    """The narrowest pair returned (m): gripper.min_width, and at least MIN_WIDTH_VOXELS voxels
+    of the scene's voxel grid (the resolution the object is seen at: a narrower 'pair' can be two
+    samples of one surface, or noise)."""
+    return max(params.gripper.min_width, MIN_WIDTH_VOXELS * params.scene.voxel_size)
+
+
+def toward(normals: np.ndarray, points: np.ndarray, viewpoint: np.ndarray) -> np.ndarray:
+    """``normals`` turned to face ``viewpoint`` (the camera sees the outside of a surface)."""
+    flip = np.einsum("ij,ij->i", normals, viewpoint - points) < 0
+    out = normals.copy()
+    out[flip] *= -1.0
+    return out
+
+
+@dataclass
+class Context:
+    """What every pool's walk over one object shares: the object's frame, outline (all rings),
+    its normals and pair scores, the finite cloud, the obstacles (None: no collision check), the
+    robot's reach test, per outline vertex a segment label (or None), the cloud's normals facing
+    the camera (or None), the patch test (or None), the pose searches built so far (by gripper
+    and collision parameters) and the pairs examined so far."""
+
+    frame: ObjectFrame
+    outline: Outline
+    normals: np.ndarray
+    scores: PairScores
+    cloud: np.ndarray
+    obstacles: Obstacles | None = None
+    reach: object = None
+    labels: np.ndarray | None = None
+    point_normals: np.ndarray | None = None
+    patches: "PatchTest | None" = None
+    searches: dict = field(default_factory=dict)
+    tried: set = field(default_factory=set)
+
+
+@dataclass(frozen=True)
+class Pool:
+    """One walk: its name, the parameters it examines pairs under, its depth tier, how many
+    grasps it looks for and how many pose searches it may spend."""
+
+    name: str
+    params: PlanParams
+    depth_pass: int
+    k: int
+    max_checks: int
+
+
+# ---- the tests, each filling its columns of one row ------------------------------------------
+
+def test_segments(ctx: Context, table: CandidateTable, row: int) -> bool:
+    """Whether the pair's contacts carry two segment labels (two touching objects): rejected."""
+    if ctx.labels is None:
+        return False
+    a, b = ctx.scores.pairs[table._cols["candidate"][row]]
+    if ctx.labels[a] != ctx.labels[b]:
+        table.set(row, status="two segments")
+        return True
+    return False
+
+
+def test_pose(found, table: CandidateTable, row: int) -> bool:
+    """The pose search's answer for the row (``_Lookahead.found``): tilt, pose and depth offset,
+    or the collision reject."""
+    if found is None:
+        table.set(row, status="collision")
+        return False
+    T, tilt, back = found
+    table.set(row, tilt=tilt, offset=back)
+    table.set_pose(row, T)
+    return True
+
+
+def test_pads(hold: Holding, table: CandidateTable, row: int, contacts, contact_normals) -> bool:
+    """The robust strategy's pads test (reach/hold.py): the score weighed by robustness and the
+    gravity factor, or the pads reject."""
+    T, offset = table._poses[row], table._cols["offset"][row]
+    pads, r_share, factor, arm = hold.evaluate(T, contacts + offset * T[:3, 2], contact_normals)
+    if not pads.ok:
+        table.set(row, status="pads", pads_reason=pads.reason)
+        return False
+    table.set(row, score=table._cols["score"][row] * r_share * factor, robustness=r_share,
+              pad_width=pads.width, moment_arm=arm)
+    return True
+
+
+def test_landing(ctx: Context, gripper, table: CandidateTable, row: int, contacts) -> bool:
+    """The pads' landing zones (visibility.py): the unseen share, or the hidden reject (a
+    neighbour hides the space a fingertip goes down into)."""
+    seen = ctx.obstacles.seen
+    others = ctx.obstacles.others_within if ctx.obstacles.has_others else None
+    T, back = table._poses[row], table._cols["offset"][row]
+    behind, unseen_part = seen.landing(T, contacts + back * T[:3, 2], gripper, others)
+    if behind:
+        table.set(row, status="hidden")
+        return False
+    table.set(row, landing_unseen=unseen_part)
+    return True
+
+
+def test_patch(patch: "PatchTest", tip_clearance: float, table: CandidateTable, row: int) -> None:
+    """Where the pads first touch, the fingers ``tip_clearance`` shorter: patch and inset."""
+    area, inset = patch.touch(table._poses[row], tip_clearance)
+    table.set(row, pad_patch=area, pad_inset=inset)
+
+
+# ---- one pool's walk --------------------------------------------------------------------------
+
+@dataclass
+class _Walk:
+    """The per-pool state of :func:`walk`: the tests it runs and what it has counted."""
+
+    robust: bool
+    search: PoseSearch | None
+    hold: Holding | None
+    seen: bool
+    patch: "PatchTest | None"
+    want: int
+    first: int = 0          # rows of the pool's first tier (no demotion)
+    demoted_thin: int = 0
+    checked: int = 0        # pose searches
+    skipped: int = 0        # pairs not searched: two segments, or examined by an earlier pool
+
+
+def _tests(ctx: Context, pool: Pool, robust: bool) -> _Walk:
+    params = pool.params
+    cp = params.collision
+    search = hold = None
+    if robust or (ctx.obstacles is not None and cp.pad_check):
+        # the pads' 3D contact as a test of every pose (robust: instead of the closing sweep;
+        # pad_check: beside it, the ranking staying the strategy's)
+        hold = holding(ctx.cloud, ctx.point_normals, ctx.obstacles, params)
+    if ctx.obstacles is not None:
+        accept = ctx.reach
+        if hold is not None:
+            pads_ok = hold.pads_ok
+            accept = pads_ok if ctx.reach is None else (lambda T: pads_ok(T) and ctx.reach(T))
+        # an earlier pool's search serves when it checks the same (no pad test of its own)
+        key = (params.gripper, params.collision)
+        search = ctx.searches.get(key) if hold is None else None
+        if search is None:
+            search = pose_search(ctx.obstacles, params.replace(collision={"closing_sweep": False})
+                                 if robust else params, ctx.cloud, accept)
+            if hold is None:
+                ctx.searches[key] = search
+        if robust:
+            hold = dataclasses.replace(hold, search=search)
+    seen = ctx.obstacles is not None and ctx.obstacles.seen is not None and cp.unseen_landing < 1.0
+    patch = ctx.patches if search is not None else None
+    k = pool.k
+    return _Walk(robust, search, hold, seen, patch,
+                 max(k, params.scoring.robust_pool) if robust else k)
+
+
+def walk(ctx: Context, pool: Pool, strategy: str, table: CandidateTable, policy: Policy) -> None:
+    """Examine the pool's pairs in the strategy's order, one row each, until its stop rule (the
+    module docstring)."""
+    params = pool.params
+    sc, cp = params.scoring, params.collision
+    robust = strategy == "robust"
+    order = "combined" if robust else strategy
+    kwargs = dict(weight_angle=sc.weight_angle, weight_centroid=sc.weight_centroid,
+                  max_contact_angle=sc.contact_angle_limit)
+    if order == "hold":         # A*, the same for every round below
+        kwargs["a_best"] = best_angle(ctx.scores, ctx.outline.points, ctx.normals,
+                                      sc.contact_angle_limit)
+    w = _tests(ctx, pool, robust)
+    m = w.want if w.search is None else min(max(4 * w.want, 40), pool.max_checks)
+    done = 0            # of this round's ``best``, the pairs examined in an earlier round
+    while True:
+        ranked = best_pairs(ctx.scores, ctx.outline.points, ctx.normals, ctx.frame.centroid,
+                            order, m, **kwargs)
+        if _round(ctx, pool, w, ranked, done, table, policy):
+            return
+        done = len(ranked[0])
+        if len(ranked[0]) < m or done - w.skipped >= pool.max_checks \
+                or (w.search is not None and w.checked >= pool.max_checks):
+            return
+        m *= 4          # pairs skipped (two segments, examined before) do not count: grow fast
+
+
+def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: CandidateTable,
+           policy: Policy) -> bool:
+    """One round of :func:`walk` over ``ranked[done:]``; True when the pool's walk is over."""
+    best, th_i, th_j, ranking = ranked
+    params = pool.params
+    ij = ctx.scores.pairs[best[done:]]          # the new pairs' poses, in one go
+    pair_points, pair_normals = ctx.outline.points[ij], ctx.normals[ij]        # (n, 2, 3) each
+    approach = approach_direction(ctx.frame.plane_normal, ctx.frame.centroid,
+                                  np.asarray(params.viewpoint))
+    poses = grasp_poses(pair_points[:, 0], pair_points[:, 1], approach, ctx.frame.axes[:2])
+    ahead = _Lookahead(w.search, poses, pair_points, pair_normals)
+
+    def two(q: int) -> bool:
+        a, b = ctx.scores.pairs[best[q]]
+        return ctx.labels is not None and ctx.labels[a] != ctx.labels[b]
+
+    def searched(q: int) -> bool:           # the pairs from q on that the loop will search
+        return int(best[q]) not in ctx.tried and not two(q)
+
+    for r in range(done, len(best)):
+        if w.search is not None and w.checked >= pool.max_checks:
+            return True
+        c = int(best[r])
+        if c in ctx.tried:
+            w.skipped += 1      # examined by an earlier pool: skipped like a two-segment pair
+            continue
+        p = r - done
+        if w.search is not None and not two(r) and not ahead.knows(p):
+            # the pairs from here on that this loop will search, in one compiled call up to the
+            # first that has a pose
+            ahead.search(itertools.islice((q - done for q in range(r, len(best)) if searched(q)),
+                                          max(1, min(pool.max_checks - w.checked, LOOKAHEAD))))
+        ctx.tried.add(c)
+        mu = math.tan(max(th_i[r], th_j[r]))
+        row = table.add(candidate=c, pool=pool.name, depth_pass=pool.depth_pass,
+                        theta_i=th_i[r], theta_j=th_j[r], mu_required=mu,
+                        friction_safe=mu <= policy.safe_friction + 1e-9,
+                        width=poses["widths"][p], score=ranking[r],
+                        pose=None if w.search is not None else poses["poses"][p],
+                        **({} if w.search is not None else {"tilt": 0.0, "offset": 0.0}))
+        if test_segments(ctx, table, row):
+            w.skipped += 1      # across two segments: skipped without using up the checks
+            continue
+        if _examine(ctx, pool, w, table, row, ahead.found(p) if w.search is not None else (),
+                    pair_points[p], pair_normals[p], policy):
+            return True
+    return False
+
+
+def _examine(ctx: Context, pool: Pool, w: _Walk, table: CandidateTable, row: int, found,
+             contacts, contact_normals, policy: Policy) -> bool:
+    """The tests after the segments' on one row; True when the pool has what it looks for."""
+    if w.search is not None:
+        w.checked += 1
+        if not test_pose(found, table, row):
+            return False
+    if w.robust:
+        if not test_pads(w.hold, table, row, contacts, contact_normals):
+            return False
+    if w.seen:
+        if not test_landing(ctx, pool.params.gripper, table, row, contacts):
+            return False
+        if policy.unseen(table._cols["landing_unseen"][row]):
+            return False
+    if w.patch is not None:
+        test_patch(w.patch, pool.params.collision.tip_clearance, table, row)
+        if policy.thin(table._cols["pad_patch"][row], table._cols["pad_inset"][row]):
+            w.demoted_thin += 1
+            return w.demoted_thin >= pool.params.collision.demoted_pool * w.want
+    w.first += 1
+    return w.first == w.want
+
+
+class _Lookahead:
+    """The pose search of a batch of pairs (rows p of ``poses``, ``pair_points``,
+    ``pair_normals``) run ahead of the walk: ``search(rows)`` searches the rows in turn, up to
+    the first that has a pose; ``knows(p)``, whether row p's answer is known since; ``found(p)``,
+    that answer (PoseSearch.first's)."""
+
+    def __init__(self, search, poses: dict, pair_points: np.ndarray, pair_normals: np.ndarray):
+        self.pose_search = search
+        self.arrays = (poses["centers"], poses["closing_axes"], poses["approach_axes"],
+                       pair_points, pair_normals)
+        self.answers: dict = {}
+
+    def knows(self, p: int) -> bool:
+        return p in self.answers
+
+    def search(self, rows) -> None:
+        rows = list(rows)
+        q, found = self.pose_search.first(*self.arrays, np.array(rows, dtype=np.int64))
+        last = q if q >= 0 else len(rows) - 1
+        self.answers.update((p, None) for p in rows[:last + 1])
+        if q >= 0:
+            self.answers[rows[q]] = found
+
+    def found(self, p: int):
+        return self.answers[p]
+
+
+@dataclass(frozen=True)
+class PatchTest:
+    """Where the pads of an object's poses first touch it (reach/hold.py pad_touch): its
+    points, their k-d tree and spacing (the median distance to the nearest other point, over a
+    sample), the gripper and the radius around a pose's centre that holds its pads."""
+
+    points: np.ndarray
+    tree: cKDTree
+    spacing: float
+    gripper: object
+    reach: float
+
+    @classmethod
+    def wanted(cls, cloud: np.ndarray, params: PlanParams, strategy: str,
+               obstacles) -> "PatchTest | None":
+        """The test when the poses are searched (obstacles), collision.min_pad_patch or
+        min_touch_inset is on and the strategy is not robust (which weighs the pads itself);
+        else None."""
+        cp = params.collision
+        if obstacles is None or strategy == "robust" or (cp.min_pad_patch <= 0
+                                                         and cp.min_touch_inset <= 0):
+            return None
+        return cls.of(cloud, params.gripper)
+
+    @classmethod
+    def of(cls, cloud: np.ndarray, gripper) -> "PatchTest":
+        tree = cKDTree(cloud)
+        d, _ = tree.query(cloud[::max(1, len(cloud) // 500)], k=2)
+        reach = math.hypot(gripper.max_opening / 2, gripper.finger_thickness / 2,
+                           max(gripper.tip_depth, gripper.finger_length - gripper.tip_depth))
+        return cls(cloud, tree, float(np.median(d[:, 1])), gripper, reach)
+
+    def touch(self, T: np.ndarray, shorter: float) -> tuple[float, float]:
+        """(smaller pad patch m^2, smaller inset m) at pose T, the fingers ``shorter`` m
+        shorter (pad_touch)."""
+        idx = self.tree.query_ball_point(T[:3, 3], self.reach)
+        return pad_touch(self.points[idx], T, self.gripper, spacing=self.spacing, shorter=shorter)
+
+
+def holding(cloud: np.ndarray, point_normals: np.ndarray, obstacles: Obstacles | None,
+            params: PlanParams) -> Holding:
+    """What the robust strategy's hold test of this object's grasps shares (reach/hold.py)."""
+    plane = None if obstacles is None else obstacles.plane
+    up = None if plane is None else plane[:3] / np.linalg.norm(plane[:3])
+    if point_normals is None:
+        point_normals = toward(cloud_normals(cloud, k=params.normals.k), cloud,
+                               np.asarray(params.viewpoint, dtype=float))
+    g = params.gripper
+    pad_kw = dict(max_angle=params.scoring.contact_angle_limit, min_width=min_width(params),
+                  max_width=g.max_width)
+    return Holding(cloud, point_normals, cKDTree(cloud), centre_of_mass(cloud, up, plane), up, g,
+                   pad_kw)
+
+
+def pose_search(obstacles: Obstacles, params: PlanParams, cloud: np.ndarray, reach) -> PoseSearch:
+    cp = params.collision
+    # the cloud's k-d tree is only needed to keep shallower re-posed grasps on the object
+    shallower = any(o < 0 for o in cp.depth_offsets)
+    up = None if obstacles.plane is None else obstacles.plane[:3] / np.linalg.norm(obstacles.plane[:3])
+    return PoseSearch(obstacles, params.gripper, cp, cKDTree(cloud) if shallower else None,
+                      reach, up)
+
+
+def grasp_set(ctx: Context, table: CandidateTable, rows: np.ndarray, policy: Policy) -> GraspSet:
+    """The table's ``rows`` (grasps, in order) as a GraspSet, each with its tier."""
+    if len(rows) == 0:
+        return GraspSet.empty()
+    scores, outline, normals = ctx.scores, ctx.outline, ctx.normals
+    cidx = table.candidate[rows]
+    th_i, th_j = table.theta_i[rows], table.theta_j[rows]
+    poses = table.pose[rows]
+    idx = scores.pairs[cidx]
+    offsets = table.offset[rows]
+    moved = offsets[:, None] * poses[:, :3, 2]         # re-posed grasps carry their contacts along
+    p_i, p_j = outline.points[idx[:, 0]] + moved, outline.points[idx[:, 1]] + moved
+    return GraspSet(
+        indices=idx, contacts=np.stack([p_i, p_j], axis=1),
+        normals=np.stack([normals[idx[:, 0]], normals[idx[:, 1]]], axis=1),
+        centers=poses[:, :3, 3].copy(), closing_axes=poses[:, :3, 0].copy(),
+        approach_axes=poses[:, :3, 2].copy(), widths=np.linalg.norm(p_j - p_i, axis=1),
+        thetas=np.stack([th_i, th_j], axis=1), centroid_distances=scores.d[cidx],
+        score_angle=angle_score(th_i + th_j),
+        score_centroid=centroid_score(scores.d[cidx], scores.d_max),
+        scores=table.score[rows], poses=poses,
+        approach_tilts=table.tilt[rows], depth_offsets=offsets,
+        mu_required=np.tan(np.maximum(th_i, th_j)),
+        robustness=table.robustness[rows], pad_widths=table.pad_width[rows],
+        moment_arms=table.moment_arm[rows], pad_patches=table.pad_patch[rows],
+        pad_insets=table.pad_inset[rows], landing_unseen=table.landing_unseen[rows],
+        tiers=policy.tiers(table)[rows],
+    )

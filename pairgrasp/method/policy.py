@@ -1,0 +1,166 @@
+"""The ranking policy, declared once: how an object's candidate grasps (candidates.py's table) and
+then a scene's grasps are put in order, and why each one came where it did.
+
+An object's grasps (the candidate table's rows, :func:`order`):
+
+1. **Hard rejects** never come back: a pair whose contacts lie on two segments (two touching
+   objects), no collision-free approach, a fingertip that would go down where a neighbour hides
+   the space, and (strategy robust) pads that would meet a slope, an edge or nothing.
+2. **The tier**, lexicographic, each part a column of the table:
+   - ``depth``: 0 at full depth; 1 the shallow fallback (collision.shallow_fallback, contacts only
+     ``fallback_pad_overlap`` inside the fingertips), 2 the flat pass (collision.flat_pass): these
+     are searched only when the full-depth search finds nothing;
+   - ``friction``: 0 when both contact normals lie within scoring.safe_contact_angle of the
+     closing line (the grasp holds with half the friction), 1 otherwise;
+   - ``landing``: 1 when more than collision.unseen_landing of a pad's landing zone is space the
+     camera did not see free;
+   - ``pads``: 1 when the pads' first touch lies less than collision.min_touch_inset inside the
+     tips or on a patch smaller than collision.min_pad_patch, and collision.thin_penalty is 0;
+     with a thin_penalty (the default, 3 points) such a pose stays in its tier and loses that many
+     points instead.
+3. **The strategy's score** (C, A, B or H; robust: C x robustness x gravity factor) minus the
+   thin penalty, higher first; ties go to the pose without the penalty, then to the order the
+   pairs were examined in (their exact score, then their indices).
+
+A scene's grasps (:func:`scene_order`): each object's list keeps its own order; across objects
+the tier is (contacts less than collision.pad_overlap inside the tips: the last resort; friction
+above tan(safe_contact_angle); a pad patch under min_pad_patch), then the scene score
+
+    scene_score = score + CLEARANCE_WEIGHT * min(clearance, CLEARANCE_CAP) / CLEARANCE_CAP
+                  - COVERED_WEIGHT * covered - TILT_WEIGHT * (1 - cos(tilt))
+
+capped along each object's list by the grasp before it (clutter.py measures clearance, covered
+and tilt).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import PlanParams
+
+# hard rejects: the table's ``status`` column (candidates.py); "" is a grasp
+REJECTS = {"two segments": "its contacts lie on two segments (touching objects)",
+           "collision": "no collision-free approach at any tilt and depth",
+           "hidden": "a fingertip would land where a neighbour hides the space",
+           "pads": "its pads would meet a slope, an edge or nothing (robust strategy)"}
+DEPTHS = ("full depth", "shallow fallback", "flat pass")
+
+# the scene score's weights (clutter.py): score points
+CLEARANCE_CAP = 0.02       # m, room around the fingers that counts in full
+CLEARANCE_WEIGHT = 10.0    # points for a grasp with CLEARANCE_CAP of room or more
+COVERED_WEIGHT = 50.0      # points an object loses when another lies over all of it
+TILT_WEIGHT = 20.0         # points a grasp from the side loses against one from above
+
+
+def safe_friction(params: PlanParams) -> float:
+    """The friction coefficient above which a grasp is in the second friction tier:
+    tan(scoring.safe_contact_angle) with the collision check on, no limit with it off (the
+    paper's plain ranking)."""
+    return math.tan(params.scoring.safe_contact_angle) if params.collision.enabled else math.inf
+
+
+@dataclass(frozen=True)
+class Policy:
+    """The thresholds of one object's ranking (see the module docstring), from PlanParams."""
+
+    unseen_landing: float
+    min_pad_patch: float
+    min_touch_inset: float
+    thin_penalty: float
+    safe_friction: float
+
+    @classmethod
+    def of(cls, params: PlanParams) -> "Policy":
+        cp = params.collision
+        return cls(cp.unseen_landing, cp.min_pad_patch, cp.min_touch_inset, cp.thin_penalty,
+                   safe_friction(params))
+
+    # each test's verdict on the table's columns (NaN: not measured, never demoted)
+    def unseen(self, landing_unseen) -> np.ndarray:
+        return np.asarray(landing_unseen) > self.unseen_landing
+
+    def thin(self, pad_patch, pad_inset) -> np.ndarray:
+        return (np.asarray(pad_patch) < self.min_pad_patch) | \
+            (np.asarray(pad_inset) < self.min_touch_inset)
+
+    def tiers(self, table) -> np.ndarray:
+        """(n, 4) int: each row's (depth, friction, landing, pads) tier."""
+        thin = self.thin(table.pad_patch, table.pad_inset)
+        return np.column_stack([table.depth_pass, ~table.friction_safe,
+                                self.unseen(table.landing_unseen),
+                                thin & (self.thin_penalty <= 0)]).astype(np.int64)
+
+    def penalised(self, table) -> np.ndarray:
+        thin = self.thin(table.pad_patch, table.pad_inset)
+        return table.score - np.where(thin & (self.thin_penalty > 0), self.thin_penalty, 0.0)
+
+    def order(self, table) -> np.ndarray:
+        """The rows that are grasps (no hard reject), best first."""
+        ok = np.flatnonzero(table.status == "")
+        tiers = self.tiers(table)[ok]
+        thin = self.thin(table.pad_patch, table.pad_inset)[ok]
+        keys = (np.arange(len(ok)), thin, -self.penalised(table)[ok], *tiers.T[::-1])
+        return ok[np.lexsort(keys)]
+
+    def reason(self, tier, mu: float, landing: float, inset: float, patch: float,
+               score: float) -> str:
+        """Why a grasp of tier ``tier`` (depth, friction, landing, pads) with these test values
+        (NaN: not measured) came where it did, in one line."""
+        depth, slippery, unseen, _ = (int(t) for t in tier)
+        thin = bool(self.thin(patch, inset))
+        parts = [DEPTHS[depth], f"mu {mu:.2f} {'>' if slippery else '<='} {self.safe_friction:.2f}"]
+        if np.isfinite(landing):
+            parts.append(f"landing {100 * landing:.0f}% unseen"
+                         + (f" > {100 * self.unseen_landing:.0f}%" if unseen else ""))
+        if np.isfinite(inset):
+            parts.append(f"touch {1000 * inset:.1f} mm inside the tips"
+                         + (f" < {1000 * self.min_touch_inset:.1f}" if thin else ""))
+        pen = self.thin_penalty if thin and self.thin_penalty > 0 else 0.0
+        return (f"tier {tier_name(tier)}: {', '.join(parts)}; score {score:.2f}"
+                + (f" - {pen:g}" if pen else ""))
+
+    def row_reason(self, table, row: int) -> str:
+        """:meth:`reason` of row ``row`` of a candidate table, or why it was rejected."""
+        if table.status[row]:
+            extra = f" ({table.pads_reason[row]})" if table.pads_reason[row] else ""
+            return "rejected: " + REJECTS[table.status[row]] + extra
+        return self.reason(self.tiers(table)[row], table.mu_required[row],
+                           table.landing_unseen[row], table.pad_inset[row], table.pad_patch[row],
+                           table.score[row])
+
+
+def tier_name(tier) -> str:
+    """'0.0.0.0' style: depth.friction.landing.pads (0 is the best of each)."""
+    return ".".join(str(int(t)) for t in tier)
+
+
+def tier_number(tiers: np.ndarray) -> np.ndarray:
+    """(n,) one integer per (depth, friction, landing, pads) tier row, ordered like the tiers."""
+    tiers = np.asarray(tiers, dtype=np.int64).reshape(-1, 4)
+    return ((tiers[:, 0] * 2 + tiers[:, 1]) * 2 + tiers[:, 2]) * 2 + tiers[:, 3]
+
+
+def scene_tiers(grasps, pad_overlap: float, safe_friction: float, min_pad_patch: float,
+                gripper) -> np.ndarray:
+    """(G, 3) int: a scene's grasps' (on the tips, friction, thin patch) tier."""
+    on_tips = gripper.tip_depth + grasps.depth_offsets < pad_overlap - 1e-9
+    thin = grasps.pad_patches < min_pad_patch          # nan (not measured): not thin
+    return np.column_stack([on_tips, grasps.slippery(safe_friction), thin]).astype(np.int64)
+
+
+def scene_order(tiers: np.ndarray, scene_scores: np.ndarray) -> np.ndarray:
+    """The scene's grasps, best first: by tier, then scene score, then their order."""
+    return np.lexsort((np.arange(len(scene_scores)), -scene_scores, *np.asarray(tiers).T[::-1]))
+
+
+def capped_along(scene_scores: np.ndarray, owners: np.ndarray) -> np.ndarray:
+    """Each object's grasps' scene scores capped by the grasp before it of the same object (so no
+    object's later grasp passes its earlier one)."""
+    out = np.array(scene_scores, dtype=float)
+    for k in np.unique(owners):
+        at = np.flatnonzero(owners == k)
+        out[at] = np.minimum.accumulate(out[at])
+    return out
