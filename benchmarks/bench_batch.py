@@ -17,7 +17,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 from bench_clutter import frames  # noqa: E402
 
-from pairgrasp.batch import BatchJob, find_frame, run_batch  # noqa: E402
+from pairgrasp.app.batch import BatchJob, find_frame, run_batch  # noqa: E402
 from pairgrasp.config import PlanParams  # noqa: E402
 from pairgrasp.perception.camera import KINECT_V1, save_depth_png  # noqa: E402
 

@@ -19,7 +19,7 @@ import numpy as np
 from pairgrasp.config import PlanParams
 from pairgrasp.perception.camera import KINECT_V1
 from pairgrasp.perception.scene_input import scene_from_depth
-from pairgrasp.scene import plan_scene
+from pairgrasp.method.scene import plan_scene
 from pairgrasp.sim.clutter import build_round, object_pool
 from pairgrasp.sim.world import pybullet, random_camera, render
 

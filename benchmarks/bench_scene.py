@@ -22,7 +22,7 @@ import numpy as np
 from pairgrasp.perception.camera import KINECT_V1
 from pairgrasp.config import PlanParams
 from pairgrasp.perception.scene_input import fuse_views
-from pairgrasp.scene import plan_scene, scene_from_depth
+from pairgrasp.method.scene import plan_scene, scene_from_depth
 from pairgrasp.synthetic.shapes import box, revolving_body
 from pairgrasp.synthetic.scenes import camera_on_sphere, tabletop_scene
 

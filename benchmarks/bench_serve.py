@@ -3,7 +3,7 @@
 - one-shot: ``pairgrasp plan DEPTH --intrinsics CAM --extrinsic CAM --json OUT`` as a new process
   (wall time, median of --oneshot runs), the same with numba's JIT instead of the kernels
   compiled ahead of time (kernels.py), the third-party imports alone, ``pairgrasp --help``, and
-  ``import pairgrasp.cli``;
+  ``import pairgrasp.app.cli``;
 - warm in-process: plan_scene on each frame after a warm-up (PNG loaded, segmented, planned);
 - served: ``pairgrasp serve`` started as a process, the same frames POSTed over HTTP (httpx), p50 / p95
   of the client's round trip, and what the service adds over its own planning time.
@@ -34,7 +34,7 @@ from bench_clutter import frames  # noqa: E402
 from pairgrasp.errors import PairgraspError  # noqa: E402
 from pairgrasp.perception.camera import KINECT_V1, save_depth_png  # noqa: E402
 from pairgrasp.perception.scene_input import load_scene  # noqa: E402
-from pairgrasp.scene import plan_scene  # noqa: E402
+from pairgrasp.method.scene import plan_scene  # noqa: E402
 
 
 def pct(values, q):
@@ -67,7 +67,7 @@ def main() -> None:
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-serve-"))
     sets = {n: write_frames(tmp, args.frames, n) for n in (1, 5)}
-    exe = [sys.executable, "-m", "pairgrasp.cli"]
+    exe = [sys.executable, "-m", "pairgrasp"]
     d, c = sets[5][0]
     plan = [*exe, "plan", str(d), "--intrinsics", str(c), "--extrinsic", str(c), "--json",
             str(tmp / "out.json"), "--quiet"]
@@ -82,8 +82,8 @@ def main() -> None:
     floor = [sys.executable, "-c", "import numpy, scipy.spatial, scipy.sparse.csgraph, shapely; "
              "from pairgrasp._common import _open3d; _open3d()"]
     print(f"  pairgrasp --help           {median_wall([*exe, '--help']):6.0f} ms")
-    cli = [sys.executable, "-c", "import pairgrasp.cli"]
-    print(f"  import pairgrasp.cli       {median_wall(cli):6.0f} ms")
+    cli = [sys.executable, "-c", "import pairgrasp.app.cli"]
+    print(f"  import pairgrasp.app.cli       {median_wall(cli):6.0f} ms")
     print(f"  pairgrasp plan (5 objects) {median_wall(plan):6.0f} ms")
     print(f"  the same, numba's JIT      {median_wall(plan, jit):6.0f} ms  (PAIRGRASP_KERNELS=jit: "
           "numba imported, its cached kernels loaded)")

@@ -5,10 +5,15 @@
     >>> result.grasps.poses[0]                                  # best grasp, 4x4, cloud frame
 
 The packages follow the pipeline: perception/ (camera, cloud files, segmentation), method/ (the
-paper's steps on one object), reach/ (gripper geometry, collision), recognition/ (model database,
-SAC-IA + ICP), scene.py (the scene driver), output/ (JSON, exports, figures), synthetic/ (built-in
-objects and scenes), sim/ (pybullet verification), cli.py.
+paper's steps on one object, the candidate table and the ranking policy, the scene driver and the
+clutter ranking), reach/ (gripper geometry, collision), recognition/ (model database, SAC-IA +
+ICP), output/ (JSON, exports, figures), synthetic/ (built-in objects and scenes), sim/ (pybullet
+verification), app/ (the command line, the service, batches, the process / Ray pool).
 """
+import importlib.abc
+import importlib.util
+import sys
+
 from .config import (BoundaryParams, CollisionParams, GripperParams, NormalParams, PlanParams,
                      RecognitionParams, SceneParams, ScoreParams, load_params)
 from .errors import (CameraError, CloudFileError, InvalidCloud, InvalidParameter, NoGraspFound,
@@ -19,8 +24,31 @@ _LAZY = {
     "load_cloud": "perception.cloud_io", "save_cloud": "perception.cloud_io",
     "SceneInput": "perception.scene_input", "load_scene": "perception.scene_input",
     "scene_from_cloud": "perception.scene_input", "scene_from_depth": "perception.scene_input",
-    "ScenePlan": "scene", "plan_scene": "scene",
+    "ScenePlan": "method.scene", "plan_scene": "method.scene",
 }
+# modules that moved, importable at their old paths (pairgrasp.scene is pairgrasp.method.scene)
+MOVED = {"scene": "method.scene", "clutter": "method.clutter", "cli": "app.cli",
+         "service": "app.service", "batch": "app.batch", "parallel": "app.parallel"}
+
+
+class _MovedFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
+    """``import pairgrasp.scene`` gives the module at its new path (one module, not a copy)."""
+
+    def find_spec(self, fullname, path=None, target=None):
+        old = fullname.rpartition(".")[2] if fullname.startswith(__name__ + ".") else None
+        if old not in MOVED or fullname.count(".") != 1:
+            return None
+        return importlib.util.spec_from_loader(fullname, self)
+
+    def create_module(self, spec):
+        return importlib.import_module(f"{__name__}.{MOVED[spec.name.rpartition('.')[2]]}")
+
+    def exec_module(self, module):
+        pass
+
+
+if not any(isinstance(f, _MovedFinder) for f in sys.meta_path):
+    sys.meta_path.append(_MovedFinder())
 
 
 def __getattr__(name: str):

@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from pairgrasp.batch import BatchJob, find_frame, run_batch
-from pairgrasp.cli import main
+from pairgrasp.app.batch import BatchJob, find_frame, run_batch
+from pairgrasp.app.cli import main
 from pairgrasp.config import PlanParams
 from pairgrasp.perception.camera import KINECT_V1, save_depth_png
 from pairgrasp.perception.cloud_io import save_cloud

@@ -227,7 +227,7 @@ def test_an_extrinsic_as_translation_and_quaternion(tmp_path, order):
 
 
 def test_an_inverted_extrinsic_warns_and_fails_with_strict(tmp_path, capsys):
-    from pairgrasp.cli import main
+    from pairgrasp.app.cli import main
 
     T = np.array(CAM["T_world_camera"])
     np.save(tmp_path / "inverted.npy", np.linalg.inv(T))
@@ -248,7 +248,7 @@ def test_an_inverted_extrinsic_warns_and_fails_with_strict(tmp_path, capsys):
 
 
 def test_json_to_stdout_is_the_document_alone(capsys):
-    from pairgrasp.cli import main
+    from pairgrasp.app.cli import main
 
     assert main(["plan", str(FRAME), "--intrinsics", str(FIXTURES / "frame_camera.json"),
                  "--extrinsic", str(FIXTURES / "frame_camera.json"), "--json", "-"]) == 0
@@ -260,7 +260,7 @@ def test_json_to_stdout_is_the_document_alone(capsys):
 def test_a_glob_of_three_frames_gives_three_json_lines(tmp_path, capsys):
     import shutil
 
-    from pairgrasp.cli import main
+    from pairgrasp.app.cli import main
 
     for name in ("a", "b", "c"):
         shutil.copy(FRAME, tmp_path / f"{name}.png")
@@ -283,7 +283,7 @@ def test_a_second_camera_is_fused_with_view_and_bad_views_are_one_line_errors(tm
     as one (the document counts the views and has more points); a view with a wrong extrinsic
     is a warning (an error with --strict); a view that is no depth image,
     an INPUT that is a cloud or has no extrinsic, and --view with several inputs are refused."""
-    from pairgrasp.cli import main
+    from pairgrasp.app.cli import main
     from pairgrasp.perception.cloud_io import save_cloud
     from pairgrasp.synthetic.scenes import camera_on_sphere, tabletop_scene
     from pairgrasp.synthetic.shapes import box

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from pairgrasp.cli import main
+from pairgrasp.app.cli import main
 from pairgrasp.perception.cloud_io import save_cloud
 from pairgrasp.synthetic.shapes import box, revolving_body_cloud, sample_surface
 
@@ -154,7 +154,7 @@ def test_object_too_wide(tmp_path, capsys):
 
 
 def test_console_script_runs_without_traceback(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "pairgrasp.cli", "plan", str(tmp_path / "x.xyz")],
+    r = subprocess.run([sys.executable, "-m", "pairgrasp", "plan", str(tmp_path / "x.xyz")],
                        capture_output=True, text=True)
     assert r.returncode == 2 and "Traceback" not in r.stderr and "not found" in r.stderr
 
@@ -192,7 +192,7 @@ def test_malformed_cloud_files_get_one_line_errors(tmp_path, capsys, name, data,
 
     path = tmp_path / name
     path.write_bytes(data)
-    run = subprocess.run([sys.executable, "-m", "pairgrasp.cli", "plan", str(path), "--quiet"],
+    run = subprocess.run([sys.executable, "-m", "pairgrasp", "plan", str(path), "--quiet"],
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 2, (run.returncode, run.stderr)
     assert match in run.stderr and len(run.stderr.strip().splitlines()) == 1
@@ -226,7 +226,7 @@ def test_outputs_are_checked_before_anything_is_written(tmp_path, capsys):
 
 @pytest.mark.parametrize("content,match", [
     (b"", "cannot read"),
-    (b"{\"schema\": \"pairgrasp.clutter/1\"}", "not a single-object benchmark report"),
+    (b"{\"schema\": \"pairgrasp.method.clutter/1\"}", "not a single-object benchmark report"),
 ])
 def test_benchmark_against_a_bad_report_is_a_one_line_error(tmp_path, capsys, content, match):
     path = tmp_path / "benchmark.json"

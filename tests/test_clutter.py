@@ -5,13 +5,13 @@ import json
 import numpy as np
 import pytest
 
-from pairgrasp.cli import main
-from pairgrasp.clutter import COVERED_WEIGHT, object_layers, rank_scene
+from pairgrasp.app.cli import main
+from pairgrasp.method.clutter import COVERED_WEIGHT, object_layers, rank_scene
 from pairgrasp.config import PlanParams
 from pairgrasp.errors import NoGraspFound, SegmentationError
 from pairgrasp.perception.camera import KINECT_V1, save_depth_png
 from pairgrasp.perception.scene_input import scene_from_depth
-from pairgrasp.scene import plan_scene, segment
+from pairgrasp.method.scene import plan_scene, segment
 from pairgrasp.synthetic.scenes import Scene, camera_on_sphere
 from pairgrasp.synthetic.shapes import box
 
@@ -170,7 +170,7 @@ def _one_grasp(score, center, approach):
 def test_the_scene_ranking_puts_the_covered_object_and_the_side_grasp_later():
     """The ranking's own terms: a better-scored grasp on an object lying under another comes
     after the one on top; a grasp from the side comes after one from above."""
-    from pairgrasp.clutter import TILT_WEIGHT, rank_scene
+    from pairgrasp.method.clutter import TILT_WEIGHT, rank_scene
     from pairgrasp.config import GripperParams
 
     rng = np.random.default_rng(0)
@@ -394,7 +394,7 @@ def test_finger_clearance_measures_the_room_beside_the_fingers():
     cap) leaves 8 mm of room; an object far away changes nothing, and alone leaves the cap."""
     from scipy.spatial import cKDTree
 
-    from pairgrasp.clutter import CLEARANCE_CAP, finger_clearance
+    from pairgrasp.method.clutter import CLEARANCE_CAP, finger_clearance
     from pairgrasp.config import GripperParams
     from pairgrasp.reach.collision import frame_from_axes
 

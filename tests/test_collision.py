@@ -4,14 +4,14 @@ import json
 import numpy as np
 import pytest
 
-from pairgrasp.cli import main
+from pairgrasp.app.cli import main
 from pairgrasp.reach.collision import Obstacles, free_poses, frame_from_axes, tilted_approaches
 from pairgrasp.config import GripperParams, PlanParams
 from pairgrasp.errors import InvalidParameter, NoGraspFound
 from pairgrasp.output.export import poses_from_graspnet, to_graspnet, write_export
 from pairgrasp.reach.gripper import gripper_boxes
 from pairgrasp.method.planner import plan
-from pairgrasp.scene import plan_scene, scene_from_depth
+from pairgrasp.method.scene import plan_scene, scene_from_depth
 from pairgrasp.perception.camera import KINECT_V1
 from pairgrasp.synthetic.shapes import box, sample_surface
 from pairgrasp.synthetic.scenes import camera_on_sphere, tabletop_scene

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from pairgrasp.cli import build_parser, params_from_args
+from pairgrasp.app.cli import build_parser, params_from_args
 from pairgrasp.config import (CollisionParams, GripperParams, PlanParams, RecognitionParams,
                               SceneParams, ScoreParams, declared, dump_toml, flag_name,
                               load_params, params_from_dict)
@@ -125,7 +125,7 @@ def test_recognition_group_and_scene_checks():
 
 
 def test_config_dump_command(capsys):
-    from pairgrasp.cli import main
+    from pairgrasp.app.cli import main
 
     assert main(["config", "--dump"]) == 0
     assert capsys.readouterr().out == dump_toml()

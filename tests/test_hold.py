@@ -7,7 +7,7 @@ from pairgrasp._common import frame_from_axes
 from pairgrasp.config import GripperParams, PlanParams
 from pairgrasp.method.planner import min_width, plan
 from pairgrasp.reach.hold import neighbours, pad_contact, robustness
-from pairgrasp.scene import plan_scene, scene_from_depth
+from pairgrasp.method.scene import plan_scene, scene_from_depth
 from pairgrasp.synthetic.scenes import Scene, camera_on_sphere
 from pairgrasp.synthetic.shapes import box, lathe, sample_surface
 

@@ -18,7 +18,7 @@ CORPUS = Path(__file__).resolve().parent / "fixtures" / "hostile"
 
 RUNNER = textwrap.dedent('''
     import contextlib, io, json, sys
-    from pairgrasp.cli import main
+    from pairgrasp.app.cli import main
     out = []
     for case in json.load(open("cases.json")):
         argv = [case["file"] if a == "FILE" else a for a in case["argv"]]
@@ -213,7 +213,7 @@ def test_random_scene_parameters_plan_or_say_why():
     from pairgrasp.config import PlanParams, declared
     from pairgrasp.errors import PairgraspError
     from pairgrasp.perception.camera import KINECT_V1
-    from pairgrasp.scene import plan_scene, scene_from_depth
+    from pairgrasp.method.scene import plan_scene, scene_from_depth
     from pairgrasp.synthetic.scenes import camera_on_sphere, tabletop_scene
     from pairgrasp.synthetic.shapes import box
 

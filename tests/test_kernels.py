@@ -17,7 +17,7 @@ FIXTURES = Path(__file__).parent / "fixtures"
 CAMERA = str(FIXTURES / "frame_camera.json")
 # a one-shot plan of the fixture frame; prints whether numba was imported
 PLAN = """import sys
-from pairgrasp.cli import main
+from pairgrasp.app.cli import main
 code = main(["plan", sys.argv[1], "--intrinsics", sys.argv[2], "--extrinsic", sys.argv[2],
              "--quiet", "--json", sys.argv[3]])
 print("numba imported:", "numba" in sys.modules)

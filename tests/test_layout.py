@@ -5,26 +5,31 @@ from pathlib import Path
 PKG = Path(__file__).resolve().parent.parent / "pairgrasp"
 # lowest first; a module may import its own layer and the ones before it
 LAYERS = [
-    {"_common", "errors", "config", "parallel", "kernels"},
+    {"_common", "errors", "config", "kernels", "app.parallel"},
     {"perception"},
     {"method.frame", "method.boundary", "method.normals", "method.pairs", "method.scoring",
      "method.pose", "method.grasps"},
     {"reach"},
+    {"method.policy"},
+    {"method.candidates"},
     {"method.planner", "method"},
     {"recognition"},
-    {"clutter"},
-    {"scene", "camera", "__init__"},
+    {"method.clutter"},
+    {"method.scene", "camera", "__init__"},
     {"output", "synthetic"},
     {"sim"},
-    {"batch"},
-    {"service"},
-    {"cli", "__main__"},
+    {"app.batch"},
+    {"app.service"},
+    {"app.cli", "app", "__main__"},
 ]
 
 
 def _layer(module: str) -> int:
+    for k, layer in enumerate(LAYERS):       # the module itself first, then its package
+        if module in layer:
+            return k
     for k, layer in enumerate(LAYERS):
-        if module in layer or module.split(".")[0] in layer:
+        if module.split(".")[0] in layer:
             return k
     raise AssertionError(f"{module} is in no layer: add it to LAYERS")
 
@@ -62,3 +67,41 @@ def test_each_step_of_the_method_has_its_module():
     assert {"frame", "boundary", "normals", "pairs", "scoring", "pose", "planner"} <= method
     assert {"segmentation", "camera", "cloud_io"} <= {p.stem for p in (PKG / "perception").glob("*.py")}
     assert {"database", "registration"} <= {p.stem for p in (PKG / "recognition").glob("*.py")}
+
+
+def test_the_top_level_keeps_at_most_six_modules():
+    top = sorted(p.stem for p in PKG.glob("*.py") if p.stem != "__init__")
+    assert len(top) <= 6, top
+    assert {"cli", "service", "batch", "parallel", "scene", "clutter"}.isdisjoint(top)
+
+
+def test_the_moved_modules_still_import_at_their_old_paths():
+    import importlib
+
+    import pairgrasp
+
+    for old, new in pairgrasp.MOVED.items():
+        assert importlib.import_module(f"pairgrasp.{old}") is importlib.import_module(f"pairgrasp.{new}")
+
+
+def _compiled(node) -> bool:
+    """A numba kernel (kernels.py's ``@kernel``): its arguments are arrays passed one by one."""
+    return any(isinstance(d, ast.Call) and getattr(d.func, "id", "") == "kernel"
+               or getattr(d, "id", "") == "kernel" for d in node.decorator_list)
+
+
+def test_no_function_over_80_lines_or_8_parameters():
+    """The compiled kernels aside: a dataclass bundles what travels together."""
+    bad = []
+    for path in PKG.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) or _compiled(node):
+                continue
+            a = node.args
+            names = [x.arg for x in a.posonlyargs + a.args + a.kwonlyargs]
+            n = len([x for x in names if x not in ("self", "cls")]) + bool(a.vararg) + bool(a.kwarg)
+            lines = node.end_lineno - node.lineno + 1
+            if lines > 80 or n > 8:
+                bad.append(f"{path.relative_to(PKG)}:{node.lineno} {node.name}: {lines} lines, "
+                           f"{n} parameters")
+    assert not bad, "\n".join(bad)

@@ -6,7 +6,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from pairgrasp.perception.camera import KINECT_V1, depth_to_valid_points, transform_points
-from pairgrasp.cli import main
+from pairgrasp.app.cli import main
 from pairgrasp.recognition import (CACHE_NAME, ModelDatabaseError, build_database, recognize,
                                    rotation_error)
 from pairgrasp.synthetic.models import BUILTIN_MODELS, write_builtin_models, write_obj
@@ -193,7 +193,7 @@ def test_a_face_on_view_on_a_table_is_the_model_resting_there(db):
     from straight above, likewise (its top face fits several parts in free space)."""
     from pairgrasp.config import PlanParams
     from pairgrasp.perception.scene_input import scene_from_depth
-    from pairgrasp.scene import segment
+    from pairgrasp.method.scene import segment
     from pairgrasp.synthetic.scenes import tabletop_scene
     from pairgrasp.synthetic.shapes import box
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from pairgrasp.cli import main
+from pairgrasp.app.cli import main
 from pairgrasp.config import PlanParams, transform_from_values
 from pairgrasp.errors import InvalidParameter
 from pairgrasp.method.planner import plan

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from pairgrasp.perception.camera import KINECT_V1, save_depth_png
-from pairgrasp.cli import main
+from pairgrasp.app.cli import main
 from pairgrasp.config import PlanParams
 from pairgrasp.errors import SegmentationError
-from pairgrasp.scene import plan_scene, scene_from_cloud, scene_from_depth
+from pairgrasp.method.scene import plan_scene, scene_from_cloud, scene_from_depth
 from pairgrasp.synthetic.shapes import box, revolving_body
 from pairgrasp.synthetic.scenes import Scene, camera_on_sphere, tabletop_scene
 

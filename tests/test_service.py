@@ -13,7 +13,7 @@ import pytest
 httpx = pytest.importorskip("httpx")
 pytest.importorskip("fastapi")
 
-from pairgrasp.cli import main  # noqa: E402
+from pairgrasp.app.cli import main  # noqa: E402
 from pairgrasp.config import PlanParams  # noqa: E402
 from pairgrasp.perception.camera import KINECT_V1, save_depth_png  # noqa: E402
 from pairgrasp.perception.cloud_io import save_cloud  # noqa: E402
@@ -48,7 +48,7 @@ def files(tmp_path_factory):
 @pytest.fixture(scope="module")
 def server():
     port = _free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "pairgrasp.cli", "serve", "--port", str(port),
+    proc = subprocess.Popen([sys.executable, "-m", "pairgrasp", "serve", "--port", str(port),
                              "--max-body-mb", "2", "--workers", "1"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     url = f"http://127.0.0.1:{port}"

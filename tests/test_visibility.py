@@ -5,7 +5,7 @@ import pytest
 from pairgrasp.perception.camera import KINECT_V1
 from pairgrasp._common import frame_from_axes
 from pairgrasp.config import GripperParams, PlanParams
-from pairgrasp.scene import plan_scene, scene_from_depth
+from pairgrasp.method.scene import plan_scene, scene_from_depth
 from pairgrasp.synthetic.shapes import cylinder
 from pairgrasp.synthetic.scenes import camera_on_sphere, tabletop_scene
 from pairgrasp.perception.visibility import SeenSpace

@@ -10,7 +10,7 @@ pytest.importorskip("matplotlib")
 
 from matplotlib.image import imread
 
-from pairgrasp.cli import main
+from pairgrasp.app.cli import main
 from pairgrasp.perception.cloud_io import save_cloud
 from pairgrasp.method.planner import plan
 from pairgrasp.synthetic.shapes import revolving_body_cloud

@@ -12,6 +12,7 @@ import numpy as np
 
 from ..method.grasps import GraspSet
 from ..method.planner import PlanResult
+from ..method.policy import Policy, tier_name
 from ..method.scoring import combined_score
 from .robot import robot_poses
 
@@ -33,6 +34,7 @@ def grasp_records(grasps: GraspSet, params=None) -> list[dict]:
     also the robot-side poses (output/robot.py: quaternion, pre-grasp, retreat, flange)."""
     out = []
     robot = robot_poses(grasps.poses, params) if params is not None else {}
+    policy = Policy.of(params) if params is not None else None
     for k in range(len(grasps)):
         out.append({
             "rank": k + 1,
@@ -57,9 +59,29 @@ def grasp_records(grasps: GraspSet, params=None) -> list[dict]:
             "moment_arm": _number(grasps.moment_arms[k]),
             "pad_patch": _number(grasps.pad_patches[k]),
             "pad_inset": _number(grasps.pad_insets[k]),
+            "landing_unseen": _number(grasps.landing_unseen[k]),
+            "tier": [int(t) for t in grasps.tiers[k]],
+            **({"rank_reason": rank_reason(policy, grasps, k)} if policy is not None else {}),
             **{key: _list(v[k]) for key, v in robot.items()},
         })
     return out
+
+
+def rank_reason(policy: Policy, grasps: GraspSet, k: int) -> str:
+    """Why grasp k of an object's list came where it did (method/policy.py), one line."""
+    return policy.reason(grasps.tiers[k], grasps.mu_required[k], grasps.landing_unseen[k],
+                         grasps.pad_insets[k], grasps.pad_patches[k], grasps.scores[k])
+
+
+def scene_reason(ranking, k: int) -> str:
+    """Why grasp k of a scene's list came where it did: its scene tier and scene score."""
+    on_tips, slippery, thin = (int(t) for t in ranking.scene_tiers[k])
+    what = [w for w, on in (("contacts on the fingertips", on_tips),
+                            ("needs more than the safe friction", slippery),
+                            ("small pad patch", thin)) if on]
+    return (f"scene tier {on_tips}.{slippery}.{thin}" + (f" ({', '.join(what)})" if what else "")
+            + f", scene score {ranking.scene_scores[k]:.2f} (clearance "
+            f"{1000 * ranking.clearances[k]:.0f} mm)")
 
 
 def plan_document(result: PlanResult, *, include_boundary: bool = False, frame: str = "cloud",
@@ -128,6 +150,8 @@ def scene_document(sp, *, include_boundary: bool = False, source: str | None = N
         if ranked:
             rec["scene_score"] = float(sp.ranking.scene_scores[k])
             rec["clearance"] = float(sp.ranking.clearances[k])
+            rec["scene_tier"] = [int(t) for t in sp.ranking.scene_tiers[k]]
+            rec["rank_reason"] = scene_reason(sp.ranking, k) + "; object: " + rec["rank_reason"]
     doc["grasps"] = records
     doc["object"]["cluster"] = _cluster(target)
     if target.recognition is not None:
@@ -207,11 +231,12 @@ def grasp_table(grasps: GraspSet, *, title: str | None = None, objects=None,
                 scene_scores=None) -> str:
     """A ranked text table: pair, theta (rad), A, d (m), B, score, width (m), the friction the
     grasp needs, the approach's tilt (rad) from the principal plane's normal, the grasp centre
-    (x, y, z, m) and the approach axis (unit) in the plan's frame; with ``objects`` (and
-    ``scene_scores``) also each grasp's object (and scene score) in front."""
+    (x, y, z, m), the approach axis (unit) in the plan's frame and its tier under the ranking
+    policy (depth.friction.landing.pads, method/policy.py; --explain says why); with ``objects``
+    (and ``scene_scores``) also each grasp's object (and scene score) in front."""
     head = f"{'rank':>4}  {'pair':>11}  {'theta_i':>7} {'theta_j':>7}  {'A':>6}  {'d [m]':>7}  " \
            f"{'B':>6}  {'score':>6}  {'width [m]':>9}  {'mu req':>6}  {'tilt':>6}  " \
-           f"{'centre x y z [m]':>26}  {'approach x y z':>20}"
+           f"{'centre x y z [m]':>26}  {'approach x y z':>20}  {'tier':>7}"
     if objects is not None:
         head = f"{'obj':>3}  " + (f"{'scene':>6}  " if scene_scores is not None else "") + head
     lines = [title] if title else []
@@ -227,6 +252,7 @@ def grasp_table(grasps: GraspSet, *, title: str | None = None, objects=None,
             f"{grasps.mu_required[k]:6.3f}  {grasps.approach_tilts[k]:6.2f}  "
             + " ".join(f"{v:8.4f}" for v in grasps.centers[k]) + "  "
             + " ".join(f"{v:6.3f}" for v in grasps.approach_axes[k])
+            + f"  {tier_name(grasps.tiers[k]):>7}"
         )
     return "\n".join(lines)
 
@@ -249,3 +275,28 @@ def compare_table(result: PlanResult, k: int = 5) -> str:
                      f"{c.mean():6.2f}")
         blocks.append("\n".join(lines))
     return "\n\n".join(blocks)
+
+
+def explain(result: PlanResult, *, top: int = 5, title: str = "") -> str:
+    """For one object: why its first ``top`` grasps came first and which test decided against the
+    best ``top`` candidates that were rejected or demoted (the candidate table, policy.py)."""
+    table, policy = result.table, Policy.of(result.params)
+    if table is None:
+        return ""
+    order = policy.order(table)
+    lines = [title or "why these grasps:"]
+    for n, r in enumerate(order[:top]):
+        i, j = result.candidates.pairs[table.candidate[r]]
+        lines.append(f"  {n + 1:>3}. pair ({i}, {j}) [{table.pool[r]}]: "
+                     f"{policy.row_reason(table, r)}")
+    shown = set(order[:top].tolist())
+    others = [r for r in range(len(table)) if r not in shown]
+    others.sort(key=lambda r: -table.score[r])
+    if others:
+        lines.append(f"  the best of the {len(others)} other candidates examined "
+                     f"({len(table)} in all):")
+    for r in others[:top]:
+        i, j = result.candidates.pairs[table.candidate[r]]
+        lines.append(f"       pair ({i}, {j}) score {table.score[r]:.2f} [{table.pool[r]}]: "
+                     f"{policy.row_reason(table, r)}")
+    return "\n".join(lines)

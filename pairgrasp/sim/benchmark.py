@@ -15,7 +15,7 @@ from collections import Counter
 
 import numpy as np
 
-from ..parallel import map_jobs
+from ..app.parallel import map_jobs
 from .cell import NOMINAL, Cell
 from .trial import OUTCOMES, run_trial
 from .world import NAMED_OBJECTS

@@ -126,7 +126,7 @@ def build_round(names: list[str], scenario: str, rng):
 def pairgrasp_grasp(views, params: PlanParams, reach=None):
     """pairgrasp's grasps[0] for the frame (the default scene-wide ranking), or None with why;
     ``views``: each camera's (depth, T_world_camera), the first camera's first (trial.views_scene)."""
-    from ..scene import plan_scene
+    from ..method.scene import plan_scene
     from .trial import views_scene
 
     try:
@@ -146,7 +146,7 @@ def baseline_grasp(views, params: PlanParams, reach=None):
     down across that width at its centroid, 2 cm below its top (at least 3 mm above the table
     with the fingertips). No collision check. The first camera's view only (``views`` as
     pairgrasp_grasp's)."""
-    from ..scene import segment
+    from ..method.scene import segment
 
     depth, T_cam = views[0]
     scene = scene_from_depth(depth, KINECT_V1, T_cam)
@@ -349,7 +349,7 @@ def run_clutter(scenario: str, rounds: int, per_round: int, *, seed: int = 0, mo
     cameras; ``cameras`` 2: a second one opposite the first, for pairgrasp). Returns the report:
     per method the grasp success rate (successes / attempts, 95% Wilson interval), the declutter
     rate (removed / placed), failure reasons, planning times."""
-    from ..parallel import map_jobs
+    from ..app.parallel import map_jobs
     from .benchmark import wilson
 
     pool = object_pool()

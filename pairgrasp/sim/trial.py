@@ -18,7 +18,7 @@ from ..perception.camera import KINECT_V1
 from ..config import PlanParams
 from ..errors import PairgraspError
 from ..perception.scene_input import fuse_views, scene_from_depth
-from ..scene import plan_scene
+from ..method.scene import plan_scene
 from .arm import Arm, Reach, Unreachable
 from .cell import NOMINAL, SECOND_VIEW_SEED, Cell
 from .hand import GRIP_FORCE, Hand

@@ -8,10 +8,10 @@ import sys
 import warnings
 from pathlib import Path
 
-from . import __version__
-from .config import PRESETS, STRATEGIES, PlanParams, add_flags, dump_toml, load_params, params_from_flags
-from .errors import InvalidParameter, NoGraspFound, PairgraspError
-from .output.formats import FORMATS, SUFFIXES as EXPORT_SUFFIXES
+from .. import __version__
+from ..config import PRESETS, STRATEGIES, PlanParams, add_flags, dump_toml, load_params, params_from_flags
+from ..errors import InvalidParameter, NoGraspFound, PairgraspError
+from ..output.formats import FORMATS, SUFFIXES as EXPORT_SUFFIXES
 
 EXIT_ERROR = 2
 
@@ -80,6 +80,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="OUT.json", help="write the plan as JSON (schema pairgrasp.plan/1); "
                                                       "'-': to stdout, nothing else printed there")
     p.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    p.add_argument("--explain", action="store_true",
+                   help="print why the top grasps came first and which test decided against "
+                        "the best candidates that did not (the ranking policy: docs/method.md)")
     p.add_argument("--all-objects", action="store_true",
                    help="plan on every object and write each one's own plan into the JSON's "
                         "objects (with --target best, the default, every object is planned anyway "
@@ -240,13 +243,13 @@ def params_from_args(args: argparse.Namespace) -> PlanParams:
 
 def run_planner(args, params: PlanParams, *, all_objects: bool = False):
     """Load the input named on the command line and plan on it: (scene, ScenePlan, load ms)."""
-    from .kernels import prepare
+    from ..kernels import prepare
     from .batch import Frame, plan_file
 
     prepare()
     models = None
     if args.models:
-        from .recognition import build_database
+        from ..recognition import build_database
 
         models, _ = build_database(args.models, params=params.recognition, seed=params.scene.seed)
     name = str(args.cloud)
@@ -292,7 +295,7 @@ def _plan_many(args, inputs: list[str]) -> int:
     """Several inputs, one after another: a line per input on stdout (or the JSON document per
     line with --json, JSON Lines); an input that fails is recorded and the others go on. Exit 2
     only when none has a grasp."""
-    from .output.report import SCHEMA, json_line, write_text_atomic
+    from ..output.report import SCHEMA, json_line, write_text_atomic
 
     for flag in ("plot", "html", "export"):
         if getattr(args, flag, None):
@@ -333,8 +336,23 @@ def _document(args, scene, sp) -> dict:
                          all_objects=args.all_objects)
 
 
+def _explain(sp, ranked: bool) -> None:
+    """--explain: each planned object's candidate table, its top grasps and best rejects; for a
+    scene also why its first grasps came first."""
+    from ..output.report import explain, scene_reason
+
+    if ranked:
+        print("\nwhy the scene's first grasps:")
+        for k in range(min(5, len(sp.grasps))):
+            print(f"  {k + 1:>3}. object {int(sp.grasp_objects[k])}: "
+                  f"{scene_reason(sp.ranking, k)}")
+    for k, o in enumerate(sp.objects):
+        if o.result is not None:
+            print("\n" + explain(o.result, title=f"object {k}: why these grasps"))
+
+
 def _plan_one(args) -> int:
-    from .output.report import grasp_table, json_text, scene_document, write_json
+    from ..output.report import grasp_table, json_text, scene_document, write_json
 
     params = params_from_args(args)
     if args.json == "-":
@@ -365,6 +383,8 @@ def _plan_one(args) -> int:
                               scene_scores=sp.ranking.scene_scores,
                               title="the scene's grasps, best first (clutter ranking: "
                                     "docs/schema.md)"))
+        if args.explain:
+            _explain(sp, ranked)
     if args.json:
         doc = _document(args, scene, sp)
         if args.json == "-":
@@ -374,8 +394,8 @@ def _plan_one(args) -> int:
             if not args.quiet:
                 print(f"wrote {args.json}")
     if args.plot or args.html:
-        from .output.figures import plot_plane, plot_scene
-        from .output.page import plan_page
+        from ..output.figures import plot_plane, plot_scene
+        from ..output.page import plan_page
 
         if args.plot and len(sp.objects) > 1:
             plot_scene(args.plot, sp, title=f"{Path(args.cloud).name}: {len(sp.objects)} objects, "
@@ -390,7 +410,7 @@ def _plan_one(args) -> int:
         if not args.quiet:
             print("wrote " + " and ".join(x for x in (args.plot, args.html) if x))
     if args.export:
-        from .output.export import write_export
+        from ..output.export import write_export
 
         write_export(args.export, args.format, sp.grasps, params.gripper,
                      object_id=sp.grasp_objects, params=params, frame=sp.frame)
@@ -425,7 +445,7 @@ def _check_outputs(args) -> None:
 
 
 def cmd_compare(args) -> int:
-    from .output.report import compare_table
+    from ..output.report import compare_table
 
     params = params_from_args(args)
     result = run_planner(args, params)[1].result      # the same input path as plan
@@ -433,7 +453,7 @@ def cmd_compare(args) -> int:
           f"D = {result.candidates.d_max:.4f} m")
     print(compare_table(result, args.top_k))
     if args.plot:
-        from .output.figures import plot_compare
+        from ..output.figures import plot_compare
 
         plot_compare(args.plot, result, args.top_k)
         print(f"wrote {args.plot}")
@@ -441,8 +461,8 @@ def cmd_compare(args) -> int:
 
 
 def cmd_models(args) -> int:
-    from .recognition import build_database
-    from .synthetic.models import write_builtin_models
+    from ..recognition import build_database
+    from ..synthetic.models import write_builtin_models
 
     if args.models_command == "write-builtin":
         for p in write_builtin_models(args.dir):
@@ -467,7 +487,7 @@ def cmd_models(args) -> int:
 def cmd_view(args) -> int:
     import json
 
-    from .output.page import plan_page
+    from ..output.page import plan_page
 
     path = Path(args.plan_json)
     try:
@@ -507,7 +527,7 @@ def cmd_batch(args) -> int:
                    models=str(Path(args.models).resolve()) if args.models else None,
                    depth_unit=args.depth_unit, depth_scale=args.depth_scale)
     if not args.quiet:
-        from .kernels import prepare
+        from ..kernels import prepare
 
         prepare()
     counts = run_batch(frames, args.out, job, workers=args.workers, ray=args.ray,
@@ -540,10 +560,10 @@ def cmd_demo(args) -> int:
 
     import numpy as np
 
-    from .perception.camera import KINECT_V1, save_depth_png
-    from .perception.cloud_io import save_cloud
-    from .synthetic.shapes import box, revolving_body, revolving_body_cloud
-    from .synthetic.scenes import camera_on_sphere, tabletop_scene
+    from ..perception.camera import KINECT_V1, save_depth_png
+    from ..perception.cloud_io import save_cloud
+    from ..synthetic.shapes import box, revolving_body, revolving_body_cloud
+    from ..synthetic.scenes import camera_on_sphere, tabletop_scene
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -591,11 +611,11 @@ def _sim_params(args) -> PlanParams:
 def cmd_simulate(args) -> int:
     import json
 
-    from .perception.camera import KINECT_V1
-    from .sim.trial import run_trial
-    from .output.figures import draw_camera_view
+    from ..perception.camera import KINECT_V1
+    from ..sim.trial import run_trial
+    from ..output.figures import draw_camera_view
 
-    from .sim.world import check_object
+    from ..sim.world import check_object
 
     check_object(args.object)
     params = _sim_params(args)
@@ -609,7 +629,7 @@ def cmd_simulate(args) -> int:
     stem = f"{args.object.replace(':', '_')}_seed{args.seed}_{args.strategy}"
     png = out / f"{stem}.png"
     plan = extras.get("plan")
-    from .method.grasps import GraspSet
+    from ..method.grasps import GraspSet
 
     grasps = plan.result.grasps[args.rank - 1:] if plan is not None else GraspSet.empty()
     draw_camera_view(png, extras["depth"], extras["rgb"], extras["T_world_camera"], KINECT_V1,
@@ -624,7 +644,7 @@ def cmd_simulate(args) -> int:
 
 def _conditions(spec: str, flag: str) -> list:
     """The cells a flag names (sim/cell.py conditions), a bad name a one-line error."""
-    from .sim.cell import conditions
+    from ..sim.cell import conditions
 
     try:
         return conditions(spec)
@@ -641,7 +661,7 @@ def _one_condition(name: str):
 
 
 def cmd_benchmark(args) -> int:
-    from .sim.benchmark import object_set, run_benchmark
+    from ..sim.benchmark import object_set, run_benchmark
 
     if args.trials < 1 or args.workers < 1:
         raise InvalidParameter("--trials and --workers must be >= 1")
@@ -656,7 +676,7 @@ def cmd_benchmark(args) -> int:
     bad = [s for s in strategies if s not in STRATEGIES]
     if bad or not strategies:
         raise InvalidParameter(f"--strategies must be from {', '.join(STRATEGIES)}, got {args.strategies!r}")
-    from .sim.world import check_object
+    from ..sim.world import check_object
 
     objects = [check_object(o) for o in object_set(args.objects)]
     if not objects:
@@ -673,7 +693,7 @@ def _write_benchmark(report: dict, out: Path, *notes: str) -> int:
     ``notes``, one per line)."""
     import json
 
-    from .sim.benchmark import bar_chart, summary_table
+    from ..sim.benchmark import bar_chart, summary_table
 
     out.mkdir(parents=True, exist_ok=True)
     (out / "benchmark.json").write_text(json.dumps(report, indent=1) + "\n")
@@ -688,7 +708,7 @@ def _write_benchmark(report: dict, out: Path, *notes: str) -> int:
 def _paired_benchmark(args) -> int:
     import json
 
-    from .sim.benchmark import paired_table, run_against
+    from ..sim.benchmark import paired_table, run_against
 
     path = Path(args.against)
     try:
@@ -716,7 +736,7 @@ def cmd_config(args) -> int:
 def _clutter_benchmark(args) -> int:
     import json
 
-    from .sim.clutter import clutter_chart, clutter_table, run_clutter
+    from ..sim.clutter import clutter_chart, clutter_table, run_clutter
 
     if args.rounds < 1 or not 1 <= args.per_round <= 20:
         raise InvalidParameter("--rounds must be >= 1 and --per-round in 1..20")

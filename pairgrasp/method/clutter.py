@@ -53,23 +53,22 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ._common import plane_basis, plane_heights
-from .method.grasps import GraspSet
-from .reach.gripper import gripper_boxes
+from .._common import plane_basis, plane_heights
+from .grasps import GraspSet
+from .policy import (CLEARANCE_CAP, CLEARANCE_WEIGHT, COVERED_WEIGHT, TILT_WEIGHT,
+                            capped_along, scene_order, scene_tiers)
+from ..reach.gripper import gripper_boxes
 
 COVER_RADIUS = 0.01        # m, across the table
 COVER_HEIGHT = 0.01        # m, above
-CLEARANCE_CAP = 0.02       # m
-CLEARANCE_WEIGHT = 10.0    # score points for a grasp with CLEARANCE_CAP of room or more
-COVERED_WEIGHT = 50.0      # score points an object loses when another lies over all of it
-TILT_WEIGHT = 20.0         # score points a grasp from the side loses against one from above
 
 
 @dataclass(frozen=True)
 class SceneRanking:
     """The scene's grasps, best first: ``grasps`` (all objects'), ``objects`` (G,) the object of
     each, ``scene_scores`` (G,), ``clearances`` (G,) metres; per object ``covered`` (K,) and
-    ``heights`` (K,) metres (NaN without a support plane)."""
+    ``heights`` (K,) metres (NaN without a support plane); ``scene_tiers`` (G, 3) int, each
+    grasp's (on the tips, friction, thin patch) tier across the scene (method/policy.py)."""
 
     grasps: GraspSet
     objects: np.ndarray
@@ -77,6 +76,7 @@ class SceneRanking:
     clearances: np.ndarray
     covered: np.ndarray
     heights: np.ndarray
+    scene_tiers: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.grasps)
@@ -159,7 +159,7 @@ def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None
     if not sets:
         empty = np.zeros(0)
         return SceneRanking(GraspSet.empty(), np.zeros(0, dtype=np.int64), empty, empty, covered,
-                            heights)
+                            heights, np.zeros((0, 3), dtype=np.int64))
     grasps = GraspSet.concatenate(sets)
     owners = np.concatenate(owners)
     clear = np.concatenate(clear)
@@ -168,14 +168,9 @@ def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None
     if plane is not None:
         down = -np.asarray(plane[:3], dtype=float) / np.linalg.norm(plane[:3])
         scene = scene - TILT_WEIGHT * (1.0 - np.clip(grasps.approach_axes @ down, -1.0, 1.0))
-    on_tips = gripper.tip_depth + grasps.depth_offsets < pad_overlap - 1e-9
-    # each object's own order (its planner's: tiers, demotions, ranking) is kept: along it a
-    # grasp's scene score is at most its predecessor's, so objects interleave by their grasps'
-    # scene scores but no object's later grasp passes its earlier one
-    for k in np.unique(owners):
-        at = np.flatnonzero(owners == k)
-        scene[at] = np.minimum.accumulate(scene[at])
-    thin = grasps.pad_patches < min_pad_patch          # nan (not measured): not thin
-    order = np.lexsort((np.arange(len(scene)), -scene, thin, grasps.slippery(safe_friction),
-                        on_tips))
-    return SceneRanking(grasps[order], owners[order], scene[order], clear[order], covered, heights)
+    # each object's own order (its planner's: tiers, demotions, ranking) is kept
+    scene = capped_along(scene, owners)
+    tiers = scene_tiers(grasps, pad_overlap, safe_friction, min_pad_patch, gripper)
+    order = scene_order(tiers, scene)
+    return SceneRanking(grasps[order], owners[order], scene[order], clear[order], covered, heights,
+                        tiers[order])

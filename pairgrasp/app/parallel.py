@@ -16,7 +16,7 @@ import time
 from collections import deque
 from itertools import islice
 
-from .errors import InvalidParameter
+from ..errors import InvalidParameter
 
 
 def progress_bar(on: bool, k: int, n: int, t0: float, unit: str = "trials") -> None:

@@ -33,10 +33,10 @@ import threading
 import time
 from pathlib import Path
 
-from . import __version__
+from .. import __version__
 from .batch import MAX_VIEWS          # cameras per request: depth, then depth_2 .. depth_8
-from .config import PlanParams, load_params, params_from_dict
-from .errors import InvalidParameter, NoGraspFound, PairgraspError, SegmentationError
+from ..config import PlanParams, load_params, params_from_dict
+from ..errors import InvalidParameter, NoGraspFound, PairgraspError, SegmentationError
 
 log = logging.getLogger("pairgrasp.service")
 
@@ -80,7 +80,7 @@ class Planner:
         self.params = params or PlanParams()
         self.models = None
         if models_dir:
-            from .recognition import build_database
+            from ..recognition import build_database
 
             self.models, _ = build_database(models_dir, params=self.params.recognition,
                                             seed=self.params.scene.seed)
@@ -92,12 +92,12 @@ class Planner:
         """Plan a built-in three-object depth scene: imports, compiled kernels and caches loaded."""
         import numpy as np
 
-        from .kernels import prepare
-        from .perception.camera import KINECT_V1
-        from .perception.scene_input import scene_from_depth
-        from .scene import plan_scene
-        from .synthetic.scenes import camera_on_sphere, tabletop_scene
-        from .synthetic.shapes import box, revolving_body
+        from ..kernels import prepare
+        from ..perception.camera import KINECT_V1
+        from ..perception.scene_input import scene_from_depth
+        from ..method.scene import plan_scene
+        from ..synthetic.scenes import camera_on_sphere, tabletop_scene
+        from ..synthetic.shapes import box, revolving_body
 
         prepare()       # the compiled kernels loaded (the first start after install builds them)
         t0 = time.perf_counter()
@@ -262,7 +262,7 @@ def create_app(planner: Planner | None = None, *, timeout: float = TIMEOUT_S,
     from fastapi.responses import JSONResponse, Response
     from starlette.concurrency import run_in_threadpool
 
-    from .output.report import SCHEMA, json_line
+    from ..output.report import SCHEMA, json_line
 
     planner = planner or Planner()
 
@@ -397,5 +397,5 @@ def serve(*, host: str, port: int, workers: int, config: str | None, models: str
             os.environ[ENV[key]] = str(Path(value).resolve())
         else:
             os.environ.pop(ENV[key], None)
-    uvicorn.run("pairgrasp.service:app_from_env", factory=True, host=host, port=port,
+    uvicorn.run("pairgrasp.app.service:app_from_env", factory=True, host=host, port=port,
                 workers=workers, log_level="info", timeout_graceful_shutdown=5)

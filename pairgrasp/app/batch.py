@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import PlanParams
-from .errors import CameraError, InvalidParameter, PairgraspError
+from ..config import PlanParams
+from ..errors import CameraError, InvalidParameter, PairgraspError
 
 DEPTH_NAMES = ("depth.png", "depth.npy")
 INTRINSICS_NAMES = ("intrinsics.json", "intrinsics.yaml", "intrinsics.yml", "camera_info.yaml",
@@ -51,9 +51,9 @@ def plan_file(frame: Frame, params: PlanParams, *, segmented: bool = False,
     at params.viewpoint (or ``viewpoint``); in the world frame, what the support plane says about
     the extrinsic, and with more cameras whether they agree on the table, is a warning in
     ScenePlan.warnings (an error with ``strict``)."""
-    from .perception.camera import extrinsic_warnings
-    from .perception.scene_input import fuse_views, load_scene, view_warnings
-    from .scene import plan_scene
+    from ..perception.camera import extrinsic_warnings
+    from ..perception.scene_input import fuse_views, load_scene, view_warnings
+    from ..method.scene import plan_scene
 
     t0 = time.perf_counter()
     scene = load_scene(frame.path, intrinsics=frame.intrinsics, extrinsic=frame.extrinsic,
@@ -100,7 +100,7 @@ def _view(scene, path: str):
 def plan_document(scene, sp, *, source: str, include_boundary: bool = False,
                   all_objects: bool = False) -> dict:
     """The plan document of one frame, with what its camera files were."""
-    from .output.report import scene_document
+    from ..output.report import scene_document
 
     doc = scene_document(sp, include_boundary=include_boundary, source=source,
                          all_objects=all_objects)
@@ -110,7 +110,7 @@ def plan_document(scene, sp, *, source: str, include_boundary: bool = False,
 
 def error_document(source: str, exc: Exception) -> dict:
     """The line of a frame that failed: its one-line reason."""
-    from .output.report import SCHEMA
+    from ..output.report import SCHEMA
 
     return {"schema": SCHEMA, "source": source, "error": str(exc), "grasps": []}
 
@@ -185,7 +185,7 @@ _MODELS: dict = {}       # a worker's model databases, built once per folder
 def plan_line(task) -> str:
     """One frame's output line (a worker's job: ``task`` = (Frame, BatchJob)); never raises for
     a frame's own problems."""
-    from .output.report import json_line
+    from ..output.report import json_line
 
     frame, job = task
     try:
@@ -194,7 +194,7 @@ def plan_line(task) -> str:
         models = None
         if job.models:
             if job.models not in _MODELS:
-                from .recognition import build_database
+                from ..recognition import build_database
 
                 _MODELS[job.models] = build_database(job.models, params=job.params.recognition,
                                                      seed=job.params.scene.seed)[0]

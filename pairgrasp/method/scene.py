@@ -19,18 +19,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._common import finite_rows, log
-from .config import PlanParams
-from .errors import NoGraspFound, PairgraspError, SegmentationError
-from .method.planner import PlanResult, plan, safe_friction
-from .perception.scene_input import SceneInput, load_scene, scene_from_cloud, scene_from_depth  # noqa: F401
-from .perception.segmentation import (PlaneFit, complete_to_support, crop_to_workspace, denoise,
+from .._common import finite_rows, log
+from ..config import PlanParams
+from ..errors import NoGraspFound, PairgraspError, SegmentationError
+from .planner import PlanResult, plan, safe_friction
+from ..perception.scene_input import SceneInput, load_scene, scene_from_cloud, scene_from_depth  # noqa: F401
+from ..perception.segmentation import (PlaneFit, complete_to_support, crop_to_workspace, denoise,
                                       drop_invalid, euclidean_clusters, remove_support_plane,
                                       select_target, support_plane, voxel_downsample)
 from .clutter import SceneRanking, rank_scene
-from .perception.convexity import split_touching
-from .perception.visibility import SeenSpace, SeenViews
-from .reach.collision import Obstacles
+from ..perception.convexity import split_touching
+from ..perception.visibility import SeenSpace, SeenViews
+from ..reach.collision import Obstacles
 
 
 @dataclass(frozen=True)
@@ -341,7 +341,7 @@ def _unplanned(points: np.ndarray, seg: Segmentation, k: int, how: str) -> Objec
 def recognize_object(points: np.ndarray, models, params: PlanParams, viewpoint, support=None):
     """Recognition of one object against the database (``support``: the plane it may stand on):
     (template points or None, its centroid or None, the JSON record)."""
-    from .recognition import recognize
+    from ..recognition import recognize
 
     t0 = time.perf_counter()
     match, table = recognize(points, models, viewpoint=viewpoint, params=params.recognition,
