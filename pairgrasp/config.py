@@ -60,22 +60,38 @@ PRESETS = {
 
 
 # ---------------------------------------------------------------------------- declaration
-def param(default=dataclasses.MISSING, help: str = "", *, unit: str = "", low=None, high=None,
-          low_open: bool = False, high_open: bool = False, choices: tuple | None = None,
-          kind: str | None = None, flag: str | None = None, optional: bool = False,
-          nonempty: bool = False, default_factory=dataclasses.MISSING):
-    """A parameter field: its default, one-line help, unit, range ([low, high], ends open where
-    asked), choices, kind ("bool", "int", "float", "str", "floats": a list of numbers, "box":
-    six numbers, "point": three numbers; by default from the default's type), the CLI flag
-    (default ``--name-with-dashes``; None for the default, "" for none), whether None is
-    allowed (``optional``) and whether a list may be empty (not when ``nonempty``)."""
+@dataclass(frozen=True)
+class ParamSpec:
+    """What a parameter declares beside its default and help: unit, range ([low, high], ends
+    open where asked), choices, kind ("bool", "int", "float", "str", "floats": a list of numbers,
+    "box": six numbers, "point": three numbers; by default from the default's type), the CLI flag
+    (default ``--name-with-dashes``; None for the default, "" for none), whether None is allowed
+    (``optional``) and whether a list may be empty (not when ``nonempty``)."""
+
+    unit: str = ""
+    low: float | None = None
+    high: float | None = None
+    low_open: bool = False
+    high_open: bool = False
+    choices: tuple | None = None
+    kind: str | None = None
+    flag: str | None = None
+    optional: bool = False
+    nonempty: bool = False
+
+
+def param(default=dataclasses.MISSING, help: str = "", *, default_factory=dataclasses.MISSING,
+          **spec):
+    """A parameter field: its default (or ``default_factory``), one-line help and ``spec``, the
+    fields of :class:`ParamSpec` (an unknown one is a TypeError)."""
+    spec = ParamSpec(**spec)
+    kind = spec.kind
     if kind is None:
         sample = default if default_factory is dataclasses.MISSING else default_factory()
         kind = ("bool" if isinstance(sample, bool) else "int" if isinstance(sample, int) else
                 "float" if isinstance(sample, float) else "str" if isinstance(sample, str) else
                 "floats")
-    md = dict(help=help, unit=unit, low=low, high=high, low_open=low_open, high_open=high_open,
-              choices=choices, kind=kind, flag=flag, optional=optional, nonempty=nonempty)
+    md = dict(help=help, **{**dataclasses.asdict(spec), "kind": kind})
     if default_factory is not dataclasses.MISSING:
         return field(default_factory=default_factory, metadata={"param": md})
     return field(default=default, metadata={"param": md})

@@ -3,6 +3,8 @@ clutter-removal benchmark's rules."""
 import json
 
 import numpy as np
+
+from pairgrasp.method.planner import Known
 import pytest
 
 from pairgrasp.app.cli import main
@@ -75,7 +77,7 @@ def test_no_grasp_closes_on_two_objects(touching):
     free = plan(pts, top_k=10, params=PlanParams().replace(collision={"enabled": False}))
     assert (np.sign(free.grasps.contacts[:, 0, 0]) != np.sign(free.grasps.contacts[:, 1, 0])).any()
     labels = np.r_[np.zeros(3000, int), np.ones(3000, int)]
-    apart = plan(pts, top_k=10, labels=labels, params=PlanParams().replace(collision={"enabled": False}))
+    apart = plan(pts, top_k=10, known=Known(labels=labels), params=PlanParams().replace(collision={"enabled": False}))
     assert len(apart.grasps) == 10
     assert (np.sign(apart.grasps.contacts[:, 0, 0]) == np.sign(apart.grasps.contacts[:, 1, 0])).all()
     assert apart.diagnostics["n_rejected_two_segments"] > 0

@@ -2,10 +2,12 @@
 import json
 
 import numpy as np
+
+from pairgrasp.method.planner import Known
 import pytest
 
 from pairgrasp.app.cli import main
-from pairgrasp.reach.collision import Obstacles, free_poses, frame_from_axes, tilted_approaches
+from pairgrasp.reach.collision import FreeCheck, Obstacles, free_poses, frame_from_axes, tilted_approaches
 from pairgrasp.config import GripperParams, PlanParams
 from pairgrasp.errors import InvalidParameter, NoGraspFound
 from pairgrasp.output.export import poses_from_graspnet, to_graspnet, write_export
@@ -36,18 +38,18 @@ def test_clear_grasp_passes_and_finger_through_a_box_is_caught():
     block = _box_cloud((0.04, 0.03, 0.06), center=[0, 0, 0.03])
     contacts = np.array([[-0.02, 0, 0.03], [0.02, 0, 0.03]])
     obs = Obstacles.of(block)
-    assert free_poses(obs, _top_down([0, 0, 0.03]), contacts, G, **KW)[0]
+    assert free_poses(obs, _top_down([0, 0, 0.03]), contacts, G, FreeCheck(**KW))[0]
     # a second box right where the +x finger comes down
     o = G.max_opening / 2 + G.finger_width / 2
     wall = _box_cloud((0.01, 0.05, 0.06), center=[o, 0, 0.03], seed=1)
     obs = Obstacles.of(np.vstack([block, wall]))
-    assert not free_poses(obs, _top_down([0, 0, 0.03]), contacts, G, **KW)[0]
+    assert not free_poses(obs, _top_down([0, 0, 0.03]), contacts, G, FreeCheck(**KW))[0]
     # the same wall 5 cm to the side (beyond the finger's thickness in y) does not matter...
     side = wall + [0, 0.05, 0]
-    assert free_poses(Obstacles.of(np.vstack([block, side])), _top_down([0, 0, 0.03]), contacts, G, **KW)[0]
+    assert free_poses(Obstacles.of(np.vstack([block, side])), _top_down([0, 0, 0.03]), contacts, G, FreeCheck(**KW))[0]
     # ...but the palm behind the fingers does (palm_width 0.075 m: y up to 0.0375 + clearance)
     high = _box_cloud((0.01, 0.01, 0.02), center=[0.05, 0.03, 0.09], seed=2)
-    assert not free_poses(Obstacles.of(np.vstack([block, high])), _top_down([0, 0, 0.03]), contacts, G, **KW)[0]
+    assert not free_poses(Obstacles.of(np.vstack([block, high])), _top_down([0, 0, 0.03]), contacts, G, FreeCheck(**KW))[0]
 
 
 def test_object_wider_than_the_opening_off_the_contacts_collides():
@@ -55,7 +57,7 @@ def test_object_wider_than_the_opening_off_the_contacts_collides():
     stem = _box_cloud((0.04, 0.03, 0.04), center=[0, 0, 0.02])
     bar = _box_cloud((0.12, 0.03, 0.02), center=[0, 0, 0.05], seed=3)
     contacts = np.array([[-0.02, 0, 0.02], [0.02, 0, 0.02]])
-    assert not free_poses(Obstacles.of(np.vstack([stem, bar])), _top_down([0, 0, 0.02]), contacts, G, **KW)[0]
+    assert not free_poses(Obstacles.of(np.vstack([stem, bar])), _top_down([0, 0, 0.02]), contacts, G, FreeCheck(**KW))[0]
 
 
 def test_support_plane_blocks_approaches_from_below():
@@ -63,7 +65,7 @@ def test_support_plane_blocks_approaches_from_below():
     contacts = np.array([[-0.02, 0, 0.03], [0.02, 0, 0.03]])
     obs = Obstacles.of(np.zeros((0, 3)), table)
     dirs = tilted_approaches(np.array([1.0, 0, 0]), np.array([0.0, 0, -1.0]), np.radians([0, 90, 180]))
-    free = free_poses(obs, frame_from_axes(contacts.mean(0), np.array([1.0, 0, 0]), dirs), contacts, G, **KW)
+    free = free_poses(obs, frame_from_axes(contacts.mean(0), np.array([1.0, 0, 0]), dirs), contacts, G, FreeCheck(**KW))
     # from above: free; sideways at 3 cm height: the 0.075 m palm (+-0.0405 m with the clearance)
     # reaches below the table; from below: never
     assert free.tolist() == [True, False, False]
@@ -114,7 +116,7 @@ def test_no_collision_free_grasp_says_why():
                                          (0.045, 0.045), (-0.045, 0.045), (0.045, -0.045), (-0.045, -0.045)])]
     obs = Obstacles.of(np.vstack([block, *posts]), np.array([0, 0, 1.0, 0]))
     with pytest.raises(NoGraspFound, match=r"no collision-free grasp: \d+ pairs fit .* collide"):
-        plan(block, viewpoint=(0, 0, 1.0), obstacles=obs)
+        plan(block, viewpoint=(0, 0, 1.0), known=Known(obstacles=obs))
 
 
 def test_graspnet_and_pose_exports_round_trip(small_box, tmp_path):
@@ -158,15 +160,15 @@ def test_closing_sweep_catches_a_wider_part_within_the_pads_reach():
     contacts = np.array([[-0.015, 0, 0.02], [0.015, 0, 0.02]])
     obs = Obstacles.of(np.vstack([stem, collar]))
     pose = _top_down([0, 0, 0.02])
-    assert free_poses(obs, pose, contacts, G, **KW)[0]
-    assert not free_poses(obs, pose, contacts, G, **KW, sweep_tolerance=0.004)[0]
+    assert free_poses(obs, pose, contacts, G, FreeCheck(**KW))[0]
+    assert not free_poses(obs, pose, contacts, G, FreeCheck(**KW, sweep_tolerance=0.004))[0]
     # the stem alone: its own faces at the contacts are within the tolerance
-    assert free_poses(Obstacles.of(stem), pose, contacts, G, **KW, sweep_tolerance=0.004)[0]
+    assert free_poses(Obstacles.of(stem), pose, contacts, G, FreeCheck(**KW, sweep_tolerance=0.004))[0]
     # with the contacts' outward normals, "outside" is outside each tangent plane: the collar
     # still is; a stem whose faces lean 20 degrees (all of each face on its tangent plane) is not
     normals = np.array([[-1.0, 0, 0], [1.0, 0, 0]])
-    assert not free_poses(obs, pose, contacts, G, **KW, sweep_tolerance=0.004,
-                          contact_normals=normals)[0]
+    assert not free_poses(obs, pose, contacts, G, FreeCheck(**KW, sweep_tolerance=0.004,
+                                                           contact_normals=normals))[0]
     a = np.radians(20)
     lean = _box_cloud((0.03, 0.02, 0.04), center=[0, 0, 0.0]) @ np.array(
         [[np.cos(a), 0, -np.sin(a)], [0, 1, 0], [np.sin(a), 0, np.cos(a)]]).T
@@ -174,9 +176,9 @@ def test_closing_sweep_catches_a_wider_part_within_the_pads_reach():
     c_lean = np.array([[-0.015, 0, 0.02], [0.015, 0, 0.02]]) @ np.array(
         [[np.cos(a), 0, -np.sin(a)], [0, 1, 0], [np.sin(a), 0, np.cos(a)]]).T
     flat = frame_from_axes(c_lean.mean(0), np.array([1.0, 0, 0]), np.array([0.0, 0, -1.0]))
-    assert not free_poses(Obstacles.of(lean), flat, c_lean, G, **KW, sweep_tolerance=0.004)[0]
-    assert free_poses(Obstacles.of(lean), flat, c_lean, G, **KW, sweep_tolerance=0.004,
-                      contact_normals=n_lean)[0]
+    assert not free_poses(Obstacles.of(lean), flat, c_lean, G, FreeCheck(**KW, sweep_tolerance=0.004))[0]
+    assert free_poses(Obstacles.of(lean), flat, c_lean, G, FreeCheck(**KW, sweep_tolerance=0.004,
+                                                                     contact_normals=n_lean))[0]
 
 
 def _lying_box_scene(seed=4):
@@ -303,10 +305,10 @@ def test_a_neighbours_points_are_obstacles_even_at_the_contacts():
     pts = np.vstack([block, gap])
     owner = np.r_[np.zeros(len(block), int), np.ones(len(gap), int)]
     pose = _top_down([0, 0, 0.03])
-    assert free_poses(Obstacles.of(pts), pose, contacts, G, **KW)[0]                  # no owners
+    assert free_poses(Obstacles.of(pts), pose, contacts, G, FreeCheck(**KW))[0]                  # no owners
     assert free_poses(Obstacles.of(pts, owner=np.zeros(len(pts), int)).for_object(0),
-                      pose, contacts, G, **KW)[0]                                         # its own
-    assert not free_poses(Obstacles.of(pts, owner=owner).for_object(0), pose, contacts, G, **KW)[0]
+                      pose, contacts, G, FreeCheck(**KW))[0]                                         # its own
+    assert not free_poses(Obstacles.of(pts, owner=owner).for_object(0), pose, contacts, G, FreeCheck(**KW))[0]
 
 
 @pytest.mark.parametrize("refuse", [False, True])

@@ -1,6 +1,8 @@
 """Whether a grasp holds (reach/hold.py and the robust strategy): the pads' contact in 3D,
 robustness to pose error, gravity, the minimum width, flat objects."""
 import numpy as np
+
+from pairgrasp.method.planner import Known
 import pytest
 
 from pairgrasp._common import frame_from_axes
@@ -289,7 +291,7 @@ def test_grasps_with_small_pad_patches_come_after_the_others():
     def grasps(min_patch):
         p = PlanParams().replace(collision={"min_pad_patch": min_patch, "min_touch_inset": 0.0,
                                             "thin_penalty": 0.0})
-        return plan(pts, params=p, viewpoint=[0, -0.3, 0.5], obstacles=obstacles).grasps
+        return plan(pts, params=p, viewpoint=[0, -0.3, 0.5], known=Known(obstacles=obstacles)).grasps
 
     ranked = grasps(1e-9)
     assert np.isfinite(ranked.pad_patches).all() and (ranked.pad_patches > 0).all()
@@ -313,7 +315,7 @@ def test_grasps_first_touched_near_the_fingertips_come_after_the_others():
     def grasps(inset):
         p = PlanParams().replace(collision={"min_touch_inset": inset, "thin_penalty": 0.0},
                                  top_k=8)
-        return plan(pts, params=p, viewpoint=[0, -0.3, 0.5], obstacles=obstacles).grasps
+        return plan(pts, params=p, viewpoint=[0, -0.3, 0.5], known=Known(obstacles=obstacles)).grasps
 
     ranked = grasps(1e-9)
     assert not np.isnan(ranked.pad_insets).any()
@@ -338,7 +340,7 @@ def test_a_soft_tier_demotes_a_shallow_touch_by_its_penalty_only():
     def grasps(inset, penalty):
         p = PlanParams().replace(collision={"min_touch_inset": inset, "thin_penalty": penalty},
                                  top_k=8)
-        return plan(pts, params=p, viewpoint=[0, -0.3, 0.5], obstacles=obstacles).grasps
+        return plan(pts, params=p, viewpoint=[0, -0.3, 0.5], known=Known(obstacles=obstacles)).grasps
 
     ranked = grasps(1e-9, 0.0)
     cut = float(np.median(ranked.pad_insets))
@@ -398,7 +400,7 @@ def test_cross_sections_find_a_grasp_the_footprint_outline_hides():
 
     def planned(sections):
         return plan(pts, params=PlanParams().replace(boundary={"sections": sections}),
-                    viewpoint=[0, -0.4, 0.6], obstacles=obstacles)
+                    viewpoint=[0, -0.4, 0.6], known=Known(obstacles=obstacles))
 
     with pytest.raises(NoGraspFound):
         planned(0)

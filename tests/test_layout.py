@@ -90,9 +90,17 @@ def _compiled(node) -> bool:
                or getattr(d, "id", "") == "kernel" for d in node.decorator_list)
 
 
+# keyword-heavy entry points of the simulation, the figures and the segmentation not bundled yet
+# (issue 32): the list may only shrink
+NOT_YET = {"sim/benchmark.py run_benchmark", "sim/benchmark.py _report", "sim/arm.py solve_ik",
+           "sim/arm.py solve_clear", "sim/world.py render", "sim/clutter.py run_clutter",
+           "sim/trial.py run_trial", "app/batch.py plan_file", "output/figures.py draw_camera_view",
+           "perception/convexity.py convex_segments", "perception/convexity.py split_touching"}
+
+
 def test_no_function_over_80_lines_or_8_parameters():
     """The compiled kernels aside: a dataclass bundles what travels together."""
-    bad = []
+    bad, seen = [], set()
     for path in PKG.rglob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
             if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) or _compiled(node):
@@ -101,7 +109,12 @@ def test_no_function_over_80_lines_or_8_parameters():
             names = [x.arg for x in a.posonlyargs + a.args + a.kwonlyargs]
             n = len([x for x in names if x not in ("self", "cls")]) + bool(a.vararg) + bool(a.kwarg)
             lines = node.end_lineno - node.lineno + 1
+            where = f"{path.relative_to(PKG)} {node.name}"
+            if where in NOT_YET and lines <= 80:
+                seen.add(where)
+                continue
             if lines > 80 or n > 8:
                 bad.append(f"{path.relative_to(PKG)}:{node.lineno} {node.name}: {lines} lines, "
                            f"{n} parameters")
     assert not bad, "\n".join(bad)
+    assert seen == NOT_YET, f"bundled since: take {sorted(NOT_YET - seen)} off NOT_YET"

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from pairgrasp.method.scoring import (angle_score, best_pairs, centroid_score, combined_score, opposed,
+from pairgrasp.method.scoring import (RankRule, angle_score, best_pairs, centroid_score, combined_score, opposed,
                                       pair_angles)
 from reference import centroid_line_distance, kernel_scores as score_pairs, top_k
 
@@ -129,7 +129,7 @@ def test_best_pairs_equals_exact_ranking_on_random_input():
     th_i, th_j = pair_angles(pts[i], pts[j], nrm[i], nrm[j])
     for strategy in ("combined", "angle", "centroid"):
         for max_angle in (np.pi / 2, 0.7):
-            got, _, _, got_score = best_pairs(s, pts, nrm, o, strategy, 10, max_contact_angle=max_angle)
+            got, _, _, got_score = best_pairs(s, pts, nrm, o, strategy, 10, RankRule(max_contact_angle=max_angle))
             a = angle_score(th_i + th_j)
             b = centroid_score(centroid_line_distance(o, pts[i], pts[j]), s.d_max)
             exact = {"angle": a, "centroid": b, "combined": 0.75 * a + 0.25 * b}[strategy]

@@ -68,7 +68,13 @@ def build_parser() -> argparse.ArgumentParser:
         description="Parallel-gripper grasp planning by normal angle and centroid distance.")
     parser.add_argument("--version", action="version", version=f"pairgrasp {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for add in (_plan_parsers, _view_and_sim_parsers, _benchmark_parser,
+                _models_and_config_parsers, _batch_and_serve_parsers):
+        add(sub)
+    return parser
 
+
+def _plan_parsers(sub) -> None:
     p = sub.add_parser("plan", help="rank grasps on an object or a scene (cloud or depth image)")
     p.add_argument("cloud", metavar="INPUT", nargs="+",
                    help="point cloud (.ply .pcd .xyz .npy N x 3, metres) or depth image "
@@ -110,6 +116,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_planning_options(c, skip=("top_k", "strategy"))
     _add_view_option(c)
 
+
+def _view_and_sim_parsers(sub) -> None:
     v = sub.add_parser("view", help="an interactive 3D page of a plan JSON")
     v.add_argument("plan_json", metavar="PLAN.json")
     v.add_argument("--html", metavar="OUT.html", help="where to write (default: PLAN.html)")
@@ -131,6 +139,8 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--gripper", metavar="NAME", choices=sorted(PRESETS), help="gripper preset")
     sm.add_argument("--config", metavar="TOML", help="planner parameters")
 
+
+def _benchmark_parser(sub) -> None:
     bm = sub.add_parser("benchmark", help="many simulated trials: success rates per strategy")
     bm.add_argument("--objects", default="default",
                     help="named, random (100 random_urdfs), default (both), or NAME,NAME,...")
@@ -171,6 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="2: a second camera opposite the first, its view fused as plan --view "
                          "(pairgrasp only; the baseline keeps to the first camera) (default 1)")
 
+
+def _models_and_config_parsers(sub) -> None:
     md = sub.add_parser("models", help="the model database for recognition")
     msub = md.add_subparsers(dest="models_command", required=True, metavar="ACTION")
     mb = msub.add_parser("build", help="sample the models, compute FPFH, cache them")
@@ -190,6 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
     cf.add_argument("--dump", action="store_true", help="print the full default TOML")
     cf.add_argument("--config", metavar="TOML", help="print this file's parameters (checked) instead")
 
+
+def _batch_and_serve_parsers(sub) -> None:
     bt = sub.add_parser("batch", help="plan every frame of a dataset once, one JSON line each "
                                       "(resumable; local processes or Ray)",
                         description="Each input is a cloud, a depth image (with --intrinsics and "
@@ -229,7 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="plan on a built-in object and a built-in depth scene (no files needed)")
     d.add_argument("--out", default="demo-output", help="folder for the demo's files (default demo-output)")
     d.add_argument("--max-opening", type=float, default=0.085, metavar="U")
-    return parser
+
 
 
 def params_from_args(args: argparse.Namespace) -> PlanParams:

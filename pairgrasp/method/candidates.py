@@ -39,7 +39,7 @@ from .grasps import GraspSet
 from .normals import cloud_normals
 from .policy import Policy
 from .pose import approach_direction, grasp_poses
-from .scoring import PairScores, angle_score, best_angle, best_pairs, centroid_score
+from .scoring import PairScores, RankRule, angle_score, best_angle, best_pairs, centroid_score
 
 LOOKAHEAD = 16      # pairs pose-searched in one compiled call at most (speed only: same answers)
 MIN_WIDTH_VOXELS = 1.5      # pairs narrower than this many voxels are never returned
@@ -269,21 +269,19 @@ def _tests(ctx: Context, pool: Pool, robust: bool) -> _Walk:
 def walk(ctx: Context, pool: Pool, strategy: str, table: CandidateTable, policy: Policy) -> None:
     """Examine the pool's pairs in the strategy's order, one row each, until its stop rule (the
     module docstring)."""
-    params = pool.params
-    sc, cp = params.scoring, params.collision
+    sc = pool.params.scoring
     robust = strategy == "robust"
     order = "combined" if robust else strategy
-    kwargs = dict(weight_angle=sc.weight_angle, weight_centroid=sc.weight_centroid,
-                  max_contact_angle=sc.contact_angle_limit)
+    a_best = None
     if order == "hold":         # A*, the same for every round below
-        kwargs["a_best"] = best_angle(ctx.scores, ctx.outline.points, ctx.normals,
-                                      sc.contact_angle_limit)
+        a_best = best_angle(ctx.scores, ctx.outline.points, ctx.normals, sc.contact_angle_limit)
+    rule = RankRule(sc.weight_angle, sc.weight_centroid, sc.contact_angle_limit, a_best)
     w = _tests(ctx, pool, robust)
     m = w.want if w.search is None else min(max(4 * w.want, 40), pool.max_checks)
     done = 0            # of this round's ``best``, the pairs examined in an earlier round
     while True:
         ranked = best_pairs(ctx.scores, ctx.outline.points, ctx.normals, ctx.frame.centroid,
-                            order, m, **kwargs)
+                            order, m, rule)
         if _round(ctx, pool, w, ranked, done, table, policy):
             return
         done = len(ranked[0])
@@ -337,14 +335,16 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
             w.skipped += 1      # across two segments: skipped without using up the checks
             continue
         if _examine(ctx, pool, w, table, row, ahead.found(p) if w.search is not None else (),
-                    pair_points[p], pair_normals[p], policy):
+                    (pair_points[p], pair_normals[p]), policy):
             return True
     return False
 
 
 def _examine(ctx: Context, pool: Pool, w: _Walk, table: CandidateTable, row: int, found,
-             contacts, contact_normals, policy: Policy) -> bool:
-    """The tests after the segments' on one row; True when the pool has what it looks for."""
+             pair: tuple, policy: Policy) -> bool:
+    """The tests after the segments' on one row (``pair``: its contacts and their normals, (2, 3)
+    each); True when the pool has what it looks for."""
+    contacts, contact_normals = pair
     if w.search is not None:
         w.checked += 1
         if not test_pose(found, table, row):

@@ -92,10 +92,26 @@ class PlanResult:
         return select(ctx, params, strategy, k or self.params.top_k, {})
 
 
+@dataclass(frozen=True)
+class Known:
+    """What a caller knows about an object beyond its points (the scene driver: method/scene.py).
+
+    obstacles : what the open gripper must not hit (reach.collision.Obstacles, cloud frame);
+        default: the object's own points. Ignored when params.collision.enabled is False.
+    centroid : (3,) the object's centroid O when known better than the points' mean (eq. 9),
+        e.g. a recognised model's volume centroid; the principal axes still come from the points.
+    labels : (N,) int, a segment label per point (perception/convexity.py): a pair's two contacts
+        must carry the same label (so that a grasp never closes on two touching objects).
+    """
+
+    obstacles: Obstacles | None = None
+    centroid: object = None
+    labels: object = None
+
+
 def plan(points, *, max_opening: float | None = None, strategy: str | None = None,
          top_k: int | None = None, viewpoint=None, params: PlanParams | None = None,
-         obstacles: Obstacles | None = None, centroid=None, reach=None,
-         labels=None) -> PlanResult:
+         reach=None, known: Known | None = None) -> PlanResult:
     """Plan parallel-gripper grasps on one object's point cloud (the paper's method).
 
     Parameters
@@ -107,15 +123,10 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     top_k : int, how many grasps to return (overrides params.top_k).
     viewpoint : (3,) float, metres, cloud frame: where the sensor is (default: the origin).
     params : PlanParams, every other tuning parameter.
-    obstacles : what the open gripper must not hit (reach.collision.Obstacles, cloud frame);
-        default: the object's own points. Ignored when params.collision.enabled is False.
-    centroid : (3,) the object's centroid O when known better than the points' mean (eq. 9),
-        e.g. a recognised model's volume centroid; the principal axes still come from the points.
     reach : callable, gripper pose T (4, 4), cloud frame -> bool: whether the robot can execute
         it (e.g. its inverse kinematics for the pre-grasp, grasp and lift poses). Approaches it
         rejects are skipped like colliding ones. Only used with the collision check on.
-    labels : (N,) int, a segment label per point (perception/convexity.py): a pair's two contacts
-        must carry the same label (so that a grasp never closes on two touching objects).
+    known : :class:`Known`, the obstacles, a better centroid and segment labels, when known.
 
     Raises
     ------
@@ -126,7 +137,9 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         collision).
     """
     params = _merge(params or PlanParams(), max_opening, strategy, top_k, viewpoint)
-    centroid = _checked_centroid(centroid)
+    known = known or Known()
+    obstacles, labels = known.obstacles, known.labels
+    centroid = _checked_centroid(known.centroid)
     if params.normals.source == "auto":
         params = params.replace(normals={"source": "cloud"})
     timer = _Timer()

@@ -22,7 +22,7 @@ import numpy as np
 from .._common import finite_rows, log
 from ..config import PlanParams
 from ..errors import NoGraspFound, PairgraspError, SegmentationError
-from .planner import PlanResult, plan, safe_friction
+from .planner import Known, PlanResult, plan, safe_friction
 from ..perception.scene_input import SceneInput, load_scene, scene_from_cloud, scene_from_depth  # noqa: F401
 from ..perception.segmentation import (PlaneFit, complete_to_support, crop_to_workspace, denoise,
                                       drop_invalid, euclidean_clusters, remove_support_plane,
@@ -292,12 +292,12 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
         planned = pts_k
         if seg.support is not None and sp.complete == "support":
             planned = complete_to_support(pts_k, seg.support, step=max(sp.voxel_size, 0.003))
+        job = ObjectJob(pts_k, planned, None if seg.labels is None else seg.labels[k],
+                        seg.parents[k] if seg.parents is not None else k, seg.support)
         return plan_object(
-            pts_k, planned, params, None if obstacles is None else obstacles.for_object(k),
+            job, params, None if obstacles is None else obstacles.for_object(k),
             raise_errors=chosen is not None and not all_objects, models=models,
-            viewpoint=scene.camera_position, reach=reach,
-            labels=None if seg.labels is None else seg.labels[k],
-            cluster=seg.parents[k] if seg.parents is not None else k, support=seg.support)
+            viewpoint=scene.camera_position, reach=reach)
 
     objects = [plan_k(k, params) if plan_all or k == chosen
                else _unplanned(seg.cloud[idx], seg, k, how) for k, idx in enumerate(clusters)]
@@ -360,24 +360,36 @@ def recognize_object(points: np.ndarray, models, params: PlanParams, viewpoint, 
     return match.template(), centroid, record
 
 
-def plan_object(points: np.ndarray, planned: np.ndarray, params: PlanParams, obstacles, *,
-                raise_errors: bool, models=None, viewpoint=None, reach=None, labels=None,
-                cluster: int = 0, support=None) -> ObjectPlan:
-    """Plan on ``planned`` (the object's points, or their completion, or a recognised model's
-    template); report the object's ``points``. ``labels``: a convex-segment label per point of
-    ``planned`` when it is the object's points (a grasp's contacts must share one)."""
+@dataclass(frozen=True)
+class ObjectJob:
+    """One object to plan: its ``points`` (reported), the points ``planned`` (the object's, or
+    their completion to the support, or a recognised model's template), a convex-segment label
+    per point of ``planned`` when it is the object's points (a grasp's contacts must share one),
+    the Euclidean cluster it came from and the support plane (or None)."""
+
+    points: np.ndarray
+    planned: np.ndarray
+    labels: np.ndarray | None = None
+    cluster: int = 0
+    support: object = None
+
+
+def plan_object(job: ObjectJob, params: PlanParams, obstacles, *, raise_errors: bool,
+                models=None, viewpoint=None, reach=None) -> ObjectPlan:
+    """Plan on ``job.planned``; report the object's ``job.points``."""
+    points, planned, labels, cluster = job.points, job.planned, job.labels, job.cluster
     box = _extent(points)
     centroid, record = None, None
     if labels is not None and len(labels) != len(planned):
         labels = None
     if models is not None:
         template, centroid, record = recognize_object(finite_rows(points), models, params, viewpoint,
-                                                      support)
+                                                      job.support)
         if template is not None:
             planned, labels = template, None
     try:
-        result = plan(planned, params=params, obstacles=obstacles, centroid=centroid, reach=reach,
-                      labels=labels)
+        result = plan(planned, params=params, reach=reach,
+                      known=Known(obstacles=obstacles, centroid=centroid, labels=labels))
         return ObjectPlan(points=points, result=result, recognition=record, cluster=cluster, **box)
     except PairgraspError as exc:
         if raise_errors:

@@ -205,10 +205,20 @@ def _score_one(p, nrm, o, i, j, k, theta_out, theta_max_out, d_out):
     d_out[k] = np.sqrt(cx * cx + cy * cy + cz * cz)
 
 
+@dataclass(frozen=True)
+class RankRule:
+    """How best_pairs ranks: the weights of C = w_A A + w_B B (strategy combined), the largest
+    admissible contact angle (rad) and, for strategy hold, A* when the caller has it."""
+
+    weight_angle: float = 0.75
+    weight_centroid: float = 0.25
+    max_contact_angle: float = np.pi / 2
+    a_best: float | None = None
+
+
 def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, centroid: np.ndarray,
-               strategy: str, k: int, *, weight_angle: float = 0.75, weight_centroid: float = 0.25,
-               max_contact_angle: float = np.pi / 2, a_best: float | None = None):
-    """The k best feasible pairs under ``strategy``, exactly ranked.
+               strategy: str, k: int, rule: RankRule | None = None):
+    """The k best feasible pairs under ``strategy``, exactly ranked (``rule``: RankRule).
 
     A pair is feasible when its outward normals oppose and theta_max <= max_contact_angle.
     Returns (index into the candidates (k,) int64, exact theta_i (k,), exact theta_j (k,), exact
@@ -218,8 +228,11 @@ def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, cent
     HOLD_CENTROID_WEIGHT B, A* the best feasible pair's A: the normal angle decides, except among
     the pairs within ANGLE_TOLERANCE points of the best, which the estimated normals cannot tell
     apart; among those the one nearest the centroid wins (on a long object: near its middle,
-    where gravity turns it least). ``a_best``: A*, when the caller has it (:func:`best_angle`).
+    where gravity turns it least). ``rule.a_best``: A*, when the caller has it (:func:`best_angle`).
     """
+    rule = rule or RankRule()
+    weight_angle, weight_centroid = rule.weight_angle, rule.weight_centroid
+    max_contact_angle, a_best = rule.max_contact_angle, rule.a_best
     w_a, w_b = {"angle": (1.0, 0.0), "centroid": (0.0, 1.0),
                 "hold": (1.0, HOLD_CENTROID_WEIGHT)}.get(strategy, (weight_angle, weight_centroid))
     m = len(scores)
@@ -246,28 +259,29 @@ def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, cent
     cand = np.flatnonzero(fast >= kth - margin)
     if len(cand) == 0:
         return empty
-    best = best_pairs_exact(scores, points, normals, cand, w_a, w_b, max_contact_angle, k, cap)
+    exact_rule = RankRule(w_a, w_b, max_contact_angle)
+    best = best_pairs_exact(scores, points, normals, cand, k, exact_rule, cap)
     if len(best[0]) < k:
         # the exact angles may have pushed pairs at the feasibility limit out: rank every pair
         # that the fast pass found feasible
         everything = np.flatnonzero(fast >= -np.finfo(np.float64).max)
         if len(everything) > len(cand):
-            return best_pairs_exact(scores, points, normals, everything, w_a, w_b,
-                                    max_contact_angle, k, cap)
+            return best_pairs_exact(scores, points, normals, everything, k, exact_rule, cap)
     return best
 
 
 def best_angle(scores: PairScores, points, normals, max_contact_angle: float) -> float:
     """A* (eq. 8): the best A of the feasible pairs (-inf when none is)."""
     top = best_pairs(scores, points, normals, None, "angle", 1,
-                     max_contact_angle=max_contact_angle)[3]
+                     RankRule(max_contact_angle=max_contact_angle))[3]
     return float(top[0]) if len(top) else -np.inf
 
 
-def best_pairs_exact(scores: PairScores, points, normals, cand, w_a, w_b, max_contact_angle, k,
+def best_pairs_exact(scores: PairScores, points, normals, cand, k: int, rule: RankRule,
                      angle_cap: float = np.inf):
-    """Exact scores of the candidates ``cand`` and the k best feasible ones (see best_pairs); A
-    counts at most ``angle_cap``."""
+    """Exact scores of the candidates ``cand`` and the k best feasible ones (see best_pairs; the
+    rule's weights and contact angle); A counts at most ``angle_cap``."""
+    w_a, w_b, max_contact_angle = rule.weight_angle, rule.weight_centroid, rule.max_contact_angle
     pi_, pj_ = scores.pairs[cand, 0], scores.pairs[cand, 1]
     memo = scores.exact_angles          # the pairs scored before (each pair's own numbers)
     if memo["points"] is not points or memo["normals"] is not normals:

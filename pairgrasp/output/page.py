@@ -131,29 +131,7 @@ def plan_page(path, doc: dict, *, cloud: np.ndarray | None = None, scene: np.nda
         fields = {f: doc["gripper"][f] for f in GripperParams.__dataclass_fields__ if f in doc.get("gripper", {})}
         gripper = GripperParams(**fields)
     fig = go.Figure()
-
-    def pts_trace(p, name, color, size, most):
-        p = np.asarray(p, dtype=float)
-        p = np.round(p[np.isfinite(p).all(axis=1)][::max(1, -(-len(p) // most))], 4)  # 0.1 mm
-        fig.add_trace(go.Scatter3d(x=p[:, 0], y=p[:, 1], z=p[:, 2], mode="markers", name=name,
-                                   marker=dict(size=size, color=color), hoverinfo="skip"))
-
-    if scene is not None and len(scene):
-        pts_trace(scene, "scene", "#bbbbbb", 1, MAX_SCENE_POINTS)
-    if cloud is not None and len(cloud):
-        pts_trace(cloud, "object", "#4477aa", 2, MAX_OBJECT_POINTS)
-    for j, c in enumerate(clouds or []):
-        if len(c):
-            pts_trace(c, f"object {j}" if len(clouds) > 1 else "object",
-                      OBJECT_COLORS[j % len(OBJECT_COLORS)] if len(clouds) > 1 else "#4477aa", 2,
-                      MAX_OBJECT_POINTS)
-    if camera is not None and camera[0] is not None and scene is not None and len(scene):
-        intr, T_cam = camera
-        reach = float(np.nanmedian(np.linalg.norm(np.asarray(scene) - T_cam[:3, 3], axis=1)))
-        f = _frustum(intr, np.asarray(T_cam, dtype=float), 0.5 * reach)
-        fig.add_trace(go.Scatter3d(x=f[:, 0], y=f[:, 1], z=f[:, 2], mode="lines",
-                                   name="camera (view pyramid)", line=dict(color="#333333", width=2),
-                                   hoverinfo="skip"))
+    _point_traces(fig, go, scene, cloud, clouds, camera)
     if "boundary" in doc:
         pts = np.asarray(doc["boundary"]["points"])
         starts = [0, *doc["boundary"].get("parts", []), len(pts)]
@@ -168,28 +146,7 @@ def plan_page(path, doc: dict, *, cloud: np.ndarray | None = None, scene: np.nda
     if o is not None:
         fig.add_trace(go.Scatter3d(x=[o[0]], y=[o[1]], z=[o[2]], mode="markers", name="centroid",
                                    marker=dict(size=6, color="black", symbol="cross")))
-    # the k best, and every other object's best grasp
-    firsts = {}
-    for r, g in enumerate(doc["grasps"]):
-        firsts.setdefault(g.get("object", 0), r)
-    rows = [g for r, g in enumerate(doc["grasps"]) if r < k or r in firsts.values()]
-    for g in rows[::-1]:
-        T = np.asarray(g["pose"])
-        lines = _gripper_lines(T, gripper, min(gripper.max_opening, g["width"] + 0.01))
-        centre = ", ".join(f"{v:.3f}" for v in T[:3, 3])
-        hover = (f"rank {g['rank']}, object {g.get('object', 0)}<br>centre ({centre}) m"
-                 f"<br>score {g['score']:.2f}<br>A {g['score_angle']:.2f}"
-                 f"<br>B {g['score_centroid']:.2f}<br>width {g['width']:.4f} m"
-                 f"<br>mu required {g.get('mu_required') or float('nan'):.3f}")
-        col = RANK_COLORS[(g["rank"] - 1) % len(RANK_COLORS)]
-        fig.add_trace(go.Scatter3d(x=lines[:, 0], y=lines[:, 1], z=lines[:, 2], mode="lines",
-                                   name=f"grasp #{g['rank']} ({g['score']:.1f})",
-                                   line=dict(color=col, width=6 if g["rank"] == 1 else 3),
-                                   hovertext=hover, hoverinfo="text"))
-        c = np.asarray(g["contacts"])
-        fig.add_trace(go.Scatter3d(x=c[:, 0], y=c[:, 1], z=c[:, 2], mode="markers",
-                                   marker=dict(size=5, color=col), showlegend=False,
-                                   hovertext=hover, hoverinfo="text"))
+    rows = _grasp_traces(fig, go, doc, gripper, k)
     frame, source = _text(doc.get("frame")), _text(doc.get("source") or "plan")
     fig.update_layout(scene=dict(aspectmode="data", xaxis_title=f"x [m] ({frame})",
                                  yaxis_title="y [m]", zaxis_title="z [m]"),
@@ -214,6 +171,60 @@ td,th{{border:1px solid #ccc;padding:3px 8px;text-align:right}}</style></head>
 </body></html>
 """
     write_text_atomic(path, html)
+
+
+def _point_traces(fig, go, scene, cloud, clouds, camera) -> None:
+    """The scene's and the objects' points (thinned) and the camera's view pyramid."""
+
+    def pts_trace(p, name, color, size, most):
+        p = np.asarray(p, dtype=float)
+        p = np.round(p[np.isfinite(p).all(axis=1)][::max(1, -(-len(p) // most))], 4)  # 0.1 mm
+        fig.add_trace(go.Scatter3d(x=p[:, 0], y=p[:, 1], z=p[:, 2], mode="markers", name=name,
+                                   marker=dict(size=size, color=color), hoverinfo="skip"))
+
+    if scene is not None and len(scene):
+        pts_trace(scene, "scene", "#bbbbbb", 1, MAX_SCENE_POINTS)
+    if cloud is not None and len(cloud):
+        pts_trace(cloud, "object", "#4477aa", 2, MAX_OBJECT_POINTS)
+    for j, c in enumerate(clouds or []):
+        if len(c):
+            pts_trace(c, f"object {j}" if len(clouds) > 1 else "object",
+                      OBJECT_COLORS[j % len(OBJECT_COLORS)] if len(clouds) > 1 else "#4477aa", 2,
+                      MAX_OBJECT_POINTS)
+    if camera is not None and camera[0] is not None and scene is not None and len(scene):
+        intr, T_cam = camera
+        reach = float(np.nanmedian(np.linalg.norm(np.asarray(scene) - T_cam[:3, 3], axis=1)))
+        f = _frustum(intr, np.asarray(T_cam, dtype=float), 0.5 * reach)
+        fig.add_trace(go.Scatter3d(x=f[:, 0], y=f[:, 1], z=f[:, 2], mode="lines",
+                                   name="camera (view pyramid)", line=dict(color="#333333", width=2),
+                                   hoverinfo="skip"))
+
+
+def _grasp_traces(fig, go, doc: dict, gripper, k: int) -> list[dict]:
+    """The k best grasps of ``doc``, and every other object's best, drawn as gripper outlines
+    with their contacts; returns those grasps' records."""
+    firsts = {}
+    for r, g in enumerate(doc["grasps"]):
+        firsts.setdefault(g.get("object", 0), r)
+    rows = [g for r, g in enumerate(doc["grasps"]) if r < k or r in firsts.values()]
+    for g in rows[::-1]:
+        T = np.asarray(g["pose"])
+        lines = _gripper_lines(T, gripper, min(gripper.max_opening, g["width"] + 0.01))
+        centre = ", ".join(f"{v:.3f}" for v in T[:3, 3])
+        hover = (f"rank {g['rank']}, object {g.get('object', 0)}<br>centre ({centre}) m"
+                 f"<br>score {g['score']:.2f}<br>A {g['score_angle']:.2f}"
+                 f"<br>B {g['score_centroid']:.2f}<br>width {g['width']:.4f} m"
+                 f"<br>mu required {g.get('mu_required') or float('nan'):.3f}")
+        col = RANK_COLORS[(g["rank"] - 1) % len(RANK_COLORS)]
+        fig.add_trace(go.Scatter3d(x=lines[:, 0], y=lines[:, 1], z=lines[:, 2], mode="lines",
+                                   name=f"grasp #{g['rank']} ({g['score']:.1f})",
+                                   line=dict(color=col, width=6 if g["rank"] == 1 else 3),
+                                   hovertext=hover, hoverinfo="text"))
+        c = np.asarray(g["contacts"])
+        fig.add_trace(go.Scatter3d(x=c[:, 0], y=c[:, 1], z=c[:, 2], mode="markers",
+                                   marker=dict(size=5, color=col), showlegend=False,
+                                   hovertext=hover, hoverinfo="text"))
+    return rows
 
 
 def _write_plotly_js(folder: Path) -> None:

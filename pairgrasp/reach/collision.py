@@ -116,11 +116,25 @@ def _boxes(gripper, approach_distance: float, clearance: float, tip_clearance: f
     return boxes, corners
 
 
-def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gripper, *,
-               clearance: float, approach_distance: float, contact_radius: float,
-               sweep_tolerance: float | None = None,
-               contact_normals: np.ndarray | None = None, tip_clearance: float = 0.0) -> np.ndarray:
-    """Which of the (t, 4, 4) poses (one contact pair, several approaches) are collision-free.
+@dataclass(frozen=True)
+class FreeCheck:
+    """What :func:`free_poses` checks (metres): the margin around the gripper's boxes, the
+    straight approach, the radius around a contact that is the object, not an obstacle, and (see
+    free_poses) the closing sweep's tolerance, the contacts' normals and the fingertips' extra
+    length."""
+
+    clearance: float
+    approach_distance: float
+    contact_radius: float
+    sweep_tolerance: float | None = None
+    contact_normals: np.ndarray | None = None
+    tip_clearance: float = 0.0
+
+
+def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gripper,
+               check: FreeCheck) -> np.ndarray:
+    """Which of the (t, 4, 4) poses (one contact pair, several approaches) are collision-free
+    (``check``: FreeCheck, its fields explained here).
 
     contacts : (2, 3), or (t, 2, 3) one pair per pose: the contact points; scene points within
     contact_radius of them are the object where the fingers are meant to touch it, not obstacles.
@@ -136,9 +150,10 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
     that much farther than described still clears the table and what was seen beside the object.
     Returns (t,) bool.
     """
-    check = _Check.of(gripper, clearance=clearance, approach_distance=approach_distance,
-                      contact_radius=contact_radius, sweep_tolerance=sweep_tolerance,
-                      tip_clearance=tip_clearance, plane=obstacles.plane)
+    contact_normals = check.contact_normals
+    check = _Check.of(gripper, clearance=check.clearance, approach_distance=check.approach_distance,
+                      contact_radius=check.contact_radius, sweep_tolerance=check.sweep_tolerance,
+                      tip_clearance=check.tip_clearance, plane=obstacles.plane)
     t = len(poses)
     poses = np.ascontiguousarray(poses, dtype=np.float64)
     contacts = np.ascontiguousarray(np.broadcast_to(contacts, (t, 2, 3)), dtype=np.float64)
@@ -307,13 +322,13 @@ class PoseSearch:
         return self.obstacles.near(center, extent + max(abs(o) for o in cp.depth_offsets)
                                    + margin + 1e-3)
 
-    def check_kw(self, normals: np.ndarray | None = None) -> dict:
-        """free_poses' keyword arguments for this search (``normals``: the contacts' (2, 3))."""
+    def check(self, normals: np.ndarray | None = None) -> FreeCheck:
+        """free_poses' check for this search (``normals``: the contacts' (2, 3))."""
         cp = self.params
-        return dict(clearance=cp.clearance, approach_distance=cp.approach_distance,
-                    contact_radius=cp.contact_radius,
-                    sweep_tolerance=cp.sweep_tolerance if cp.closing_sweep else None,
-                    contact_normals=normals, tip_clearance=cp.tip_clearance)
+        return FreeCheck(clearance=cp.clearance, approach_distance=cp.approach_distance,
+                         contact_radius=cp.contact_radius,
+                         sweep_tolerance=cp.sweep_tolerance if cp.closing_sweep else None,
+                         contact_normals=normals, tip_clearance=cp.tip_clearance)
 
 
 def reachable_pose(search: PoseSearch, center: np.ndarray, closing: np.ndarray,

@@ -162,7 +162,7 @@ def robustness(T: np.ndarray, contacts: np.ndarray, contact_normals: np.ndarray,
         sel = np.flatnonzero(opens == d)
         g = gripper if d == 0 else dataclasses.replace(gripper, max_opening=gripper.max_opening + d)
         free = np.ones(len(sel), dtype=bool) if local is None else \
-            free_poses(local, poses[sel], contacts, g, **search.check_kw(contact_normals))
+            free_poses(local, poses[sel], contacts, g, search.check(contact_normals))
         for k, f in zip(sel, free):
             ok[k] = f and pad_contact(points, normals, poses[k], g, **pad_kw).ok
     return float(ok.mean())
