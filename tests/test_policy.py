@@ -1,0 +1,110 @@
+"""The candidate table and the one ranking policy (method/candidates.py, method/policy.py)."""
+import json
+
+import numpy as np
+import pytest
+
+import pairgrasp
+from pairgrasp.app.cli import main
+from pairgrasp.config import PlanParams
+from pairgrasp.method.candidates import CandidateTable
+from pairgrasp.method.policy import Policy, tier_number
+from pairgrasp.synthetic.shapes import revolving_body_cloud
+
+POLICY = Policy(unseen_landing=0.5, min_pad_patch=0.0, min_touch_inset=0.006, thin_penalty=3.0,
+                safe_friction=0.4)
+
+
+def _table(rows):
+    t = CandidateTable()
+    for k, r in enumerate(rows):
+        t.add(candidate=k, pool="all", **r)
+    return t
+
+
+def test_the_policy_orders_by_tier_then_penalised_score_and_drops_hard_rejects():
+    t = _table([
+        dict(score=99.0, status="collision"),                       # 0: rejected
+        dict(score=98.0, friction_safe=False, mu_required=0.6),     # 1: friction tier
+        dict(score=97.0, landing_unseen=0.8),                       # 2: landing tier
+        dict(score=96.0, pad_inset=0.002),                          # 3: thin: 96 - 3 = 93
+        dict(score=94.0, pad_inset=0.010),                          # 4: best of tier 0.0.0.0
+        dict(score=93.0, landing_unseen=0.1),                       # 5: ties 3 after the penalty
+        dict(score=90.0, depth_pass=1),                             # 6: shallow fallback
+        dict(score=95.0, status="hidden"),                          # 7: rejected
+    ])
+    assert POLICY.order(t).tolist() == [4, 5, 3, 2, 1, 6]
+    tiers = POLICY.tiers(t)
+    assert tiers[1].tolist() == [0, 1, 0, 0] and tiers[2].tolist() == [0, 0, 1, 0]
+    assert tiers[6].tolist() == [1, 0, 0, 0]
+    assert (np.diff(tier_number(tiers[POLICY.order(t)])) >= 0).all()
+    assert POLICY.row_reason(t, 0).startswith("rejected: no collision-free approach")
+    assert "score 96.00 - 3" in POLICY.row_reason(t, 3)
+    assert "landing 80% unseen > 50%" in POLICY.row_reason(t, 2)
+
+
+def test_without_a_thin_penalty_a_thin_touch_is_a_tier_of_its_own():
+    strict = Policy(0.5, 0.0, 0.006, 0.0, 0.4)
+    t = _table([dict(score=96.0, pad_inset=0.002), dict(score=80.0, pad_inset=0.01),
+                dict(score=99.0, landing_unseen=0.9)])
+    assert strict.order(t).tolist() == [1, 0, 2]       # pads tier after, landing tier last
+
+
+@pytest.fixture(scope="module")
+def body():
+    return revolving_body_cloud(seed=0)
+
+
+def test_each_returned_grasp_carries_its_tier_and_the_tables_rows_agree(body):
+    r = pairgrasp.plan(body, max_opening=0.085, viewpoint=(0.0, 0.0, 0.5))
+    policy = Policy.of(r.params)
+    rows = policy.order(r.table)[:len(r.grasps)]
+    assert (r.grasps.tiers == policy.tiers(r.table)[rows]).all()
+    assert np.allclose(r.grasps.poses, r.table.pose[rows])
+    # every pair examined is in the table once per pool, with the collision verdict counted
+    assert r.diagnostics["n_rejected_collision"] == r.table.count(status="collision")
+
+
+@pytest.mark.parametrize("strategy", ["combined", "angle", "centroid"])
+def test_ranked_chooses_as_plan_does(body, strategy):
+    """compare's lists (PlanResult.ranked) are what plan --strategy returns."""
+    r = pairgrasp.plan(body, max_opening=0.085, viewpoint=(0.0, 0.0, 0.5))
+    other = pairgrasp.plan(body, max_opening=0.085, viewpoint=(0.0, 0.0, 0.5), strategy=strategy)
+    assert np.array_equal(r.ranked(strategy, 5).poses, other.grasps.poses)
+
+
+def test_the_json_says_why_and_explain_names_the_deciding_test(tmp_path, capsys):
+    cloud = tmp_path / "body.npy"
+    np.save(cloud, revolving_body_cloud(seed=0))
+    out = tmp_path / "plan.json"
+    assert main(["plan", str(cloud), "--max-opening", "0.085", "--viewpoint", "0,0,0.5",
+                 "--json", str(out), "--explain"]) == 0
+    text = capsys.readouterr().out
+    doc = json.loads(out.read_text())
+    g = doc["grasps"][0]
+    own = g["rank_reason"].split("object: ")[-1]
+    assert len(g["tier"]) == 4 and own.startswith("tier " + ".".join(map(str, g["tier"])))
+    assert "why these grasps" in text and "rejected: no collision-free approach" in text
+    assert own in text              # --explain gives the same reason for the first grasp
+
+
+def test_a_scene_grasp_says_its_scene_tier_first():
+    from pairgrasp.method.scene import plan_scene
+    from pairgrasp.output.report import scene_document
+    from pairgrasp.perception.camera import KINECT_V1
+    from pairgrasp.perception.scene_input import scene_from_depth
+    from pairgrasp.synthetic.scenes import camera_on_sphere, tabletop_scene
+    from pairgrasp.synthetic.shapes import box, revolving_body
+
+    scene, _ = tabletop_scene([box((0.04, 0.05, 0.10)), revolving_body(0.55)], seed=7)
+    T = camera_on_sphere([0.0, 0.0, 0.05], 0.65, np.radians(50.0), -0.3)
+    sp = plan_scene(scene_from_depth(scene.render(T, KINECT_V1, seed=7), KINECT_V1, T),
+                    PlanParams())
+    doc = scene_document(sp)
+    assert len(doc["grasps"]) > 1
+    for g in doc["grasps"]:
+        assert g["rank_reason"].startswith("scene tier ") and "; object: tier " in g["rank_reason"]
+        assert len(g["scene_tier"]) == 3
+    tiers = np.array([g["scene_tier"] for g in doc["grasps"]])
+    keys = [tuple(t) for t in tiers]
+    assert keys == sorted(keys)            # the scene tier decides before the scene score
