@@ -12,6 +12,7 @@ import textwrap
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 FUZZ_EXAMPLES = 3000       # mutated files per run (derandomized: the same ones every run)
 CORPUS = Path(__file__).resolve().parent / "fixtures" / "hostile"
@@ -269,3 +270,27 @@ def test_a_cloud_far_from_the_origin_plans_like_one_at_it():
     assert (a.grasps.indices == b.grasps.indices).all()
     assert np.allclose(a.grasps.scores, b.grasps.scores, atol=1e-6)
     assert np.allclose(a.boundary_normals, b.boundary_normals, atol=1e-6)
+
+
+@pytest.mark.parametrize("segmented", [False, True])
+def test_a_cloud_with_a_few_nonfinite_rows_plans_as_the_cloud_without_them(tmp_path, segmented):
+    """Issue 34: every 50th row inf (and one coordinate NaN) crashed the scene ranking's k-d
+    tree; the rows are dropped where the points enter and the grasps are those of the rest."""
+    from pairgrasp.app.cli import main
+    from pairgrasp.synthetic.shapes import revolving_body_cloud
+
+    clean = revolving_body_cloud(3000, seed=0)
+    bad = clean.copy()
+    bad[::50] = np.inf
+    bad[7, 1] = np.nan
+    keep = np.isfinite(bad).all(axis=1)
+    docs = []
+    for name, pts in (("bad", bad), ("clean", clean[keep])):
+        np.save(tmp_path / f"{name}.npy", pts)
+        out = tmp_path / f"{name}.json"
+        argv = ["plan", str(tmp_path / f"{name}.npy"), "--quiet", "--json", str(out)]
+        assert main(argv + (["--segmented"] if segmented else [])) == 0
+        docs.append(json.loads(out.read_text()))
+    assert [g["pose"] for g in docs[0]["grasps"]] == [g["pose"] for g in docs[1]["grasps"]]
+    valid = {s["stage"]: s["points"] for s in docs[0]["diagnostics"]["stages"]}
+    assert valid["input"] - valid["valid"] == int((~keep).sum())

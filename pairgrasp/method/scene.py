@@ -175,8 +175,9 @@ def segment(scene: SceneInput, params: PlanParams, *, segmented: bool = False) -
     st.add("workspace", len(pts))
     if len(pts) == 0:
         raise SegmentationError(f"no point left after cropping to the workspace ({st.summary()})")
-    # with nothing cropped, a one-object cloud goes to the planner raw: it counts the NaN/inf it drops
-    whole = scene.points if sp.workspace is None else pts
+    # the non-finite rows are dropped here, once, and counted in the "valid" stage (and in the
+    # object's diagnostics): nothing after this sees them
+    whole = valid if sp.workspace is None else pts
     if segmented:
         return Segmentation("segmented", whole, [np.arange(len(whole))], valid, None, st)
     plane_mode = "required" if scene.is_depth_image and sp.plane == "auto" else sp.plane
