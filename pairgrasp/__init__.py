@@ -46,6 +46,11 @@ class _MovedFinder(importlib.abc.MetaPathFinder, importlib.abc.Loader):
     def exec_module(self, module):
         pass
 
+    def get_code(self, fullname):
+        """``python -m pairgrasp.cli`` (runpy asks for the code): the moved module's ``main``."""
+        new = f"{__name__}.{MOVED[fullname.rpartition('.')[2]]}"
+        return compile(f"import sys\nfrom {new} import main\nsys.exit(main())\n", new, "exec")
+
 
 if not any(isinstance(f, _MovedFinder) for f in sys.meta_path):
     sys.meta_path.append(_MovedFinder())

@@ -118,3 +118,12 @@ def test_no_function_over_80_lines_or_8_parameters():
                            f"{n} parameters")
     assert not bad, "\n".join(bad)
     assert seen == NOT_YET, f"bundled since: take {sorted(NOT_YET - seen)} off NOT_YET"
+
+
+def test_python_dash_m_runs_the_command_line_at_the_old_and_the_new_path():
+    import subprocess
+    import sys
+
+    for mod in ("pairgrasp", "pairgrasp.cli", "pairgrasp.app.cli"):
+        r = subprocess.run([sys.executable, "-m", mod, "--version"], capture_output=True, text=True)
+        assert r.returncode == 0 and r.stdout.startswith("pairgrasp "), (mod, r.stderr)
