@@ -94,7 +94,7 @@ def _compiled(node) -> bool:
 # (issue 32): the list may only shrink
 NOT_YET = {"sim/benchmark.py run_benchmark", "sim/benchmark.py _report", "sim/arm.py solve_ik",
            "sim/arm.py solve_clear", "sim/world.py render", "sim/clutter.py run_clutter",
-           "sim/trial.py run_trial", "app/batch.py plan_file", "output/figures.py draw_camera_view",
+           "sim/trial.py run_trial", "app/batch.py plan_file",
            "perception/convexity.py convex_segments", "perception/convexity.py split_touching"}
 
 

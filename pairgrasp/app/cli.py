@@ -646,7 +646,7 @@ def cmd_simulate(args) -> int:
     from ..method.grasps import GraspSet
 
     grasps = plan.result.grasps[args.rank - 1:] if plan is not None else GraspSet.empty()
-    draw_camera_view(png, extras["depth"], extras["rgb"], extras["T_world_camera"], KINECT_V1,
+    draw_camera_view(png, extras["depth"], extras["rgb"], (KINECT_V1, extras["T_world_camera"]),
                      grasps, params.gripper,
                      title=f"{args.object}, seed {args.seed}, {args.strategy}: {trial.outcome}")
     (out / f"{stem}.json").write_text(json.dumps(trial.to_dict(), indent=2) + "\n")

@@ -33,10 +33,12 @@ def project(points: np.ndarray, T_world_camera: np.ndarray, intrinsics) -> np.nd
 # edges of a box's 8 corners as ordered by gripper.box_corners (index bits: x, y, z)
 
 
-def draw_camera_view(path, depth: np.ndarray, rgb: np.ndarray | None, T_world_camera, intrinsics,
-                     grasps, gripper, *, title: str = "", max_grasps: int = 5) -> None:
+def draw_camera_view(path, depth: np.ndarray, rgb: np.ndarray | None, camera, grasps, gripper, *,
+                     title: str = "", max_grasps: int = 5) -> None:
     """The camera's depth (and colour) image with the grasps drawn on it: the open gripper's
-    boxes as wireframes (best grasp thick), the contacts as dots."""
+    boxes as wireframes (best grasp thick), the contacts as dots. ``camera``: (Intrinsics,
+    T_world_camera (4, 4)), as plan_page takes it."""
+    intrinsics, T_world_camera = camera
     plt = _plt()
     panels = 2 if rgb is not None else 1
     fig, axes = plt.subplots(1, panels, figsize=(6.4 * panels, 5.2), dpi=100)
