@@ -8,7 +8,7 @@ import pairgrasp
 from pairgrasp.app.cli import main
 from pairgrasp.config import PlanParams
 from pairgrasp.method.candidates import CandidateTable
-from pairgrasp.method.policy import Policy, tier_number
+from pairgrasp.method.policy import Policy
 from pairgrasp.synthetic.shapes import revolving_body_cloud
 
 POLICY = Policy(unseen_landing=0.5, min_pad_patch=0.0, min_touch_inset=0.006, thin_penalty=3.0,
@@ -25,7 +25,7 @@ def _table(rows):
 def test_the_policy_orders_by_tier_then_penalised_score_and_drops_hard_rejects():
     t = _table([
         dict(score=99.0, status="collision"),                       # 0: rejected
-        dict(score=98.0, friction_safe=False, mu_required=0.6),     # 1: friction tier
+        dict(score=98.0, mu_required=0.6),                          # 1: friction tier
         dict(score=97.0, landing_unseen=0.8),                       # 2: landing tier
         dict(score=96.0, pad_inset=0.002),                          # 3: thin: 96 - 3 = 93
         dict(score=94.0, pad_inset=0.010),                          # 4: best of tier 0.0.0.0
@@ -37,7 +37,8 @@ def test_the_policy_orders_by_tier_then_penalised_score_and_drops_hard_rejects()
     tiers = POLICY.tiers(t)
     assert tiers[1].tolist() == [0, 1, 0, 0] and tiers[2].tolist() == [0, 0, 1, 0]
     assert tiers[6].tolist() == [1, 0, 0, 0]
-    assert (np.diff(tier_number(tiers[POLICY.order(t)])) >= 0).all()
+    in_order = [tuple(x) for x in tiers[POLICY.order(t)]]
+    assert in_order == sorted(in_order)
     assert POLICY.row_reason(t, 0).startswith("rejected: no collision-free approach")
     assert "score 96.00 - 3" in POLICY.row_reason(t, 3)
     assert "landing 80% unseen > 50%" in POLICY.row_reason(t, 2)
@@ -105,6 +106,7 @@ def test_a_scene_grasp_says_its_scene_tier_first():
     for g in doc["grasps"]:
         assert g["rank_reason"].startswith("scene tier ") and "; object: tier " in g["rank_reason"]
         assert len(g["scene_tier"]) == 3
-    tiers = np.array([g["scene_tier"] for g in doc["grasps"]])
-    keys = [tuple(t) for t in tiers]
-    assert keys == sorted(keys)            # the scene tier decides before the scene score
+    for g, tier, score in zip(doc["grasps"], sp.ranking.scene_tiers, sp.ranking.scene_scores):
+        assert g["scene_tier"] == tier.tolist()
+        assert g["rank_reason"].startswith(f"scene tier {'.'.join(map(str, tier))}")
+        assert f"scene score {score:.2f}" in g["rank_reason"]

@@ -51,7 +51,6 @@ COLUMNS = {
     "depth_pass": (np.int64, 0),          # 0 full depth, 1 shallow fallback, 2 flat pass
     "theta_i": (np.float64, np.nan), "theta_j": (np.float64, np.nan),
     "mu_required": (np.float64, np.nan),  # tan(max(theta_i, theta_j))
-    "friction_safe": (bool, True),        # both contact angles within safe_contact_angle
     "width": (np.float64, np.nan),        # |PiPj|, m
     "score": (np.float64, np.nan),        # the strategy's (robust: weighed)
     "status": (object, ""),               # "" or the hard reject (policy.REJECTS)
@@ -162,12 +161,17 @@ class Pool:
 
 # ---- the tests, each filling its columns of one row ------------------------------------------
 
-def test_segments(ctx: Context, table: CandidateTable, row: int) -> bool:
-    """Whether the pair's contacts carry two segment labels (two touching objects): rejected."""
+def _two_segments(ctx: Context, candidate: int) -> bool:
+    """Whether the pair's contacts carry two segment labels (two touching objects)."""
     if ctx.labels is None:
         return False
-    a, b = ctx.scores.pairs[table._cols["candidate"][row]]
-    if ctx.labels[a] != ctx.labels[b]:
+    a, b = ctx.scores.pairs[candidate]
+    return bool(ctx.labels[a] != ctx.labels[b])
+
+
+def test_segments(ctx: Context, table: CandidateTable, row: int) -> bool:
+    """Whether the pair's contacts lie on two segments: rejected."""
+    if _two_segments(ctx, table._cols["candidate"][row]):
         table.set(row, status="two segments")
         return True
     return False
@@ -230,6 +234,7 @@ class _Walk:
     seen: bool
     patch: "PatchTest | None"
     want: int
+    approach: np.ndarray        # the approach before any tilt (pose.approach_direction)
     first: int = 0          # rows of the pool's first tier (no demotion)
     demoted_thin: int = 0
     checked: int = 0        # pose searches
@@ -262,8 +267,10 @@ def _tests(ctx: Context, pool: Pool, robust: bool) -> _Walk:
     seen = ctx.obstacles is not None and ctx.obstacles.seen is not None and cp.unseen_landing < 1.0
     patch = ctx.patches if search is not None else None
     k = pool.k
+    approach = approach_direction(ctx.frame.plane_normal, ctx.frame.centroid,
+                                  np.asarray(params.viewpoint))
     return _Walk(robust, search, hold, seen, patch,
-                 max(k, params.scoring.robust_pool) if robust else k)
+                 max(k, params.scoring.robust_pool) if robust else k, approach)
 
 
 def walk(ctx: Context, pool: Pool, strategy: str, table: CandidateTable, policy: Policy) -> None:
@@ -295,20 +302,13 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
            policy: Policy) -> bool:
     """One round of :func:`walk` over ``ranked[done:]``; True when the pool's walk is over."""
     best, th_i, th_j, ranking = ranked
-    params = pool.params
     ij = ctx.scores.pairs[best[done:]]          # the new pairs' poses, in one go
     pair_points, pair_normals = ctx.outline.points[ij], ctx.normals[ij]        # (n, 2, 3) each
-    approach = approach_direction(ctx.frame.plane_normal, ctx.frame.centroid,
-                                  np.asarray(params.viewpoint))
-    poses = grasp_poses(pair_points[:, 0], pair_points[:, 1], approach, ctx.frame.axes[:2])
+    poses = grasp_poses(pair_points[:, 0], pair_points[:, 1], w.approach, ctx.frame.axes[:2])
     ahead = _Lookahead(w.search, poses, pair_points, pair_normals)
 
-    def two(q: int) -> bool:
-        a, b = ctx.scores.pairs[best[q]]
-        return ctx.labels is not None and ctx.labels[a] != ctx.labels[b]
-
     def searched(q: int) -> bool:           # the pairs from q on that the loop will search
-        return int(best[q]) not in ctx.tried and not two(q)
+        return int(best[q]) not in ctx.tried and not _two_segments(ctx, best[q])
 
     for r in range(done, len(best)):
         if w.search is not None and w.checked >= pool.max_checks:
@@ -318,16 +318,15 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
             w.skipped += 1      # examined by an earlier pool: skipped like a two-segment pair
             continue
         p = r - done
-        if w.search is not None and not two(r) and not ahead.knows(p):
+        if w.search is not None and not _two_segments(ctx, c) and not ahead.knows(p):
             # the pairs from here on that this loop will search, in one compiled call up to the
             # first that has a pose
             ahead.search(itertools.islice((q - done for q in range(r, len(best)) if searched(q)),
                                           max(1, min(pool.max_checks - w.checked, LOOKAHEAD))))
         ctx.tried.add(c)
-        mu = math.tan(max(th_i[r], th_j[r]))
         row = table.add(candidate=c, pool=pool.name, depth_pass=pool.depth_pass,
-                        theta_i=th_i[r], theta_j=th_j[r], mu_required=mu,
-                        friction_safe=mu <= policy.safe_friction + 1e-9,
+                        theta_i=th_i[r], theta_j=th_j[r],
+                        mu_required=math.tan(max(th_i[r], th_j[r])),
                         width=poses["widths"][p], score=ranking[r],
                         pose=None if w.search is not None else poses["poses"][p],
                         **({} if w.search is not None else {"tilt": 0.0, "offset": 0.0}))

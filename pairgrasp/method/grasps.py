@@ -7,6 +7,12 @@ from dataclasses import dataclass
 import numpy as np
 
 
+def slippery(mu_required, safe_friction: float) -> np.ndarray:
+    """Whether grasps needing friction ``mu_required`` need more than ``safe_friction`` (NaN:
+    not known, no)."""
+    return np.asarray(mu_required) > safe_friction + 1e-9
+
+
 @dataclass(frozen=True)
 class GraspSet:
     """k grasps, best first. Lengths in metres, angles in radians, scores 0-100, all in one frame.
@@ -83,7 +89,7 @@ class GraspSet:
 
     def slippery(self, safe_friction: float) -> np.ndarray:
         """(k,) bool: the grasps that need a friction coefficient above ``safe_friction``."""
-        return self.mu_required > safe_friction + 1e-9
+        return slippery(self.mu_required, safe_friction)
 
     def __getitem__(self, item) -> "GraspSet":
         """Index or slice; always returns a GraspSet (an int gives a set of one)."""

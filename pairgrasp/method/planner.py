@@ -89,7 +89,7 @@ class PlanResult:
         params = self.params.replace(scoring={"strategy": strategy})
         ctx = dataclasses.replace(ctx, tried=set(), patches=PatchTest.wanted(
             self.cloud, params, strategy, self.obstacles))
-        return select(ctx, params, strategy, k or self.params.top_k, {})
+        return select(ctx, params, strategy, k or self.params.top_k, {})[0]
 
 
 @dataclass(frozen=True)
@@ -164,8 +164,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     ctx = Context(frame, outline, normals, scores, pts, obstacles, reach,
                   None if labels is None else labels[outline.index], point_normals,
                   PatchTest.wanted(pts, params, params.scoring.strategy, obstacles))
-    grasps = select(ctx, params, params.scoring.strategy, params.top_k, diag)
-    table = diag.pop("_table")
+    grasps, table = select(ctx, params, params.scoring.strategy, params.top_k, diag)
     timer.lap("pose")
     timing = dict(timer.ms)
     timing["total"] = float(sum(timing.values()))
@@ -405,11 +404,11 @@ def _merge(params: PlanParams, max_opening, strategy, top_k, viewpoint) -> PlanP
     return params.replace(**changes) if changes else params
 
 
-def select(ctx: Context, params: PlanParams, strategy: str, k: int, diag: dict) -> GraspSet:
+def select(ctx: Context, params: PlanParams, strategy: str, k: int,
+           diag: dict) -> tuple[GraspSet, CandidateTable]:
     """The k best grasps of one object under ``strategy``: its candidate pairs examined pool by
     pool (candidates.py), the rows put in order by the ranking policy (policy.py). Fills
-    ``diag`` with the counts of every test and returns the grasps, best first; the table is
-    kept in ``diag["_table"]`` for ``--explain``."""
+    ``diag`` with the counts of every test; returns the grasps, best first, and the table."""
     if strategy not in STRATEGIES:
         raise ValueError(f"strategy must be one of {STRATEGIES}, got {strategy!r}")
     policy = Policy.of(params)
@@ -439,11 +438,11 @@ def select(ctx: Context, params: PlanParams, strategy: str, k: int, diag: dict) 
             "tip_clearance": min(cp.tip_clearance, tips)})
         walk(dataclasses.replace(ctx, tried=set()),
              Pool(name, shallow, depth, k, max(1, cp.max_pairs // 4)), strategy, table, policy)
-    _count(table, ctx, params, diag)
+    _count(table, ctx, params, policy, diag)
     rows = policy.order(table)[:k]
-    diag["n_safe_friction_grasps"] = int(np.count_nonzero(table.friction_safe[rows]))
-    diag["_table"] = table
-    return grasp_set(ctx, table, rows, policy)
+    grasps = grasp_set(ctx, table, rows, policy)
+    diag["n_safe_friction_grasps"] = int(np.count_nonzero(grasps.tiers[:, 1] == 0))
+    return grasps, table
 
 
 def _fallbacks(params: PlanParams) -> list[tuple[str, float]]:
@@ -460,7 +459,8 @@ def _n_grasps(table: CandidateTable) -> int:
     return table.count(status="")
 
 
-def _count(table: CandidateTable, ctx: Context, params: PlanParams, diag: dict) -> None:
+def _count(table: CandidateTable, ctx: Context, params: PlanParams, policy: Policy,
+           diag: dict) -> None:
     """Each test's counts over the table, into ``diag``."""
     searched = np.isin(table.status, ["", "collision", "hidden", "pads"]) if ctx.obstacles \
         is not None else np.zeros(len(table), dtype=bool)
@@ -469,7 +469,6 @@ def _count(table: CandidateTable, ctx: Context, params: PlanParams, diag: dict) 
     diag["n_rejected_collision"] = table.count(status="collision")
     if not full.all():
         diag["n_collision_checked_fallback"] = int(np.count_nonzero(searched & ~full))
-    policy = Policy.of(params)
     ok = table.status == ""
     if ctx.patches is not None and ctx.obstacles is not None:
         diag["n_small_pad_patch"] = int(np.count_nonzero(

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import PlanParams
+from .grasps import slippery
 
 # hard rejects: the table's ``status`` column (candidates.py); "" is a grasp
 REJECTS = {"two segments": "its contacts lie on two segments (touching objects)",
@@ -86,23 +87,22 @@ class Policy:
         return (np.asarray(pad_patch) < self.min_pad_patch) | \
             (np.asarray(pad_inset) < self.min_touch_inset)
 
-    def tiers(self, table) -> np.ndarray:
-        """(n, 4) int: each row's (depth, friction, landing, pads) tier."""
-        thin = self.thin(table.pad_patch, table.pad_inset)
-        return np.column_stack([table.depth_pass, ~table.friction_safe,
+    def tiers(self, table, thin=None) -> np.ndarray:
+        """(n, 4) int: each row's (depth, friction, landing, pads) tier (``thin``: the rows' thin
+        verdicts, when already known)."""
+        if thin is None:
+            thin = self.thin(table.pad_patch, table.pad_inset)
+        return np.column_stack([table.depth_pass, slippery(table.mu_required, self.safe_friction),
                                 self.unseen(table.landing_unseen),
                                 thin & (self.thin_penalty <= 0)]).astype(np.int64)
-
-    def penalised(self, table) -> np.ndarray:
-        thin = self.thin(table.pad_patch, table.pad_inset)
-        return table.score - np.where(thin & (self.thin_penalty > 0), self.thin_penalty, 0.0)
 
     def order(self, table) -> np.ndarray:
         """The rows that are grasps (no hard reject), best first."""
         ok = np.flatnonzero(table.status == "")
-        tiers = self.tiers(table)[ok]
-        thin = self.thin(table.pad_patch, table.pad_inset)[ok]
-        keys = (np.arange(len(ok)), thin, -self.penalised(table)[ok], *tiers.T[::-1])
+        thin = self.thin(table.pad_patch, table.pad_inset)
+        penalised = table.score - np.where(thin & (self.thin_penalty > 0), self.thin_penalty, 0.0)
+        tiers = self.tiers(table, thin)[ok]
+        keys = (np.arange(len(ok)), thin[ok], -penalised[ok], *tiers.T[::-1])
         return ok[np.lexsort(keys)]
 
     def reason(self, tier, mu: float, landing: float, inset: float, patch: float,
@@ -135,12 +135,6 @@ class Policy:
 def tier_name(tier) -> str:
     """'0.0.0.0' style: depth.friction.landing.pads (0 is the best of each)."""
     return ".".join(str(int(t)) for t in tier)
-
-
-def tier_number(tiers: np.ndarray) -> np.ndarray:
-    """(n,) one integer per (depth, friction, landing, pads) tier row, ordered like the tiers."""
-    tiers = np.asarray(tiers, dtype=np.int64).reshape(-1, 4)
-    return ((tiers[:, 0] * 2 + tiers[:, 1]) * 2 + tiers[:, 2]) * 2 + tiers[:, 3]
 
 
 def scene_tiers(grasps, pad_overlap: float, safe_friction: float, min_pad_patch: float,

@@ -22,7 +22,8 @@ import numpy as np
 from .._common import finite_rows, log
 from ..config import PlanParams
 from ..errors import NoGraspFound, PairgraspError, SegmentationError
-from .planner import Known, PlanResult, plan, safe_friction
+from .planner import Known, PlanResult, plan
+from .policy import safe_friction
 from ..perception.scene_input import SceneInput, load_scene, scene_from_cloud, scene_from_depth  # noqa: F401
 from ..perception.segmentation import (PlaneFit, complete_to_support, crop_to_workspace, denoise,
                                       drop_invalid, euclidean_clusters, remove_support_plane,
