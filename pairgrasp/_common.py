@@ -171,6 +171,23 @@ def plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return a, np.cross(n, a)
 
 
+def plane_columns(points: np.ndarray, plane, cell: float) -> tuple[np.ndarray, np.ndarray]:
+    """The seen surface as columns standing on a support ``plane`` (a, b, c, d, its normal up):
+    ``points`` (N, 3) binned on a ``cell`` grid of the plane, each cell's highest point taken.
+    Returns (top (c,): the index of each cell's highest point, foot (c, 3): where it drops onto
+    the plane, height (c,) >= 0: how high above the plane it lies), one row per occupied cell."""
+    h = plane_heights(points, plane)
+    up = np.asarray(plane[:3], dtype=float) / np.linalg.norm(plane[:3])
+    foot = points - h[:, None] * up
+    a, b = plane_basis(up)
+    key = np.floor(np.column_stack([foot @ a, foot @ b]) / cell).astype(np.int64)
+    _, inv = np.unique(key, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    order = np.lexsort((h, inv))                        # within a cell, highest last
+    top = order[np.r_[inv[order][1:] != inv[order][:-1], True]] if len(order) else order
+    return top, foot[top], np.clip(h[top], 0.0, None)
+
+
 def fibonacci_sphere(n: int) -> np.ndarray:
     """n nearly evenly spread unit vectors (n, 3) (a Fibonacci lattice on the sphere)."""
     k = np.arange(n) + 0.5

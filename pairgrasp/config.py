@@ -442,6 +442,12 @@ class CollisionParams(_Group):
     shallow_fallback: tuple = param((-0.005, -0.01, -0.015, -0.02, -0.025, -0.03),
                                     "shallower depths tried only when nothing is free (negative)",
                                     unit="m", low=-0.2, high=0.0, high_open=True, kind="floats")
+    fill_unseen: bool = param(False, "with a support plane: the space under each object's seen "
+                                    "surface that no camera saw free is an obstacle down to the "
+                                    "table (perception/visibility.py fill_below)")
+    widening: bool = param(False, "with a support plane: reject a pose when the object (its seen "
+                                 "points and the space under them) reaches out farther below the "
+                                 "fingertips than between the pads (a taper)")
     unseen_landing: float = param(0.5, "largest unseen fraction of a pad's landing zone before a "
                                        "pair is ranked last (1 = off)", low=0.0, high=1.0)
     max_pairs: int = param(400, "pairs, best first, whose approaches are checked before an object "

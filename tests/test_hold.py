@@ -425,3 +425,34 @@ def test_cross_sections_find_a_grasp_the_footprint_outline_hides():
     doc = plan_document(r, include_boundary=True)
     assert doc["boundary"]["parts"] == list(r.boundary.parts)
     assert len(doc["boundary"]["points"]) == len(r.boundary)
+
+
+def test_a_pose_above_a_lying_cylinders_widest_line_is_a_taper_and_one_at_it_is_not():
+    """candidates.widens on a cylinder lying on the table (radius 3 cm, axis along y at 3 cm
+    height), seen from above with the space under its top filled: pads whose tips stop above
+    the axis close on a taper; pads whose tips reach below it do not."""
+    from pairgrasp.config import GripperParams
+    from pairgrasp.method.candidates import widens
+    from pairgrasp.perception.visibility import fill_below
+
+    r = 0.03
+    a, y = np.meshgrid(np.linspace(0.0, np.pi, 90), np.arange(-0.05, 0.05, 0.002))
+    seen = np.column_stack([r * np.cos(a.ravel()), y.ravel(), r + r * np.sin(a.ravel())])
+    solid = np.concatenate([seen, fill_below(seen, np.array([0.0, 0.0, 1.0, 0.0]))[0]])
+    g = GripperParams()
+
+    def top_down(z_centre):
+        T = np.eye(4)
+        T[:3, :3] = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])  # z down
+        T[2, 3] = z_centre
+        return T
+
+    high = top_down(r + 0.02 + g.tip_depth)       # tips 2 cm above the axis
+    low = top_down(r - 0.02 + g.tip_depth)        # tips 2 cm below it
+    assert widens(solid, high, g)
+    assert not widens(solid, low, g)
+    # a box (walls straight down) never is one, at any depth
+    bx, by, bz = np.meshgrid(np.linspace(-0.02, 0.02, 21), np.linspace(-0.02, 0.02, 21),
+                             np.linspace(0.0, 0.08, 41))
+    box = np.column_stack([bx.ravel(), by.ravel(), bz.ravel()])
+    assert not any(widens(box, top_down(z), g) for z in (0.03, 0.05, 0.07, 0.09))

@@ -184,7 +184,8 @@ def test_conditions_vary_the_cell_and_each_gets_its_row():
     from pairgrasp.sim.cell import CONDITIONS, SWEEP, conditions
 
     assert [c.name for c in conditions("all")] == [c.name for c in SWEEP]
-    assert set(CONDITIONS) - {c.name for c in SWEEP} == {"two-cameras"}
+    assert set(CONDITIONS) - {c.name for c in SWEEP} == {"two-cameras", "hand-2mm", "hand+2mm"}
+    assert [c.name for c in conditions("described")] == ["nominal", "hand-2mm", "hand+2mm"]
     with pytest.raises(ValueError, match="unknown condition 'tips\\+5mm'"):
         conditions("nominal,tips+5mm")
     # a cell of the sweep with the second camera: the same cell otherwise

@@ -234,3 +234,28 @@ def test_fused_views_keep_each_camera_and_plan_with_their_seen_space():
     assert plan.obstacles.seen.landing_unseen(g.poses[0], g.contacts[0], plan.params.gripper) <= 0.5
     with pytest.raises(Exception, match="view 2 is not a depth image"):
         fuse_views([first, scene_from_cloud(second.points)])
+
+
+def test_the_unseen_space_under_a_seen_top_is_filled_down_to_the_table():
+    """fill_below on a box's seen top face (4 cm above the table): columns of points under it,
+    strictly below the face and above the table, none where a camera saw the space free."""
+    from pairgrasp.perception.visibility import FILL_STEP, fill_below
+
+    x, y = np.meshgrid(np.arange(-0.02, 0.02, 0.002), np.arange(-0.01, 0.01, 0.002))
+    top = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, 0.04)])
+    plane = np.array([0.0, 0.0, 1.0, 0.0])
+    fill, idx = fill_below(top, plane)
+    assert len(fill) > 0 and np.all(idx >= 0) and np.all(idx < len(top))
+    assert fill[:, 2].max() <= 0.04 - FILL_STEP + 1e-9 and fill[:, 2].min() > 0.0
+    # straight down: every fill point under the face's footprint
+    assert np.all(np.abs(fill[:, 0]) <= 0.02) and np.all(np.abs(fill[:, 1]) <= 0.01)
+    # each column reaches within a step of the table
+    assert fill[:, 2].min() <= FILL_STEP
+
+    class SawLeftHalfFree:
+        def seen_free(self, pts):
+            return pts[:, 0] < 0.0
+
+    kept, _ = fill_below(top, plane, SawLeftHalfFree())
+    assert len(kept) and np.all(kept[:, 0] >= 0.0) and len(kept) < len(fill)
+    assert len(fill_below(np.empty((0, 3)), plane)[0]) == 0

@@ -142,8 +142,12 @@ def _view_and_sim_parsers(sub) -> None:
 
 def _benchmark_parser(sub) -> None:
     bm = sub.add_parser("benchmark", help="many simulated trials: success rates per strategy")
-    bm.add_argument("--objects", default="default",
-                    help="named, random (100 random_urdfs), default (both), or NAME,NAME,...")
+    bm.add_argument("--objects", metavar="LIST",
+                    help="named, random (100 random_urdfs), default (both), ycb:DIR (every object "
+                         "folder of DIR in the pybullet-object-models layout, e.g. its "
+                         "ycb_objects/; ycb:DIR/YcbBanana one of them), or NAME,NAME,... of those "
+                         "(default: default; clutter rounds: draw from all 1000 random_urdfs, mug, "
+                         "duck and teddy)")
     bm.add_argument("--trials", type=int, default=100, help="trials per strategy (default 100)")
     bm.add_argument("--strategies", default="hold,angle,centroid,combined,robust",
                     help="comma-separated (default hold,angle,centroid,combined,robust)")
@@ -692,7 +696,7 @@ def cmd_benchmark(args) -> int:
         raise InvalidParameter(f"--strategies must be from {', '.join(STRATEGIES)}, got {args.strategies!r}")
     from ..sim.world import check_object
 
-    objects = [check_object(o) for o in object_set(args.objects)]
+    objects = [check_object(o) for o in object_set(args.objects or "default")]
     if not objects:
         raise InvalidParameter(f"--objects names no object: {args.objects!r}")
     cells = _conditions(args.conditions, "--conditions")
@@ -707,12 +711,14 @@ def _write_benchmark(report: dict, out: Path, *notes: str) -> int:
     ``notes``, one per line)."""
     import json
 
-    from ..sim.benchmark import bar_chart, summary_table
+    from ..sim.benchmark import bar_chart, object_table, summary_table
 
     out.mkdir(parents=True, exist_ok=True)
     (out / "benchmark.json").write_text(json.dumps(report, indent=1) + "\n")
     bar_chart(report, out / "benchmark.png")
     print(summary_table(report))
+    if object_table(report):
+        print(object_table(report))
     for line in notes:
         print(line)
     print(f"wrote {out / 'benchmark.json'} and {out / 'benchmark.png'} ({report['wall_time_s']:.0f} s)")
@@ -755,13 +761,29 @@ def _clutter_benchmark(args) -> int:
     if args.rounds < 1 or not 1 <= args.per_round <= 20:
         raise InvalidParameter("--rounds must be >= 1 and --per-round in 1..20")
     methods = ("pairgrasp",) if args.no_baseline else ("pairgrasp", "baseline")
+    pool = None
+    if args.objects:
+        from ..sim.benchmark import object_set
+        from ..sim.world import check_object
+
+        from ..sim.world import urdf_path
+
+        pool = [check_object(o) for o in object_set(args.objects)]
+        generated = sorted({o for o in pool if urdf_path(o) is None})
+        if generated:
+            raise InvalidParameter("clutter rounds take objects that have a URDF (random:N, mug, "
+                                   "duck, teddy, ycb:DIR), not the generated "
+                                   + ", ".join(generated))
+        if len(pool) < args.per_round:
+            raise InvalidParameter(f"--objects names {len(pool)} objects, fewer than "
+                                   f"--per-round {args.per_round}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     reports = []
     for scenario in dict.fromkeys(args.scenario):
         report = run_clutter(scenario, args.rounds, args.per_round, seed=args.seed, mode=args.mode,
                              methods=methods, workers=args.workers, params=_sim_params(args),
-                             ray=args.ray, cameras=args.cameras)
+                             ray=args.ray, cameras=args.cameras, pool=pool)
         reports.append(report)
         print(clutter_table(report))
     (out / "clutter.json").write_text(json.dumps(reports, indent=1) + "\n")

@@ -143,6 +143,7 @@ class Context:
     labels: np.ndarray | None = None
     point_normals: np.ndarray | None = None
     patches: "PatchTest | None" = None
+    solid: np.ndarray | None = None
     searches: dict = field(default_factory=dict)
     tried: set = field(default_factory=set)
 
@@ -199,6 +200,42 @@ def test_pads(hold: Holding, table: CandidateTable, row: int, contacts, contact_
         return False
     table.set(row, score=table._cols["score"][row] * r_share * factor, robustness=r_share,
               pad_width=pads.width, moment_arm=arm)
+    return True
+
+
+WIDEN_TOL = 0.003      # m: the object may be this much wider below the fingertips
+WIDEN_SLICE = 0.005    # m: the depth of one slice whose width is measured
+
+
+def widens(solid: np.ndarray, T: np.ndarray, gripper, tol: float = WIDEN_TOL) -> bool:
+    """Whether the object (``solid``: its seen points and the unseen space under them,
+    visibility.fill_below) is wider along the closing axis somewhere below the fingertips of
+    pose T than anywhere between the pads: the pads would then close on a taper (a can lying
+    down taken above its widest line, a ball above its equator) and squeeze it down out of the
+    grasp. Widths are measured in the pads' band (|y| within half the pad's width), in slices
+    WIDEN_SLICE deep along the approach (an object leaning in the gripper's frame keeps its
+    width slice by slice)."""
+    q = (solid - T[:3, 3]) @ T[:3, :3]
+    g = gripper
+    q = q[(np.abs(q[:, 1]) <= g.finger_thickness / 2) & (q[:, 2] >= g.tip_depth - g.finger_length)]
+    if len(q) == 0:
+        return False
+    k = np.floor((q[:, 2] - g.tip_depth) / WIDEN_SLICE).astype(np.int64)  # < 0: between the pads
+    order = np.argsort(k, kind="stable")
+    k, x = k[order], q[order, 0]
+    starts = np.flatnonzero(np.r_[True, k[1:] != k[:-1]])
+    width = np.maximum.reduceat(x, starts) - np.minimum.reduceat(x, starts)
+    inside = k[starts] < 0
+    if not inside.any() or inside.all():
+        return False
+    return bool(width[~inside].max() > width[inside].max() + tol)
+
+
+def test_widening(solid: np.ndarray, gripper, table: CandidateTable, row: int) -> bool:
+    """The object below the fingertips (:func:`widens`): the widens reject."""
+    if widens(solid, table._poses[row], gripper):
+        table.set(row, status="widens")
+        return False
     return True
 
 
@@ -347,6 +384,8 @@ def _examine(ctx: Context, pool: Pool, w: _Walk, table: CandidateTable, row: int
     if w.search is not None:
         w.checked += 1
         if not test_pose(found, table, row):
+            return False
+        if ctx.solid is not None and not test_widening(ctx.solid, pool.params.gripper, table, row):
             return False
     if w.robust:
         if not test_pads(w.hold, table, row, contacts, contact_normals):

@@ -20,6 +20,7 @@ from .._common import plane_heights
 from ..config import STRATEGIES, PlanParams
 from ..errors import InvalidCloud, InvalidParameter, NoGraspFound
 from ..perception.cloud_io import as_points, check_extent, finite_points
+from ..perception.visibility import fill_below
 from ..reach.collision import Obstacles
 from .boundary import Outline, extract_outline, min_outline_width
 from .candidates import (CandidateTable, Context, PatchTest, Pool, grasp_set, min_width, toward,
@@ -161,9 +162,12 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     robust = params.scoring.strategy == "robust"
     if point_normals is not None and (robust or params.collision.pad_check):
         point_normals = toward(point_normals, pts, np.asarray(params.viewpoint, dtype=float))
+    solid = None
+    if obstacles is not None and obstacles.plane is not None and params.collision.widening:
+        solid = np.concatenate([pts, fill_below(pts, obstacles.plane, obstacles.seen)[0]])
     ctx = Context(frame, outline, normals, scores, pts, obstacles, reach,
                   None if labels is None else labels[outline.index], point_normals,
-                  PatchTest.wanted(pts, params, params.scoring.strategy, obstacles))
+                  PatchTest.wanted(pts, params, params.scoring.strategy, obstacles), solid)
     grasps, table = select(ctx, params, params.scoring.strategy, params.top_k, diag)
     timer.lap("pose")
     timing = dict(timer.ms)

@@ -45,6 +45,7 @@ from .grasps import slippery
 # hard rejects: the table's ``status`` column (candidates.py); "" is a grasp
 REJECTS = {"two segments": "its contacts lie on two segments (touching objects)",
            "collision": "no collision-free approach at any tilt and depth",
+           "widens": "the object reaches out farther below the fingertips than between the pads",
            "hidden": "a fingertip would land where a neighbour hides the space",
            "pads": "its pads would meet a slope, an edge or nothing (robust strategy)"}
 DEPTHS = ("full depth", "shallow fallback", "flat pass")

@@ -30,7 +30,7 @@ from ..perception.segmentation import (PlaneFit, complete_to_support, crop_to_wo
                                       select_target, support_plane, voxel_downsample)
 from .clutter import SceneRanking, rank_scene
 from ..perception.convexity import split_touching
-from ..perception.visibility import SeenSpace, SeenViews
+from ..perception.visibility import SeenSpace, SeenViews, fill_below
 from ..reach.collision import Obstacles
 
 
@@ -246,6 +246,13 @@ def scene_obstacles(scene: SceneInput, seg: Segmentation, params: PlanParams) ->
     owner = np.full(len(cloud), -1, dtype=np.int64)
     for k, idx in enumerate(seg.clusters):
         owner[idx] = k
+    if params.collision.fill_unseen and seg.support is not None:
+        # the space under each object's seen surface that no camera saw free is solid down to
+        # the table
+        fills = [fill_below(cloud[idx], seg.support, seen)[0] for idx in seg.clusters]
+        owner = np.concatenate([owner] + [np.full(len(f), k, dtype=np.int64)
+                                          for k, f in enumerate(fills)])
+        cloud = np.concatenate([cloud] + fills)
     return Obstacles.of(cloud, seg.support, seen=seen, owner=owner)
 
 

@@ -215,6 +215,11 @@ class RankRule:
     max_contact_angle: float = np.pi / 2
     a_best: float | None = None
 
+    def weights(self, strategy: str) -> tuple[float, float]:
+        """(w_A, w_B) of the strategy's score."""
+        return {"angle": (1.0, 0.0), "centroid": (0.0, 1.0), "hold": (1.0, HOLD_CENTROID_WEIGHT)
+                }.get(strategy, (self.weight_angle, self.weight_centroid))
+
 
 def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, centroid: np.ndarray,
                strategy: str, k: int, rule: RankRule | None = None):
@@ -231,10 +236,8 @@ def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, cent
     where gravity turns it least). ``rule.a_best``: A*, when the caller has it (:func:`best_angle`).
     """
     rule = rule or RankRule()
-    weight_angle, weight_centroid = rule.weight_angle, rule.weight_centroid
     max_contact_angle, a_best = rule.max_contact_angle, rule.a_best
-    w_a, w_b = {"angle": (1.0, 0.0), "centroid": (0.0, 1.0),
-                "hold": (1.0, HOLD_CENTROID_WEIGHT)}.get(strategy, (weight_angle, weight_centroid))
+    w_a, w_b = rule.weights(strategy)
     m = len(scores)
     empty = np.empty(0, dtype=np.int64), np.empty(0), np.empty(0), np.empty(0)
     if m == 0 or k <= 0:

@@ -20,9 +20,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .._common import LENGTH_TOL
+from .._common import LENGTH_TOL, plane_columns
 from ..kernels import kernel
 
+FILL_CELL = 0.004     # m: the grid on the support plane of fill_below's columns
+FILL_STEP = 0.005     # m between the points of one column (below a finger's width)
 MARGIN = 0.004        # m along the ray: a hit this much farther than a point sees it free
 LANDING_OFFSETS = (0.002, 0.005, 0.008)   # m outside the contact, along the closing axis
 OCCLUDER_RADIUS = 0.006   # m: a ray's hit this close to another object's point is that object
@@ -337,3 +339,36 @@ def _round_half_even(x):
     if rest > 0.5 or (rest == 0.5 and f % 2.0 == 1.0):
         f += 1.0
     return f
+
+
+def fill_below(points: np.ndarray, plane, seen=None, *, cell: float = FILL_CELL,
+               step: float = FILL_STEP) -> tuple[np.ndarray, np.ndarray]:
+    """The space a single view cannot see under an object's seen surface, taken as solid down to
+    the support ``plane``: (points (m, 3), their columns' top points (m,) indices into
+    ``points``).
+
+    The seen points are binned on a ``cell`` grid of the plane (_common.plane_columns); under
+    each cell's highest point a column of points ``step`` apart runs down to the plane, from one
+    step below that point (the seen surface itself is in ``points``). Where a camera saw the
+    space free (``seen``: SeenSpace or SeenViews, e.g. under a mug's handle), no point is put.
+    As obstacles these keep a finger out of where the object may widen below what the camera
+    saw (a can's far side, a bottle lying down), and a pad from landing on it."""
+    pts = np.asarray(points, dtype=np.float64)
+    if len(pts) == 0:
+        return np.empty((0, 3)), np.empty(0, dtype=np.int64)
+    up = np.asarray(plane[:3], dtype=float) / np.linalg.norm(plane[:3])
+    top, foot, height = plane_columns(pts, plane, cell)
+    levels = np.floor(height / step).astype(np.int64) - 1      # points strictly below the top
+    keep = levels > 0
+    col = np.repeat(np.flatnonzero(keep), levels[keep])
+    if len(col) == 0:
+        return np.empty((0, 3)), np.empty(0, dtype=np.int64)
+    first = np.cumsum(levels[keep]) - levels[keep]
+    k = np.arange(len(col)) - np.repeat(first, levels[keep]) + 1   # 1 .. levels: the level
+    h = height[col] - k * step
+    fill = foot[col] + h[:, None] * up
+    idx = top[col]
+    if seen is not None:
+        free = seen.seen_free(fill)
+        fill, idx = fill[~free], idx[~free]
+    return fill, idx

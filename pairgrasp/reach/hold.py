@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .._common import plane_heights
+from .._common import plane_columns
 from .collision import free_poses
 
 PATCH_DEPTH = 0.003       # m: points this close to a pad's first touch belong to its patch
@@ -209,17 +209,27 @@ class Holding:
         return pads, r, factor, arm
 
 
+COLUMN_CELL = 0.004      # m: the grid on the support plane of centre_of_mass's columns
+
+
 def centre_of_mass(points: np.ndarray, up: np.ndarray | None, plane: np.ndarray | None) -> np.ndarray:
-    """The object's centre of mass, estimated from its seen points: their mean, and with a
-    support plane (a, b, c, d; ``up`` its unit normal) halfway between the plane and the
-    highest point above the mean (a single view sees the top, not the bottom)."""
+    """The object's centre of mass, estimated from its seen points, as uniformly dense.
+
+    With a support plane (a, b, c, d; ``up`` its unit normal) the unseen space below the seen
+    surface is taken as solid down to the plane: the points are binned on a COLUMN_CELL grid of
+    the plane, each cell becomes a column from the plane up to its highest point, and the
+    columns' volume centroid is returned. A single view sees the top and one side of an object,
+    not its far side or bottom; the points' own mean leans towards the camera and lies too high
+    (median error 20 mm against 12 mm for the columns on the scanned YCB objects, docs/results.md).
+    Without a plane: the points' mean."""
     com = points.mean(axis=0)
-    if up is None or plane is None:
+    if up is None or plane is None or len(points) == 0:
         return com
-    h = plane_heights(points, plane)
-    h_mean = float(h.mean())
-    top = float(np.percentile(h, 98))
-    return com + (top / 2 - h_mean) * up
+    _, foot, height = plane_columns(points, plane, COLUMN_CELL)
+    if not height.sum() > 0:
+        return com
+    w = height / height.sum()
+    return w @ foot + float(w @ (height / 2)) * up
 
 
 def gravity_factor(T: np.ndarray, com: np.ndarray, up: np.ndarray | None) -> tuple[float, float]:

@@ -17,22 +17,27 @@ import numpy as np
 
 from ..app.parallel import map_jobs
 from .cell import NOMINAL, Cell
+from . import ycb
 from .trial import OUTCOMES, run_trial
 from .world import NAMED_OBJECTS
 
 
-def object_set(name: str) -> list[str]:
-    """'named' (pybullet_data's mug, duck, teddy and the generated objects and workpieces),
-    'random' (100 of pybullet_data's random_urdfs, every 10th), 'default' (both), or a
-    comma-separated list of object names."""
+def object_set(spec: str) -> list[str]:
+    """A comma-separated list of: 'named' (pybullet_data's mug, duck, teddy and the generated
+    objects and workpieces), 'random' (100 of pybullet_data's random_urdfs, every 10th),
+    'default' (both), 'ycb:DIR' (every object folder of DIR in the pybullet-object-models
+    layout, or DIR itself when it is one: sim/ycb.py), or object names."""
     randoms = [f"random:{k}" for k in range(0, 1000, 10)]
-    if name == "named":
-        return list(NAMED_OBJECTS)
-    if name == "random":
-        return randoms
-    if name in ("default", "all"):
-        return randoms + list(NAMED_OBJECTS)
-    return [n.strip() for n in name.split(",") if n.strip()]
+    groups = {"named": list(NAMED_OBJECTS), "random": randoms,
+              "default": randoms + list(NAMED_OBJECTS)}
+    groups["all"] = groups["default"]
+    names = []
+    for item in (s.strip() for s in spec.split(",")):
+        if ycb.is_ycb(item):
+            names += ycb.objects(item)
+        elif item:
+            names += groups.get(item, [item])
+    return names
 
 
 def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
@@ -43,7 +48,9 @@ def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     den = 1 + z * z / n
     centre = (ph + z * z / (2 * n)) / den
     half = z * math.sqrt(ph * (1 - ph) / n + z * z / (4 * n * n)) / den
-    return max(0.0, centre - half), min(1.0, centre + half)
+    # the ends exact where the rate is 0 or 1 (rounding would leave the rate outside its interval)
+    return (0.0 if successes == 0 else max(0.0, centre - half),
+            1.0 if successes == n else min(1.0, centre + half))
 
 
 def _job(args):
@@ -78,6 +85,7 @@ def _report(results, objects, trials, strategies, seed, mode, ranks, cells, wall
         ok = sum(x["outcome"] == "success" for x in rows)
         lo, hi = wilson(ok, len(rows))
         times = [x["planning_ms"] for x in rows]
+        fit = [x for x in rows if x.get("fits", True)]
         summary.append({
             "condition": cell.name, "strategy": s, "rank": r + 1, "trials": len(rows),
             "successes": ok, "success_rate": ok / len(rows) if rows else 0.0, "wilson95": [lo, hi],
@@ -85,12 +93,45 @@ def _report(results, objects, trials, strategies, seed, mode, ranks, cells, wall
                          if o != "success"},
             "planning_ms_median": statistics.median(times) if times else 0.0,
             "planning_ms_p90": sorted(times)[int(0.9 * (len(times) - 1))] if times else 0.0,
+            # the trials whose object fit the opening across its middle in its rest pose
+            "fits": len(fit), "fit_successes": sum(x["outcome"] == "success" for x in fit),
+            "fit_success_rate": (sum(x["outcome"] == "success" for x in fit) / len(fit)
+                                 if fit else 0.0),
         })
-    return {"schema": "pairgrasp.benchmark/1", "mode": mode, "seed": seed, "objects": objects,
-            "trials_per_strategy": trials, "strategies": strategies, "ranks": [r + 1 for r in ranks],
-            "conditions": [c.to_dict() for c in cells],
-            "summary": summary, "trials": results, "wall_time_s": wall,
-            "outcomes": list(OUTCOMES)}
+    report = {"schema": "pairgrasp.benchmark/1", "mode": mode, "seed": seed, "objects": objects,
+              "trials_per_strategy": trials, "strategies": strategies,
+              "ranks": [r + 1 for r in ranks], "conditions": [c.to_dict() for c in cells],
+              "summary": summary, "trials": results, "wall_time_s": wall,
+              "outcomes": list(OUTCOMES)}
+    report["flips"] = condition_flips(report)
+    report["by_object"] = by_object(results)
+    return report
+
+
+def by_object(results: list[dict]) -> list[dict]:
+    """Success per object, condition, strategy and rank: rows {condition, strategy, rank,
+    object, trials, successes, failures}."""
+    groups: dict = {}
+    for x in results:
+        groups.setdefault((x["condition"], x["strategy"], x["grasp_rank"], x["object"]), []).append(x)
+    return [{"condition": c, "strategy": s, "rank": r + 1, "object": o, "trials": len(rows),
+             "successes": sum(x["outcome"] == "success" for x in rows),
+             "failures": dict(Counter(x["outcome"] for x in rows if x["outcome"] != "success"))}
+            for (c, s, r, o), rows in groups.items()]
+
+
+def object_table(report: dict, most: int = 20) -> str:
+    """The first condition's rank-1 success per object for each strategy (empty when the report
+    has more than ``most`` objects)."""
+    rows = [r for r in report.get("by_object", ())
+            if r["rank"] == 1 and r["condition"] == report["summary"][0]["condition"]]
+    if not rows or len({r["object"] for r in rows}) > most:
+        return ""
+    lines = [f"{'object':<22} {'strategy':<10} {'trials':>6} {'success':>8}  failures"]
+    for r in sorted(rows, key=lambda r: (r["strategy"], ycb.label(r["object"]))):
+        lines.append(f"{ycb.label(r['object']):<22} {r['strategy']:<10} {r['trials']:>6} "
+                     f"{100 * r['successes'] / r['trials']:>7.1f}%  {failure_list(r['failures'])}")
+    return "\n".join(lines)
 
 
 POSE_TOL = 1e-9     # two trials' grasp poses closer than this (every entry) are the same grasp
@@ -166,6 +207,33 @@ def paired_table(report: dict) -> str:
     return "\n".join(lines)
 
 
+def _key(x: dict) -> tuple:
+    return x["object"], x["seed"], x["strategy"], x["grasp_rank"]
+
+
+def flips(a: list[dict], b: list[dict]) -> dict:
+    """How many paired outcomes differ between two sets of trial records (run_benchmark's): the
+    trials of the same object, seed, strategy and rank are a pair (a trial of one without its
+    pair in the other is left out). Returns {"pairs", "flipped", "share", "won": failed in a,
+    succeeded in b, "lost": the other way}."""
+    other = {_key(x): x["outcome"] == "success" for x in b}
+    pairs = [(x["outcome"] == "success", other[_key(x)]) for x in a if _key(x) in other]
+    won = sum(1 for u, v in pairs if v and not u)
+    lost = sum(1 for u, v in pairs if u and not v)
+    return {"pairs": len(pairs), "flipped": won + lost, "won": won, "lost": lost,
+            "share": (won + lost) / len(pairs) if pairs else 0.0}
+
+
+def condition_flips(report: dict, base: str = NOMINAL.name) -> dict:
+    """flips() between the ``base`` condition's trials and each other condition's, for every
+    other condition of the report that has a described hand (describe_error != 0): the share of
+    outcomes that a hand measured a few millimetres differently turns. {condition: flips}."""
+    trials = report["trials"]
+    mine = [x for x in trials if x.get("condition") == base]
+    return {c["name"]: flips(mine, [x for x in trials if x.get("condition") == c["name"]])
+            for c in report.get("conditions", ()) if c.get("describe_error")} if mine else {}
+
+
 def failure_list(failures: dict) -> str:
     """'dropped on lift 7, missed 2': the failure counts, commonest first ('-' for none)."""
     return ", ".join(f"{k} {v}" for k, v in sorted(failures.items(), key=lambda kv: -kv[1])) or "-"
@@ -181,12 +249,21 @@ def summary_table(report: dict) -> str:
         lines.append(f"{row.get('condition', 'nominal'):<13} {row['strategy']:<10} {row['rank']:>4} {row['trials']:>6} "
                      f"{100 * row['success_rate']:>7.1f}% {f'[{100 * lo:.1f}, {100 * hi:.1f}]':>15} "
                      f"{row['planning_ms_median']:>16.1f}  {fails}")
+    for row in report["summary"]:
+        n = row.get("fits", row["trials"])
+        if n < row["trials"]:
+            lines.append(f"{row.get('condition', 'nominal')} {row['strategy']} #{row['rank']}: "
+                         f"{100 * row['fit_success_rate']:.1f}% of the {n} trials whose object "
+                         f"fit the opening ({row['trials'] - n} did not)")
     if len(report.get("conditions", ())) > 1:
         for s in report["strategies"]:
             rows = [r for r in report["summary"] if r["strategy"] == s and r["rank"] == 1]
             worst = min(rows, key=lambda r: r["success_rate"])
             lines.append(f"worst condition for {s}: {worst['condition']} "
                          f"{100 * worst['success_rate']:.1f}%")
+    for name, f in condition_flips(report).items():
+        lines.append(f"flipped against nominal by {name}: {f['flipped']} of {f['pairs']} paired "
+                     f"outcomes ({100 * f['share']:.1f}%; {f['won']} won, {f['lost']} lost)")
     return "\n".join(lines)
 
 

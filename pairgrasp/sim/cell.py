@@ -25,12 +25,13 @@ class Cell:
     """One condition of the simulated cell (SI units)."""
 
     name: str = "nominal"
-    grip_force: float = 50.0          # N per finger motor
+    grip_force: float = 40.0          # N per finger motor
     friction: float = 0.8             # lateral friction of pads, objects and table
     tip_error: float = 0.0            # m the real fingertips reach beyond the described ones
     tilt_shake: float = math.radians(30)   # rad about the closing axis and the width axis (0: none)
     coupled: bool = True              # the fingers move as one (a linkage), or each on its own
     cameras: int = 1                  # 2: a second camera opposite the first, both views fused
+    describe_error: float = 0.0       # m the planner's description is smaller than the real hand
 
     def real_gripper(self, described):
         """The hand that executes: ``described`` (config.GripperParams) with its fingers
@@ -39,6 +40,17 @@ class Cell:
             return described
         return dataclasses.replace(described, tip_depth=described.tip_depth + self.tip_error,
                                    finger_length=described.finger_length + self.tip_error)
+
+    def described(self, gripper):
+        """What the planner is told of the hand ``gripper`` (config.GripperParams) in this cell:
+        its fingers ``describe_error`` narrower and thinner, its palm that much smaller."""
+        e = self.describe_error
+        if e == 0.0:
+            return gripper
+        return dataclasses.replace(
+            gripper, finger_width=gripper.finger_width - e,
+            finger_thickness=gripper.finger_thickness - e, palm_depth=gripper.palm_depth - e,
+            palm_span=gripper.palm_span - e, palm_width=gripper.palm_width - e)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -55,7 +67,8 @@ SWEEP = (                               # --conditions all
     Cell("tips+10mm", tip_error=0.010),
     Cell("tips-10mm", tip_error=-0.010),
 )
-CONDITIONS = {c.name: c for c in (*SWEEP, Cell("two-cameras", cameras=2))}
+DESCRIBED = (Cell("hand-2mm", describe_error=0.002), Cell("hand+2mm", describe_error=-0.002))
+CONDITIONS = {c.name: c for c in (*SWEEP, *DESCRIBED, Cell("two-cameras", cameras=2))}
 # the clutter protocol (VGN's): lift and a shake about the vertical, at the force its numbers
 # were measured with (docs/simulation.md)
 CLUTTER = Cell("clutter", grip_force=70.0, tilt_shake=0.0)
@@ -65,11 +78,13 @@ TWO_CAMERAS = "+two-cameras"      # a condition name's suffix: the same cell wit
 
 
 def conditions(spec: str) -> list[Cell]:
-    """'nominal', 'all' (the sweep: SWEEP), or a comma-separated list of CONDITIONS' names; a
+    """'nominal', 'all' (the sweep: SWEEP), 'described' (nominal, hand-2mm and hand+2mm: the
+    flip rate's cells), or a comma-separated list of CONDITIONS' names; a
     name of the sweep with TWO_CAMERAS appended ('tips-10mm+two-cameras', or 'all+two-cameras'
     for the whole sweep) is that cell with the second camera (``two_cameras``). A spec with a
     bad name raises ValueError naming the choices."""
-    whole = {"all": [c.name for c in SWEEP], "all" + TWO_CAMERAS: [c.name + TWO_CAMERAS for c in SWEEP]}
+    whole = {"all": [c.name for c in SWEEP], "all" + TWO_CAMERAS: [c.name + TWO_CAMERAS for c in SWEEP],
+             "described": [NOMINAL.name] + [c.name for c in DESCRIBED]}
     names = [n for s in spec.split(",") if s.strip() for n in whole.get(s.strip(), [s.strip()])]
     sweep = {c.name: c for c in SWEEP}
     cells = []

@@ -28,8 +28,8 @@ from ..errors import PairgraspError
 from ..perception.camera import KINECT_V1
 from ..perception.scene_input import scene_from_depth
 from .cell import SECOND_VIEW_SEED
-from .world import (FRICTION, TABLE_HALF, add_table, connect, opposite_camera, pybullet,
-                    random_camera, render, urdf_path)
+from .world import (FRICTION, TABLE_HALF, add_table, connect, footprint_width, opposite_camera,
+                    pybullet, random_camera, render, urdf_path)
 
 SCENARIOS = ("pile", "packed")
 METHODS = ("pairgrasp", "baseline")
@@ -299,9 +299,12 @@ def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pair
         from .arm import Reach
 
         reach = Reach(params.collision.approach_distance, LIFT)
+    # which objects fit the opening across their middle in the pose they came to rest in
+    fits = {b: footprint_width(cid, b) <= params.gripper.max_opening for b in bodies}
     record = {"scenario": scenario, "method": method, "mode": mode, "seed": seed,
               "objects": [bodies[b] for b in bodies], "placed": len(bodies), "attempts": [],
-              "camera": T_cam.tolist(), "cameras": [T.tolist() for T in cams]}
+              "camera": T_cam.tolist(), "cameras": [T.tolist() for T in cams],
+              "placed_fit": sum(fits.values()), "removed_fit": 0}
     failures = 0
     try:
         step = 0
@@ -322,6 +325,8 @@ def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pair
                                                          mode=mode)
             record["attempts"].append({"outcome": outcome, "detail": detail, "planning_ms": ms,
                                        "object": bodies.get(target), "pose": T.tolist()})
+            if outcome == "success":
+                record["removed_fit"] += sum(fits.get(b, False) for b in lifted)
             for b in lifted + [b for b in bodies if not _on_table(cid, b)]:
                 if b in bodies:
                     p.removeBody(b, physicsClientId=cid)
@@ -344,15 +349,20 @@ def _round_job(job):
 
 def run_clutter(scenario: str, rounds: int, per_round: int, *, seed: int = 0, mode: str = "hand",
                 methods=METHODS, workers: int = 1, params=None, progress: bool = True,
-                ray: str | None = None, cameras: int = 1) -> dict:
+                ray: str | None = None, cameras: int = 1, pool: list[str] | None = None) -> dict:
     """``rounds`` rounds of ``per_round`` objects for each method (same objects, placements and
     cameras; ``cameras`` 2: a second one opposite the first, for pairgrasp). Returns the report:
     per method the grasp success rate (successes / attempts, 95% Wilson interval), the declutter
-    rate (removed / placed), failure reasons, planning times."""
+    rate (removed / placed, and of the objects that fit the opening in their rest pose),
+    failure reasons, planning times. ``pool``: the objects rounds draw from (default
+    object_pool())."""
     from ..app.parallel import map_jobs
     from .benchmark import wilson
 
-    pool = object_pool()
+    pool = list(pool) if pool else object_pool()
+    if len(pool) < per_round:
+        raise PairgraspError(f"{per_round} objects per round need at least as many objects to "
+                             f"draw from, got {len(pool)}")
     jobs = []
     for r in range(rounds):
         rng = np.random.default_rng([seed, r])
@@ -370,11 +380,16 @@ def run_clutter(scenario: str, rounds: int, per_round: int, *, seed: int = 0, mo
         ok = sum(a["outcome"] == "success" for a in tried)
         placed = sum(x["placed"] for x in rows)
         removed = sum(x["removed"] for x in rows)
+        placed_fit = sum(x.get("placed_fit", x["placed"]) for x in rows)
+        removed_fit = sum(x.get("removed_fit", x["removed"]) for x in rows)
         lo, hi = wilson(ok, len(tried))
         times = [a["planning_ms"] for a in attempts]
         summary.append({
             "method": m, "rounds": len(rows), "placed": placed, "removed": removed,
             "declutter_rate": removed / placed if placed else 0.0,
+            # of the objects that fit the opening in the pose they came to rest in
+            "placed_fit": placed_fit, "removed_fit": removed_fit,
+            "declutter_fit_rate": removed_fit / placed_fit if placed_fit else 0.0,
             "attempts": len(tried), "successes": ok,
             "success_rate": ok / len(tried) if tried else 0.0, "wilson95": [lo, hi],
             "failures": dict(Counter(a["outcome"] for a in attempts if a["outcome"] != "success")),
@@ -384,6 +399,7 @@ def run_clutter(scenario: str, rounds: int, per_round: int, *, seed: int = 0, mo
             "planning_ms_median": statistics.median(times) if times else 0.0,
         })
     return {"schema": "pairgrasp.clutter/1", "scenario": scenario, "mode": mode, "seed": seed,
+            "pool": len(pool),
             "rounds": rounds, "per_round": per_round, "methods": list(methods), "cameras": cameras,
             "summary": summary, "rounds_detail": results, "wall_time_s": time.perf_counter() - t0,
             "outcomes": list(OUTCOMES)}
@@ -404,6 +420,12 @@ def clutter_table(report: dict) -> str:
                      f"{row['attempts']}) {f'[{100 * lo:.1f}, {100 * hi:.1f}]':>15} "
                      f"{100 * row['declutter_rate']:>6.1f}% ({row['removed']}/{row['placed']}) "
                      f"{row['planning_ms_median']:>6.0f}  {fails}")
+    for row in report["summary"]:
+        if row.get("placed_fit", row["placed"]) < row["placed"]:
+            lines.append(f"{row['method']}: declutter {100 * row['declutter_fit_rate']:.1f}% "
+                         f"({row['removed_fit']}/{row['placed_fit']}) of the objects that fit "
+                         f"the opening in their rest pose ({row['placed'] - row['placed_fit']} "
+                         "did not)")
     return "\n".join(lines)
 
 

@@ -9,6 +9,7 @@ fingers closed on nothing), "dropped on lift", "dropped on shake".
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -22,12 +23,13 @@ from ..method.scene import plan_scene
 from .arm import Arm, Reach, Unreachable
 from .cell import NOMINAL, SECOND_VIEW_SEED, Cell
 from .hand import GRIP_FORCE, Hand
-from .world import DENSITY, GRAVITY, build_world, opposite_camera, pybullet, random_camera, render
+from .world import (DENSITY, GRAVITY, build_world, footprint_width, opposite_camera, pybullet,
+                    random_camera, render)
 
 OUTCOMES = ("success", "no grasp", "unreachable by IK", "collision on approach", "missed",
             "dropped on lift", "dropped on shake")
 NOT_EXECUTED = "not executed"   # run_trial's outcome when asked to plan only
-LIFT = 0.20            # m
+LIFT = 0.25            # m
 PUSH_LIMIT = 0.02      # m the object may move during the approach
 
 
@@ -48,6 +50,8 @@ class Trial:
     second_camera: list = field(default_factory=list)
     grasp: dict = field(default_factory=dict)
     object_mass: float = 0.0
+    object_width: float = 0.0       # m across its middle from above (world.footprint_width)
+    fits: bool = True               # object_width <= the real hand's opening
     physics: dict = field(default_factory=dict)
 
     @property
@@ -98,8 +102,10 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
         target = [pos0[0], pos0[1], 0.04]
         T_cam = random_camera(rng, target)
         depth, rgb = render(cid, T_cam, seed=seed)
+        width = footprint_width(cid, world.obj)
         trial = Trial(object=object_name, seed=seed, strategy=strategy, mode=mode, outcome="",
                       grasp_rank=grasp_rank, camera=T_cam.tolist(), object_mass=world.object_mass,
+                      object_width=width, fits=width <= params.gripper.max_opening,
                       physics=physics_summary(world.object_mass, cell, mode))
         extras = {"depth": depth, "rgb": rgb, "T_world_camera": T_cam} if keep_images else {}
         views = [(depth, T_cam)]
@@ -110,9 +116,12 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
         # arm mode: the planner checks each grasp against the Panda's inverse kinematics, as a
         # cell would against its robot (hand mode: a floating hand reaches everything)
         reach = Reach(params.collision.approach_distance, LIFT) if mode == "arm" else None
+        # the planner is told of the hand as the cell describes it (hand-2mm: a few mm off)
+        told = params if cell.describe_error == 0.0 else \
+            params.replace(gripper=dataclasses.asdict(cell.described(params.gripper)))
         t0 = time.perf_counter()
         try:
-            sp = plan_scene(views_scene(views), params, reach=reach)
+            sp = plan_scene(views_scene(views), told, reach=reach)
         except PairgraspError as exc:
             trial.planning_ms = 1000 * (time.perf_counter() - t0)
             trial.outcome, trial.detail = "no grasp", str(exc)
@@ -137,7 +146,12 @@ def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: 
                        "score_centroid": float(g.score_centroid[0]),
                        "approach_tilt": float(g.approach_tilts[0]),
                        "mu_required": float(g.mu_required[0]),
-                       "centroid_distance": float(g.centroid_distances[0])}
+                       "centroid_distance": float(g.centroid_distances[0]),
+                       **{k: float(v[0]) for k, v in (("pad_inset", g.pad_insets),
+                                                       ("pad_patch", g.pad_patches),
+                                                       ("landing_unseen", g.landing_unseen))
+                          if v is not None},
+                       **({"tier": [int(t) for t in g.tiers[0]]} if g.tiers is not None else {})}
         if not execute_grasp:
             trial.outcome = NOT_EXECUTED
             return trial, extras

@@ -110,20 +110,29 @@ URDF_OBJECTS = {"mug": "objects/mug.urdf", "duck": "duck_vhacd.urdf", "teddy": "
 def check_object(name: str) -> str:
     """``name`` if the simulation knows the object, else InvalidParameter naming the choices."""
     from ..errors import InvalidParameter
+    from . import ycb
 
+    if ycb.is_ycb(name):
+        return ycb.PREFIX + str(ycb.check_folder(name[len(ycb.PREFIX):]))
     if name.startswith("random:"):
         k = name.split(":", 1)[1]
         if k.isdigit() and 0 <= int(k) <= 999:
             return name
     elif name in NAMED_OBJECTS or name in URDF_OBJECTS:
         return name
-    raise InvalidParameter(f"unknown object {name!r}: choose random:0 .. random:999 or one of "
+    raise InvalidParameter(f"unknown object {name!r}: choose random:0 .. random:999, "
+                           "ycb:FOLDER (an object folder of pybullet-object-models) or one of "
                            + ", ".join(NAMED_OBJECTS))
 
 
 def urdf_path(name: str) -> str | None:
     """pybullet_data's URDF of a named object ('random:NNN' for its random_urdfs, mug, duck,
-    teddy), or None for the objects pairgrasp generates itself."""
+    teddy), a real object's model.urdf ('ycb:FOLDER', sim/ycb.py), or None for the objects
+    pairgrasp generates itself."""
+    from . import ycb
+
+    if ycb.is_ycb(name):
+        return ycb.urdf_of(name)
     if name.startswith("random:"):
         k = int(name.split(":", 1)[1])
         return os.path.join("random_urdfs", f"{k:03d}", f"{k:03d}.urdf")
@@ -131,16 +140,19 @@ def urdf_path(name: str) -> str | None:
 
 
 def spawn_object(cid, name: str, rng, friction: float = FRICTION) -> tuple[int, float]:
-    """Load a named object ('random:NNN' for pybullet_data's random_urdfs) above the table in a
-    random orientation. Returns (body id, mass in kg)."""
+    """Load a named object ('random:NNN' for pybullet_data's random_urdfs, 'ycb:FOLDER' for a
+    real scanned one) above the table in a random orientation. Returns (body id, mass in kg)."""
     p, pd = pybullet()
     from ..synthetic import shapes
+    from . import ycb
 
     yaw = rng.uniform(0, 2 * np.pi)
     pos = [rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), 0.12]
-    if name.startswith("random:"):
+    if name.startswith("random:") or ycb.is_ycb(name):
         orn = p.getQuaternionFromEuler(rng.uniform(0, 2 * np.pi, 3).tolist())
         body = p.loadURDF(urdf_path(name), pos, orn, physicsClientId=cid)
+        if ycb.is_ycb(name):
+            drop_onto_table(cid, body)
     elif name in URDF_OBJECTS:
         orn = p.getQuaternionFromEuler([0, 0, yaw] if name == "mug" else [np.pi / 2, 0, yaw])
         body = p.loadURDF(urdf_path(name), pos, orn, physicsClientId=cid)
@@ -167,6 +179,63 @@ def spawn_object(cid, name: str, rng, friction: float = FRICTION) -> tuple[int, 
         return body, mass
     p.changeDynamics(body, -1, lateralFriction=friction, physicsClientId=cid)
     return body, float(p.getDynamicsInfo(body, -1, physicsClientId=cid)[0])
+
+
+def drop_onto_table(cid, body, gap: float = 0.02) -> None:
+    """Move ``body`` up or down so that its lowest point is ``gap`` above the table top (z = 0):
+    a real object's origin is wherever its scan put it, and a fixed drop height would start a
+    large one inside the table."""
+    p, _ = pybullet()
+    pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=cid)
+    lo = p.getAABB(body, physicsClientId=cid)[0]
+    p.resetBasePositionAndOrientation(body, [pos[0], pos[1], pos[2] - lo[2] + gap], orn,
+                                      physicsClientId=cid)
+
+
+FOOTPRINT_CELL = 0.002      # m: the top-down raster of footprint_width
+
+
+def footprint_width(cid, body, band: float = 0.022) -> float:
+    """How wide (m) the body is across its middle, seen from above in its present pose: the
+    narrowest, over the directions of the table, of its top-down silhouette's extent within a
+    ``band`` (a pad's width) across it, the band anywhere in the middle half of the silhouette
+    (its corners and rims left out: a gripper does not hold a box by its corner). A parallel gripper closing across
+    the object's middle from above needs at least this opening; an object wider than the
+    gripper's opening there does not fit it in the pose it came to rest in (the benchmark's and
+    the clutter report's ``fits``). The silhouette is ray cast against this body alone, at
+    FOOTPRINT_CELL spacing."""
+    p, _ = pybullet()
+    lo, hi = (np.asarray(v) for v in p.getAABB(body, physicsClientId=cid))
+    xs = np.arange(lo[0], hi[0] + FOOTPRINT_CELL, FOOTPRINT_CELL)
+    ys = np.arange(lo[1], hi[1] + FOOTPRINT_CELL, FOOTPRINT_CELL)
+    gx, gy = (a.ravel() for a in np.meshgrid(xs, ys))
+    top, bottom = hi[2] + 0.05, lo[2] - 0.05
+    group = 1 << 7          # the body alone answers the rays (its group restored after)
+    p.setCollisionFilterGroupMask(body, -1, group, -1, physicsClientId=cid)
+    hits = []
+    try:
+        for k in range(0, len(gx), 16000):          # pybullet's batch limit (2^14 rays)
+            sl = slice(k, k + 16000)
+            res = p.rayTestBatch(np.column_stack([gx[sl], gy[sl], np.full(len(gx[sl]), top)]).tolist(),
+                                 np.column_stack([gx[sl], gy[sl], np.full(len(gx[sl]), bottom)]).tolist(),
+                                 collisionFilterMask=group, physicsClientId=cid)
+            hits += [r[0] == body for r in res]
+    finally:
+        p.setCollisionFilterGroupMask(body, -1, 1, -1, physicsClientId=cid)
+    xy = np.column_stack([gx, gy])[np.asarray(hits, dtype=bool)]
+    if len(xy) == 0:
+        return 0.0
+    xy = xy - xy.mean(axis=0)
+    best = np.inf
+    for a in np.linspace(0.0, np.pi, 36, endpoint=False):
+        along = xy @ [np.cos(a), np.sin(a)]
+        across = xy @ [-np.sin(a), np.cos(a)]
+        reach = (across.max() - across.min()) / 4          # the middle half across
+        for o in np.arange(-reach, reach + FOOTPRINT_CELL, 2 * FOOTPRINT_CELL):
+            mine = along[np.abs(across - o) <= band / 2]
+            if len(mine):
+                best = min(best, float(mine.max() - mine.min()) + FOOTPRINT_CELL)
+    return best
 
 
 TABLE_HALF = (0.4, 0.35, 0.015)   # m, half extents; the top at z = 0

@@ -1,0 +1,120 @@
+"""Real objects in the simulation (sim/ycb.py): folders in the pybullet-object-models layout, and
+the flip rate between two runs whose hand descriptions differ."""
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+
+from pairgrasp.errors import InvalidParameter
+from pairgrasp.sim import ycb
+from pairgrasp.sim.benchmark import flips, object_set, run_benchmark
+from pairgrasp.sim.cell import CONDITIONS, NOMINAL
+
+URDF = """<?xml version="1.0" ?>
+<robot name="model.urdf">
+  <link name="baseLink">
+    <inertial>
+      <origin rpy="0 0 0" xyz="0 0 0"/>
+      <mass value="{mass}"/>
+      <inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/>
+    </inertial>
+    <visual><geometry><mesh filename="{visual}" scale="1 1 1"/></geometry></visual>
+    <collision><geometry><mesh filename="collision.obj" scale="1 1 1"/></geometry></collision>
+  </link>
+</robot>
+"""
+
+
+def box_obj(size) -> str:
+    """A closed box mesh (OBJ text) centred on the origin."""
+    hx, hy, hz = (s / 2 for s in size)
+    v = [(x, y, z) for x in (-hx, hx) for y in (-hy, hy) for z in (-hz, hz)]
+    faces = [(1, 3, 4, 2), (5, 6, 8, 7), (1, 2, 6, 5), (3, 7, 8, 4), (1, 5, 7, 3), (2, 4, 8, 6)]
+    return "".join(f"v {x} {y} {z}\n" for x, y, z in v) + \
+        "".join("f " + " ".join(map(str, f)) + "\n" for f in faces)
+
+
+def write_object(root: Path, name: str, *, mass=0.3, size=(0.05, 0.04, 0.09), visual="visual.obj",
+                 write_visual=True) -> Path:
+    d = root / name
+    d.mkdir(parents=True)
+    (d / "collision.obj").write_text(box_obj(size))
+    if write_visual:
+        (d / visual).write_text(box_obj(size))
+    (d / "model.urdf").write_text(URDF.format(mass=mass, visual=visual))
+    return d
+
+
+def test_a_folder_of_objects_loads_each_with_the_mass_of_its_urdf(tmp_path):
+    from pairgrasp.sim.world import build_world, pybullet
+
+    write_object(tmp_path, "BoxB", mass=0.25)
+    write_object(tmp_path, "BoxA", mass=0.4)
+    (tmp_path / "not-an-object").mkdir()
+    names = object_set(f"ycb:{tmp_path}")
+    assert [ycb.label(n) for n in names] == ["BoxA", "BoxB"]
+    assert object_set(f"ycb:{tmp_path}/BoxB,box") == [names[1], "box"]
+    p, _ = pybullet()
+    w = build_world(names[0], np.random.default_rng(0))
+    try:
+        assert w.object_mass == pytest.approx(0.4)
+        # dropped from its own height onto the table: it rests on it, not inside it
+        lo, hi = p.getAABB(w.obj, physicsClientId=w.client)
+        assert -0.003 < lo[2] < 0.01 and hi[2] > 0.035
+    finally:
+        p.disconnect(w.client)
+
+
+def test_a_bad_object_folder_is_a_one_line_error_naming_what_is_missing(tmp_path):
+    write_object(tmp_path, "NoVisual", write_visual=False)
+    with pytest.raises(InvalidParameter, match="names the mesh 'visual.obj', which is not in"):
+        object_set(f"ycb:{tmp_path}/NoVisual")
+    write_object(tmp_path / "m", "Massless", mass=0.0)
+    with pytest.raises(InvalidParameter, match="no positive <inertial><mass>"):
+        object_set(f"ycb:{tmp_path}/m")
+    with pytest.raises(InvalidParameter, match="no such folder"):
+        object_set(f"ycb:{tmp_path}/nowhere")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(InvalidParameter, match="holds no object folder"):
+        object_set(f"ycb:{tmp_path}/empty")
+    (tmp_path / "broken").mkdir()
+    (tmp_path / "broken" / "model.urdf").write_text("<robot><link")
+    with pytest.raises(InvalidParameter, match="not readable URDF"):
+        object_set(f"ycb:{tmp_path}/broken")
+
+
+def test_the_described_hand_cells_change_only_what_the_planner_is_told():
+    from pairgrasp.config import GripperParams
+
+    g = GripperParams()
+    told = CONDITIONS["hand-2mm"].described(g)
+    assert told.finger_width == pytest.approx(g.finger_width - 0.002)
+    assert told.finger_thickness == pytest.approx(g.finger_thickness - 0.002)
+    assert told.palm_width == pytest.approx(g.palm_width - 0.002)
+    assert told.max_opening == g.max_opening and told.finger_length == g.finger_length
+    assert CONDITIONS["hand+2mm"].described(g).palm_span == pytest.approx(g.palm_span + 0.002)
+    assert NOMINAL.described(g) is g
+    # the hand that executes is the configured one in both
+    assert CONDITIONS["hand-2mm"].real_gripper(g) is g
+
+
+def test_the_flip_rate_pairs_two_stored_runs_trial_by_trial(tmp_path):
+    a = run_benchmark(["box", "random:3", "mug"], 3, ["hold"], seed=11, progress=False)
+    b = run_benchmark(["box", "random:3", "mug"], 3, ["hold"], seed=11, progress=False,
+                      cells=(CONDITIONS["friction-0.5"],))
+    for name, r in (("a", a), ("b", b)):
+        (tmp_path / f"{name}.json").write_text(json.dumps(r))
+    a, b = (json.loads((tmp_path / f"{n}.json").read_text()) for n in "ab")
+    f = flips(a["trials"], b["trials"])
+    ok_a = [x["outcome"] == "success" for x in a["trials"]]
+    ok_b = [x["outcome"] == "success" for x in b["trials"]]
+    assert f["pairs"] == 3
+    assert f["won"] == sum(v and not u for u, v in zip(ok_a, ok_b))
+    assert f["lost"] == sum(u and not v for u, v in zip(ok_a, ok_b))
+    assert f["flipped"] == f["won"] + f["lost"] and f["share"] == f["flipped"] / 3
+    assert flips(a["trials"], a["trials"])["flipped"] == 0
+    # a trial without its pair is left out
+    assert flips(a["trials"], b["trials"][:2])["pairs"] == 2
