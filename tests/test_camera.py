@@ -331,3 +331,38 @@ def test_a_second_camera_is_fused_with_view_and_bad_views_are_one_line_errors(tm
         assert main(["plan", *argv]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("pairgrasp: error: ") and needle in err[0], err
+
+
+def test_a_camera_info_echoed_by_ros_ends_with_dashes_and_is_read(tmp_path):
+    """`rostopic echo -n1 .../camera_info > info.yaml` (and ros2's) end the message with `---`; a
+    dump of several messages holds one document each: the first is read."""
+    from pairgrasp.perception.camera import load_intrinsics
+
+    for name in ("camera_info.yaml", "camera_info_ros2.yaml"):
+        one = tmp_path / f"echo-{name}"
+        one.write_text(SAMPLES[name] + "---\n")
+        many = tmp_path / f"dump-{name}"
+        many.write_text(SAMPLES[name] + "---\n" + SAMPLES[name].replace(str(W), "1280") + "---\n")
+        want = load_intrinsics(FIXTURES / "frame_camera.json")
+        assert load_intrinsics(one, depth_unit=0.001) == want
+        assert load_intrinsics(many, depth_unit=0.001) == want
+
+
+def test_lens_distortion_in_the_camera_info_is_a_warning_of_the_plan(tmp_path):
+    from pairgrasp.app.cli import main
+    from pairgrasp.perception.camera import distortion_warning, load_intrinsics
+
+    info = tmp_path / "info.yaml"
+    info.write_text(SAMPLES["camera_info.yaml"].replace("D: [0.0, 0.0, 0.0, 0.0, 0.0]",
+                                                        "D: [0.12, -0.25, 0.0, 0.0, 0.0]") + "---\n")
+    intr = load_intrinsics(info, depth_unit=0.001)
+    assert intr.distortion == (0.12, -0.25, 0.0, 0.0, 0.0)
+    assert "rectified" in distortion_warning(intr)
+    zero = tmp_path / "zero.yaml"
+    zero.write_text(SAMPLES["camera_info.yaml"])
+    assert distortion_warning(load_intrinsics(zero, depth_unit=0.001)) == ""
+    out = tmp_path / "plan.json"
+    assert main(["plan", str(FRAME), "--intrinsics", str(info), "--depth-unit", "0.001",
+                 "--extrinsic", str(FIXTURES / "frame_camera.json"), "--json", str(out),
+                 "--quiet"]) == 0
+    assert any("lens distortion" in w for w in json.loads(out.read_text())["warnings"])

@@ -141,3 +141,23 @@ def test_the_page_of_a_depth_frame_is_small_and_shows_the_camera(tmp_path):
     text = page.read_text()
     assert page.stat().st_size < 2_000_000
     assert "camera (view pyramid)" in text and "centre (" in text
+
+
+def test_plane_figure_draws_the_top_pairs_and_the_best_grasps_jaws(result, tmp_path, monkeypatch):
+    """The five best pairs (a line each, labelled by rank) and the best grasp's two jaws (the loop
+    over the outline's rings once overwrote the number of pairs to draw)."""
+    from matplotlib.patches import Polygon
+
+    from pairgrasp.output import figures
+
+    drawn = {}
+
+    def keep(fig, path):
+        ax = fig.axes[0]
+        drawn["pairs"] = [ln.get_label() for ln in ax.lines if ln.get_label().startswith("#")]
+        drawn["jaws"] = sum(isinstance(a, Polygon) for a in ax.patches)
+
+    monkeypatch.setattr(figures, "_save", keep)
+    plot_plane(tmp_path / "plane.png", result, k=5)
+    assert [s.split(":")[0] for s in drawn["pairs"]] == ["#5", "#4", "#3", "#2", "#1"]
+    assert drawn["jaws"] == 2

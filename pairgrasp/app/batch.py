@@ -22,6 +22,7 @@ import numpy as np
 
 from ..config import PlanParams
 from ..errors import CameraError, InvalidParameter, PairgraspError
+from ..perception.camera import distortion_warning
 
 DEPTH_NAMES = ("depth.png", "depth.npy")
 INTRINSICS_NAMES = ("intrinsics.json", "intrinsics.yaml", "intrinsics.yml", "camera_info.yaml",
@@ -69,14 +70,16 @@ def plan_file(frame: Frame, params: PlanParams, *, segmented: bool = False,
     load_ms = 1000.0 * (time.perf_counter() - t0)
     sp = plan_scene(scene, params, segmented=segmented, all_objects=all_objects, models=models)
     sp.timing_ms["load"] = load_ms
+    warnings = [w for w in {distortion_warning(v.intrinsics): None
+                            for v in (scene.views or (scene,)) if v.intrinsics is not None} if w]
     if scene.frame == "world":
         sc = params.scene
-        warnings = extrinsic_warnings(sp.plane) + view_warnings(
+        warnings += extrinsic_warnings(sp.plane) + view_warnings(
             scene, distance=sc.plane_distance, iterations=sc.plane_iterations, seed=sc.seed)
-        for warning in warnings:
-            if strict:
-                raise CameraError(warning)
-            sp.warnings.append(warning)
+    for warning in warnings:
+        if strict:
+            raise CameraError(warning)
+        sp.warnings.append(warning)
     return scene, sp
 
 

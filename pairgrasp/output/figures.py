@@ -98,12 +98,12 @@ def plot_plane(path, result, *, k: int | None = None, title: str = "") -> np.nda
         uv = project_to_plane(result.cloud, frame)
         step = max(1, len(uv) // 20000)
         ax.scatter(uv[::step, 0], uv[::step, 1], s=2, c="#8a8a8a", lw=0, label="cloud (projected)")
-    for k, r in enumerate(outline.rings()):      # the outline, then any cross-sections
+    for n, r in enumerate(outline.rings()):      # the outline, then any cross-sections
         ring = np.vstack([outline.plane_coords[r], outline.plane_coords[r][:1]])
-        ax.plot(ring[:, 0], ring[:, 1], "-" if k == 0 else ":", color=BOUNDARY_COLOR,
-                lw=1.6 if k == 0 else 1.0, zorder=5,
-                label=f"{outline.hull} hull ({r.stop} vertices)" if k == 0 else
-                f"{len(outline.parts)} cross-sections" if k == 1 else None)
+        ax.plot(ring[:, 0], ring[:, 1], "-" if n == 0 else ":", color=BOUNDARY_COLOR,
+                lw=1.6 if n == 0 else 1.0, zorder=5,
+                label=f"{outline.hull} hull ({r.stop} vertices)" if n == 0 else
+                f"{len(outline.parts)} cross-sections" if n == 1 else None)
     n2 = result.boundary_normals @ frame.axes[:2].T
     n2 /= np.maximum(np.linalg.norm(n2, axis=1, keepdims=True), LENGTH_TOL)
     span = float(np.ptp(outline.plane_coords, axis=0).max())

@@ -36,6 +36,7 @@ class Intrinsics:
     depth_scale: float = 1000.0
     format: str = field(default="pairgrasp", compare=False)
     depth_unit_given: bool = field(default=True, compare=False)
+    distortion: tuple = field(default=(), compare=False)    # the file's lens distortion (D)
 
     def __post_init__(self):
         for name in ("fx", "fy", "depth_scale"):
@@ -93,7 +94,9 @@ def _read_mapping(path: Path, what: str) -> dict:
         import yaml
 
         try:
-            data = yaml.safe_load(text)
+            # `rostopic echo` and `ros2 topic echo` end a message with a `---` line, and a
+            # dump of several messages has one document each: the first is read
+            data = next((d for d in yaml.safe_load_all(text) if d is not None), None)
         except yaml.YAMLError as exc:
             raise CameraError(f"{what} file {path} is not readable YAML: "
                               f"{str(exc).splitlines()[0]}") from None
@@ -193,10 +196,35 @@ def load_intrinsics(path: str | Path, *, depth_unit: float | None = None,
         else:
             given = False
         return Intrinsics(fx=float(fx), fy=float(fy), cx=float(cx), cy=float(cy), width=width,
-                          height=height, depth_scale=scale, format=fmt, depth_unit_given=given)
+                          height=height, depth_scale=scale, format=fmt, depth_unit_given=given,
+                          distortion=_distortion(data, fmt))
     except CameraError as exc:
         raise CameraError(f"intrinsics file {path} ({fmt}): "
                           f"{str(exc).removeprefix('intrinsics: ')}") from None
+
+
+def _distortion(data: dict, fmt: str) -> tuple:
+    """The lens distortion coefficients a file gives (ROS D / d, camera_calibration's
+    distortion_coefficients, RealSense coeffs), as floats; () when none (or not numbers)."""
+    raw = {"ros": data.get("D", data.get("d")), "realsense": data.get("coeffs"),
+           "camera_calibration": data.get("distortion_coefficients")}.get(fmt)
+    if isinstance(raw, dict):
+        raw = raw.get("data")
+    try:
+        return tuple(float(v) for v in raw) if raw is not None else ()
+    except (TypeError, ValueError):
+        return ()
+
+
+def distortion_warning(intrinsics: Intrinsics, what: str = "the intrinsics") -> str:
+    """A warning when ``intrinsics`` carry non-zero lens distortion ("" otherwise): pairgrasp
+    back-projects depth with the pinhole model alone, so the image must be the rectified one."""
+    d = [v for v in intrinsics.distortion if math.isfinite(v)]
+    if not any(abs(v) > 1e-9 for v in d):
+        return ""
+    return (f"{what} give lens distortion D = [{', '.join(f'{v:.3g}' for v in d)}]: pairgrasp "
+            "back-projects with the pinhole model only, so plan a rectified depth image (ROS: "
+            "image_rect_raw, whose camera_info has D all zero) or undistort it first")
 
 
 def _as_float(v, name) -> float:
