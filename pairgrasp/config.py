@@ -41,6 +41,9 @@ ANGLE_TOLERANCE = 3.0        # A points (5.4 degrees of theta_i + theta_j): the 
 
 # name -> GripperParams fields. The presets approximate the real hands' outer dimensions, meant for
 # collision checking with a margin, not CAD models (reach/gripper.py draws the frame).
+# the fields that describe a hand's shape: a gripper that is not a preset gives every one
+HAND_GEOMETRY = ("max_opening", "finger_length", "finger_width", "finger_thickness", "tip_depth",
+                 "palm_depth", "palm_span", "palm_width")
 PRESETS = {
     # Robotiq 2F-85: 85 mm stroke, 22 mm wide pads; fingers reach about 60 mm beyond the body,
     # their tips 25 mm beyond the pads' centres (measured on a 2F-85-class hand in simulation;
@@ -97,6 +100,7 @@ def param(default=dataclasses.MISSING, help: str = "", *, default_factory=datacl
     return field(default=default, metadata={"param": md})
 
 
+MAX_TRANSFORM_OFFSET = 1.0      # m: a "transform" parameter's largest translation
 TRANSFORM_SIZES = (0, 6, 7, 16)   # a "transform" parameter: unset, xyz + rpy, xyz + quaternion, 4x4
 
 
@@ -111,6 +115,17 @@ def transform_from_values(values, name: str = "transform"):
     v = np.asarray(values, dtype=float)
     if v.size == 0:
         return None
+    if not np.isfinite(v).all():
+        raise InvalidParameter(f"{name} must be finite numbers, got {list(values)}")
+    # a TCP within a metre of its flange; angles in radians (degrees or millimetres typed are
+    # the usual mistakes, and a hand a kilometre off is one of them)
+    offset = v[[3, 7, 11]] if v.size == 16 else v[:3]
+    if np.abs(offset).max() > MAX_TRANSFORM_OFFSET:
+        raise InvalidParameter(f"{name}: the translation {offset.tolist()} is over "
+                               f"{MAX_TRANSFORM_OFFSET:g} m from the origin: give it in metres")
+    if v.size == 6 and np.abs(v[3:]).max() > 2 * math.pi:
+        raise InvalidParameter(f"{name}: the angles {v[3:].tolist()} exceed 2 pi: roll, pitch "
+                               "and yaw are radians")
     T = np.eye(4)
     if v.size == 6:
         T[:3, :3] = Rotation.from_euler("xyz", v[3:]).as_matrix()
@@ -145,6 +160,8 @@ def _number(name: str, value, md) -> float:
     low, high = md["low"], md["high"]
     bad_low = low is not None and (value <= low if md["low_open"] else value < low)
     bad_high = high is not None and (value >= high if md["high_open"] else value > high)
+    if not math.isfinite(value) and low is None and high is None:
+        raise InvalidParameter(f"{name} must be finite numbers, got {shown}")
     if not math.isfinite(value) or bad_low or bad_high:
         lo = "(" if md["low_open"] else "["
         hi = ")" if md["high_open"] else "]"
@@ -784,6 +801,13 @@ def _replace_nested(obj, changes: Mapping[str, Any], where: str = ""):
             if isinstance(current, GripperParams) and value.get("name", current.name) != current.name:
                 # another gripper by name: start from its preset (if it is one), then the other keys
                 name = value["name"]
+                missing = [f for f in HAND_GEOMETRY if f not in value]
+                if name not in PRESETS and missing:
+                    # a hand of the user's own: none of its sizes may silently be a preset's
+                    raise InvalidParameter(
+                        f"gripper {name!r} is not a preset ({', '.join(PRESETS)}): describe its "
+                        f"whole geometry; missing: {', '.join(missing)} (metres, "
+                        "docs/conventions.md)")
                 base = GripperParams.preset(name) if name in PRESETS else \
                     dataclasses.replace(current, name=check_value("name", name, _md(GripperParams, "name")))
                 value = _replace_nested(base, {k: v for k, v in value.items() if k != "name"}, key)
@@ -895,7 +919,9 @@ def add_flags(parser, *, skip: tuple = ()) -> None:
             if md["choices"]:
                 kw["choices"] = md["choices"]
             if group == "gripper" and name == "name":
-                kw.update(choices=sorted(PRESETS), metavar="NAME")
+                kw.update(metavar="NAME", help=f"gripper preset ({', '.join(sorted(PRESETS))}), "
+                                              "or a label for your own: then give every field of "
+                                              "its geometry (" + ", ".join(HAND_GEOMETRY) + ")")
         else:
             kw["type"] = _list_type(name, md)
             kw["metavar"] = {"box": "XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX", "point": "X,Y,Z"}.get(kind, "V,V,...")
@@ -906,15 +932,19 @@ def params_from_flags(args, base: PlanParams | None = None) -> PlanParams:
     """``base`` with every parameter flag given on the command line laid over it (the gripper
     preset first, so that the other gripper flags refine it)."""
     params = base or PlanParams()
-    name = getattr(args, "gripper__name", None)
-    if name is not None:
-        params = params.replace(gripper={"name": name})
     changes: dict = {}
     for group, field_name, _ in declared():
         value = getattr(args, f"{group or ''}__{field_name}", None)
         if value is None or (group, field_name) == ("gripper", "name"):
             continue
         (changes.setdefault(group, {}) if group else changes)[field_name] = value
+    name = getattr(args, "gripper__name", None)
+    if name is not None:
+        # a preset first, refined by the other gripper flags; a hand of one's own with them all
+        hand = changes.pop("gripper", {})
+        params = params.replace(gripper={"name": name, **({} if name in PRESETS else hand)})
+        if name in PRESETS and hand:
+            changes["gripper"] = hand
     return params.replace(**changes) if changes else params
 
 

@@ -1,4 +1,5 @@
 """One declaration per parameter: its check, its TOML key, its CLI flag and its help text."""
+import json
 import math
 from pathlib import Path
 
@@ -110,8 +111,9 @@ def test_old_boundary_plane_key_still_reads():
 def test_gripper_by_name_starts_from_the_preset():
     p = params_from_dict({"gripper": {"name": "franka", "min_width": 0.01}})
     assert p.gripper == GripperParams.preset("franka", min_width=0.01)
-    own = params_from_dict({"gripper": {"name": "my-hand", "tip_depth": 0.02}}).gripper
-    assert own.name == "my-hand" and own.tip_depth == 0.02 and own.max_opening == 0.085
+    # a hand of one's own is never silently a preset's sizes (test below)
+    with pytest.raises(InvalidParameter, match="missing: max_opening, finger_length"):
+        params_from_dict({"gripper": {"name": "my-hand", "tip_depth": 0.02}})
 
 
 def test_recognition_group_and_scene_checks():
@@ -129,3 +131,55 @@ def test_config_dump_command(capsys):
 
     assert main(["config", "--dump"]) == 0
     assert capsys.readouterr().out == dump_toml()
+
+
+def test_a_hand_of_ones_own_must_be_described_whole(tmp_path):
+    """A [gripper] that is not a preset gives every size of its geometry: one left out is named
+    in the error, not silently taken from the 2F-85."""
+    from pairgrasp.config import HAND_GEOMETRY, PRESETS
+
+    partial = tmp_path / "mine.toml"
+    partial.write_text('[gripper]\nname = "mine"\nmax_opening = 0.1\n')
+    with pytest.raises(InvalidParameter, match="gripper 'mine' is not a preset.*missing: "
+                                               "finger_length, finger_width"):
+        load_params(partial)
+    whole = dict(PRESETS["robotiq-2f85"], max_opening=0.1, finger_length=0.05)
+    full = tmp_path / "full.toml"
+    full.write_text('[gripper]\nname = "mine"\n' + "".join(f"{k} = {whole[k]}\n"
+                                                           for k in HAND_GEOMETRY))
+    g = load_params(full).gripper
+    assert g.name == "mine" and g.max_opening == 0.1 and g.finger_length == 0.05
+    # a preset by name needs none of them
+    preset = tmp_path / "franka.toml"
+    preset.write_text('[gripper]\nname = "franka"\nmax_opening = 0.07\n')
+    assert load_params(preset).gripper.finger_length == PRESETS["franka"]["finger_length"]
+
+
+@pytest.mark.parametrize("values, words", [
+    ([0, 0, 0.2, 0, 0, 90], "radians"), ([0, 0, 150, 0, 0, 0], "in metres"),
+    ([1e300, 0, 0, 0, 0, 0], "in metres"), ([float("nan"), 0, 0, 0, 0, 0], "finite")])
+def test_a_tcp_offset_in_degrees_or_millimetres_is_refused(tmp_path, values, words):
+    with pytest.raises(InvalidParameter, match=words):
+        PlanParams().replace(gripper={"tcp_from_flange": tuple(values)})
+    assert PlanParams().replace(gripper={"tcp_from_flange": (0, 0, 0.2, 0, 0, 1.57)})
+
+
+def test_the_gripper_flag_takes_a_label_of_ones_own_with_its_geometry(tmp_path, capsys):
+    import numpy as np
+
+    from pairgrasp.app.cli import main
+    from pairgrasp.synthetic.shapes import revolving_body_cloud
+
+    cloud = tmp_path / "rb.npy"
+    np.save(cloud, revolving_body_cloud(n=4000, seed=1))
+    assert main(["plan", str(cloud), "--gripper", "rg2", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "missing: max_opening" in err and "usage" not in err
+    sizes = ["--max-opening", "0.11", "--finger-length", "0.05", "--finger-width", "0.01",
+             "--finger-thickness", "0.02", "--tip-depth", "0.02", "--palm-depth", "0.08",
+             "--palm-span", "0.15", "--palm-width", "0.07"]
+    out = tmp_path / "plan.json"
+    assert main(["plan", str(cloud), "--gripper", "rg2", *sizes, "--json", str(out)]) == 0
+    assert "hand rg2: opening 0.11 m" in capsys.readouterr().out
+    hand = json.loads(out.read_text())["gripper"]
+    assert hand["name"] == "rg2" and hand["max_opening"] == 0.11 and hand["palm_width"] == 0.07

@@ -384,6 +384,11 @@ def _plan_one(args) -> int:
         print(f"{args.cloud}: {scene.points.shape[0]} input points, mode {sp.mode}, "
               f"{sp.n_clusters} cluster(s), {len(sp.objects)} object(s), frame {sp.frame}, "
               f"{sp.timing_ms['total']:.1f} ms (+{load_ms:.1f} ms loading)")
+        g = params.gripper
+        print(f"hand {g.name}: opening {g.max_opening:g} m, fingers {g.finger_length:g} m long, "
+              f"tips {g.tip_depth:g} m beyond the pads; poses are the grasp centre (TCP between "
+              "the pads)" + (f", flange poses with tcp_from_flange {list(g.tcp_from_flange)}"
+                             if g.tcp_from_flange else ""))
         for k, o in enumerate(sp.objects):
             tag = " (target)" if k == sp.target and len(sp.objects) > 1 else ""
             if o.result is None:
