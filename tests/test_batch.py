@@ -80,6 +80,33 @@ def test_a_second_run_skips_what_is_done_and_mends_a_cut_last_line(dataset, tmp_
     assert sorted(d["source"] for d in _lines(out)) == sorted(f.source for f in frames)
 
 
+def test_retry_errors_plans_the_failed_frames_again_and_replaces_their_lines(dataset, tmp_path,
+                                                                            capsys):
+    """A frame that failed (its depth image missing) is done for a plain re-run; once its cause
+    is fixed, --retry-errors plans it again, its error line replaced, the others skipped."""
+    import shutil
+
+    frame = tmp_path / "late"
+    frame.mkdir()
+    for name in ("intrinsics.json", "extrinsic.npy"):
+        shutil.copy(dataset / "frame1" / name, frame / name)
+    out = tmp_path / "results.jsonl"
+    args = ["batch", str(dataset / "frame0"), str(frame), "--out", str(out)]
+    assert main(args) == 0
+    assert "no depth image" in {d["source"]: d for d in _lines(out)}[str(frame)]["error"]
+    shutil.copy(dataset / "frame1" / "depth.png", frame / "depth.png")      # the cause fixed
+    capsys.readouterr()
+    assert main(args) == 0
+    assert "2 already in" in capsys.readouterr().out
+    assert main(args + ["--retry-errors"]) == 0
+    said = capsys.readouterr().out
+    assert "1 already in" in said and "1 planned" in said
+    lines = _lines(out)
+    assert sorted(d["source"] for d in lines) == sorted([str(dataset / "frame0"), str(frame)])
+    late = {d["source"]: d for d in lines}[str(frame)]
+    assert "error" not in late and late["grasps"]
+
+
 def test_ray_gives_the_same_lines_as_local_processes(dataset, tmp_path):
     ray = pytest.importorskip("ray")
     frames = [find_frame(str(p)) for p in _inputs(dataset)[:3]]

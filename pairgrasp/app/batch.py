@@ -215,28 +215,38 @@ def plan_line(task) -> str:
     return json_line(doc)
 
 
-def done_sources(out: Path) -> set[str]:
+def done_sources(out: Path, *, retry_errors: bool = False) -> set[str]:
     """The sources already in an output file (its complete lines); a last line cut short by a
-    crash is removed, so that appending goes on from a clean end."""
+    crash is removed, so that appending goes on from a clean end. ``retry_errors``: the lines
+    with an "error" are removed too, and their frames are not done (planned again)."""
     if not out.is_file():
         return set()
     data = out.read_bytes()
     if data and not data.endswith(b"\n"):
         data = data[:data.rfind(b"\n") + 1]
         out.write_bytes(data)
-    done = set()
-    for line in data.decode("utf-8", errors="replace").splitlines():
+    done, keep = set(), []
+    for line in data.decode("utf-8", errors="replace").splitlines(keepends=True):
         try:
-            done.add(json.loads(line)["source"])
+            doc = json.loads(line)
+            source = doc["source"]
         except (json.JSONDecodeError, KeyError, TypeError):
+            keep.append(line)
             continue
+        if retry_errors and "error" in doc:
+            continue
+        done.add(source)
+        keep.append(line)
+    if retry_errors:
+        out.write_text("".join(keep), encoding="utf-8")
     return done
 
 
 def run_batch(frames: list[Frame], out: str | Path, job: BatchJob, *, workers: int = 1,
-              ray: str | None = None, progress: bool = True) -> dict:
-    """Plan every frame not yet in ``out`` and append its line; returns the counts (frames,
-    skipped, planned, with_grasps, failed) and frames_per_s."""
+              ray: str | None = None, progress: bool = True, retry_errors: bool = False) -> dict:
+    """Plan every frame not yet in ``out`` (``retry_errors``: nor there with an error, whose
+    line is replaced) and append its line; returns the counts (frames, skipped, planned,
+    with_grasps, failed) and frames_per_s."""
     from .parallel import map_jobs
 
     out = Path(out)
@@ -244,7 +254,7 @@ def run_batch(frames: list[Frame], out: str | Path, job: BatchJob, *, workers: i
         raise InvalidParameter(f"cannot write {out}: no folder {out.parent}")
     if out.is_dir():
         raise InvalidParameter(f"cannot write {out}: it is a folder")
-    done = done_sources(out)
+    done = done_sources(out, retry_errors=retry_errors)
     todo = [f for f in frames if f.source not in done]
     counts = {"frames": len(frames), "skipped": len(frames) - len(todo), "planned": 0,
               "with_grasps": 0, "failed": 0}

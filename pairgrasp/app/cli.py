@@ -216,7 +216,8 @@ def _batch_and_serve_parsers(sub) -> None:
                                     "camera.json; extrinsic.json|npy|txt, T_world_camera.npy or "
                                     "camera.json with T_world_camera). Every frame gets one line "
                                     "in --out: its plan document with 'source', or 'error'. Frames "
-                                    "already in --out are skipped.")
+                                    "already in --out are skipped (--retry-errors: those with an "
+                                    "error are planned again).")
     bt.add_argument("inputs", nargs="+", metavar="INPUT", help="frames: files, folders, quoted globs")
     bt.add_argument("--out", required=True, metavar="JSONL", help="the output, JSON Lines (appended)")
     bt.add_argument("--workers", type=int, default=1, metavar="N", help="local worker processes (default 1)")
@@ -224,6 +225,9 @@ def _batch_and_serve_parsers(sub) -> None:
     bt.add_argument("--all-objects", action="store_true", help="each object's own plan too")
     bt.add_argument("--include-boundary", action="store_true", help="the outline in each document")
     bt.add_argument("--quiet", action="store_true", help="no progress bar or summary")
+    bt.add_argument("--retry-errors", action="store_true",
+                    help="plan again the frames whose line in --out is an error (their lines "
+                         "are replaced); the others stay skipped")
     _add_planning_options(bt)
 
     sv = sub.add_parser("serve", help="a resident HTTP service: POST /plan answers with the plan "
@@ -554,7 +558,7 @@ def cmd_batch(args) -> int:
 
         prepare()
     counts = run_batch(frames, args.out, job, workers=args.workers, ray=args.ray,
-                       progress=not args.quiet)
+                       progress=not args.quiet, retry_errors=args.retry_errors)
     if not args.quiet:
         print(f"{counts['frames']} frames: {counts['skipped']} already in {args.out}, "
               f"{counts['planned']} planned ({counts['with_grasps']} with grasps, "
