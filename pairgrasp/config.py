@@ -268,6 +268,13 @@ class GripperParams(_Group):
                                    "16 numbers (4x4, row by row); set: every pose also in the "
                                    "flange frame", unit="m, rad", kind="transform")
 
+    finger_joint: str = param("", "the hand's finger joint as its URDF names it (set: the MoveIt "
+                                  "export's postures move it)", flag="--finger-joint")
+    joint_open: float = param(0.0, "the finger joint's value at max_opening (the URDF's units)",
+                              low=-1e3, high=1e3)
+    joint_closed: float = param(0.8, "the finger joint's value with the fingers closed (0 m)",
+                                low=-1e3, high=1e3)
+
     def _check(self):
         if self.tcp_from_flange:
             transform_from_values(self.tcp_from_flange, "tcp_from_flange")

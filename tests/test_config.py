@@ -32,6 +32,8 @@ def _other_value(group, name, md, default):
     if kind == "str":
         if (group, name) == ("gripper", "name"):
             return [flag, "franka"], "franka"
+        if not md["choices"]:                  # a free name (the finger joint's)
+            return [flag, "my_joint"], "my_joint"
         v = next(c for c in md["choices"] if c != default)
         return [flag, v], v
     values = {"box": (-1.0, -1.0, -1.0, 1.0, 1.0, 1.0), "point": (0.0, 0.1, 0.2),

@@ -1,6 +1,7 @@
 """What the robot gets (output/robot.py): quaternions, pre-grasp and retreat poses, the flange
 frame through [gripper] tcp_from_flange."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -129,9 +130,15 @@ def _conforms(value, kind: str, path: str = ""):
         assert isinstance(value, PRIMITIVE[kind]) and not isinstance(value, bool), path
     else:
         fields = MSG[kind]
-        assert isinstance(value, dict) and list(value) == [f for f, _ in fields], path
+        assert isinstance(value, dict) and list(value)[:len(fields)] == [f for f, _ in fields], path
+        # the message's fields, in order; only ros-poses' top level carries extras after them
+        extra = list(value)[len(fields):]
+        assert extra == ([] if path else [k for k in value if k in ROS_POSES_EXTRAS]), path
         for f, t in fields:
             _conforms(value[f], t, f"{path}.{f}")
+
+
+ROS_POSES_EXTRAS = ("rank", "score", "width", "pre_grasp_pose")
 
 
 @pytest.mark.parametrize("fmt, ext, kind", [("ros-poses", "yaml", "geometry_msgs/PoseStamped"),
@@ -164,7 +171,12 @@ def test_ros_and_moveit_exports_carry_every_field_of_their_messages(tmp_path, sm
             v = msg["pre_grasp_approach"]["direction"]["vector"]
             assert np.allclose([v["x"], v["y"], v["z"]], result.grasps.poses[k][:3, 2])
             assert msg["pre_grasp_approach"]["desired_distance"] == p.collision.approach_distance
-            assert msg["grasp_quality"] == pytest.approx(result.grasps.scores[k] / 100)
+            # the score / 100, never above the one before: sorting by it keeps the list's order
+            assert msg["grasp_quality"] <= result.grasps.scores[k] / 100 + 1e-12
+            assert k == 0 or msg["grasp_quality"] < data[k - 1]["grasp_quality"]
+        else:
+            assert msg["rank"] == k + 1 and msg["width"] == pytest.approx(result.grasps.widths[k])
+            _conforms(msg["pre_grasp_pose"], "geometry_msgs/PoseStamped", "pre")
 
 
 def test_an_export_ending_that_does_not_fit_its_format_is_refused(tmp_path):
@@ -173,3 +185,35 @@ def test_an_export_ending_that_does_not_fit_its_format_is_refused(tmp_path):
     with pytest.raises(InvalidParameter, match="moveit-grasps writes a .yaml or .yml or .json"):
         check_export_path(tmp_path / "g.npy", "moveit-grasps")
     check_export_path(tmp_path / "g.yml", "ros-poses")
+
+
+def test_a_cells_moveit_export_names_its_frame_moves_the_fingers_and_lifts(tmp_path):
+    """From a depth frame with its extrinsic: --frame-id in every header, the postures move the
+    named finger joint (open, then to the grasp's width), the retreat lifts along world +z, and
+    grasp_quality falls along the list."""
+    import yaml
+
+    from pairgrasp.app.cli import main
+
+    fixtures = Path(__file__).resolve().parent / "fixtures"
+    cam = str(fixtures / "frame_camera.json")
+    out, doc = tmp_path / "g.yaml", tmp_path / "plan.json"
+    assert main(["plan", str(fixtures / "frame.png"), "--intrinsics", cam, "--extrinsic", cam,
+                 "--format", "moveit-grasps", "--export", str(out), "--frame-id", "base_link",
+                 "--finger-joint", "finger_joint", "--json", str(doc), "--quiet"]) == 0
+    grasps = yaml.safe_load(out.read_text())
+    plan_doc = json.loads(doc.read_text())
+    assert len(grasps) == len(plan_doc["grasps"]) > 1
+    for k, g in enumerate(grasps):
+        assert g["grasp_pose"]["header"]["frame_id"] == "base_link"
+        assert g["post_grasp_retreat"]["direction"]["vector"] == {"x": 0.0, "y": 0.0, "z": 1.0}
+        assert g["pre_grasp_posture"]["joint_names"] == ["finger_joint"]
+        assert g["pre_grasp_posture"]["points"][0]["positions"] == [0.0]
+        closed = g["grasp_posture"]["points"][0]["positions"][0]
+        width = plan_doc["grasps"][k]["width"]
+        assert closed == pytest.approx(0.8 * (1 - width / 0.085))
+        assert k == 0 or g["grasp_quality"] < grasps[k - 1]["grasp_quality"]
+    # the JSON's retreat pose: the grasp lifted, its orientation kept
+    g0 = plan_doc["grasps"][0]
+    lift = np.array(g0["retreat_pose"]) - np.array(g0["pose"])
+    assert np.allclose(lift[:3, :3], 0) and np.allclose(lift[:3, 3], [0, 0, 0.1])

@@ -99,6 +99,9 @@ def _plan_parsers(sub) -> None:
                         "ros-poses (geometry_msgs/PoseStamped-shaped list) or moveit-grasps "
                         "(moveit_msgs/Grasp-shaped list), both .yaml or .json; needs --export")
     p.add_argument("--export", metavar="FILE", help="where --format writes")
+    p.add_argument("--frame-id", metavar="NAME",
+                   help="the frame name in the ROS/MoveIt exports' headers (e.g. base_link; "
+                        "default the plan's frame, world with an extrinsic)")
     p.add_argument("--plot", metavar="OUT.png",
                    help="a figure: for one object its outline plane (outline, normals, top pairs); "
                         "for a scene of several, the objects from above, each one's best grasp "
@@ -437,10 +440,13 @@ def _plan_one(args) -> int:
         if not args.quiet:
             print("wrote " + " and ".join(x for x in (args.plot, args.html) if x))
     if args.export:
-        from ..output.export import write_export
+        from ..output.export import ExportFrame, write_export
+        from ..output.robot import lift_direction
 
+        plane = sp.plane.plane if sp.plane is not None and sp.plane.support else None
         write_export(args.export, args.format, sp.grasps, params.gripper,
-                     object_id=sp.grasp_objects, params=params, frame=sp.frame)
+                     object_id=sp.grasp_objects, params=params,
+                     frame=ExportFrame(sp.frame, lift_direction(sp.frame, plane), args.frame_id))
         if not args.quiet:
             print(f"wrote {args.export} ({args.format})")
     return 0

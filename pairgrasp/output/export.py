@@ -10,10 +10,15 @@
 - Poses: the (k, 4, 4) matrices T_frame_gripper, as a .npy array, or in JSON with the frame,
   scores, widths and objects.
 - ``ros-poses``: a list shaped like ``geometry_msgs/PoseStamped`` (header.frame_id,
-  pose.position, pose.orientation x y z w), YAML or JSON.
+  pose.position, pose.orientation x y z w), each with pairgrasp's ``rank``, ``score``, opening
+  ``width`` (m) and ``pre_grasp_pose`` (a PoseStamped too) beside them, YAML or JSON.
 - ``moveit-grasps``: a list shaped like ``moveit_msgs/Grasp`` (id, grasp_pose, grasp_quality,
-  pre_grasp_approach, post_grasp_retreat, post_place_retreat, max_contact_force 0, the
-  postures empty: pairgrasp does not know the hand's joints), YAML or JSON.
+  pre_grasp_approach, post_grasp_retreat, post_place_retreat, max_contact_force 0, and the
+  postures as trajectory_msgs/JointTrajectory points when ``[gripper] finger_joint`` names the
+  hand's joint: open at ``joint_open``, closed to the grasp's width (robot.joint_values); empty
+  otherwise), YAML or JSON. ``grasp_quality`` is the score / 100, capped by the one before it
+  (less 1e-6), so that sorting by it keeps pairgrasp's order (``grasps[0]`` first); the retreat
+  is a lift against gravity where the plan knows it (robot.py), else back along the approach.
 
 In the ROS/MoveIt shapes the pose is the flange's when ``[gripper] tcp_from_flange`` is set (the
 pose of the link MoveIt's end effector is attached to), else the grasp centre's; the approach
@@ -23,6 +28,7 @@ from __future__ import annotations
 
 import io
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -89,30 +95,53 @@ def _translation(direction: np.ndarray, distance: float, frame: str) -> dict:
             "desired_distance": float(distance), "min_distance": float(distance)}
 
 
-def ros_messages(fmt: str, grasps, params, frame: str) -> list[dict]:
-    """The grasps as ``ros-poses`` or ``moveit-grasps`` (see the module docstring)."""
+def _posture(frame: str, gripper, width: float | None) -> dict:
+    """trajectory_msgs/JointTrajectory of the hand's finger joint at ``width`` (None: open), or
+    an empty one when ``[gripper] finger_joint`` is not set."""
+    from .robot import joint_values
+
+    if not gripper.finger_joint:
+        return {"header": _header(frame), "joint_names": [], "points": []}
+    value = gripper.joint_open if width is None else float(joint_values([width], gripper)[0])
+    return {"header": _header(frame), "joint_names": [gripper.finger_joint],
+            "points": [{"positions": [float(value)], "velocities": [], "accelerations": [],
+                        "effort": [], "time_from_start": {"sec": 1, "nanosec": 0}}]}
+
+
+def ros_messages(fmt: str, grasps, params, frame: str, up=None, frame_id: str | None = None
+                 ) -> list[dict]:
+    """The grasps as ``ros-poses`` or ``moveit-grasps`` (see the module docstring); ``up``:
+    the unit vector against gravity in the plan's frame (robot.lift_direction), ``frame_id``
+    the name in the headers (default the plan's frame name)."""
     from .robot import robot_poses
 
-    robot = robot_poses(grasps.poses, params)
+    robot = robot_poses(grasps.poses, params, up)
     flange = "pose_flange" in robot
     poses = robot["pose_flange"] if flange else grasps.poses
     quats = robot["quaternion_xyzw_flange"] if flange else robot.get("quaternion_xyzw")
-    out = []
+    pre = robot.get("pre_grasp_pose_flange" if flange else "pre_grasp_pose")
+    name = frame_id or frame
+    out, quality = [], np.inf
     for k in range(len(grasps)):
-        msg = _pose_msg(poses[k], quats[k], frame)
+        msg = _pose_msg(poses[k], quats[k], name)
         if fmt == "ros-poses":
-            out.append(msg)
+            pre_q = quats[k]            # the pre-grasp keeps the grasp's orientation
+            out.append({**msg, "rank": k + 1, "score": float(grasps.scores[k]),
+                        "width": float(grasps.widths[k]),
+                        "pre_grasp_pose": _pose_msg(pre[k], pre_q, name)})
             continue
         z = grasps.poses[k][:3, 2]
         cp = params.collision
+        quality = min(float(grasps.scores[k]) / 100.0, quality - 1e-6)
+        retreat = -z if up is None else np.asarray(up, dtype=float)
         out.append({"id": f"grasp_{k + 1}",
-                    "pre_grasp_posture": {"header": _header(frame), "joint_names": [], "points": []},
-                    "grasp_posture": {"header": _header(frame), "joint_names": [], "points": []},
+                    "pre_grasp_posture": _posture(name, params.gripper, None),
+                    "grasp_posture": _posture(name, params.gripper, float(grasps.widths[k])),
                     "grasp_pose": msg,
-                    "grasp_quality": float(grasps.scores[k]) / 100.0,
-                    "pre_grasp_approach": _translation(z, cp.approach_distance, frame),
-                    "post_grasp_retreat": _translation(-z, cp.retreat_distance, frame),
-                    "post_place_retreat": _translation(-z, cp.retreat_distance, frame),
+                    "grasp_quality": quality,
+                    "pre_grasp_approach": _translation(z, cp.approach_distance, name),
+                    "post_grasp_retreat": _translation(retreat, cp.retreat_distance, name),
+                    "post_place_retreat": _translation(-z, cp.retreat_distance, name),
                     "max_contact_force": 0.0, "allowed_touch_objects": []})
     return out
 
@@ -134,11 +163,25 @@ def check_export_path(path: str | Path, fmt: str) -> None:
                                f"got {Path(path).name}")
 
 
+@dataclass(frozen=True)
+class ExportFrame:
+    """The frame an export's poses are in: its ``name`` (the plan's: world, camera, cloud), the
+    unit vector against gravity in it (``up``, robot.lift_direction; None: not known) and the
+    name the ROS headers give it (``frame_id``; None: ``name``)."""
+
+    name: str = "world"
+    up: object = None
+    frame_id: str | None = None
+
+
 def write_export(path: str | Path, fmt: str, grasps, gripper, *, object_id=-1, params=None,
-                 frame: str = "world") -> None:
+                 frame: "str | ExportFrame" = "world") -> None:
     """Write ``grasps`` as ``fmt`` (FORMATS; the file ending per SUFFIXES) to ``path``; ``params``
-    (PlanParams, for the ROS/MoveIt shapes: distances and the flange) and ``frame`` (the name
-    in their headers and the poses JSON)."""
+    (PlanParams, for the ROS/MoveIt shapes: distances and the flange) and ``frame`` (its name,
+    or an ExportFrame: the name in the poses JSON, the ROS headers' frame_id, the retreat's
+    lift)."""
+    where = ExportFrame(frame) if isinstance(frame, str) else frame
+    frame = where.name
     path = Path(path)
     check_export_path(path, fmt)
     if fmt == "graspnet":
@@ -155,4 +198,5 @@ def write_export(path: str | Path, fmt: str, grasps, gripper, *, object_id=-1, p
     else:
         from ..config import PlanParams
 
-        write_atomic(path, _text(path, ros_messages(fmt, grasps, params or PlanParams(), frame)))
+        write_atomic(path, _text(path, ros_messages(fmt, grasps, params or PlanParams(), frame,
+                                                    where.up, where.frame_id)))

@@ -14,7 +14,7 @@ from ..method.grasps import GraspSet
 from ..method.planner import PlanResult
 from ..method.policy import Policy, tier_name
 from ..method.scoring import combined_score
-from .robot import robot_poses
+from .robot import lift_direction, robot_poses
 
 SCHEMA = "pairgrasp.plan/1"
 UNITS = {"length": "m", "angle": "rad", "score": "0-100 (the paper's scale)", "time": "ms"}
@@ -29,11 +29,19 @@ def _number(v) -> float | None:
     return None if not np.isfinite(v) else float(v)
 
 
-def grasp_records(grasps: GraspSet, params=None) -> list[dict]:
+def _up(result, frame: str):
+    """Against gravity in the plan's frame (robot.lift_direction): world +z, else the support
+    plane's normal when the plan had one."""
+    plane = getattr(result.obstacles, "plane", None) if result is not None else None
+    return lift_direction(frame, plane)
+
+
+def grasp_records(grasps: GraspSet, params=None, up=None) -> list[dict]:
     """One dict per grasp, best first, with the JSON schema's keys; with ``params`` (PlanParams)
-    also the robot-side poses (output/robot.py: quaternion, pre-grasp, retreat, flange)."""
+    also the robot-side poses (output/robot.py: quaternion, pre-grasp, retreat (lifted along
+    ``up`` when given), flange)."""
     out = []
-    robot = robot_poses(grasps.poses, params) if params is not None else {}
+    robot = robot_poses(grasps.poses, params, up) if params is not None else {}
     policy = Policy.of(params) if params is not None else None
     for k in range(len(grasps)):
         out.append({
@@ -104,7 +112,7 @@ def plan_document(result: PlanResult, *, include_boundary: bool = False, frame: 
                    "n_points": int(result.diagnostics.get("n_points", 0))},
         "candidates": {"count": int(len(result.candidates)),
                        "max_centroid_distance": float(result.candidates.d_max)},
-        "grasps": grasp_records(result.grasps, p),
+        "grasps": grasp_records(result.grasps, p, _up(result, frame)),
         "diagnostics": result.diagnostics,
         "timing_ms": result.timing_ms,
     }
@@ -144,7 +152,8 @@ def scene_document(sp, *, include_boundary: bool = False, source: str | None = N
                    candidates={"count": 0, "max_centroid_distance": 0.0})
         doc.pop("boundary", None)
     ranked = sp.how == "best" and sp.ranking is not None
-    records = grasp_records(sp.grasps, ref.params) if (ranked or target.result is not None) else []
+    records = grasp_records(sp.grasps, ref.params, _up(ref, sp.frame)) \
+        if (ranked or target.result is not None) else []
     for k, rec in enumerate(records):
         rec["object"] = int(sp.grasp_objects[k])
         if ranked:

@@ -11,8 +11,10 @@ mounting), the flange must go to
 
 so that the TCP lands on the grasp. The pre-grasp pose is the grasp pose moved back along its
 approach by ``collision.approach_distance`` (the straight approach the collision check cleared);
-the retreat pose the same by ``collision.retreat_distance``. Quaternions are (x, y, z, w), unit,
-w >= 0 (ROS's order).
+the retreat pose is the grasp lifted by ``collision.retreat_distance`` against gravity (world +z
+when the plan is in the world frame, else the support plane's normal) so that a tilted grasp
+leaves its neighbours upwards, or backed off along the approach when neither is known.
+Quaternions are (x, y, z, w), unit, w >= 0 (ROS's order).
 """
 from __future__ import annotations
 
@@ -35,17 +37,27 @@ def backed_off(poses: np.ndarray, distance: float) -> np.ndarray:
     return out
 
 
-def robot_poses(poses: np.ndarray, params: PlanParams) -> dict[str, np.ndarray]:
-    """The grasps' robot-side poses, (k, 4, 4) each: ``pre_grasp_pose``, ``retreat_pose``, and
-    with tcp_from_flange set ``pose_flange``, ``pre_grasp_pose_flange``, ``retreat_pose_flange``;
-    ``quaternion_xyzw`` (k, 4) of the grasp poses (and ``quaternion_xyzw_flange``)."""
+def lifted(poses: np.ndarray, up: np.ndarray, distance: float) -> np.ndarray:
+    """(k, 4, 4) poses moved ``distance`` (m) along the unit vector ``up`` (3,)."""
+    out = np.array(poses, dtype=float, copy=True)
+    out[:, :3, 3] += distance * np.asarray(up, dtype=float)
+    return out
+
+
+def robot_poses(poses: np.ndarray, params: PlanParams, up=None) -> dict[str, np.ndarray]:
+    """The grasps' robot-side poses, (k, 4, 4) each: ``pre_grasp_pose``, ``retreat_pose`` (lifted
+    along ``up``, the unit vector against gravity, when given; else backed off along the
+    approach), and with tcp_from_flange set ``pose_flange``, ``pre_grasp_pose_flange``,
+    ``retreat_pose_flange``; ``quaternion_xyzw`` (k, 4) of the grasp poses (and
+    ``quaternion_xyzw_flange``)."""
     poses = np.asarray(poses, dtype=float).reshape(-1, 4, 4)
     cp = params.collision
     if len(poses) == 0:
         return {}
     out = {"quaternion_xyzw": quaternion_xyzw(poses[:, :3, :3]),
            "pre_grasp_pose": backed_off(poses, cp.approach_distance),
-           "retreat_pose": backed_off(poses, cp.retreat_distance)}
+           "retreat_pose": backed_off(poses, cp.retreat_distance) if up is None else
+           lifted(poses, up, cp.retreat_distance)}
     T_flange_tcp = transform_from_values(params.gripper.tcp_from_flange, "tcp_from_flange")
     if T_flange_tcp is not None:
         inv = np.linalg.inv(T_flange_tcp)
@@ -54,3 +66,22 @@ def robot_poses(poses: np.ndarray, params: PlanParams) -> dict[str, np.ndarray]:
             out[f"{key}_flange"] = base @ inv
         out["quaternion_xyzw_flange"] = quaternion_xyzw(out["pose_flange"][:, :3, :3])
     return out
+
+
+def lift_direction(frame: str, plane=None):
+    """The unit vector against gravity in the plan's frame: world +z, else the support plane's
+    normal (a, b, c of a x + b y + c z + d, facing the camera), else None (not known)."""
+    if frame == "world":
+        return np.array([0.0, 0.0, 1.0])
+    if plane is not None:
+        n = np.asarray(plane, dtype=float)[:3]
+        return n / np.linalg.norm(n)
+    return None
+
+
+def joint_values(widths: np.ndarray, gripper) -> np.ndarray:
+    """The finger joint's value (the user's URDF's units) at each opening width (m): linear from
+    ``joint_open`` at max_opening to ``joint_closed`` at 0."""
+    g = gripper
+    share = 1.0 - np.clip(np.asarray(widths, dtype=float) / g.max_opening, 0.0, 1.0)
+    return g.joint_open + share * (g.joint_closed - g.joint_open)
