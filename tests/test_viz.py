@@ -161,3 +161,13 @@ def test_plane_figure_draws_the_top_pairs_and_the_best_grasps_jaws(result, tmp_p
     plot_plane(tmp_path / "plane.png", result, k=5)
     assert [s.split(":")[0] for s in drawn["pairs"]] == ["#5", "#4", "#3", "#2", "#1"]
     assert drawn["jaws"] == 2
+
+
+def test_the_demo_writes_the_readmes_pictures_beside_its_json(tmp_path, capsys):
+    from pairgrasp.app.cli import main
+
+    assert main(["demo", "--out", str(tmp_path)]) == 0
+    said = capsys.readouterr().out
+    for name in ("plane.png", "scene.png", "scene.html", "plan_object.json", "plan_scene.json"):
+        assert (tmp_path / name).stat().st_size > 1000, name
+        assert str(tmp_path / name) in said

@@ -606,7 +606,7 @@ def cmd_demo(args) -> int:
     print(f"demo 1/2: the paper's kind of object: a revolving body (20000 surface points, 0.2 mm "
           f"noise, 0.183 m tall), written to {cloud}")
     _run_shown(["plan", str(cloud), "--max-opening", u, "--json", str(out / "plan_object.json"),
-                "--include-boundary"])
+                "--include-boundary", "--plot", str(out / "plane.png")])
     print()
     _run_shown(["compare", str(cloud), "--max-opening", u])
 
@@ -618,9 +618,14 @@ def cmd_demo(args) -> int:
     cam_file.write_text(json.dumps({**KINECT_V1.to_dict(), "T_world_camera": T.tolist()}, indent=2))
     print(f"\ndemo 2/2: a Kinect-like 640x480 depth image of three objects on a table, written to "
           f"{depth_file}, with the intrinsics and the camera pose (T_world_camera) in {cam_file}")
-    return _run_shown(["plan", str(depth_file), "--intrinsics", str(cam_file), "--extrinsic",
+    code = _run_shown(["plan", str(depth_file), "--intrinsics", str(cam_file), "--extrinsic",
                        str(cam_file), "--max-opening", u, "--all-objects", "--json",
-                       str(out / "plan_scene.json")])
+                       str(out / "plan_scene.json"), "--plot", str(out / "scene.png"),
+                       "--html", str(out / "scene.html")])
+    print(f"\nthe pictures: {out / 'plane.png'} (the object's outline plane, its best pairs), "
+          f"{out / 'scene.png'} (the scene from above) and {out / 'scene.html'} (3D, in a "
+          "browser)")
+    return code
 
 
 def _run_shown(argv: list[str]) -> int:
