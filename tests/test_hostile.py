@@ -294,3 +294,24 @@ def test_a_cloud_with_a_few_nonfinite_rows_plans_as_the_cloud_without_them(tmp_p
     assert [g["pose"] for g in docs[0]["grasps"]] == [g["pose"] for g in docs[1]["grasps"]]
     valid = {s["stage"]: s["points"] for s in docs[0]["diagnostics"]["stages"]}
     assert valid["input"] - valid["valid"] == int((~keep).sum())
+
+
+def test_no_collision_on_an_object_cloud_is_the_papers_pair_count(tmp_path):
+    """`plan object.npy --no-collision`: every boundary pair no wider than 0.9 u is a candidate
+    (eqs. 1-2), none dropped for being narrower than a voxel grid the cloud never went through."""
+    import json
+
+    from scipy.spatial.distance import pdist
+
+    from pairgrasp.app.cli import main
+    from pairgrasp.synthetic.shapes import revolving_body_cloud
+
+    cloud = tmp_path / "body.npy"
+    np.save(cloud, revolving_body_cloud(n=5000, seed=1))
+    out = tmp_path / "plan.json"
+    assert main(["plan", str(cloud), "--max-opening", "0.085", "--strategy", "combined",
+                 "--no-collision", "--include-boundary", "--quiet", "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    widths = pdist(np.array(doc["boundary"]["points"]))
+    assert doc["candidates"]["count"] == int(np.count_nonzero(widths <= 0.9 * 0.085))
+    assert np.count_nonzero(widths < 0.006) > 0      # (so the test tells the two apart)

@@ -276,6 +276,11 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
     seg = segment(scene, params, segmented=segmented)
     st, clusters = seg.stages, seg.clusters
     params = params.replace(viewpoint=tuple(scene.camera_position))
+    if seg.mode == "segmented" and not params.collision.enabled:
+        # the paper's plain ranking of one object's cloud: no voxel grid was applied, so none
+        # limits the narrowest pair (eqs. 1-2 exactly); with the collision check, pairs
+        # narrower than 1.5 default voxels stay out (two samples of one surface, or noise)
+        params = params.replace(scene={"voxel_size": 0.0})
     if params.normals.source == "auto":
         # a single view: its silhouette runs along sides the camera does not see (normals.py)
         params = params.replace(normals={"source": "cloud" if seg.mode == "segmented" else "outline"})
