@@ -315,3 +315,30 @@ def test_no_collision_on_an_object_cloud_is_the_papers_pair_count(tmp_path):
     widths = pdist(np.array(doc["boundary"]["points"]))
     assert doc["candidates"]["count"] == int(np.count_nonzero(widths <= 0.9 * 0.085))
     assert np.count_nonzero(widths < 0.006) > 0      # (so the test tells the two apart)
+
+
+@pytest.mark.parametrize("outputs", [["--plot", "{depth}"], ["--json", "{camera}"],
+                                     ["--format", "poses", "--export", "{depth}.npy"],
+                                     ["--json", "{out}", "--format", "poses", "--export", "{out}"]])
+def test_a_plan_never_writes_over_its_own_inputs_or_one_output_over_another(tmp_path, outputs,
+                                                                          capsys):
+    import shutil
+
+    from pairgrasp.app.cli import main
+
+    fixtures = Path(__file__).resolve().parent / "fixtures"
+    depth, camera = tmp_path / "depth.png", tmp_path / "camera.json"
+    shutil.copy(fixtures / "frame.png", depth)
+    shutil.copy(fixtures / "frame_camera.json", camera)
+    np.save(tmp_path / "depth.png.npy", np.zeros((3, 3)))       # an input named like an output
+    before = {p: p.read_bytes() for p in (depth, camera)}
+    names = {"depth": str(depth), "camera": str(camera), "out": str(tmp_path / "same.json")}
+    args = [a.format(**names) for a in outputs]
+    src = str(tmp_path / "depth.png.npy") if "{depth}.npy" in outputs else str(depth)
+    argv = ["plan", src] + ([] if src.endswith(".npy") else ["--intrinsics", str(camera),
+                                                             "--extrinsic", str(camera)])
+    assert main(argv + args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and ("overwrite" in err or "two outputs" in err)
+    assert all(p.read_bytes() == b for p, b in before.items())
+    assert not (tmp_path / "same.json").exists()

@@ -475,6 +475,27 @@ def _check_outputs(args) -> None:
         folder = path.parent if str(path.parent) else Path(".")
         if not folder.is_dir():
             raise InvalidParameter(f"cannot write {name}: no folder {folder}")
+    _check_no_overwrite(args, [name for _, name in wanted if name and name != "-"])
+
+
+def _check_no_overwrite(args, outputs: list[str]) -> None:
+    """No output may land on an input (the cloud or depth image, a camera or parameter file) or
+    on another output: InvalidParameter naming the file."""
+    cloud = getattr(args, "cloud", None)
+    inputs = [cloud] if isinstance(cloud, str) else list(cloud or [])
+    inputs += [getattr(args, k, None) for k in ("intrinsics", "extrinsic", "config")]
+    inputs += [f for view in (getattr(args, "view", None) or []) for f in view]
+    seen_in = {Path(f).resolve(): f for f in inputs if f}
+    seen_out: dict = {}
+    for name in outputs:
+        key = Path(name).resolve()
+        if key in seen_in:
+            raise InvalidParameter(f"{name} is an input of this plan ({seen_in[key]}): writing "
+                                   "there would overwrite it; name another file")
+        if key in seen_out:
+            raise InvalidParameter(f"{name} is named for two outputs ({seen_out[key]} and "
+                                   f"{name}): give each its own file")
+        seen_out[key] = name
 
 
 def cmd_compare(args) -> int:
