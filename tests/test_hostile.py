@@ -342,3 +342,21 @@ def test_a_plan_never_writes_over_its_own_inputs_or_one_output_over_another(tmp_
     assert err.count("\n") == 1 and ("overwrite" in err or "two outputs" in err)
     assert all(p.read_bytes() == b for p, b in before.items())
     assert not (tmp_path / "same.json").exists()
+
+
+def test_a_scene_cloud_without_a_viewpoint_is_told_to_give_one(tmp_path, capsys):
+    """A table of 20,000 points with a box on it, no --viewpoint: taken as one object and too
+    wide, the error says the cloud looks like a scene and names --viewpoint; with it, planned."""
+    from pairgrasp.app.cli import main
+
+    rng = np.random.default_rng(0)
+    table = np.column_stack([rng.uniform(-0.3, 0.3, 20000), rng.uniform(-0.3, 0.3, 20000),
+                             rng.normal(0.0, 0.0005, 20000)])
+    x, y, z = np.meshgrid(np.linspace(-0.02, 0.02, 15), np.linspace(-0.03, 0.03, 20),
+                          np.linspace(0.0, 0.08, 30))
+    cloud = tmp_path / "scene.npy"
+    np.save(cloud, np.concatenate([table, np.column_stack([x.ravel(), y.ravel(), z.ravel()])]))
+    assert main(["plan", str(cloud), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "too wide" in err and "give --viewpoint" in err
+    assert main(["plan", str(cloud), "--viewpoint", "0,0,0.6", "--quiet"]) == 0

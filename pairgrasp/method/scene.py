@@ -256,6 +256,23 @@ def scene_obstacles(scene: SceneInput, seg: Segmentation, params: PlanParams) ->
     return Obstacles.of(cloud, seg.support, seen=seen, owner=owner)
 
 
+SCENE_HINT_SHARE = 0.3      # a plane holding this share of a "one object" cloud: likely a table
+
+
+def _scene_hint(seg: Segmentation, scene: SceneInput) -> str:
+    """For a cloud taken as one object whose largest plane holds much of it (a table, most
+    likely) but was not taken as a support plane: how to have it segmented ("" otherwise)."""
+    fit = seg.plane
+    if seg.mode != "segmented" or fit is None or fit.support or scene.is_depth_image:
+        return ""
+    n = len(seg.cloud)
+    if not n or fit.n_inliers < SCENE_HINT_SHARE * n:
+        return ""
+    return (f"; the cloud was taken as one object, but its largest plane holds {fit.n_inliers} "
+            f"of its {n} points ({fit.reason}): if it is a scene on a table, give --viewpoint "
+            "X,Y,Z (the camera's position, metres) so that the table is found and removed")
+
+
 def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented: bool = False,
                all_objects: bool = False, models=None, reach=None) -> ScenePlan:
     """Segment the scene, pick the target and plan grasps on it (or on every object).
@@ -325,7 +342,8 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
         st.add("plan-full-search", sum(o.size for o in objects if o.planned))
     if plan_all and all(o.result is None for o in objects):
         raise NoGraspFound("no grasp on any of the {} objects: {}".format(
-            len(objects), "; ".join(f"object {k}: {o.error}" for k, o in enumerate(objects))))
+            len(objects), "; ".join(f"object {k}: {o.error}" for k, o in enumerate(objects)))
+            + _scene_hint(seg, scene))
     ranking = rank_scene([o.result for o in objects], [o.points for o in objects], seg.support,
                          params.gripper, params.collision.pad_overlap, safe_friction(params),
                          params.collision.min_pad_patch)
