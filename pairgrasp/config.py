@@ -750,7 +750,11 @@ class PlanParams(_Group):
     scene: SceneParams = field(default_factory=SceneParams)
     collision: CollisionParams = field(default_factory=CollisionParams)
     recognition: RecognitionParams = field(default_factory=RecognitionParams)
-    top_k: int = param(5, "how many grasps to return, best first", low=1, high=10**6)
+    top_k: int = param(5, "how many grasps to return, best first (a scene's: across its objects)",
+                       low=1, high=10**6)
+    top_k_per_object: int | None = param(None, "how many grasps each object of a scene gets in "
+                                               "its own list (default top_k)", low=1, high=10**6,
+                                         kind="int", optional=True)
     viewpoint: tuple = param((0.0, 0.0, 0.0), "sensor position in the cloud's frame X,Y,Z",
                              unit="m", kind="point", low=-1e4, high=1e4)
 

@@ -114,7 +114,8 @@ def three_apart():
 
 def test_grasps_0_is_the_best_across_objects(three_apart, tmp_path):
     depth, T = three_apart
-    sp = plan_scene(scene_from_depth(depth, KINECT_V1, T))
+    # every object's five grasps in the scene's list (--top-k counts the scene's grasps)
+    sp = plan_scene(scene_from_depth(depth, KINECT_V1, T), PlanParams().replace(top_k=15, top_k_per_object=5))
     assert len(sp.objects) == 3 and len(set(sp.grasp_objects.tolist())) == 3
     r = sp.ranking
     assert np.all(np.diff(r.scene_scores) <= 0)            # best first
@@ -125,14 +126,17 @@ def test_grasps_0_is_the_best_across_objects(three_apart, tmp_path):
         assert o.result.grasps.scores[0] == pytest.approx(r.grasps.scores[r.objects == k][0])
     assert sp.target == r.objects[0]
     # one-object targets keep the same object indices
-    axis = plan_scene(scene_from_depth(depth, KINECT_V1, T), PlanParams().replace(scene={"target": "axis"}))
+    axis = plan_scene(scene_from_depth(depth, KINECT_V1, T),
+                      PlanParams().replace(scene={"target": "axis"}, top_k=15,
+                                           top_k_per_object=5))
     assert [o.size for o in axis.objects] == [o.size for o in sp.objects]
     assert (axis.grasp_objects == axis.target).all()
     # exports and the figure cover every object
     save_depth_png(tmp_path / "d.png", depth, KINECT_V1)
     (tmp_path / "cam.json").write_text(json.dumps({**KINECT_V1.to_dict(), "T_world_camera": T.tolist()}))
     base = ["plan", str(tmp_path / "d.png"), "--intrinsics", str(tmp_path / "cam.json"),
-            "--extrinsic", str(tmp_path / "cam.json"), "--quiet"]
+            "--extrinsic", str(tmp_path / "cam.json"), "--quiet", "--top-k", "15",
+            "--top-k-per-object", "5"]
     assert main(base + ["--format", "graspnet", "--export", str(tmp_path / "g.npy"),
                         "--plot", str(tmp_path / "scene.png")]) == 0
     g = np.load(tmp_path / "g.npy")
@@ -412,3 +416,23 @@ def test_finger_clearance_measures_the_room_beside_the_fingers():
     assert finger_clearance(T, [width], g, [cKDTree(far)])[0] == CLEARANCE_CAP
     two = finger_clearance(np.stack([T[0], T[0]]), [width, width], g, [cKDTree(wall)])
     assert np.allclose(two, 0.008)
+
+
+def test_top_k_is_the_number_of_grasps_the_scene_returns(tmp_path):
+    """--top-k counts the scene's list (across its objects), best first; grasps[0] is the same."""
+    import json
+    from pathlib import Path
+
+    from pairgrasp.app.cli import main
+
+    fixtures = Path(__file__).resolve().parent / "fixtures"
+    cam = str(fixtures / "frame_camera.json")
+    docs = {}
+    for k in (1, 4):
+        out = tmp_path / f"top{k}.json"
+        assert main(["plan", str(fixtures / "frame.png"), "--intrinsics", cam, "--extrinsic", cam,
+                     "--top-k", str(k), "--quiet", "--json", str(out)]) == 0
+        docs[k] = json.loads(out.read_text())
+    assert len(docs[1]["objects"]) > 1 and len(docs[1]["grasps"]) == 1
+    assert len(docs[4]["grasps"]) == 4
+    assert docs[1]["grasps"][0]["pose"] == docs[4]["grasps"][0]["pose"]

@@ -25,7 +25,8 @@ def _other_value(group, name, md, default):
     if kind == "bool":
         return ([flag.replace("--", "--no-", 1)] if default else [flag]), not default
     if kind == "int":
-        return [flag, str(default + 1)], default + 1
+        v = (default or 1) + 1
+        return [flag, str(v)], v
     if kind == "float":
         v = 0.5 * default if default else (md["low"] or 0.0) + 0.004
         return [flag, repr(v)], v

@@ -46,6 +46,7 @@ of the scene (in the simulated piles such grasps held 62% of 13 times, the other
 """
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 from dataclasses import dataclass
@@ -80,6 +81,13 @@ class SceneRanking:
 
     def __len__(self) -> int:
         return len(self.grasps)
+
+    def first(self, k: int) -> "SceneRanking":
+        """The ``k`` best grasps of the scene (the per-object figures kept)."""
+        return dataclasses.replace(
+            self, grasps=self.grasps[:k], objects=self.objects[:k],
+            scene_scores=self.scene_scores[:k], clearances=self.clearances[:k],
+            scene_tiers=None if self.scene_tiers is None else self.scene_tiers[:k])
 
 
 def object_layers(clouds: list[np.ndarray], plane: np.ndarray | None):

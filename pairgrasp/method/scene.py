@@ -256,6 +256,23 @@ def scene_obstacles(scene: SceneInput, seg: Segmentation, params: PlanParams) ->
     return Obstacles.of(cloud, seg.support, seen=seen, owner=owner)
 
 
+def _object_params(params: PlanParams, seg: Segmentation, scene: SceneInput) -> PlanParams:
+    """The parameters each object is planned with: the camera's position as the viewpoint,
+    ``top_k_per_object`` grasps (default top_k), the normals' source for the input, and for the
+    paper's plain ranking of one object's cloud no voxel grid's minimum width."""
+    params = params.replace(viewpoint=tuple(scene.camera_position),
+                            top_k=params.top_k_per_object or params.top_k)
+    if seg.mode == "segmented" and not params.collision.enabled:
+        # no voxel grid was applied, so none limits the narrowest pair (eqs. 1-2 exactly); with
+        # the collision check, pairs narrower than 1.5 default voxels stay out (two samples of
+        # one surface, or noise)
+        params = params.replace(scene={"voxel_size": 0.0})
+    if params.normals.source == "auto":
+        # a single view: its silhouette runs along sides the camera does not see (normals.py)
+        params = params.replace(normals={"source": "cloud" if seg.mode == "segmented" else "outline"})
+    return params
+
+
 SCENE_HINT_SHARE = 0.3      # a plane holding this share of a "one object" cloud: likely a table
 
 
@@ -292,15 +309,8 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
     t0 = time.perf_counter()
     seg = segment(scene, params, segmented=segmented)
     st, clusters = seg.stages, seg.clusters
-    params = params.replace(viewpoint=tuple(scene.camera_position))
-    if seg.mode == "segmented" and not params.collision.enabled:
-        # the paper's plain ranking of one object's cloud: no voxel grid was applied, so none
-        # limits the narrowest pair (eqs. 1-2 exactly); with the collision check, pairs
-        # narrower than 1.5 default voxels stay out (two samples of one surface, or noise)
-        params = params.replace(scene={"voxel_size": 0.0})
-    if params.normals.source == "auto":
-        # a single view: its silhouette runs along sides the camera does not see (normals.py)
-        params = params.replace(normals={"source": "cloud" if seg.mode == "segmented" else "outline"})
+    scene_k = params.top_k
+    params = _object_params(params, seg, scene)
     sp = params.scene
     how = sp.target if len(clusters) > 1 else "only"
     chosen = None
@@ -346,7 +356,7 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
             + _scene_hint(seg, scene))
     ranking = rank_scene([o.result for o in objects], [o.points for o in objects], seg.support,
                          params.gripper, params.collision.pad_overlap, safe_friction(params),
-                         params.collision.min_pad_patch)
+                         params.collision.min_pad_patch).first(scene_k)
     target = chosen if chosen is not None else int(ranking.objects[0]) if len(ranking) else 0
     if chosen is None:       # the target: the object of the scene's best grasp
         st.add("target", len(clusters[target]), how=how)
