@@ -903,9 +903,16 @@ def _list_type(name: str, md: dict):
     return parse
 
 
-def add_flags(parser, *, skip: tuple = ()) -> None:
+# the flags a command's --help shows (the others: --help-all): the planning basics, the hand
+COMMON_FLAGS = {("", "top_k"), ("", "top_k_per_object"), ("", "viewpoint"),
+                ("scoring", "strategy"), ("scoring", "friction"), ("collision", "enabled"),
+                ("scene", "target"), ("scene", "workspace")}
+
+
+def add_flags(parser, *, skip: tuple = (), brief: bool = False) -> None:
     """Add every declared parameter's flag to an argparse parser, one argument group per
-    parameter group; ``skip``: field names the command declares itself."""
+    parameter group; ``skip``: field names the command declares itself; ``brief``: only
+    COMMON_FLAGS and the gripper's are shown in the help (the others still work)."""
     import argparse
 
     defaults = PlanParams()
@@ -913,6 +920,7 @@ def add_flags(parser, *, skip: tuple = ()) -> None:
     for group, name, md in declared():
         if name in skip or md["flag"] == "":
             continue
+        shown = not brief or group == "gripper" or (group or "", name) in COMMON_FLAGS
         title = f"[{group}] parameters" if group else "planning"
         if title not in groups:
             groups[title] = parser.add_argument_group(title)
@@ -936,6 +944,8 @@ def add_flags(parser, *, skip: tuple = ()) -> None:
         else:
             kw["type"] = _list_type(name, md)
             kw["metavar"] = {"box": "XMIN,YMIN,ZMIN,XMAX,YMAX,ZMAX", "point": "X,Y,Z"}.get(kind, "V,V,...")
+        if not shown:
+            kw["help"] = argparse.SUPPRESS
         g.add_argument(flag_name(name, md), **kw)
 
 

@@ -55,11 +55,26 @@ def test_every_parameter_has_a_flag_that_sets_it(group, name, md):
 
 
 def test_help_shows_each_flag_with_its_default_and_unit(capsys):
+    """plan --help-all: every flag with its default and unit; plan --help: the common ones
+    (the gripper's, the basics) and a pointer to --help-all, in under half the lines."""
+    from pairgrasp.app.cli import main
+
     with pytest.raises(SystemExit):
-        build_parser().parse_args(["plan", "--help"])
-    text = " ".join(capsys.readouterr().out.split())
+        main(["plan", "--help-all"])
+    full = capsys.readouterr().out
+    text = " ".join(full.split())
     for group, name, md in declared():
         assert flag_name(name, md) in text, name
+    with pytest.raises(SystemExit):
+        main(["plan", "--help"])
+    brief = capsys.readouterr().out
+    assert len(brief.splitlines()) < len(full.splitlines()) / 2
+    for flag in ("--max-opening", "--finger-length", "--strategy", "--top-k", "--no-collision"):
+        assert flag in brief
+    assert "--plane-iterations" not in brief and "--plane-iterations" in full
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    assert "--help-all" in capsys.readouterr().out
     assert "the gripper's maximum opening u (default 0.085 m)" in text
     assert "--no-collision" in text and "--prefer-top-down" in text and "--model-voxel-size" in text
 

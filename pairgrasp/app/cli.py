@@ -49,7 +49,7 @@ def _add_planning_options(p: argparse.ArgumentParser, *, skip: tuple = ()) -> No
     g.add_argument("--models", metavar="DIR",
                    help="model database: recognise each object (SAC-IA + ICP) and plan on the "
                         "matched model in its pose (see 'pairgrasp models')")
-    add_flags(p, skip=skip)
+    add_flags(p, skip=skip, brief=not HELP_ALL[0])
 
 
 def _add_view_option(p: argparse.ArgumentParser) -> None:
@@ -62,10 +62,15 @@ def _add_view_option(p: argparse.ArgumentParser) -> None:
                         "may land. INPUT must be a depth image with --intrinsics and --extrinsic")
 
 
+HELP_ALL = [False]     # --help-all: every tuning flag in the help (else the common ones)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="pairgrasp",
-        description="Parallel-gripper grasp planning by normal angle and centroid distance.")
+        description="Parallel-gripper grasp planning by normal angle and centroid distance. "
+                    "A command's --help shows its common options; --help-all every tuning "
+                    "parameter (pairgrasp config --dump lists them with their meaning).")
     parser.add_argument("--version", action="version", version=f"pairgrasp {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in (_plan_parsers, _view_and_sim_parsers, _benchmark_parser,
@@ -857,6 +862,9 @@ def main(argv: list[str] | None = None) -> int:
         import signal
 
         signal.signal(signal.SIGINT, signal.SIG_DFL)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    HELP_ALL[0] = "--help-all" in argv
+    argv = ["--help" if a == "--help-all" else a for a in argv]
     parser = build_parser()
     args = parser.parse_args(argv)
     warnings.showwarning = _one_line_warning
