@@ -92,9 +92,9 @@ def _compiled(node) -> bool:
 
 # keyword-heavy entry points of the simulation, the figures and the segmentation not bundled yet
 # (issue 32): the list may only shrink
-NOT_YET = {"sim/benchmark.py run_benchmark", "sim/benchmark.py _report", "sim/arm.py solve_ik",
-           "sim/arm.py solve_clear", "sim/world.py render", "sim/clutter.py run_clutter",
-           "sim/trial.py run_trial", "app/batch.py plan_file",
+NOT_YET = {"sim/benchmark.py run_benchmark", "sim/benchmark.py _report",
+           "sim/clutter.py run_clutter",
+           "sim/trial.py run_trial",
            "perception/convexity.py convex_segments", "perception/convexity.py split_touching"}
 
 

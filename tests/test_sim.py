@@ -10,7 +10,7 @@ from pairgrasp.perception.camera import KINECT_V1, depth_to_valid_points, transf
 from pairgrasp.config import PlanParams
 from pairgrasp.sim.benchmark import run_benchmark, wilson
 from pairgrasp.sim.trial import execute, for_the_panda, run_trial
-from pairgrasp.sim.world import build_world, pybullet, render
+from pairgrasp.sim.world import EXACT, build_world, pybullet, render
 from pairgrasp.synthetic.scenes import look_at
 
 
@@ -19,7 +19,7 @@ def test_depth_conversion_puts_a_known_point_where_it_should_be():
     world = build_world("box", np.random.default_rng(0))        # 0.05 x 0.035 x 0.08 box
     try:
         T = look_at([0.0, 0.0, 0.7], [0.0, 0.0, 0.0], up=(0.0, 1.0, 0.0))   # straight down
-        depth, _ = render(world.client, T, noise=False, dropout=0.0)
+        depth, _ = render(world.client, T, sensor=EXACT)
         # the image centre sees the table top (z = 0) 0.7 m away, or the box top 0.08 m higher
         centre = depth[240, 320]
         assert centre == pytest.approx(0.7 - 0.08, abs=0.002) or centre == pytest.approx(0.7, abs=0.002)

@@ -43,11 +43,12 @@ class Frame:
     extrinsic: str | None = None
     error: str | None = None          # why the input is no frame (recorded as its line)
     views: tuple = ()                 # more cameras: (depth, intrinsics, extrinsic) file names
+    depth_unit: float | None = None   # metres per depth unit, overriding the intrinsics file's
+    depth_scale: float | None = None  # or depth units per metre
 
 
 def plan_file(frame: Frame, params: PlanParams, *, segmented: bool = False,
-              all_objects: bool = False, models=None, viewpoint=None, depth_unit=None,
-              depth_scale=None, strict: bool = False):
+              all_objects: bool = False, models=None, viewpoint=None, strict: bool = False):
     """Load one frame and plan on it: (scene, ScenePlan). A cloud in its own frame has the sensor
     at params.viewpoint (or ``viewpoint``); in the world frame, what the support plane says about
     the extrinsic, and with more cameras whether they agree on the table, is a warning in
@@ -56,6 +57,7 @@ def plan_file(frame: Frame, params: PlanParams, *, segmented: bool = False,
     from ..perception.scene_input import fuse_views, load_scene, view_warnings
     from ..method.scene import plan_scene
 
+    depth_unit, depth_scale = frame.depth_unit, frame.depth_scale
     t0 = time.perf_counter()
     scene = load_scene(frame.path, intrinsics=frame.intrinsics, extrinsic=frame.extrinsic,
                        viewpoint=viewpoint, max_points=params.scene.max_points,
@@ -202,9 +204,9 @@ def plan_line(task) -> str:
                 _MODELS[job.models] = build_database(job.models, params=job.params.recognition,
                                                      seed=job.params.scene.seed)[0]
             models = _MODELS[job.models]
+        frame = dataclasses.replace(frame, depth_unit=job.depth_unit, depth_scale=job.depth_scale)
         scene, sp = plan_file(frame, job.params, segmented=job.segmented,
-                              all_objects=job.all_objects, models=models,
-                              depth_unit=job.depth_unit, depth_scale=job.depth_scale)
+                              all_objects=job.all_objects, models=models)
         doc = plan_document(scene, sp, source=frame.source, include_boundary=job.include_boundary,
                             all_objects=job.all_objects)
     except PairgraspError as exc:

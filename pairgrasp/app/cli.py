@@ -284,11 +284,11 @@ def run_planner(args, params: PlanParams, *, all_objects: bool = False):
         models, _ = build_database(args.models, params=params.recognition, seed=params.scene.seed)
     name = str(args.cloud)
     views = tuple(tuple(v) for v in getattr(args, "view", None) or ())
-    scene, sp = plan_file(Frame(name, name, args.intrinsics, args.extrinsic, views=views), params,
-                          segmented=args.segmented, all_objects=all_objects, models=models,
-                          viewpoint=getattr(args, "__viewpoint", None),
-                          depth_unit=getattr(args, "depth_unit", None),
-                          depth_scale=getattr(args, "depth_scale", None),
+    frame = Frame(name, name, args.intrinsics, args.extrinsic, views=views,
+                  depth_unit=getattr(args, "depth_unit", None),
+                  depth_scale=getattr(args, "depth_scale", None))
+    scene, sp = plan_file(frame, params, segmented=args.segmented, all_objects=all_objects,
+                          models=models, viewpoint=getattr(args, "__viewpoint", None),
                           strict=getattr(args, "strict", False))
     for warning in sp.warnings:
         print(f"pairgrasp: warning: {warning}", file=sys.stderr)

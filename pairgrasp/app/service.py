@@ -132,11 +132,11 @@ class Planner:
         with tempfile.TemporaryDirectory(prefix="pairgrasp-serve-") as tmp:
             paths = _write_fields(Path(tmp), form)
             frame = Frame(source, paths[source], paths.get("intrinsics"), paths.get("extrinsic"),
-                          views=_views(paths))
+                          views=_views(paths), **numbers)
             try:
                 with self.lock:
                     scene, sp = plan_file(frame, params, segmented=flags.get("segmented", False),
-                                          all_objects=all_objects, models=self.models, **numbers)
+                                          all_objects=all_objects, models=self.models)
                     self.served += 1
             except PairgraspError as exc:
                 # the message names the request's fields, not the files they were written to

@@ -16,6 +16,8 @@ path the same way and follows it, so the arm executes what the planner accepted.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .hand import GRIP_FORCE, Effector, quat_from_matrix
@@ -39,19 +41,31 @@ class Unreachable(Exception):
     pass
 
 
-def load_panda(p, cid: int):
-    """The Panda at BASE_POSITION, its joint limits and rest pose set: (body, lower, upper, rest)."""
+@dataclass(frozen=True)
+class Panda:
+    """A loaded Panda: pybullet's module ``p``, the client ``cid``, the ``body``, its arm joints'
+    ``lower`` and ``upper`` limits and ``rest`` pose (radians)."""
+
+    p: object
+    cid: int
+    body: int
+    lower: list
+    upper: list
+    rest: list
+
+
+def load_panda(p, cid: int) -> Panda:
+    """The Panda at BASE_POSITION, its joint limits and rest pose set."""
     body = p.loadURDF("franka_panda/panda.urdf", BASE_POSITION, useFixedBase=True,
                       physicsClientId=cid)
     info = [p.getJointInfo(body, j, physicsClientId=cid) for j in ARM_JOINTS]
     rest = [0.0, -0.4, 0.0, -2.2, 0.0, 2.0, 0.8]
     for j, q in zip(ARM_JOINTS, rest):
         p.resetJointState(body, j, q, physicsClientId=cid)
-    return body, [i[8] for i in info], [i[9] for i in info], rest
+    return Panda(p, cid, body, [i[8] for i in info], [i[9] for i in info], rest)
 
 
-def solve_ik(p, cid: int, body: int, lower, upper, rest, T: np.ndarray, *,
-             restart: bool = True, start=None) -> list[float]:
+def solve_ik(arm: Panda, T: np.ndarray, *, restart: bool = True, start=None) -> list[float]:
     """Joint angles putting the Panda's grasp target at T (the planner's frame, no flip); raises
     Unreachable. pybullet's IK starts from the current joints: a few rounds from its own answer
     converge where one call stops short, and when the current joints lead nowhere the rest pose
@@ -60,6 +74,7 @@ def solve_ik(p, cid: int, body: int, lower, upper, rest, T: np.ndarray, *,
     ones. The joints are left as they were."""
     from scipy.spatial.transform import Rotation
 
+    p, cid, body, lower, upper, rest = arm.p, arm.cid, arm.body, arm.lower, arm.upper, arm.rest
     orn = quat_from_matrix(T[:3, :3] @ R_FIX)
     ranges = [u - lo for lo, u in zip(lower, upper)]
     saved = [p.getJointState(body, j, physicsClientId=cid)[0] for j in ARM_JOINTS]
@@ -100,12 +115,13 @@ def solve_ik(p, cid: int, body: int, lower, upper, rest, T: np.ndarray, *,
 TABLE_CLEARANCE = 0.005  # m the arm's links (not the hand) must keep off the table
 
 
-def solve_clear(p, cid: int, body: int, lower, upper, rest, T: np.ndarray, table: int,
-                clearance: float = TABLE_CLEARANCE, start=None) -> list[float]:
+def solve_clear(arm: Panda, T: np.ndarray, table: int, clearance: float = TABLE_CLEARANCE,
+                start=None) -> list[float]:
     """solve_ik (from ``start``; from the current joints and the rest pose when None), and the
     arm there keeps ``clearance`` off the ``table`` body; raises Unreachable. The joints are
     left as they were."""
-    q = solve_ik(p, cid, body, lower, upper, rest, T, restart=start is None, start=start)
+    p, cid, body = arm.p, arm.cid, arm.body
+    q = solve_ik(arm, T, restart=start is None, start=start)
     saved = [p.getJointState(body, j, physicsClientId=cid)[0] for j in ARM_JOINTS]
     for j, qj in zip(ARM_JOINTS, q):
         p.resetJointState(body, j, qj, physicsClientId=cid)
@@ -157,14 +173,12 @@ def reachable_flip(solve, T: np.ndarray, approach_distance: float, lift: float):
 
 
 class _PandaIK:
-    """IK of a loaded Panda (``p``, ``cid``, ``body``, joint ``lower``/``upper``/``rest``) with
-    its arm kept ``table_clearance`` off the ``table``: the one solver Reach and Arm share."""
+    """IK of a loaded Panda (``panda``) with its arm kept ``table_clearance`` off the ``table``: the one solver Reach and Arm share."""
 
     table_clearance = TABLE_CLEARANCE
 
     def _solve(self, T: np.ndarray, start=None) -> list[float]:
-        return solve_clear(self.p, self.cid, self.body, self.lower, self.upper, self.rest, T,
-                           self.table, self.table_clearance, start)
+        return solve_clear(self.panda, T, self.table, self.table_clearance, start)
 
 
 class Reach(_PandaIK):
@@ -178,7 +192,8 @@ class Reach(_PandaIK):
         self.p = p
         self.cid = p.connect(p.DIRECT)
         p.setAdditionalSearchPath(pd.getDataPath(), physicsClientId=self.cid)
-        self.body, self.lower, self.upper, self.rest = load_panda(p, self.cid)
+        self.panda = load_panda(p, self.cid)
+        self.body = self.panda.body
         self.table = add_table(self.cid)
         self.approach_distance, self.lift = approach_distance, lift
         self.table_clearance = table_clearance
@@ -209,7 +224,8 @@ class Arm(_PandaIK, Effector):
                  approach_distance: float = 0.1, lift: float = 0.2):
         p, _ = pybullet()
         self.p, self.cid, self.g, self.table = p, cid, gripper, table
-        self.body, self.lower, self.upper, self.rest = load_panda(p, cid)
+        self.panda = load_panda(p, cid)
+        self.body = self.panda.body
         for j in FINGERS:
             p.changeDynamics(self.body, j, lateralFriction=FRICTION, physicsClientId=cid)
         self.flip, self.path = reachable_flip(self._solve, T, approach_distance, lift)

@@ -288,13 +288,28 @@ def opposite_camera(T_world_camera: np.ndarray, target) -> np.ndarray:
                             float(np.arctan2(v[1], v[0])) + np.pi)
 
 
+@dataclass(frozen=True)
+class Sensor:
+    """How the simulated camera degrades and clips depth: Kinect-like ``noise`` on or off, the
+    share of pixels dropped, the near and far clipping planes (m)."""
+
+    noise: bool = True
+    dropout: float = 0.01
+    near: float = 0.05
+    far: float = 3.0
+
+
+KINECT_LIKE = Sensor()
+EXACT = Sensor(noise=False, dropout=0.0)      # no noise, no dropped pixel (tests)
+
+
 def render(cid, T_world_camera: np.ndarray, intrinsics: Intrinsics = KINECT_V1, *, seed=0,
-           noise: bool = True, dropout: float = 0.01, near: float = 0.05, far: float = 3.0,
-           segmentation: bool = False):
-    """Depth (H, W) metres with Kinect-like noise, and the colour image (H, W, 3) uint8, from
-    pybullet's TinyRenderer (headless); with ``segmentation`` also the body id of each pixel
-    (H, W) int (-1: none)."""
+           sensor: Sensor = KINECT_LIKE, segmentation: bool = False):
+    """Depth (H, W) metres degraded as ``sensor`` says, and the colour image (H, W, 3) uint8,
+    from pybullet's TinyRenderer (headless); with ``segmentation`` also the body id of each
+    pixel (H, W) int (-1: none)."""
     p, _ = pybullet()
+    noise, dropout, near, far = sensor.noise, sensor.dropout, sensor.near, sensor.far
     w, h = intrinsics.width, intrinsics.height
     # OpenGL camera axes are OpenCV's with y and z flipped
     T_gl = T_world_camera @ np.diag([1.0, -1.0, -1.0, 1.0])
