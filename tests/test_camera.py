@@ -366,3 +366,20 @@ def test_lens_distortion_in_the_camera_info_is_a_warning_of_the_plan(tmp_path):
                  "--extrinsic", str(FIXTURES / "frame_camera.json"), "--json", str(out),
                  "--quiet"]) == 0
     assert any("lens distortion" in w for w in json.loads(out.read_text())["warnings"])
+
+
+def test_a_plan_with_the_table_cropped_out_warns_when_its_best_grasp_comes_from_low(tmp_path):
+    """--workspace above the table with --plane none: no support plane, so nothing keeps the
+    grasps off the table; grasps[0] from more than 45 degrees off straight down is a warning."""
+    from pairgrasp.app.cli import main
+
+    cam = str(FIXTURES / "frame_camera.json")
+    out = tmp_path / "plan.json"
+    base = ["plan", str(FRAME), "--intrinsics", cam, "--extrinsic", cam, "--json", str(out),
+            "--quiet"]
+    assert main(base + ["--plane", "none", "--workspace=-1,-1,0.006,1,1,1"]) == 0
+    doc = json.loads(out.read_text())
+    down = np.degrees(np.arccos(-doc["grasps"][0]["approach_axis"][2]))
+    assert down > 45 and any("no support plane is known" in w for w in doc["warnings"])
+    assert main(base) == 0
+    assert not any("no support plane" in w for w in json.loads(out.read_text())["warnings"])

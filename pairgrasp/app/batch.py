@@ -78,11 +78,28 @@ def plan_file(frame: Frame, params: PlanParams, *, segmented: bool = False,
         sc = params.scene
         warnings += extrinsic_warnings(sp.plane) + view_warnings(
             scene, distance=sc.plane_distance, iterations=sc.plane_iterations, seed=sc.seed)
+        warnings += [w for w in (_no_table_warning(sp),) if w]
     for warning in warnings:
         if strict:
             raise CameraError(warning)
         sp.warnings.append(warning)
     return scene, sp
+
+
+LOW_APPROACH = np.radians(45.0)   # a grasp this far off straight down, with no table known
+
+
+def _no_table_warning(sp) -> str:
+    """A warning when no support plane is known (``--no-plane``, a workspace that crops the
+    table out) and the best grasp comes from low: nothing kept it off the table ("" else)."""
+    if (sp.plane is not None and sp.plane.support) or not len(sp.grasps):
+        return ""
+    down = float(np.degrees(np.arccos(np.clip(-sp.grasps.approach_axes[0][2], -1.0, 1.0))))
+    if np.radians(down) <= LOW_APPROACH:
+        return ""
+    return (f"no support plane is known (--no-plane, or a workspace that crops the table out), "
+            f"so the table is no obstacle, and grasps[0] approaches {down:.0f} degrees off "
+            "straight down: check that it clears the table, or let the plane be found")
 
 
 def _main_view(scene, frame: Frame):

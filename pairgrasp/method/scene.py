@@ -287,7 +287,8 @@ def _scene_hint(seg: Segmentation, scene: SceneInput) -> str:
         return ""
     return (f"; the cloud was taken as one object, but its largest plane holds {fit.n_inliers} "
             f"of its {n} points ({fit.reason}): if it is a scene on a table, give --viewpoint "
-            "X,Y,Z (the camera's position, metres) so that the table is found and removed")
+            "X,Y,Z (the camera's position, metres) so that the table is found and removed (if it "
+            "is one object, --segmented says so)")
 
 
 def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented: bool = False,
