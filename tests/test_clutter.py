@@ -436,3 +436,24 @@ def test_top_k_is_the_number_of_grasps_the_scene_returns(tmp_path):
     assert len(docs[1]["objects"]) > 1 and len(docs[1]["grasps"]) == 1
     assert len(docs[4]["grasps"]) == 4
     assert docs[1]["grasps"][0]["pose"] == docs[4]["grasps"][0]["pose"]
+
+
+def test_the_json_echoes_the_configured_values_under_their_own_names(tmp_path):
+    """A scene of several objects plans each with a shorter search (collision.scene_max_pairs):
+    the JSON's collision.max_pairs is the configured one, the per-object value beside it."""
+    import json
+    from pathlib import Path
+
+    from pairgrasp.app.cli import main
+
+    fixtures = Path(__file__).resolve().parent / "fixtures"
+    cam = str(fixtures / "frame_camera.json")
+    out = tmp_path / "plan.json"
+    assert main(["plan", str(fixtures / "frame.png"), "--intrinsics", cam, "--extrinsic", cam,
+                 "--top-k", "3", "--quiet", "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    assert len(doc["objects"]) > 1
+    defaults = PlanParams()
+    assert doc["collision"]["max_pairs"] == defaults.collision.max_pairs
+    assert doc["collision"]["max_pairs_per_object"] == defaults.collision.scene_max_pairs
+    assert doc["top_k"] == 3 and doc["top_k_per_object"] == 3 and len(doc["grasps"]) == 3

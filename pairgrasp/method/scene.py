@@ -88,6 +88,7 @@ class ScenePlan:
     ranking: SceneRanking | None = None
     how: str = "best"
     warnings: list = field(default_factory=list)
+    params: PlanParams | None = None      # as given (each object's: its result's params)
 
     @property
     def result(self) -> PlanResult:
@@ -306,7 +307,7 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
 
     Raises SegmentationError (no plane where required, no cluster), NoGraspFound, InvalidCloud.
     """
-    params = params or PlanParams()
+    params = given = params or PlanParams()
     t0 = time.perf_counter()
     seg = segment(scene, params, segmented=segmented)
     st, clusters = seg.stages, seg.clusters
@@ -366,7 +367,7 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
     return ScenePlan(objects=objects, target=target, frame=scene.frame,
                      camera_position=np.asarray(scene.camera_position, dtype=float), mode=seg.mode,
                      stages=st.rows, plane=seg.plane, n_clusters=seg.n_clusters, timing_ms=timing,
-                     ranking=ranking, how="best" if chosen is None else how)
+                     ranking=ranking, how="best" if chosen is None else how, params=given)
 
 
 def _extent(points: np.ndarray) -> dict:

@@ -151,6 +151,14 @@ def scene_document(sp, *, include_boundary: bool = False, source: str | None = N
         doc.update(grasps=[], object={"n_points": int(target.size)}, error=target.error,
                    candidates={"count": 0, "max_centroid_distance": 0.0})
         doc.pop("boundary", None)
+    if sp.params is not None:
+        # the values as configured under their own keys; what each object was planned with
+        # (a scene's shorter search, its per-object count) under *_per_object
+        used = ref.params
+        doc["collision"].update(max_pairs=sp.params.collision.max_pairs,
+                                max_pairs_per_object=used.collision.max_pairs)
+        doc["top_k"] = sp.params.top_k
+        doc["top_k_per_object"] = used.top_k
     ranked = sp.how == "best" and sp.ranking is not None
     records = grasp_records(sp.grasps, ref.params, _up(ref, sp.frame)) \
         if (ranked or target.result is not None) else []
