@@ -92,9 +92,7 @@ def _compiled(node) -> bool:
 
 # keyword-heavy entry points of the simulation, the figures and the segmentation not bundled yet
 # (issue 32): the list may only shrink
-NOT_YET = {"sim/benchmark.py run_benchmark", "sim/benchmark.py _report",
-           "sim/clutter.py run_clutter",
-           "sim/trial.py run_trial",
+NOT_YET = {"sim/trial.py run_trial",
            "perception/convexity.py convex_segments", "perception/convexity.py split_touching"}
 
 

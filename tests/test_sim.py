@@ -8,7 +8,8 @@ pytest.importorskip("pybullet")
 
 from pairgrasp.perception.camera import KINECT_V1, depth_to_valid_points, transform_points
 from pairgrasp.config import PlanParams
-from pairgrasp.sim.benchmark import run_benchmark, wilson
+from pairgrasp.app.parallel import QUIET
+from pairgrasp.sim.benchmark import Study, run_benchmark, wilson
 from pairgrasp.sim.trial import execute, for_the_panda, run_trial
 from pairgrasp.sim.world import EXACT, build_world, pybullet, render
 from pairgrasp.synthetic.scenes import look_at
@@ -88,7 +89,7 @@ def test_same_seed_same_outcome():
 
 
 def test_small_benchmark_and_wilson():
-    r = run_benchmark(["box", "random:3"], 2, ["combined"], seed=1, progress=False)
+    r = run_benchmark(Study(["box", "random:3"], 2, ["combined"], seed=1), spread=QUIET)
     row = r["summary"][0]
     # the report is the trials it ran: the same outcomes as the trials run one by one
     alone = [run_trial(name, seed)[0].outcome for name, seed in (("box", 1), ("random:3", 2))]
@@ -202,7 +203,8 @@ def test_conditions_vary_the_cell_and_each_gets_its_row():
     assert longer.tip_depth == pytest.approx(g.tip_depth + 0.01)
     assert longer.tip_depth - longer.finger_length == pytest.approx(g.tip_depth - g.finger_length)
     cells = conditions("nominal,friction-0.5")
-    report = run_benchmark(["box"], 1, ["combined"], seed=3, cells=cells, progress=False)
+    report = run_benchmark(Study(["box"], 1, ["combined"], seed=3, cells=tuple(cells)),
+                           spread=QUIET)
     assert [r["condition"] for r in report["summary"]] == ["nominal", "friction-0.5"]
     assert [t["physics"]["lateral_friction"] for t in report["trials"]] == [0.8, 0.5]
     assert "worst condition for combined" in summary_table(report)
@@ -258,13 +260,14 @@ def test_a_paired_rerun_executes_only_the_trials_whose_grasp_changed():
     from pairgrasp.config import PlanParams
     from pairgrasp.sim.benchmark import run_against, same_grasp
 
-    base = run_benchmark(["box", "random:3", "random:60"], 3, ["hold"], seed=4, progress=False)
-    again = run_against(base, progress=False)
+    base = run_benchmark(Study(["box", "random:3", "random:60"], 3, ["hold"], seed=4),
+                         spread=QUIET)
+    again = run_against(base, spread=QUIET)
     assert again["against"]["changed"] == 0
     assert [t["outcome"] for t in again["trials"]] == [t["outcome"] for t in base["trials"]]
     # fingertips never pushed deeper than mid-depth, no shallower top-down poses first
     other = PlanParams().replace(collision={"depth_offsets": (0.0,), "shallow_top_down": False})
-    paired = run_against(base, params=other, progress=False)
+    paired = run_against(base, params=other, spread=QUIET)
     moved = [k for k, (a, b) in enumerate(zip(base["trials"], paired["trials"]))
              if not same_grasp(a, b)]
     assert paired["against"]["changed"] == len(moved) >= 1

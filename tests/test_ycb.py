@@ -10,7 +10,8 @@ pytest.importorskip("pybullet")
 
 from pairgrasp.errors import InvalidParameter
 from pairgrasp.sim import ycb
-from pairgrasp.sim.benchmark import flips, object_set, run_benchmark
+from pairgrasp.app.parallel import QUIET
+from pairgrasp.sim.benchmark import Study, flips, object_set, run_benchmark
 from pairgrasp.sim.cell import CONDITIONS, NOMINAL
 
 URDF = """<?xml version="1.0" ?>
@@ -102,9 +103,9 @@ def test_the_described_hand_cells_change_only_what_the_planner_is_told():
 
 
 def test_the_flip_rate_pairs_two_stored_runs_trial_by_trial(tmp_path):
-    a = run_benchmark(["box", "random:3", "mug"], 3, ["hold"], seed=11, progress=False)
-    b = run_benchmark(["box", "random:3", "mug"], 3, ["hold"], seed=11, progress=False,
-                      cells=(CONDITIONS["friction-0.5"],))
+    a = run_benchmark(Study(["box", "random:3", "mug"], 3, ["hold"], seed=11), spread=QUIET)
+    b = run_benchmark(Study(["box", "random:3", "mug"], 3, ["hold"], seed=11,
+                            cells=(CONDITIONS["friction-0.5"],)), spread=QUIET)
     for name, r in (("a", a), ("b", b)):
         (tmp_path / f"{name}.json").write_text(json.dumps(r))
     a, b = (json.loads((tmp_path / f"{n}.json").read_text()) for n in "ab")

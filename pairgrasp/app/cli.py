@@ -725,7 +725,8 @@ def _one_condition(name: str):
 
 
 def cmd_benchmark(args) -> int:
-    from ..sim.benchmark import object_set, run_benchmark
+    from ..sim.benchmark import Study, object_set, run_benchmark
+    from .parallel import Spread
 
     if args.trials < 1 or args.workers < 1:
         raise InvalidParameter("--trials and --workers must be >= 1")
@@ -746,9 +747,10 @@ def cmd_benchmark(args) -> int:
     if not objects:
         raise InvalidParameter(f"--objects names no object: {args.objects!r}")
     cells = _conditions(args.conditions, "--conditions")
-    report = run_benchmark(objects, args.trials, strategies, seed=args.seed, mode=args.mode,
-                           workers=args.workers, ranks=range(5) if args.top5 else (0,),
-                           params=_sim_params(args), cells=cells, ray=args.ray)
+    study = Study(objects, args.trials, strategies, seed=args.seed, mode=args.mode,
+                  ranks=tuple(range(5)) if args.top5 else (0,), cells=tuple(cells))
+    report = run_benchmark(study, params=_sim_params(args),
+                           spread=Spread(workers=args.workers, ray=args.ray))
     return _write_benchmark(report, Path(args.out))
 
 
@@ -785,7 +787,10 @@ def _paired_benchmark(args) -> int:
             or not base.get("trials"):
         raise InvalidParameter(f"--against: {path} is not a single-object benchmark report "
                                "(schema pairgrasp.benchmark/1 with trials)")
-    report = run_against(base, params=_sim_params(args), workers=args.workers, ray=args.ray)
+    from .parallel import Spread
+
+    report = run_against(base, params=_sim_params(args),
+                         spread=Spread(workers=args.workers, ray=args.ray))
     report["against"]["path"] = str(path)
     return _write_benchmark(
         report, Path(args.out),
@@ -802,7 +807,8 @@ def cmd_config(args) -> int:
 def _clutter_benchmark(args) -> int:
     import json
 
-    from ..sim.clutter import clutter_chart, clutter_table, run_clutter
+    from ..sim.clutter import Rounds, clutter_chart, clutter_table, run_clutter
+    from .parallel import Spread
 
     if args.rounds < 1 or not 1 <= args.per_round <= 20:
         raise InvalidParameter("--rounds must be >= 1 and --per-round in 1..20")
@@ -827,9 +833,11 @@ def _clutter_benchmark(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     reports = []
     for scenario in dict.fromkeys(args.scenario):
-        report = run_clutter(scenario, args.rounds, args.per_round, seed=args.seed, mode=args.mode,
-                             methods=methods, workers=args.workers, params=_sim_params(args),
-                             ray=args.ray, cameras=args.cameras, pool=pool)
+        spec = Rounds(scenario, args.rounds, args.per_round, seed=args.seed, mode=args.mode,
+                      methods=methods, cameras=args.cameras,
+                      pool=None if pool is None else tuple(pool))
+        report = run_clutter(spec, params=_sim_params(args),
+                             spread=Spread(workers=args.workers, ray=args.ray))
         reports.append(report)
         print(clutter_table(report))
     (out / "clutter.json").write_text(json.dumps(reports, indent=1) + "\n")

@@ -14,6 +14,7 @@ from __future__ import annotations
 import sys
 import time
 from collections import deque
+from dataclasses import dataclass
 from itertools import islice
 
 from ..errors import InvalidParameter
@@ -31,6 +32,19 @@ def progress_bar(on: bool, k: int, n: int, t0: float, unit: str = "trials") -> N
     eta = (time.perf_counter() - t0) / k * (n - k)
     print(f"{chr(13) if tty else ''}[{'#' * filled}{'.' * (width - filled)}] {k}/{n} {unit}, "
           f"{eta:.0f} s left ", end="" if tty else "\n", file=sys.stderr, flush=True)
+
+
+@dataclass(frozen=True)
+class Spread:
+    """How a run's jobs are spread: local worker processes, or a Ray cluster (``ray``: its
+    address, "" to start or join a local one, None for none), with a progress bar or not."""
+
+    workers: int = 1
+    ray: str | None = None
+    progress: bool = True
+
+
+QUIET = Spread(progress=False)      # one process, no progress bar (tests, library use)
 
 
 def map_jobs(fn, jobs: list, *, workers: int = 1, ray: str | None = None, progress: bool = False,

@@ -12,10 +12,11 @@ import math
 import statistics
 import time
 from collections import Counter
+from dataclasses import dataclass
 
 import numpy as np
 
-from ..app.parallel import map_jobs
+from ..app.parallel import Spread, map_jobs
 from .cell import NOMINAL, Cell
 from . import ycb
 from .trial import OUTCOMES, run_trial
@@ -62,22 +63,37 @@ def _job(args):
     return out
 
 
-def run_benchmark(objects: list[str], trials: int, strategies: list[str], *, seed: int = 0,
-                  mode: str = "hand", workers: int = 1, ranks=(0,), params=None,
-                  progress: bool = True, cells=(NOMINAL,), ray: str | None = None) -> dict:
-    """Run ``trials`` trials per strategy (and per rank in ``ranks``) in each condition of
-    ``cells`` (sim/cell.py: the same objects, poses and cameras in each). Returns the report
-    dict; its summary has a row per condition, strategy and rank."""
-    jobs = [(objects[t % len(objects)], seed + t, s, mode, r, params, c, True)
-            for c in cells for s in strategies for r in ranks for t in range(trials)]
+@dataclass(frozen=True)
+class Study:
+    """What a benchmark runs: ``trials`` trials per strategy (trial t: object
+    ``objects[t % len(objects)]``, seed ``seed + t``), per rank of ``ranks`` (0-based: the grasp
+    executed) and per condition of ``cells`` (sim/cell.py), in ``mode`` (hand or arm)."""
+
+    objects: list
+    trials: int
+    strategies: list
+    seed: int = 0
+    mode: str = "hand"
+    ranks: tuple = (0,)
+    cells: tuple = (NOMINAL,)
+
+
+def run_benchmark(study: Study, *, params=None, spread: Spread = Spread()) -> dict:
+    """Run the ``study`` (the same objects, poses and cameras in each condition) with the
+    planner's ``params``, its trials spread as ``spread`` says. Returns the report dict; its
+    summary has a row per condition, strategy and rank."""
+    st = study
+    jobs = [(st.objects[t % len(st.objects)], st.seed + t, s, st.mode, r, params, c, True)
+            for c in st.cells for s in st.strategies for r in st.ranks for t in range(st.trials)]
     t0 = time.perf_counter()
-    results = list(map_jobs(_job, jobs, workers=workers, ray=ray, progress=progress,
-                            unit="trials", chunksize=2))
-    return _report(results, objects, trials, strategies, seed, mode, ranks, cells,
-                   time.perf_counter() - t0)
+    results = list(map_jobs(_job, jobs, workers=spread.workers, ray=spread.ray,
+                            progress=spread.progress, unit="trials", chunksize=2))
+    return _report(results, study, time.perf_counter() - t0)
 
 
-def _report(results, objects, trials, strategies, seed, mode, ranks, cells, wall: float) -> dict:
+def _report(results, study: Study, wall: float) -> dict:
+    objects, trials, strategies = study.objects, study.trials, study.strategies
+    seed, mode, ranks, cells = study.seed, study.mode, study.ranks, study.cells
     summary = []
     for cell, s, r in ((c, s, r) for c in cells for s in strategies for r in ranks):
         rows = [x for x in results if x["strategy"] == s and x["grasp_rank"] == r
@@ -146,8 +162,7 @@ def same_grasp(a: dict, b: dict) -> bool:
     return bool(np.abs(np.subtract(pa, pb)).max() <= POSE_TOL)
 
 
-def run_against(base: dict, *, params=None, workers: int = 1, progress: bool = True,
-                ray: str | None = None) -> dict:
+def run_against(base: dict, *, params=None, spread: Spread = Spread()) -> dict:
     """A paired re-run of a stored report ``base`` (run_benchmark's, loaded from its JSON) with
     the planner parameters ``params``: every trial is planned again in its own condition, and
     only the trials whose grasp changed (same_grasp) are executed; the others keep their stored
@@ -167,17 +182,18 @@ def run_against(base: dict, *, params=None, workers: int = 1, progress: bool = T
                 by_name[x.get("condition", NOMINAL.name)], execute)
 
     t0 = time.perf_counter()
-    planned = list(map_jobs(_job, [job(x, False) for x in stored], workers=workers, ray=ray,
-                            progress=progress, unit="plans", chunksize=2))
+    planned = list(map_jobs(_job, [job(x, False) for x in stored], workers=spread.workers,
+                            ray=spread.ray, progress=spread.progress, unit="plans", chunksize=2))
     changed = [k for k, (x, y) in enumerate(zip(stored, planned)) if not same_grasp(x, y)]
-    executed = list(map_jobs(_job, [job(stored[k], True) for k in changed], workers=workers,
-                             ray=ray, progress=progress, unit="trials", chunksize=1))
+    executed = list(map_jobs(_job, [job(stored[k], True) for k in changed],
+                             workers=spread.workers, ray=spread.ray, progress=spread.progress,
+                             unit="trials", chunksize=1))
     results = [dict(x, planning_ms=y["planning_ms"]) for x, y in zip(stored, planned)]
     for k, x in zip(changed, executed):
         results[k] = x
-    ranks = [r - 1 for r in base["ranks"]]
-    report = _report(results, base["objects"], base["trials_per_strategy"], base["strategies"],
-                     base["seed"], mode, ranks, cells, time.perf_counter() - t0)
+    study = Study(base["objects"], base["trials_per_strategy"], base["strategies"], base["seed"],
+                  mode, tuple(r - 1 for r in base["ranks"]), tuple(cells))
+    report = _report(results, study, time.perf_counter() - t0)
     # per summary row (condition, strategy, 0-based rank): before, after, changed, won, lost
     counts = {(r["condition"], r["strategy"], r["rank"] - 1): [0, 0, 0, 0, 0]
               for r in report["summary"]}

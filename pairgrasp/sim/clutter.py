@@ -19,6 +19,7 @@ from __future__ import annotations
 import statistics
 import time
 from collections import Counter
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -347,62 +348,81 @@ def _round_job(job):
     return run_round(names, scenario, seed, method=method, mode=mode, params=params, cameras=cameras)
 
 
-def run_clutter(scenario: str, rounds: int, per_round: int, *, seed: int = 0, mode: str = "hand",
-                methods=METHODS, workers: int = 1, params=None, progress: bool = True,
-                ray: str | None = None, cameras: int = 1, pool: list[str] | None = None) -> dict:
-    """``rounds`` rounds of ``per_round`` objects for each method (same objects, placements and
-    cameras; ``cameras`` 2: a second one opposite the first, for pairgrasp). Returns the report:
-    per method the grasp success rate (successes / attempts, 95% Wilson interval), the declutter
-    rate (removed / placed, and of the objects that fit the opening in their rest pose),
-    failure reasons, planning times. ``pool``: the objects rounds draw from (default
-    object_pool())."""
-    from ..app.parallel import map_jobs
+@dataclass(frozen=True)
+class Rounds:
+    """What clutter removal runs: ``rounds`` rounds of ``per_round`` objects drawn from ``pool``
+    (default object_pool()) in ``scenario`` ("pile" or "packed"), for each of ``methods`` (the
+    same objects, placements and cameras), in ``mode`` (hand or arm); ``cameras`` 2: a second
+    camera opposite the first, for pairgrasp."""
+
+    scenario: str
+    rounds: int
+    per_round: int = 5
+    seed: int = 0
+    mode: str = "hand"
+    methods: tuple = METHODS
+    cameras: int = 1
+    pool: tuple | None = None
+
+
+def run_clutter(spec: Rounds, *, params=None, spread=None) -> dict:
+    """Run the rounds of ``spec`` with the planner's ``params``, spread as ``spread``
+    (app.parallel.Spread) says. Returns the report: per method the grasp success rate
+    (successes / attempts, 95% Wilson interval), the declutter rate (removed / placed, and of
+    the objects that fit the opening in their rest pose), failure reasons, planning times."""
+    from ..app.parallel import Spread, map_jobs
+
+    spread = spread or Spread()
+    pool = list(spec.pool) if spec.pool else object_pool()
+    if len(pool) < spec.per_round:
+        raise PairgraspError(f"{spec.per_round} objects per round need at least as many objects "
+                             f"to draw from, got {len(pool)}")
+    jobs = []
+    for r in range(spec.rounds):
+        rng = np.random.default_rng([spec.seed, r])
+        names = [pool[k] for k in rng.choice(len(pool), size=spec.per_round, replace=False)]
+        for m in spec.methods:
+            jobs.append((names, spec.scenario, spec.seed * 100003 + r, m, spec.mode, params,
+                         spec.cameras))
+    t0 = time.perf_counter()
+    results = list(map_jobs(_round_job, jobs, workers=spread.workers, ray=spread.ray,
+                            progress=spread.progress, unit="rounds"))
+    return {"schema": "pairgrasp.clutter/1", "scenario": spec.scenario, "mode": spec.mode,
+            "seed": spec.seed, "pool": len(pool), "rounds": spec.rounds,
+            "per_round": spec.per_round, "methods": list(spec.methods), "cameras": spec.cameras,
+            "summary": [_method_row(m, [x for x in results if x["method"] == m])
+                        for m in spec.methods],
+            "rounds_detail": results, "wall_time_s": time.perf_counter() - t0,
+            "outcomes": list(OUTCOMES)}
+
+
+def _method_row(method: str, rows: list[dict]) -> dict:
+    """One method's summary row over its rounds' records."""
     from .benchmark import wilson
 
-    pool = list(pool) if pool else object_pool()
-    if len(pool) < per_round:
-        raise PairgraspError(f"{per_round} objects per round need at least as many objects to "
-                             f"draw from, got {len(pool)}")
-    jobs = []
-    for r in range(rounds):
-        rng = np.random.default_rng([seed, r])
-        names = [pool[k] for k in rng.choice(len(pool), size=per_round, replace=False)]
-        for m in methods:
-            jobs.append((names, scenario, seed * 100003 + r, m, mode, params, cameras))
-    t0 = time.perf_counter()
-    results = list(map_jobs(_round_job, jobs, workers=workers, ray=ray, progress=progress,
-                            unit="rounds"))
-    summary = []
-    for m in methods:
-        rows = [x for x in results if x["method"] == m]
-        attempts = [a for x in rows for a in x["attempts"]]
-        tried = [a for a in attempts if a["outcome"] != "no grasp"]
-        ok = sum(a["outcome"] == "success" for a in tried)
-        placed = sum(x["placed"] for x in rows)
-        removed = sum(x["removed"] for x in rows)
-        placed_fit = sum(x.get("placed_fit", x["placed"]) for x in rows)
-        removed_fit = sum(x.get("removed_fit", x["removed"]) for x in rows)
-        lo, hi = wilson(ok, len(tried))
-        times = [a["planning_ms"] for a in attempts]
-        summary.append({
-            "method": m, "rounds": len(rows), "placed": placed, "removed": removed,
-            "declutter_rate": removed / placed if placed else 0.0,
-            # of the objects that fit the opening in the pose they came to rest in
-            "placed_fit": placed_fit, "removed_fit": removed_fit,
-            "declutter_fit_rate": removed_fit / placed_fit if placed_fit else 0.0,
-            "attempts": len(tried), "successes": ok,
-            "success_rate": ok / len(tried) if tried else 0.0, "wilson95": [lo, hi],
-            "failures": dict(Counter(a["outcome"] for a in attempts if a["outcome"] != "success")),
-            "rounds_ended_by_no_grasp": sum(1 for x in rows if x["attempts"]
-                                            and x["attempts"][-1]["outcome"] == "no grasp"
-                                            and x["left"] > 0),
-            "planning_ms_median": statistics.median(times) if times else 0.0,
-        })
-    return {"schema": "pairgrasp.clutter/1", "scenario": scenario, "mode": mode, "seed": seed,
-            "pool": len(pool),
-            "rounds": rounds, "per_round": per_round, "methods": list(methods), "cameras": cameras,
-            "summary": summary, "rounds_detail": results, "wall_time_s": time.perf_counter() - t0,
-            "outcomes": list(OUTCOMES)}
+    attempts = [a for x in rows for a in x["attempts"]]
+    tried = [a for a in attempts if a["outcome"] != "no grasp"]
+    ok = sum(a["outcome"] == "success" for a in tried)
+    placed = sum(x["placed"] for x in rows)
+    removed = sum(x["removed"] for x in rows)
+    placed_fit = sum(x.get("placed_fit", x["placed"]) for x in rows)
+    removed_fit = sum(x.get("removed_fit", x["removed"]) for x in rows)
+    lo, hi = wilson(ok, len(tried))
+    times = [a["planning_ms"] for a in attempts]
+    return {
+        "method": method, "rounds": len(rows), "placed": placed, "removed": removed,
+        "declutter_rate": removed / placed if placed else 0.0,
+        # of the objects that fit the opening in the pose they came to rest in
+        "placed_fit": placed_fit, "removed_fit": removed_fit,
+        "declutter_fit_rate": removed_fit / placed_fit if placed_fit else 0.0,
+        "attempts": len(tried), "successes": ok,
+        "success_rate": ok / len(tried) if tried else 0.0, "wilson95": [lo, hi],
+        "failures": dict(Counter(a["outcome"] for a in attempts if a["outcome"] != "success")),
+        "rounds_ended_by_no_grasp": sum(1 for x in rows if x["attempts"]
+                                        and x["attempts"][-1]["outcome"] == "no grasp"
+                                        and x["left"] > 0),
+        "planning_ms_median": statistics.median(times) if times else 0.0,
+    }
 
 
 def clutter_table(report: dict) -> str:
