@@ -92,7 +92,9 @@ def test_small_benchmark_and_wilson():
     r = run_benchmark(Study(["box", "random:3"], 2, ["combined"], seed=1), spread=QUIET)
     row = r["summary"][0]
     # the report is the trials it ran: the same outcomes as the trials run one by one
-    alone = [run_trial(name, seed)[0].outcome for name, seed in (("box", 1), ("random:3", 2))]
+    combined = PlanParams().replace(scoring={"strategy": "combined"})
+    alone = [run_trial(name, seed, params=combined)[0].outcome
+             for name, seed in (("box", 1), ("random:3", 2))]
     assert [t["outcome"] for t in r["trials"]] == alone
     assert row["trials"] == 2 and row["successes"] == alone.count("success")
     assert row["success_rate"] == alone.count("success") / 2
@@ -247,7 +249,7 @@ def test_a_trial_executes_the_grasp_pairgrasp_plan_returns_first():
     """The grasp executed is the scene list's first (what `pairgrasp plan` returns as grasps[0]),
     not the target object's own first: in this frame the view cuts the object into two and the
     two differ."""
-    trial, extras = run_trial("random:60", 35, strategy="hold", keep_images=True)
+    trial, extras = run_trial("random:60", 35, keep_images=True)
     sp = extras["plan"]
     assert len(sp.objects) == 2
     assert not np.allclose(sp.grasps.poses[0], sp.result.grasps.poses[0])
@@ -272,7 +274,7 @@ def test_a_paired_rerun_executes_only_the_trials_whose_grasp_changed():
              if not same_grasp(a, b)]
     assert paired["against"]["changed"] == len(moved) >= 1
     for k, (a, b) in enumerate(zip(base["trials"], paired["trials"])):
-        alone, _ = run_trial(a["object"], a["seed"], strategy="hold", params=other)
+        alone, _ = run_trial(a["object"], a["seed"], params=other)
         assert same_grasp(b, alone.to_dict())
         if k in moved:
             assert b["outcome"] == alone.outcome
@@ -296,8 +298,8 @@ def test_the_two_camera_cell_plans_from_both_views_fused():
     T = camera_on_sphere(target, 0.6, np.radians(50), 0.3)
     assert np.allclose(opposite_camera(T, target),
                        camera_on_sphere(target, 0.6, np.radians(50), 0.3 + np.pi))
-    one, ex1 = run_trial("box", 5, strategy="hold", keep_images=True)
-    two, ex2 = run_trial("box", 5, strategy="hold", keep_images=True,
+    one, ex1 = run_trial("box", 5, keep_images=True)
+    two, ex2 = run_trial("box", 5, keep_images=True,
                          cell=CONDITIONS["two-cameras"])
     assert one.camera == two.camera and one.second_camera == []
     T1, T2 = np.array(two.camera), np.array(two.second_camera)

@@ -686,8 +686,9 @@ def cmd_simulate(args) -> int:
     if args.rank < 1:
         raise InvalidParameter(f"--rank must be >= 1, got {args.rank}")
     cell = _one_condition(args.condition)
-    trial, extras = run_trial(args.object, args.seed, strategy=args.strategy, mode=args.mode,
-                              params=params, grasp_rank=args.rank - 1, keep_images=True, cell=cell)
+    trial, extras = run_trial(args.object, args.seed, mode=args.mode,
+                              params=params.replace(scoring={"strategy": args.strategy}),
+                              grasp_rank=args.rank - 1, keep_images=True, cell=cell)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     stem = f"{args.object.replace(':', '_')}_seed{args.seed}_{args.strategy}"

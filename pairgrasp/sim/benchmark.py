@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..app.parallel import Spread, map_jobs
+from ..config import PlanParams
 from .cell import NOMINAL, Cell
 from . import ycb
 from .trial import OUTCOMES, run_trial
@@ -56,8 +57,9 @@ def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
 
 def _job(args):
     name, seed, strategy, mode, rank, params, cell, execute = args
-    trial, _ = run_trial(name, seed, strategy=strategy, mode=mode, grasp_rank=rank, params=params,
-                         cell=cell, execute_grasp=execute)
+    params = (params or PlanParams()).replace(scoring={"strategy": strategy})
+    trial, _ = run_trial(name, seed, mode=mode, grasp_rank=rank, params=params, cell=cell,
+                         execute_grasp=execute)
     out = trial.to_dict()
     out["condition"] = cell.name
     return out

@@ -80,19 +80,20 @@ def for_the_panda(params: PlanParams) -> PlanParams:
                                    "min_width": g.min_width})
 
 
-def run_trial(object_name: str, seed: int, *, strategy: str = "combined", mode: str = "hand",
-              params: PlanParams | None = None, grasp_rank: int = 0, keep_images: bool = False,
-              cell: Cell = NOMINAL, execute_grasp: bool = True):
+def run_trial(object_name: str, seed: int, *, mode: str = "hand", params: PlanParams | None = None,
+              grasp_rank: int = 0, keep_images: bool = False, cell: Cell = NOMINAL,
+              execute_grasp: bool = True):
     """Run one trial in the condition ``cell`` (sim/cell.py; arm mode: the Panda's own hand at
-    GRIP_FORCE, the cell's friction). Returns (Trial, extras) with extras holding the depth and
-    colour images and the plan when ``keep_images``. ``execute_grasp`` False: plan only (the
-    outcome is NOT_EXECUTED unless there is no grasp)."""
+    GRIP_FORCE, the cell's friction), planned with ``params`` (its scoring.strategy ranks).
+    Returns (Trial, extras) with extras holding the depth and colour images and the plan when
+    ``keep_images``. ``execute_grasp`` False: plan only (the outcome is NOT_EXECUTED unless
+    there is no grasp)."""
     if mode not in ("hand", "arm"):
         raise PairgraspError(f"mode must be hand or arm, got {mode!r}")
     p, _ = pybullet()
     rng = np.random.default_rng(seed)
-    params = (params or PlanParams()).replace(scoring={"strategy": strategy},
-                                              top_k=max(5, grasp_rank + 1))
+    params = (params or PlanParams()).replace(top_k=max(5, grasp_rank + 1))
+    strategy = params.scoring.strategy
     if mode == "arm":
         params = for_the_panda(params)
     world = build_world(object_name, rng, cell.friction)
