@@ -92,7 +92,7 @@ def _compiled(node) -> bool:
 
 # keyword-heavy entry points of the simulation, the figures and the segmentation not bundled yet
 # (issue 32): the list may only shrink
-NOT_YET = {"perception/convexity.py convex_segments", "perception/convexity.py split_touching"}
+NOT_YET: set = set()
 
 
 def test_no_function_over_80_lines_or_8_parameters():

@@ -29,7 +29,7 @@ from ..perception.segmentation import (PlaneFit, complete_to_support, crop_to_wo
                                       drop_invalid, euclidean_clusters, remove_support_plane,
                                       select_target, support_plane, voxel_downsample)
 from .clutter import SceneRanking, rank_scene
-from ..perception.convexity import split_touching
+from ..perception.convexity import Segmenting, split_touching
 from ..perception.visibility import SeenSpace, SeenViews, fill_below
 from ..reach.collision import Obstacles
 
@@ -218,8 +218,8 @@ def segment(scene: SceneInput, params: PlanParams, *, segmented: bool = False) -
     objects, labels, parents, n_split = split_touching(
         cloud, clusters, scene.camera_position, None if support is None else support[:3],
         max_width=params.gripper.max_width,
-        min_size=sp.min_cluster_size, patch_size=sp.patch_size,
-        concavity_tolerance=sp.concavity_tolerance, min_part=sp.min_part_size)
+        how=Segmenting(sp.patch_size, sp.concavity_tolerance, sp.min_cluster_size),
+        min_part=sp.min_part_size)
     st.add("split", sum(len(c) for c in objects), objects=len(objects), split_clusters=n_split)
     return Segmentation(mode, cloud, objects, valid, fit, st, labels, parents, len(clusters))
 

@@ -22,6 +22,8 @@ connection must also pass LCCP's sanity criterion (``_sane``).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
@@ -50,20 +52,31 @@ def point_normals(points: np.ndarray, camera_position: np.ndarray, *, radius: fl
     return n
 
 
-def convex_segments(points: np.ndarray, camera_position: np.ndarray, *, patch_size: float = 0.012,
-                    link: float | None = None, normal_radius: float | None = None,
-                    concavity_tolerance: float = np.radians(15.0), min_size: int = 40,
-                    normals: np.ndarray | None = None, pairs: np.ndarray | None = None) -> np.ndarray:
+@dataclass(frozen=True)
+class Segmenting:
+    """How a cluster is cut into convex segments: ``patch_size`` (m) the patches' voxel edge,
+    ``concavity_tolerance`` (rad) the largest concave bend still inside one object, ``min_size``
+    (points) the smallest segment kept apart."""
+
+    patch_size: float = 0.012
+    concavity_tolerance: float = float(np.radians(15.0))
+    min_size: int = 40
+
+
+def convex_segments(points: np.ndarray, camera_position: np.ndarray, *,
+                    how: Segmenting = Segmenting(), link: float | None = None,
+                    normal_radius: float | None = None, normals: np.ndarray | None = None,
+                    pairs: np.ndarray | None = None) -> np.ndarray:
     """Segment labels (N,) int64, 0..S-1 (largest segment first), of one cluster's points.
 
     points : (N, 3) float64, metres, scene frame; camera_position : (3,) the same frame.
-    patch_size : the patches' voxel edge; link : how close points of two patches must come for
-    the patches to be neighbours (default 0.6 patch_size); normal_radius : the point normals'
-    neighbourhood (default link; ``normals`` (N, 3): given instead; ``pairs`` (P, 2): the point
-    pairs within ``link``, given instead of searched); concavity_tolerance : radians, the
-    largest concave bend still inside one object; min_size : points, the smallest segment kept
-    apart.
+    how : the patches' size, the concavity tolerance and the smallest segment (Segmenting);
+    link : how close points of two patches must come for the patches to be neighbours (default
+    0.6 patch_size); normal_radius : the point normals' neighbourhood (default link; ``normals``
+    (N, 3): given instead; ``pairs`` (P, 2): the point pairs within ``link``, given instead of
+    searched).
     """
+    patch_size, concavity_tolerance, min_size = how.patch_size, how.concavity_tolerance, how.min_size
     n = len(points)
     if n < 2 * min_size:
         return np.zeros(n, dtype=np.int64)
@@ -184,8 +197,7 @@ def footprint_width(points: np.ndarray, up: np.ndarray) -> float:
 
 
 def split_touching(points: np.ndarray, clusters: list[np.ndarray], camera_position: np.ndarray,
-                   up: np.ndarray | None, *, max_width: float, min_size: int,
-                   patch_size: float = 0.012, concavity_tolerance: float = np.radians(15.0),
+                   up: np.ndarray | None, *, max_width: float, how: Segmenting,
                    min_part: int = 0):
     """Objects from Euclidean clusters. Each cluster is cut into its convex segments, and
     neighbouring segments are merged back (``_merge_parts``) unless they meet along a short
@@ -195,7 +207,8 @@ def split_touching(points: np.ndarray, clusters: list[np.ndarray], camera_positi
     kept on one segment.
 
     points : (N, 3) the clusters' cloud; clusters : index arrays into it; up : the support
-    plane's normal (3,), or None (then nothing is split). min_part : points; a part cut from a
+    plane's normal (3,), or None (then nothing is split); how : the convex segments' settings
+    (Segmenting). min_part : points; a part cut from a
     cluster that is smaller joins the neighbouring part it shares the most point links with
     (``_absorb_small``): mostly a piece of one object that an occluder or a crease cut off. Its
     points keep their segment labels, so that no grasp closes across the two. Returns (objects,
@@ -203,14 +216,12 @@ def split_touching(points: np.ndarray, clusters: list[np.ndarray], camera_positi
     came from, and how many clusters were split.
     """
     objects, labels, parents, n_split = [], [], [], 0
-    link = 0.6 * patch_size
+    link = 0.6 * how.patch_size
     for c, idx in enumerate(clusters):
         pts = points[idx]
         normals = point_normals(pts, camera_position, radius=link)
         pairs = cKDTree(pts).query_pairs(link, output_type="ndarray")    # one search for both
-        lab = convex_segments(pts, camera_position, patch_size=patch_size,
-                              concavity_tolerance=concavity_tolerance, min_size=min_size,
-                              normals=normals, pairs=pairs)
+        lab = convex_segments(pts, camera_position, how=how, normals=normals, pairs=pairs)
         if up is None or lab.max() == 0 or footprint_width(pts, up) <= max_width:
             # one object, or one a gripper can take whole: kept whole; its parts joined by a dense
             # boundary are one, and a grasp's contacts stay on one of the rest
