@@ -217,3 +217,28 @@ def test_a_cells_moveit_export_names_its_frame_moves_the_fingers_and_lifts(tmp_p
     g0 = plan_doc["grasps"][0]
     lift = np.array(g0["retreat_pose"]) - np.array(g0["pose"])
     assert np.allclose(lift[:3, :3], 0) and np.allclose(lift[:3, 3], [0, 0, 0.1])
+
+
+def test_a_lift_blocked_by_another_object_retreats_back_along_the_approach():
+    """lift_clear: the closed hand lifted 0.1 m up meets a shelf of another object's points over
+    it, not one beside it; robot_poses then backs that grasp off along its approach instead."""
+    from pairgrasp.config import GripperParams
+    from pairgrasp.output.robot import robot_poses
+    from pairgrasp.reach.collision import lift_clear
+
+    g = GripperParams()
+    T = np.eye(4)
+    T[:3, :3] = np.diag([1.0, -1.0, -1.0])        # approach straight down
+    T[:3, 3] = [0.0, 0.0, 0.05]
+    x, y = np.meshgrid(np.linspace(-0.05, 0.05, 21), np.linspace(-0.05, 0.05, 21))
+    shelf = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, 0.05 + g.palm_depth
+                                                             + g.finger_length + 0.01)])
+    up = np.array([0.0, 0.0, 1.0])
+    assert not lift_clear(shelf, T[None], [0.04], g, up, 0.1)[0]
+    assert lift_clear(shelf + [0.4, 0.0, 0.0], T[None], [0.04], g, up, 0.1)[0]
+    assert lift_clear(shelf, T[None], [0.04], g, up, 0.005)[0]          # a short lift stops below
+    p = PlanParams()
+    two = np.stack([T, T])
+    out = robot_poses(two, p, np.array([[0.0, 0.0, 1.0], [np.nan] * 3]))["retreat_pose"]
+    assert np.allclose(out[0][:3, 3], T[:3, 3] + [0, 0, p.collision.retreat_distance])
+    assert np.allclose(out[1][:3, 3], T[:3, 3] - p.collision.retreat_distance * T[:3, 2])

@@ -14,6 +14,7 @@ viewpoint that orients the approach axes.
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -31,7 +32,7 @@ from ..perception.segmentation import (PlaneFit, complete_to_support, crop_to_wo
 from .clutter import SceneRanking, rank_scene
 from ..perception.convexity import Segmenting, split_touching
 from ..perception.visibility import SeenSpace, SeenViews, fill_below
-from ..reach.collision import Obstacles
+from ..reach.collision import Obstacles, lift_clear, lift_direction
 
 
 @dataclass(frozen=True)
@@ -89,6 +90,7 @@ class ScenePlan:
     how: str = "best"
     warnings: list = field(default_factory=list)
     params: PlanParams | None = None      # as given (each object's: its result's params)
+    retreat_up: np.ndarray | None = None  # (G, 3) each grasp's lift, NaN where blocked (or None)
 
     @property
     def result(self) -> PlanResult:
@@ -364,10 +366,34 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
         st.add("target", len(clusters[target]), how=how)
     timing = {r["stage"]: r["ms"] for r in st.rows}
     timing["total"] = 1000.0 * (time.perf_counter() - t0)
-    return ScenePlan(objects=objects, target=target, frame=scene.frame,
+    plan = ScenePlan(objects=objects, target=target, frame=scene.frame,
                      camera_position=np.asarray(scene.camera_position, dtype=float), mode=seg.mode,
                      stages=st.rows, plane=seg.plane, n_clusters=seg.n_clusters, timing_ms=timing,
                      ranking=ranking, how="best" if chosen is None else how, params=given)
+    return dataclasses.replace(plan, retreat_up=retreats(plan, seg.support, params))
+
+
+def retreats(sp: ScenePlan, plane, params: PlanParams) -> np.ndarray | None:
+    """(G, 3): each of the scene's grasps' retreat, the lift against gravity
+    (reach/collision.py lift_direction), a row of NaN where the hand, closed on its object,
+    would meet another object on the way up (the retreat is then back along the approach, the
+    path cleared on the way in); None when the up direction is not known."""
+    up = lift_direction(sp.frame, plane)
+    if up is None or not len(sp.grasps):
+        return None
+    out = np.tile(up, (len(sp.grasps), 1))
+    objects = sp.grasp_objects
+    for o in np.unique(objects):
+        res = sp.objects[int(o)].result
+        obs = None if res is None else res.obstacles
+        if obs is None or obs.exempt is None:
+            continue            # no other object is known
+        rows = np.flatnonzero(objects == o)
+        clear = lift_clear(obs.points[~obs.exempt], sp.grasps.poses[rows], sp.grasps.widths[rows],
+                           params.gripper, up, params.collision.retreat_distance,
+                           params.collision.clearance)
+        out[rows[~clear]] = np.nan
+    return out
 
 
 def _extent(points: np.ndarray) -> dict:

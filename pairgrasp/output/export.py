@@ -133,7 +133,9 @@ def ros_messages(fmt: str, grasps, params, frame: str, up=None, frame_id: str | 
         z = grasps.poses[k][:3, 2]
         cp = params.collision
         quality = min(float(grasps.scores[k]) / 100.0, quality - 1e-6)
-        retreat = -z if up is None else np.asarray(up, dtype=float)
+        lift = None if up is None else np.broadcast_to(np.asarray(up, dtype=float),
+                                                       (len(grasps), 3))[k]
+        retreat = -z if lift is None or not np.isfinite(lift).all() else lift
         out.append({"id": f"grasp_{k + 1}",
                     "pre_grasp_posture": _posture(name, params.gripper, None),
                     "grasp_posture": _posture(name, params.gripper, float(grasps.widths[k])),

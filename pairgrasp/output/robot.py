@@ -22,6 +22,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ..config import PlanParams, transform_from_values
+from ..reach.collision import lift_direction  # noqa: F401  (re-exported: the exports use it)
 
 
 def quaternion_xyzw(R: np.ndarray) -> np.ndarray:
@@ -38,15 +39,19 @@ def backed_off(poses: np.ndarray, distance: float) -> np.ndarray:
 
 
 def lifted(poses: np.ndarray, up: np.ndarray, distance: float) -> np.ndarray:
-    """(k, 4, 4) poses moved ``distance`` (m) along the unit vector ``up`` (3,)."""
-    out = np.array(poses, dtype=float, copy=True)
-    out[:, :3, 3] += distance * np.asarray(up, dtype=float)
+    """(k, 4, 4) poses moved ``distance`` (m) along ``up``: a unit vector (3,), or one per pose
+    (k, 3), a row of NaN meaning back along that pose's approach instead (its lift is blocked)."""
+    out = backed_off(poses, distance)
+    ups = np.broadcast_to(np.asarray(up, dtype=float), (len(out), 3))
+    lift = np.isfinite(ups).all(axis=1)
+    out[lift, :3, 3] = np.asarray(poses, dtype=float)[lift, :3, 3] + distance * ups[lift]
     return out
 
 
 def robot_poses(poses: np.ndarray, params: PlanParams, up=None) -> dict[str, np.ndarray]:
     """The grasps' robot-side poses, (k, 4, 4) each: ``pre_grasp_pose``, ``retreat_pose`` (lifted
-    along ``up``, the unit vector against gravity, when given; else backed off along the
+    along ``up``, the unit vector against gravity (3,) or one per grasp (k, 3), NaN where that
+    grasp's lift is blocked, when given; else, and where blocked, backed off along the
     approach), and with tcp_from_flange set ``pose_flange``, ``pre_grasp_pose_flange``,
     ``retreat_pose_flange``; ``quaternion_xyzw`` (k, 4) of the grasp poses (and
     ``quaternion_xyzw_flange``)."""
@@ -66,17 +71,6 @@ def robot_poses(poses: np.ndarray, params: PlanParams, up=None) -> dict[str, np.
             out[f"{key}_flange"] = base @ inv
         out["quaternion_xyzw_flange"] = quaternion_xyzw(out["pose_flange"][:, :3, :3])
     return out
-
-
-def lift_direction(frame: str, plane=None):
-    """The unit vector against gravity in the plan's frame: world +z, else the support plane's
-    normal (a, b, c of a x + b y + c z + d, facing the camera), else None (not known)."""
-    if frame == "world":
-        return np.array([0.0, 0.0, 1.0])
-    if plane is not None:
-        n = np.asarray(plane, dtype=float)[:3]
-        return n / np.linalg.norm(n)
-    return None
 
 
 def joint_values(widths: np.ndarray, gripper) -> np.ndarray:

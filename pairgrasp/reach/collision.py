@@ -676,3 +676,49 @@ def _search_one(center, closing, approach, contacts, normals, has_normals, banne
                         continue
                 return a, slot, off
     return -1, -1, 0.0
+
+
+def lift_direction(frame: str, plane=None):
+    """The unit vector against gravity in a plan's frame: world +z, else the support plane's
+    normal (a, b, c of a x + b y + c z + d, facing the camera), else None (not known)."""
+    if frame == "world":
+        return np.array([0.0, 0.0, 1.0])
+    if plane is not None:
+        n = np.asarray(plane, dtype=float)[:3]
+        return n / np.linalg.norm(n)
+    return None
+
+
+LIFT_STATIONS = 8       # poses checked along a retreat's lift
+
+
+def lift_clear(points: np.ndarray, poses: np.ndarray, widths: np.ndarray, gripper, up,
+               distance: float, clearance: float = 0.0) -> np.ndarray:
+    """(k,) bool: whether each grasp's hand, closed to its width, can be lifted ``distance`` (m)
+    along ``up`` (3,) without a point of ``points`` (N, 3: what does not move with the hand,
+    e.g. the other objects) inside its boxes (reach/gripper.py, grown by ``clearance``) at
+    LIFT_STATIONS poses along the way."""
+    poses = np.asarray(poses, dtype=float).reshape(-1, 4, 4)
+    out = np.ones(len(poses), dtype=bool)
+    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    if len(pts) == 0 or len(poses) == 0:
+        return out
+    tree = cKDTree(pts)
+    up = np.asarray(up, dtype=float)
+    reach = float(np.linalg.norm([gripper.palm_span, gripper.palm_width,
+                                  gripper.palm_depth + gripper.finger_length])) + clearance
+    for k, (T, w) in enumerate(zip(poses, np.asarray(widths, dtype=float))):
+        boxes = gripper_boxes(gripper, max(float(w), 0.0), clearance=clearance)
+        for t in np.linspace(0.0, distance, LIFT_STATIONS):
+            c = T[:3, 3] + t * up
+            near = pts[tree.query_ball_point(c, reach)]
+            if not len(near):
+                continue
+            q = (near - c) @ T[:3, :3]
+            inside = np.zeros(len(q), dtype=bool)
+            for b in boxes:
+                inside |= np.all((q >= b[0]) & (q <= b[1]), axis=1)
+            if inside.any():
+                out[k] = False
+                break
+    return out
