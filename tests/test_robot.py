@@ -1,5 +1,6 @@
 """What the robot gets (output/robot.py): quaternions, pre-grasp and retreat poses, the flange
 frame through [gripper] tcp_from_flange."""
+import dataclasses
 import json
 from pathlib import Path
 
@@ -224,7 +225,7 @@ def test_a_lift_blocked_by_another_object_retreats_back_along_the_approach():
     it, not one beside it; robot_poses then backs that grasp off along its approach instead."""
     from pairgrasp.config import GripperParams
     from pairgrasp.output.robot import robot_poses
-    from pairgrasp.reach.collision import lift_clear
+    from pairgrasp.reach.collision import Obstacles, lift_clear
 
     g = GripperParams()
     T = np.eye(4)
@@ -234,9 +235,13 @@ def test_a_lift_blocked_by_another_object_retreats_back_along_the_approach():
     shelf = np.column_stack([x.ravel(), y.ravel(), np.full(x.size, 0.05 + g.palm_depth
                                                              + g.finger_length + 0.01)])
     up = np.array([0.0, 0.0, 1.0])
-    assert not lift_clear(shelf, T[None], [0.04], g, up, 0.1)[0]
-    assert lift_clear(shelf + [0.4, 0.0, 0.0], T[None], [0.04], g, up, 0.1)[0]
-    assert lift_clear(shelf, T[None], [0.04], g, up, 0.005)[0]          # a short lift stops below
+    above, beside = Obstacles.of(shelf), Obstacles.of(shelf + [0.4, 0.0, 0.0])
+    assert not lift_clear(above, T[None], [0.04], g, up, 0.1)[0]
+    assert lift_clear(beside, T[None], [0.04], g, up, 0.1)[0]
+    assert lift_clear(above, T[None], [0.04], g, up, 0.005)[0]          # a short lift stops below
+    # the grasped object's own points (exempt) move with the hand: no obstacle to its lift
+    own = dataclasses.replace(above, exempt=np.ones(len(above.points), dtype=bool))
+    assert lift_clear(own, T[None], [0.04], g, up, 0.1)[0]
     p = PlanParams()
     two = np.stack([T, T])
     out = robot_poses(two, p, np.array([[0.0, 0.0, 1.0], [np.nan] * 3]))["retreat_pose"]

@@ -389,9 +389,8 @@ def retreats(sp: ScenePlan, plane, params: PlanParams) -> np.ndarray | None:
         if obs is None or obs.exempt is None:
             continue            # no other object is known
         rows = np.flatnonzero(objects == o)
-        clear = lift_clear(obs.points[~obs.exempt], sp.grasps.poses[rows], sp.grasps.widths[rows],
-                           params.gripper, up, params.collision.retreat_distance,
-                           params.collision.clearance)
+        clear = lift_clear(obs, sp.grasps.poses[rows], sp.grasps.widths[rows], params.gripper, up,
+                           params.collision.retreat_distance, params.collision.clearance)
         out[rows[~clear]] = np.nan
     return out
 

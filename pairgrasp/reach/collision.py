@@ -689,36 +689,33 @@ def lift_direction(frame: str, plane=None):
     return None
 
 
-LIFT_STATIONS = 8       # poses checked along a retreat's lift
-
-
-def lift_clear(points: np.ndarray, poses: np.ndarray, widths: np.ndarray, gripper, up,
+def lift_clear(obstacles: "Obstacles", poses: np.ndarray, widths: np.ndarray, gripper, up,
                distance: float, clearance: float = 0.0) -> np.ndarray:
     """(k,) bool: whether each grasp's hand, closed to its width, can be lifted ``distance`` (m)
-    along ``up`` (3,) without a point of ``points`` (N, 3: what does not move with the hand,
-    e.g. the other objects) inside its boxes (reach/gripper.py, grown by ``clearance``) at
-    LIFT_STATIONS poses along the way."""
+    along ``up`` (3,) without sweeping through an obstacle point that does not move with the
+    hand (one not ``exempt``: another object's): for each of its boxes (reach/gripper.py, grown
+    by ``clearance``) the interval of the lift during which a point is inside it, per axis
+    (a slab test), must miss [0, distance] for every point."""
     poses = np.asarray(poses, dtype=float).reshape(-1, 4, 4)
     out = np.ones(len(poses), dtype=bool)
-    pts = np.asarray(points, dtype=float).reshape(-1, 3)
+    pts = obstacles.points if obstacles.exempt is None else obstacles.points[~obstacles.exempt]
     if len(pts) == 0 or len(poses) == 0:
         return out
-    tree = cKDTree(pts)
     up = np.asarray(up, dtype=float)
-    reach = float(np.linalg.norm([gripper.palm_span, gripper.palm_width,
-                                  gripper.palm_depth + gripper.finger_length])) + clearance
     for k, (T, w) in enumerate(zip(poses, np.asarray(widths, dtype=float))):
-        boxes = gripper_boxes(gripper, max(float(w), 0.0), clearance=clearance)
-        for t in np.linspace(0.0, distance, LIFT_STATIONS):
-            c = T[:3, 3] + t * up
-            near = pts[tree.query_ball_point(c, reach)]
-            if not len(near):
-                continue
-            q = (near - c) @ T[:3, :3]
-            inside = np.zeros(len(q), dtype=bool)
-            for b in boxes:
-                inside |= np.all((q >= b[0]) & (q <= b[1]), axis=1)
-            if inside.any():
+        q = (pts - T[:3, 3]) @ T[:3, :3]            # the points in the grasp's frame
+        u = up @ T[:3, :3]                           # the lift in it: a point moves by -t u
+        for lo, hi in gripper_boxes(gripper, max(float(w), 0.0), clearance=clearance):
+            t0, t1 = np.zeros(len(q)), np.full(len(q), distance)
+            for i in range(3):
+                if abs(u[i]) < 1e-12:                # no motion along this axis: in or out
+                    outside = (q[:, i] < lo[i]) | (q[:, i] > hi[i])
+                    t1 = np.where(outside, -1.0, t1)
+                    continue
+                a, b = (q[:, i] - hi[i]) / u[i], (q[:, i] - lo[i]) / u[i]
+                t0 = np.maximum(t0, np.minimum(a, b))
+                t1 = np.minimum(t1, np.maximum(a, b))
+            if np.any(t0 <= t1):
                 out[k] = False
                 break
     return out
