@@ -223,9 +223,14 @@ def plot_scene(path, sp, *, title: str = "") -> None:
     seen = {}
     for r, k in enumerate(owners):          # each object's first (best) grasp: its turn
         seen.setdefault(int(k), r)
-    for turn, (k, r) in enumerate(sorted(seen.items(), key=lambda kv: kv[1])):
+    best = [(k, grasps.contacts[r]) for k, r in sorted(seen.items(), key=lambda kv: kv[1])]
+    # the objects whose grasps came after the scene's --top-k: their own best, by its score
+    rest = [(k, o.result.grasps) for k, o in enumerate(sp.objects)
+            if k not in seen and o.result is not None and len(o.result.grasps)]
+    best += [(k, g.contacts[0]) for k, g in sorted(rest, key=lambda kg: -kg[1].scores[0])]
+    for turn, (k, contacts) in enumerate(best):
         col = OBJECT_COLORS[k % len(OBJECT_COLORS)]
-        c = flat(grasps.contacts[r])
+        c = flat(contacts)
         x = c[1] - c[0]
         x /= max(np.linalg.norm(x), LENGTH_TOL)
         y = np.array([-x[1], x[0]]) * 0.011
