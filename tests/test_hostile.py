@@ -360,3 +360,14 @@ def test_a_scene_cloud_without_a_viewpoint_is_told_to_give_one(tmp_path, capsys)
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "too wide" in err and "give --viewpoint" in err
     assert main(["plan", str(cloud), "--viewpoint", "0,0,0.6", "--quiet"]) == 0
+
+
+def test_an_output_onto_a_folder_is_refused_naming_it(tmp_path, capsys):
+    from pairgrasp.app.cli import main
+
+    cloud = tmp_path / "c.npy"
+    np.save(cloud, np.random.default_rng(0).random((800, 3)) * [0.04, 0.03, 0.06])
+    (tmp_path / "d.json").mkdir()
+    assert main(["plan", str(cloud), "--json", str(tmp_path / "d.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "it is a folder" in err and ".tmp" not in err

@@ -481,6 +481,8 @@ def _check_outputs(args) -> None:
         folder = path.parent if str(path.parent) else Path(".")
         if not folder.is_dir():
             raise InvalidParameter(f"cannot write {name}: no folder {folder}")
+        if path.is_dir():
+            raise InvalidParameter(f"cannot write {name}: it is a folder")
     _check_no_overwrite(args, [name for _, name in wanted if name and name != "-"])
 
 

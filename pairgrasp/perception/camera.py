@@ -392,10 +392,9 @@ def load_depth(path: str | Path, intrinsics: Intrinsics) -> np.ndarray:
         depth = img.astype(np.float64) / intrinsics.depth_scale
         depth[img == 0] = np.nan
     else:
-        try:
-            arr = np.load(path, allow_pickle=False)
-        except Exception as exc:
-            raise CloudFileError(f"cannot read {path} as a .npy array: {exc}") from None
+        from .cloud_io import load_npy
+
+        arr = load_npy(path, "depth image")
         if arr.ndim != 2:
             raise CloudFileError(f"a depth .npy must be (H, W), got shape {arr.shape}")
         integer = np.issubdtype(arr.dtype, np.integer)

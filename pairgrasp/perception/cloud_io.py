@@ -17,6 +17,28 @@ CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".npy")
 MAX_POINTS = 50_000_000      # a cloud file declaring more is refused before it is read
 
 
+def load_npy(path: Path, what: str, *, mmap: bool = False) -> np.ndarray:
+    """A .npy file's array of real numbers (integers or floats), never unpickled; a file that is
+    not one (corrupt, pickled objects, booleans, complex numbers) is a CloudFileError naming
+    what it holds (``what``: "cloud", "depth image")."""
+    try:
+        arr = np.load(path, mmap_mode="r" if mmap else None, allow_pickle=False)
+    except ValueError as exc:
+        if "pickle" in str(exc):     # numpy's message would advise loading it unsafely
+            raise CloudFileError(f"cannot read {path} as a .npy array: it is not a .npy file at "
+                                 "all, or holds pickled Python objects, which pairgrasp never "
+                                 "loads") from None
+        raise CloudFileError(f"cannot read {path} as a .npy array: {exc}") from None
+    except Exception as exc:  # numpy raises several kinds for corrupt files
+        raise CloudFileError(f"cannot read {path} as a .npy array: {exc}") from None
+    if not isinstance(arr, np.ndarray) or arr.dtype == np.bool_ or \
+            not (np.issubdtype(arr.dtype, np.integer) or np.issubdtype(arr.dtype, np.floating)):
+        kind = getattr(arr, "dtype", type(arr))
+        raise CloudFileError(f"a {what} .npy must hold real numbers (floats in metres, or "
+                             f"integer units), got {kind}")
+    return arr
+
+
 def load_cloud(path: str | Path, *, max_points: int = MAX_POINTS) -> np.ndarray:
     """Read a point cloud file; one declaring more than ``max_points`` points is refused before
     it is read.
@@ -40,10 +62,7 @@ def load_cloud(path: str | Path, *, max_points: int = MAX_POINTS) -> np.ndarray:
     if path.stat().st_size == 0:
         raise CloudFileError(f"cloud file is empty: {path}")
     if suffix == ".npy":
-        try:    # mapped, not read: its size is checked before any data is
-            arr = np.load(path, mmap_mode="r", allow_pickle=False)
-        except Exception as exc:  # numpy raises several kinds for corrupt files
-            raise CloudFileError(f"cannot read {path} as a .npy array: {exc}") from None
+        arr = load_npy(path, "cloud", mmap=True)   # mapped: its size is checked before any data
         shape = arr.shape
         n = int(np.prod(shape[:-1])) if len(shape) > 1 else int(np.prod(shape))
         if n > max_points:
