@@ -360,6 +360,10 @@ def test_a_scene_cloud_without_a_viewpoint_is_told_to_give_one(tmp_path, capsys)
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "too wide" in err and "give --viewpoint" in err
     assert main(["plan", str(cloud), "--viewpoint", "0,0,0.6", "--quiet"]) == 0
+    # --plane required without a viewpoint: the error says the viewpoint decides what is above
+    assert main(["plan", str(cloud), "--plane", "required", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "the viewpoint decides which side" in err
 
 
 def test_an_output_onto_a_folder_is_refused_naming_it(tmp_path, capsys):

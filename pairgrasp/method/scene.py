@@ -187,10 +187,18 @@ def segment(scene: SceneInput, params: PlanParams, *, segmented: bool = False) -
     plane_mode = "required" if scene.is_depth_image and sp.plane == "auto" else sp.plane
     cloud, mode, fit = pts, "scene-no-plane", None
     if plane_mode != "none":
-        above, fit = remove_support_plane(
-            pts, scene.camera_position, distance=sp.plane_distance,
-            iterations=sp.plane_iterations, seed=sp.seed, required=plane_mode == "required",
-            min_above=min(30, sp.min_cluster_size))
+        try:
+            above, fit = remove_support_plane(
+                pts, scene.camera_position, distance=sp.plane_distance,
+                iterations=sp.plane_iterations, seed=sp.seed, required=plane_mode == "required",
+                min_above=min(30, sp.min_cluster_size))
+        except SegmentationError as exc:
+            if scene.is_depth_image or np.any(np.asarray(scene.camera_position) != 0.0):
+                raise
+            # a cloud with no viewpoint given: the origin decides which side is "above"
+            raise SegmentationError(f"{exc}; the viewpoint decides which side of a plane is "
+                                    "above, and none was given (the origin was used): pass "
+                                    "--viewpoint X,Y,Z, the camera's position") from None
         st.add("plane", len(above), support=fit.support, reason=fit.reason, plane=fit.plane.tolist())
         if fit.support:
             mode, cloud = "scene", above
