@@ -247,3 +247,40 @@ def test_a_lift_blocked_by_another_object_retreats_back_along_the_approach():
     out = robot_poses(two, p, np.array([[0.0, 0.0, 1.0], [np.nan] * 3]))["retreat_pose"]
     assert np.allclose(out[0][:3, 3], T[:3, 3] + [0, 0, p.collision.retreat_distance])
     assert np.allclose(out[1][:3, 3], T[:3, 3] - p.collision.retreat_distance * T[:3, 2])
+
+
+def test_a_scene_grasp_whose_lift_meets_another_object_retreats_along_its_approach():
+    """The scene's wiring of lift_clear: a shelf of another object's points put over grasps[0]
+    turns its retreat (the document's retreat_pose) from the lift into the way back along its
+    approach; the other grasps keep the lift."""
+    from pairgrasp.camera import load_depth, load_extrinsic, load_intrinsics
+    from pairgrasp.method.scene import plan_scene
+    from pairgrasp.output.report import scene_document
+    from pairgrasp.perception.scene_input import scene_from_depth
+
+    fixtures = Path(__file__).resolve().parent / "fixtures"
+    intr = load_intrinsics(fixtures / "frame_camera.json")
+    scene = scene_from_depth(load_depth(fixtures / "frame.png", intr), intr,
+                             load_extrinsic(fixtures / "frame_camera.json"))
+    sp = plan_scene(scene)
+    assert sp.frame == "world" and np.allclose(sp.retreat_up, [0.0, 0.0, 1.0])
+    k = int(sp.grasp_objects[0])
+    obs = sp.objects[k].result.obstacles
+    c = sp.grasps.poses[0][:3, 3]
+    x, y = np.meshgrid(np.linspace(-0.06, 0.06, 25), np.linspace(-0.06, 0.06, 25))
+    shelf = np.column_stack([c[0] + x.ravel(), c[1] + y.ravel(), np.full(x.size, c[2] + 0.2)])
+    blocked = dataclasses.replace(obs, points=np.concatenate([obs.points, shelf]),
+                                  exempt=np.concatenate([obs.exempt, np.zeros(len(shelf), bool)]))
+    objects = list(sp.objects)
+    objects[k] = dataclasses.replace(objects[k], result=dataclasses.replace(
+        objects[k].result, obstacles=blocked))
+    sp2 = dataclasses.replace(sp, objects=objects)
+    assert np.isnan(sp2.retreat_up[0]).all()
+    doc = scene_document(sp2)
+    g0 = doc["grasps"][0]
+    back = np.array(g0["pose"])[:3, 3] - PlanParams().collision.retreat_distance * \
+        np.array(g0["pose"])[:3, 2]
+    assert np.allclose(np.array(g0["retreat_pose"])[:3, 3], back)
+    lifted = [g for g, u in zip(doc["grasps"], sp2.retreat_up) if np.isfinite(u).all()]
+    assert all(np.allclose(np.array(g["retreat_pose"])[:3, 3] - np.array(g["pose"])[:3, 3],
+                           [0, 0, 0.1]) for g in lifted)

@@ -446,13 +446,10 @@ def _plan_one(args) -> int:
             print("wrote " + " and ".join(x for x in (args.plot, args.html) if x))
     if args.export:
         from ..output.export import ExportFrame, write_export
-        from ..output.robot import lift_direction
 
-        plane = sp.plane.plane if sp.plane is not None and sp.plane.support else None
-        up = sp.retreat_up if sp.retreat_up is not None else lift_direction(sp.frame, plane)
         write_export(args.export, args.format, sp.grasps, params.gripper,
                      object_id=sp.grasp_objects, params=params,
-                     frame=ExportFrame(sp.frame, up, args.frame_id))
+                     frame=ExportFrame(sp.frame, sp.retreat_up, args.frame_id))
         if not args.quiet:
             print(f"wrote {args.export} ({args.format})")
     return 0

@@ -14,7 +14,7 @@ viewpoint that orients the approach axes.
 """
 from __future__ import annotations
 
-import dataclasses
+import functools
 import time
 from dataclasses import dataclass, field
 
@@ -90,7 +90,32 @@ class ScenePlan:
     how: str = "best"
     warnings: list = field(default_factory=list)
     params: PlanParams | None = None      # as given (each object's: its result's params)
-    retreat_up: np.ndarray | None = None  # (G, 3) each grasp's lift, NaN where blocked (or None)
+
+    @functools.cached_property
+    def retreat_up(self) -> np.ndarray | None:
+        """(G, 3): each grasp's retreat, the lift against gravity (reach/collision.py
+        lift_direction), a row of NaN where the hand, closed on its object, would meet another
+        object on the way up (the retreat is then back along the approach, the path cleared on
+        the way in); None when the up direction is not known. Computed when first asked for (a
+        document or an export), not in every plan."""
+        plane = self.plane.plane if self.plane is not None and self.plane.support else None
+        up = lift_direction(self.frame, plane)
+        if up is None or not len(self.grasps):
+            return None
+        params = self.params or PlanParams()
+        out = np.tile(up, (len(self.grasps), 1))
+        objects = self.grasp_objects
+        for o in np.unique(objects):
+            res = self.objects[int(o)].result
+            obs = None if res is None else res.obstacles
+            if obs is None or obs.exempt is None:
+                continue            # no other object is known
+            rows = np.flatnonzero(objects == o)
+            clear = lift_clear(obs, self.grasps.poses[rows], self.grasps.widths[rows],
+                               params.gripper, up, params.collision.retreat_distance,
+                               params.collision.clearance)
+            out[rows[~clear]] = np.nan
+        return out
 
     @property
     def result(self) -> PlanResult:
@@ -374,33 +399,10 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
         st.add("target", len(clusters[target]), how=how)
     timing = {r["stage"]: r["ms"] for r in st.rows}
     timing["total"] = 1000.0 * (time.perf_counter() - t0)
-    plan = ScenePlan(objects=objects, target=target, frame=scene.frame,
+    return ScenePlan(objects=objects, target=target, frame=scene.frame,
                      camera_position=np.asarray(scene.camera_position, dtype=float), mode=seg.mode,
                      stages=st.rows, plane=seg.plane, n_clusters=seg.n_clusters, timing_ms=timing,
                      ranking=ranking, how="best" if chosen is None else how, params=given)
-    return dataclasses.replace(plan, retreat_up=retreats(plan, seg.support, params))
-
-
-def retreats(sp: ScenePlan, plane, params: PlanParams) -> np.ndarray | None:
-    """(G, 3): each of the scene's grasps' retreat, the lift against gravity
-    (reach/collision.py lift_direction), a row of NaN where the hand, closed on its object,
-    would meet another object on the way up (the retreat is then back along the approach, the
-    path cleared on the way in); None when the up direction is not known."""
-    up = lift_direction(sp.frame, plane)
-    if up is None or not len(sp.grasps):
-        return None
-    out = np.tile(up, (len(sp.grasps), 1))
-    objects = sp.grasp_objects
-    for o in np.unique(objects):
-        res = sp.objects[int(o)].result
-        obs = None if res is None else res.obstacles
-        if obs is None or obs.exempt is None:
-            continue            # no other object is known
-        rows = np.flatnonzero(objects == o)
-        clear = lift_clear(obs, sp.grasps.poses[rows], sp.grasps.widths[rows], params.gripper, up,
-                           params.collision.retreat_distance, params.collision.clearance)
-        out[rows[~clear]] = np.nan
-    return out
 
 
 def _extent(points: np.ndarray) -> dict:

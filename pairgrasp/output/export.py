@@ -121,6 +121,7 @@ def ros_messages(fmt: str, grasps, params, frame: str, up=None, frame_id: str | 
     quats = robot["quaternion_xyzw_flange"] if flange else robot.get("quaternion_xyzw")
     pre = robot.get("pre_grasp_pose_flange" if flange else "pre_grasp_pose")
     name = frame_id or frame
+    lifts = None if up is None else np.broadcast_to(np.asarray(up, dtype=float), (len(grasps), 3))
     out, quality = [], np.inf
     for k in range(len(grasps)):
         msg = _pose_msg(poses[k], quats[k], name)
@@ -133,8 +134,7 @@ def ros_messages(fmt: str, grasps, params, frame: str, up=None, frame_id: str | 
         z = grasps.poses[k][:3, 2]
         cp = params.collision
         quality = min(float(grasps.scores[k]) / 100.0, quality - 1e-6)
-        lift = None if up is None else np.broadcast_to(np.asarray(up, dtype=float),
-                                                       (len(grasps), 3))[k]
+        lift = None if lifts is None else lifts[k]
         retreat = -z if lift is None or not np.isfinite(lift).all() else lift
         out.append({"id": f"grasp_{k + 1}",
                     "pre_grasp_posture": _posture(name, params.gripper, None),

@@ -160,8 +160,7 @@ def scene_document(sp, *, include_boundary: bool = False, source: str | None = N
         doc["top_k"] = sp.params.top_k
         doc["top_k_per_object"] = used.top_k
     ranked = sp.how == "best" and sp.ranking is not None
-    up = sp.retreat_up if sp.retreat_up is not None else _up(ref, sp.frame)
-    records = grasp_records(sp.grasps, ref.params, up) \
+    records = grasp_records(sp.grasps, ref.params, sp.retreat_up) \
         if (ranked or target.result is not None) else []
     for k, rec in enumerate(records):
         rec["object"] = int(sp.grasp_objects[k])

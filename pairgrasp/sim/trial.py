@@ -103,7 +103,7 @@ def run_trial(object_name: str, seed: int, *, mode: str = "hand", params: PlanPa
         target = [pos0[0], pos0[1], 0.04]
         T_cam = random_camera(rng, target)
         depth, rgb = render(cid, T_cam, seed=seed)
-        width = footprint_width(cid, world.obj)
+        width = footprint_width(cid, world.obj) if execute_grasp else 0.0  # (plan-only: unused)
         trial = Trial(object=object_name, seed=seed, strategy=strategy, mode=mode, outcome="",
                       grasp_rank=grasp_rank, camera=T_cam.tolist(), object_mass=world.object_mass,
                       object_width=width, fits=width <= params.gripper.max_opening,
