@@ -45,6 +45,7 @@ class Frame:
     views: tuple = ()                 # more cameras: (depth, intrinsics, extrinsic) file names
     depth_unit: float | None = None   # metres per depth unit, overriding the intrinsics file's
     depth_scale: float | None = None  # or depth units per metre
+    bag: object = None                # a ROS bag's frame (perception/ros_bag.BagFrame): path is the bag
 
 
 def plan_file(frame: Frame, params: PlanParams, *, segmented: bool = False,
@@ -59,9 +60,12 @@ def plan_file(frame: Frame, params: PlanParams, *, segmented: bool = False,
 
     depth_unit, depth_scale = frame.depth_unit, frame.depth_scale
     t0 = time.perf_counter()
-    scene = load_scene(frame.path, intrinsics=frame.intrinsics, extrinsic=frame.extrinsic,
-                       viewpoint=viewpoint, max_points=params.scene.max_points,
-                       depth_unit=depth_unit, depth_scale=depth_scale)
+    if frame.bag is not None:
+        scene = frame.bag.scene()
+    else:
+        scene = load_scene(frame.path, intrinsics=frame.intrinsics, extrinsic=frame.extrinsic,
+                           viewpoint=viewpoint, max_points=params.scene.max_points,
+                           depth_unit=depth_unit, depth_scale=depth_scale)
     if frame.views:
         scene = fuse_views([_main_view(scene, frame)] + [
             _view(load_scene(depth, intrinsics=intr, extrinsic=ext, depth_unit=depth_unit,
@@ -74,6 +78,7 @@ def plan_file(frame: Frame, params: PlanParams, *, segmented: bool = False,
     sp.timing_ms["load"] = load_ms
     warnings = [w for w in {distortion_warning(v.intrinsics): None
                             for v in (scene.views or (scene,)) if v.intrinsics is not None} if w]
+    warnings += list(frame.bag.warnings) if frame.bag is not None else []
     if scene.frame == "world":
         sc = params.scene
         warnings += extrinsic_warnings(sp.plane) + view_warnings(
@@ -188,6 +193,23 @@ def _camera_files(folder: Path, k: str = "") -> tuple[str | None, str | None]:
     return intr, ext
 
 
+def bag_frames(path: str, topics, selection) -> list[Frame]:
+    """The frames of a ROS bag to plan (perception/ros_bag.py: ``topics`` a BagTopics,
+    ``selection`` a Selection), each named ``BAG:TOPIC#INDEX``. What holds for every frame is
+    checked first, and the first frame's pixels are read: a bag that fails there is an error
+    before anything is planned or written."""
+    from ..perception.ros_bag import BagSource
+
+    out = []
+    for bf in BagSource(path, topics).frames(selection):
+        out.append(Frame(f"{path}:{bf.meta['topic']}#{bf.meta['index']}", str(path),
+                         error=bf.error, bag=bf))
+    first = next((f for f in out if f.error is None), None)
+    if first is not None:
+        first.bag.scene()
+    return out
+
+
 @dataclass(frozen=True)
 class BatchJob:
     """What every frame of a batch is planned with (sent to each worker once per frame)."""
@@ -231,6 +253,8 @@ def plan_line(task) -> str:
     except Exception as exc:     # one frame's fault must not stop the batch: recorded, one line
         doc = error_document(frame.source, RuntimeError(
             f"internal error: {type(exc).__name__}: {exc}".splitlines()[0]))
+    if frame.bag is not None:
+        doc["bag"] = frame.bag.meta
     return json_line(doc)
 
 
