@@ -62,6 +62,71 @@ def _add_view_option(p: argparse.ArgumentParser) -> None:
                         "may land. INPUT must be a depth image with --intrinsics and --extrinsic")
 
 
+def _add_bag_options(p: argparse.ArgumentParser, *, out: bool = True) -> None:
+    """A ROS bag as the input (docs/ros.md): which topics, frames and messages."""
+    g = p.add_argument_group("ROS bag input (INPUT a .bag, .mcap or .db3 file, or a ROS 2 bag "
+                             'folder; pip install "pairgrasp[ros]")')
+    g.add_argument("--depth-topic", metavar="TOPIC",
+                   help="the depth images (sensor_msgs/Image 16UC1 or 32FC1, or CompressedImage "
+                        "compressedDepth); default the bag's only image topic")
+    g.add_argument("--info-topic", metavar="TOPIC",
+                   help="their sensor_msgs/CameraInfo (default camera_info beside the depth "
+                        "topic: /camera/depth/camera_info for /camera/depth/image_rect_raw)")
+    g.add_argument("--base-frame", metavar="FRAME",
+                   help="the tf frame to plan in (e.g. base_link): each image's camera pose is "
+                        "the /tf + /tf_static chain from it to the image's frame_id at its stamp; "
+                        "without it (and without --extrinsic) grasps are in the camera's frame")
+    g.add_argument("--view-topic", action="append", metavar="TOPIC",
+                   help="another depth camera's topic of the same bag, fused with each frame "
+                        "(the image nearest in time, within 0.05 s); repeatable; needs --base-frame")
+    g.add_argument("--every", type=int, default=1, metavar="N", help="plan every N-th depth image")
+    g.add_argument("--start", type=float, metavar="S", help="from S seconds after the bag's start")
+    g.add_argument("--end", type=float, metavar="S", help="up to S seconds after the bag's start")
+    g.add_argument("--max-frames", type=int, metavar="N", help="plan at most N frames")
+    if out:
+        g.add_argument("--bag-out", metavar="DIR",
+                       help="also write a ROS 2 bag (mcap) with each frame's /pairgrasp/grasps "
+                            "(PoseArray), /pairgrasp/markers (MarkerArray) and /pairgrasp/plan "
+                            "(String: the JSON line), stamped like the frame")
+
+
+BAG_FLAGS = ("depth_topic", "info_topic", "base_frame", "view_topic", "max_frames", "bag_out",
+             "start", "end")
+
+
+def _bag_input(args, inputs: list[str]) -> str | None:
+    """The bag named, when INPUT is one; a bag flag without a bag is an error."""
+    from ..perception.ros_bag import is_bag
+
+    if len(inputs) == 1 and is_bag(inputs[0]):
+        return inputs[0]
+    given = [f"--{k.replace('_', '-')}" for k in BAG_FLAGS if getattr(args, k, None) is not None]
+    if getattr(args, "every", 1) != 1:
+        given.append("--every")
+    if given:
+        raise InvalidParameter(f"{given[0]} is for a ROS bag input (a .bag, .mcap or .db3 file, "
+                               f"or a ROS 2 bag folder with metadata.yaml); got {', '.join(inputs)}")
+    return None
+
+
+def _bag_frames(args, bag: str) -> list:
+    """The frames of the bag ``bag`` the flags choose (batch.bag_frames)."""
+    from ..perception.ros_bag import BagTopics, Selection
+    from .batch import bag_frames
+
+    refused = {"intrinsics": "a bag's intrinsics come from its camera_info (--info-topic)",
+               "depth_unit": "a bag's depth unit is its encoding's (16UC1 millimetres, 32FC1 "
+                             "metres: REP 118)",
+               "view": "a bag's other cameras are its topics (--view-topic)"}
+    refused["depth_scale"] = refused["depth_unit"]
+    for flag, why in refused.items():
+        if getattr(args, flag, None):
+            raise InvalidParameter(f"--{flag.replace('_', '-')} does not go with a bag: {why}")
+    topics = BagTopics(args.depth_topic, args.info_topic, args.base_frame,
+                       tuple(args.view_topic or ()), args.extrinsic)
+    return bag_frames(bag, topics, Selection(args.every, args.start, args.end, args.max_frames))
+
+
 HELP_ALL = [False]     # --help-all: every tuning flag in the help (else the common ones)
 
 
@@ -116,6 +181,7 @@ def _plan_parsers(sub) -> None:
                         "offline: plotly.min.js is written beside it)")
     _add_planning_options(p)
     _add_view_option(p)
+    _add_bag_options(p)
 
     c = sub.add_parser("compare", help="the paper's Table 2: top 5 pairs of each strategy")
     c.add_argument("cloud", metavar="INPUT", help="as for plan: an object or scene cloud, or a depth image")
@@ -237,6 +303,7 @@ def _batch_and_serve_parsers(sub) -> None:
                     help="plan again the frames whose line in --out is an error (their lines "
                          "are replaced); the others stay skipped")
     _add_planning_options(bt)
+    _add_bag_options(bt)
 
     sv = sub.add_parser("serve", help="a resident HTTP service: POST /plan answers with the plan "
                                       "document (needs pip install \"pairgrasp[serve]\")",
@@ -313,6 +380,9 @@ def _inputs(names: list[str]) -> list[str]:
 
 def cmd_plan(args) -> int:
     inputs = _inputs(args.cloud)
+    bag = _bag_input(args, inputs)
+    if bag is not None:
+        return _plan_bag(args, bag)
     if args.view and len(inputs) > 1:
         raise InvalidParameter(f"--view adds cameras to one INPUT; got {len(inputs)} inputs")
     if len(inputs) == 1:
@@ -356,6 +426,66 @@ def _plan_many(args, inputs: list[str]) -> int:
         if not args.quiet:
             print(f"wrote {args.json} ({len(lines)} lines)")
     return 0 if ok else EXIT_ERROR
+
+
+def _plan_bag(args, bag: str) -> int:
+    """Every chosen depth frame of a ROS bag, one after another: a line per frame on stdout,
+    JSON Lines with --json (each document with its ``bag``), a frame that fails recorded with
+    its error; --bag-out writes the grasps back as a bag. Exit 2 only when no frame has one."""
+    import json
+
+    from ..output.report import write_text_atomic
+    from .batch import BatchJob, plan_line
+    from .parallel import map_jobs
+
+    for flag in ("plot", "html", "export"):
+        if getattr(args, flag, None):
+            raise InvalidParameter(f"--{flag} takes one frame; a bag holds many (use --json, "
+                                   "--bag-out)")
+    params = params_from_args(args)
+    args.cloud = bag
+    _check_outputs(args)
+    _check_bag_out(args)
+    frames = _bag_frames(args, bag)
+    job = BatchJob(params, segmented=args.segmented, all_objects=args.all_objects,
+                   include_boundary=args.include_boundary,
+                   models=str(Path(args.models).resolve()) if args.models else None)
+    say = not args.quiet and args.json != "-"
+    lines, ok = [], 0
+    for line in map_jobs(plan_line, [(f, job) for f in frames]):
+        doc = json.loads(line)
+        ok += bool(doc["grasps"])
+        if say:
+            b = doc["bag"]
+            what = (f"error: {doc['error']}" if "error" in doc else
+                    f"{len(doc['grasps'])} grasps, best score {doc['grasps'][0]['score']:.2f}"
+                    if doc["grasps"] else "no grasp")
+            print(f"{b['topic']} #{b['index']} ({b['stamp']:.3f} s): {what}")
+        lines.append(line + "\n")
+    if args.json == "-":
+        sys.stdout.write("".join(lines))
+    elif args.json:
+        write_text_atomic(args.json, "".join(lines))
+    if args.bag_out:
+        from ..output.ros_bag_out import write_grasp_bag
+
+        write_grasp_bag(args.bag_out, lines, params, frame_id=args.frame_id or args.base_frame)
+    if say:
+        print(f"{len(lines)} frames of {bag}: {ok} with grasps"
+              + "".join(f"; wrote {f}" for f in (args.json, args.bag_out) if f))
+    return 0 if ok else EXIT_ERROR
+
+
+def _check_bag_out(args) -> None:
+    """--bag-out names a new folder in an existing one, not the input bag."""
+    if not getattr(args, "bag_out", None):
+        return
+    out = Path(args.bag_out)
+    if out.exists():
+        raise InvalidParameter(f"--bag-out {out} exists already: a bag is written into a new "
+                               "folder (remove it, or name another)")
+    if not (out.parent if str(out.parent) else Path(".")).is_dir():
+        raise InvalidParameter(f"cannot write --bag-out {out}: no folder {out.parent}")
 
 
 def _document(args, scene, sp) -> dict:
@@ -578,7 +708,15 @@ def cmd_batch(args) -> int:
     if not str(args.out).endswith((".jsonl", ".json")):
         raise InvalidParameter(f"--out {args.out}: the file must end in .jsonl")
     params = params_from_args(args)
-    frames = [find_frame(name, args.intrinsics, args.extrinsic) for name in _inputs(args.inputs)]
+    inputs = _inputs(args.inputs)
+    bag = _bag_input(args, inputs)
+    if bag is not None:
+        args.cloud = bag
+        _check_bag_out(args)
+        _check_no_overwrite(args, [args.out])
+        frames = _bag_frames(args, bag)
+    else:
+        frames = [find_frame(name, args.intrinsics, args.extrinsic) for name in inputs]
     if len({f.source for f in frames}) != len(frames):
         raise InvalidParameter("an input is named twice: each frame once")
     job = BatchJob(params, segmented=args.segmented, all_objects=args.all_objects,
@@ -596,10 +734,34 @@ def cmd_batch(args) -> int:
               f"{counts['planned']} planned ({counts['with_grasps']} with grasps, "
               f"{counts['failed']} without: their lines say why), "
               f"{counts['frames_per_s']:.2f} frames/s")
+    if bag is not None and args.bag_out:
+        _batch_bag_out(args, frames, params)
     if counts["planned"] and not counts["with_grasps"]:
         raise NoGraspFound(f"no frame of the {counts['planned']} planned has a grasp; their lines "
                            f"in {args.out} say why")
     return 0
+
+
+def _batch_bag_out(args, frames, params) -> None:
+    """--bag-out for a batch of a bag: the lines of --out that are this run's frames, in the
+    bag's order, written as a bag (those planned before, in an earlier run, too)."""
+    import json
+
+    from ..output.ros_bag_out import write_grasp_bag
+
+    wanted = {f.source: k for k, f in enumerate(frames)}
+    found = {}
+    for line in Path(args.out).read_text(encoding="utf-8", errors="replace").splitlines():
+        try:
+            source = json.loads(line).get("source")
+        except (json.JSONDecodeError, AttributeError):
+            continue
+        if source in wanted:
+            found[wanted[source]] = line
+    write_grasp_bag(args.bag_out, [found[k] for k in sorted(found)], params,
+                    frame_id=args.base_frame)
+    if not args.quiet:
+        print(f"wrote {args.bag_out} ({len(found)} frames)")
 
 
 def cmd_serve(args) -> int:

@@ -39,6 +39,7 @@ TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 RAW_ENCODINGS = {"16uc1": ("u2", 0.001), "mono16": ("u2", 0.001), "32fc1": ("f4", None)}
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+ROS1_MAGIC = b"#ROSBAG V2.0\n"
 VIEW_SYNC = 50_000_000     # ns: another camera's image at most this far from the frame's is fused
 EXTRA = 'reading a ROS bag needs the rosbags library: pip install "pairgrasp[ros]"'
 
@@ -191,6 +192,11 @@ def open_bag(path):
     for f in mcaps:
         _check_mcap(f)
     ros1 = path.suffix.lower() == ".bag"
+    if ros1 and path.is_file():
+        with path.open("rb") as fh:
+            if fh.read(13) != ROS1_MAGIC:
+                raise CloudFileError(f"{path} is not a ROS 1 bag (it does not start with "
+                                     "'#ROSBAG V2.0')")
     store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
     try:
         reader = AnyReader([path], default_typestore=store)
