@@ -61,9 +61,11 @@ class _Messages:
             position=t["geometry_msgs/msg/Point"](x=float(T[0][3]), y=float(T[1][3]), z=float(T[2][3])),
             orientation=t["geometry_msgs/msg/Quaternion"](x=q[0], y=q[1], z=q[2], w=q[3]))
 
-    def marker(self, header, ns: str, k: int, kind: int, T, scale, colour, *, action: int = 0,
+    def marker(self, header, key: tuple, kind: int, T, scale, colour, *, action: int = 0,
                text: str = ""):
+        """A visualization_msgs/Marker: ``key`` its (namespace, id)."""
         t = self.t
+        ns, k = key
         M = t["visualization_msgs/msg/Marker"]
         return M(header=header, ns=ns, id=k, type=kind, action=action, pose=self.pose(T),
                  scale=t["geometry_msgs/msg/Vector3"](x=float(scale[0]), y=float(scale[1]),
@@ -92,23 +94,24 @@ def _frame_id(doc: dict, frame_id: str | None) -> str:
 def grasp_markers(m: _Messages, doc: dict, header, gripper) -> list:
     """The MarkerArray's markers of one frame's plan document (see the module docstring)."""
     M = m.t["visualization_msgs/msg/Marker"]
-    out = [m.marker(header, "", 0, M.CUBE, np.eye(4), (0, 0, 0), (0, 0, 0, 0), action=M.DELETEALL)]
+    out = [m.marker(header, ("", 0), M.CUBE, np.eye(4), (0, 0, 0), (0, 0, 0, 0),
+                    action=M.DELETEALL)]
     for k, g in enumerate(doc.get("grasps", [])[:MAX_DRAWN]):
         T = np.asarray(g["pose"], dtype=float)
         colour = BEST_COLOUR if k == 0 else OTHER_COLOUR
         for j, (lo, hi) in enumerate(gripper_boxes(gripper, opening=float(g["width"]))):
             B = np.eye(4)
             B[:3, 3] = (lo + hi) / 2
-            out.append(m.marker(header, f"grasp {k + 1}", j, M.CUBE, T @ B, hi - lo, colour))
+            out.append(m.marker(header, (f"grasp {k + 1}", j), M.CUBE, T @ B, hi - lo, colour))
     objects = doc.get("objects") or ([{"index": 0, "cluster": doc["object"]["cluster"]}]
                                      if "cluster" in doc.get("object", {}) else [])
     for o in objects:
         T = np.eye(4)
         T[:3, 3] = o["cluster"]["centroid"]
-        out.append(m.marker(header, "objects", 2 * o["index"], M.SPHERE, T, (0.015,) * 3,
+        out.append(m.marker(header, ("objects", 2 * o["index"]), M.SPHERE, T, (0.015,) * 3,
                             OBJECT_COLOUR))
         T[2, 3] = o["cluster"]["bbox_max"][2] + 0.03
-        out.append(m.marker(header, "objects", 2 * o["index"] + 1, M.TEXT_VIEW_FACING, T,
+        out.append(m.marker(header, ("objects", 2 * o["index"] + 1), M.TEXT_VIEW_FACING, T,
                             (0, 0, 0.025), (1, 1, 1, 1), text=f"object {o['index']}"))
     return out
 

@@ -2,10 +2,11 @@
 depth camera's driver records, for the tests, the benchmark and trying ``pairgrasp plan BAG``
 without a robot.
 
-``write_depth_bag`` writes, per frame, the depth image (raw 16UC1 or 32FC1, or compressedDepth
-PNG), its ``camera_info``, and a tf tree ``world -> arm_link`` (moving: a sample at every image
-stamp and one between each two) ``-> camera_link -> camera_depth_optical_frame`` (static), the
-arm link placed so that the optical frame is each frame's T_world_camera.
+``write_depth_bag`` writes, per frame of each camera, the depth image (raw 16UC1 or 32FC1, or
+compressedDepth PNG), its ``camera_info``, and a tf tree ``world -> camera_mount`` (moving: a
+sample at every image stamp and one between each two) ``-> camera_link ->
+camera_depth_optical_frame`` (static), the mount placed so that the optical frame is each
+frame's T_world_camera.
 """
 from __future__ import annotations
 
@@ -20,13 +21,11 @@ from ..perception.camera import Intrinsics
 
 KINDS = ("ros1", "ros2-sqlite3", "ros2-mcap")
 ENCODINGS = ("16UC1", "32FC1", "compressedDepth-16UC1", "compressedDepth-32FC1")
-DEPTH_TOPIC = "/camera/depth/image_rect_raw"
-INFO_TOPIC = "/camera/depth/camera_info"
-OPTICAL_FRAME = "camera_depth_optical_frame"
+LATENCY = 5_000_000    # ns from a message's stamp to its log time
 # camera_link -> optical: the ROS optical convention (z forward, x right, y down)
 T_LINK_OPTICAL = np.array([[0.0, 0.0, 1.0, 0.0], [-1.0, 0.0, 0.0, 0.0],
                            [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
-T_ARM_LINK = np.array([[1.0, 0.0, 0.0, 0.05], [0.0, 1.0, 0.0, 0.0],
+T_MOUNT_LINK = np.array([[1.0, 0.0, 0.0, 0.05], [0.0, 1.0, 0.0, 0.0],
                        [0.0, 0.0, 1.0, 0.02], [0.0, 0.0, 0.0, 1.0]])
 QUANT = 100.0          # compressedDepth 32FC1's depth_quantization (the transport's default)
 DEPTH_MAX = 10.0       # its depth_max (m)
@@ -146,40 +145,70 @@ class _Out:
         self.writer.close()
 
 
-def write_depth_bag(path, frames, intrinsics: Intrinsics, *, kind: str = "ros2-mcap",
-                    encoding: str = "16UC1", latency: int = 5_000_000) -> Path:
-    """Write ``frames`` (DepthFrame, stamps increasing) as a bag of ``kind`` (KINDS: a ROS 1
-    .bag file, or a ROS 2 bag folder in sqlite3 or mcap) with the images in ``encoding``
-    (ENCODINGS) on DEPTH_TOPIC (its /compressedDepth for the compressed ones), the camera_info on
-    INFO_TOPIC, and the tf tree of the module docstring; each message logged ``latency`` ns
-    after its stamp, as a recorder does. Returns the bag's path."""
+@dataclass(frozen=True)
+class BagCamera:
+    """One depth camera of a recording: its frames and intrinsics; ``name`` gives its topics
+    (/NAME/depth/image_rect_raw, /NAME/depth/camera_info) and tf frames (NAME_mount, moving
+    under world; NAME_link; NAME_depth_optical_frame); ``info`` what its camera_info says (True:
+    the intrinsics, other Intrinsics, or False: no camera_info at all); ``frame_id`` the images'
+    header frame_id (default the optical frame)."""
+
+    frames: tuple
+    intrinsics: Intrinsics
+    name: str = "camera"
+    info: object = True
+    frame_id: str | None = None
+
+    @property
+    def depth_topic(self) -> str:
+        return f"/{self.name}/depth/image_rect_raw"
+
+    @property
+    def optical_frame(self) -> str:
+        return f"{self.name}_depth_optical_frame"
+
+
+def _write_camera(out: "_Out", cam: BagCamera, encoding: str) -> None:
+    ts, kind = out.ts, out.kind
+    topic = cam.depth_topic + ("/compressedDepth" if encoding.startswith("compressed") else "")
+    first = cam.frames[0].stamp
+    mount, link = f"{cam.name}_mount", f"{cam.name}_link"
+    TF = ts.types["tf2_msgs/msg/TFMessage"]
+    out.write("/tf_static", TF(transforms=[
+        _transform(ts, kind, first, mount, link, T_MOUNT_LINK),
+        _transform(ts, kind, first, link, cam.optical_frame, T_LINK_OPTICAL)]), first)
+    T_mount_optical = T_MOUNT_LINK @ T_LINK_OPTICAL
+    previous = None
+    info = cam.intrinsics if cam.info is True else cam.info
+    for f in cam.frames:
+        T_world_mount = f.T_world_camera @ np.linalg.inv(T_mount_optical)
+        if previous is not None:     # a sample halfway: the translation's midpoint
+            mid = (previous[0] + f.stamp) // 2
+            T_mid = T_world_mount.copy()
+            T_mid[:3, 3] = (previous[1][:3, 3] + T_world_mount[:3, 3]) / 2
+            out.write("/tf", TF(transforms=[_transform(ts, kind, mid, "world", mount, T_mid)]),
+                      mid + LATENCY)
+        out.write("/tf", TF(transforms=[_transform(ts, kind, f.stamp, "world", mount,
+                                                   T_world_mount)]), f.stamp + LATENCY)
+        header = _header(ts, f.stamp, cam.frame_id or cam.optical_frame, kind)
+        if info:
+            out.write(f"/{cam.name}/depth/camera_info", info_message(ts, kind, info, header),
+                      f.stamp + LATENCY)
+        out.write(topic, image_message(ts, kind, encoding, f.depth, header), f.stamp + LATENCY + 1)
+        previous = (f.stamp, T_world_mount)
+
+
+def write_depth_bag(path, cameras, *, kind: str = "ros2-mcap", encoding: str = "16UC1") -> Path:
+    """Write the frames of ``cameras`` (BagCamera, or a list of them; stamps increasing) as a
+    bag of ``kind`` (KINDS: a ROS 1 .bag file, or a ROS 2 bag folder in sqlite3 or mcap), the
+    images in ``encoding`` (ENCODINGS; the compressed ones on the image topic's
+    /compressedDepth), with camera_info and the tf tree of the module docstring; each message
+    logged LATENCY after its stamp, as a recorder does. Returns the bag's path."""
     if kind not in KINDS or encoding not in ENCODINGS:
         raise ValueError(f"kind must be one of {KINDS} and encoding one of {ENCODINGS}")
     path = Path(path)
-    ts = _typestore(kind)
-    out = _Out(path, kind, ts)
-    topic = DEPTH_TOPIC + ("/compressedDepth" if encoding.startswith("compressed") else "")
-    first = frames[0].stamp
-    static = ts.types["tf2_msgs/msg/TFMessage"](transforms=[
-        _transform(ts, kind, first, "arm_link", "camera_link", T_ARM_LINK),
-        _transform(ts, kind, first, "camera_link", OPTICAL_FRAME, T_LINK_OPTICAL)])
-    out.write("/tf_static", static, first)
-    T_arm_optical = T_ARM_LINK @ T_LINK_OPTICAL
-    previous = None
-    for f in frames:
-        T_world_arm = f.T_world_camera @ np.linalg.inv(T_arm_optical)
-        if previous is not None:     # a sample halfway, on the straight line between the two
-            mid = (previous[0] + f.stamp) // 2
-            T_mid = T_world_arm.copy()
-            T_mid[:3, 3] = (previous[1][:3, 3] + T_world_arm[:3, 3]) / 2
-            out.write("/tf", ts.types["tf2_msgs/msg/TFMessage"](
-                transforms=[_transform(ts, kind, mid, "world", "arm_link", T_mid)]), mid + latency)
-        out.write("/tf", ts.types["tf2_msgs/msg/TFMessage"](
-            transforms=[_transform(ts, kind, f.stamp, "world", "arm_link", T_world_arm)]),
-            f.stamp + latency)
-        header = _header(ts, f.stamp, OPTICAL_FRAME, kind)
-        out.write(INFO_TOPIC, info_message(ts, kind, intrinsics, header), f.stamp + latency)
-        out.write(topic, image_message(ts, kind, encoding, f.depth, header), f.stamp + latency + 1)
-        previous = (f.stamp, T_world_arm)
+    out = _Out(path, kind, _typestore(kind))
+    for cam in [cameras] if isinstance(cameras, BagCamera) else cameras:
+        _write_camera(out, cam, encoding)
     out.close()
     return path
