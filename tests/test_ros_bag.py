@@ -223,3 +223,30 @@ def test_a_depth_topic_without_camera_info_an_unknown_frame_a_wrong_size(tmp_pat
                            ("compressedDepth-16UC1", "640x480 pixels, its camera_info says")):
         bag = _bag(tmp_path / "c", frames[:2], "ros2-sqlite3", encoding, info=half)
         _fails(["plan", str(bag), *flags], capsys, size, *outs)
+
+
+def test_with_a_flange_the_pose_array_holds_the_flanges_poses(tmp_path, frames):
+    bag, out, jsonl = _bag(tmp_path, frames[:1]), tmp_path / "flange_bag", tmp_path / "f.jsonl"
+    assert main(["plan", str(bag), "--base-frame", "world", "--tcp-from-flange", "0,0,0.1,0,0,0",
+                 "--json", str(jsonl), "--bag-out", str(out), "--quiet"]) == 0
+    doc = json.loads(jsonl.read_text())
+    with AnyReader([out]) as reader:
+        conn = [c for c in reader.connections if c.topic == "/pairgrasp/grasps"]
+        poses = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(conn)][0]
+    flange = np.asarray(doc["grasps"][0]["pose_flange"])
+    p = poses.poses[0].position
+    np.testing.assert_allclose([p.x, p.y, p.z], flange[:3, 3])
+    tcp = np.asarray(doc["grasps"][0]["pose"])
+    np.testing.assert_allclose(flange[:3, 3], tcp[:3, 3] - 0.1 * tcp[:3, 2], atol=1e-12)
+
+
+def test_without_rosbags_a_bag_is_a_one_line_error_naming_the_extra(tmp_path, frames, capsys,
+                                                                      monkeypatch):
+    import sys
+
+    from pairgrasp.perception import ros_bag
+
+    bag = _bag(tmp_path, frames[:1])
+    monkeypatch.setitem(sys.modules, "rosbags.highlevel", None)     # import fails
+    monkeypatch.setattr(ros_bag, "_READERS", {})
+    _fails(["plan", str(bag)], capsys, 'pip install "pairgrasp[ros]"')
