@@ -350,7 +350,8 @@ class BagSource:
     bag once and checks what holds for every frame; ``frames`` then places the chosen ones."""
 
     def __init__(self, path, topics: BagTopics):
-        self.path, self.topics = str(path), topics
+        self.path, self.topics = str(Path(path).resolve()), topics   # workers open it by path
+        self.name = str(path)                                         # messages name it so
         self.reader = _READERS[self.path] = open_bag(path)
         if topics.views and not topics.base_frame:
             raise InvalidParameter("--view-topic cameras are placed by tf: give --base-frame "
@@ -380,12 +381,12 @@ class BagSource:
         listed = _listing(images, "the bag has no sensor_msgs/Image or CompressedImage topic")
         if name is None:
             if len(images) != 1:
-                raise InvalidParameter(f"{self.path}: say which depth topic ({flag} TOPIC); its "
+                raise InvalidParameter(f"{self.name}: say which depth topic ({flag} TOPIC); its "
                                        f"image topics: {listed}")
             return next(iter(images))
         all_topics = {c.topic: c.msgtype for c in self.reader.connections}
         if name not in all_topics:
-            raise InvalidParameter(f"{flag} {name} is not in {self.path}; its image topics: {listed}")
+            raise InvalidParameter(f"{flag} {name} is not in {self.name}; its image topics: {listed}")
         if name not in images:
             raise InvalidParameter(f"{flag} {name} holds {all_topics[name]}, not images; the "
                                    f"bag's image topics: {listed}")
@@ -397,7 +398,7 @@ class BagSource:
         if name not in infos:
             how = f"--info-topic {name}" if given else f"its camera_info {name}"
             raise InvalidParameter(f"no intrinsics for {image_topic}: {how} is not a CameraInfo "
-                                   f"topic of {self.path} (its CameraInfo topics: "
+                                   f"topic of {self.name} (its CameraInfo topics: "
                                    f"{_listing(infos, 'none')}); give --info-topic")
         return name
 
@@ -426,7 +427,7 @@ class BagSource:
             raise
         except Exception as exc:      # a truncated or corrupt bag fails while it is read
             why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            raise CloudFileError(f"{self.path}: its messages cannot be read: {why}") from None
+            raise CloudFileError(f"{self.name}: its messages cannot be read: {why}") from None
         for topic, infos in self.infos.items():
             if not infos:
                 raise InvalidParameter(f"{topic} holds no CameraInfo message: the depth images "
