@@ -250,3 +250,71 @@ def test_without_rosbags_a_bag_is_a_one_line_error_naming_the_extra(tmp_path, fr
     monkeypatch.setitem(sys.modules, "rosbags.highlevel", None)     # import fails
     monkeypatch.setattr(ros_bag, "_READERS", {})
     _fails(["plan", str(bag)], capsys, 'pip install "pairgrasp[ros]"')
+
+
+FUZZ_RUNNER = '''
+import contextlib, io, json, sys
+from pairgrasp.app.cli import main
+out = []
+for path in json.load(open(sys.argv[1])):
+    err = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            rc = main(["plan", path, "--base-frame", "world", "--quiet"])
+    except SystemExit as exc:
+        rc = exc.code
+    except BaseException as exc:
+        rc, err = "raised", io.StringIO(f"{type(exc).__name__}: {exc}")
+    out.append({"file": path, "rc": rc, "stderr": err.getvalue()})
+print(json.dumps(out))
+'''
+
+
+def test_mutated_and_cut_bags_are_planned_or_refused_in_one_line(tmp_path):
+    """Bags with bytes overwritten or cut short at random (60 per kind, seeded), each planned in
+    a child process: exit 0 (with at most warnings) or exit 2 with one line, never a crash."""
+    import subprocess
+    import sys
+
+    small = Intrinsics(fx=131.25, fy=131.25, cx=79.5, cy=59.5, width=160, height=120)
+    scene, _ = tabletop_scene([box((0.04, 0.05, 0.10))], seed=1)
+    T = camera_on_sphere([0.0, 0.0, 0.05], 0.5, np.radians(55.0), 0.2)
+    frames = (DepthFrame(T0, scene.render(T, small, seed=0), T),)
+    rng = np.random.default_rng(36)
+    cases = []
+    for kind in ("ros1", "ros2-sqlite3", "ros2-mcap"):
+        bag = write_depth_bag(tmp_path / (kind + (".bag" if kind == "ros1" else "")),
+                              BagCamera(frames, small), kind=kind)
+        file = bag if bag.is_file() else next(f for f in bag.iterdir() if f.suffix != ".yaml")
+        data = file.read_bytes()
+        for k in range(60):
+            bad = np.frombuffer(data, dtype=np.uint8).copy()
+            if k % 3 == 0:
+                bad = bad[:int(rng.integers(1, len(bad)))]
+            else:
+                at = rng.integers(0, len(bad), size=int(rng.integers(1, 24)))
+                bad[at] = rng.integers(0, 256, size=len(at))
+            if bag.is_file():
+                target = tmp_path / f"{kind}-{k}.bag"
+            else:
+                target = tmp_path / f"{kind}-{k}"
+                target.mkdir()
+                (target / "metadata.yaml").write_text((bag / "metadata.yaml").read_text()
+                                                      .replace(bag.name, target.name))
+                target = target / file.name.replace(bag.name, target.name)
+            target.write_bytes(bad.tobytes())
+            cases.append(str(target if bag.is_file() else target.parent))
+    (tmp_path / "cases.json").write_text(json.dumps(cases))
+    run = subprocess.run([sys.executable, "-c", FUZZ_RUNNER, str(tmp_path / "cases.json")],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-2000:]
+    results = json.loads(run.stdout)
+    assert len(results) == len(cases)
+    for r in results:
+        lines = r["stderr"].strip().splitlines()
+        assert r["rc"] in (0, 2), r
+        if r["rc"] == 2:
+            assert len(lines) == 1 and lines[0].startswith("pairgrasp: error: "), r
+        else:
+            assert all(line.startswith("pairgrasp: warning: ") for line in lines), r
+    assert sum(r["rc"] == 2 for r in results) >= len(cases) // 3     # the cut ones at least

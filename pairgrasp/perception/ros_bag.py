@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import CameraError, CloudFileError, InvalidParameter
-from .camera import Intrinsics, check_depth_unit
+from .camera import DEPTH_RANGE, Intrinsics
 from .ros_tf import TfTree, frame_name
 
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
@@ -202,10 +202,18 @@ def open_bag(path):
         reader = AnyReader([path], default_typestore=store)
         reader.open()
     except Exception as exc:         # rosbags' errors for a file that is no bag: many kinds
-        why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        why = _why(exc)
         raise CloudFileError(f"{path} is not a readable "
                              f"{'ROS 1 bag' if ros1 else 'ROS 2 bag'}: {why}") from None
     return reader
+
+
+def _why(exc: Exception) -> str:
+    """A library's error as one line: its first (with the next when the first only leads to
+    it), at most 200 characters."""
+    lines = [ln.strip() for ln in str(exc).splitlines() if ln.strip()] or [type(exc).__name__]
+    text = " ".join(lines[:2]) if lines[0].endswith(":") else lines[0]
+    return text[:200]
 
 
 def _stamp_ns(header, log_time: int) -> int:
@@ -292,24 +300,39 @@ def _compressed_depth(msg, enc: str) -> np.ndarray:
 def read_depth(reader, topic: str, message: Stamped, intrinsics: Intrinsics) -> np.ndarray:
     """The depth image (H, W) metres of ``message`` on ``topic``, read from the bag and checked
     against its intrinsics."""
-    conns = [c for c in reader.connections if c.topic == topic]
+    from ..errors import PairgraspError
+
     what = f"{topic} #{message.index}"
+    try:
+        depth = _pixels(reader, topic, message)
+    except PairgraspError as exc:
+        raise type(exc)(f"{what}: {exc}") from None
+    except Exception as exc:          # a message the bag's reader cannot give back whole
+        why = _why(exc)
+        raise CloudFileError(f"{what}: the message cannot be read: {why}") from None
+    if depth.shape != (intrinsics.height, intrinsics.width):
+        raise CameraError(f"{what}: the image is {depth.shape[1]}x{depth.shape[0]} pixels, "
+                          f"its camera_info says {intrinsics.width}x{intrinsics.height}")
+    if not np.isfinite(depth).any():
+        raise CameraError(f"{what}: the depth image has no valid reading (all zero or NaN)")
+    median = float(np.median(depth[np.isfinite(depth)]))
+    if not DEPTH_RANGE[0] <= median <= DEPTH_RANGE[1]:
+        raise CameraError(f"{what}: the median depth is {median:.4g} m (16UC1 read as "
+                          f"millimetres, 32FC1 as metres: REP 118), outside {DEPTH_RANGE[0]:g}-"
+                          f"{DEPTH_RANGE[1]:g} m: the driver's depth unit is not the standard one")
+    return depth
+
+
+def _pixels(reader, topic: str, message: Stamped) -> np.ndarray:
+    """The depth image of ``message``, decoded (metres, NaN no reading)."""
+    conns = [c for c in reader.connections if c.topic == topic]
     for conn, t, raw in reader.messages(connections=conns, start=message.log_time,
                                         stop=message.log_time + 1):
         msg = reader.deserialize(raw, conn.msgtype)
-        if _stamp_ns(msg.header, t) != message.stamp:
-            continue
-        enc = _encoding(msg, conn.msgtype)
-        depth = _raw_depth(msg, enc) if conn.msgtype == IMAGE else _compressed_depth(msg, enc)
-        if depth.shape != (intrinsics.height, intrinsics.width):
-            raise CameraError(f"{what}: the image is {depth.shape[1]}x{depth.shape[0]} pixels, "
-                              f"its camera_info says {intrinsics.width}x{intrinsics.height}")
-        if not np.isfinite(depth).any():
-            raise CameraError(f"{what}: the depth image has no valid reading (all zero or NaN)")
-        check_depth_unit(depth, intrinsics, what=what, integer=False)
-        return depth
-    raise CloudFileError(f"{what}: the message is no longer in the bag at log time "
-                         f"{message.log_time} ns")
+        if _stamp_ns(msg.header, t) == message.stamp:
+            enc = _encoding(msg, conn.msgtype)
+            return _raw_depth(msg, enc) if conn.msgtype == IMAGE else _compressed_depth(msg, enc)
+    raise CloudFileError(f"the message is no longer in the bag at log time {message.log_time} ns")
 
 
 def intrinsics_from_info(msg, what: str) -> Intrinsics:
@@ -426,7 +449,7 @@ class BagSource:
         except PairgraspError:
             raise
         except Exception as exc:      # a truncated or corrupt bag fails while it is read
-            why = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            why = _why(exc)
             raise CloudFileError(f"{self.name}: its messages cannot be read: {why}") from None
         for topic, infos in self.infos.items():
             if not infos:
