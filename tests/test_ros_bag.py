@@ -318,3 +318,22 @@ def test_mutated_and_cut_bags_are_planned_or_refused_in_one_line(tmp_path):
         else:
             assert all(line.startswith("pairgrasp: warning: ") for line in lines), r
     assert sum(r["rc"] == 2 for r in results) >= len(cases) // 3     # the cut ones at least
+
+
+def test_batch_plans_a_bags_frames_over_workers_resumably_as_plan_does(tmp_path, frames, capsys):
+    bag = _bag(tmp_path, frames[:3], "ros2-sqlite3")
+    out, plan = tmp_path / "batch.jsonl", tmp_path / "plan.jsonl"
+    assert main(["batch", str(bag), "--base-frame", "world", "--out", str(out), "--workers", "2",
+                 "--max-frames", "2", "--quiet"]) == 0
+    assert main(["batch", str(bag), "--base-frame", "world", "--out", str(out), "--bag-out",
+                 str(tmp_path / "b"), "--every", "1"]) == 0
+    assert "3 frames: 2 already in" in capsys.readouterr().out
+    assert main(["plan", str(bag), "--base-frame", "world", "--json", str(plan), "--quiet"]) == 0
+    batch = sorted((json.loads(line) for line in out.read_text().splitlines()),
+                   key=lambda d: d["bag"]["index"])
+    planned = [json.loads(line) for line in plan.read_text().splitlines()]
+    assert [d["source"] for d in batch] == [d["source"] for d in planned]
+    for a, b in zip(batch, planned):
+        assert [g["pose"] for g in a["grasps"]] == [g["pose"] for g in b["grasps"]]
+    with AnyReader([tmp_path / "b"]) as reader:
+        assert sum(c.msgcount for c in reader.connections if c.topic == "/pairgrasp/grasps") == 3
