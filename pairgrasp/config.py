@@ -156,7 +156,11 @@ def _fail(name, what, value):
 def _number(name: str, value, md) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         _fail(name, "a number", value)
-    shown, value = value, float(value)
+    try:
+        shown, value = value, float(value)
+    except OverflowError:           # an integer of hundreds of digits
+        raise InvalidParameter(f"{name} must be a finite number, got a "
+                               f"{len(str(abs(value)))}-digit integer") from None
     low, high = md["low"], md["high"]
     bad_low = low is not None and (value <= low if md["low_open"] else value < low)
     bad_high = high is not None and (value >= high if md["high_open"] else value > high)

@@ -182,3 +182,57 @@ def test_health_config_and_openapi(server):
         json.dumps(PlanParams().to_dict()))
     spec = httpx.get(server + "/openapi.json", timeout=10).json()
     assert "/plan" in spec["paths"] and httpx.get(server + "/docs", timeout=10).status_code == 200
+
+
+def test_a_request_past_the_time_limit_is_stopped_and_a_full_queue_answers_503(files, tmp_path):
+    """A slow request (a million random points: about 12 s of work) with --timeout 4 is answered
+    504 and its work stopped (the planning process replaced, /health's abandoned and restarts),
+    a request beyond --queue 1 waiting gets 503 at once, and the next ordinary frame is planned
+    as before."""
+    slow = tmp_path / "slow.npy"
+    np.save(slow, np.random.default_rng(0).random((1_000_000, 3)))
+    port = _free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "pairgrasp", "serve", "--port", str(port),
+                             "--timeout", "4", "--queue", "1"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    url = f"http://127.0.0.1:{port}"
+
+    def health(until):
+        deadline = time.time() + 120
+        while time.time() < deadline:
+            try:
+                h = httpx.get(url + "/health", timeout=2).json()
+                if until(h):
+                    return h
+            except httpx.HTTPError:
+                pass
+            assert proc.poll() is None, proc.stdout.read()
+            time.sleep(0.3)
+        pytest.fail("the server did not come up in 120 s")
+
+    try:
+        before = health(lambda h: h["ready"])
+        depth = dict(depth=files / "depth.png", camera=files / "camera.json")
+        first = _plan(url, files, **depth)
+        assert first.status_code == 200
+        with ThreadPoolExecutor(3) as pool:
+            t0 = time.time()
+            a = pool.submit(_plan, url, files, cloud=slow)
+            time.sleep(1.5)
+            b = pool.submit(_plan, url, files, **depth)        # waits behind the slow one
+            time.sleep(0.5)
+            c = _plan(url, files, **depth)                      # one more than the queue holds
+            assert c.status_code == 503 and "busy" in c.json()["error"]
+            ra = a.result()
+            assert ra.status_code == 504 and "stopped" in ra.json()["error"]
+            assert time.time() - t0 < 8
+            assert b.result().status_code in (200, 504)
+        after = health(lambda h: h["ready"])
+        assert after["abandoned"] == 1 and after["restarts"] == 1
+        assert after["planner_pid"] != before["planner_pid"]
+        again = _plan(url, files, **depth)
+        assert again.status_code == 200
+        assert [g["pose"] for g in again.json()["grasps"]] == [g["pose"] for g in first.json()["grasps"]]
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)

@@ -130,8 +130,19 @@ def _bag_frames(args, bag: str) -> list:
 HELP_ALL = [False]     # --help-all: every tuning flag in the help (else the common ones)
 
 
+class _Parser(argparse.ArgumentParser):
+    """Argument errors in one line (the reason and where the options are listed), not the
+    usage: a wrong flag among fifty is found by its name."""
+
+    def error(self, message: str):
+        command = self.prog.removeprefix("pairgrasp").strip()
+        where = f"pairgrasp {command} --help" if command else "pairgrasp --help"
+        self.exit(EXIT_ERROR, f"pairgrasp: error: {command + ': ' if command else ''}{message} "
+                              f"({where} lists the options)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="pairgrasp",
         description="Parallel-gripper grasp planning by normal angle and centroid distance. "
                     "A command's --help shows its common options; --help-all every tuning "
@@ -322,6 +333,9 @@ def _batch_and_serve_parsers(sub) -> None:
                     help="planning time limit per request, seconds (default 30): 504 after it")
     sv.add_argument("--max-body-mb", type=float, default=64.0, metavar="MB",
                     help="request size limit, megabytes (default 64): 413 over it")
+    sv.add_argument("--queue", type=int, default=4, metavar="N",
+                    help="requests that may wait behind the one being planned, per worker "
+                         "(default 4): 503 beyond")
 
     d = sub.add_parser("demo", help="plan on a built-in object and a built-in depth scene (no files needed)")
     d.add_argument("--out", default="demo-output", help="folder for the demo's files (default demo-output)")
@@ -687,6 +701,9 @@ def cmd_view(args) -> int:
         raise InvalidParameter(f"{path} is not a readable plan JSON: {exc}") from None
     except RecursionError:
         raise InvalidParameter(f"{path} is nested too deeply to be a plan JSON") from None
+    except ValueError:            # Python's limit on an integer's digits
+        raise InvalidParameter(f"{path} holds a number of thousands of digits: not a plan "
+                               "JSON") from None
     if not isinstance(doc, dict) or doc.get("schema") != "pairgrasp.plan/1":
         raise InvalidParameter(f"{path} is not a pairgrasp.plan/1 document")
     out = Path(args.html) if args.html else path.with_suffix(".html")
@@ -767,11 +784,13 @@ def _batch_bag_out(args, frames, params) -> None:
 def cmd_serve(args) -> int:
     from .service import serve
 
-    if args.workers < 1 or not 0 < args.port < 65536 or not args.timeout > 0 or not args.max_body_mb > 0:
-        raise InvalidParameter("serve: --workers >= 1, --port 1-65535, --timeout > 0 and "
-                               "--max-body-mb > 0")
+    if args.workers < 1 or not 0 < args.port < 65536 or not args.timeout > 0 or \
+            not args.max_body_mb > 0 or args.queue < 0:
+        raise InvalidParameter("serve: --workers >= 1, --port 1-65535, --timeout > 0, "
+                               "--max-body-mb > 0 and --queue >= 0")
     serve(host=args.host, port=args.port, workers=args.workers, config=args.config,
-          models=args.models, timeout=args.timeout, max_bytes=int(args.max_body_mb * 1024 * 1024))
+          models=args.models, timeout=args.timeout, max_bytes=int(args.max_body_mb * 1024 * 1024),
+          queue=args.queue)
     return 0
 
 

@@ -52,7 +52,8 @@ FIELDS = (*FILE_FIELDS, "params", *FLAG_FIELDS, *NUMBER_FIELDS)
 SUFFIXES = {"depth": (".png", ".npy"), "cloud": (".ply", ".pcd", ".xyz", ".npy")}
 # environment variables that carry `pairgrasp serve`'s options to worker processes
 ENV = {"config": "PAIRGRASP_SERVE_CONFIG", "models": "PAIRGRASP_SERVE_MODELS",
-       "timeout": "PAIRGRASP_SERVE_TIMEOUT", "max_bytes": "PAIRGRASP_SERVE_MAX_BYTES"}
+       "timeout": "PAIRGRASP_SERVE_TIMEOUT", "max_bytes": "PAIRGRASP_SERVE_MAX_BYTES",
+       "queue": "PAIRGRASP_SERVE_QUEUE"}
 
 
 class RequestError(PairgraspError):
@@ -158,9 +159,159 @@ class Planner:
         except json.JSONDecodeError as exc:
             raise RequestError(f"params must be JSON (the TOML layout, e.g. "
                                f'{{"gripper": {{"max_opening": 0.085}}}}): {exc}') from None
+        except RecursionError:
+            raise RequestError("params is nested too deeply: parameter groups hold values "
+                               "(the TOML layout)") from None
+        except ValueError:          # Python's limit on an integer's digits
+            raise RequestError("params holds a number of thousands of digits") from None
         if not isinstance(data, dict):
             raise RequestError(f"params must be a JSON object of parameter groups, got {text[:60]!r}")
         return params_from_dict(data, self.params)
+
+
+class PlanTimeout(RequestError):
+    """A request not answered within the time limit (504): its work was stopped."""
+
+    def __init__(self, message: str):
+        super().__init__(message, 504)
+
+
+QUEUE = 4                 # requests waiting behind the one being planned, per worker: 503 beyond
+START_S = 300.0           # the planning process's start (imports, kernels, warm-up), at most
+
+
+def _child_main(conn, params: PlanParams, models_dir: str | None) -> None:
+    """The planning process: a warm Planner answering one form at a time over ``conn``."""
+    try:
+        planner = Planner(params, models_dir)
+        planner.warm_up()
+    except Exception as exc:           # a model database that cannot be built, ...
+        conn.send(("failed", f"{type(exc).__name__}: {exc}".splitlines()[0]))
+        return
+    conn.send(("ready", planner.warm_ms, 0 if planner.models is None else len(planner.models)))
+    while True:
+        try:
+            form = conn.recv()
+        except (EOFError, OSError):    # the service is gone
+            return
+        try:
+            conn.send(("ok", planner.plan(form)))
+        except PairgraspError as exc:
+            conn.send(("error", status_of(exc), str(exc)))
+        except Exception as exc:       # a fault of ours: one line; the process goes on
+            conn.send(("error", 500, f"internal error: {type(exc).__name__}: {exc}".splitlines()[0]))
+
+
+class IsolatedPlanner:
+    """The service's planner: a Planner in a child process, so that a request past its time
+    limit is stopped, not finished in the background (the process is killed and a fresh one
+    started), and a bounded queue (``queue`` requests waiting; 503 beyond). A request's limit
+    runs from its arrival: one that waits past it is answered 504 without being planned."""
+
+    def __init__(self, params: PlanParams | None = None, models_dir: str | None = None, *,
+                 queue: int = QUEUE):
+        import multiprocessing
+
+        self.params, self.models_dir, self.queue = params or PlanParams(), models_dir, queue
+        self._ctx = multiprocessing.get_context("spawn")
+        self.lock = threading.Lock()            # one request in the child at a time
+        self._count = threading.Lock()
+        self._starting = threading.Lock()       # one reader of the process's ready message
+        self.waiting = self.served = self.abandoned = self.restarts = 0
+        self.warm_ms, self.models = None, None
+        self._proc = self._conn = None
+        self._ready = False
+        self._start()
+
+    def _start(self) -> None:
+        parent, child = self._ctx.Pipe()
+        self._proc = self._ctx.Process(target=_child_main, name="pairgrasp-plan",
+                                       args=(child, self.params, self.models_dir))
+        self._proc.start()
+        child.close()
+        self._conn, self._ready = parent, False
+
+    def _restart(self) -> None:
+        self._proc.kill()
+        self._proc.join(5)
+        self._conn.close()
+        self.restarts += 1
+        self._start()
+
+    def warm_up(self, wait: float = START_S) -> None:
+        """Wait until the planning process is warm (RuntimeError naming why it is not)."""
+        with self._starting:
+            self._wait_ready(wait)
+
+    def ready(self) -> bool:
+        """Whether the planning process is warm now (never waits)."""
+        try:
+            self.warm_up(0.0)
+        except (PlanTimeout, RuntimeError):
+            return False
+        return True
+
+    def _wait_ready(self, wait: float) -> None:
+        if not self._ready:
+            if not self._conn.poll(wait):
+                raise PlanTimeout("no answer within the time limit: the planning process was "
+                                  "still starting (as after a request stopped at its limit)")
+            try:
+                msg = self._conn.recv()
+            except (EOFError, OSError):
+                raise RuntimeError(f"the planning process exited (code {self._proc.exitcode}) "
+                                   "while starting") from None
+            if msg[0] != "ready":
+                raise RuntimeError(f"the planning process could not start: {msg[1]}")
+            _, self.warm_ms, self.models = msg
+            self._ready = True
+
+    def plan(self, form: dict, deadline: float | None = None) -> dict:
+        """The plan document for one request (see the class docstring); ``deadline`` a
+        time.monotonic() by which it must be answered (None: no limit)."""
+        with self._count:
+            if self.waiting > self.queue:
+                raise RequestError(f"busy: {self.waiting} requests are waiting; try again "
+                                   f"(pairgrasp serve --queue {self.queue})", 503)
+            self.waiting += 1
+        try:
+            left = lambda: None if deadline is None else max(0.0, deadline - time.monotonic())  # noqa: E731
+            if not self.lock.acquire(timeout=-1 if deadline is None else left()):
+                raise PlanTimeout("no answer within the time limit: the request waited behind "
+                                  "others and was not planned (pairgrasp serve --timeout)")
+            try:
+                return self._plan_now(form, left)
+            finally:
+                self.lock.release()
+        finally:
+            with self._count:
+                self.waiting -= 1
+
+    def _plan_now(self, form: dict, left) -> dict:
+        if not self._proc.is_alive():
+            self._restart()
+        self.warm_up(START_S if left() is None else left())
+        self._conn.send(form)
+        if not self._conn.poll(left()):
+            self._restart()           # the work is stopped with its process
+            self.abandoned += 1
+            raise PlanTimeout("planning took longer than the time limit and was stopped "
+                              "(pairgrasp serve --timeout)")
+        try:
+            msg = self._conn.recv()
+        except (EOFError, OSError):
+            code = self._proc.exitcode
+            self._restart()
+            raise RequestError(f"internal error: the planning process died (exit code {code}) "
+                               "on this request", 500) from None
+        if msg[0] == "ok":
+            self.served += 1
+            return msg[1]
+        raise RequestError(msg[2], msg[1])
+
+    def close(self) -> None:
+        self._proc.kill()
+        self._proc.join(5)
 
 
 def _flag(name: str, value) -> bool:
@@ -275,6 +426,8 @@ def create_app(planner: Planner | None = None, *, timeout: float = TIMEOUT_S,
             await run_in_threadpool(planner.warm_up)
             log.info("pairgrasp serve: warm in %.0f ms", planner.warm_ms)
         yield
+        if hasattr(planner, "close"):
+            planner.close()
 
     app = FastAPI(title="pairgrasp", version=__version__, lifespan=lifespan,
                   description="Parallel-gripper grasps from a depth image or a cloud: POST /plan "
@@ -290,10 +443,15 @@ def create_app(planner: Planner | None = None, *, timeout: float = TIMEOUT_S,
 
     @app.get("/health")
     async def health():
+        models = planner.models
         return {"status": "ok", "version": __version__, "pid": os.getpid(),
                 "warm": planner.warm_ms is not None, "warm_up_ms": planner.warm_ms,
-                "models": 0 if planner.models is None else len(planner.models),
-                "served": planner.served}
+                "models": models if isinstance(models, int) else len(models or ()),
+                "served": planner.served, "abandoned": getattr(planner, "abandoned", 0),
+                "waiting": getattr(planner, "waiting", 0),
+                "restarts": getattr(planner, "restarts", 0),
+                "ready": planner.ready() if hasattr(planner, "ready") else planner.warm_ms is not None,
+                "planner_pid": planner._proc.pid if hasattr(planner, "_proc") else os.getpid()}
 
     @app.get("/config")
     async def config():
@@ -311,10 +469,14 @@ def create_app(planner: Planner | None = None, *, timeout: float = TIMEOUT_S,
             return error(415, f"POST /plan takes multipart/form-data (fields {', '.join(FIELDS)}), "
                               f"got {kind or 'no content type'}")
         t0 = time.perf_counter()
+        deadline = time.monotonic() + timeout
         try:
             body = await _read_limited(request, max_bytes)
             form = await _parse_form(request, body)
-            doc = await asyncio.wait_for(run_in_threadpool(planner.plan, form), timeout)
+            if isinstance(planner, IsolatedPlanner):       # it stops the work at the deadline
+                doc = await run_in_threadpool(planner.plan, form, deadline)
+            else:                                          # in-process: the answer is abandoned
+                doc = await asyncio.wait_for(run_in_threadpool(planner.plan, form), timeout)
         except asyncio.TimeoutError:
             return error(504, f"planning took longer than {timeout:g} s (pairgrasp serve --timeout)")
         except PairgraspError as exc:
@@ -373,13 +535,14 @@ def app_from_env():
     the environment (ENV)."""
     config = os.environ.get(ENV["config"])
     params = load_params(config) if config else PlanParams()
-    planner = Planner(params, os.environ.get(ENV["models"]) or None)
+    planner = IsolatedPlanner(params, os.environ.get(ENV["models"]) or None,
+                              queue=int(os.environ.get(ENV["queue"], QUEUE)))
     return create_app(planner, timeout=float(os.environ.get(ENV["timeout"], TIMEOUT_S)),
                       max_bytes=int(os.environ.get(ENV["max_bytes"], MAX_BODY_BYTES)))
 
 
 def serve(*, host: str, port: int, workers: int, config: str | None, models: str | None,
-          timeout: float, max_bytes: int) -> None:
+          timeout: float, max_bytes: int, queue: int = QUEUE) -> None:
     """Run the service until interrupted (uvicorn; ``workers`` processes)."""
     try:
         import fastapi  # noqa: F401
@@ -392,6 +555,7 @@ def serve(*, host: str, port: int, workers: int, config: str | None, models: str
         load_params(config)             # a bad config fails here, with its one-line message
     os.environ[ENV["timeout"]] = str(timeout)
     os.environ[ENV["max_bytes"]] = str(max_bytes)
+    os.environ[ENV["queue"]] = str(queue)
     for key, value in (("config", config), ("models", models)):
         if value:
             os.environ[ENV[key]] = str(Path(value).resolve())

@@ -177,6 +177,8 @@ def load_intrinsics(path: str | Path, *, depth_unit: float | None = None,
                 K = _matrix3(cm.get("data") if isinstance(cm, dict) else cm, "camera_matrix")
             else:
                 K = _matrix3(data["intrinsic_matrix"], "intrinsic_matrix", column_major=True)
+            check_pinhole(K, {"ros": "K", "camera_calibration": "camera_matrix"}.get(
+                fmt, "intrinsic_matrix"), column_major=fmt == "open3d")
             fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
         w_key, h_key = ("image_width", "image_height") if fmt == "camera_calibration" else \
             ("width", "height")
@@ -227,18 +229,49 @@ def distortion_warning(intrinsics: Intrinsics, what: str = "the intrinsics") -> 
             "image_rect_raw, whose camera_info has D all zero) or undistort it first")
 
 
+def _shown(v) -> str:
+    """A value for a message: a number of hundreds of digits shortened."""
+    text = repr(v) if not isinstance(v, int) or abs(v) < 10 ** 30 else f"a {len(str(abs(v)))}-digit integer"
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def _as_float(v, name) -> float:
     """A JSON number (not a boolean, not a string) as a float."""
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise CameraError(f"intrinsics: {name} must be a number, got {v!r}")
-    return float(v)
+        raise CameraError(f"intrinsics: {name} must be a number, got {_shown(v)}")
+    try:
+        return float(v)
+    except OverflowError:
+        raise CameraError(f"intrinsics: {name} must be a finite number, got {_shown(v)}") from None
 
 
 def _as_int(v, name):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) \
-            or float(v) != int(v):
-        raise CameraError(f"intrinsics: {name} must be an integer, got {v!r}")
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or \
+            (isinstance(v, float) and not (math.isfinite(v) and v == int(v))) or \
+            abs(v) > 2 ** 31:
+        raise CameraError(f"intrinsics: {name} must be an integer (pixels), got {_shown(v)}")
     return int(v)
+
+
+SKEW_TOL = 1e-3          # |K[0][1]| / fx above this: a camera with skew, which pairgrasp does not model
+
+
+def check_pinhole(K: np.ndarray, name: str, *, column_major: bool = False) -> np.ndarray:
+    """K must be a pinhole camera matrix [fx 0 cx; 0 fy cy; 0 0 1] (CameraError naming the
+    mistake: a matrix written in the other order, skew, a last row other than 0 0 1)."""
+    order = ("the columns (Open3D's order): [fx, 0, 0, 0, fy, 0, cx, cy, 1]; this file lists "
+             "the rows" if column_major else
+             "the rows (ROS's order): [fx, 0, cx, 0, fy, cy, 0, 0, 1]; this file lists the columns")
+    if not np.allclose(K[2], [0.0, 0.0, 1.0], atol=1e-9) or abs(K[1, 0]) > 1e-9:
+        if np.allclose(K.T[2], [0.0, 0.0, 1.0], atol=1e-9) and abs(K[0, 1]) <= 1e-9:
+            raise CameraError(f"intrinsics: {name} is written in the other order: it must list "
+                              f"{order}")
+        raise CameraError(f"intrinsics: {name} is not a pinhole camera matrix: its last row "
+                          f"must be 0 0 1 and K[1][0] 0, got {np.round(K, 4).tolist()}")
+    if abs(K[0, 1]) > SKEW_TOL * max(abs(K[0, 0]), 1.0):
+        raise CameraError(f"intrinsics: {name} has skew {K[0, 1]:g} (K[0][1]): pairgrasp models "
+                          "a pinhole camera without skew")
+    return K
 
 
 def check_rigid_transform(T, *, what: str = "extrinsic", tol: float = RIGID_TOL) -> np.ndarray:

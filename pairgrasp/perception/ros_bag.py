@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import CameraError, CloudFileError, InvalidParameter
-from .camera import DEPTH_RANGE, Intrinsics
+from .camera import DEPTH_RANGE, Intrinsics, check_pinhole
 from .ros_tf import TfTree, frame_name
 
 BAG_SUFFIXES = (".bag", ".mcap", ".db3")
@@ -341,10 +341,10 @@ def intrinsics_from_info(msg, what: str) -> Intrinsics:
     D = getattr(msg, "d", getattr(msg, "D", ()))
     if K.size != 9 or not np.isfinite(K).all():
         raise CameraError(f"{what}: K is not nine finite numbers")
-    if abs(K[1]) > 1e-6 * max(abs(K[0]), 1.0) or abs(K[3]) > 1e-9 or abs(K[6]) > 1e-9 or \
-            abs(K[7]) > 1e-9 or abs(K[8] - 1.0) > 1e-9:
-        raise CameraError(f"{what}: K = {K.round(4).tolist()} is not a pinhole camera matrix "
-                          "[fx 0 cx; 0 fy cy; 0 0 1] (row-major, no skew)")
+    try:
+        check_pinhole(K.reshape(3, 3), "K")
+    except CameraError as exc:
+        raise CameraError(f"{what}: {str(exc).removeprefix('intrinsics: ')}") from None
     try:
         return Intrinsics(fx=float(K[0]), fy=float(K[4]), cx=float(K[2]), cy=float(K[5]),
                           width=int(msg.width), height=int(msg.height), depth_scale=1000.0,

@@ -140,6 +140,25 @@ def _outward(mesh, pts: np.ndarray, sign: float) -> np.ndarray:
     return sign * near["primitive_normals"].numpy().astype(np.float64)
 
 
+MODEL_SIZE = (0.001, 2.0)     # m: a model's largest extent outside this is no graspable object
+
+
+def _check_size(path: Path, pts: np.ndarray) -> None:
+    """A model's extent must be that of a graspable object in metres (MODEL_SIZE): a CAD export
+    in millimetres is 1000 times too large, named so."""
+    ext = pts.max(axis=0) - pts.min(axis=0)
+    size = float(ext.max())
+    lo, hi = MODEL_SIZE
+    if lo <= size <= hi:
+        return
+    dims = " x ".join(f"{e:.4g}" for e in ext)
+    hint = (f"; in millimetres it would be {size / 1000:.4g} m: scale it by 0.001"
+            if lo <= size / 1000 <= hi else "")
+    raise ModelDatabaseError(f"model {path.name} is {dims} m across, outside {lo:g}-{hi:g} m: "
+                             f"models are in metres{hint}" if size > 0 else
+                             f"model {path.name} is degenerate: all its points coincide")
+
+
 def _load_model(path: Path, voxel_size: float, seed: int):
     """Surface samples (N, 3), their outward directions (N, 3), the centroid and its kind of
     one model file."""
@@ -173,8 +192,12 @@ def _load_model(path: Path, voxel_size: float, seed: int):
         if len(f) and (f.min() < 0 or f.max() >= len(v)):
             raise ModelDatabaseError(f"model {path.name} has triangles with vertex indices "
                                      f"outside its {len(v)} vertices")
+        _check_size(path, v[np.unique(f)])
         tri = v[f]
         area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum()
+        if not area > 0:
+            raise ModelDatabaseError(f"model {path.name} is degenerate: its triangles have no "
+                                     "area (collinear or repeated vertices)")
         n = int(np.clip(8 * area / voxel_size ** 2, 500, 200000))
         pts = _outer_surface(mesh, sample_surface(v, f, n, seed=seed))
         closed = mesh.is_edge_manifold() and mesh.is_vertex_manifold() and \
@@ -191,6 +214,8 @@ def _load_model(path: Path, voxel_size: float, seed: int):
         except PairgraspError as exc:
             raise ModelDatabaseError(f"unreadable model {path.name}: {exc}") from None
         pts = finite_rows(pts)
+        if len(pts):
+            _check_size(path, pts)
         c, kind = None, "surface"
     if len(pts) == 0:
         raise ModelDatabaseError(f"unreadable model {path.name}: no triangles and no points")
