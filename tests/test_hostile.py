@@ -42,7 +42,10 @@ def _workdir(tmp_path):
     from pairgrasp.synthetic.shapes import box
 
     for f in CORPUS.iterdir():
-        if f.name != "make_corpus.py":
+        if f.is_dir():
+            if f.name != "__pycache__":
+                shutil.copytree(f, tmp_path / f.name)
+        elif f.name != "make_corpus.py":
             shutil.copy(f, tmp_path / f.name)
     rng = np.random.default_rng(0)
     np.save(tmp_path / "demo-cloud.npy", rng.random((800, 3)) * [0.04, 0.03, 0.06])
@@ -375,3 +378,115 @@ def test_an_output_onto_a_folder_is_refused_naming_it(tmp_path, capsys):
     assert main(["plan", str(cloud), "--json", str(tmp_path / "d.json")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "it is a folder" in err and ".tmp" not in err
+
+
+def _write_cloud(path: Path, pts: np.ndarray) -> None:
+    """``pts`` written as the file's ending says, non-finite values as they are (binary PLY and
+    PCD float32 hold NaN and inf as a sensor writes them; .xyz as text)."""
+    suffix = path.suffix
+    if suffix == ".npy":
+        np.save(path, pts)
+    elif suffix == ".xyz":
+        np.savetxt(path, pts, fmt="%.9g")
+    elif suffix == ".ply":
+        path.write_bytes(f"ply\nformat binary_little_endian 1.0\nelement vertex {len(pts)}\n"
+                         "property float x\nproperty float y\nproperty float z\nend_header\n"
+                         .encode() + pts.astype("<f4").tobytes())
+    else:
+        path.write_bytes(f"# .PCD v0.7\nVERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\n"
+                         f"COUNT 1 1 1\nWIDTH {len(pts)}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\n"
+                         f"POINTS {len(pts)}\nDATA binary\n".encode() + pts.astype("<f4").tobytes())
+
+
+def _same_document(a: dict, b: dict) -> None:
+    """Two plan documents equal but for what the dropped rows change: the input counts, the
+    source and the timings."""
+    def strip(doc):
+        doc = json.loads(json.dumps(doc))
+        doc.pop("source", None)
+        doc["scene"].pop("timing_ms", None)
+        doc.pop("timing_ms", None)
+        for key in ("n_input_points", "n_nonfinite_dropped", "stages"):
+            doc["diagnostics"].pop(key, None)
+        return doc
+    assert strip(a) == strip(b)
+
+
+@pytest.mark.parametrize("kind", ["npy", "ply", "pcd", "xyz", "api-scene", "depth"])
+def test_nonfinite_rows_or_pixels_inserted_anywhere_change_nothing_but_the_count(tmp_path, kind):
+    """Metamorphic (issue 34): for an object cloud as .npy, .ply, .pcd or .xyz through the CLI,
+    a scene cloud through the Python API, and a depth image as .npy, NaN / inf rows inserted at
+    random places (or the pixels without a reading written as NaN, inf, 0 or negative) give the
+    same grasps and the same JSON apart from the dropped count."""
+    from hypothesis import HealthCheck, given, settings, strategies as st
+
+    import pairgrasp
+    from pairgrasp.app.cli import main
+    from pairgrasp.output.report import scene_document
+    from pairgrasp.perception.camera import KINECT_V1
+    from pairgrasp.synthetic.scenes import camera_on_sphere, tabletop_scene
+    from pairgrasp.synthetic.shapes import box, revolving_body_cloud
+
+    obj = revolving_body_cloud(1500, seed=5).astype(np.float32).astype(np.float64)
+    scene, _ = tabletop_scene([box((0.04, 0.05, 0.09))], seed=2)
+    T = camera_on_sphere([0, 0, 0.04], 0.6, np.radians(55), 0.4)
+    depth = scene.render(T, KINECT_V1, seed=2)
+    np.save(tmp_path / "depth.npy", depth)
+    (tmp_path / "kinect.json").write_text(json.dumps(KINECT_V1.to_dict()))
+    np.save(tmp_path / "T.npy", T)
+    scene_pts = pairgrasp.scene_from_depth(depth, KINECT_V1, T).points
+    params = pairgrasp.PlanParams()
+    reference = {}
+
+    def plan_cli(path, extra=()):
+        out = path.with_suffix(".json")
+        assert main(["plan", str(path), "--quiet", "--json", str(out), *extra]) == 0
+        return json.loads(out.read_text())
+
+    bad_values = st.sampled_from([np.nan, np.inf, -np.inf])
+    nonfinite = st.lists(st.tuples(st.floats(0, 1), st.integers(0, 3), bad_values), min_size=1,
+                         max_size=12)
+
+    def spoiled(pts, spec):
+        rows = pts.copy()
+        for where, col, value in spec:       # col 3: the whole row
+            row = np.full(3, value) if col == 3 else np.array([0.01, 0.02, 0.03])
+            if col < 3:
+                row[col] = value
+            rows = np.insert(rows, int(where * len(rows)), row, axis=0)
+        return rows
+
+    @settings(max_examples=8, deadline=None, derandomize=True, database=None,
+              suppress_health_check=list(HealthCheck))
+    @given(nonfinite, st.sampled_from([np.nan, np.inf, 0.0, -1.0]))
+    def check(spec, no_reading):
+        if kind == "depth":
+            if kind not in reference:
+                reference[kind] = plan_cli(tmp_path / "depth.npy",
+                                           ["--intrinsics", str(tmp_path / "kinect.json"),
+                                            "--extrinsic", str(tmp_path / "T.npy")])
+            d = depth.copy()
+            d[~np.isfinite(depth)] = no_reading
+            np.save(tmp_path / "depth_b.npy", d)
+            doc = plan_cli(tmp_path / "depth_b.npy", ["--intrinsics", str(tmp_path / "kinect.json"),
+                                                     "--extrinsic", str(tmp_path / "T.npy")])
+        elif kind == "api-scene":
+            if kind not in reference:
+                reference[kind] = scene_document(pairgrasp.plan_scene(
+                    pairgrasp.scene_from_cloud(scene_pts, viewpoint=T[:3, 3]), params))
+            sp = pairgrasp.plan_scene(pairgrasp.scene_from_cloud(spoiled(scene_pts, spec),
+                                                                 viewpoint=T[:3, 3]), params)
+            doc = scene_document(sp)
+        else:
+            if kind not in reference:
+                _write_cloud(tmp_path / f"clean.{kind}", obj)
+                reference[kind] = plan_cli(tmp_path / f"clean.{kind}")
+            _write_cloud(tmp_path / f"spoiled.{kind}", spoiled(obj, spec))
+            doc = plan_cli(tmp_path / f"spoiled.{kind}")
+        assert doc["grasps"], kind
+        _same_document(reference[kind], doc)
+        seen.append(spec)
+
+    seen = []
+    check()
+    assert len(seen) >= 4

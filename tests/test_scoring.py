@@ -145,3 +145,52 @@ def test_opposed_normals():
     assert opposed(p_i, p_j, np.array([-1.0, 0, 0]), np.array([1.0, 0, 0]))        # squeeze
     assert not opposed(p_i, p_j, np.array([1.0, 0, 0]), np.array([1.0, 0, 0]))    # same way
     assert not opposed(p_i, p_j, np.array([1.0, 0, 0]), np.array([-1.0, 0, 0]))   # inside out
+
+
+def test_the_papers_mode_on_the_command_line_matches_eqs_1_to_15_computed_plainly(tmp_path):
+    """The contract: `plan CLOUD --max-opening U --strategy combined --no-collision --top-k 5
+    --include-boundary --json OUT` against the equations transcribed here, on the boundary and
+    normals the document reports: every pair with 0 < |PiPj| <= 0.9 u is a candidate (eqs.
+    1-2), D the largest centroid distance over them, and each reported grasp's theta (eqs.
+    4-7), d (eq. 10), A (eq. 8), B (eq. 12), C (eq. 14) and the top-5 order."""
+    import json
+
+    from pairgrasp.app.cli import main
+    from pairgrasp.synthetic.shapes import revolving_body_cloud
+
+    cloud = revolving_body_cloud(n=5000, seed=4)
+    np.save(tmp_path / "body.npy", cloud)
+    out = tmp_path / "plan.json"
+    u = 0.085
+    assert main(["plan", str(tmp_path / "body.npy"), "--max-opening", str(u), "--strategy",
+                 "combined", "--no-collision", "--top-k", "5", "--include-boundary", "--quiet",
+                 "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    P = np.array(doc["boundary"]["points"])
+    V = np.array(doc["boundary"]["normals"])
+    O = np.array(doc["object"]["centroid"])
+    np.testing.assert_allclose(O, cloud.mean(axis=0), atol=1e-12)          # eq. 9
+    i, j = np.triu_indices(len(P), k=1)
+    w = np.linalg.norm(P[j] - P[i], axis=1)
+    keep = (w > 0) & (w <= 0.9 * u)                                        # eqs. 1-2
+    i, j = i[keep], j[keep]
+    line = P[j] - P[i]
+    cos_i = np.abs(np.sum(V[i] * line, axis=1)) / (np.linalg.norm(V[i], axis=1) * w[keep])
+    cos_j = np.abs(np.sum(V[j] * line, axis=1)) / (np.linalg.norm(V[j], axis=1) * w[keep])
+    theta = np.arccos(np.clip(cos_i, 0, 1)) + np.arccos(np.clip(cos_j, 0, 1))   # eqs. 4-7
+    d = np.linalg.norm(np.cross(O - P[i], O - P[j]), axis=1) / w[keep]      # eq. 10
+    D = d.max()
+    A = 100 * (1 - theta / np.pi)                                          # eq. 8
+    B = 100 * (1 - d / D)                                                  # eq. 12
+    C = 0.75 * A + 0.25 * B                                                # eq. 14
+    assert doc["candidates"]["count"] == len(i)
+    assert doc["candidates"]["max_centroid_distance"] == pytest.approx(D, rel=1e-9)
+    best = np.lexsort((j, i, -C))[:5]
+    assert len(doc["grasps"]) == 5
+    for g, k in zip(doc["grasps"], best):
+        assert sorted(g["indices"]) == [int(i[k]), int(j[k])]
+        assert sum(g["theta"]) == pytest.approx(theta[k], abs=1e-9)
+        assert g["centroid_distance"] == pytest.approx(d[k], abs=1e-12)
+        assert g["score_angle"] == pytest.approx(A[k], abs=1e-7)
+        assert g["score_centroid"] == pytest.approx(B[k], abs=1e-7)
+        assert g["score"] == pytest.approx(C[k], abs=1e-7)
