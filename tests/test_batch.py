@@ -164,3 +164,31 @@ def test_a_frame_folder_with_a_second_camera_is_planned_as_plan_view(dataset, tm
     assert [g["pose"] for g in lines[str(split)]["grasps"]] == want
     assert lines[str(two)]["scene"]["camera"]["views"] == 2
     assert "depth_2.png has no camera_2.json" in lines[str(bad)]["error"]
+
+
+def test_an_out_that_is_no_plan_lines_is_refused_and_a_rerun_with_other_parameters_told(
+        dataset, tmp_path, capsys):
+    noise = tmp_path / "noise.jsonl"
+    noise.write_bytes(np.random.default_rng(0).bytes(3000))
+    before = noise.read_bytes()
+    assert main(["batch", str(dataset / "body.ply"), "--out", str(noise), "--quiet"]) == 2
+    assert "is not pairgrasp's JSON Lines" in capsys.readouterr().err
+    assert noise.read_bytes() == before                      # neither cut nor appended to
+    other = tmp_path / "other.jsonl"
+    other.write_text('{"a": 1}\n')
+    assert main(["batch", str(dataset / "body.ply"), "--out", str(other), "--quiet"]) == 2
+    assert "line 1 is no plan document" in capsys.readouterr().err
+    out = tmp_path / "re.jsonl"
+    args = ["batch", str(dataset / "body.ply"), str(dataset / "frame1"), "--out", str(out)]
+    assert main(args + ["--quiet"]) == 0
+    first = _lines(out)
+    assert main(args + ["--max-opening", "0.05"]) == 0
+    captured = capsys.readouterr()
+    assert "2 already in" in captured.out and "2 of the frames already in" in captured.err
+    assert _lines(out) == first
+    assert main(args + ["--max-opening", "0.05", "--force", "--quiet"]) == 0
+    lines = _lines(out)
+    assert len(lines) == 2 and all(d["gripper"]["max_opening"] == 0.05 for d in lines)
+    assert len({d["batch_params"] for d in lines + first}) == 2
+    assert main(args + ["--max-opening", "0.05"]) == 0
+    assert "frames already in" not in capsys.readouterr().err

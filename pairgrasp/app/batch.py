@@ -258,38 +258,94 @@ def plan_line(task) -> str:
     return json_line(doc)
 
 
-def done_sources(out: Path, *, retry_errors: bool = False) -> set[str]:
-    """The sources already in an output file (its complete lines); a last line cut short by a
-    crash is removed, so that appending goes on from a clean end. ``retry_errors``: the lines
-    with an "error" are removed too, and their frames are not done (planned again)."""
-    if not out.is_file():
-        return set()
+LINE_START = '{"schema": "pairgrasp.plan/1"'    # how every line pairgrasp writes begins
+
+
+def _stamped(line: str, fingerprint: str) -> str:
+    """A plan line with ``batch_params`` (the job's fingerprint) after its schema."""
+    if line.startswith(LINE_START):
+        return f'{LINE_START}, "batch_params": "{fingerprint}"{line[len(LINE_START):]}'
+    from ..output.report import json_line
+
+    return json_line({**json.loads(line), "batch_params": fingerprint})
+
+
+def job_fingerprint(job: BatchJob) -> str:
+    """A short name of what a batch plans with (every parameter and option): its lines carry it
+    as ``batch_params``, so that a re-run with other parameters is told."""
+    import hashlib
+
+    key = {"params": job.params.to_dict(), **{f.name: getattr(job, f.name)
+                                              for f in dataclasses.fields(job) if f.name != "params"}}
+    return hashlib.sha256(json.dumps(key, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+@dataclass
+class Stored:
+    """What an output file holds: the sources done, and those of them planned with other
+    parameters (kept and skipped; with ``force`` planned again)."""
+
+    done: set
+    stale_sources: set = dataclasses.field(default_factory=set)
+
+
+def _read_out(out: Path) -> str:
+    """The output's complete lines (a last line cut short by a crash removed from the file);
+    InvalidParameter when the file is not pairgrasp's JSON Lines (never appended to then)."""
     data = out.read_bytes()
-    if data and not data.endswith(b"\n"):
-        data = data[:data.rfind(b"\n") + 1]
-        out.write_bytes(data)
-    done, keep = set(), []
-    for line in data.decode("utf-8", errors="replace").splitlines(keepends=True):
+    complete, tail = data[:data.rfind(b"\n") + 1], data[data.rfind(b"\n") + 1:]
+    start = LINE_START.encode()
+    if tail and not (tail.startswith(start) or start.startswith(tail)):
+        raise InvalidParameter(f"--out {out} is not pairgrasp's JSON Lines (its last line is no "
+                               "plan document): name another file")
+    text = complete.decode("utf-8", errors="replace")
+    for k, line in enumerate(text.splitlines(), 1):
         try:
             doc = json.loads(line)
-            source = doc["source"]
-        except (json.JSONDecodeError, KeyError, TypeError):
-            keep.append(line)
+            ok = isinstance(doc, dict) and doc.get("schema") == "pairgrasp.plan/1" and \
+                isinstance(doc.get("source"), str)
+        except (json.JSONDecodeError, RecursionError, ValueError):
+            ok = False
+        if not ok:
+            raise InvalidParameter(f"--out {out} is not pairgrasp's JSON Lines (line {k} is no "
+                                   "plan document with a source): name another file")
+    if tail:
+        out.write_bytes(complete)
+    return text
+
+
+def done_sources(out: Path, *, retry_errors: bool = False, fingerprint: str | None = None,
+                 force: bool = False) -> Stored:
+    """The sources already in an output file (its complete lines; a last line cut short by a
+    crash is removed, so that appending goes on from a clean end). ``retry_errors``: the lines
+    with an "error" are removed, and their frames are not done (planned again). Lines planned
+    with other parameters than ``fingerprint`` are told (``stale_sources``), and with ``force``
+    removed and planned again."""
+    if not out.is_file():
+        return Stored(set())
+    stored, keep, changed = Stored(set()), [], False
+    for line in _read_out(out).splitlines(keepends=True):
+        doc = json.loads(line)
+        other = fingerprint is not None and doc.get("batch_params") != fingerprint
+        if (retry_errors and "error" in doc) or (force and other):
+            changed = True
             continue
-        if retry_errors and "error" in doc:
-            continue
-        done.add(source)
+        if other:
+            stored.stale_sources.add(doc["source"])
+        stored.done.add(doc["source"])
         keep.append(line)
-    if retry_errors:
+    if changed:
         out.write_text("".join(keep), encoding="utf-8")
-    return done
+    return stored
 
 
 def run_batch(frames: list[Frame], out: str | Path, job: BatchJob, *, workers: int = 1,
-              ray: str | None = None, progress: bool = True, retry_errors: bool = False) -> dict:
-    """Plan every frame not yet in ``out`` (``retry_errors``: nor there with an error, whose
-    line is replaced) and append its line; returns the counts (frames, skipped, planned,
-    with_grasps, failed) and frames_per_s."""
+              ray: str | None = None, progress: bool = True, retry_errors: bool = False,
+              force: bool = False) -> dict:
+    """Plan every frame not yet in ``out`` (``retry_errors``: nor there with an error;
+    ``force``: nor planned there with other parameters; their lines are replaced) and append its
+    line; returns the counts (frames, skipped, planned, with_grasps, failed, stale: the lines
+    skipped that were planned with other parameters) and frames_per_s."""
     from .parallel import map_jobs
 
     out = Path(out)
@@ -297,14 +353,17 @@ def run_batch(frames: list[Frame], out: str | Path, job: BatchJob, *, workers: i
         raise InvalidParameter(f"cannot write {out}: no folder {out.parent}")
     if out.is_dir():
         raise InvalidParameter(f"cannot write {out}: it is a folder")
-    done = done_sources(out, retry_errors=retry_errors)
-    todo = [f for f in frames if f.source not in done]
+    fingerprint = job_fingerprint(job)
+    stored = done_sources(out, retry_errors=retry_errors, fingerprint=fingerprint, force=force)
+    todo = [f for f in frames if f.source not in stored.done]
     counts = {"frames": len(frames), "skipped": len(frames) - len(todo), "planned": 0,
-              "with_grasps": 0, "failed": 0}
+              "with_grasps": 0, "failed": 0,
+              "stale": sum(1 for f in frames if f.source in stored.stale_sources)}
     t0 = time.perf_counter()
     with out.open("a", encoding="utf-8") as fh:
         for line in map_jobs(plan_line, [(f, job) for f in todo], workers=workers, ray=ray,
                              progress=progress, unit="frames"):
+            line = _stamped(line, fingerprint)
             fh.write(line + "\n")
             fh.flush()
             counts["planned"] += 1

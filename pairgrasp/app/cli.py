@@ -313,6 +313,9 @@ def _batch_and_serve_parsers(sub) -> None:
     bt.add_argument("--retry-errors", action="store_true",
                     help="plan again the frames whose line in --out is an error (their lines "
                          "are replaced); the others stay skipped")
+    bt.add_argument("--force", action="store_true",
+                    help="plan again the frames whose line in --out was planned with other "
+                         "parameters or options (their lines are replaced)")
     _add_planning_options(bt)
     _add_bag_options(bt)
 
@@ -745,7 +748,12 @@ def cmd_batch(args) -> int:
 
         prepare()
     counts = run_batch(frames, args.out, job, workers=args.workers, ray=args.ray,
-                       progress=not args.quiet, retry_errors=args.retry_errors)
+                       progress=not args.quiet, retry_errors=args.retry_errors, force=args.force)
+    if counts["stale"]:
+        print(f"pairgrasp: warning: {counts['stale']} of the frames already in {args.out} were "
+              "planned with other parameters or options than this run's (or by another "
+              "version); they are kept and skipped (--force plans them again with these)",
+              file=sys.stderr)
     if not args.quiet:
         print(f"{counts['frames']} frames: {counts['skipped']} already in {args.out}, "
               f"{counts['planned']} planned ({counts['with_grasps']} with grasps, "
