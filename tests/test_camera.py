@@ -314,9 +314,13 @@ def test_a_second_camera_is_fused_with_view_and_bad_views_are_one_line_errors(tm
         wrong = [d0, "--intrinsics", c0, "--extrinsic", c0, "--view", d1, c1,
                  str(tmp_path / "wrong.npy"), "--quiet"]
         assert main(["plan", *wrong, "--json", str(two)]) == 0
-        warning, = json.loads(two.read_text())["warnings"]
+        left_out = json.loads(two.read_text())
+        warning, = left_out["warnings"]
         assert warning.startswith("camera 2: ") and needle in warning, warning
-        assert "extrinsic may be wrong" in warning
+        assert "extrinsic may be wrong" in warning and warning.endswith("planned without it")
+        # planned on the first camera alone: its plan, not one made on a misplaced table
+        assert [g["pose"] for g in left_out["grasps"]] == [g["pose"] for g in a["grasps"]]
+        assert "views" not in left_out["scene"]["camera"]
         assert main(["plan", *wrong, "--strict"]) == 2
     capsys.readouterr()
     save_cloud(tmp_path / "c.ply", np.random.default_rng(0).uniform(size=(500, 3)))

@@ -55,7 +55,7 @@ def plan_file(frame: Frame, params: PlanParams, *, segmented: bool = False,
     the extrinsic, and with more cameras whether they agree on the table, is a warning in
     ScenePlan.warnings (an error with ``strict``)."""
     from ..perception.camera import extrinsic_warnings
-    from ..perception.scene_input import fuse_views, load_scene, view_warnings
+    from ..perception.scene_input import agreeing_views, fuse_views, load_scene
     from ..method.scene import plan_scene
 
     depth_unit, depth_scale = frame.depth_unit, frame.depth_scale
@@ -73,16 +73,20 @@ def plan_file(frame: Frame, params: PlanParams, *, segmented: bool = False,
             for depth, intr, ext in frame.views])
     if scene.frame == "cloud":
         scene = dataclasses.replace(scene, camera_position=np.asarray(params.viewpoint, dtype=float))
+    sc = params.scene
+    scene, left_out = agreeing_views(scene, distance=sc.plane_distance,
+                                     iterations=sc.plane_iterations, seed=sc.seed)
+    if left_out and strict:
+        raise CameraError(left_out[0].removesuffix("; planned without it"))
     load_ms = 1000.0 * (time.perf_counter() - t0)
     sp = plan_scene(scene, params, segmented=segmented, all_objects=all_objects, models=models)
     sp.timing_ms["load"] = load_ms
     warnings = [w for w in {distortion_warning(v.intrinsics): None
                             for v in (scene.views or (scene,)) if v.intrinsics is not None} if w]
     warnings += list(frame.bag.warnings) if frame.bag is not None else []
+    warnings += left_out
     if scene.frame == "world":
-        sc = params.scene
-        warnings += extrinsic_warnings(sp.plane) + view_warnings(
-            scene, distance=sc.plane_distance, iterations=sc.plane_iterations, seed=sc.seed)
+        warnings += extrinsic_warnings(sp.plane)
         warnings += [w for w in (_no_table_warning(sp),) if w]
     for warning in warnings:
         if strict:

@@ -96,9 +96,9 @@ VIEW_FREE_LIMIT = 0.2                 # or when more of a camera's points above 
 VIEW_CHECK_POINTS = 20000             # points per view the check looks at
 
 
-def view_warnings(scene: SceneInput, *, distance: float, iterations: int, seed: int) -> list[str]:
-    """Whether the cameras of a fused scene agree on the scene, a warning for each camera that
-    does not (its extrinsic is then likely wrong, or in another world frame):
+def view_warnings(scene: SceneInput, *, distance: float, iterations: int, seed: int) -> list:
+    """Whether the cameras of a fused scene agree on the scene, (k, warning) for each camera k
+    (2, 3, ...) that does not (its extrinsic is then likely wrong, or in another world frame):
 
     - its own dominant plane (segmentation.fit_plane, as the support plane is fitted) is more
       than VIEW_TILT_LIMIT off the first camera's in direction, or lies more than
@@ -138,9 +138,22 @@ def view_warnings(scene: SceneInput, *, distance: float, iterations: int, seed: 
                 why.append(f"{100 * free:.0f}% of what it sees above the table lies where the "
                            "first camera saw free space")
         if why:
-            out.append(f"camera {k}: {'; '.join(why)}: its extrinsic may be wrong (every camera's "
-                       "T_world_camera must be in the same world frame)")
+            out.append((k, f"camera {k}: {'; '.join(why)}: its extrinsic may be wrong (every "
+                           "camera's T_world_camera must be in the same world frame)"))
     return out
+
+
+def agreeing_views(scene: SceneInput, *, distance: float, iterations: int,
+                   seed: int) -> tuple[SceneInput, list[str]]:
+    """A fused scene without the cameras that disagree with the first (view_warnings), and a
+    warning for each left out: a wrong extrinsic would put its table and objects where there are
+    none, and the plan would be made on them."""
+    wrong = view_warnings(scene, distance=distance, iterations=iterations, seed=seed)
+    if not wrong:
+        return scene, []
+    left_out = {k for k, _ in wrong}
+    kept = [v for k, v in enumerate(scene.views, start=1) if k not in left_out]
+    return fuse_views(kept), [f"{why}; planned without it" for _, why in wrong]
 
 
 def scene_from_cloud(points, *, T_world_camera: np.ndarray | None = None,
