@@ -404,6 +404,20 @@ def _views(paths: dict) -> tuple:
     return tuple(views)
 
 
+def _health(planner) -> dict:
+    """GET /health's answer (docs/serve.md)."""
+    models = planner.models
+    isolated = isinstance(planner, IsolatedPlanner)
+    return {"status": "ok", "version": __version__, "pid": os.getpid(),
+            "warm": planner.warm_ms is not None, "warm_up_ms": planner.warm_ms,
+            "models": models if isinstance(models, int) else len(models or ()),
+            "served": planner.served, "abandoned": planner.abandoned if isolated else 0,
+            "waiting": planner.waiting if isolated else 0,
+            "restarts": planner.restarts if isolated else 0,
+            "ready": planner.ready() if isolated else planner.warm_ms is not None,
+            "planner_pid": planner._proc.pid if isolated else os.getpid()}
+
+
 def create_app(planner: Planner | None = None, *, timeout: float = TIMEOUT_S,
                max_bytes: int = MAX_BODY_BYTES, warm: bool = True):
     """The FastAPI application around ``planner`` (default: the default parameters)."""
@@ -443,15 +457,7 @@ def create_app(planner: Planner | None = None, *, timeout: float = TIMEOUT_S,
 
     @app.get("/health")
     async def health():
-        models = planner.models
-        return {"status": "ok", "version": __version__, "pid": os.getpid(),
-                "warm": planner.warm_ms is not None, "warm_up_ms": planner.warm_ms,
-                "models": models if isinstance(models, int) else len(models or ()),
-                "served": planner.served, "abandoned": getattr(planner, "abandoned", 0),
-                "waiting": getattr(planner, "waiting", 0),
-                "restarts": getattr(planner, "restarts", 0),
-                "ready": planner.ready() if hasattr(planner, "ready") else planner.warm_ms is not None,
-                "planner_pid": planner._proc.pid if hasattr(planner, "_proc") else os.getpid()}
+        return _health(planner)
 
     @app.get("/config")
     async def config():

@@ -95,8 +95,9 @@ def remove_support_plane(points: np.ndarray, viewpoint, *, distance: float = 0.0
 
     The plane counts as a support surface when it holds at least 10% of the points, at least
     ``min_above`` points lie above it, and its extent (convex hull area) is at least twice that of
-    the points above it projected onto it: a table reaches beyond what stands on it, a face of
-    the object does not. ``required``: raise SegmentationError when there is none; else return the
+    the points above it projected onto it (the smaller of their hull and the grid cells they
+    cover, so that the table's scattered noise above the band does not count): a table reaches
+    beyond what stands on it, a face of the object does not. ``required``: raise SegmentationError when there is none; else return the
     points unchanged.
     """
     viewpoint = np.asarray(viewpoint, dtype=np.float64)
@@ -143,11 +144,25 @@ def _looks_like_support(points, plane, inl, above, min_above, seed,
         return points[idx if len(idx) <= sample else rng.choice(idx, size=sample, replace=False)]
 
     a_plane = _hull_area(some(inl) @ basis)
-    a_above = _hull_area(some(above) @ basis)
+    a_above = min(_hull_area(some(above) @ basis), _occupied_area(points[above] @ basis))
     if a_plane < 2.0 * a_above:
         return False, (f"the best plane ({a_plane:.4f} m^2) is not much larger than what lies above "
                        f"it ({a_above:.4f} m^2): it looks like a face of the object")
     return True, "support plane"
+
+
+AREA_CELL = 0.005         # m: the grid on which what stands on a plane is measured
+AREA_MIN_POINTS = 3       # points a cell needs to count as covered
+
+
+def _occupied_area(uv: np.ndarray) -> float:
+    """The area (m^2) of the AREA_CELL grid cells holding at least AREA_MIN_POINTS of the (n, 2)
+    points: what stands on a plane, without the scattered points of the table's own noise tail
+    (a convex hull of them would span the whole table)."""
+    if len(uv) == 0:
+        return 0.0
+    _, counts = np.unique(np.floor(uv / AREA_CELL).astype(np.int64), axis=0, return_counts=True)
+    return float(np.count_nonzero(counts >= AREA_MIN_POINTS)) * AREA_CELL ** 2
 
 
 def _hull_area(uv: np.ndarray) -> float:
