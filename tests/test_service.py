@@ -144,6 +144,14 @@ def test_parameters_and_a_cloud(server, files, tmp_path):
      400, "fx"),
     (dict(depth="depth.png", camera="camera.json", colour="red"), 400, "unknown field 'colour'"),
     (dict(depth="table.png", camera="camera.json"), 422, "no objects above the support plane"),
+    (dict(depth="depth.png", camera="camera.json",
+          params='{"gripper": {"max_opening": 1' + "0" * 400 + '}}'), 400,
+     "max_opening must be a finite number, got a 401-digit integer"),
+    (dict(depth="depth.png", camera="camera.json", params="[" * 5000 + "]" * 5000), 400,
+     "params is nested too deeply"),
+    (dict(depth="depth.png", intrinsics='{"fx": 1' + "0" * 400 + ', "fy": 525, "cx": 319.5, '
+                                        '"cy": 239.5, "width": 640, "height": 480}'),
+     400, "fx must be a finite number"),
 ])
 def test_bad_requests_get_a_one_line_reason_and_the_server_goes_on(server, files, fields, status,
                                                                    needle):
