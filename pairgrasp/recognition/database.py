@@ -81,16 +81,57 @@ class Model:
         return np.stack(out) if out else shape_distribution(self.points)[None]
 
 
-def _model_files(folder: Path) -> list[Path]:
+@dataclass(frozen=True)
+class ModelFile:
+    """Where a model comes from: its name, its mesh or cloud file and the scale applied to it
+    (an object folder's URDF <visual> mesh scale; 1 for a plain file)."""
+
+    name: str
+    path: Path
+    scale: tuple = (1.0, 1.0, 1.0)
+
+
+def _object_folder(folder: Path) -> ModelFile:
+    """An object folder of the pybullet-object-models layout: its model.urdf's <visual> mesh
+    (and scale), named after the folder."""
+    import xml.etree.ElementTree as ET
+
+    urdf = folder / "model.urdf"
+    try:
+        mesh = ET.parse(urdf).getroot().find("link/visual/geometry/mesh")
+    except (ET.ParseError, OSError, UnicodeDecodeError) as exc:
+        raise ModelDatabaseError(f"{urdf} is not readable URDF: {exc}") from None
+    name = None if mesh is None else mesh.get("filename")
+    if not name or not (folder / name).is_file():
+        raise ModelDatabaseError(f"{urdf} names no <visual> mesh that is in {folder}")
+    try:
+        scale = tuple(float(v) for v in (mesh.get("scale") or "1 1 1").split())
+    except ValueError:
+        scale = ()
+    if len(scale) != 3 or not all(np.isfinite(scale)) or min(scale) <= 0:
+        raise ModelDatabaseError(f"{urdf}: the visual mesh's scale must be three positive "
+                                 f"numbers, got {mesh.get('scale')!r}")
+    return ModelFile(folder.name, folder / name, scale)
+
+
+def _model_files(folder: Path) -> list[ModelFile]:
+    """The models of a folder: its mesh and cloud files, and its object folders (sub-folders
+    holding a model.urdf, the pybullet-object-models layout: the <visual> mesh)."""
     if not folder.exists():
         raise ModelDatabaseError(f"model folder not found: {folder}")
     if not folder.is_dir():
         raise ModelDatabaseError(f"not a folder: {folder}")
-    files = sorted(p for p in folder.iterdir()
-                   if p.is_file() and p.suffix.lower() in MODEL_SUFFIXES
-                   and not p.name.startswith("."))
+    files = [ModelFile(p.stem, p) for p in sorted(folder.iterdir())
+             if p.is_file() and p.suffix.lower() in MODEL_SUFFIXES and not p.name.startswith(".")]
+    files += [_object_folder(d) for d in sorted(folder.iterdir())
+              if d.is_dir() and (d / "model.urdf").is_file()]
     if not files:
-        raise ModelDatabaseError(f"no model files (.obj .stl .off .ply .pcd .xyz .npy) in {folder}")
+        raise ModelDatabaseError(f"no model files (.obj .stl .off .ply .pcd .xyz .npy) or object "
+                                 f"folders (with a model.urdf) in {folder}")
+    names = [f.name for f in files]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ModelDatabaseError(f"two models named {twice[0]!r} in {folder}: give each its own name")
     return files
 
 
@@ -159,9 +200,9 @@ def _check_size(path: Path, pts: np.ndarray) -> None:
                              f"model {path.name} is degenerate: all its points coincide")
 
 
-def _load_model(path: Path, voxel_size: float, seed: int):
+def _load_model(path: Path, voxel_size: float, seed: int, scale=(1.0, 1.0, 1.0)):
     """Surface samples (N, 3), their outward directions (N, 3), the centroid and its kind of
-    one model file."""
+    one model file (its coordinates times ``scale``)."""
     from .._common import o3d
 
     suffix = path.suffix.lower()
@@ -177,6 +218,10 @@ def _load_model(path: Path, voxel_size: float, seed: int):
     if suffix in MESH_SUFFIXES:
         try:
             mesh = o3d.io.read_triangle_mesh(str(path))
+            if len(mesh.triangles) == 0 and suffix == ".obj":
+                # faces of four or more corners (a scan's quads): the legacy reader skips them,
+                # the tensor reader (Assimp) triangulates them
+                mesh = o3d.t.io.read_triangle_mesh(str(path)).to_legacy()
         except Exception:
             mesh = None
         if mesh is not None and len(mesh.triangles) == 0:
@@ -185,6 +230,8 @@ def _load_model(path: Path, voxel_size: float, seed: int):
             raise ModelDatabaseError(f"unreadable model {path.name}: no triangles could be read "
                                      f"from this {suffix} file")
     if mesh is not None:
+        if tuple(scale) != (1.0, 1.0, 1.0):
+            mesh.vertices = o3d.utility.Vector3dVector(np.asarray(mesh.vertices) * scale)
         v = np.asarray(mesh.vertices, dtype=np.float64)
         f = np.asarray(mesh.triangles, dtype=np.int64)
         if not np.isfinite(v).all():
@@ -213,7 +260,7 @@ def _load_model(path: Path, voxel_size: float, seed: int):
             pts = load_cloud(path)
         except PairgraspError as exc:
             raise ModelDatabaseError(f"unreadable model {path.name}: {exc}") from None
-        pts = finite_rows(pts)
+        pts = finite_rows(pts) * np.asarray(scale)
         if len(pts):
             _check_size(path, pts)
         c, kind = None, "surface"
@@ -247,7 +294,7 @@ def build_database(folder, *, params=None, voxel_size: float | None = None, seed
     key = {"version": CACHE_VERSION, "voxel_size": voxel_size, "seed": seed,
            "fpfh": [list(sc) for sc in FPFH_SCALES],
            "views": [VIEW_DIRECTIONS, len(D2_BINS) - 1, float(D2_BINS[-1]), D2_PAIRS]}
-    hashes = {p.name: _file_key(p) for p in files}
+    hashes = {f.name: [f.path.name, _file_key(f.path), list(f.scale)] for f in files}
     cache = folder / CACHE_NAME
     reason = "rebuild asked"
     if not rebuild:
@@ -256,19 +303,19 @@ def build_database(folder, *, params=None, voxel_size: float | None = None, seed
             return models, {"cache": "used", "path": str(cache), "models": len(models)}
     models, times = [], []
     with one_thread():      # the same cache from the same files (Open3D's parallel sums differ)
-        for p in files:
+        for f in files:
             t0 = time.perf_counter()
-            models.append(_build_model(p, voxel_size, seed))
+            models.append(_build_model(f, voxel_size, seed))
             times.append(1000 * (time.perf_counter() - t0))
     _write_cache(cache, key, hashes, models)
     return models, {"cache": "rebuilt", "reason": reason, "path": str(cache), "models": len(models),
                     "build_ms_per_model": times}
 
 
-def _build_model(path: Path, voxel_size: float, seed: int) -> Model:
-    pts, outward, centroid, kind = _load_model(path, voxel_size, seed)
+def _build_model(source: ModelFile, voxel_size: float, seed: int) -> Model:
+    pts, outward, centroid, kind = _load_model(source.path, voxel_size, seed, source.scale)
     pcd, fpfh = features(pts, voxel_size, toward=outward)
-    return Model(name=path.stem, points=pts, normals=np.asarray(pcd.normals),
+    return Model(name=source.name, points=pts, normals=np.asarray(pcd.normals),
                  fpfh=np.stack([np.asarray(f.data) for f in fpfh]),
                  centroid=np.asarray(centroid, dtype=float), centroid_kind=kind)
 
