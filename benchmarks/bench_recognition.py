@@ -28,6 +28,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from test_recognition import single_view  # noqa: E402  (the tests' view generator)
@@ -133,13 +134,170 @@ def catalogue(n: int, seed: int = 7100, variants=None) -> None:
                   (", ".join(f"{k} {v}" for k, v in sorted(confusions.items())) or "none"))
 
 
+def resting_poses(urdf: Path, n: int, seed: int) -> list[np.ndarray]:
+    """n poses T_world_link in which the object of ``urdf`` comes to rest on the table z = 0,
+    each dropped from its own random orientation (pybullet)."""
+    import pybullet as p
+
+    out = []
+    for k in range(n):
+        rng = np.random.default_rng([seed, k])
+        cid = p.connect(p.DIRECT)
+        p.setGravity(0, 0, -9.81, physicsClientId=cid)
+        plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=cid)
+        p.createMultiBody(0, plane, physicsClientId=cid)
+        q = Rotation.random(random_state=int(rng.integers(1 << 30))).as_quat()
+        body = p.loadURDF(str(urdf), [0, 0, 0.15], q.tolist(), physicsClientId=cid)
+        for _ in range(900):
+            p.stepSimulation(physicsClientId=cid)
+        pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=cid)
+        lpos, lorn = p.getDynamicsInfo(body, -1, physicsClientId=cid)[3:5]
+        p.disconnect(cid)
+        T_wi, T_li = np.eye(4), np.eye(4)       # the base's pose is its inertial frame's
+        T_wi[:3, :3], T_wi[:3, 3] = Rotation.from_quat(orn).as_matrix(), pos
+        T_li[:3, :3], T_li[:3, 3] = Rotation.from_quat(lorn).as_matrix(), lpos
+        out.append(T_wi @ np.linalg.inv(T_li))
+    return out
+
+
+def real_views(folders: list[Path], poses: int, seed: int) -> list:
+    """(name, points, T_world_model, camera) views of each object folder's visual mesh in
+    ``poses`` resting poses, each from a Kinect-like camera 0.5-0.8 m away, 35-70 degrees up."""
+    from pairgrasp.perception.camera import KINECT_V1, depth_to_valid_points, transform_points
+    from pairgrasp.recognition.database import _load_mesh_of
+    from pairgrasp.synthetic.scenes import Scene, camera_on_sphere
+
+    views = []
+    for j, folder in enumerate(folders):
+        v, f = _load_mesh_of(folder)
+        for k, T in enumerate(resting_poses(folder / "model.urdf", poses, seed + j)):
+            rng = np.random.default_rng([seed, j, k])
+            centre = T[:3, :3] @ ((v.min(axis=0) + v.max(axis=0)) / 2) + T[:3, 3]
+            cam = camera_on_sphere(centre, rng.uniform(0.5, 0.8), np.radians(rng.uniform(35, 70)),
+                                   rng.uniform(0, 2 * np.pi))
+            depth = Scene().add(v, f, T=T).render(cam, seed=seed + 31 * j + k)
+            pts = transform_points(cam, depth_to_valid_points(depth, KINECT_V1))
+            if len(pts) >= 50:
+                views.append((folder.name, pts, T, cam))
+    return views
+
+
+SYMMETRIC = ("MasterChefCan", "TennisBall")      # ADD-S is their measure; ADD for the others
+
+
+def _synthetic_catalogue(d: Path, n: int) -> None:
+    """The existing catalogue's n meshes (built-in, 0.7x look-alikes, random_urdfs) in ``d``."""
+    from pairgrasp.synthetic.models import write_obj
+
+    meshes = [(name, *BUILTIN_MODELS[name][0]()) for name in sorted(BUILTIN_MODELS)]
+    meshes += [(f"{name}-0.7x", v * 0.7, f) for name, v, f in list(meshes)]
+    meshes += _random_meshes(max(0, n - len(meshes)))
+    for name, v, f in meshes[:n]:
+        write_obj(d / f"{name}.obj", v - (v.min(axis=0) + v.max(axis=0)) / 2, f)
+
+
+def _real_score(views, models, known: bool) -> dict:
+    """Right model, ADD-S and ADD of the right ones (known objects), or how many views were
+    matched to any model (objects outside the catalogue); time per object."""
+    from scipy.spatial import cKDTree
+
+    by_name = {m.name: m for m in models}
+    out = {"views": len(views), "right": 0, "adds_ok": 0, "matched": 0, "times": [], "adds": [],
+           "add": [], "confusions": {}}
+    for name, pts, T, cam in views:
+        t = time.perf_counter()
+        match, _ = recognize(pts, models, viewpoint=cam[:3, 3], support=np.array([0, 0, 1.0, 0]))
+        out["times"].append(1000 * (time.perf_counter() - t))
+        got = match.model.name if match else "none"
+        out["matched"] += match is not None
+        if not known or got != name:
+            if known or match is not None:
+                key = f"{name}->{got}"
+                out["confusions"][key] = out["confusions"].get(key, 0) + 1
+            continue
+        out["right"] += 1
+        m = by_name[name]
+        true = m.points @ T[:3, :3].T + T[:3, 3]
+        est = m.points @ match.pose[:3, :3].T + match.pose[:3, 3]
+        adds = float(cKDTree(est).query(true, k=1)[0].mean())
+        out["adds"].append(adds)
+        out["adds_ok"] += adds <= 0.005
+        if not any(s in name for s in SYMMETRIC):
+            out["add"].append(float(np.linalg.norm(true - est, axis=1).mean()))
+    return out
+
+
+def _report(label: str, r: dict, known: bool) -> None:
+    t = sorted(r["times"])
+    n = max(r["views"], 1)
+    timing = (f"time per object median {statistics.median(t):.0f} ms, p95 "
+              f"{t[int(0.95 * (len(t) - 1))]:.0f} ms" if t else "no views")
+    if known:
+        adds = f", median {1000 * statistics.median(r['adds']):.1f} mm" if r["adds"] else ""
+        add = (f"; ADD of the asymmetric ones median {1000 * statistics.median(r['add']):.1f} mm"
+               if r["add"] else "")
+        print(f"  {label}: right model {r['right']}/{r['views']} = {100 * r['right'] / n:.1f}%; "
+              f"ADD-S <= 5 mm {r['adds_ok']}/{r['right']} = "
+              f"{100 * r['adds_ok'] / max(r['right'], 1):.1f}% of those{adds}{add}; {timing}")
+    else:
+        print(f"  {label}: matched to a model {r['matched']}/{r['views']} = "
+              f"{100 * r['matched'] / n:.1f}% (should be none); {timing}")
+    if r["confusions"]:
+        print("    " + ", ".join(f"{k} {v}" for k, v in sorted(r["confusions"].items())))
+
+
+def real(folder: Path, *, poses: int, seed: int, synthetic: int) -> None:
+    """The real-mesh benchmark (--real DIR): the object folders of DIR (pybullet-object-models
+    layout) as the catalogue, alone and with the existing ``synthetic`` models; views of each in
+    ``poses`` resting poses; then each half of the objects as the catalogue and the views of the
+    other half, which must be matched to no model."""
+    import shutil
+
+    objects = sorted(d for d in folder.iterdir() if (d / "model.urdf").is_file())
+    views = real_views(objects, poses, seed)
+    print(f"{len(objects)} real objects of {folder}, {len(views)} views ({poses} resting poses "
+          f"each, seed {seed})")
+    halves = (objects[::2], objects[1::2])
+    with tempfile.TemporaryDirectory() as root:
+        setups = [("the real objects alone", objects, 0)]
+        if synthetic:
+            setups.append((f"the real objects and {synthetic} synthetic", objects, synthetic))
+        setups += [(f"half of them ({', '.join(o.name for o in h)})", h, synthetic) for h in halves]
+        for k, (label, chosen, n_syn) in enumerate(setups):
+            d = Path(root) / f"catalogue{k}"
+            d.mkdir()
+            for o in chosen:
+                shutil.copytree(o, d / o.name)
+            if n_syn:
+                _synthetic_catalogue(d, n_syn)
+            t0 = time.perf_counter()
+            models, _ = build_database(d, rebuild=True)
+            print(f"catalogue: {label}: {len(models)} models, built in "
+                  f"{time.perf_counter() - t0:.0f} s")
+            names = {o.name for o in chosen}
+            inside = [v for v in views if v[0] in names]
+            outside = [v for v in views if v[0] not in names]
+            if k < (2 if synthetic else 1):
+                _report("views of the catalogue's objects", _real_score(inside, models, True), True)
+            if outside:
+                _report("views of objects outside it", _real_score(outside, models, False), False)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--views", type=int, default=10, help="views per model")
     ap.add_argument("--catalogue", type=int, default=0, metavar="N",
                     help="also the N-model catalogue (at least 20), with and without the prefilter")
     ap.add_argument("--seed", type=int, default=7100, help="the catalogue views' seed")
+    ap.add_argument("--real", metavar="DIR", type=Path,
+                    help="the real-mesh benchmark: DIR's object folders (pybullet-object-models "
+                         "layout) as the catalogue (with --catalogue N's synthetic models too), "
+                         "views in resting poses, and views of objects outside the catalogue")
+    ap.add_argument("--poses", type=int, default=4, help="--real: resting poses per object")
     args = ap.parse_args()
+    if args.real:
+        real(args.real, poses=args.poses, seed=args.seed, synthetic=args.catalogue)
+        return
     if args.catalogue:
         catalogue(max(20, args.catalogue), args.seed)
         return

@@ -428,7 +428,9 @@ def recognize_object(points: np.ndarray, models, params: PlanParams, viewpoint, 
     record = {"matched": match is not None, "candidates": table,
               "ms": 1000.0 * (time.perf_counter() - t0)}
     if match is None:
-        record["note"] = "no model passed the thresholds: planned on the observed points"
+        record["note"] = ("unknown: no model of the database explains the view and shows what it "
+                          "would show (fitness >= min_fitness, coverage >= min_coverage; the "
+                          "candidates' scores are listed): planned on the observed points")
         log.warning("recognition: no model matches this object (%d tried); planning on the "
                     "observed points", len(table))
         return None, None, record

@@ -200,6 +200,32 @@ def _check_size(path: Path, pts: np.ndarray) -> None:
                              f"model {path.name} is degenerate: all its points coincide")
 
 
+def _load_mesh_of(folder: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices (V, 3) scaled, faces (F, 3)) of an object folder's <visual> mesh."""
+    from .._common import o3d
+
+    src = _object_folder(Path(folder))
+    mesh = _read_mesh(src.path)
+    if mesh is None:
+        raise ModelDatabaseError(f"unreadable model {src.path.name}: no triangles")
+    return np.asarray(mesh.vertices) * np.asarray(src.scale), np.asarray(mesh.triangles)
+
+
+def _read_mesh(path: Path):
+    """An Open3D TriangleMesh of a mesh file, None when it holds no triangles."""
+    from .._common import o3d
+
+    try:
+        mesh = o3d.io.read_triangle_mesh(str(path))
+        if len(mesh.triangles) == 0 and path.suffix.lower() == ".obj":
+            # faces of four or more corners (a scan's quads): the legacy reader skips them,
+            # the tensor reader (Assimp) triangulates them
+            mesh = o3d.t.io.read_triangle_mesh(str(path)).to_legacy()
+    except Exception:
+        return None
+    return mesh if len(mesh.triangles) else None
+
+
 def _load_model(path: Path, voxel_size: float, seed: int, scale=(1.0, 1.0, 1.0)):
     """Surface samples (N, 3), their outward directions (N, 3), the centroid and its kind of
     one model file (its coordinates times ``scale``)."""
@@ -216,16 +242,7 @@ def _load_model(path: Path, voxel_size: float, seed: int, scale=(1.0, 1.0, 1.0))
         except PairgraspError as exc:
             raise ModelDatabaseError(f"unreadable model {path.name}: {exc}") from None
     if suffix in MESH_SUFFIXES:
-        try:
-            mesh = o3d.io.read_triangle_mesh(str(path))
-            if len(mesh.triangles) == 0 and suffix == ".obj":
-                # faces of four or more corners (a scan's quads): the legacy reader skips them,
-                # the tensor reader (Assimp) triangulates them
-                mesh = o3d.t.io.read_triangle_mesh(str(path)).to_legacy()
-        except Exception:
-            mesh = None
-        if mesh is not None and len(mesh.triangles) == 0:
-            mesh = None
+        mesh = _read_mesh(path)
         if mesh is None and suffix not in CLOUD_SUFFIXES:
             raise ModelDatabaseError(f"unreadable model {path.name}: no triangles could be read "
                                      f"from this {suffix} file")

@@ -9,7 +9,8 @@ model (target), in named steps:
    at both FPFH scales, the axis hypotheses);
 3. ``_passing`` and ``_visible_coverage``: a model matches when at least ``min_fitness`` of the
    observed points lie within ``1.25 voxel_size`` of it after ICP (inlier RMSE below
-   ``max_rmse``); its coverage is re-measured on the surface the camera would see;
+   ``max_rmse``), and at least ``min_coverage`` of the surface the camera would see of it in
+   that pose lies near the view (else it is not the object: "unknown", None);
 4. ``_choose``: among the matches, the best explanation of the view, and among near-equals the
    model whose own camera-visible surface the view covers best (a big model "explains" a small
    object too);
@@ -377,6 +378,8 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
         view.prepare()
         chosen, skipped = _prefilter(view, models, params.prefilter)
         models = [models[k] for k in chosen]
+        if not models:               # every model smaller than what is seen: none can be it
+            return None, skipped
         o3d.utility.random.seed(int(seed))
         results = _first_pass(view, models)
         _recheck(view, models, results)
@@ -385,6 +388,9 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
         if not passing:
             return None, table
         _visible_coverage(view, models, results, passing)
+        passing = [k for k in passing if results[k][1]["coverage"] >= params.min_coverage]
+        if not passing:              # what fits part of the view leaves its own surface unseen
+            return None, table
         k = _choose(view, models, results, passing)
         T, row = results[k]
         T = _refine(view, models[k], T)
