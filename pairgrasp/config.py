@@ -715,13 +715,14 @@ class RecognitionParams(_Group):
         extent can never exceed the object's diameter); then only the ``prefilter`` models nearest
         by view descriptor (the D2 shape distribution of what a camera sees of each model from 24
         directions) are registered; 0 registers all (registration/_prefilter).
-    min_coverage : the share of the matched model's surface that would face the camera in the
-        found pose (and is not hidden behind its own parts) that lies within 2 voxels of the
-        view. A model that is not the object leaves part of what it would show unseen: a larger
-        one (size is evidence), or another shape that only some of the view fits. Measured
-        (docs/recognition.md): right matches 1.00 in every one of 82 views, matches of objects
-        outside the catalogue at most 0.81; below it the object is unknown and planned on its
-        own points.
+    max_unexplained : (1 - fitness) + (1 - coverage) of a match, where fitness is the share of
+        the view within 1.25 voxels of the model and coverage the share of the model's surface
+        that would face the camera in the found pose (not hidden behind its own parts) within 2
+        voxels of the view. The object is the model only when each explains the other: a model
+        that is not the object fits part of the view (another shape), or leaves part of what it
+        would show unseen (a larger one: size is evidence). Measured (docs/recognition.md): right
+        matches at most 0.008 in every one of 82 views; matches of objects outside the catalogue
+        at least 0.10. Above it the object is unknown and planned on its own points.
     ransac_iterations : Open3D's RANSAC runs them all (its 0.999 confidence rarely stops it on
         FPFH matches): its time is proportional, 12 ms a run at 5000 against 7 at 2000. On the
         50-model catalogue (bench_recognition.py --catalogue 50, three view seeds, 150 views):
@@ -733,8 +734,10 @@ class RecognitionParams(_Group):
                               low_open=True, high=1.0, flag="--model-voxel-size")
     min_fitness: float = param(0.7, "a match explains at least this fraction of the view",
                                low=0.0, high=1.0)
-    min_coverage: float = param(0.9, "a match's camera-facing surface is seen over at least this "
-                                     "fraction (else the object is unknown)", low=0.0, high=1.0)
+    max_unexplained: float = param(0.05, "a match leaves at most this much unexplained: the "
+                                         "view's share it does not fit plus its own visible "
+                                         "surface's share the view does not show", low=0.0,
+                                   high=2.0)
     max_rmse: float | None = param(None, "a match's largest inlier RMSE (default: voxel_size)",
                                    unit="m", low=0.0, low_open=True, high=1.0, kind="float",
                                    optional=True)

@@ -218,12 +218,35 @@ def _read_mesh(path: Path):
     try:
         mesh = o3d.io.read_triangle_mesh(str(path))
         if len(mesh.triangles) == 0 and path.suffix.lower() == ".obj":
-            # faces of four or more corners (a scan's quads): the legacy reader skips them,
-            # the tensor reader (Assimp) triangulates them
-            mesh = o3d.t.io.read_triangle_mesh(str(path)).to_legacy()
+            mesh = _polygon_obj(path)
     except Exception:
         return None
-    return mesh if len(mesh.triangles) else None
+    return mesh if mesh is not None and len(mesh.triangles) else None
+
+
+def _polygon_obj(path: Path):
+    """An OBJ whose faces have four or more corners (a scan's quads), which Open3D's reader
+    skips: its ``v`` and ``f`` lines, each face split into a fan of triangles (None when it has
+    none). Read here, not by Open3D's Assimp reader, which crashes on malformed files."""
+    from .._common import o3d
+
+    vertices, faces = [], []
+    with path.open("r", errors="replace") as fh:
+        for line in fh:
+            parts = line.split()
+            if not parts:
+                continue
+            if parts[0] == "v" and len(parts) >= 4:
+                vertices.append([float(x) for x in parts[1:4]])
+            elif parts[0] == "f" and len(parts) >= 4:
+                idx = [int(c.split("/")[0]) for c in parts[1:]]
+                idx = [i - 1 if i > 0 else len(vertices) + i for i in idx]
+                faces += [(idx[0], idx[k], idx[k + 1]) for k in range(1, len(idx) - 1)]
+    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if not len(f) or f.min() < 0 or f.max() >= len(v):
+        return None
+    return o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v), o3d.utility.Vector3iVector(f))
 
 
 def _load_model(path: Path, voxel_size: float, seed: int, scale=(1.0, 1.0, 1.0)):

@@ -11,11 +11,13 @@ from .._common import to_pcd
 FPFH_SCALES = ((10.0, 300), (5.0, 100))
 
 
-def features(points: np.ndarray, voxel_size: float, *, toward: np.ndarray):
-    """(pcd with normals, [FPFH feature per FPFH_SCALES]) of points already at the voxel
-    resolution. Normals are PCA normals (radius 2.5 voxels) turned to agree with ``toward``
-    (N, 3): the outward side, so that FPFH, which depends on the normals' signs, describes the
-    view and the model alike (the view's toward the camera, the model's out of its solid)."""
+def features(points: np.ndarray, voxel_size: float, *, toward: np.ndarray,
+             scales=range(len(FPFH_SCALES))):
+    """(pcd with normals, [FPFH feature per FPFH_SCALES index in ``scales``]) of points already
+    at the voxel resolution. Normals are PCA normals (radius 2.5 voxels) turned to agree with
+    ``toward`` (N, 3): the outward side, so that FPFH, which depends on the normals' signs,
+    describes the view and the model alike (the view's toward the camera, the model's out of
+    its solid)."""
     from .._common import o3d
 
     pcd = to_pcd(points)
@@ -23,9 +25,16 @@ def features(points: np.ndarray, voxel_size: float, *, toward: np.ndarray):
     n = np.asarray(pcd.normals)
     n[np.einsum("ij,ij->i", n, toward) < 0] *= -1.0
     pcd.normals = o3d.utility.Vector3dVector(n)
-    return pcd, [o3d.pipelines.registration.compute_fpfh_feature(
+    return pcd, [fpfh(pcd, voxel_size, k) for k in scales]
+
+
+def fpfh(pcd, voxel_size: float, scale: int):
+    """The FPFH feature of a cloud with normals at FPFH_SCALES[scale]."""
+    from .._common import o3d
+
+    r, nn = FPFH_SCALES[scale]
+    return o3d.pipelines.registration.compute_fpfh_feature(
         pcd, o3d.geometry.KDTreeSearchParamHybrid(radius=r * voxel_size, max_nn=nn))
-        for r, nn in FPFH_SCALES]
 
 
 def diameter(points: np.ndarray) -> float:

@@ -9,8 +9,9 @@ model (target), in named steps:
    at both FPFH scales, the axis hypotheses);
 3. ``_passing`` and ``_visible_coverage``: a model matches when at least ``min_fitness`` of the
    observed points lie within ``1.25 voxel_size`` of it after ICP (inlier RMSE below
-   ``max_rmse``), and at least ``min_coverage`` of the surface the camera would see of it in
-   that pose lies near the view (else it is not the object: "unknown", None);
+   ``max_rmse``), and it explains the view and the view shows it: the share of the view off
+   the model plus the share of its camera-visible surface not near the view is at most
+   ``max_unexplained`` (else it is not the object: "unknown", None);
 4. ``_choose``: among the matches, the best explanation of the view, and among near-equals the
    model whose own camera-visible surface the view covers best (a big model "explains" a small
    object too);
@@ -33,7 +34,7 @@ from scipy.spatial.transform import Rotation
 from .._common import finite_rows, one_thread, to_pcd, voxel_downsample
 from ..method.frame import principal_frame
 from .database import MIN_MODEL_POINTS, Model
-from .features import FPFH_SCALES, diameter, features, shape_distribution
+from .features import FPFH_SCALES, diameter, features, fpfh, shape_distribution
 
 
 @dataclass(frozen=True)
@@ -90,10 +91,19 @@ class _View:
         self._trees: dict[str, cKDTree] = {}
 
     def prepare(self) -> None:
-        self.src, self.src_f = features(self.obs, self.voxel, toward=self.viewpoint - self.obs)
+        # the first pass uses the coarse scale alone; the others are computed when a re-try needs them
+        self.src, (coarse,) = features(self.obs, self.voxel, toward=self.viewpoint - self.obs,
+                                       scales=(0,))
+        self._fpfh = {0: coarse}
         self.tree = cKDTree(self.obs)
         self.frame = principal_frame(self.obs)
         self.few = self.obs[::max(1, len(self.obs) // 150)]       # enough to rank hypotheses
+
+    def fpfh(self, scale: int):
+        """The view's FPFH at FPFH_SCALES[scale] (computed once, when first asked for)."""
+        if scale not in self._fpfh:
+            self._fpfh[scale] = fpfh(self.src, self.voxel, scale)
+        return self._fpfh[scale]
 
     def model_tree(self, m: Model) -> cKDTree:
         if m.name not in self._trees:
@@ -131,9 +141,10 @@ def _evaluate(view: _View, m: Model, T_mc: np.ndarray):
                "coverage": float(np.mean(d <= view.dist))}
 
 
-def _ransac(view: _View, m: Model, scale: int, runs: int):
+def _ransac(view: _View, m: Model, scale: int, runs: int, share: float = 1.0):
     """RANSAC on the FPFH correspondences at FPFH_SCALES[scale], ``runs`` times (the best
-    consensus is kept), then ICP: (T_cloud_model, scores)."""
+    consensus is kept), ``share`` of ransac_iterations each, then ICP: (T_cloud_model,
+    scores)."""
     from .._common import o3d
 
     reg = o3d.pipelines.registration
@@ -144,11 +155,11 @@ def _ransac(view: _View, m: Model, scale: int, runs: int):
     coarse = None
     for _ in range(runs):
         run = reg.registration_ransac_based_on_feature_matching(
-            view.src, tgt, view.src_f[scale], tgt_f, p.mutual_filter, 1.5 * v,
+            view.src, tgt, view.fpfh(scale), tgt_f, p.mutual_filter, 1.5 * v,
             reg.TransformationEstimationPointToPoint(False), 3,
             [reg.CorrespondenceCheckerBasedOnEdgeLength(0.9),
              reg.CorrespondenceCheckerBasedOnDistance(1.5 * v)],
-            reg.RANSACConvergenceCriteria(p.ransac_iterations, 0.999))
+            reg.RANSACConvergenceCriteria(max(1, int(share * p.ransac_iterations)), 0.999))
         if coarse is None or (run.fitness, -run.inlier_rmse) > (coarse.fitness, -coarse.inlier_rmse):
             coarse = run
     return _evaluate(view, m, coarse.transformation)
@@ -214,6 +225,12 @@ def _support_hypotheses(view: _View, m: Model, keep: int = 2):
     return _best_hypotheses(view, m, R_mc, -np.einsum("hij,hj->hi", R_mc, t), keep)
 
 
+def _unexplained(row: dict) -> float:
+    """What a match leaves unexplained: the view's share off the model, and the model's visible
+    surface's share the view does not show."""
+    return (1.0 - row["fitness"]) + (1.0 - row["coverage"])
+
+
 def _key(row: dict):
     return row["fitness"], row["coverage"]
 
@@ -233,8 +250,8 @@ def _prefilter(view: _View, models: list[Model], keep: int):
     voxels of noise), so a model smaller than the view is out. Shape and size together: each
     other model is scored by its best view direction (Model.views): the chi-square distance
     between the view's D2 shape distribution and that direction's; the ``keep`` nearest are
-    registered (0, or no more than 2 ``keep`` left: all). A scaled look-alike differs in its
-    distances, not in local shape."""
+    registered (0, or no more than 2 ``keep`` left: all), nearest first. A scaled look-alike
+    differs in its distances, not in local shape."""
     extent = diameter(view.obs)
     rows, fit = [], []
     for k, m in enumerate(models):
@@ -244,31 +261,45 @@ def _prefilter(view: _View, models: list[Model], keep: int):
                                     f"view's {extent:.3f} m"})
         else:
             fit.append(k)
-    if keep <= 0 or len(fit) <= 2 * keep:     # a small database: registering all costs little
+    if not fit:
         return fit, rows
     d2 = shape_distribution(view.obs)
     ranked = sorted((float(np.min(np.sum((models[k].views - d2) ** 2
                                          / np.maximum(models[k].views + d2, 1e-12), axis=1))), k)
                     for k in fit)
+    if keep <= 0 or len(fit) <= 2 * keep:     # a small database: registering all costs little
+        return [k for _, k in ranked], rows
     for dist, k in ranked[keep:]:
         rows.append({"name": models[k].name, "fitness": 0.0, "rmse": 0.0, "coverage": 0.0,
                      "skipped": f"view descriptor distance {dist:.3f}: not among the {keep} "
                                 "nearest"})
-    return sorted(k for _, k in ranked[:keep]), rows
+    return [k for _, k in ranked[:keep]], rows
+
+
+SETTLED_SHARE = 0.25   # of the RANSAC iterations for the models after one has settled
 
 
 def _first_pass(view: _View, models: list[Model]) -> list:
+    """Each model registered in turn (the prefilter's order: nearest view descriptor first): a
+    RANSAC run, and unless it or a model before it already explains the view and is covered by
+    it (_settled), resting on the support when one is known, the axis and support hypotheses
+    (which find what RANSAC on flat faces misses, at twice its cost). Once a model has settled,
+    the others only get a RANSAC run of SETTLED_SHARE of the iterations: enough for a
+    look-alike, whose features are the settled model's, to show it fits better."""
     p = view.params
-    results = []
+    results, settled = [], False
     for m in models:
-        tries = [_ransac(view, m, 0, p.restarts)] + (_axis_hypotheses(view, m, 1)
-                                                    if p.axis_hypotheses else [])
-        if view.support is not None:
-            tries += _support_hypotheses(view, m, 1)
+        tries = [_ransac(view, m, 0, p.restarts, SETTLED_SHARE if settled else 1.0)]
+        if not settled and not _settled(tries[0][1]):
+            tries += _axis_hypotheses(view, m, 1) if p.axis_hypotheses else []
+            if view.support is not None:
+                tries += _support_hypotheses(view, m, 1)
         top = max(r["fitness"] for _, r in tries)
         # among near-equal fits, a pose resting on the support first (see _choose)
         results.append(max(tries, key=lambda r: (r[1]["fitness"] >= top - 0.05 and
                                                  _resting(view, m, r[0]), _key(r[1]))))
+        T, row = results[-1]
+        settled |= _settled(row) and (view.support is None or _resting(view, m, T))
     return results
 
 
@@ -388,7 +419,7 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
         if not passing:
             return None, table
         _visible_coverage(view, models, results, passing)
-        passing = [k for k in passing if results[k][1]["coverage"] >= params.min_coverage]
+        passing = [k for k in passing if _unexplained(results[k][1]) <= params.max_unexplained]
         if not passing:              # what fits part of the view leaves its own surface unseen
             return None, table
         k = _choose(view, models, results, passing)
