@@ -715,14 +715,21 @@ class RecognitionParams(_Group):
         extent can never exceed the object's diameter); then only the ``prefilter`` models nearest
         by view descriptor (the D2 shape distribution of what a camera sees of each model from 24
         directions) are registered; 0 registers all (registration/_prefilter).
-    max_unexplained : (1 - fitness) + (1 - coverage) of a match, where fitness is the share of
-        the view within 1.25 voxels of the model and coverage the share of the model's surface
-        that would face the camera in the found pose (not hidden behind its own parts) within 2
-        voxels of the view. The object is the model only when each explains the other: a model
-        that is not the object fits part of the view (another shape), or leaves part of what it
-        would show unseen (a larger one: size is evidence). Measured (docs/recognition.md): right
-        matches at most 0.008 in every one of 82 views; matches of objects outside the catalogue
-        at least 0.10. Above it the object is unknown and planned on its own points.
+    max_unexplained, max_residual : when a match is the object ("unknown" otherwise, and the
+        object planned on its own points). The model must explain the view and the view must
+        show the model: (1 - fitness) + (1 - coverage) <= max_unexplained, fitness the share of
+        the view within 1.25 voxels of the model, coverage the share of the model's surface that
+        would face the camera in the found pose (not hidden behind its own parts) within 2
+        voxels of the view; a model that is not the object fits only part of the view (another
+        shape) or leaves part of what it would show unseen (a larger one: size is evidence).
+        And the view must lie on the model's surface to within the sensor's noise: the RMS of
+        the view's inlier distances along the model's normals (the grids' offset along the
+        surface taken out) at most max_residual; a wrong shape that fits within the voxel
+        distances lies off it systematically. Measured (docs/recognition.md, 5 mm voxels,
+        Kinect-like noise at 0.5-0.8 m): right matches unexplained <= 0.13 and residual <=
+        2.1 mm; matches of objects outside the catalogue residual >= 2.6 mm. A sensor much
+        noisier than that (or views much farther) needs a larger max_residual, or objects are
+        reported unknown.
     ransac_iterations : Open3D's RANSAC runs them all (its 0.999 confidence rarely stops it on
         FPFH matches): its time is proportional, 12 ms a run at 5000 against 7 at 2000. On the
         50-model catalogue (bench_recognition.py --catalogue 50, three view seeds, 150 views):
@@ -734,10 +741,14 @@ class RecognitionParams(_Group):
                               low_open=True, high=1.0, flag="--model-voxel-size")
     min_fitness: float = param(0.7, "a match explains at least this fraction of the view",
                                low=0.0, high=1.0)
-    max_unexplained: float = param(0.05, "a match leaves at most this much unexplained: the "
-                                         "view's share it does not fit plus its own visible "
-                                         "surface's share the view does not show", low=0.0,
+    max_unexplained: float = param(0.15, "a match leaves at most this much unexplained: the "
+                                          "view's share it does not fit plus its own visible "
+                                          "surface's share the view does not show", low=0.0,
                                    high=2.0)
+    max_residual: float | None = param(None, "a match's RMS distance of the view to the model's "
+                                             "surface along its normals (default 0.45 voxel_size)",
+                                       unit="m", low=0.0, low_open=True, high=1.0, kind="float",
+                                       optional=True)
     max_rmse: float | None = param(None, "a match's largest inlier RMSE (default: voxel_size)",
                                    unit="m", low=0.0, low_open=True, high=1.0, kind="float",
                                    optional=True)

@@ -430,7 +430,8 @@ def recognize_object(points: np.ndarray, models, params: PlanParams, viewpoint, 
     if match is None:
         record["note"] = ("unknown: no model of the database explains the view and shows what it "
                           "would show ((1 - fitness) + (1 - coverage) <= "
-                          "max_unexplained; the candidates' scores are listed): planned on the observed points")
+                          "max_unexplained, normal_rmse <= max_residual; the candidates' scores "
+                          "are listed): planned on the observed points")
         log.warning("recognition: no model matches this object (%d tried); planning on the "
                     "observed points", len(table))
         return None, None, record

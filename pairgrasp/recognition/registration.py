@@ -11,7 +11,8 @@ model (target), in named steps:
    observed points lie within ``1.25 voxel_size`` of it after ICP (inlier RMSE below
    ``max_rmse``), and it explains the view and the view shows it: the share of the view off
    the model plus the share of its camera-visible surface not near the view is at most
-   ``max_unexplained`` (else it is not the object: "unknown", None);
+   ``max_unexplained``, and the view lies on its surface within ``max_residual`` along its
+   normals (else it is not the object: "unknown", None);
 4. ``_choose``: among the matches, the best explanation of the view, and among near-equals the
    model whose own camera-visible surface the view covers best (a big model "explains" a small
    object too);
@@ -134,11 +135,16 @@ def _evaluate(view: _View, m: Model, T_mc: np.ndarray):
     # what the view should show if this were the object
     d = d[facing] if facing.sum() >= 20 else d
     # fitness at a tight threshold (the ICP's own is at its looser search distance)
-    e, _ = view.model_tree(m).query(view.obs @ T_mc[:3, :3].T + T_mc[:3, 3], k=1)
+    in_model = view.obs @ T_mc[:3, :3].T + T_mc[:3, 3]
+    e, near = view.model_tree(m).query(in_model, k=1)
     inl = e <= view.tight
+    # the residual along the model's normal: what is left once the grids' offset along the
+    # surface is taken out (sensor noise for the right shape, the shapes' difference otherwise)
+    off = np.abs(np.einsum("ij,ij->i", in_model[inl] - m.points[near[inl]], m.normals[near[inl]]))
     return T, {"name": m.name, "fitness": float(inl.mean()),
                "rmse": float(np.sqrt(np.mean(e[inl] ** 2))) if inl.any() else 0.0,
-               "coverage": float(np.mean(d <= view.dist))}
+               "coverage": float(np.mean(d <= view.dist)),
+               "normal_rmse": float(np.sqrt(np.mean(off ** 2))) if inl.any() else 0.0}
 
 
 def _ransac(view: _View, m: Model, scale: int, runs: int, share: float = 1.0):
@@ -281,18 +287,19 @@ SETTLED_SHARE = 0.25   # of the RANSAC iterations for the models after one has s
 
 def _first_pass(view: _View, models: list[Model]) -> list:
     """Each model registered in turn (the prefilter's order: nearest view descriptor first): a
-    RANSAC run, and unless it or a model before it already explains the view and is covered by
-    it (_settled), resting on the support when one is known, the axis and support hypotheses
-    (which find what RANSAC on flat faces misses, at twice its cost). Once a model has settled,
-    the others only get a RANSAC run of SETTLED_SHARE of the iterations: enough for a
-    look-alike, whose features are the settled model's, to show it fits better."""
+    RANSAC run, and unless it already explains the view and is covered by it (_settled), the
+    axis hypotheses and, while no model before it has settled resting on the support, the
+    support hypotheses (the costliest: 72 poses of the whole model). Once one has settled, the
+    later models' RANSAC runs SETTLED_SHARE of the iterations: with the axis hypotheses enough
+    for a look-alike to show it fits better; a face seen from above, which a plate floating at
+    its height fits, still has the box resting on the table tried (no plate settles floating)."""
     p = view.params
     results, settled = [], False
     for m in models:
         tries = [_ransac(view, m, 0, p.restarts, SETTLED_SHARE if settled else 1.0)]
-        if not settled and not _settled(tries[0][1]):
+        if not _settled(tries[0][1]):
             tries += _axis_hypotheses(view, m, 1) if p.axis_hypotheses else []
-            if view.support is not None:
+            if view.support is not None and not settled:
                 tries += _support_hypotheses(view, m, 1)
         top = max(r["fitness"] for _, r in tries)
         # among near-equal fits, a pose resting on the support first (see _choose)
@@ -419,7 +426,9 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
         if not passing:
             return None, table
         _visible_coverage(view, models, results, passing)
-        passing = [k for k in passing if _unexplained(results[k][1]) <= params.max_unexplained]
+        residual = 0.45 * view.voxel if params.max_residual is None else params.max_residual
+        passing = [k for k in passing if _unexplained(results[k][1]) <= params.max_unexplained
+                   and results[k][1]["normal_rmse"] <= residual]
         if not passing:              # what fits part of the view leaves its own surface unseen
             return None, table
         k = _choose(view, models, results, passing)
