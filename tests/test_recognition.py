@@ -212,3 +212,70 @@ def test_a_face_on_view_on_a_table_is_the_model_resting_there(db):
                 low = (match.template() @ seg.support[:3] + seg.support[3]).min()
                 assert abs(low) <= 0.012
     assert right[(0.05, 0.08, 0.035)] == 3 and right[(0.035, 0.05, 0.08)] >= 2
+
+
+def test_an_object_not_in_the_catalogue_is_unknown_not_the_nearest_model(tmp_path):
+    """Issue 35: 'unknown' is an answer. A ball (6.4 cm, a tennis ball's size) seen against a
+    catalogue of a small box, a can and a plate is no match, although the box fits inside its
+    view everywhere (its coverage is 1.0: fitness alone told them apart before, at 0.7, and
+    matched it); the box seen against the ball and the can is no match either; each is found
+    against the catalogue that holds it."""
+    from pairgrasp._common import o3d
+    from pairgrasp.synthetic.shapes import box, cylinder
+
+    ball = o3d.geometry.TriangleMesh.create_sphere(radius=0.032, resolution=40)
+    shapes = {"ball": (np.asarray(ball.vertices), np.asarray(ball.triangles)),
+              "small-box": box((0.035, 0.045, 0.025)), "can": cylinder(0.033, 0.1),
+              "plate": box((0.09, 0.07, 0.008))}
+    folders = {}
+    for label, names in (("all", shapes), ("no-ball", ("small-box", "can", "plate")),
+                         ("no-box", ("ball", "can", "plate"))):
+        folders[label] = tmp_path / label
+        folders[label].mkdir()
+        for name in names:
+            v, f = shapes[name]
+            write_obj(folders[label] / f"{name}.obj", v - (v.min(axis=0) + v.max(axis=0)) / 2, f)
+    dbs = {label: build_database(folder)[0] for label, folder in folders.items()}
+    for k, (name, without) in enumerate((("ball", "no-ball"), ("small-box", "no-box"))):
+        for seed in range(3):
+            rng = np.random.default_rng([35, k, seed])
+            v, f = shapes[name]
+            T = np.eye(4)
+            T[:3, :3] = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+            T[:3, 3] = [0.0, 0.0, 0.1]
+            cam = camera_on_sphere([0, 0, 0.1], rng.uniform(0.5, 0.8),
+                                   np.radians(rng.uniform(35, 70)), rng.uniform(0, 2 * np.pi))
+            depth = Scene().add(v - (v.min(axis=0) + v.max(axis=0)) / 2, f, T=T).render(cam, seed=seed)
+            pts = transform_points(cam, depth_to_valid_points(depth, KINECT_V1))
+            match, table = recognize(pts, dbs[without], viewpoint=cam[:3, 3])
+            assert match is None, (name, match.model.name, match.fitness, match.coverage)
+            assert all("normal_rmse" in row for row in table if "skipped" not in row)
+            found, _ = recognize(pts, dbs["all"], viewpoint=cam[:3, 3])
+            assert found is not None and found.model.name == name
+
+
+def test_an_object_folder_is_a_model_its_quads_and_scale_read(tmp_path):
+    """The pybullet-object-models layout: a folder with model.urdf names its visual mesh and
+    scale; an OBJ of quads (which Open3D's reader skips) is read as triangles; the model is
+    named after the folder, at the URDF's scale."""
+    v, f = BUILTIN_MODELS["box"][0]()
+    folder = tmp_path / "YcbLikeBox"
+    folder.mkdir()
+    # the box's triangles paired into quads where two share an edge (as a scan's mesh holds them)
+    lines = [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in v * 2.0]
+    lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in f[1::2]]
+    lines += [f"f {a + 1} {b + 1} {c + 1} {a + 1}" for a, b, c in f[::2]]   # degenerate quads
+    (folder / "visual.obj").write_text("\n".join(lines) + "\n")
+    (folder / "model.urdf").write_text(
+        '<robot name="b"><link name="base"><inertial><mass value="0.1"/></inertial><visual>'
+        '<geometry><mesh filename="visual.obj" scale="0.5 0.5 0.5"/></geometry></visual>'
+        '</link></robot>')
+    write_obj(tmp_path / "plain.obj", v, f)
+    models, _ = build_database(tmp_path)
+    by_name = {m.name: m for m in models}
+    assert set(by_name) == {"YcbLikeBox", "plain"}
+    ext = np.ptp(by_name["YcbLikeBox"].points, axis=0)
+    np.testing.assert_allclose(ext, np.ptp(by_name["plain"].points, axis=0), atol=0.006)
+    (folder / "model.urdf").write_text('<robot name="b"><link name="base"/></robot>')
+    with pytest.raises(ModelDatabaseError, match="names no <visual> mesh"):
+        build_database(tmp_path, rebuild=True)
