@@ -279,3 +279,47 @@ def test_an_object_folder_is_a_model_its_quads_and_scale_read(tmp_path):
     (folder / "model.urdf").write_text('<robot name="b"><link name="base"/></robot>')
     with pytest.raises(ModelDatabaseError, match="names no <visual> mesh"):
         build_database(tmp_path, rebuild=True)
+
+
+def test_a_symmetric_models_pose_and_grasp_do_not_depend_on_which_turn_icp_found(tmp_path):
+    """Issue 35: a can (turns about its axis) and a ball (any turn) match their view in a family
+    of poses; recognition returns the member the camera fixes, so that the template and the
+    grasp planned on it are the same whichever member ICP found. A box with a square section
+    and a hex prism (whose turns a grasp sees) are not taken for symmetric."""
+    import pairgrasp
+    from pairgrasp._common import o3d
+    from pairgrasp.recognition.symmetry import canonical_pose, symmetry_of
+    from pairgrasp.synthetic.shapes import box, cylinder, hex_prism
+
+    ball = o3d.geometry.TriangleMesh.create_sphere(radius=0.032, resolution=40)
+    meshes = {"can": cylinder(0.033, 0.1), "ball": (np.asarray(ball.vertices),
+                                                    np.asarray(ball.triangles)),
+              "square-box": box((0.05, 0.05, 0.1)), "hex": hex_prism(0.045, 0.03)}
+    for name, (v, f) in meshes.items():
+        write_obj(tmp_path / f"{name}.obj", v, f)
+    models = {m.name: m for m in build_database(tmp_path)[0]}
+    kinds = {name: symmetry_of(m, 0.005) for name, m in models.items()}
+    assert {k: s.kind for k, s in kinds.items()} == {"can": "axis", "ball": "ball",
+                                                      "square-box": "none", "hex": "none"}
+    assert abs(kinds["can"].axis[2]) > 0.99                  # the cylinder's own axis (z)
+    viewpoint = np.array([0.1, -0.5, 0.6])
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xyz", [20, 10, 5], degrees=True).as_matrix()
+    T[:3, 3] = [0.1, 0.0, 0.05]
+    for name in ("can", "ball"):
+        sym, m = kinds[name], models[name]
+        axis = sym.axis if sym.kind == "axis" else np.array([0.3, 0.5, 0.8]) / np.sqrt(0.98)
+        grasps, poses = [], []
+        for degrees in (0.0, 60.0, 133.0):
+            M = np.eye(4)
+            M[:3, :3] = Rotation.from_rotvec(np.radians(degrees) * axis).as_matrix()
+            M[:3, 3] = sym.centre - M[:3, :3] @ sym.centre          # turned about its centre
+            Tc = canonical_pose(sym, T @ M, viewpoint)
+            poses.append(Tc)
+            g = pairgrasp.plan(m.points @ Tc[:3, :3].T + Tc[:3, 3], max_opening=0.085,
+                               viewpoint=viewpoint).grasps
+            grasps.append((g.centers[0], g.approach_axes[0], g.widths[0]))
+        for Tc, (c, a, w) in zip(poses[1:], grasps[1:]):
+            np.testing.assert_allclose(Tc, poses[0], atol=1e-9)
+            np.testing.assert_allclose(c, grasps[0][0], atol=1e-9)
+            np.testing.assert_allclose(a, grasps[0][1], atol=1e-9)

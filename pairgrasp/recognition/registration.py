@@ -16,7 +16,9 @@ model (target), in named steps:
 4. ``_choose``: among the matches, the best explanation of the view, and among near-equals the
    model whose own camera-visible surface the view covers best (a big model "explains" a small
    object too);
-5. ``_refine``: a last, tighter ICP. The pose returned is T_cloud_model.
+5. ``_refine``: a last, tighter ICP. The pose returned is T_cloud_model, moved within the
+   model's symmetry family (a can turned about its axis, a ball) to the member the camera fixes
+   (symmetry.py): the template, and the grasp on it, do not depend on which ICP found.
 
 The template cloud (the model's points in that pose) then replaces the observed points for the
 boundary and normals, and the centroid is the model's: for a closed mesh its volume centroid (the
@@ -36,6 +38,7 @@ from .._common import finite_rows, one_thread, to_pcd, voxel_downsample
 from ..method.frame import principal_frame
 from .database import MIN_MODEL_POINTS, Model
 from .features import FPFH_SCALES, diameter, features, fpfh, shape_distribution
+from .symmetry import canonical_pose, symmetry_of
 
 
 @dataclass(frozen=True)
@@ -434,5 +437,6 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
         k = _choose(view, models, results, passing)
         T, row = results[k]
         T = _refine(view, models[k], T)
+        T = canonical_pose(symmetry_of(models[k], view.voxel), T, view.viewpoint)
     return Match(model=models[k], pose=T, fitness=row["fitness"], rmse=row["rmse"],
                  coverage=row["coverage"], candidates=table), table
