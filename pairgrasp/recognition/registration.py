@@ -93,6 +93,7 @@ class _View:
         self.tight = 1.25 * self.voxel               # inlier distance of the fitness
         self.max_rmse = self.voxel if params.max_rmse is None else params.max_rmse
         self._trees: dict[str, cKDTree] = {}
+        self.descriptor: dict[str, float] = {}   # each model's view descriptor distance (prefilter)
 
     def prepare(self) -> None:
         # the first pass uses the coarse scale alone; the others are computed when a re-try needs them
@@ -276,6 +277,7 @@ def _prefilter(view: _View, models: list[Model], keep: int):
     ranked = sorted((float(np.min(np.sum((models[k].views - d2) ** 2
                                          / np.maximum(models[k].views + d2, 1e-12), axis=1))), k)
                     for k in fit)
+    view.descriptor = {models[k].name: dist for dist, k in ranked}
     if keep <= 0 or len(fit) <= 2 * keep:     # a small database: registering all costs little
         return [k for _, k in ranked], rows
     for dist, k in ranked[keep:]:
@@ -286,6 +288,7 @@ def _prefilter(view: _View, models: list[Model], keep: int):
 
 
 SETTLED_SHARE = 0.25   # of the RANSAC iterations for the models after one has settled
+DESCRIPTOR_RATIO = 3.0  # and none further in view descriptor than this times the settled one
 
 
 def _first_pass(view: _View, models: list[Model]) -> list:
@@ -294,11 +297,17 @@ def _first_pass(view: _View, models: list[Model]) -> list:
     axis hypotheses and, while no model before it has settled resting on the support, the
     support hypotheses (the costliest: 72 poses of the whole model). Once one has settled, the
     later models' RANSAC runs SETTLED_SHARE of the iterations: with the axis hypotheses enough
-    for a look-alike to show it fits better; a face seen from above, which a plate floating at
-    its height fits, still has the box resting on the table tried (no plate settles floating)."""
+    for a look-alike to show it fits better; and a model whose view descriptor distance is over
+    DESCRIPTOR_RATIO times the settled one's is not registered at all (nor those after it): it
+    looks unlike the view where the settled one looks like it. A face seen from above, which a
+    plate floating at its height fits, still has the box resting on the table tried (no plate
+    settles floating). Returns the results of the models registered (a prefix of ``models``)."""
     p = view.params
-    results, settled = [], False
+    results, settled = [], None
     for m in models:
+        d = view.descriptor
+        if settled is not None and d.get(m.name, 0.0) > DESCRIPTOR_RATIO * max(d.get(settled, 0.0), 1e-3):
+            break           # a settled match, and the rest look unlike the view: none can beat it
         tries = [_ransac(view, m, 0, p.restarts, SETTLED_SHARE if settled else 1.0)]
         if not _settled(tries[0][1]):
             tries += _axis_hypotheses(view, m, 1) if p.axis_hypotheses else []
@@ -309,7 +318,8 @@ def _first_pass(view: _View, models: list[Model]) -> list:
         results.append(max(tries, key=lambda r: (r[1]["fitness"] >= top - 0.05 and
                                                  _resting(view, m, r[0]), _key(r[1]))))
         T, row = results[-1]
-        settled |= _settled(row) and (view.support is None or _resting(view, m, T))
+        if settled is None and _settled(row) and (view.support is None or _resting(view, m, T)):
+            settled = m.name
     return results
 
 
@@ -423,6 +433,13 @@ def recognize(points: np.ndarray, models: list[Model], *, viewpoint=(0.0, 0.0, 0
             return None, skipped
         o3d.utility.random.seed(int(seed))
         results = _first_pass(view, models)
+        d = view.descriptor
+        skipped += [{"name": m.name, "fitness": 0.0, "rmse": 0.0, "coverage": 0.0,
+                     "skipped": f"not registered: a model before it explains the view, and its "
+                                f"view descriptor distance {d.get(m.name, 0.0):.3f} is over "
+                                f"{DESCRIPTOR_RATIO:g} times that one's"}
+                    for m in models[len(results):]]
+        models = models[:len(results)]
         _recheck(view, models, results)
         table = [row for _, row in results] + skipped
         passing = _passing(view, results)
