@@ -193,3 +193,20 @@ def test_cli_bad_scene_inputs(scene_files, tmp_path, capsys):
     _one_line_error(capsys, ["plan", png, "--intrinsics", cam, "--extrinsic", bad], "not a rigid transform")
     _one_line_error(capsys, ["plan", png, "--intrinsics", cam, "--min-cluster-size", 100000],
                     "no cluster", "input 307200")
+
+
+def test_a_table_whose_noise_tail_reaches_above_the_band_is_still_the_support():
+    """A table whose readings scatter above the inlier band all over it (1 in 100 points 7-12 mm
+    up) with a small box on it: the convex hull of what lies above the plane spans the table,
+    but what stands on it covers a box's few grid cells: the plane is the support."""
+    from pairgrasp.perception.segmentation import remove_support_plane
+
+    rng = np.random.default_rng(34)
+    table = np.column_stack([rng.uniform(-0.4, 0.4, 40000), rng.uniform(-0.3, 0.3, 40000),
+                             rng.normal(0.0, 0.001, 40000)])
+    table[::100, 2] = rng.uniform(0.007, 0.012, 400)       # the noise tail, above the band
+    box_pts = rng.random((3000, 3)) * [0.05, 0.05, 0.08] + [0.1, 0.0, 0.0]
+    above, fit = remove_support_plane(np.vstack([table, box_pts]), np.array([0.0, -0.5, 0.6]),
+                                      distance=0.006)
+    assert fit.support, fit.reason
+    assert len(above) >= 2900

@@ -293,17 +293,18 @@ class Stored:
     stale_sources: set = dataclasses.field(default_factory=set)
 
 
-def _read_out(out: Path) -> str:
-    """The output's complete lines (a last line cut short by a crash removed from the file);
-    InvalidParameter when the file is not pairgrasp's JSON Lines (never appended to then)."""
+def read_out(out: Path) -> list[tuple[str, dict]]:
+    """The output's complete lines, each with its document (a last line cut short by a crash
+    removed from the file); InvalidParameter when the file is not pairgrasp's JSON Lines (never
+    appended to then)."""
     data = out.read_bytes()
     complete, tail = data[:data.rfind(b"\n") + 1], data[data.rfind(b"\n") + 1:]
     start = LINE_START.encode()
     if tail and not (tail.startswith(start) or start.startswith(tail)):
         raise InvalidParameter(f"--out {out} is not pairgrasp's JSON Lines (its last line is no "
                                "plan document): name another file")
-    text = complete.decode("utf-8", errors="replace")
-    for k, line in enumerate(text.splitlines(), 1):
+    rows = []
+    for k, line in enumerate(complete.decode("utf-8", errors="replace").splitlines(keepends=True), 1):
         try:
             doc = json.loads(line)
             ok = isinstance(doc, dict) and doc.get("schema") == "pairgrasp.plan/1" and \
@@ -313,9 +314,10 @@ def _read_out(out: Path) -> str:
         if not ok:
             raise InvalidParameter(f"--out {out} is not pairgrasp's JSON Lines (line {k} is no "
                                    "plan document with a source): name another file")
+        rows.append((line, doc))
     if tail:
         out.write_bytes(complete)
-    return text
+    return rows
 
 
 def done_sources(out: Path, *, retry_errors: bool = False, fingerprint: str | None = None,
@@ -328,8 +330,7 @@ def done_sources(out: Path, *, retry_errors: bool = False, fingerprint: str | No
     if not out.is_file():
         return Stored(set())
     stored, keep, changed = Stored(set()), [], False
-    for line in _read_out(out).splitlines(keepends=True):
-        doc = json.loads(line)
+    for line, doc in read_out(out):
         other = fingerprint is not None and doc.get("batch_params") != fingerprint
         if (retry_errors and "error" in doc) or (force and other):
             changed = True

@@ -62,7 +62,7 @@ def _add_view_option(p: argparse.ArgumentParser) -> None:
                         "may land. INPUT must be a depth image with --intrinsics and --extrinsic")
 
 
-def _add_bag_options(p: argparse.ArgumentParser, *, out: bool = True) -> None:
+def _add_bag_options(p: argparse.ArgumentParser) -> None:
     """A ROS bag as the input (docs/ros.md): which topics, frames and messages."""
     g = p.add_argument_group("ROS bag input (INPUT a .bag, .mcap or .db3 file, or a ROS 2 bag "
                              'folder; pip install "pairgrasp[ros]")')
@@ -83,11 +83,10 @@ def _add_bag_options(p: argparse.ArgumentParser, *, out: bool = True) -> None:
     g.add_argument("--start", type=float, metavar="S", help="from S seconds after the bag's start")
     g.add_argument("--end", type=float, metavar="S", help="up to S seconds after the bag's start")
     g.add_argument("--max-frames", type=int, metavar="N", help="plan at most N frames")
-    if out:
-        g.add_argument("--bag-out", metavar="DIR",
-                       help="also write a ROS 2 bag (mcap) with each frame's /pairgrasp/grasps "
-                            "(PoseArray), /pairgrasp/markers (MarkerArray) and /pairgrasp/plan "
-                            "(String: the JSON line), stamped like the frame")
+    g.add_argument("--bag-out", metavar="DIR",
+                   help="also write a ROS 2 bag (mcap) with each frame's /pairgrasp/grasps "
+                        "(PoseArray), /pairgrasp/markers (MarkerArray) and /pairgrasp/plan "
+                        "(String: the JSON line), stamped like the frame")
 
 
 BAG_FLAGS = ("depth_topic", "info_topic", "base_frame", "view_topic", "max_frames", "bag_out",
@@ -452,7 +451,7 @@ def _plan_bag(args, bag: str) -> int:
     import json
 
     from ..output.report import write_text_atomic
-    from .batch import BatchJob, plan_line
+    from .batch import plan_line
     from .parallel import map_jobs
 
     for flag in ("plot", "html", "export"):
@@ -464,11 +463,9 @@ def _plan_bag(args, bag: str) -> int:
     _check_outputs(args)
     _check_bag_out(args)
     frames = _bag_frames(args, bag)
-    job = BatchJob(params, segmented=args.segmented, all_objects=args.all_objects,
-                   include_boundary=args.include_boundary,
-                   models=str(Path(args.models).resolve()) if args.models else None)
+    job = _batch_job(args, params)
     say = not args.quiet and args.json != "-"
-    lines, ok = [], 0
+    lines, docs, ok = [], [], 0
     for line in map_jobs(plan_line, [(f, job) for f in frames]):
         doc = json.loads(line)
         ok += bool(doc["grasps"])
@@ -479,6 +476,7 @@ def _plan_bag(args, bag: str) -> int:
                     if doc["grasps"] else "no grasp")
             print(f"{b['topic']} #{b['index']} ({b['stamp']:.3f} s): {what}")
         lines.append(line + "\n")
+        docs.append(doc)
     if args.json == "-":
         sys.stdout.write("".join(lines))
     elif args.json:
@@ -486,7 +484,8 @@ def _plan_bag(args, bag: str) -> int:
     if args.bag_out:
         from ..output.ros_bag_out import write_grasp_bag
 
-        write_grasp_bag(args.bag_out, lines, params, frame_id=args.frame_id or args.base_frame)
+        write_grasp_bag(args.bag_out, list(zip(lines, docs)), params,
+                        frame_id=args.frame_id or args.base_frame)
     if say:
         print(f"{len(lines)} frames of {bag}: {ok} with grasps"
               + "".join(f"; wrote {f}" for f in (args.json, args.bag_out) if f))
@@ -723,7 +722,7 @@ def cmd_view(args) -> int:
 
 
 def cmd_batch(args) -> int:
-    from .batch import BatchJob, find_frame, run_batch
+    from .batch import find_frame, run_batch
 
     if not str(args.out).endswith((".jsonl", ".json")):
         raise InvalidParameter(f"--out {args.out}: the file must end in .jsonl")
@@ -739,10 +738,7 @@ def cmd_batch(args) -> int:
         frames = [find_frame(name, args.intrinsics, args.extrinsic) for name in inputs]
     if len({f.source for f in frames}) != len(frames):
         raise InvalidParameter("an input is named twice: each frame once")
-    job = BatchJob(params, segmented=args.segmented, all_objects=args.all_objects,
-                   include_boundary=args.include_boundary,
-                   models=str(Path(args.models).resolve()) if args.models else None,
-                   depth_unit=args.depth_unit, depth_scale=args.depth_scale)
+    job = _batch_job(args, params)
     if not args.quiet:
         from ..kernels import prepare
 
@@ -767,22 +763,25 @@ def cmd_batch(args) -> int:
     return 0
 
 
+def _batch_job(args, params):
+    """What ``plan`` of a bag and ``batch`` plan every frame with (batch.BatchJob)."""
+    from .batch import BatchJob
+
+    return BatchJob(params, segmented=args.segmented, all_objects=args.all_objects,
+                    include_boundary=args.include_boundary,
+                    models=str(Path(args.models).resolve()) if args.models else None,
+                    depth_unit=args.depth_unit, depth_scale=args.depth_scale)
+
+
 def _batch_bag_out(args, frames, params) -> None:
     """--bag-out for a batch of a bag: the lines of --out that are this run's frames, in the
     bag's order, written as a bag (those planned before, in an earlier run, too)."""
-    import json
-
     from ..output.ros_bag_out import write_grasp_bag
+    from .batch import read_out
 
     wanted = {f.source: k for k, f in enumerate(frames)}
-    found = {}
-    for line in Path(args.out).read_text(encoding="utf-8", errors="replace").splitlines():
-        try:
-            source = json.loads(line).get("source")
-        except (json.JSONDecodeError, AttributeError):
-            continue
-        if source in wanted:
-            found[wanted[source]] = line
+    found = {wanted[doc["source"]]: (line, doc) for line, doc in read_out(Path(args.out))
+             if doc["source"] in wanted}
     write_grasp_bag(args.bag_out, [found[k] for k in sorted(found)], params,
                     frame_id=args.base_frame)
     if not args.quiet:

@@ -88,6 +88,22 @@ class Planner:
         self.lock = threading.Lock()
         self.served = 0
         self.warm_ms = None
+        self.abandoned = self.waiting = self.restarts = 0   # what IsolatedPlanner counts too
+
+    @property
+    def n_models(self) -> int:
+        return 0 if self.models is None else len(self.models)
+
+    @property
+    def pid(self) -> int:
+        """The process that plans: this one."""
+        return os.getpid()
+
+    def ready(self) -> bool:
+        return self.warm_ms is not None
+
+    def close(self) -> None:
+        """Nothing to stop: it plans in this process."""
 
     def warm_up(self) -> None:
         """Plan a built-in three-object depth scene: imports, compiled kernels and caches loaded."""
@@ -188,7 +204,7 @@ def _child_main(conn, params: PlanParams, models_dir: str | None) -> None:
     except Exception as exc:           # a model database that cannot be built, ...
         conn.send(("failed", f"{type(exc).__name__}: {exc}".splitlines()[0]))
         return
-    conn.send(("ready", planner.warm_ms, 0 if planner.models is None else len(planner.models)))
+    conn.send(("ready", planner.warm_ms, planner.n_models))
     while True:
         try:
             form = conn.recv()
@@ -218,7 +234,7 @@ class IsolatedPlanner:
         self._count = threading.Lock()
         self._starting = threading.Lock()       # one reader of the process's ready message
         self.waiting = self.served = self.abandoned = self.restarts = 0
-        self.warm_ms, self.models = None, None
+        self.warm_ms, self.n_models = None, 0
         self._proc = self._conn = None
         self._ready = False
         self._start()
@@ -263,7 +279,7 @@ class IsolatedPlanner:
                                    "while starting") from None
             if msg[0] != "ready":
                 raise RuntimeError(f"the planning process could not start: {msg[1]}")
-            _, self.warm_ms, self.models = msg
+            _, self.warm_ms, self.n_models = msg
             self._ready = True
 
     def plan(self, form: dict, deadline: float | None = None) -> dict:
@@ -308,6 +324,11 @@ class IsolatedPlanner:
             self.served += 1
             return msg[1]
         raise RequestError(msg[2], msg[1])
+
+    @property
+    def pid(self) -> int:
+        """The process that plans: the child."""
+        return self._proc.pid
 
     def close(self) -> None:
         self._proc.kill()
@@ -405,17 +426,12 @@ def _views(paths: dict) -> tuple:
 
 
 def _health(planner) -> dict:
-    """GET /health's answer (docs/serve.md)."""
-    models = planner.models
-    isolated = isinstance(planner, IsolatedPlanner)
+    """GET /health's answer (docs/serve.md); ``planner`` a Planner or an IsolatedPlanner."""
     return {"status": "ok", "version": __version__, "pid": os.getpid(),
             "warm": planner.warm_ms is not None, "warm_up_ms": planner.warm_ms,
-            "models": models if isinstance(models, int) else len(models or ()),
-            "served": planner.served, "abandoned": planner.abandoned if isolated else 0,
-            "waiting": planner.waiting if isolated else 0,
-            "restarts": planner.restarts if isolated else 0,
-            "ready": planner.ready() if isolated else planner.warm_ms is not None,
-            "planner_pid": planner._proc.pid if isolated else os.getpid()}
+            "models": planner.n_models, "served": planner.served,
+            "abandoned": planner.abandoned, "waiting": planner.waiting,
+            "restarts": planner.restarts, "ready": planner.ready(), "planner_pid": planner.pid}
 
 
 def create_app(planner: Planner | None = None, *, timeout: float = TIMEOUT_S,
@@ -440,8 +456,7 @@ def create_app(planner: Planner | None = None, *, timeout: float = TIMEOUT_S,
             await run_in_threadpool(planner.warm_up)
             log.info("pairgrasp serve: warm in %.0f ms", planner.warm_ms)
         yield
-        if hasattr(planner, "close"):
-            planner.close()
+        planner.close()
 
     app = FastAPI(title="pairgrasp", version=__version__, lifespan=lifespan,
                   description="Parallel-gripper grasps from a depth image or a cloud: POST /plan "

@@ -18,7 +18,6 @@ The bag is written into a temporary folder beside ``out`` and renamed when compl
 """
 from __future__ import annotations
 
-import json
 import os
 import shutil
 from pathlib import Path
@@ -116,9 +115,11 @@ def grasp_markers(m: _Messages, doc: dict, header, gripper) -> list:
     return out
 
 
-def write_grasp_bag(out, lines: list[str], params, *, frame_id: str | None = None) -> Path:
-    """Write the frames of ``lines`` (plan JSON lines with ``bag``) as the bag of the module
-    docstring into the new folder ``out``; ``frame_id`` names the base frame in the headers."""
+def write_grasp_bag(out, frames: list[tuple[str, dict]], params, *,
+                    frame_id: str | None = None) -> Path:
+    """Write ``frames`` (each plan JSON line with its document; those with ``bag``) as the bag
+    of the module docstring into the new folder ``out``; ``frame_id`` names the base frame in
+    the headers."""
     try:
         from rosbags.rosbag2 import StoragePlugin, Writer
     except ImportError:
@@ -138,8 +139,7 @@ def write_grasp_bag(out, lines: list[str], params, *, frame_id: str | None = Non
                 (GRASPS_TOPIC, "geometry_msgs/msg/PoseArray"),
                 (MARKERS_TOPIC, "visualization_msgs/msg/MarkerArray"),
                 (PLAN_TOPIC, "std_msgs/msg/String"))}
-            for line in lines:
-                doc = json.loads(line)
+            for line, doc in frames:
                 if "bag" not in doc:
                     continue
                 b = doc["bag"]

@@ -353,6 +353,12 @@ def intrinsics_from_info(msg, what: str) -> Intrinsics:
         raise CameraError(f"{what}: {str(exc).removeprefix('intrinsics: ')}") from None
 
 
+def _nearest(times: np.ndarray, t: int) -> int:
+    """The index of the value of the sorted, non-empty ``times`` nearest to ``t``."""
+    k = int(np.searchsorted(times, t))
+    return min((j for j in (k - 1, k) if 0 <= j < len(times)), key=lambda j: abs(int(times[j]) - t))
+
+
 def _listing(names, what: str) -> str:
     names = sorted(names)
     return ", ".join(names[:12]) + (" ..." if len(names) > 12 else "") if names else f"none ({what})"
@@ -456,6 +462,12 @@ class BagSource:
                 raise InvalidParameter(f"{topic} holds no CameraInfo message: the depth images "
                                        "have no intrinsics")
             infos.sort(key=lambda x: x[0])
+        self.info_times = {t: np.array([s for s, _ in infos], dtype=np.int64)
+                           for t, infos in self.infos.items()}
+        self.by_stamp = {}            # each view topic's images in stamp order, and the stamps
+        for topic in self.view_topics:
+            msgs = sorted(self.images[topic], key=lambda v: v.stamp)
+            self.by_stamp[topic] = (msgs, np.array([v.stamp for v in msgs], dtype=np.int64))
 
     def _add_image(self, conn, t: int, msg) -> None:
         k = len(self.images[conn.topic])
@@ -495,43 +507,40 @@ class BagSource:
                 ids |= {m.frame_id for m in self.images[topic]}
             for frame_id in sorted(ids):
                 self.tf.chain(self.topics.base_frame, frame_id)
-        for m in picked:                # the header's size against the camera_info's
-            self._intrinsics(self.depth_topic, m)
-        return [self._frame(m) for m in picked]
+        # the camera_info of each, its size against the header's: an error for the whole bag
+        intrinsics = [self._intrinsics(self.depth_topic, m) for m in picked]
+        return [self._frame(m, intr) for m, intr in zip(picked, intrinsics)]
 
     def _intrinsics(self, topic: str, m: Stamped) -> Intrinsics:
         """The camera_info nearest in time to image ``m`` of ``topic``, checked against it."""
-        infos = self.infos[self.info_topics[topic]]
-        times = [t for t, _ in infos]
-        k = int(np.searchsorted(times, m.stamp))
-        near = min((j for j in (k - 1, k) if 0 <= j < len(infos)),
-                   key=lambda j: abs(times[j] - m.stamp))
-        intr = infos[near][1]
+        info = self.info_topics[topic]
+        intr = self.infos[info][_nearest(self.info_times[info], m.stamp)][1]
         if m.height and (m.height, m.width) != (intr.height, intr.width):
             raise CameraError(f"{topic} #{m.index}: the image is {m.width}x{m.height} pixels, its "
                               f"camera_info ({self.info_topics[topic]}) says "
                               f"{intr.width}x{intr.height}")
         return intr
 
-    def _view(self, topic: str, m: Stamped) -> BagView:
+    def _view(self, topic: str, m: Stamped, intrinsics: Intrinsics | None = None) -> BagView:
         if self.extrinsic is not None:
             T = self.extrinsic
         elif self.topics.base_frame:
             T = self.tf.lookup(self.topics.base_frame, m.frame_id, m.stamp)
         else:
             T = None
-        return BagView(topic, m, self._intrinsics(topic, m), T)
+        return BagView(topic, m, intrinsics or self._intrinsics(topic, m), T)
 
-    def _frame(self, m: Stamped) -> BagFrame:
+    def _frame(self, m: Stamped, intrinsics: Intrinsics) -> BagFrame:
         from ..errors import PairgraspError
 
         meta = {"topic": self.depth_topic, "stamp": m.stamp / 1e9, "stamp_ns": m.stamp,
                 "frame_id": m.frame_id, "index": m.index, "log_time_ns": m.log_time}
         try:
-            main = self._view(self.depth_topic, m)
+            main = self._view(self.depth_topic, m, intrinsics)
             views, warnings = [], []
             for topic in self.view_topics:
-                near = min(self.images[topic], key=lambda v: abs(v.stamp - m.stamp), default=None)
+                msgs, stamps = self.by_stamp[topic]
+                near = msgs[_nearest(stamps, m.stamp)] if msgs else None
                 if near is None or abs(near.stamp - m.stamp) > VIEW_SYNC:
                     warnings.append(f"{topic} has no image within {VIEW_SYNC / 1e9:g} s of this "
                                     "frame's: planned without that camera")

@@ -144,7 +144,9 @@ def _looks_like_support(points, plane, inl, above, min_above, seed,
         return points[idx if len(idx) <= sample else rng.choice(idx, size=sample, replace=False)]
 
     a_plane = _hull_area(some(inl) @ basis)
-    a_above = min(_hull_area(some(above) @ basis), _occupied_area(points[above] @ basis))
+    a_above = _hull_area(some(above) @ basis)
+    if a_plane < 2.0 * a_above:       # the hull of the table's scattered noise spans it too
+        a_above = min(a_above, _occupied_area(points[above] @ basis))
     if a_plane < 2.0 * a_above:
         return False, (f"the best plane ({a_plane:.4f} m^2) is not much larger than what lies above "
                        f"it ({a_above:.4f} m^2): it looks like a face of the object")

@@ -202,8 +202,6 @@ def _check_size(path: Path, pts: np.ndarray) -> None:
 
 def _load_mesh_of(folder: Path) -> tuple[np.ndarray, np.ndarray]:
     """(vertices (V, 3) scaled, faces (F, 3)) of an object folder's <visual> mesh."""
-    from .._common import o3d
-
     src = _object_folder(Path(folder))
     mesh = _read_mesh(src.path)
     if mesh is None:

@@ -34,15 +34,13 @@ class Symmetry:
     centre: np.ndarray | None = None
 
 
-_CACHE: dict = {}
-
-
 def symmetry_of(model, voxel: float) -> Symmetry:
-    """The model's continuous symmetry (see the module docstring), computed once per model."""
-    key = (model.name, id(model.points), voxel)
-    if key not in _CACHE:
-        _CACHE[key] = _test(np.asarray(model.points, dtype=float), voxel)
-    return _CACHE[key]
+    """The model's continuous symmetry (see the module docstring), computed once per model and
+    voxel size (kept on the model, as its cached properties are)."""
+    key = f"symmetry_{voxel!r}"
+    if key not in model.__dict__:
+        model.__dict__[key] = _test(np.asarray(model.points, dtype=float), voxel)
+    return model.__dict__[key]
 
 
 def _test(points: np.ndarray, voxel: float) -> Symmetry:

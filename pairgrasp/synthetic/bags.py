@@ -69,12 +69,17 @@ def depth_png(units: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
+def _millimetres(depth: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Depth in whole millimetres as 16UC1 holds it, 0 where there is no reading."""
+    return np.where(valid, np.round(depth * 1000.0), 0).clip(0, 65535).astype("<u2")
+
+
 def image_message(ts, kind: str, encoding: str, depth: np.ndarray, header):
     """The depth image message of ``depth`` (metres, NaN no reading) in ``encoding``."""
     valid = np.isfinite(depth) & (depth > 0)
     if encoding in ("16UC1", "32FC1"):
         if encoding == "16UC1":
-            data = np.where(valid, np.round(depth * 1000.0), 0).clip(0, 65535).astype("<u2")
+            data = _millimetres(depth, valid)
         else:
             data = np.where(valid, depth, np.nan).astype("<f4")
         h, w = depth.shape
@@ -83,7 +88,7 @@ def image_message(ts, kind: str, encoding: str, depth: np.ndarray, header):
             step=w * data.itemsize, data=np.frombuffer(data.tobytes(), dtype=np.uint8))
     enc = encoding.split("-")[1]
     if enc == "16UC1":
-        units = np.where(valid, np.round(depth * 1000.0), 0).clip(0, 65535)
+        units = _millimetres(depth, valid)
         head = np.int32(0).tobytes() + np.array([0.0, 0.0], dtype="<f4").tobytes()
     else:
         a = QUANT * (QUANT + 1.0)
