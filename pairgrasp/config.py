@@ -571,12 +571,18 @@ class NormalParams(_Group):
 class ScoreParams(_Group):
     """Which score ranks the pairs (eqs. 8, 12, 14).
 
-    strategy : the default "hold" is beyond the paper: the normal angle A decides, except among
-        the pairs within 3 points of the best A (which the estimated normals cannot tell apart),
-        where the centroid distance B does (method/scoring.py best_pairs). Measured (hand mode,
-        nominal cell, 218 trials each, seeds 11 / 21): hold 93.1 / 94.0%, angle 93.1 / 94.0%,
-        combined 91.7 / 89.9%; a 24 cm rod: angle grasps it 9 cm from its centre, hold and
-        combined within 1 mm. ``--strategy combined|angle|centroid`` give the paper's rankings.
+    strategy : the default "hold" is beyond the paper: C = w_A A + w_B B with B measured from
+        the grasp's lever arm, the distance from the grasp centre (the pair's midpoint) to the
+        object's estimated centre of mass (reach/hold.py centre_of_mass; for a piece cut from a
+        cluster, the farther of its own and the cluster's), on the fixed scale arm_scale: B = 100
+        at the centre of mass, 0 from arm_scale on (method/scoring.py lever_arms). The paper's B
+        measures the closing line's distance from the centroid, normalised by the largest over
+        the candidates: a grasp at one end of a long object whose line passes the centroid
+        scores well, and a heavy object held there turns out of the pads. Measured (hand mode,
+        40 N, lift 0.25 m, shakes, dev seed 62000, 200 trials each): on the eight YCB objects
+        the former hold (A, and B only among pairs within 3 points of the best A) 77.8% of the
+        trials that fit, this one 88.0%; on the usual set 93.5% and 94.5%.
+        ``--strategy combined|angle|centroid`` give the paper's rankings.
 
     max_contact_angle : beyond the paper, a pair is only *returned* when both contact normals
         are within this angle of the closing line: it rejects two points on the same side and
@@ -594,9 +600,10 @@ class ScoreParams(_Group):
     """
 
     strategy: str = param("hold", "ranking: combined C = w_A A + w_B B, angle A, centroid B "
-                          "(the paper's three); hold (default): A, and B among the pairs within "
-                          "3 points of the best A (method/scoring.py); robust: C weighed by the "
-                          "pads' 3D contact, robustness to pose error and gravity (reach/hold.py)",
+                          "(the paper's three); hold (default): C with B from the lever arm to "
+                          "the estimated centre of mass (method/scoring.py); robust: C weighed "
+                          "by the pads' 3D contact, robustness to pose error and gravity "
+                          "(reach/hold.py)",
                           choices=STRATEGIES)
     weight_angle: float = param(0.75, "w_A in C = w_A A + w_B B", low=0.0, high=1e6)
     weight_centroid: float = param(0.25, "w_B in C = w_A A + w_B B", low=0.0, high=1e6)
@@ -611,6 +618,9 @@ class ScoreParams(_Group):
                                       unit="rad", low=0.0, low_open=True, high=math.pi / 2)
     robust_pool: int = param(12, "strategy robust: reachable grasps weighed (at least) before the "
                              "best are taken", low=1, high=10**4)
+    arm_scale: float = param(0.1, "strategy hold: the lever arm (grasp centre to the estimated "
+                             "centre of mass) at which its B falls to 0", unit="m", low=0.0,
+                             low_open=True, high=10.0)
 
     def _check(self):
         if self.weight_angle + self.weight_centroid <= 0:

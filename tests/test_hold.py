@@ -195,11 +195,10 @@ def test_pad_check_keeps_only_poses_whose_pads_first_touch_within_the_contact_an
 
 
 def test_the_default_hold_ranking_takes_a_long_rod_near_its_middle():
-    """Strategy "hold" (the default): A decides except within ANGLE_TOLERANCE of the best A,
-    where B does. On a 24 cm rod every pair across it has about the same A: angle alone takes
-    one anywhere along it, hold one near the middle; and the scores are H."""
-    from pairgrasp.method.scoring import ANGLE_TOLERANCE, HOLD_CENTROID_WEIGHT
-
+    """Strategy "hold" (the default): C = w_A A + w_B B with B from the lever arm, the grasp
+    centre's distance to the estimated centre of mass on the fixed scale scoring.arm_scale. On
+    a 24 cm rod every pair across it has about the same A: angle alone takes one anywhere along
+    it, hold one near the middle; and the scores are that C."""
     v, f = box((0.24, 0.022, 0.022))
     rod = sample_surface(v, f, 8000, seed=1, noise=0.0002)
     params = PlanParams().replace(collision={"enabled": False}, top_k=20)
@@ -209,12 +208,45 @@ def test_the_default_hold_ranking_takes_a_long_rod_near_its_middle():
                  viewpoint=[0.0, 0.0, 0.6]).grasps
     assert abs(hold.centers[0, 0]) < 0.24 / 8
     assert abs(angle.centers[0, 0]) > 0.24 / 8           # (so the test tells the two apart)
-    a_best = angle.score_angle[0]
-    assert np.allclose(hold.scores, np.minimum(hold.score_angle, a_best - ANGLE_TOLERANCE)
-                       + HOLD_CENTROID_WEIGHT * hold.score_centroid)
+    sc = params.scoring
+    # no support plane: the centre of mass is the points' mean, the arm lies in the outline plane
+    com = rod.mean(axis=0)
+    arm = np.linalg.norm((hold.centers - com)[:, :2], axis=1)
+    assert np.allclose(hold.lever_arms, arm, atol=1e-3)
+    b = 100.0 * np.maximum(0.0, 1.0 - hold.lever_arms / sc.arm_scale)
+    assert np.allclose(hold.scores, sc.weight_angle * hold.score_angle + sc.weight_centroid * b)
     assert np.all(np.diff(hold.scores) <= 1e-9)
-    # no pair more than 2 x ANGLE_TOLERANCE below the best A outranks one within the tolerance
-    assert hold.score_angle[0] >= a_best - 2 * ANGLE_TOLERANCE
+    assert np.all(np.isnan(angle.lever_arms))
+
+
+def test_lever_arms_measure_to_the_farther_centre_in_the_outline_plane():
+    from pairgrasp.method.scoring import lever_arms
+
+    pts = np.array([[0.0, -0.01, 0.3], [0.0, 0.01, 0.3], [0.05, -0.01, 0.0], [0.05, 0.01, 0.0]])
+    pairs = np.array([[0, 1], [2, 3]])
+    up = np.array([0.0, 0.0, 1.0])
+    # height (along the plane normal) does not count
+    assert np.allclose(lever_arms(pts, pairs, np.array([[0.0, 0.0, -1.0]]), up), [0.0, 0.05])
+    two = np.array([[0.0, 0.0, 0.0], [0.08, 0.0, 0.0]])
+    assert np.allclose(lever_arms(pts, pairs, two, up), [0.08, 0.05])
+
+
+def test_a_piece_cut_from_a_cluster_is_held_near_the_whole_clusters_centre_too():
+    """A piece of a split cluster may be part of one body (a drill cut at its handle's crease):
+    the hold ranking's arm is also measured to the whole cluster's centre of mass, so the grasp
+    moves along the piece towards the rest of the cluster."""
+    from pairgrasp.method.planner import Known
+
+    v, f = box((0.24, 0.022, 0.022))
+    rod = sample_surface(v, f, 8000, seed=1, noise=0.0002)
+    block = rod[rod[:, 0] > 0.06] + np.array([0.2, 0.0, 0.0])      # more of the body beyond +x
+    params = PlanParams().replace(collision={"enabled": False}, top_k=5)
+    alone = plan(rod, params=params, viewpoint=[0.0, 0.0, 0.6]).grasps
+    piece = plan(rod, params=params, viewpoint=[0.0, 0.0, 0.6],
+                 known=Known(whole=np.concatenate([rod, block]))).grasps
+    assert abs(alone.centers[0, 0]) < 0.03
+    assert piece.centers[0, 0] > alone.centers[0, 0] + 0.02
+    assert piece.lever_arms[0] > alone.lever_arms[0]
 
 
 def _box_sides(height=0.04, half_width=0.02, spacing=0.001):

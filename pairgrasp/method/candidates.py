@@ -39,7 +39,8 @@ from .grasps import GraspSet
 from .normals import cloud_normals
 from .policy import Policy
 from .pose import approach_direction, grasp_poses
-from .scoring import PairScores, RankRule, angle_score, best_angle, best_pairs, centroid_score
+from .scoring import (PairScores, RankRule, angle_score, best_pairs, centroid_score,
+                      lever_arms)
 
 LOOKAHEAD = 16      # pairs pose-searched in one compiled call at most (speed only: same answers)
 MIN_WIDTH_VOXELS = 1.5      # pairs narrower than this many voxels are never returned
@@ -57,6 +58,7 @@ COLUMNS = {
     "tilt": (np.float64, np.nan), "offset": (np.float64, np.nan),
     "robustness": (np.float64, np.nan), "pad_width": (np.float64, np.nan),
     "moment_arm": (np.float64, np.nan),
+    "lever_arm": (np.float64, np.nan),        # hold: grasp centre to centre of mass, m
     "landing_unseen": (np.float64, np.nan),   # share of a pad's landing zone not seen free
     "pad_patch": (np.float64, np.nan), "pad_inset": (np.float64, np.nan),
     "pads_reason": (object, ""),
@@ -146,6 +148,21 @@ class Context:
     solid: np.ndarray | None = None
     searches: dict = field(default_factory=dict)
     tried: set = field(default_factory=set)
+    mass_centres: np.ndarray | None = None
+    _hold: PairScores | None = field(default=None, repr=False)
+
+    def ranking_scores(self, strategy: str, arm_scale: float) -> PairScores:
+        """The pair scores the strategy ranks by: for hold, the pairs' lever arms to the
+        centres of mass (scoring.lever_arms) on the fixed scale ``arm_scale`` in place of eq.
+        10's distance; else the paper's."""
+        if strategy != "hold":
+            return self.scores
+        if self._hold is None or self._hold.d_scale != arm_scale:
+            centres = self.frame.centroid[None] if self.mass_centres is None else self.mass_centres
+            arms = lever_arms(self.outline.points, self.scores.pairs, centres,
+                              self.frame.plane_normal)
+            self._hold = self.scores.with_distances(arms, arm_scale)
+        return self._hold
 
 
 @dataclass(frozen=True)
@@ -276,6 +293,7 @@ class _Walk:
     demoted_thin: int = 0
     checked: int = 0        # pose searches
     skipped: int = 0        # pairs not searched: two segments, or examined by an earlier pool
+    arms: np.ndarray | None = None      # strategy hold: every pair's lever arm
 
 
 def _tests(ctx: Context, pool: Pool, robust: bool) -> _Walk:
@@ -316,15 +334,15 @@ def walk(ctx: Context, pool: Pool, strategy: str, table: CandidateTable, policy:
     sc = pool.params.scoring
     robust = strategy == "robust"
     order = "combined" if robust else strategy
-    a_best = None
-    if order == "hold":         # A*, the same for every round below
-        a_best = best_angle(ctx.scores, ctx.outline.points, ctx.normals, sc.contact_angle_limit)
-    rule = RankRule(sc.weight_angle, sc.weight_centroid, sc.contact_angle_limit, a_best)
+    rule = RankRule(sc.weight_angle, sc.weight_centroid, sc.contact_angle_limit)
+    ranked_by = ctx.ranking_scores(order, sc.arm_scale)
     w = _tests(ctx, pool, robust)
+    if order == "hold":
+        w.arms = ranked_by.d
     m = w.want if w.search is None else min(max(4 * w.want, 40), pool.max_checks)
     done = 0            # of this round's ``best``, the pairs examined in an earlier round
     while True:
-        ranked = best_pairs(ctx.scores, ctx.outline.points, ctx.normals, ctx.frame.centroid,
+        ranked = best_pairs(ranked_by, ctx.outline.points, ctx.normals, ctx.frame.centroid,
                             order, m, rule)
         if _round(ctx, pool, w, ranked, done, table, policy):
             return
@@ -365,6 +383,7 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
                         theta_i=th_i[r], theta_j=th_j[r],
                         mu_required=math.tan(max(th_i[r], th_j[r])),
                         width=poses["widths"][p], score=ranking[r],
+                        lever_arm=np.nan if w.arms is None else float(w.arms[c]),
                         pose=None if w.search is not None else poses["poses"][p],
                         **({} if w.search is not None else {"tilt": 0.0, "offset": 0.0}))
         if test_segments(ctx, table, row):
@@ -518,7 +537,8 @@ def grasp_set(ctx: Context, table: CandidateTable, rows: np.ndarray, policy: Pol
         approach_tilts=table.tilt[rows], depth_offsets=offsets,
         mu_required=np.tan(np.maximum(th_i, th_j)),
         robustness=table.robustness[rows], pad_widths=table.pad_width[rows],
-        moment_arms=table.moment_arm[rows], pad_patches=table.pad_patch[rows],
+        moment_arms=table.moment_arm[rows], lever_arms=table.lever_arm[rows],
+        pad_patches=table.pad_patch[rows],
         pad_insets=table.pad_inset[rows], landing_unseen=table.landing_unseen[rows],
         tiers=policy.tiers(table)[rows],
     )

@@ -41,6 +41,8 @@ class GraspSet:
         points between them (reach/hold.py); nan when not evaluated.
     moment_arms : (k,) float64, metres: gravity's arm about the closing line from the estimated
         centre of mass (reach/hold.py); nan when not evaluated.
+    lever_arms : (k,) float64, metres: the hold strategy's lever arm, from the grasp centre to
+        the estimated centre of mass in the outline plane (scoring.lever_arms); nan otherwise.
     pad_patches : (k,) float64, m^2: the smaller pad's contact patch of seen surface, with the
         fingers collision.tip_clearance shorter than described (reach/hold.py pad_touch);
         nan when not evaluated.
@@ -72,6 +74,7 @@ class GraspSet:
     robustness: np.ndarray
     pad_widths: np.ndarray
     moment_arms: np.ndarray
+    lever_arms: np.ndarray
     pad_patches: np.ndarray
     pad_insets: np.ndarray
     landing_unseen: np.ndarray | None = None
@@ -112,7 +115,7 @@ class GraspSet:
                   "centroid_distances": (0,), "score_angle": (0,), "score_centroid": (0,),
                   "scores": (0,), "poses": (0, 4, 4), "approach_tilts": (0,), "mu_required": (0,),
                   "depth_offsets": (0,), "robustness": (0,), "pad_widths": (0,),
-                  "moment_arms": (0,), "pad_patches": (0,), "pad_insets": (0,),
+                  "moment_arms": (0,), "lever_arms": (0,), "pad_patches": (0,), "pad_insets": (0,),
                   "landing_unseen": (0,), "tiers": (0, 4)}
         return cls(**{k: np.zeros(s, dtype=np.int64 if k in ("indices", "tiers") else np.float64)
                       for k, s in shapes.items()})

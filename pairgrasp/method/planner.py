@@ -16,12 +16,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._common import plane_heights
+from .._common import finite_rows, plane_heights
 from ..config import STRATEGIES, PlanParams
 from ..errors import InvalidCloud, InvalidParameter, NoGraspFound
 from ..perception.cloud_io import as_points, check_extent, finite_points
 from ..perception.visibility import fill_below
 from ..reach.collision import Obstacles
+from ..reach.hold import centre_of_mass
 from .boundary import Outline, extract_outline, min_outline_width
 from .candidates import (CandidateTable, Context, PatchTest, Pool, grasp_set, min_width, toward,
                          walk)
@@ -103,11 +104,15 @@ class Known:
         e.g. a recognised model's volume centroid; the principal axes still come from the points.
     labels : (N,) int, a segment label per point (perception/convexity.py): a pair's two contacts
         must carry the same label (so that a grasp never closes on two touching objects).
+    whole : (M, 3) the points of the Euclidean cluster this object was cut from (touching
+        objects split at concave creases): the object may be a piece of one body, so the hold
+        ranking's lever arm is also measured to that cluster's centre of mass.
     """
 
     obstacles: Obstacles | None = None
     centroid: object = None
     labels: object = None
+    whole: object = None
 
 
 def plan(points, *, max_opening: float | None = None, strategy: str | None = None,
@@ -162,12 +167,14 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     robust = params.scoring.strategy == "robust"
     if point_normals is not None and (robust or params.collision.pad_check):
         point_normals = toward(point_normals, pts, np.asarray(params.viewpoint, dtype=float))
+    mass_centres = _mass_centres(pts, known, obstacles)
     solid = None
     if obstacles is not None and obstacles.plane is not None and params.collision.widening:
         solid = np.concatenate([pts, fill_below(pts, obstacles.plane, obstacles.seen)[0]])
     ctx = Context(frame, outline, normals, scores, pts, obstacles, reach,
                   None if labels is None else labels[outline.index], point_normals,
-                  PatchTest.wanted(pts, params, params.scoring.strategy, obstacles), solid)
+                  PatchTest.wanted(pts, params, params.scoring.strategy, obstacles), solid,
+                  mass_centres=mass_centres)
     grasps, table = select(ctx, params, params.scoring.strategy, params.top_k, diag)
     timer.lap("pose")
     timing = dict(timer.ms)
@@ -316,6 +323,22 @@ def _sections(pts: np.ndarray, frame: ObjectFrame, params: PlanParams, obstacles
             continue
         out.append(dataclasses.replace(ring, index=keep[ring.index]))
     return out
+
+
+def _mass_centres(pts: np.ndarray, known: Known, obstacles) -> np.ndarray:
+    """(k, 3) the centres of mass a grasp of this object may have to hold (reach/hold.py
+    centre_of_mass): the object's own (a recognised model's centroid when known) and, for a
+    piece cut from a cluster (``known.whole``), the whole cluster's."""
+    plane = None if obstacles is None else obstacles.plane
+    up = None if plane is None else plane[:3] / np.linalg.norm(plane[:3])
+    own = centre_of_mass(pts, up, plane) if known.centroid is None else \
+        np.asarray(known.centroid, dtype=np.float64).reshape(3)
+    centres = [own]
+    if known.whole is not None:
+        whole = finite_rows(known.whole)
+        if len(whole) > len(pts):
+            centres.append(centre_of_mass(whole, up, plane))
+    return np.array(centres)
 
 
 def _frame(pts: np.ndarray, params: PlanParams, obstacles, centroid, diag: dict) -> ObjectFrame:

@@ -184,6 +184,16 @@ class Segmentation:
         """The support plane's (4,) coefficients when one was found, else None."""
         return support_plane(self.plane)
 
+    def whole(self, k: int) -> np.ndarray | None:
+        """The points of the Euclidean cluster object ``k`` was cut from, when it was cut
+        (other objects share its parent), else None."""
+        if self.parents is None:
+            return None
+        same = [i for i, p in enumerate(self.parents) if p == self.parents[k]]
+        if len(same) < 2:
+            return None
+        return self.cloud[np.concatenate([self.clusters[i] for i in same])]
+
 
 def segment(scene: SceneInput, params: PlanParams, *, segmented: bool = False) -> Segmentation:
     """Steps 1-4 of the paper's preprocessing on a scene (see the module docstring).
@@ -371,7 +381,8 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
         if seg.support is not None and sp.complete == "support":
             planned = complete_to_support(pts_k, seg.support, step=max(sp.voxel_size, 0.003))
         job = ObjectJob(pts_k, planned, None if seg.labels is None else seg.labels[k],
-                        seg.parents[k] if seg.parents is not None else k, seg.support)
+                        seg.parents[k] if seg.parents is not None else k, seg.support,
+                        seg.whole(k))
         return plan_object(
             job, params, None if obstacles is None else obstacles.for_object(k),
             raise_errors=chosen is not None and not all_objects, models=models,
@@ -454,6 +465,7 @@ class ObjectJob:
     labels: np.ndarray | None = None
     cluster: int = 0
     support: object = None
+    whole: np.ndarray | None = None
 
 
 def plan_object(job: ObjectJob, params: PlanParams, obstacles, *, raise_errors: bool,
@@ -471,7 +483,8 @@ def plan_object(job: ObjectJob, params: PlanParams, obstacles, *, raise_errors: 
             planned, labels = template, None
     try:
         result = plan(planned, params=params, reach=reach,
-                      known=Known(obstacles=obstacles, centroid=centroid, labels=labels))
+                      known=Known(obstacles=obstacles, centroid=centroid, labels=labels,
+                                  whole=job.whole))
         return ObjectPlan(points=points, result=result, recognition=record, cluster=cluster, **box)
     except PairgraspError as exc:
         if raise_errors:

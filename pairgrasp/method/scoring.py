@@ -17,12 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import ANGLE_TOLERANCE
 from ..kernels import kernel
 from .pairs import PairBlocks, _admissible
 
 HALF_PI = np.pi / 2
-HOLD_CENTROID_WEIGHT = ANGLE_TOLERANCE / 100.0
 
 
 # ---------------------------------------------------------------------------- single equations
@@ -51,11 +49,12 @@ def angle_score(theta: np.ndarray) -> np.ndarray:
 
 def centroid_score(d: np.ndarray, d_max: float) -> np.ndarray:
     """B = 100 (1 - d / D) (eq. 12), D the largest d over the candidates. D = 0 (every candidate
-    line through the centroid) gives B = 100 for all."""
+    line through the centroid) gives B = 100 for all. (A D smaller than some d, as the hold
+    strategy's fixed scale, gives B = 0 beyond it.)"""
     d = np.asarray(d, dtype=np.float64)
     if d_max <= 0:
         return np.full_like(d, 100.0)
-    return 100.0 * (1.0 - d / d_max)
+    return 100.0 * np.maximum(0.0, 1.0 - d / d_max)
 
 
 def combined_score(a: np.ndarray, b: np.ndarray, *, weight_angle: float = 0.75,
@@ -74,21 +73,31 @@ class PairScores:
     theta_max : (m,) float32, radians, max(theta_i, theta_j): the worse contact's angle; +inf
         where the outward normals do not oppose along the line (n_i . PiPj >= 0 or
         n_j . PiPj <= 0): two fingers pushing the same way cannot squeeze the object.
-    d : (m,) float64, metres, distance from the centroid to the pair's line (eq. 10).
+    d : (m,) float64, metres, distance from the centroid to the pair's line (eq. 10); for the
+        hold strategy's ranking, each pair's lever arm (:func:`lever_arms`).
+    d_scale : metres, a fixed D in eq. 12 (B = 0 from d = d_scale on), or None: D = max(d).
     """
 
     pairs: np.ndarray
     theta: np.ndarray
     theta_max: np.ndarray
     d: np.ndarray
+    d_scale: float | None = None
 
     def __len__(self) -> int:
         return len(self.pairs)
 
     @functools.cached_property
     def d_max(self) -> float:
-        """Metres, D = max(d) over these pairs (0 when there are none)."""
+        """Metres, D = max(d) over these pairs (0 when there are none), or d_scale."""
+        if self.d_scale is not None:
+            return float(self.d_scale)
         return float(self.d.max()) if len(self.d) else 0.0
+
+    def with_distances(self, d: np.ndarray, d_scale: float) -> "PairScores":
+        """The same pairs and angles with another distance per pair, on a fixed scale."""
+        return PairScores(pairs=self.pairs, theta=self.theta, theta_max=self.theta_max, d=d,
+                          d_scale=d_scale)
 
     def subset(self, keep: np.ndarray) -> "PairScores":
         """The pairs where ``keep`` (m,) bool holds, with D over them."""
@@ -207,18 +216,35 @@ def _score_one(p, nrm, o, i, j, k, theta_out, theta_max_out, d_out):
 
 @dataclass(frozen=True)
 class RankRule:
-    """How best_pairs ranks: the weights of C = w_A A + w_B B (strategy combined), the largest
-    admissible contact angle (rad) and, for strategy hold, A* when the caller has it."""
+    """How best_pairs ranks: the weights of C = w_A A + w_B B (strategies combined and hold) and
+    the largest admissible contact angle (rad)."""
 
     weight_angle: float = 0.75
     weight_centroid: float = 0.25
     max_contact_angle: float = np.pi / 2
-    a_best: float | None = None
 
     def weights(self, strategy: str) -> tuple[float, float]:
         """(w_A, w_B) of the strategy's score."""
-        return {"angle": (1.0, 0.0), "centroid": (0.0, 1.0), "hold": (1.0, HOLD_CENTROID_WEIGHT)
+        return {"angle": (1.0, 0.0), "centroid": (0.0, 1.0)
                 }.get(strategy, (self.weight_angle, self.weight_centroid))
+
+
+def lever_arms(points: np.ndarray, pairs: np.ndarray, centres: np.ndarray,
+               normal: np.ndarray) -> np.ndarray:
+    """(m,) metres: each pair's lever arm, the distance in the outline plane (unit ``normal``)
+    from its midpoint (the grasp centre, seen along the approach) to the farthest of the
+    ``centres`` of mass (k, 3) it may have to hold. Gravity turns a held object about the grasp
+    centre with this arm: along the pads' width the pads resist it by friction over their patch,
+    along the closing line by the pressure across their length; either resists a few
+    centimetres of a heavy object's arm (docs/results.md, session 21)."""
+    mid = 0.5 * (points[pairs[:, 0]] + points[pairs[:, 1]])
+    n = np.asarray(normal, dtype=np.float64)
+    arm = np.zeros(len(pairs))
+    for c in np.asarray(centres, dtype=np.float64).reshape(-1, 3):
+        r = mid - c
+        r -= np.outer(r @ n, n)
+        np.maximum(arm, np.sqrt(np.einsum("ij,ij->i", r, r)), out=arm)
+    return arm
 
 
 def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, centroid: np.ndarray,
@@ -229,28 +255,19 @@ def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, cent
     Returns (index into the candidates (k,) int64, exact theta_i (k,), exact theta_j (k,), exact
     ranking score (k,)), best first.
 
-    Strategy "hold" (beyond the paper) ranks by H = min(A, A* - ANGLE_TOLERANCE) +
-    HOLD_CENTROID_WEIGHT B, A* the best feasible pair's A: the normal angle decides, except among
-    the pairs within ANGLE_TOLERANCE points of the best, which the estimated normals cannot tell
-    apart; among those the one nearest the centroid wins (on a long object: near its middle,
-    where gravity turns it least). ``rule.a_best``: A*, when the caller has it (:func:`best_angle`).
+    Strategy "hold" (beyond the paper) ranks by C with the ``scores``' distances: the caller
+    gives the pairs' lever arms on a fixed scale (:func:`lever_arms`, PairScores.with_distances),
+    so that B is 100 at the centre of mass and 0 from scoring.arm_scale on.
     """
     rule = rule or RankRule()
-    max_contact_angle, a_best = rule.max_contact_angle, rule.a_best
+    max_contact_angle = rule.max_contact_angle
     w_a, w_b = rule.weights(strategy)
     m = len(scores)
     empty = np.empty(0, dtype=np.int64), np.empty(0), np.empty(0), np.empty(0)
     if m == 0 or k <= 0:
         return empty
-    cap = np.inf
-    if strategy == "hold":
-        if a_best is None:
-            a_best = best_angle(scores, points, normals, max_contact_angle)
-        if not np.isfinite(a_best):
-            return empty
-        cap = a_best - ANGLE_TOLERANCE
     inv_d = 1.0 / scores.d_max if scores.d_max > 0 else 0.0
-    args = (scores.theta, scores.theta_max, scores.d, inv_d, w_a, w_b, max_contact_angle, cap)
+    args = (scores.theta, scores.theta_max, scores.d, inv_d, w_a, w_b, max_contact_angle)
     # one serial pass (a parallel one was slower at every size up to 1e6 pairs on 2 cores: its
     # launch alone costs 0.4 ms)
     fast = _fast_scores(*args)
@@ -263,27 +280,19 @@ def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, cent
     if len(cand) == 0:
         return empty
     exact_rule = RankRule(w_a, w_b, max_contact_angle)
-    best = best_pairs_exact(scores, points, normals, cand, k, exact_rule, cap)
+    best = best_pairs_exact(scores, points, normals, cand, k, exact_rule)
     if len(best[0]) < k:
         # the exact angles may have pushed pairs at the feasibility limit out: rank every pair
         # that the fast pass found feasible
         everything = np.flatnonzero(fast >= -np.finfo(np.float64).max)
         if len(everything) > len(cand):
-            return best_pairs_exact(scores, points, normals, everything, k, exact_rule, cap)
+            return best_pairs_exact(scores, points, normals, everything, k, exact_rule)
     return best
 
 
-def best_angle(scores: PairScores, points, normals, max_contact_angle: float) -> float:
-    """A* (eq. 8): the best A of the feasible pairs (-inf when none is)."""
-    top = best_pairs(scores, points, normals, None, "angle", 1,
-                     RankRule(max_contact_angle=max_contact_angle))[3]
-    return float(top[0]) if len(top) else -np.inf
-
-
-def best_pairs_exact(scores: PairScores, points, normals, cand, k: int, rule: RankRule,
-                     angle_cap: float = np.inf):
+def best_pairs_exact(scores: PairScores, points, normals, cand, k: int, rule: RankRule):
     """Exact scores of the candidates ``cand`` and the k best feasible ones (see best_pairs; the
-    rule's weights and contact angle); A counts at most ``angle_cap``."""
+    rule's weights and contact angle)."""
     w_a, w_b, max_contact_angle = rule.weight_angle, rule.weight_centroid, rule.max_contact_angle
     pi_, pj_ = scores.pairs[cand, 0], scores.pairs[cand, 1]
     memo = scores.exact_angles          # the pairs scored before (each pair's own numbers)
@@ -299,7 +308,7 @@ def best_pairs_exact(scores: PairScores, points, normals, cand, k: int, rule: Ra
         memo["known"][new] = True
     th_i, th_j = memo["theta_i"][cand], memo["theta_j"][cand]
     feasible = (np.maximum(th_i, th_j) <= max_contact_angle) & memo["opposed"][cand]
-    exact = combined_score(np.minimum(angle_score(th_i + th_j), angle_cap),
+    exact = combined_score(angle_score(th_i + th_j),
                            centroid_score(scores.d[cand], scores.d_max),
                            weight_angle=w_a, weight_centroid=w_b)
     cand, th_i, th_j, exact = cand[feasible], th_i[feasible], th_j[feasible], exact[feasible]
@@ -308,17 +317,17 @@ def best_pairs_exact(scores: PairScores, points, normals, cand, k: int, rule: Ra
 
 
 @kernel(inline="always")
-def _fast_score(theta, theta_max, d, inv_d, w_a, w_b, max_angle, cap, t):
+def _fast_score(theta, theta_max, d, inv_d, w_a, w_b, max_angle, t):
     if theta_max[t] > max_angle:
         return -np.inf
-    return w_a * min(100.0 * (1.0 - theta[t] / np.pi), cap) + w_b * (100.0 * (1.0 - d[t] * inv_d))
+    return w_a * (100.0 * (1.0 - theta[t] / np.pi)) + w_b * (100.0 * max(0.0, 1.0 - d[t] * inv_d))
 
 
 @kernel("float64[::1]", "float64[::1]", "float32[::1]", "float64[::1]", "float64", "float64",
-        "float64", "float64", "float64")
-def _fast_scores(theta, theta_max, d, inv_d, w_a, w_b, max_angle, cap):
+        "float64", "float64")
+def _fast_scores(theta, theta_max, d, inv_d, w_a, w_b, max_angle):
     """(n,) every pair's fast score (-inf: infeasible), serially."""
     out = np.empty(theta.shape[0])
     for t in range(theta.shape[0]):
-        out[t] = _fast_score(theta, theta_max, d, inv_d, w_a, w_b, max_angle, cap, t)
+        out[t] = _fast_score(theta, theta_max, d, inv_d, w_a, w_b, max_angle, t)
     return out

@@ -65,6 +65,7 @@ def grasp_records(grasps: GraspSet, params=None, up=None) -> list[dict]:
             "robustness": _number(grasps.robustness[k]),
             "pad_width": _number(grasps.pad_widths[k]),
             "moment_arm": _number(grasps.moment_arms[k]),
+            "lever_arm": _number(grasps.lever_arms[k]),
             "pad_patch": _number(grasps.pad_patches[k]),
             "pad_inset": _number(grasps.pad_insets[k]),
             "landing_unseen": _number(grasps.landing_unseen[k]),
