@@ -180,11 +180,14 @@ def plane_columns(points: np.ndarray, plane, cell: float) -> tuple[np.ndarray, n
     up = np.asarray(plane[:3], dtype=float) / np.linalg.norm(plane[:3])
     foot = points - h[:, None] * up
     a, b = plane_basis(up)
+    if len(points) == 0:
+        return np.zeros(0, dtype=np.int64), foot, h
     key = np.floor(np.column_stack([foot @ a, foot @ b]) / cell).astype(np.int64)
-    _, inv = np.unique(key, axis=0, return_inverse=True)
-    inv = inv.ravel()
-    order = np.lexsort((h, inv))                        # within a cell, highest last
-    top = order[np.r_[inv[order][1:] != inv[order][:-1], True]] if len(order) else order
+    key -= key.min(axis=0)
+    cells = key[:, 0] * (int(key[:, 1].max()) + 1) + key[:, 1]      # one number per cell
+    order = np.lexsort((h, cells))                      # by cell, within a cell highest last
+    ordered = cells[order]
+    top = order[np.r_[ordered[1:] != ordered[:-1], True]]
     return top, foot[top], np.clip(h[top], 0.0, None)
 
 

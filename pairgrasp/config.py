@@ -36,8 +36,8 @@ PLANE_MODES = ("auto", "required", "none")
 TARGETS = ("best", "axis", "largest", "point")
 COMPLETIONS = ("none", "support")
 SEED_MAX = 2 ** 32 - 1       # numpy's and Open3D's seeds are 32-bit
-ANGLE_TOLERANCE = 3.0        # A points (5.4 degrees of theta_i + theta_j): the "hold" strategy's
-# pairs this close to the best A are ranked by B, which counts at most as much (method/scoring.py)
+ANGLE_TOLERANCE = 3.0        # A points (5.4 degrees of theta_i + theta_j): the band within which
+# estimated normals from one view cannot tell two pairs apart (collision.thin_penalty)
 
 # name -> GripperParams fields. The presets approximate the real hands' outer dimensions, meant for
 # collision checking with a margin, not CAD models (reach/gripper.py draws the frame).
@@ -398,12 +398,12 @@ class CollisionParams(_Group):
         outranked the friction a grasp needs (the nominal trials lost went to grasps needing
         more). Demoted across the scene's objects as well: 93.2% and 94.3%. 6 mm by default
         (session 13), with the soft thin_penalty.
-    thin_penalty : the points of the ranking score (the strategy's, e.g. hold's H) that a pose
+    thin_penalty : the points of the ranking score (the strategy's, e.g. hold's C) that a pose
         below min_pad_patch or min_touch_inset loses: it comes after the object's others of its
         tier that score less than this below it, and before those lower still. 0: after all of
         them (a hard tier). The default, ANGLE_TOLERANCE (3 points, 5.4 degrees of theta_i +
-        theta_j), is the band within which the hold ranking already treats the normal angle as
-        a tie: a first touch near the fingertips decides between grasps the normals cannot tell
+        theta_j), is the band within which normals estimated from one view cannot tell two pairs
+        apart: a first touch near the fingertips decides between grasps the normals cannot tell
         apart, and does not buy a grasp whose contacts need much more friction. Measured with
         min_touch_inset 6 mm (hold, 218 trials per row, nominal / tips-10mm / tips+10mm): seed 21
         93.6 / 76.6 / 84.4% (off) -> 93.6 / 78.9 / 84.4% (won 1, lost 1 / won 5, lost 0 / won 1,

@@ -242,8 +242,9 @@ def test_a_piece_cut_from_a_cluster_is_held_near_the_whole_clusters_centre_too()
     block = rod[rod[:, 0] > 0.06] + np.array([0.2, 0.0, 0.0])      # more of the body beyond +x
     params = PlanParams().replace(collision={"enabled": False}, top_k=5)
     alone = plan(rod, params=params, viewpoint=[0.0, 0.0, 0.6]).grasps
+    whole = np.concatenate([rod, block]).mean(axis=0)       # (no support plane: the mean)
     piece = plan(rod, params=params, viewpoint=[0.0, 0.0, 0.6],
-                 known=Known(whole=np.concatenate([rod, block]))).grasps
+                 known=Known(whole_centre=whole)).grasps
     assert abs(alone.centers[0, 0]) < 0.03
     assert piece.centers[0, 0] > alone.centers[0, 0] + 0.02
     assert piece.lever_arms[0] > alone.lever_arms[0]

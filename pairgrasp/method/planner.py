@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._common import finite_rows, plane_heights
+from .._common import plane_heights
 from ..config import STRATEGIES, PlanParams
 from ..errors import InvalidCloud, InvalidParameter, NoGraspFound
 from ..perception.cloud_io import as_points, check_extent, finite_points
@@ -104,15 +104,15 @@ class Known:
         e.g. a recognised model's volume centroid; the principal axes still come from the points.
     labels : (N,) int, a segment label per point (perception/convexity.py): a pair's two contacts
         must carry the same label (so that a grasp never closes on two touching objects).
-    whole : (M, 3) the points of the Euclidean cluster this object was cut from (touching
-        objects split at concave creases): the object may be a piece of one body, so the hold
-        ranking's lever arm is also measured to that cluster's centre of mass.
+    whole_centre : (3,) the estimated centre of mass of the Euclidean cluster this object was
+        cut from (touching objects split at concave creases; reach/hold.py centre_of_mass): the
+        object may be a piece of one body, so the hold ranking's lever arm is also measured to it.
     """
 
     obstacles: Obstacles | None = None
     centroid: object = None
     labels: object = None
-    whole: object = None
+    whole_centre: object = None
 
 
 def plan(points, *, max_opening: float | None = None, strategy: str | None = None,
@@ -328,16 +328,14 @@ def _sections(pts: np.ndarray, frame: ObjectFrame, params: PlanParams, obstacles
 def _mass_centres(pts: np.ndarray, known: Known, obstacles) -> np.ndarray:
     """(k, 3) the centres of mass a grasp of this object may have to hold (reach/hold.py
     centre_of_mass): the object's own (a recognised model's centroid when known) and, for a
-    piece cut from a cluster (``known.whole``), the whole cluster's."""
+    piece cut from a cluster (``known.whole_centre``), the whole cluster's."""
     plane = None if obstacles is None else obstacles.plane
     up = None if plane is None else plane[:3] / np.linalg.norm(plane[:3])
     own = centre_of_mass(pts, up, plane) if known.centroid is None else \
         np.asarray(known.centroid, dtype=np.float64).reshape(3)
     centres = [own]
-    if known.whole is not None:
-        whole = finite_rows(known.whole)
-        if len(whole) > len(pts):
-            centres.append(centre_of_mass(whole, up, plane))
+    if known.whole_centre is not None:
+        centres.append(np.asarray(known.whole_centre, dtype=np.float64).reshape(3))
     return np.array(centres)
 
 

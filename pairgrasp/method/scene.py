@@ -33,6 +33,7 @@ from .clutter import SceneRanking, rank_scene
 from ..perception.convexity import Segmenting, split_touching
 from ..perception.visibility import SeenSpace, SeenViews, fill_below
 from ..reach.collision import Obstacles, lift_clear, lift_direction
+from ..reach.hold import centre_of_mass
 
 
 @dataclass(frozen=True)
@@ -178,21 +179,27 @@ class Segmentation:
     labels: list | None = None
     parents: list | None = None
     n_clusters: int = 1
+    _centres: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def support(self) -> np.ndarray | None:
         """The support plane's (4,) coefficients when one was found, else None."""
         return support_plane(self.plane)
 
-    def whole(self, k: int) -> np.ndarray | None:
-        """The points of the Euclidean cluster object ``k`` was cut from, when it was cut
-        (other objects share its parent), else None."""
+    def whole_centre(self, k: int) -> np.ndarray | None:
+        """The estimated centre of mass (reach/hold.py centre_of_mass) of the Euclidean cluster
+        object ``k`` was cut from, when it was cut (other objects share its parent), else None;
+        computed once per cluster."""
         if self.parents is None:
             return None
-        same = [i for i, p in enumerate(self.parents) if p == self.parents[k]]
-        if len(same) < 2:
-            return None
-        return self.cloud[np.concatenate([self.clusters[i] for i in same])]
+        parent = self.parents[k]
+        if parent not in self._centres:
+            same = [i for i, p in enumerate(self.parents) if p == parent]
+            support = self.support
+            up = None if support is None else support[:3] / np.linalg.norm(support[:3])
+            self._centres[parent] = None if len(same) < 2 else centre_of_mass(
+                self.cloud[np.concatenate([self.clusters[i] for i in same])], up, support)
+        return self._centres[parent]
 
 
 def segment(scene: SceneInput, params: PlanParams, *, segmented: bool = False) -> Segmentation:
@@ -382,7 +389,7 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
             planned = complete_to_support(pts_k, seg.support, step=max(sp.voxel_size, 0.003))
         job = ObjectJob(pts_k, planned, None if seg.labels is None else seg.labels[k],
                         seg.parents[k] if seg.parents is not None else k, seg.support,
-                        seg.whole(k))
+                        seg.whole_centre(k))
         return plan_object(
             job, params, None if obstacles is None else obstacles.for_object(k),
             raise_errors=chosen is not None and not all_objects, models=models,
@@ -465,7 +472,7 @@ class ObjectJob:
     labels: np.ndarray | None = None
     cluster: int = 0
     support: object = None
-    whole: np.ndarray | None = None
+    whole_centre: np.ndarray | None = None     # the centre of mass of the cluster it was cut from
 
 
 def plan_object(job: ObjectJob, params: PlanParams, obstacles, *, raise_errors: bool,
@@ -484,7 +491,7 @@ def plan_object(job: ObjectJob, params: PlanParams, obstacles, *, raise_errors: 
     try:
         result = plan(planned, params=params, reach=reach,
                       known=Known(obstacles=obstacles, centroid=centroid, labels=labels,
-                                  whole=job.whole))
+                                  whole_centre=job.whole_centre))
         return ObjectPlan(points=points, result=result, recognition=record, cluster=cluster, **box)
     except PairgraspError as exc:
         if raise_errors:

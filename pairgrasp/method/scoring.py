@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._common import plane_basis
 from ..kernels import kernel
 from .pairs import PairBlocks, _admissible
 
@@ -237,13 +238,12 @@ def lever_arms(points: np.ndarray, pairs: np.ndarray, centres: np.ndarray,
     centre with this arm: along the pads' width the pads resist it by friction over their patch,
     along the closing line by the pressure across their length; either resists a few
     centimetres of a heavy object's arm (docs/results.md, session 21)."""
-    mid = 0.5 * (points[pairs[:, 0]] + points[pairs[:, 1]])
-    n = np.asarray(normal, dtype=np.float64)
+    basis = np.column_stack(plane_basis(np.asarray(normal, dtype=np.float64)))    # (3, 2)
+    flat = points @ basis
+    mid = 0.5 * (flat[pairs[:, 0]] + flat[pairs[:, 1]])
     arm = np.zeros(len(pairs))
-    for c in np.asarray(centres, dtype=np.float64).reshape(-1, 3):
-        r = mid - c
-        r -= np.outer(r @ n, n)
-        np.maximum(arm, np.sqrt(np.einsum("ij,ij->i", r, r)), out=arm)
+    for c in np.asarray(centres, dtype=np.float64).reshape(-1, 3) @ basis:
+        np.maximum(arm, np.hypot(mid[:, 0] - c[0], mid[:, 1] - c[1]), out=arm)
     return arm
 
 
