@@ -148,7 +148,8 @@ def run_trial(object_name: str, seed: int, *, mode: str = "hand", params: PlanPa
                        "approach_tilt": float(g.approach_tilts[0]),
                        "mu_required": float(g.mu_required[0]),
                        "centroid_distance": float(g.centroid_distances[0]),
-                       **{k: float(v[0]) for k, v in (("pad_inset", g.pad_insets),
+                       **{k: float(v[0]) for k, v in (("lever_arm", g.lever_arms),
+                                                       ("pad_inset", g.pad_insets),
                                                        ("pad_patch", g.pad_patches),
                                                        ("landing_unseen", g.landing_unseen))
                           if v is not None},
