@@ -489,3 +489,17 @@ def test_a_pose_above_a_lying_cylinders_widest_line_is_a_taper_and_one_at_it_is_
                              np.linspace(0.0, 0.08, 41))
     box = np.column_stack([bx.ravel(), by.ravel(), bz.ravel()])
     assert not any(widens(box, top_down(z), g) for z in (0.03, 0.05, 0.07, 0.09))
+
+
+def test_the_pieces_of_one_cluster_share_its_centre_of_mass():
+    from pairgrasp.method.scene import Segmentation
+
+    rng = np.random.default_rng(3)
+    cloud = rng.normal(size=(300, 3))
+    clusters = [np.arange(0, 100), np.arange(100, 250), np.arange(250, 300)]
+    seg = Segmentation("scene-no-plane", cloud, clusters, cloud, None, None, parents=[0, 0, 1],
+                       n_clusters=2)
+    whole = cloud[:250].mean(axis=0)              # no support plane: the points' mean
+    assert np.allclose(seg.whole_centre(0), whole) and seg.whole_centre(1) is seg.whole_centre(0)
+    assert seg.whole_centre(2) is None            # a cluster that was not cut
+    assert Segmentation("scene", cloud, clusters, cloud, None, None).whole_centre(0) is None

@@ -140,20 +140,8 @@ def run_trial(object_name: str, seed: int, *, mode: str = "hand", params: PlanPa
             trial.outcome = "no grasp"
             trial.detail = f"only {len(grasps)} grasps, rank {grasp_rank + 1} asked"
             return trial, extras
-        g = grasps[grasp_rank]
-        T = g.poses[0]
-        trial.grasp = {"pose": T.tolist(), "width": float(g.widths[0]), "score": float(g.scores[0]),
-                       "score_angle": float(g.score_angle[0]),
-                       "score_centroid": float(g.score_centroid[0]),
-                       "approach_tilt": float(g.approach_tilts[0]),
-                       "mu_required": float(g.mu_required[0]),
-                       "centroid_distance": float(g.centroid_distances[0]),
-                       **{k: float(v[0]) for k, v in (("lever_arm", g.lever_arms),
-                                                       ("pad_inset", g.pad_insets),
-                                                       ("pad_patch", g.pad_patches),
-                                                       ("landing_unseen", g.landing_unseen))
-                          if v is not None},
-                       **({"tier": [int(t) for t in g.tiers[0]]} if g.tiers is not None else {})}
+        T = grasps.poses[grasp_rank]
+        trial.grasp = grasp_record(grasps, grasp_rank)
         if not execute_grasp:
             trial.outcome = NOT_EXECUTED
             return trial, extras
@@ -161,6 +149,19 @@ def run_trial(object_name: str, seed: int, *, mode: str = "hand", params: PlanPa
         return trial, extras
     finally:
         p.disconnect(cid)
+
+
+def grasp_record(grasps, k: int) -> dict:
+    """Grasp ``k`` of a GraspSet as a trial records it (JSON-ready)."""
+    g = grasps[k]
+    optional = (("lever_arm", g.lever_arms), ("pad_inset", g.pad_insets),
+                ("pad_patch", g.pad_patches), ("landing_unseen", g.landing_unseen))
+    return {"pose": g.poses[0].tolist(), "width": float(g.widths[0]), "score": float(g.scores[0]),
+            "score_angle": float(g.score_angle[0]), "score_centroid": float(g.score_centroid[0]),
+            "approach_tilt": float(g.approach_tilts[0]), "mu_required": float(g.mu_required[0]),
+            "centroid_distance": float(g.centroid_distances[0]),
+            **{name: float(v[0]) for name, v in optional if v is not None},
+            **({"tier": [int(t) for t in g.tiers[0]]} if g.tiers is not None else {})}
 
 
 def views_scene(views):
