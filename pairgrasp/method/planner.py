@@ -452,10 +452,11 @@ def select(ctx: Context, params: PlanParams, strategy: str, k: int,
         walk(ctx, Pool("all", params, 0, k - n_safe, left), strategy, table, policy)
     extra = tuple(o for o in cp.shallow_fallback if o not in cp.depth_offsets)
     for depth, (name, tips) in enumerate(_fallbacks(params), start=1):
-        if _n_grasps(table) or ctx.obstacles is None or not extra:
+        if _n_near(table, sc.arm_scale) or ctx.obstacles is None or not extra:
             break
-        # none at full depth: shallower grasps (less of the pads on the object, the tips nearer
-        # the table) beat none; an object flatter than that: the fingertips just above the table
+        # none at full depth within arm_scale of the centre of mass: shallower grasps (less of
+        # the pads on the object, the tips nearer the table) beat none or only far ones; an
+        # object flatter than that: the fingertips just above the table
         diag[name] = True
         shallow = params.replace(collision={
             "depth_offsets": cp.depth_offsets + extra,
@@ -482,6 +483,12 @@ def _fallbacks(params: PlanParams) -> list[tuple[str, float]]:
 
 def _n_grasps(table: CandidateTable) -> int:
     return table.count(status="")
+
+
+def _n_near(table: CandidateTable, arm_scale: float) -> int:
+    """The grasps whose lever arm is under ``arm_scale`` (or not measured): those that stay in
+    their depth tier (policy.py)."""
+    return int(np.count_nonzero((table.status == "") & ~(table.lever_arm >= arm_scale)))
 
 
 def _count(table: CandidateTable, ctx: Context, params: PlanParams, policy: Policy,

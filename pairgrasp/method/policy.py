@@ -9,7 +9,12 @@ An object's grasps (the candidate table's rows, :func:`order`):
 2. **The tier**, lexicographic, each part a column of the table:
    - ``depth``: 0 at full depth; 1 the shallow fallback (collision.shallow_fallback, contacts only
      ``fallback_pad_overlap`` inside the fingertips), 2 the flat pass (collision.flat_pass): these
-     are searched only when the full-depth search finds nothing;
+     are searched only when the full-depth search finds nothing within scoring.arm_scale of the
+     centre of mass. A grasp whose lever arm (strategy hold) is arm_scale or more counts as 1
+     too: held that far from its centre of mass, gravity turns a heavy object out of the pads
+     as surely as a grasp on the fingertips lets it slip, and the shallow grasp near the centre
+     of mass beats it by its score (a hammer lying down: its handle is too low for the full
+     depth);
    - ``friction``: 0 when both contact normals lie within scoring.safe_contact_angle of the
      closing line (the grasp holds with half the friction), 1 otherwise;
    - ``landing``: 1 when more than collision.unseen_landing of a pad's landing zone is space the
@@ -73,12 +78,13 @@ class Policy:
     min_touch_inset: float
     thin_penalty: float
     safe_friction: float
+    arm_scale: float = math.inf
 
     @classmethod
     def of(cls, params: PlanParams) -> "Policy":
         cp = params.collision
         return cls(cp.unseen_landing, cp.min_pad_patch, cp.min_touch_inset, cp.thin_penalty,
-                   safe_friction(params))
+                   safe_friction(params), params.scoring.arm_scale)
 
     # each test's verdict on the table's columns (NaN: not measured, never demoted)
     def unseen(self, landing_unseen) -> np.ndarray:
@@ -93,7 +99,9 @@ class Policy:
         verdicts, when already known)."""
         if thin is None:
             thin = self.thin(table.pad_patch, table.pad_inset)
-        return np.column_stack([table.depth_pass, slippery(table.mu_required, self.safe_friction),
+        far = np.asarray(table.lever_arm) >= self.arm_scale           # NaN: not measured, no
+        depth = np.maximum(table.depth_pass, far.astype(np.int64))
+        return np.column_stack([depth, slippery(table.mu_required, self.safe_friction),
                                 self.unseen(table.landing_unseen),
                                 thin & (self.thin_penalty <= 0)]).astype(np.int64)
 
@@ -107,12 +115,17 @@ class Policy:
         return ok[np.lexsort(keys)]
 
     def reason(self, tier, mu: float, landing: float, inset: float, patch: float,
-               score: float) -> str:
+               score: float, arm: float = math.nan) -> str:
         """Why a grasp of tier ``tier`` (depth, friction, landing, pads) with these test values
-        (NaN: not measured) came where it did, in one line."""
+        (NaN: not measured; ``arm`` the lever arm) came where it did, in one line."""
         depth, slippery, unseen, _ = (int(t) for t in tier)
         thin = bool(self.thin(patch, inset))
-        parts = [DEPTHS[depth], f"mu {mu:.2f} {'>' if slippery else '<='} {self.safe_friction:.2f}"]
+        far = bool(arm >= self.arm_scale)
+        where = DEPTHS[depth] if not (far and depth == 1) else "at full depth"
+        parts = [where, f"mu {mu:.2f} {'>' if slippery else '<='} {self.safe_friction:.2f}"]
+        if np.isfinite(arm):
+            parts.append(f"lever arm {1000 * arm:.0f} mm"
+                         + (f" >= {1000 * self.arm_scale:.0f} (the fallback's tier)" if far else ""))
         if np.isfinite(landing):
             parts.append(f"landing {100 * landing:.0f}% unseen"
                          + (f" > {100 * self.unseen_landing:.0f}%" if unseen else ""))
@@ -130,7 +143,7 @@ class Policy:
             return "rejected: " + REJECTS[table.status[row]] + extra
         return self.reason(self.tiers(table)[row], table.mu_required[row],
                            table.landing_unseen[row], table.pad_inset[row], table.pad_patch[row],
-                           table.score[row])
+                           table.score[row], table.lever_arm[row])
 
 
 def tier_name(tier) -> str:

@@ -79,7 +79,8 @@ def grasp_records(grasps: GraspSet, params=None, up=None) -> list[dict]:
 def rank_reason(policy: Policy, grasps: GraspSet, k: int) -> str:
     """Why grasp k of an object's list came where it did (method/policy.py), one line."""
     return policy.reason(grasps.tiers[k], grasps.mu_required[k], grasps.landing_unseen[k],
-                         grasps.pad_insets[k], grasps.pad_patches[k], grasps.scores[k])
+                         grasps.pad_insets[k], grasps.pad_patches[k], grasps.scores[k],
+                         grasps.lever_arms[k])
 
 
 def scene_reason(ranking, k: int) -> str:
