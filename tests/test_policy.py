@@ -51,6 +51,29 @@ def test_without_a_thin_penalty_a_thin_touch_is_a_tier_of_its_own():
     assert strict.order(t).tolist() == [1, 0, 2]       # pads tier after, landing tier last
 
 
+def test_a_grasp_far_from_the_centre_of_mass_counts_in_the_fallbacks_tier():
+    """Held arm_scale or more from its centre of mass (strategy hold's lever arm), a full-depth
+    grasp ranks with the shallow fallback's, where the score decides (its B is 0 that far)."""
+    policy = Policy(0.5, 0.0, 0.006, 3.0, 0.4, arm_scale=0.1)
+    t = _table([dict(score=75.0, lever_arm=0.12),                   # 0: full depth, far
+                dict(score=80.0, depth_pass=1, lever_arm=0.01),     # 1: shallow, near
+                dict(score=70.0, lever_arm=0.05),                   # 2: full depth, near
+                dict(score=60.0)])                                  # 3: no arm measured
+    assert policy.order(t).tolist() == [2, 3, 1, 0]
+    assert policy.tiers(t)[:, 0].tolist() == [1, 1, 0, 0]
+    assert "lever arm 120 mm >= 100 (the fallback's tier)" in policy.row_reason(t, 0)
+    assert policy.row_reason(t, 0).split(": ")[1].startswith("at full depth")
+    assert POLICY.order(t).tolist() == [0, 2, 3, 1]                # no arm scale: depth alone
+
+
+def test_the_fallback_is_searched_when_every_full_depth_grasp_is_far():
+    from pairgrasp.method.planner import _n_near
+
+    t = _table([dict(score=95.0, lever_arm=0.12), dict(score=90.0, status="collision")])
+    assert _n_near(t, 0.1) == 0 and _n_near(t, 0.2) == 1
+    assert _n_near(_table([dict(score=1.0)]), 0.1) == 1            # not measured: near
+
+
 @pytest.fixture(scope="module")
 def body():
     return revolving_body_cloud(seed=0)
