@@ -579,9 +579,11 @@ class ScoreParams(_Group):
         measures the closing line's distance from the centroid, normalised by the largest over
         the candidates: a grasp at one end of a long object whose line passes the centroid
         scores well, and a heavy object held there turns out of the pads. Measured (hand mode,
-        40 N, lift 0.25 m, shakes, dev seed 62000, 200 trials each): on the eight YCB objects
-        the former hold (A, and B only among pairs within 3 points of the best A) 77.8% of the
-        trials that fit, this one 88.0%; on the usual set 93.5% and 94.5%.
+        40 N, lift 0.25 m, shakes, 200 trials each): on the eight YCB objects the former hold
+        (A, and B only among pairs within 3 points of the best A) 77.8% of the trials that fit,
+        this one 88.0% (dev seed 62000), with the far grasps' tier (policy.py) 93.0%; held-out
+        seed 63000, both together: 82.5% -> 90.3% (16 won, 5 lost); the usual set 93.5% ->
+        94.0% (3 won, 2 lost).
         ``--strategy combined|angle|centroid`` give the paper's rankings.
 
     max_contact_angle : beyond the paper, a pair is only *returned* when both contact normals
