@@ -503,3 +503,14 @@ def test_the_pieces_of_one_cluster_share_its_centre_of_mass():
     assert np.allclose(seg.whole_centre(0), whole) and seg.whole_centre(1) is seg.whole_centre(0)
     assert seg.whole_centre(2) is None            # a cluster that was not cut
     assert Segmentation("scene", cloud, clusters, cloud, None, None).whole_centre(0) is None
+
+
+@pytest.mark.parametrize("bad", [[0.0, np.nan, 0.0], [1.0, 2.0], "x"])
+def test_a_bad_whole_centre_is_a_clear_error(bad):
+    from pairgrasp.errors import InvalidParameter
+    from pairgrasp.method.planner import Known
+
+    v, f = box((0.1, 0.03, 0.03))
+    cloud = sample_surface(v, f, 2000, seed=2)
+    with pytest.raises(InvalidParameter, match="whole_centre must be 3 finite numbers"):
+        plan(cloud, viewpoint=[0.0, 0.0, 0.6], known=Known(whole_centre=bad))

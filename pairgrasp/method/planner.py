@@ -186,7 +186,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
                       obstacles=obstacles, cloud=pts, reach=reach, table=table, context=ctx)
 
 
-def _checked_centroid(centroid):
+def _checked_centroid(centroid, name: str = "centroid"):
     if centroid is None:
         return None
     try:
@@ -194,7 +194,7 @@ def _checked_centroid(centroid):
     except (TypeError, ValueError):
         c = np.zeros(0)
     if c.shape != (3,) or not np.isfinite(c).all():
-        raise InvalidParameter(f"centroid must be 3 finite numbers (metres), got {centroid!r}")
+        raise InvalidParameter(f"{name} must be 3 finite numbers (metres), got {centroid!r}")
     return c
 
 
@@ -332,11 +332,9 @@ def _mass_centres(pts: np.ndarray, known: Known, obstacles) -> np.ndarray:
     plane = None if obstacles is None else obstacles.plane
     up = None if plane is None else plane[:3] / np.linalg.norm(plane[:3])
     own = centre_of_mass(pts, up, plane) if known.centroid is None else \
-        np.asarray(known.centroid, dtype=np.float64).reshape(3)
-    centres = [own]
-    if known.whole_centre is not None:
-        centres.append(np.asarray(known.whole_centre, dtype=np.float64).reshape(3))
-    return np.array(centres)
+        _checked_centroid(known.centroid)
+    whole = _checked_centroid(known.whole_centre, "whole_centre")
+    return np.array([own] if whole is None else [own, whole])
 
 
 def _frame(pts: np.ndarray, params: PlanParams, obstacles, centroid, diag: dict) -> ObjectFrame:
