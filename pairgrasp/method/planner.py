@@ -146,6 +146,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     known = known or Known()
     obstacles, labels = known.obstacles, known.labels
     centroid = _checked_centroid(known.centroid)
+    whole_centre = _checked_centroid(known.whole_centre, "whole_centre")
     if params.normals.source == "auto":
         params = params.replace(normals={"source": "cloud"})
     timer = _Timer()
@@ -167,7 +168,8 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     robust = params.scoring.strategy == "robust"
     if point_normals is not None and (robust or params.collision.pad_check):
         point_normals = toward(point_normals, pts, np.asarray(params.viewpoint, dtype=float))
-    mass_centres = _mass_centres(pts, known, obstacles)
+    mass_centres = _mass_centres(pts, centroid, whole_centre, obstacles) \
+        if params.scoring.strategy == "hold" else None
     solid = None
     if obstacles is not None and obstacles.plane is not None and params.collision.widening:
         solid = np.concatenate([pts, fill_below(pts, obstacles.plane, obstacles.seen)[0]])
@@ -325,16 +327,14 @@ def _sections(pts: np.ndarray, frame: ObjectFrame, params: PlanParams, obstacles
     return out
 
 
-def _mass_centres(pts: np.ndarray, known: Known, obstacles) -> np.ndarray:
+def _mass_centres(pts: np.ndarray, centroid, whole_centre, obstacles) -> np.ndarray:
     """(k, 3) the centres of mass a grasp of this object may have to hold (reach/hold.py
-    centre_of_mass): the object's own (a recognised model's centroid when known) and, for a
-    piece cut from a cluster (``known.whole_centre``), the whole cluster's."""
+    centre_of_mass): the object's own (``centroid``, a recognised model's, when known) and, for
+    a piece cut from a cluster, the whole cluster's (``whole_centre``)."""
     plane = None if obstacles is None else obstacles.plane
     up = None if plane is None else plane[:3] / np.linalg.norm(plane[:3])
-    own = centre_of_mass(pts, up, plane) if known.centroid is None else \
-        _checked_centroid(known.centroid)
-    whole = _checked_centroid(known.whole_centre, "whole_centre")
-    return np.array([own] if whole is None else [own, whole])
+    own = centre_of_mass(pts, up, plane) if centroid is None else centroid
+    return np.array([own] if whole_centre is None else [own, whole_centre])
 
 
 def _frame(pts: np.ndarray, params: PlanParams, obstacles, centroid, diag: dict) -> ObjectFrame:
