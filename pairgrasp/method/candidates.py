@@ -500,7 +500,7 @@ def holding(cloud: np.ndarray, point_normals: np.ndarray, obstacles: Obstacles |
     g = params.gripper
     pad_kw = dict(max_angle=params.scoring.contact_angle_limit, min_width=min_width(params),
                   max_width=g.max_width)
-    return Holding(cloud, point_normals, cKDTree(cloud), centre_of_mass(cloud, up, plane), up, g,
+    return Holding(cloud, point_normals, cKDTree(cloud), centre_of_mass(cloud, plane), up, g,
                    pad_kw)
 
 

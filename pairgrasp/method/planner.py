@@ -332,8 +332,7 @@ def _mass_centres(pts: np.ndarray, centroid, whole_centre, obstacles) -> np.ndar
     centre_of_mass): the object's own (``centroid``, a recognised model's, when known) and, for
     a piece cut from a cluster, the whole cluster's (``whole_centre``)."""
     plane = None if obstacles is None else obstacles.plane
-    up = None if plane is None else plane[:3] / np.linalg.norm(plane[:3])
-    own = centre_of_mass(pts, up, plane) if centroid is None else centroid
+    own = centre_of_mass(pts, plane) if centroid is None else centroid
     return np.array([own] if whole_centre is None else [own, whole_centre])
 
 

@@ -115,13 +115,17 @@ class Policy:
         return ok[np.lexsort(keys)]
 
     def reason(self, tier, mu: float, landing: float, inset: float, patch: float,
-               score: float, arm: float = math.nan) -> str:
+               score: float, arm: float = math.nan, depth_pass: int | None = None) -> str:
         """Why a grasp of tier ``tier`` (depth, friction, landing, pads) with these test values
-        (NaN: not measured; ``arm`` the lever arm) came where it did, in one line."""
+        (NaN: not measured; ``arm`` the lever arm, ``depth_pass`` the pass that found it, when
+        known) came where it did, in one line."""
         depth, slippery, unseen, _ = (int(t) for t in tier)
         thin = bool(self.thin(patch, inset))
         far = bool(arm >= self.arm_scale)
-        where = DEPTHS[depth] if not (far and depth == 1) else "at full depth"
+        where = DEPTHS[depth]
+        if far and depth == 1:      # the tier says only that it is not the flat pass
+            where = {0: "at full depth", 1: DEPTHS[1]}.get(depth_pass,
+                                                            "full depth or shallow fallback")
         parts = [where, f"mu {mu:.2f} {'>' if slippery else '<='} {self.safe_friction:.2f}"]
         if np.isfinite(arm):
             parts.append(f"lever arm {1000 * arm:.0f} mm"
@@ -143,7 +147,7 @@ class Policy:
             return "rejected: " + REJECTS[table.status[row]] + extra
         return self.reason(self.tiers(table)[row], table.mu_required[row],
                            table.landing_unseen[row], table.pad_inset[row], table.pad_patch[row],
-                           table.score[row], table.lever_arm[row])
+                           table.score[row], table.lever_arm[row], int(table.depth_pass[row]))
 
 
 def tier_name(tier) -> str:

@@ -195,10 +195,8 @@ class Segmentation:
         parent = self.parents[k]
         if parent not in self._centres:
             same = [i for i, p in enumerate(self.parents) if p == parent]
-            support = self.support
-            up = None if support is None else support[:3] / np.linalg.norm(support[:3])
             self._centres[parent] = None if len(same) < 2 else centre_of_mass(
-                self.cloud[np.concatenate([self.clusters[i] for i in same])], up, support)
+                self.cloud[np.concatenate([self.clusters[i] for i in same])], self.support)
         return self._centres[parent]
 
 

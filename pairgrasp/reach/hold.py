@@ -212,10 +212,10 @@ class Holding:
 COLUMN_CELL = 0.004      # m: the grid on the support plane of centre_of_mass's columns
 
 
-def centre_of_mass(points: np.ndarray, up: np.ndarray | None, plane: np.ndarray | None) -> np.ndarray:
+def centre_of_mass(points: np.ndarray, plane: np.ndarray | None) -> np.ndarray:
     """The object's centre of mass, estimated from its seen points, as uniformly dense.
 
-    With a support plane (a, b, c, d; ``up`` its unit normal) the unseen space below the seen
+    With a support plane (a, b, c, d; its normal up) the unseen space below the seen
     surface is taken as solid down to the plane: the points are binned on a COLUMN_CELL grid of
     the plane, each cell becomes a column from the plane up to its highest point, and the
     columns' volume centroid is returned. A single view sees the top and one side of an object,
@@ -223,12 +223,13 @@ def centre_of_mass(points: np.ndarray, up: np.ndarray | None, plane: np.ndarray 
     (median error 20 mm against 12 mm for the columns on the scanned YCB objects, docs/results.md).
     Without a plane: the points' mean."""
     com = points.mean(axis=0)
-    if up is None or plane is None or len(points) == 0:
+    if plane is None or len(points) == 0:
         return com
     _, foot, height = plane_columns(points, plane, COLUMN_CELL)
     if not height.sum() > 0:
         return com
     w = height / height.sum()
+    up = np.asarray(plane[:3], dtype=float) / np.linalg.norm(plane[:3])
     return w @ foot + float(w @ (height / 2)) * up
 
 
