@@ -74,6 +74,34 @@ def test_the_fallback_is_searched_when_every_full_depth_grasp_is_far():
     assert _n_near(_table([dict(score=1.0)]), 0.1) == 1            # not measured: near
 
 
+def test_a_low_bar_with_a_post_at_one_end_is_held_at_its_centre_of_mass_by_the_fallback():
+    """A bar 16 mm high, too low for the fingertips' clearance at full depth, with a 70 mm post
+    at one end: full depth, only the post can be grasped, 0.15 m from the centre of mass. Then
+    the shallow fallback is searched, and its grasp near the centre of mass comes first."""
+    from pairgrasp.method.planner import Known
+    from pairgrasp.reach.collision import Obstacles
+    from pairgrasp.synthetic.shapes import box, sample_surface
+
+    v, f = box((0.5, 0.025, 0.016))
+    bar = sample_surface(v, f, 6000, seed=1) + [0.0, 0.0, 0.008]
+    v, f = box((0.04, 0.05, 0.07))
+    post = sample_surface(v, f, 3000, seed=2) + [0.27, 0.0, 0.035]
+    pts = np.concatenate([bar, post])
+    pts = pts[pts[:, 2] > 0.001]                                    # the table hides the bottom
+    params = PlanParams().replace(collision={"max_pairs": 6000}, top_k=3,
+                                  boundary={"outline_plane": "support"})
+    table = Obstacles.of(pts, np.array([0.0, 0.0, 1.0, 0.0]))
+    r = pairgrasp.plan(pts, params=params, viewpoint=(0.0, 0.0, 0.6), known=Known(obstacles=table))
+    t = r.table
+    full = (t.status == "") & (t.depth_pass == 0)
+    assert full.any() and (t.lever_arm[full] >= 0.1).all()          # the post's, far
+    assert np.abs(t.pose[full][:, 0, 3] - 0.27).max() < 0.03
+    assert r.diagnostics.get("shallow_fallback")
+    top = Policy.of(r.params).order(t)[0]
+    assert t.depth_pass[top] == 1 and t.lever_arm[top] < 0.02
+    assert r.grasps.lever_arms[0] == pytest.approx(t.lever_arm[top])
+
+
 @pytest.fixture(scope="module")
 def body():
     return revolving_body_cloud(seed=0)
