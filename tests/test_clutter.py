@@ -289,6 +289,27 @@ def test_grasps_needing_more_than_the_safe_friction_come_after_the_others():
     assert list(rank_scene(results, clouds, plane, g).objects) == [0, 1]
 
 
+def test_a_grasp_far_from_its_centre_of_mass_is_a_last_resort_across_the_scene():
+    """Piece 0's grasp scores higher but lies 0.12 m from the centre of mass (strategy hold's
+    lever arm); piece 1's lies 0.02 m from it: with arm_scale 0.1 piece 1 comes first, as in an
+    object's own depth tier; without a scale the scores decide."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    g = PlanParams().gripper
+    results = []
+    for k, (score, arm) in enumerate([(80.0, 0.12), (70.0, 0.02)]):
+        one = _one_grasp(score, [0.3 * k, 0.0, 0.05], [0.0, 0.0, -1.0]).grasps
+        results.append(SimpleNamespace(grasps=dataclasses.replace(one, lever_arms=np.array([arm]))))
+    clouds = [np.random.default_rng(k).normal([0.3 * k, 0, 0.03], 0.01, (200, 3)) for k in (0, 1)]
+    plane = np.array([0.0, 0.0, 1.0, 0.0])
+    far = rank_scene(results, clouds, plane, g, arm_scale=0.1)
+    assert list(far.objects) == [1, 0] and far.scene_tiers[:, 0].tolist() == [0, 1]
+    from pairgrasp.output.report import scene_reason
+    assert scene_reason(far, 1).startswith("scene tier 1.0.0 (lever arm 120 mm >= 100)")
+    assert list(rank_scene(results, clouds, plane, g).objects) == [0, 1]
+
+
 def test_a_scene_gets_the_full_search_before_it_has_no_grasp(three_apart):
     """Each object of a scene gets a short search (collision.scene_max_pairs pairs); when none of
     them finds a grasp, every object is searched again with collision.max_pairs before the

@@ -42,7 +42,11 @@ friction than ``tan(safe_contact_angle)`` (config.ScoreParams) comes after every
 scene that needs less.
 A grasp whose contacts lie less than ``pad_overlap`` (config.CollisionParams) inside the
 fingertips, the last resort of an object without any other grasp, comes after every other grasp
-of the scene (in the simulated piles such grasps held 62% of 13 times, the others 91% of 187).
+of the scene (in the simulated piles such grasps held 62% of 13 times, the others 91% of 187);
+so does a grasp held scoring.arm_scale or more from its centre of mass (strategy hold), as in
+its object's own depth tier: a single hammer that the split of touching objects cut in two
+was otherwise taken far from its centre of mass on one piece before the near grasp of the other
+(YCB, seed 64000: 3 trials won, none lost, 200 trials).
 """
 from __future__ import annotations
 
@@ -69,7 +73,7 @@ class SceneRanking:
     """The scene's grasps, best first: ``grasps`` (all objects'), ``objects`` (G,) the object of
     each, ``scene_scores`` (G,), ``clearances`` (G,) metres; per object ``covered`` (K,) and
     ``heights`` (K,) metres (NaN without a support plane); ``scene_tiers`` (G, 3) int, each
-    grasp's (on the tips, friction, thin patch) tier across the scene (method/policy.py)."""
+    grasp's (last resort, friction, thin patch) tier across the scene (method/policy.py)."""
 
     grasps: GraspSet
     objects: np.ndarray
@@ -78,6 +82,7 @@ class SceneRanking:
     covered: np.ndarray
     heights: np.ndarray
     scene_tiers: np.ndarray | None = None
+    arm_scale: float = np.inf          # m: a lever arm this long or longer is a last resort
 
     def __len__(self) -> int:
         return len(self.grasps)
@@ -147,7 +152,7 @@ _FINGER_GRID = np.array([[x, y, z] for x in np.linspace(0.0, 1.0, 3)
 
 def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None, gripper,
                pad_overlap: float = 0.0, safe_friction: float = np.inf,
-               min_pad_patch: float = 0.0) -> SceneRanking:
+               min_pad_patch: float = 0.0, arm_scale: float = np.inf) -> SceneRanking:
     """The grasps of every planned object (``results``: PlanResult or None per object; ``clouds``:
     each object's points) in one list, best first by scene score; grasps whose pads' patch
     (GraspSet.pad_patches) is smaller than ``min_pad_patch`` (m^2) after the others, grasps that
@@ -178,7 +183,7 @@ def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None
         scene = scene - TILT_WEIGHT * (1.0 - np.clip(grasps.approach_axes @ down, -1.0, 1.0))
     # each object's own order (its planner's: tiers, demotions, ranking) is kept
     scene = capped_along(scene, owners)
-    tiers = scene_tiers(grasps, pad_overlap, safe_friction, min_pad_patch, gripper)
+    tiers = scene_tiers(grasps, pad_overlap, safe_friction, min_pad_patch, gripper, arm_scale)
     order = scene_order(tiers, scene)
     return SceneRanking(grasps[order], owners[order], scene[order], clear[order], covered, heights,
-                        tiers[order])
+                        tiers[order], arm_scale)

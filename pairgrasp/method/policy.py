@@ -28,7 +28,8 @@ An object's grasps (the candidate table's rows, :func:`order`):
    pairs were examined in (their exact score, then their indices).
 
 A scene's grasps (:func:`scene_order`): each object's list keeps its own order; across objects
-the tier is (contacts less than collision.pad_overlap inside the tips: the last resort; friction
+the tier is (the last resort: contacts less than collision.pad_overlap inside the tips, or
+strategy hold's lever arm scoring.arm_scale or more, as in an object's own depth tier; friction
 above tan(safe_contact_angle); a pad patch under min_pad_patch), then the scene score
 
     scene_score = score + CLEARANCE_WEIGHT * min(clearance, CLEARANCE_CAP) / CLEARANCE_CAP
@@ -156,9 +157,12 @@ def tier_name(tier) -> str:
 
 
 def scene_tiers(grasps, pad_overlap: float, safe_friction: float, min_pad_patch: float,
-                gripper) -> np.ndarray:
-    """(G, 3) int: a scene's grasps' (on the tips, friction, thin patch) tier."""
-    on_tips = gripper.tip_depth + grasps.depth_offsets < pad_overlap - 1e-9
+                gripper, arm_scale: float = math.inf) -> np.ndarray:
+    """(G, 3) int: a scene's grasps' (last resort, friction, thin patch) tier; the last resort:
+    contacts on the fingertips, or (strategy hold) a lever arm of ``arm_scale`` or more, as in
+    an object's own depth tier."""
+    on_tips = (gripper.tip_depth + grasps.depth_offsets < pad_overlap - 1e-9) \
+        | (grasps.lever_arms >= arm_scale)                  # NaN: not measured, not far
     thin = grasps.pad_patches < min_pad_patch          # nan (not measured): not thin
     return np.column_stack([on_tips, grasps.slippery(safe_friction), thin]).astype(np.int64)
 

@@ -409,7 +409,8 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
             + _scene_hint(seg, scene))
     ranking = rank_scene([o.result for o in objects], [o.points for o in objects], seg.support,
                          params.gripper, params.collision.pad_overlap, safe_friction(params),
-                         params.collision.min_pad_patch).first(scene_k)
+                         params.collision.min_pad_patch,
+                         params.scoring.arm_scale).first(scene_k)
     target = chosen if chosen is not None else int(ranking.objects[0]) if len(ranking) else 0
     if chosen is None:       # the target: the object of the scene's best grasp
         st.add("target", len(clusters[target]), how=how)

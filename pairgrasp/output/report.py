@@ -85,11 +85,15 @@ def rank_reason(policy: Policy, grasps: GraspSet, k: int) -> str:
 
 def scene_reason(ranking, k: int) -> str:
     """Why grasp k of a scene's list came where it did: its scene tier and scene score."""
-    on_tips, slippery, thin = (int(t) for t in ranking.scene_tiers[k])
-    what = [w for w, on in (("contacts on the fingertips", on_tips),
+    last, slippery, thin = (int(t) for t in ranking.scene_tiers[k])
+    arm = float(ranking.grasps.lever_arms[k])
+    far = bool(arm >= ranking.arm_scale)
+    what = [w for w, on in (("contacts on the fingertips", last and not far),
+                            (f"lever arm {1000 * arm:.0f} mm >= {1000 * ranking.arm_scale:.0f}",
+                             far),
                             ("needs more than the safe friction", slippery),
                             ("small pad patch", thin)) if on]
-    return (f"scene tier {on_tips}.{slippery}.{thin}" + (f" ({', '.join(what)})" if what else "")
+    return (f"scene tier {last}.{slippery}.{thin}" + (f" ({', '.join(what)})" if what else "")
             + f", scene score {ranking.scene_scores[k]:.2f} (clearance "
             f"{1000 * ranking.clearances[k]:.0f} mm)")
 
