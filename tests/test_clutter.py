@@ -272,19 +272,25 @@ def test_grasps_on_the_fingertips_come_after_every_other_grasp_of_the_scene():
     assert list(rank_scene(results, clouds, plane, g).objects) == [0, 1]
 
 
-def test_grasps_needing_more_than_the_safe_friction_come_after_the_others():
-    """Object 0's grasp scores higher but needs mu 0.6; object 1's needs 0.1: with the safe
-    friction 0.4 object 1 comes first, without a limit the scores decide."""
+def _two_apart(column: str, graded: list) -> tuple[list, list, np.ndarray]:
+    """Two objects 0.3 m apart, one grasp each from straight above: ``graded`` gives each its
+    (score, value of the GraspSet ``column``); (results, clouds, support plane)."""
     import dataclasses
     from types import SimpleNamespace
 
-    g = PlanParams().gripper
     results = []
-    for k, (score, mu) in enumerate([(95.0, 0.6), (70.0, 0.1)]):
+    for k, (score, value) in enumerate(graded):
         one = _one_grasp(score, [0.3 * k, 0.0, 0.05], [0.0, 0.0, -1.0]).grasps
-        results.append(SimpleNamespace(grasps=dataclasses.replace(one, mu_required=np.array([mu]))))
+        results.append(SimpleNamespace(grasps=dataclasses.replace(one, **{column: np.array([value])})))
     clouds = [np.random.default_rng(k).normal([0.3 * k, 0, 0.03], 0.01, (200, 3)) for k in (0, 1)]
-    plane = np.array([0.0, 0.0, 1.0, 0.0])
+    return results, clouds, np.array([0.0, 0.0, 1.0, 0.0])
+
+
+def test_grasps_needing_more_than_the_safe_friction_come_after_the_others():
+    """Object 0's grasp scores higher but needs mu 0.6; object 1's needs 0.1: with the safe
+    friction 0.4 object 1 comes first, without a limit the scores decide."""
+    g = PlanParams().gripper
+    results, clouds, plane = _two_apart("mu_required", [(95.0, 0.6), (70.0, 0.1)])
     assert list(rank_scene(results, clouds, plane, g, safe_friction=0.4).objects) == [1, 0]
     assert list(rank_scene(results, clouds, plane, g).objects) == [0, 1]
 
@@ -293,19 +299,12 @@ def test_a_grasp_far_from_its_centre_of_mass_is_a_last_resort_across_the_scene()
     """Piece 0's grasp scores higher but lies 0.12 m from the centre of mass (strategy hold's
     lever arm); piece 1's lies 0.02 m from it: with arm_scale 0.1 piece 1 comes first, as in an
     object's own depth tier; without a scale the scores decide."""
-    import dataclasses
-    from types import SimpleNamespace
+    from pairgrasp.output.report import scene_reason
 
     g = PlanParams().gripper
-    results = []
-    for k, (score, arm) in enumerate([(80.0, 0.12), (70.0, 0.02)]):
-        one = _one_grasp(score, [0.3 * k, 0.0, 0.05], [0.0, 0.0, -1.0]).grasps
-        results.append(SimpleNamespace(grasps=dataclasses.replace(one, lever_arms=np.array([arm]))))
-    clouds = [np.random.default_rng(k).normal([0.3 * k, 0, 0.03], 0.01, (200, 3)) for k in (0, 1)]
-    plane = np.array([0.0, 0.0, 1.0, 0.0])
+    results, clouds, plane = _two_apart("lever_arms", [(80.0, 0.12), (70.0, 0.02)])
     far = rank_scene(results, clouds, plane, g, arm_scale=0.1)
     assert list(far.objects) == [1, 0] and far.scene_tiers[:, 0].tolist() == [0, 1]
-    from pairgrasp.output.report import scene_reason
     assert scene_reason(far, 1).startswith("scene tier 1.0.0 (lever arm 120 mm >= 100)")
     assert list(rank_scene(results, clouds, plane, g).objects) == [0, 1]
 
