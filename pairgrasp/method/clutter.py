@@ -46,7 +46,8 @@ of the scene (in the simulated piles such grasps held 62% of 13 times, the other
 so does a grasp held scoring.arm_scale or more from its centre of mass (strategy hold), as in
 its object's own depth tier: a single hammer that the split of touching objects cut in two
 was otherwise taken far from its centre of mass on one piece before the near grasp of the other
-(YCB, seed 64000: 3 trials won, none lost, 200 trials).
+(YCB, seed 64000: 3 of 200 trials won, none lost; the pile's 50 rounds 88.3 -> 88.2% of the
+grasps held, two rounds changed, each one object fewer cleared).
 """
 from __future__ import annotations
 

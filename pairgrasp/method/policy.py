@@ -161,10 +161,10 @@ def scene_tiers(grasps, pad_overlap: float, safe_friction: float, min_pad_patch:
     """(G, 3) int: a scene's grasps' (last resort, friction, thin patch) tier; the last resort:
     contacts on the fingertips, or (strategy hold) a lever arm of ``arm_scale`` or more, as in
     an object's own depth tier."""
-    on_tips = (gripper.tip_depth + grasps.depth_offsets < pad_overlap - 1e-9) \
+    last = (gripper.tip_depth + grasps.depth_offsets < pad_overlap - 1e-9) \
         | (grasps.lever_arms >= arm_scale)                  # NaN: not measured, not far
     thin = grasps.pad_patches < min_pad_patch          # nan (not measured): not thin
-    return np.column_stack([on_tips, grasps.slippery(safe_friction), thin]).astype(np.int64)
+    return np.column_stack([last, grasps.slippery(safe_friction), thin]).astype(np.int64)
 
 
 def scene_order(tiers: np.ndarray, scene_scores: np.ndarray) -> np.ndarray:
