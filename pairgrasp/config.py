@@ -353,6 +353,16 @@ class CollisionParams(_Group):
         down they point (gravity pulls the object along the fingers, not out between them):
         top-down approaches (within 25 degrees of vertical) succeeded in 98% of simulated
         trials, approaches more than 66 degrees from vertical in 43%.
+    top_down_first : the same preference across an object's pairs (method/policy.py): within a
+        tier, grasps approached from more than TOP_DOWN_CONE (20 degrees) off straight down come
+        after the top-down ones, whatever their score. A pair whose top-down poses all collide
+        gets a side approach and keeps its score; on round objects such grasps held 35 of 49
+        times, the top-down ones 175 of 176 (pear, can, tennis ball; three seeds, nominal).
+        Measured paired (hold, 200 trials per cell, nominal / friction-0.5 / tips-10mm; won-lost):
+        YCB dev seed 66000 5-0 / 2-0 / 1-4, held out 67000 4-1 / 3-0 / 2-1 (of the fitting trials
+        92.4 -> 94.3% nominal); the usual set (nominal / tips-10mm) 0-2 / 2-1 and 0-1 / 0-3; the
+        pile (67000, 50 rounds) 81.4 -> 81.9%, 187 -> 186 cleared. With 10 degrees instead of 20
+        (15-degree tilts counted as the side too) the usual set lost 4-11 with shorter fingers.
     closing_sweep : the region each pad sweeps from the open jaw to its contact must hold no
         scene point more than sweep_tolerance outside the object's tangent plane at the contact,
         or the finger meets the object there first (arm mode 80.3% -> 81.7%).
@@ -455,6 +465,8 @@ class CollisionParams(_Group):
     thin_penalty: float = param(ANGLE_TOLERANCE, "points of the ranking score a pose below "
                                 "min_pad_patch or min_touch_inset loses (0: it comes after all "
                                 "the object's others)", low=0.0, high=1000.0)
+    top_down_first: bool = param(True, "an object's grasps approached from within 20 degrees of "
+                                 "straight down come before its others of the same tier")
     approach_distance: float = param(0.10, "straight approach from the pre-grasp pose", unit="m",
                                      low=0.0, high=10.0)
     retreat_distance: float = param(0.10, "the retreat pose: this far back along the approach "

@@ -66,6 +66,22 @@ def test_a_grasp_far_from_the_centre_of_mass_counts_in_the_fallbacks_tier():
     assert POLICY.order(t).tolist() == [0, 2, 3, 1]                # no arm scale: depth alone
 
 
+def test_with_top_down_first_a_grasp_from_the_side_comes_after_the_top_down_ones_of_its_tier():
+    """Tilted 30 degrees (more than TOP_DOWN_CONE), the best-scoring grasp comes after the
+    top-down ones of its tier (15 degrees counts as top-down), not after a worse tier's."""
+    import math
+
+    policy = Policy(0.5, 0.0, 0.006, 3.0, 0.4, top_down_first=True)
+    t = _table([dict(score=95.0, tilt=math.radians(30), mu_required=0.1),
+                dict(score=90.0, tilt=math.radians(15), mu_required=0.1),
+                dict(score=99.0, tilt=0.0, mu_required=0.6),         # needs more friction
+                dict(score=85.0, tilt=0.0, mu_required=0.1)])
+    assert policy.order(t).tolist() == [1, 3, 0, 2]
+    assert POLICY.order(t).tolist() == [0, 1, 3, 2]                 # off: the score decides
+    assert "from the side (tilt 30 deg > 20: after the top-down ones)" in policy.row_reason(t, 0)
+    assert "from the side" not in policy.row_reason(t, 1) + POLICY.row_reason(t, 0)
+
+
 def test_the_fallback_is_searched_when_every_full_depth_grasp_is_far():
     from pairgrasp.method.planner import _n_near
 

@@ -23,7 +23,14 @@ An object's grasps (the candidate table's rows, :func:`order`):
      tips or on a patch smaller than collision.min_pad_patch, and collision.thin_penalty is 0;
      with a thin_penalty (the default, 3 points) such a pose stays in its tier and loses that many
      points instead.
-3. **The strategy's score** (C, A, B or H; robust: C x robustness x gravity factor) minus the
+3. **The approach** (collision.top_down_first): within a tier, the grasps approached from within
+   TOP_DOWN_CONE (20 degrees) of straight down come before those from the side. The pose search
+   already takes each pair's most downward free approach first (reach/collision.py); this
+   carries the same preference across the pairs. A pair whose top-down poses all collide gets a
+   side approach, and its score alone put it before top-down grasps of nearly the same score:
+   on round objects (a pear, a can, a ball) grasps tilted at all held 35 of 49 times, those
+   from above 175 of 176 (three seeds, nominal). Measured paired: config.CollisionParams.
+4. **The strategy's score** (C, A, B or H; robust: C x robustness x gravity factor) minus the
    thin penalty, higher first; ties go to the pose without the penalty, then to the order the
    pairs were examined in (their exact score, then their indices).
 
@@ -46,6 +53,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..config import PlanParams
+from ..reach.collision import TOP_DOWN_CONE
 from .grasps import slippery
 
 # hard rejects: the table's ``status`` column (candidates.py); "" is a grasp
@@ -80,16 +88,23 @@ class Policy:
     thin_penalty: float
     safe_friction: float
     arm_scale: float = math.inf
+    top_down_first: bool = False        # PlanParams' default is on (config.CollisionParams)
 
     @classmethod
     def of(cls, params: PlanParams) -> "Policy":
         cp = params.collision
         return cls(cp.unseen_landing, cp.min_pad_patch, cp.min_touch_inset, cp.thin_penalty,
-                   safe_friction(params), params.scoring.arm_scale)
+                   safe_friction(params), params.scoring.arm_scale, cp.top_down_first)
 
     # each test's verdict on the table's columns (NaN: not measured, never demoted)
     def unseen(self, landing_unseen) -> np.ndarray:
         return np.asarray(landing_unseen) > self.unseen_landing
+
+    def side(self, tilt) -> np.ndarray:
+        """From the side: the approach tilted more than TOP_DOWN_CONE (NaN: not searched, no),
+        when collision.top_down_first is on."""
+        return np.abs(np.nan_to_num(np.asarray(tilt, dtype=float))) > TOP_DOWN_CONE \
+            if self.top_down_first else np.zeros(np.shape(tilt), dtype=bool)
 
     def thin(self, pad_patch, pad_inset) -> np.ndarray:
         return (np.asarray(pad_patch) < self.min_pad_patch) | \
@@ -112,22 +127,25 @@ class Policy:
         thin = self.thin(table.pad_patch, table.pad_inset)
         penalised = table.score - np.where(thin & (self.thin_penalty > 0), self.thin_penalty, 0.0)
         tiers = self.tiers(table, thin)[ok]
-        keys = (np.arange(len(ok)), thin[ok], -penalised[ok], *tiers.T[::-1])
+        keys = (np.arange(len(ok)), thin[ok], -penalised[ok], self.side(table.tilt[ok]),
+                *tiers.T[::-1])
         return ok[np.lexsort(keys)]
 
     def reason(self, tier, mu: float, landing: float, inset: float, patch: float,
-               score: float, arm: float = math.nan, depth_pass: int | None = None) -> str:
+               score: float, where: "Placement" = None) -> str:
         """Why a grasp of tier ``tier`` (depth, friction, landing, pads) with these test values
-        (NaN: not measured; ``arm`` the lever arm, ``depth_pass`` the pass that found it, when
+        (NaN: not measured; ``where``: its lever arm, the pass that found it and its tilt, when
         known) came where it did, in one line."""
+        where = where or Placement()
+        arm, depth_pass = where.arm, where.depth_pass
         depth, slippery, unseen, _ = (int(t) for t in tier)
         thin = bool(self.thin(patch, inset))
         far = bool(arm >= self.arm_scale)
-        where = DEPTHS[depth]
+        found = DEPTHS[depth]
         if far and depth == 1:      # the tier says only that it is not the flat pass
-            where = {0: "at full depth", 1: DEPTHS[1]}.get(depth_pass,
+            found = {0: "at full depth", 1: DEPTHS[1]}.get(depth_pass,
                                                             "full depth or shallow fallback")
-        parts = [where, f"mu {mu:.2f} {'>' if slippery else '<='} {self.safe_friction:.2f}"]
+        parts = [found, f"mu {mu:.2f} {'>' if slippery else '<='} {self.safe_friction:.2f}"]
         if np.isfinite(arm):
             parts.append(f"lever arm {1000 * arm:.0f} mm"
                          + (f" >= {1000 * self.arm_scale:.0f} (the fallback's tier)" if far else ""))
@@ -137,6 +155,9 @@ class Policy:
         if np.isfinite(inset):
             parts.append(f"touch {1000 * inset:.1f} mm inside the tips"
                          + (f" < {1000 * self.min_touch_inset:.1f}" if thin else ""))
+        if self.side(where.tilt):
+            parts.append(f"from the side (tilt {math.degrees(abs(where.tilt)):.0f} deg > "
+                         f"{math.degrees(TOP_DOWN_CONE):.0f}: after the top-down ones)")
         pen = self.thin_penalty if thin and self.thin_penalty > 0 else 0.0
         return (f"tier {tier_name(tier)}: {', '.join(parts)}; score {score:.2f}"
                 + (f" - {pen:g}" if pen else ""))
@@ -148,7 +169,19 @@ class Policy:
             return "rejected: " + REJECTS[table.status[row]] + extra
         return self.reason(self.tiers(table)[row], table.mu_required[row],
                            table.landing_unseen[row], table.pad_inset[row], table.pad_patch[row],
-                           table.score[row], table.lever_arm[row], int(table.depth_pass[row]))
+                           table.score[row], Placement(table.lever_arm[row],
+                                                       int(table.depth_pass[row]), table.tilt[row]))
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where a grasp sits, for its reason: the lever arm (m), the pass that found it (0 full
+    depth, 1 shallow fallback, 2 flat pass) and the approach's tilt (rad); NaN / None: not
+    known."""
+
+    arm: float = math.nan
+    depth_pass: int | None = None
+    tilt: float = math.nan
 
 
 def tier_name(tier) -> str:

@@ -12,7 +12,7 @@ import numpy as np
 
 from ..method.grasps import GraspSet
 from ..method.planner import PlanResult
-from ..method.policy import Policy, tier_name
+from ..method.policy import Placement, Policy, tier_name
 from ..method.scoring import combined_score
 from .robot import lift_direction, robot_poses
 
@@ -80,7 +80,7 @@ def rank_reason(policy: Policy, grasps: GraspSet, k: int) -> str:
     """Why grasp k of an object's list came where it did (method/policy.py), one line."""
     return policy.reason(grasps.tiers[k], grasps.mu_required[k], grasps.landing_unseen[k],
                          grasps.pad_insets[k], grasps.pad_patches[k], grasps.scores[k],
-                         grasps.lever_arms[k])
+                         Placement(grasps.lever_arms[k], tilt=grasps.approach_tilts[k]))
 
 
 def scene_reason(ranking, k: int) -> str:
