@@ -82,6 +82,17 @@ def test_with_top_down_first_a_grasp_from_the_side_comes_after_the_top_down_ones
     assert "from the side" not in policy.row_reason(t, 1) + POLICY.row_reason(t, 0)
 
 
+def test_a_returned_grasp_from_the_side_says_so_in_its_json_reason(body):
+    import dataclasses
+
+    from pairgrasp.output.report import rank_reason
+
+    r = pairgrasp.plan(body, max_opening=0.085, viewpoint=(0.0, 0.0, 0.5))
+    tilted = dataclasses.replace(r.grasps, approach_tilts=np.full(len(r.grasps), np.radians(30)))
+    assert "from the side (tilt 30 deg > 20" in rank_reason(Policy.of(r.params), tilted, 0)
+    assert "from the side" not in rank_reason(Policy.of(r.params), r.grasps, 0)
+
+
 def test_the_fallback_is_searched_when_every_full_depth_grasp_is_far():
     from pairgrasp.method.planner import _n_near
 

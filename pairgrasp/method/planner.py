@@ -30,7 +30,7 @@ from .frame import ObjectFrame, principal_frame, support_frame
 from .grasps import GraspSet
 from .normals import boundary_normals, cloud_normals
 from .pairs import pair_blocks
-from .policy import Policy, safe_friction  # noqa: F401  (safe_friction: its old home)
+from .policy import Policy, far, safe_friction  # noqa: F401  (safe_friction: its old home)
 from .scoring import PairScores, score_candidates
 
 MIN_POINTS = 10
@@ -483,9 +483,9 @@ def _n_grasps(table: CandidateTable) -> int:
 
 
 def _n_near(table: CandidateTable, arm_scale: float) -> int:
-    """The grasps whose lever arm is under ``arm_scale`` (or not measured): those that stay in
-    their depth tier (policy.py)."""
-    return int(np.count_nonzero((table.status == "") & ~(table.lever_arm >= arm_scale)))
+    """The grasps not held ``arm_scale`` or more from the centre of mass (policy.far): those
+    that stay in their depth tier."""
+    return int(np.count_nonzero((table.status == "") & ~far(table.lever_arm, arm_scale)))
 
 
 def _count(table: CandidateTable, ctx: Context, params: PlanParams, policy: Policy,

@@ -78,6 +78,13 @@ def safe_friction(params: PlanParams) -> float:
     return math.tan(params.scoring.safe_contact_angle) if params.collision.enabled else math.inf
 
 
+def far(lever_arms, arm_scale: float) -> np.ndarray:
+    """Held ``arm_scale`` or more from the centre of mass (strategy hold's lever arm, m): the
+    fallback's depth tier within an object, the last resort across a scene. NaN (not measured):
+    not far."""
+    return np.asarray(lever_arms, dtype=float) >= arm_scale
+
+
 @dataclass(frozen=True)
 class Policy:
     """The thresholds of one object's ranking (see the module docstring), from PlanParams."""
@@ -115,8 +122,7 @@ class Policy:
         verdicts, when already known)."""
         if thin is None:
             thin = self.thin(table.pad_patch, table.pad_inset)
-        far = np.asarray(table.lever_arm) >= self.arm_scale           # NaN: not measured, no
-        depth = np.maximum(table.depth_pass, far.astype(np.int64))
+        depth = np.maximum(table.depth_pass, far(table.lever_arm, self.arm_scale).astype(np.int64))
         return np.column_stack([depth, slippery(table.mu_required, self.safe_friction),
                                 self.unseen(table.landing_unseen),
                                 thin & (self.thin_penalty <= 0)]).astype(np.int64)
@@ -140,15 +146,15 @@ class Policy:
         arm, depth_pass = where.arm, where.depth_pass
         depth, slippery, unseen, _ = (int(t) for t in tier)
         thin = bool(self.thin(patch, inset))
-        far = bool(arm >= self.arm_scale)
+        distant = bool(far(arm, self.arm_scale))
         found = DEPTHS[depth]
-        if far and depth == 1:      # the tier says only that it is not the flat pass
+        if distant and depth == 1:      # the tier says only that it is not the flat pass
             found = {0: "at full depth", 1: DEPTHS[1]}.get(depth_pass,
                                                             "full depth or shallow fallback")
         parts = [found, f"mu {mu:.2f} {'>' if slippery else '<='} {self.safe_friction:.2f}"]
         if np.isfinite(arm):
             parts.append(f"lever arm {1000 * arm:.0f} mm"
-                         + (f" >= {1000 * self.arm_scale:.0f} (the fallback's tier)" if far else ""))
+                         + (f" >= {1000 * self.arm_scale:.0f} (the fallback's tier)" if distant else ""))
         if np.isfinite(landing):
             parts.append(f"landing {100 * landing:.0f}% unseen"
                          + (f" > {100 * self.unseen_landing:.0f}%" if unseen else ""))
@@ -195,7 +201,7 @@ def scene_tiers(grasps, pad_overlap: float, safe_friction: float, min_pad_patch:
     contacts on the fingertips, or (strategy hold) a lever arm of ``arm_scale`` or more, as in
     an object's own depth tier."""
     last = (gripper.tip_depth + grasps.depth_offsets < pad_overlap - 1e-9) \
-        | (grasps.lever_arms >= arm_scale)                  # NaN: not measured, not far
+        | far(grasps.lever_arms, arm_scale)
     thin = grasps.pad_patches < min_pad_patch          # nan (not measured): not thin
     return np.column_stack([last, grasps.slippery(safe_friction), thin]).astype(np.int64)
 

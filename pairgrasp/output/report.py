@@ -12,7 +12,7 @@ import numpy as np
 
 from ..method.grasps import GraspSet
 from ..method.planner import PlanResult
-from ..method.policy import Placement, Policy, tier_name
+from ..method.policy import Placement, Policy, far, tier_name
 from ..method.scoring import combined_score
 from .robot import lift_direction, robot_poses
 
@@ -87,10 +87,10 @@ def scene_reason(ranking, k: int) -> str:
     """Why grasp k of a scene's list came where it did: its scene tier and scene score."""
     last, slippery, thin = (int(t) for t in ranking.scene_tiers[k])
     arm = float(ranking.grasps.lever_arms[k])
-    far = bool(arm >= ranking.arm_scale)
-    what = [w for w, on in (("contacts on the fingertips", last and not far),
+    distant = bool(far(arm, ranking.arm_scale))
+    what = [w for w, on in (("contacts on the fingertips", last and not distant),
                             (f"lever arm {1000 * arm:.0f} mm >= {1000 * ranking.arm_scale:.0f}",
-                             far),
+                             distant),
                             ("needs more than the safe friction", slippery),
                             ("small pad patch", thin)) if on]
     return (f"scene tier {last}.{slippery}.{thin}" + (f" ({', '.join(what)})" if what else "")
