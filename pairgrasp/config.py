@@ -332,10 +332,16 @@ class CollisionParams(_Group):
         10 mm and 15 mm 86.2% / 88.5% / 68.3%; the same with the last pass below (the default)
         87.6% / 82.6% / 69.3%. For an object without any grasp the pass is repeated with 5 mm.
     unseen_landing : pairs whose chosen pose lands a pad on more ground the camera did not see
-        free (perception/visibility.py) than this fraction are ranked after all the others. In a
+        free (perception/visibility.py) than this fraction are ranked after all the others (1,
+        the default: no such tier; the share is still measured and reported, and a fingertip
+        that would go down where a neighbour hides the space is rejected either way). In a
         single view the far side below the silhouette is unseen; when an object widens there,
-        the fingertip lands on the slope instead of the pad on the contact and the object
-        squeezes out on lift.
+        the fingertip lands on the slope instead of the pad on the contact. At 0.5 (the default
+        until session 23) the tier paid on the generated objects of session 4 but, with the
+        later ranking, cost on both sets: it takes each pair's shallower poses, whose pads reach
+        less far down the object. Paired, seed 69000, 200 trials per cell, won / lost with it
+        off: YCB nominal 5 / 1, friction-0.5 5 / 3, tips-10mm 11 / 2; the usual set nominal 6 / 2,
+        tips-10mm 10 / 2 (docs/results.md, session 23).
     shallow_fallback : tried only when no pair has a free grasp with ``depth_offsets``: the
         selection is repeated with these added, so that a grasp with less of the pads on the
         object is returned rather than none (arm mode 89.0% -> 89.9%).
@@ -488,8 +494,9 @@ class CollisionParams(_Group):
     widening: bool = param(False, "with a support plane: reject a pose when the object (its seen "
                                  "points and the space under them) reaches out farther below the "
                                  "fingertips than between the pads (a taper)")
-    unseen_landing: float = param(0.5, "largest unseen fraction of a pad's landing zone before a "
-                                       "pair is ranked last (1 = off)", low=0.0, high=1.0)
+    unseen_landing: float = param(1.0, "largest unseen fraction of a pad's landing zone before a "
+                                       "pair is ranked last (1 = off, the default)", low=0.0,
+                                  high=1.0)
     max_pairs: int = param(400, "pairs, best first, whose approaches are checked before an object "
                                 "has no grasp (the shallow fallback checks a quarter of it)",
                            low=1, high=10**6)

@@ -477,3 +477,16 @@ def test_the_json_echoes_the_configured_values_under_their_own_names(tmp_path):
     assert doc["collision"]["max_pairs"] == defaults.collision.max_pairs
     assert doc["collision"]["max_pairs_per_object"] == defaults.collision.scene_max_pairs
     assert doc["top_k"] == 3 and doc["top_k_per_object"] == 3 and len(doc["grasps"]) == 3
+
+
+def test_a_fingertip_never_goes_down_where_a_neighbour_hides_the_space():
+    """A low box behind a tall one, seen over it: the space between them is hidden from the
+    camera by the tall box. With the defaults (the unseen-landing tier off) the pose search still
+    rejects the poses whose fingertip would go down there, and says how many."""
+    depth, T = _view([(*box((0.03, 0.10, 0.12)), _at(0.06, 0)),
+                      (*box((0.05, 0.05, 0.04)), _at(-0.005, 0))], azimuth=0.0, elevation=65.0)
+    sp = plan_scene(scene_from_depth(depth, KINECT_V1, T), PlanParams(), all_objects=True)
+    low = min(sp.objects, key=lambda o: o.centroid[2])
+    assert abs(low.centroid[0] + 0.005) < 0.02 and low.result is not None
+    assert low.result.diagnostics["n_rejected_hidden"] >= 1
+    assert len(low.result.grasps) >= 1

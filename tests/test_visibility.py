@@ -47,8 +47,8 @@ def test_landing_zone_of_the_far_pad_is_unseen_and_of_side_pads_seen():
 
 def test_planner_ranks_grasps_landing_on_unseen_ground_last():
     sc, seen = _view()
-    on = plan_scene(sc, PlanParams()).result
-    off = plan_scene(sc, PlanParams().replace(collision={"unseen_landing": 1.0})).result
+    on = plan_scene(sc, PlanParams().replace(collision={"unseen_landing": 0.5})).result
+    off = plan_scene(sc, PlanParams()).result             # the default: the tier is off
     assert "n_unseen_landing" not in off.diagnostics
     assert on.diagnostics["n_unseen_landing"] >= 1      # some of the best pairs land unseen...
     assert set(off.grasps.scores[:3]) - set(on.grasps.scores)   # ...and made way for others
@@ -59,7 +59,8 @@ def test_planner_ranks_grasps_landing_on_unseen_ground_last():
     # seen-landing grasps first, each group in score order
     flags = [u > 0.5 for u in unseen]
     assert flags == sorted(flags)
-    assert on.obstacles.seen is not None and off.obstacles.seen is None
+    assert on.obstacles.seen is not None and off.obstacles.seen is not None
+    assert np.isfinite(off.grasps.landing_unseen).all()     # measured and reported all the same
 
 
 def test_a_landing_zone_behind_another_object_is_hidden():

@@ -319,7 +319,8 @@ def _tests(ctx: Context, pool: Pool, robust: bool) -> _Walk:
                 ctx.searches[key] = search
         if robust:
             hold = dataclasses.replace(hold, search=search)
-    seen = ctx.obstacles is not None and ctx.obstacles.seen is not None and cp.unseen_landing < 1.0
+    # the landing zones: the hidden reject always, the unseen share's tier when unseen_landing < 1
+    seen = ctx.obstacles is not None and ctx.obstacles.seen is not None
     patch = ctx.patches if search is not None else None
     k = pool.k
     approach = approach_direction(ctx.frame.plane_normal, ctx.frame.centroid,

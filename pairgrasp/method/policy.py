@@ -18,7 +18,8 @@ An object's grasps (the candidate table's rows, :func:`order`):
    - ``friction``: 0 when both contact normals lie within scoring.safe_contact_angle of the
      closing line (the grasp holds with half the friction), 1 otherwise;
    - ``landing``: 1 when more than collision.unseen_landing of a pad's landing zone is space the
-     camera did not see free;
+     camera did not see free (off by default, unseen_landing 1: measured paired on scanned and
+     generated objects it cost more than it saved, see config.CollisionParams);
    - ``pads``: 1 when the pads' first touch lies less than collision.min_touch_inset inside the
      tips or on a patch smaller than collision.min_pad_patch, and collision.thin_penalty is 0;
      with a thin_penalty (the default, 3 points) such a pose stays in its tier and loses that many

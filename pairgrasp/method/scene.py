@@ -281,12 +281,12 @@ def scene_obstacles(scene: SceneInput, seg: Segmentation, params: PlanParams) ->
     if not params.collision.enabled or seg.mode == "segmented":
         return None
     cloud, seen = seg.cloud, None
-    if scene.views and params.collision.unseen_landing < 1.0 and len(cloud):
+    if scene.views and len(cloud):
         # several cameras: space any of them saw free is free
         views = [SeenSpace.of_depth(v.depth, v.intrinsics, v.T_camera) for v in scene.views]
         views = tuple(v for v in views if v is not None)     # (a view with no readings: none)
         seen = SeenViews(views) if views else None
-    elif scene.single_view and params.collision.unseen_landing < 1.0 and len(cloud):
+    elif scene.single_view and len(cloud):
         if scene.depth is not None:
             # a depth image: its pixels are the rays (no k-d tree to build)
             seen = SeenSpace.of_depth(scene.depth, scene.intrinsics, scene.T_camera)
