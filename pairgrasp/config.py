@@ -339,9 +339,10 @@ class CollisionParams(_Group):
         the fingertip lands on the slope instead of the pad on the contact. At 0.5 (the default
         until session 23) the tier paid on the generated objects of session 4 but, with the
         later ranking, cost on both sets: it takes each pair's shallower poses, whose pads reach
-        less far down the object. Paired, seed 69000, 200 trials per cell, won / lost with it
-        off: YCB nominal 5 / 1, friction-0.5 5 / 3, tips-10mm 11 / 2; the usual set nominal 6 / 2,
-        tips-10mm 10 / 2 (docs/results.md, session 23).
+        less far down the object. Paired, 200 trials per cell, won / lost with it off: dev seed
+        69000 YCB nominal 5 / 1, friction-0.5 5 / 3, tips-10mm 11 / 2, the usual set nominal
+        6 / 2, tips-10mm 10 / 2; held out 70000 YCB 3 / 2, 3 / 1, 5 / 1, the usual set 5 / 4,
+        4 / 3; pile grasp success 83.2 -> 84.7% (docs/results.md, session 23).
     shallow_fallback : tried only when no pair has a free grasp with ``depth_offsets``: the
         selection is repeated with these added, so that a grasp with less of the pads on the
         object is returned rather than none (arm mode 89.0% -> 89.9%).
