@@ -116,6 +116,25 @@ def test_the_flip_rate_pairs_two_stored_runs_trial_by_trial(tmp_path):
     assert f["won"] == sum(v and not u for u, v in zip(ok_a, ok_b))
     assert f["lost"] == sum(u and not v for u, v in zip(ok_a, ok_b))
     assert f["flipped"] == f["won"] + f["lost"] and f["share"] == f["flipped"] / 3
+    assert f["pairs_fit"] == sum(x["fits"] for x in a["trials"])
     assert flips(a["trials"], a["trials"])["flipped"] == 0
     # a trial without its pair is left out
     assert flips(a["trials"], b["trials"][:2])["pairs"] == 2
+
+
+def _trial(seed, ok, fits=True, obj="ycb:X"):
+    return {"object": obj, "seed": seed, "strategy": "hold", "grasp_rank": 0,
+            "outcome": "success" if ok else "dropped on lift", "fits": fits}
+
+
+def test_the_flip_rate_counts_the_objects_that_fit_apart():
+    # four pairs: seeds 1 and 2 fit (1 flips), seeds 3 and 4 do not (both flip); seed 5 unpaired
+    a = [_trial(1, True), _trial(2, True), _trial(3, True, False), _trial(4, False, False),
+         _trial(5, True)]
+    b = [_trial(1, False), _trial(2, True), _trial(3, False, False), _trial(4, True, False)]
+    f = flips(a, b)
+    assert (f["pairs"], f["flipped"], f["won"], f["lost"]) == (4, 3, 1, 2)
+    assert (f["pairs_fit"], f["flipped_fit"]) == (2, 1) and f["share_fit"] == 0.5
+    # a record without "fits" (written before it existed) counts as fitting
+    old = [{k: v for k, v in x.items() if k != "fits"} for x in a]
+    assert flips(old, b)["pairs_fit"] == 4

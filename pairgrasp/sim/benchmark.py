@@ -233,13 +233,20 @@ def flips(a: list[dict], b: list[dict]) -> dict:
     """How many paired outcomes differ between two sets of trial records (run_benchmark's): the
     trials of the same object, seed, strategy and rank are a pair (a trial of one without its
     pair in the other is left out). Returns {"pairs", "flipped", "share", "won": failed in a,
-    succeeded in b, "lost": the other way}."""
+    succeeded in b, "lost": the other way}, and the same count over the pairs whose object fit
+    the opening in a's trial ("pairs_fit", "flipped_fit", "share_fit"; a trial without "fits"
+    counts as fitting): an object wider than the opening is held, if at all, by a narrower part
+    far from its centre of mass, whose outcome a few millimetres turn."""
     other = {_key(x): x["outcome"] == "success" for x in b}
-    pairs = [(x["outcome"] == "success", other[_key(x)]) for x in a if _key(x) in other]
-    won = sum(1 for u, v in pairs if v and not u)
-    lost = sum(1 for u, v in pairs if u and not v)
+    pairs = [(x["outcome"] == "success", other[_key(x)], x.get("fits", True) is not False)
+             for x in a if _key(x) in other]
+    won = sum(1 for u, v, _ in pairs if v and not u)
+    lost = sum(1 for u, v, _ in pairs if u and not v)
+    fit = [u != v for u, v, f in pairs if f]
     return {"pairs": len(pairs), "flipped": won + lost, "won": won, "lost": lost,
-            "share": (won + lost) / len(pairs) if pairs else 0.0}
+            "share": (won + lost) / len(pairs) if pairs else 0.0,
+            "pairs_fit": len(fit), "flipped_fit": sum(fit),
+            "share_fit": sum(fit) / len(fit) if fit else 0.0}
 
 
 def condition_flips(report: dict, base: str = NOMINAL.name) -> dict:
@@ -281,7 +288,9 @@ def summary_table(report: dict) -> str:
                          f"{100 * worst['success_rate']:.1f}%")
     for name, f in condition_flips(report).items():
         lines.append(f"flipped against nominal by {name}: {f['flipped']} of {f['pairs']} paired "
-                     f"outcomes ({100 * f['share']:.1f}%; {f['won']} won, {f['lost']} lost)")
+                     f"outcomes ({100 * f['share']:.1f}%; {f['won']} won, {f['lost']} lost)"
+                     + (f"; {f['flipped_fit']} of the {f['pairs_fit']} whose object fit the opening "
+                        f"({100 * f['share_fit']:.1f}%)" if f["pairs_fit"] < f["pairs"] else ""))
     return "\n".join(lines)
 
 
