@@ -233,9 +233,15 @@ def test_clutter_round_ends_by_the_rules():
         run = 0 if o == "success" else run + 1
         assert run <= MAX_FAILURES
     assert rec["left"] == 0 or outcomes[-1] == "no grasp" or run == MAX_FAILURES
+    # every executed attempt of pairgrasp's records the grasp it executed, with its measures
+    tried = [a for a in rec["attempts"] if a["outcome"] != "no grasp"]
+    assert tried and all(a["grasp"]["pose"] == a["pose"] for a in tried)
+    assert all(0.0 < a["grasp"]["width"] <= 0.085 and len(a["grasp"]["scene_tier"]) == 3
+               for a in tried)
     # the same seed: the same placement and cameras for the baseline
     base = run_round(["random:10", "random:20", "random:30"], "packed", 4, method="baseline")
     assert base["placed"] == rec["placed"] and base["camera"] == rec["camera"]
+    assert not any("grasp" in a for a in base["attempts"])
     assert baseline_grasp is not None
     # a second camera: opposite the first, the same placement, and the round still by the rules
     two = run_round(["random:10", "random:20", "random:30"], "packed", 4, cameras=2)

@@ -125,19 +125,24 @@ def build_round(names: list[str], scenario: str, rng):
 
 # ---------------------------------------------------------------------------- the two planners
 def pairgrasp_grasp(views, params: PlanParams, reach=None):
-    """pairgrasp's grasps[0] for the frame (the default scene-wide ranking), or None with why;
-    ``views``: each camera's (depth, T_world_camera), the first camera's first (trial.views_scene)."""
+    """(T, why, grasp): pairgrasp's grasps[0] for the frame (the default scene-wide ranking) and
+    its measures as a trial records them (trial.grasp_record, with its ``scene_tier``), or None,
+    why and None; ``views``: each camera's (depth, T_world_camera), the first camera's first
+    (trial.views_scene)."""
     from ..method.scene import plan_scene
-    from .trial import views_scene
+    from .trial import grasp_record, views_scene
 
     try:
         sp = plan_scene(views_scene(views), params, reach=reach)
     except PairgraspError as exc:
-        return None, str(exc)
+        return None, str(exc), None
     g = sp.grasps
     if len(g) == 0:
-        return None, "no grasp"
-    return g.poses[0], ""
+        return None, "no grasp", None
+    record = grasp_record(g, 0)
+    if sp.ranking is not None and sp.ranking.scene_tiers is not None:
+        record["scene_tier"] = [int(t) for t in sp.ranking.scene_tiers[0]]
+    return g.poses[0], "", record
 
 
 def baseline_grasp(views, params: PlanParams, reach=None):
@@ -146,7 +151,7 @@ def baseline_grasp(views, params: PlanParams, reach=None):
     to 98th percentile along the footprint's minor principal axis) fits the gripper, grasped top
     down across that width at its centroid, 2 cm below its top (at least 3 mm above the table
     with the fingertips). No collision check. The first camera's view only (``views`` as
-    pairgrasp_grasp's)."""
+    pairgrasp_grasp's; its grasp record is None)."""
     from ..method.scene import segment
 
     depth, T_cam = views[0]
@@ -154,7 +159,7 @@ def baseline_grasp(views, params: PlanParams, reach=None):
     try:
         seg = segment(scene, params.replace(scene={"split_touching": False}))
     except PairgraspError as exc:
-        return None, str(exc)
+        return None, str(exc), None
     g = params.gripper
     best = None
     for idx in seg.clusters:
@@ -172,11 +177,11 @@ def baseline_grasp(views, params: PlanParams, reach=None):
             centre = np.array([*pts[:, :2].mean(axis=0), z])
             best = (top, centre, np.array([minor[0], minor[1], 0.0]))
     if best is None:
-        return None, "no cluster fits the gripper"
+        return None, "no cluster fits the gripper", None
     T = frame_from_axes(best[1], best[2], np.array([0.0, 0.0, -1.0]))[0]
     if reach is not None and not reach(T):
-        return None, "the top-down grasp is out of the arm's reach"
-    return T, ""
+        return None, "the top-down grasp is out of the arm's reach", None
+    return T, "", None
 
 
 # ---------------------------------------------------------------------------- one attempt
@@ -314,7 +319,7 @@ def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pair
                             segmentation=True) for k, Tc in enumerate(cams)]
             step += 1
             t0 = time.perf_counter()
-            T, why = plan([(d, Tc) for (d, _, _), Tc in zip(shots, cams)], params, reach)
+            T, why, grasp = plan([(d, Tc) for (d, _, _), Tc in zip(shots, cams)], params, reach)
             ms = 1000.0 * (time.perf_counter() - t0)
             if T is None:
                 record["attempts"].append({"outcome": "no grasp", "detail": why, "planning_ms": ms})
@@ -325,7 +330,8 @@ def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pair
             outcome, detail, lifted = execute_in_clutter(cid, table, bodies, target, params, T,
                                                          mode=mode)
             record["attempts"].append({"outcome": outcome, "detail": detail, "planning_ms": ms,
-                                       "object": bodies.get(target), "pose": T.tolist()})
+                                       "object": bodies.get(target), "pose": T.tolist(),
+                                       **({"grasp": grasp} if grasp else {})})
             if outcome == "success":
                 record["removed_fit"] += sum(fits.get(b, False) for b in lifted)
             for b in lifted + [b for b in bodies if not _on_table(cid, b)]:
