@@ -188,3 +188,49 @@ def test_a_scene_grasp_says_its_scene_tier_first():
         assert g["scene_tier"] == tier.tolist()
         assert g["rank_reason"].startswith(f"scene tier {'.'.join(map(str, tier))}")
         assert f"scene score {score:.2f}" in g["rank_reason"]
+
+
+def test_a_pair_held_far_from_the_centre_of_mass_on_slippery_contacts_is_rejected():
+    """Far (lever arm arm_scale or more) and slippery (mu above the safe friction) together: the
+    far reject; either alone stays a grasp in its tier. NaN (not measured): never rejected."""
+    policy = Policy(1.0, 0.0, 0.006, 3.0, 0.4, arm_scale=0.1)
+    arms = np.array([0.12, 0.12, 0.05, np.nan, 0.10])
+    mus = np.array([0.5, 0.3, 0.9, 0.9, 0.41])
+    assert policy.hopeless(arms, mus).tolist() == [True, False, False, False, True]
+    assert not POLICY.hopeless(arms, mus).any()                    # no arm scale: never
+
+
+def _wedge_on_a_wide_slab():
+    """A slab 0.30 x 0.10 x 0.04 m (too wide for the 2F-85 across, too long along) with a wedge
+    at one end, 0.07 m wide tapering to 0.01 m over 0.06 m: its sides slope 26.6 degrees from
+    the slab's axis, so every pair across it needs mu = tan(26.6 deg) = 0.5, and its middle
+    lies 0.14-0.2 m from the centre of mass."""
+    from scipy.spatial import ConvexHull
+
+    from pairgrasp.synthetic.shapes import box, sample_surface
+
+    v, f = box((0.30, 0.10, 0.04))
+    slab = sample_surface(v, f, 12000, seed=1) + [0.0, 0.0, 0.02]
+    corners = np.array([[x, s * y, z] for x, y in ((0.15, 0.035), (0.21, 0.005))
+                        for s in (-1, 1) for z in (0.0, 0.04)])
+    wedge = sample_surface(corners, ConvexHull(corners).simplices, 3000, seed=2)
+    pts = np.concatenate([slab, wedge])
+    return pts[pts[:, 2] > 0.001]                                   # the table hides the bottom
+
+
+def test_an_object_held_only_far_out_on_slopes_has_no_grasp_and_says_why():
+    from pairgrasp.errors import NoGraspFound
+    from pairgrasp.method.planner import Known
+    from pairgrasp.reach.collision import Obstacles
+
+    pts = _wedge_on_a_wide_slab()
+    params = PlanParams().replace(boundary={"outline_plane": "support"})
+    known = Known(obstacles=Obstacles.of(pts, np.array([0.0, 0.0, 1.0, 0.0])))
+    with pytest.raises(NoGraspFound, match=r"more were not searched: held 0\.100 m "
+                                           r"\(scoring\.arm_scale\) or more from the centre"):
+        pairgrasp.plan(pts, params=params, viewpoint=(0.0, 0.0, 0.6), known=known)
+    # the paper's ranking measures no lever arm: the wedge's pairs are grasps there
+    r = pairgrasp.plan(pts, params=params.replace(scoring={"strategy": "combined"}),
+                       viewpoint=(0.0, 0.0, 0.6), known=known)
+    assert len(r.grasps) and (r.grasps.mu_required > 0.4).all()
+    assert (r.grasps.poses[:, 0, 3] > 0.14).all()                  # on the wedge

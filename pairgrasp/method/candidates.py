@@ -8,6 +8,8 @@ Each examined pair is one row, and each test is a named function that fills its 
 row it is given:
 
 - :func:`test_segments`: its contacts on two segments (touching objects): rejected;
+- :func:`test_far` (strategy hold): held scoring.arm_scale or more from the centre of mass on
+  contacts needing more than the safe friction (policy.Policy.hopeless): rejected, unsearched;
 - :func:`test_pose` (collision): the first collision-free approach of the pose search
   (reach/collision.py), searched ahead in batches (``_Lookahead``): tilt, pose, depth offset;
 - :func:`test_pads` (strategy robust): the pads' 3D contact must pass (reach/hold.py); the
@@ -195,6 +197,15 @@ def test_segments(ctx: Context, table: CandidateTable, row: int) -> bool:
     return False
 
 
+def test_far(policy: Policy, table: CandidateTable, row: int) -> bool:
+    """Whether the pair is held far from the centre of mass on slippery contacts
+    (policy.Policy.hopeless): rejected before its pose search."""
+    if policy.hopeless(table._cols["lever_arm"][row], table._cols["mu_required"][row]):
+        table.set(row, status="far")
+        return True
+    return False
+
+
 def test_pose(found, table: CandidateTable, row: int) -> bool:
     """The pose search's answer for the row (``_Lookahead.found``): tilt, pose and depth offset,
     or the collision reject."""
@@ -363,8 +374,12 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
     poses = grasp_poses(pair_points[:, 0], pair_points[:, 1], w.approach, ctx.frame.axes[:2])
     ahead = _Lookahead(w.search, poses, pair_points, pair_normals)
 
+    hopeless = policy.hopeless(np.full(len(best), np.nan) if w.arms is None else w.arms[best],
+                               np.tan(np.maximum(th_i, th_j)))
+
     def searched(q: int) -> bool:           # the pairs from q on that the loop will search
-        return int(best[q]) not in ctx.tried and not _two_segments(ctx, best[q])
+        return int(best[q]) not in ctx.tried and not _two_segments(ctx, best[q]) \
+            and not hopeless[q]
 
     for r in range(done, len(best)):
         if w.search is not None and w.checked >= pool.max_checks:
@@ -374,7 +389,7 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
             w.skipped += 1      # examined by an earlier pool: skipped like a two-segment pair
             continue
         p = r - done
-        if w.search is not None and not _two_segments(ctx, c) and not ahead.knows(p):
+        if w.search is not None and searched(r) and not ahead.knows(p):
             # the pairs from here on that this loop will search, in one compiled call up to the
             # first that has a pose
             ahead.search(itertools.islice((q - done for q in range(r, len(best)) if searched(q)),
@@ -387,8 +402,8 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
                         lever_arm=np.nan if w.arms is None else float(w.arms[c]),
                         pose=None if w.search is not None else poses["poses"][p],
                         **({} if w.search is not None else {"tilt": 0.0, "offset": 0.0}))
-        if test_segments(ctx, table, row):
-            w.skipped += 1      # across two segments: skipped without using up the checks
+        if test_segments(ctx, table, row) or test_far(policy, table, row):
+            w.skipped += 1      # two segments, or far and slippery: skipped, no check used up
             continue
         if _examine(ctx, pool, w, table, row, ahead.found(p) if w.search is not None else (),
                     (pair_points[p], pair_normals[p]), policy):

@@ -404,7 +404,17 @@ def _explain_no_grasp(stage: str, params: PlanParams, diag: dict, outline: Outli
                + (f", the fingertips down to {cp.flat_tip_clearance:.3f} m above the table"
                   if diag.get("flat_pass") else "") + ")"
                if diag.get("shallow_fallback") else "")
-            + f" ({diag.get('closest_miss', '')})")
+            + f" ({diag.get('closest_miss', '')})" + _far_note(params, diag))
+
+
+def _far_note(params: PlanParams, diag: dict) -> str:
+    """'; N more ... ' when the far reject (policy.Policy.hopeless) left pairs unsearched."""
+    n = diag.get("n_rejected_far", 0)
+    if not n:
+        return ""
+    return (f"; {n} more were not searched: held {params.scoring.arm_scale:.3f} m "
+            f"(scoring.arm_scale) or more from the centre of mass on contacts needing more than "
+            f"mu = {safe_friction(params):.2f}, which never held")
 
 
 def _too_wide(width: float, g) -> str:
@@ -509,6 +519,8 @@ def _count(table: CandidateTable, ctx: Context, params: PlanParams, policy: Poli
             diag["n_rejected_hidden"] = table.count(status="hidden")
     if ctx.labels is not None:
         diag["n_rejected_two_segments"] = table.count(status="two segments")
+    if params.scoring.strategy == "hold" and ctx.obstacles is not None:
+        diag["n_rejected_far"] = table.count(status="far")
     if params.scoring.strategy == "robust":
         reasons = table.pads_reason[table.status == "pads"]
         diag["n_rejected_pads"] = int(len(reasons))

@@ -5,7 +5,10 @@ An object's grasps (the candidate table's rows, :func:`order`):
 
 1. **Hard rejects** never come back: a pair whose contacts lie on two segments (two touching
    objects), no collision-free approach, a fingertip that would go down where a neighbour hides
-   the space, and (strategy robust) pads that would meet a slope, an edge or nothing.
+   the space, (strategy hold) a pair held scoring.arm_scale or more from the centre of mass on
+   contacts that need more than the safe friction (:meth:`Policy.hopeless`: gravity's turn and
+   the squeeze both draw on the one friction; none such held, config.ScoreParams), and
+   (strategy robust) pads that would meet a slope, an edge or nothing.
 2. **The tier**, lexicographic, each part a column of the table:
    - ``depth``: 0 at full depth; 1 the shallow fallback (collision.shallow_fallback, contacts only
      ``fallback_pad_overlap`` inside the fingertips), 2 the flat pass (collision.flat_pass): these
@@ -62,6 +65,8 @@ REJECTS = {"two segments": "its contacts lie on two segments (touching objects)"
            "collision": "no collision-free approach at any tilt and depth",
            "widens": "the object reaches out farther below the fingertips than between the pads",
            "hidden": "a fingertip would land where a neighbour hides the space",
+           "far": "held scoring.arm_scale or more from the centre of mass on contacts that need "
+                  "more than the safe friction",
            "pads": "its pads would meet a slope, an edge or nothing (robust strategy)"}
 DEPTHS = ("full depth", "shallow fallback", "flat pass")
 
@@ -113,6 +118,12 @@ class Policy:
         when collision.top_down_first is on."""
         return np.abs(np.nan_to_num(np.asarray(tilt, dtype=float))) > TOP_DOWN_CONE \
             if self.top_down_first else np.zeros(np.shape(tilt), dtype=bool)
+
+    def hopeless(self, lever_arm, mu_required) -> np.ndarray:
+        """The far reject: held arm_scale or more from the centre of mass (:func:`far`) on
+        contacts that need more than the safe friction. Known before the pose search (a pair's
+        arm and normals), so such a pair is never searched."""
+        return far(lever_arm, self.arm_scale) & slippery(mu_required, self.safe_friction)
 
     def thin(self, pad_patch, pad_inset) -> np.ndarray:
         return (np.asarray(pad_patch) < self.min_pad_patch) | \

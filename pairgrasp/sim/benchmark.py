@@ -276,10 +276,12 @@ def summary_table(report: dict) -> str:
                      f"{row['planning_ms_median']:>16.1f}  {fails}")
     for row in report["summary"]:
         n = row.get("fits", row["trials"])
-        if n < row["trials"]:
-            lines.append(f"{row.get('condition', 'nominal')} {row['strategy']} #{row['rank']}: "
-                         f"{100 * row['fit_success_rate']:.1f}% of the {n} trials whose object "
-                         f"fit the opening ({row['trials'] - n} did not)")
+        head = f"{row.get('condition', 'nominal')} {row['strategy']} #{row['rank']}: "
+        if n == 0:
+            lines.append(head + f"no object of the {row['trials']} trials fit the opening")
+        elif n < row["trials"]:
+            lines.append(head + f"{100 * row['fit_success_rate']:.1f}% of the {n} trials whose "
+                         f"object fit the opening ({row['trials'] - n} did not)")
     if len(report.get("conditions", ())) > 1:
         for s in report["strategies"]:
             rows = [r for r in report["summary"] if r["strategy"] == s and r["rank"] == 1]
