@@ -238,3 +238,17 @@ def test_benchmark_against_a_bad_report_is_a_one_line_error(tmp_path, capsys, co
 def test_benchmark_against_a_missing_report_is_a_one_line_error(tmp_path, capsys):
     code, _, err = run(["benchmark", "--against", tmp_path / "none.json"], capsys)
     assert_one_line_error(code, err, "none.json")
+
+
+def test_benchmark_against_a_run_planned_with_another_hand_warns(tmp_path, capsys):
+    pytest.importorskip("pybullet")
+    code, _, _ = run(["benchmark", "--objects", "box", "--trials", "1", "--strategies", "hold",
+                      "--out", tmp_path / "a"], capsys)
+    stored = tmp_path / "a" / "benchmark.json"
+    assert code == 0 and json.loads(stored.read_text())["gripper"]["name"] == "robotiq-2f85"
+    code, _, err = run(["benchmark", "--against", stored, "--out", tmp_path / "b"], capsys)
+    assert code == 0 and "another hand" not in err
+    code, _, err = run(["benchmark", "--against", stored, "--gripper", "franka",
+                        "--out", tmp_path / "c"], capsys)
+    assert code == 0
+    assert "was planned with another hand (name, max_opening, finger_length, finger_width" in err

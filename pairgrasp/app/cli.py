@@ -976,10 +976,17 @@ def _paired_benchmark(args) -> int:
             or not base.get("trials"):
         raise InvalidParameter(f"--against: {path} is not a single-object benchmark report "
                                "(schema pairgrasp.benchmark/1 with trials)")
+    from ..sim.benchmark import planned_hand
     from .parallel import Spread
 
-    report = run_against(base, params=_sim_params(args),
-                         spread=Spread(workers=args.workers, ray=args.ray))
+    params = _sim_params(args)
+    told = base.get("gripper")
+    if told is not None and told != planned_hand(params):
+        keys = [k for k in planned_hand(params) if told.get(k) != planned_hand(params)[k]]
+        print(f"pairgrasp: warning: --against: {path} was planned with another hand "
+              f"({', '.join(keys[:4])}{', ...' if len(keys) > 4 else ''} differ): give its "
+              "--config / --gripper to measure only the change", file=sys.stderr)
+    report = run_against(base, params=params, spread=Spread(workers=args.workers, ray=args.ray))
     report["against"]["path"] = str(path)
     return _write_benchmark(
         report, Path(args.out),

@@ -8,6 +8,7 @@ planner's parameters moves are executed again (``pairgrasp benchmark --against``
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import statistics
 import time
@@ -90,10 +91,18 @@ def run_benchmark(study: Study, *, params=None, spread: Spread = Spread()) -> di
     t0 = time.perf_counter()
     results = list(map_jobs(_job, jobs, workers=spread.workers, ray=spread.ray,
                             progress=spread.progress, unit="trials", chunksize=2))
-    return _report(results, study, time.perf_counter() - t0)
+    return _report(results, study, time.perf_counter() - t0, params)
 
 
-def _report(results, study: Study, wall: float) -> dict:
+def planned_hand(params=None) -> dict:
+    """The hand the planner was told of (the configuration's [gripper], as a dict): what a
+    report records, so that a paired run can tell when it plans with another."""
+    import json
+
+    return json.loads(json.dumps(dataclasses.asdict((params or PlanParams()).gripper)))
+
+
+def _report(results, study: Study, wall: float, params=None) -> dict:
     objects, trials, strategies = study.objects, study.trials, study.strategies
     seed, mode, ranks, cells = study.seed, study.mode, study.ranks, study.cells
     summary = []
@@ -120,7 +129,7 @@ def _report(results, study: Study, wall: float) -> dict:
               "trials_per_strategy": trials, "strategies": strategies,
               "ranks": [r + 1 for r in ranks], "conditions": [c.to_dict() for c in cells],
               "summary": summary, "trials": results, "wall_time_s": wall,
-              "outcomes": list(OUTCOMES)}
+              "outcomes": list(OUTCOMES), "gripper": planned_hand(params)}
     report["flips"] = condition_flips(report)
     report["by_object"] = by_object(results)
     return report
@@ -195,7 +204,7 @@ def run_against(base: dict, *, params=None, spread: Spread = Spread()) -> dict:
         results[k] = x
     study = Study(base["objects"], base["trials_per_strategy"], base["strategies"], base["seed"],
                   mode, tuple(r - 1 for r in base["ranks"]), tuple(cells))
-    report = _report(results, study, time.perf_counter() - t0)
+    report = _report(results, study, time.perf_counter() - t0, params)
     # per summary row (condition, strategy, 0-based rank): before, after, changed, won, lost
     counts = {(r["condition"], r["strategy"], r["rank"] - 1): [0, 0, 0, 0, 0]
               for r in report["summary"]}
