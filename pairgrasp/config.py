@@ -607,15 +607,16 @@ class ScoreParams(_Group):
         ``--strategy combined|angle|centroid`` give the paper's rankings.
         The far reject (hold, with the collision check): a pair held arm_scale or more from the
         centre of mass on contacts that need more than the safe friction (safe_contact_angle)
-        is rejected before its pose search (method/policy.py Policy.hopeless): gravity's turn
-        about the grasp and the squeeze on slanted faces draw on the same friction. No such
+        is rejected before its pose search, which it uses up all the same (method/policy.py
+        Policy.hopeless): gravity's turn about the grasp and the squeeze on slanted faces draw
+        on the same friction. No such
         grasp held in the single-object runs of seeds 69000-71000 (YCB and the usual set,
         nominal and the hand 2 mm off: 0 of 26; far but not slippery 0 of 6, left to the depth
         tier; in piles, whose arms run to a cluster's centre of mass too, far grasps held 4 of
-        9, the slippery ones 0 of 2). Paired on seed 69000: YCB (nominal / friction-0.5 /
-        tips-10mm) 0-0 / 0-1 / 0-0 won-lost, the usual set unchanged, pile grasp success
-        unchanged (194/229); a cracker box lying flat answers "no grasp" with the reason
-        instead of a grasp on its edge that dropped (7 of its 25 nominal trials).
+        9, the slippery ones 0 of 2). Paired, seeds 69000 and 72000: YCB 0 won, 0 lost in
+        every cell, the usual set unchanged, the pile on 72000 88.9 -> 89.7% (two hopeless
+        attempts became "no grasp"); a cracker box lying flat answers "no grasp" with the
+        reason instead of a grasp on its edge that dropped (7 of its 25 nominal trials).
 
     max_contact_angle : beyond the paper, a pair is only *returned* when both contact normals
         are within this angle of the closing line: it rejects two points on the same side and

@@ -226,8 +226,9 @@ def test_an_object_held_only_far_out_on_slopes_has_no_grasp_and_says_why():
     pts = _wedge_on_a_wide_slab()
     params = PlanParams().replace(boundary={"outline_plane": "support"})
     known = Known(obstacles=Obstacles.of(pts, np.array([0.0, 0.0, 1.0, 0.0])))
-    with pytest.raises(NoGraspFound, match=r"more were not searched: held 0\.100 m "
-                                           r"\(scoring\.arm_scale\) or more from the centre"):
+    with pytest.raises(NoGraspFound, match=r"no grasp that would hold: .* every one examined "
+                                           r"\(\d+\) would be held 0\.100 m \(scoring\.arm_scale\) "
+                                           r"or more from the object's estimated centre of mass"):
         pairgrasp.plan(pts, params=params, viewpoint=(0.0, 0.0, 0.6), known=known)
     # the paper's ranking measures no lever arm: the wedge's pairs are grasps there
     r = pairgrasp.plan(pts, params=params.replace(scoring={"strategy": "combined"}),

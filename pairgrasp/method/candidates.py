@@ -9,7 +9,8 @@ row it is given:
 
 - :func:`test_segments`: its contacts on two segments (touching objects): rejected;
 - :func:`test_far` (strategy hold): held scoring.arm_scale or more from the centre of mass on
-  contacts needing more than the safe friction (policy.Policy.hopeless): rejected, unsearched;
+  contacts needing more than the safe friction (policy.Policy.hopeless): rejected, unsearched
+  (it uses up a pose search of the pool's budget all the same, so the walk stays as long);
 - :func:`test_pose` (collision): the first collision-free approach of the pose search
   (reach/collision.py), searched ahead in batches (``_Lookahead``): tilt, pose, depth offset;
 - :func:`test_pads` (strategy robust): the pads' 3D contact must pass (reach/hold.py); the
@@ -402,8 +403,11 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
                         lever_arm=np.nan if w.arms is None else float(w.arms[c]),
                         pose=None if w.search is not None else poses["poses"][p],
                         **({} if w.search is not None else {"tilt": 0.0, "offset": 0.0}))
-        if test_segments(ctx, table, row) or test_far(policy, table, row):
-            w.skipped += 1      # two segments, or far and slippery: skipped, no check used up
+        if test_segments(ctx, table, row):
+            w.skipped += 1      # across two segments: skipped without using up the checks
+            continue
+        if test_far(policy, table, row):
+            w.checked += 1      # rejected unsearched, but it uses up the check its search would
             continue
         if _examine(ctx, pool, w, table, row, ahead.found(p) if w.search is not None else (),
                     (pair_points[p], pair_normals[p]), policy):

@@ -391,6 +391,13 @@ def _explain_no_grasp(stage: str, params: PlanParams, diag: dict, outline: Outli
                 f"closing line and {diag['n_rejected_friction']} need more friction than mu = "
                 f"{params.scoring.friction} ({closest}); smallest outline width {width:.4f} m")
     n_full = diag["n_collision_checked"]
+    if n_full == 0 and diag.get("n_rejected_far"):
+        return (f"no grasp that would hold: {diag['n_candidates']} pairs fit the gripper "
+                f"({diag['n_rejected_width']} too wide), {diag['n_feasible']} have opposing "
+                f"normals within the contact-angle / friction limit, and every one examined "
+                f"({diag['n_rejected_far']}) would be held {params.scoring.arm_scale:.3f} m "
+                f"(scoring.arm_scale) or more from the object's estimated centre of mass on "
+                f"contacts needing more than mu = {safe_friction(params):.2f}, which never held")
     cp = params.collision
     extra = tuple(o for o in cp.shallow_fallback if o not in cp.depth_offsets)
     return (f"no collision-free grasp: {diag['n_candidates']} pairs fit the gripper "
@@ -520,7 +527,8 @@ def _count(table: CandidateTable, ctx: Context, params: PlanParams, policy: Poli
     if ctx.labels is not None:
         diag["n_rejected_two_segments"] = table.count(status="two segments")
     if params.scoring.strategy == "hold" and ctx.obstacles is not None:
-        diag["n_rejected_far"] = table.count(status="far")
+        # pairs, not rows: the fallback pools examine a pair again
+        diag["n_rejected_far"] = int(len(np.unique(table.candidate[table.status == "far"])))
     if params.scoring.strategy == "robust":
         reasons = table.pads_reason[table.status == "pads"]
         diag["n_rejected_pads"] = int(len(reasons))
