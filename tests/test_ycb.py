@@ -1,5 +1,6 @@
 """Real objects in the simulation (sim/ycb.py): folders in the pybullet-object-models layout, and
-the flip rate between two runs whose hand descriptions differ."""
+the flip rate between two runs whose hand descriptions differ, and the ceiling of a run of several
+ranks."""
 import json
 from pathlib import Path
 
@@ -11,7 +12,7 @@ pytest.importorskip("pybullet")
 from pairgrasp.errors import InvalidParameter
 from pairgrasp.sim import ycb
 from pairgrasp.app.parallel import QUIET
-from pairgrasp.sim.benchmark import Study, flips, object_set, run_benchmark
+from pairgrasp.sim.benchmark import Study, ceiling, flips, object_set, run_benchmark, summary_table
 from pairgrasp.sim.cell import CONDITIONS, NOMINAL
 
 URDF = """<?xml version="1.0" ?>
@@ -138,3 +139,30 @@ def test_the_flip_rate_counts_the_objects_that_fit_apart():
     # a record without "fits" (written before it existed) counts as fitting
     old = [{k: v for k, v in x.items() if k != "fits"} for x in a]
     assert flips(old, b)["pairs_fit"] == 4
+
+
+def test_the_ceiling_counts_frames_where_a_lower_rank_held():
+    # frame 1: the first grasp dropped, the second held; frame 2: both held; frame 3 (its object
+    # wider than the opening): neither held; another condition is a row of its own
+    rank = lambda x, r: {**x, "grasp_rank": r}  # noqa: E731
+    trials = [rank(_trial(1, False), 0), rank(_trial(1, True), 1),
+              rank(_trial(2, True), 0), rank(_trial(2, True), 1),
+              rank(_trial(3, False, False), 0), rank(_trial(3, False, False), 1),
+              {**rank(_trial(1, False), 0), "condition": "friction-0.5"}]
+    rows = {r["condition"]: r for r in ceiling(trials)}
+    assert rows.keys() == {"nominal", "friction-0.5"}
+    assert {k: rows["nominal"][k] for k in ("ranks", "frames", "first", "any")} == \
+        {"ranks": 2, "frames": 3, "first": 1, "any": 2}
+    assert (rows["nominal"]["frames_fit"], rows["nominal"]["first_fit"],
+            rows["nominal"]["any_fit"]) == (2, 1, 2)
+    assert (rows["friction-0.5"]["frames"], rows["friction-0.5"]["any"]) == (1, 0)
+
+
+def test_a_run_of_several_ranks_reports_its_ceiling():
+    report = run_benchmark(Study(["box"], 1, ["hold"], seed=3, ranks=(0, 1)), spread=QUIET)
+    (row,) = report["ceiling"]
+    assert row["ranks"] == 2 and row["frames"] == 1
+    assert row["any"] == any(t["outcome"] == "success" for t in report["trials"])
+    assert "the most a re-ranking of them reaches" in summary_table(report)
+    single = run_benchmark(Study(["box"], 1, ["hold"], seed=3), spread=QUIET)
+    assert "ceiling" not in single

@@ -132,6 +132,8 @@ def _report(results, study: Study, wall: float, params=None) -> dict:
               "outcomes": list(OUTCOMES), "gripper": planned_hand(params)}
     report["flips"] = condition_flips(report)
     report["by_object"] = by_object(results)
+    if len(ranks) > 1:
+        report["ceiling"] = ceiling(results)
     return report
 
 
@@ -268,6 +270,31 @@ def condition_flips(report: dict, base: str = NOMINAL.name) -> dict:
             for c in report.get("conditions", ()) if c.get("describe_error")} if mine else {}
 
 
+def ceiling(trials: list[dict]) -> list[dict]:
+    """With several ranks executed (``--top5``): how often the first grasp held against how often
+    any executed grasp of the same frame held, per condition and strategy. The second is the most
+    that any re-ranking of those grasps could reach, so it tells a ranking that chose badly from
+    candidates that are all bad. A frame is one object, seed, strategy and condition; it fits when
+    its first trial's object fit the opening (a record without "fits" fits). Rows {condition,
+    strategy, ranks, frames, first, any, frames_fit, first_fit, any_fit}."""
+    frames = {}
+    for x in trials:
+        frames.setdefault((x.get("condition", NOMINAL.name), x["strategy"], x["object"],
+                           x["seed"]), []).append(x)
+    rows = {}
+    for (condition, strategy, _, _), xs in frames.items():
+        xs.sort(key=lambda x: x["grasp_rank"])
+        fits, first = xs[0].get("fits", True) is not False, xs[0]["outcome"] == "success"
+        held = any(x["outcome"] == "success" for x in xs)
+        row = rows.setdefault((condition, strategy), dict.fromkeys(
+            ("ranks", "frames", "first", "any", "frames_fit", "first_fit", "any_fit"), 0))
+        row["ranks"] = max(row["ranks"], len(xs))
+        for key, v in (("frames", True), ("first", first), ("any", held)):
+            row[key] += v
+            row[key + "_fit"] += v and fits
+    return [{"condition": c, "strategy": s, **row} for (c, s), row in rows.items()]
+
+
 def failure_list(failures: dict) -> str:
     """'dropped on lift 7, missed 2': the failure counts, commonest first ('-' for none)."""
     return ", ".join(f"{k} {v}" for k, v in sorted(failures.items(), key=lambda kv: -kv[1])) or "-"
@@ -297,6 +324,14 @@ def summary_table(report: dict) -> str:
             worst = min(rows, key=lambda r: r["success_rate"])
             lines.append(f"worst condition for {s}: {worst['condition']} "
                          f"{100 * worst['success_rate']:.1f}%")
+    for row in report.get("ceiling", ()):
+        fit = row["frames_fit"] < row["frames"]
+        n, first, held = ((row["frames_fit"], row["first_fit"], row["any_fit"]) if fit else
+                          (row["frames"], row["first"], row["any"]))
+        lines.append(f"{row['condition']} {row['strategy']}: a grasp of the top {row['ranks']} held "
+                     f"in {held} of the {n} {'fitting ' if fit else ''}trials "
+                     f"({100 * held / max(n, 1):.1f}%), the first in {first} "
+                     f"({100 * first / max(n, 1):.1f}%): the most a re-ranking of them reaches")
     for name, f in condition_flips(report).items():
         lines.append(f"flipped against nominal by {name}: {f['flipped']} of {f['pairs']} paired "
                      f"outcomes ({100 * f['share']:.1f}%; {f['won']} won, {f['lost']} lost)"
