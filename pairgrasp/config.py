@@ -618,6 +618,25 @@ class ScoreParams(_Group):
         attempts became "no grasp"); a cracker box lying flat answers "no grasp" with the
         reason instead of a grasp on its edge that dropped (7 of its 25 nominal trials).
 
+    vertical_arm : (strategy hold, with a support plane; 0, off, by default) once a pair's pose
+        is found, the height between its grasp centre and the estimated centre of mass
+        (method/candidates.py height_arm, reported as the grasp's height_arm) joins its lever
+        arm, ``vertical_arm`` times over: the arm becomes hypot(lever_arm, vertical_arm x
+        height), and the score loses what B loses by it (policy.py Policy.height_penalty; the
+        walk's order of pairs stays). Why it might pay: in a shake the closing line tilts and
+        gravity turns the object about it with sin(30 deg) of that height, which only the pads'
+        friction over their patch resists; and a pose that the table and the palm stop high on
+        an object has less of its pads on it. Within the top five grasps of a frame (YCB, dev
+        seed 69000, one held and one not, both from above, 2 mm or more apart in height) the
+        lower one held in 52 of 65 such pairs nominal, 66 of 96 at friction 0.5 and 110 of 119
+        with fingers 10 mm shorter. Paired on dev seed 69000 (hold, 200 trials per cell;
+        won-lost, YCB nominal / friction-0.5 / tips-10mm, then the usual set nominal /
+        tips-10mm): 0.5: 0-0 / 5-0 / 2-0, 1-2 / 1-0; 1: 1-0 / 7-1 / 4-1, 3-3 / 3-1; 2: 2-1 /
+        8-2 / 8-0, 3-4 / 6-3; 4: 2-3 / 9-4 / 6-2, 3-4 / 9-2. It did not hold up on held-out
+        seeds: 2 on seed 73000, every cell of both sets with the preset and the TOML hand
+        (nominal, the hand 2 mm off, friction 0.5, fingers 10 mm shorter), won 28, lost 28;
+        1 on seed 74000 (YCB and the usual set, preset and TOML hand) won 5, lost 10. Off: a
+        rule that does not pay on unseen frames is not added (docs/results.md, session 26).
     max_contact_angle : beyond the paper, a pair is only *returned* when both contact normals
         are within this angle of the closing line: it rejects two points on the same side and
         cuts across a corner, which a parallel gripper holds only with friction mu >= 1. The
@@ -655,6 +674,10 @@ class ScoreParams(_Group):
     arm_scale: float = param(0.1, "strategy hold: the lever arm (grasp centre to the estimated "
                              "centre of mass) at which its B falls to 0", unit="m", low=0.0,
                              low_open=True, high=10.0)
+    vertical_arm: float = param(0.0, "strategy hold, with a support plane: the share of the "
+                                "height between a pose's grasp centre and the centre of mass "
+                                "that its lever arm counts, once the pose is known", low=0.0,
+                                high=10.0)
 
     def _check(self):
         if self.weight_angle + self.weight_centroid <= 0:

@@ -127,6 +127,14 @@ def test_a_low_bar_with_a_post_at_one_end_is_held_at_its_centre_of_mass_by_the_f
     top = Policy.of(r.params).order(t)[0]
     assert t.depth_pass[top] == 1 and t.lever_arm[top] < 0.02
     assert r.grasps.lever_arms[0] == pytest.approx(t.lever_arm[top])
+    # every posed row measured its grasp centre's height from the centre of mass (the columns'
+    # volume centroid: the bar's 16 mm and the post's 70 mm, weighed by their footprints)
+    from pairgrasp.reach.hold import centre_of_mass
+    com = centre_of_mass(pts, np.array([0.0, 0.0, 1.0, 0.0]))
+    assert 0.008 < com[2] < 0.035
+    posed = t.status == ""
+    assert np.allclose(t.height_arm[posed], np.abs(t.pose[posed][:, 2, 3] - com[2]))
+    assert r.grasps.height_arms[0] == pytest.approx(t.height_arm[top])
 
 
 @pytest.fixture(scope="module")
@@ -235,3 +243,26 @@ def test_an_object_held_only_far_out_on_slopes_has_no_grasp_and_says_why():
                        viewpoint=(0.0, 0.0, 0.6), known=known)
     assert len(r.grasps) and (r.grasps.mu_required > 0.4).all()
     assert (r.grasps.poses[:, 0, 3] > 0.14).all()                  # on the wedge
+
+
+def test_the_height_between_grasp_centre_and_centre_of_mass_counts_in_the_arm():
+    """scoring.vertical_arm: a pose whose grasp centre lies 40 mm above the centre of mass loses
+    w_B x 100 x (hypot(arm, k h) - arm) / arm_scale points; 0 (the default) counts none."""
+    from pairgrasp.method.candidates import height_arm
+
+    T = np.eye(4)
+    T[:3, 3] = [0.01, 0.02, 0.07]
+    centres = np.array([[0.0, 0.0, 0.03], [0.05, 0.0, 0.06]])
+    assert height_arm(T, centres, np.array([0.0, 0.0, 1.0])) == pytest.approx(0.04)
+    assert height_arm(T, centres[1:], np.array([0.0, 0.0, 1.0])) == pytest.approx(0.01)
+    rows = [dict(score=80.0, lever_arm=0.03, height_arm=0.04),      # 0: high above it
+            dict(score=79.0, lever_arm=0.03, height_arm=0.0),       # 1: at its height
+            dict(score=78.0, lever_arm=0.03)]                       # 2: height not measured
+    flat = Policy(1.0, 0.0, 0.006, 3.0, 0.4, arm_scale=0.1, weight_centroid=0.25)
+    assert flat.order(_table(rows)).tolist() == [0, 1, 2]
+    tall = Policy(1.0, 0.0, 0.006, 3.0, 0.4, arm_scale=0.1, weight_centroid=0.25, vertical_arm=1.0)
+    lost = tall.height_penalty([0.03, 0.03, 0.03], [0.04, 0.0, np.nan])
+    assert lost == pytest.approx([25.0 * (0.05 - 0.03) / 0.1, 0.0, 0.0])
+    assert tall.order(_table(rows)).tolist() == [1, 2, 0]
+    # the arm is capped at arm_scale, as B is
+    assert tall.height_penalty([0.09], [0.1]) == pytest.approx([25.0 * 0.01 / 0.1])

@@ -62,6 +62,7 @@ COLUMNS = {
     "robustness": (np.float64, np.nan), "pad_width": (np.float64, np.nan),
     "moment_arm": (np.float64, np.nan),
     "lever_arm": (np.float64, np.nan),        # hold: grasp centre to centre of mass, m
+    "height_arm": (np.float64, np.nan),       # hold: the pose's centre above or below it, m
     "landing_unseen": (np.float64, np.nan),   # share of a pad's landing zone not seen free
     "pad_patch": (np.float64, np.nan), "pad_inset": (np.float64, np.nan),
     "pads_reason": (object, ""),
@@ -207,6 +208,14 @@ def test_far(policy: Policy, table: CandidateTable, row: int) -> bool:
     return False
 
 
+def height_arm(T: np.ndarray, centres: np.ndarray, up: np.ndarray) -> float:
+    """How far the grasp centre of pose T lies above or below the farthest of the ``centres`` of
+    mass (k, 3), along the support plane's unit normal ``up`` (m, >= 0): a shake tilts the
+    closing line, and gravity then turns the object about it with part of this height as its
+    arm (scoring.vertical_arm counts it in the ranking; off by default)."""
+    return float(np.max(np.abs((np.asarray(centres).reshape(-1, 3) - T[:3, 3]) @ up)))
+
+
 def test_pose(found, table: CandidateTable, row: int) -> bool:
     """The pose search's answer for the row (``_Lookahead.found``): tilt, pose and depth offset,
     or the collision reject."""
@@ -306,6 +315,7 @@ class _Walk:
     checked: int = 0        # pose searches
     skipped: int = 0        # pairs not searched: two segments, or examined by an earlier pool
     arms: np.ndarray | None = None      # strategy hold: every pair's lever arm
+    up: np.ndarray | None = None        # strategy hold with a support plane: its unit normal
 
 
 def _tests(ctx: Context, pool: Pool, robust: bool) -> _Walk:
@@ -352,6 +362,9 @@ def walk(ctx: Context, pool: Pool, strategy: str, table: CandidateTable, policy:
     w = _tests(ctx, pool, robust)
     if order == "hold":
         w.arms = ranked_by.d
+        plane = None if ctx.obstacles is None else ctx.obstacles.plane
+        if plane is not None and ctx.mass_centres is not None:
+            w.up = np.asarray(plane[:3], dtype=float) / np.linalg.norm(plane[:3])
     m = w.want if w.search is None else min(max(4 * w.want, 40), pool.max_checks)
     done = 0            # of this round's ``best``, the pairs examined in an earlier round
     while True:
@@ -424,6 +437,8 @@ def _examine(ctx: Context, pool: Pool, w: _Walk, table: CandidateTable, row: int
         w.checked += 1
         if not test_pose(found, table, row):
             return False
+        if w.up is not None:
+            table.set(row, height_arm=height_arm(table._poses[row], ctx.mass_centres, w.up))
         if ctx.solid is not None and not test_widening(ctx.solid, pool.params.gripper, table, row):
             return False
     if w.robust:
@@ -560,5 +575,5 @@ def grasp_set(ctx: Context, table: CandidateTable, rows: np.ndarray, policy: Pol
         moment_arms=table.moment_arm[rows], lever_arms=table.lever_arm[rows],
         pad_patches=table.pad_patch[rows],
         pad_insets=table.pad_inset[rows], landing_unseen=table.landing_unseen[rows],
-        tiers=policy.tiers(table)[rows],
+        tiers=policy.tiers(table)[rows], height_arms=table.height_arm[rows],
     )

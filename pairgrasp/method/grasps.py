@@ -53,6 +53,9 @@ class GraspSet:
         (perception/visibility.py); nan when not measured.
     tiers : (k, 4) int64, each grasp's tier under the ranking policy (method/policy.py):
         (depth, friction, landing, pads), 0 the best of each.
+    height_arms : (k,) float64, metres: strategy hold with a support plane, how far the grasp
+        centre lies above or below the estimated centre of mass (method/candidates.py
+        height_arm); nan otherwise.
     """
 
     indices: np.ndarray
@@ -79,11 +82,13 @@ class GraspSet:
     pad_insets: np.ndarray
     landing_unseen: np.ndarray | None = None
     tiers: np.ndarray | None = None
+    height_arms: np.ndarray | None = None
 
     def __post_init__(self):
         k = len(self.scores)
-        if self.landing_unseen is None:
-            object.__setattr__(self, "landing_unseen", np.full(k, np.nan))
+        for name in ("landing_unseen", "height_arms"):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, np.full(k, np.nan))
         if self.tiers is None:
             object.__setattr__(self, "tiers", np.zeros((k, 4), dtype=np.int64))
 
@@ -116,7 +121,7 @@ class GraspSet:
                   "scores": (0,), "poses": (0, 4, 4), "approach_tilts": (0,), "mu_required": (0,),
                   "depth_offsets": (0,), "robustness": (0,), "pad_widths": (0,),
                   "moment_arms": (0,), "lever_arms": (0,), "pad_patches": (0,), "pad_insets": (0,),
-                  "landing_unseen": (0,), "tiers": (0, 4)}
+                  "landing_unseen": (0,), "tiers": (0, 4), "height_arms": (0,)}
         return cls(**{k: np.zeros(s, dtype=np.int64 if k in ("indices", "tiers") else np.float64)
                       for k, s in shapes.items()})
 

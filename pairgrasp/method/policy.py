@@ -35,8 +35,11 @@ An object's grasps (the candidate table's rows, :func:`order`):
    on round objects (a pear, a can, a ball) grasps tilted at all held 35 of 49 times, those
    from above 175 of 176 (three seeds, nominal). Measured paired: config.CollisionParams.
 4. **The strategy's score** (C, A, B or H; robust: C x robustness x gravity factor) minus the
-   thin penalty, higher first; ties go to the pose without the penalty, then to the order the
-   pairs were examined in (their exact score, then their indices).
+   thin penalty and (strategy hold) the height penalty, higher first: once a pose is found, the
+   height between its grasp centre and the estimated centre of mass joins the lever arm,
+   scoring.vertical_arm times over (:meth:`Policy.height_penalty`: what B loses by it). Ties go
+   to the pose without the thin penalty, then to the order the pairs were examined in (their
+   exact score, then their indices).
 
 A scene's grasps (:func:`scene_order`): each object's list keeps its own order; across objects
 the tier is (the last resort: contacts less than collision.pad_overlap inside the tips, or
@@ -102,12 +105,25 @@ class Policy:
     safe_friction: float
     arm_scale: float = math.inf
     top_down_first: bool = False        # PlanParams' default is on (config.CollisionParams)
+    weight_centroid: float = 0.0        # w_B of the hold score (its B counts the lever arm)
+    vertical_arm: float = 0.0           # scoring.vertical_arm
 
     @classmethod
     def of(cls, params: PlanParams) -> "Policy":
-        cp = params.collision
+        cp, sp = params.collision, params.scoring
         return cls(cp.unseen_landing, cp.min_pad_patch, cp.min_touch_inset, cp.thin_penalty,
-                   safe_friction(params), params.scoring.arm_scale, cp.top_down_first)
+                   safe_friction(params), sp.arm_scale, cp.top_down_first,
+                   sp.weight_centroid if sp.strategy == "hold" else 0.0, sp.vertical_arm)
+
+    def height_penalty(self, lever_arm, height_arm) -> np.ndarray:
+        """The points of the hold score that a pose loses to the height between its grasp centre
+        and the centre of mass (scoring.vertical_arm of it counted in the lever arm, B on its
+        fixed scale arm_scale); 0 where either is not measured."""
+        arm = np.nan_to_num(np.asarray(lever_arm, dtype=float))
+        full = np.hypot(arm, self.vertical_arm * np.nan_to_num(np.asarray(height_arm, dtype=float)))
+        lost = np.minimum(full, self.arm_scale) - np.minimum(arm, self.arm_scale)
+        return 100.0 * self.weight_centroid * lost / self.arm_scale \
+            if self.vertical_arm > 0 and math.isfinite(self.arm_scale) else np.zeros(arm.shape)
 
     # each test's verdict on the table's columns (NaN: not measured, never demoted)
     def unseen(self, landing_unseen) -> np.ndarray:
@@ -143,7 +159,8 @@ class Policy:
         """The rows that are grasps (no hard reject), best first."""
         ok = np.flatnonzero(table.status == "")
         thin = self.thin(table.pad_patch, table.pad_inset)
-        penalised = table.score - np.where(thin & (self.thin_penalty > 0), self.thin_penalty, 0.0)
+        penalised = table.score - np.where(thin & (self.thin_penalty > 0), self.thin_penalty, 0.0) \
+            - self.height_penalty(table.lever_arm, table.height_arm)
         tiers = self.tiers(table, thin)[ok]
         keys = (np.arange(len(ok)), thin[ok], -penalised[ok], self.side(table.tilt[ok]),
                 *tiers.T[::-1])
@@ -177,8 +194,11 @@ class Policy:
             parts.append(f"from the side (tilt {math.degrees(abs(where.tilt)):.0f} deg > "
                          f"{math.degrees(TOP_DOWN_CONE):.0f}: after the top-down ones)")
         pen = self.thin_penalty if thin and self.thin_penalty > 0 else 0.0
+        lost = float(self.height_penalty(arm, where.height))
+        if lost > 0:
+            parts.append(f"grasp centre {1000 * where.height:.0f} mm off the centre of mass's height")
         return (f"tier {tier_name(tier)}: {', '.join(parts)}; score {score:.2f}"
-                + (f" - {pen:g}" if pen else ""))
+                + (f" - {pen:g}" if pen else "") + (f" - {lost:.2f} (height)" if lost > 0 else ""))
 
     def row_reason(self, table, row: int) -> str:
         """:meth:`reason` of row ``row`` of a candidate table, or why it was rejected."""
@@ -188,18 +208,20 @@ class Policy:
         return self.reason(self.tiers(table)[row], table.mu_required[row],
                            table.landing_unseen[row], table.pad_inset[row], table.pad_patch[row],
                            table.score[row], Placement(table.lever_arm[row],
-                                                       int(table.depth_pass[row]), table.tilt[row]))
+                                                       int(table.depth_pass[row]), table.tilt[row],
+                                                       table.height_arm[row]))
 
 
 @dataclass(frozen=True)
 class Placement:
     """Where a grasp sits, for its reason: the lever arm (m), the pass that found it (0 full
     depth, 1 shallow fallback, 2 flat pass) and the approach's tilt (rad); NaN / None: not
-    known."""
+    known; the height between the grasp centre and the centre of mass (m)."""
 
     arm: float = math.nan
     depth_pass: int | None = None
     tilt: float = math.nan
+    height: float = math.nan
 
 
 def tier_name(tier) -> str:

@@ -69,6 +69,7 @@ def grasp_records(grasps: GraspSet, params=None, up=None) -> list[dict]:
             "pad_patch": _number(grasps.pad_patches[k]),
             "pad_inset": _number(grasps.pad_insets[k]),
             "landing_unseen": _number(grasps.landing_unseen[k]),
+            "height_arm": _number(grasps.height_arms[k]),
             "tier": [int(t) for t in grasps.tiers[k]],
             **({"rank_reason": rank_reason(policy, grasps, k)} if policy is not None else {}),
             **{key: _list(v[k]) for key, v in robot.items()},
@@ -80,7 +81,8 @@ def rank_reason(policy: Policy, grasps: GraspSet, k: int) -> str:
     """Why grasp k of an object's list came where it did (method/policy.py), one line."""
     return policy.reason(grasps.tiers[k], grasps.mu_required[k], grasps.landing_unseen[k],
                          grasps.pad_insets[k], grasps.pad_patches[k], grasps.scores[k],
-                         Placement(grasps.lever_arms[k], tilt=grasps.approach_tilts[k]))
+                         Placement(grasps.lever_arms[k], tilt=grasps.approach_tilts[k],
+                                   height=grasps.height_arms[k]))
 
 
 def scene_reason(ranking, k: int) -> str:

@@ -155,7 +155,8 @@ def grasp_record(grasps, k: int) -> dict:
     """Grasp ``k`` of a GraspSet as a trial records it (JSON-ready)."""
     g = grasps[k]
     optional = (("lever_arm", g.lever_arms), ("pad_inset", g.pad_insets),
-                ("pad_patch", g.pad_patches), ("landing_unseen", g.landing_unseen))
+                ("pad_patch", g.pad_patches), ("landing_unseen", g.landing_unseen),
+                ("height_arm", g.height_arms))
     return {"pose": g.poses[0].tolist(), "width": float(g.widths[0]), "score": float(g.scores[0]),
             "score_angle": float(g.score_angle[0]), "score_centroid": float(g.score_centroid[0]),
             "approach_tilt": float(g.approach_tilts[0]), "mu_required": float(g.mu_required[0]),
