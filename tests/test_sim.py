@@ -187,7 +187,8 @@ def test_conditions_vary_the_cell_and_each_gets_its_row():
     from pairgrasp.sim.cell import CONDITIONS, SWEEP, conditions
 
     assert [c.name for c in conditions("all")] == [c.name for c in SWEEP]
-    assert set(CONDITIONS) - {c.name for c in SWEEP} == {"two-cameras", "hand-2mm", "hand+2mm"}
+    assert set(CONDITIONS) - {c.name for c in SWEEP} == {"two-cameras", "hand-2mm", "hand+2mm",
+                                                          "torsion-5mm", "friction-0.5-torsion-5mm"}
     assert [c.name for c in conditions("described")] == ["nominal", "hand-2mm", "hand+2mm"]
     with pytest.raises(ValueError, match="unknown condition 'tips\\+5mm'"):
         conditions("nominal,tips+5mm")
@@ -210,6 +211,25 @@ def test_conditions_vary_the_cell_and_each_gets_its_row():
     assert [r["condition"] for r in report["summary"]] == ["nominal", "friction-0.5"]
     assert [t["physics"]["lateral_friction"] for t in report["trials"]] == [0.8, 0.5]
     assert "worst condition for combined" in summary_table(report)
+
+
+def test_a_torsion_cell_gives_the_pads_spinning_friction_and_the_sweep_none():
+    from pairgrasp.sim.cell import CONDITIONS
+    from pairgrasp.sim.hand import Hand
+
+    p, _ = pybullet()
+    world, pos, R = _box_world()
+    try:
+        T = _pose(pos + R @ [0.0, 0.0, 0.05], R[:, 1], np.array([0.0, 0.0, -1.0]))
+        for name, spin, mu in (("nominal", 0.0, 0.8), ("torsion-5mm", 0.005, 0.8),
+                               ("friction-0.5-torsion-5mm", 0.005, 0.5)):
+            hand = Hand(world.client, PlanParams().gripper, T, cell=CONDITIONS[name])
+            for j in (0, 1):
+                info = p.getDynamicsInfo(hand.body, j, physicsClientId=world.client)
+                assert (info[1], info[7]) == pytest.approx((mu, spin))
+            p.removeBody(hand.body, physicsClientId=world.client)
+    finally:
+        p.disconnect(world.client)
 
 
 def test_the_fingers_move_as_one_and_press_with_the_whole_pad():

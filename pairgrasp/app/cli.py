@@ -242,10 +242,12 @@ def _benchmark_parser(sub) -> None:
     bm.add_argument("--top5", action="store_true",
                     help="execute each strategy's top-5 grasps (the paper's Table 2, measured)")
     bm.add_argument("--conditions", default="nominal", metavar="LIST",
-                    help="the cells to run in (hand mode): nominal (50 N, friction 0.8, the hand as "
+                    help="the cells to run in (hand mode): nominal (40 N, friction 0.8, the hand as "
                          "described, shakes about the vertical, closing and width axes), all (the "
                          "sweep: force-30N, force-70N, friction-0.5, friction-1.0, tips+10mm, "
-                         "tips-10mm), or NAME,NAME,... of those and two-cameras (a second camera "
+                         "tips-10mm), described (nominal, hand-2mm, hand+2mm), or NAME,NAME,... of "
+                         "those, torsion-5mm and friction-0.5-torsion-5mm (pads that resist a turn "
+                         "about their normal) and two-cameras (a second camera "
                          "opposite the first, both depth images fused as plan --view fuses them); "
                          "NAME+two-cameras (or all+two-cameras) is that cell with the second "
                          "camera (default nominal)")

@@ -223,14 +223,20 @@ def run_against(base: dict, *, params=None, spread: Spread = Spread()) -> dict:
     return report
 
 
+def _condition_width(report: dict) -> int:
+    """The condition column's width in the text tables: 13, or the longest name's."""
+    return max([13] + [len(r.get("condition", NOMINAL.name)) for r in report["summary"]])
+
+
 def paired_table(report: dict) -> str:
     """run_against's comparison as text: a row per condition, strategy and rank."""
-    lines = [f"{'condition':<13} {'strategy':<10} {'rank':>4} {'trials':>6} {'before':>8} "
+    w = _condition_width(report)
+    lines = [f"{'condition':<{w}} {'strategy':<10} {'rank':>4} {'trials':>6} {'before':>8} "
              f"{'after':>8} {'changed':>8} {'won':>4} {'lost':>4}"]
     n = {(r["condition"], r["strategy"], r["rank"]): r["trials"] for r in report["summary"]}
     for r in report["against"]["rows"]:
         t = n[(r["condition"], r["strategy"], r["rank"])]
-        lines.append(f"{r['condition']:<13} {r['strategy']:<10} {r['rank']:>4} {t:>6} "
+        lines.append(f"{r['condition']:<{w}} {r['strategy']:<10} {r['rank']:>4} {t:>6} "
                      f"{100 * r['before'] / t:>7.1f}% {100 * r['after'] / t:>7.1f}% "
                      f"{r['changed']:>8} {r['won']:>4} {r['lost']:>4}")
     return "\n".join(lines)
@@ -302,12 +308,13 @@ def failure_list(failures: dict) -> str:
 
 def summary_table(report: dict) -> str:
     """The summary as text: a row per condition, strategy and rank, the worst condition last."""
-    lines = [f"{'condition':<13} {'strategy':<10} {'rank':>4} {'trials':>6} {'success':>8} "
+    w = _condition_width(report)
+    lines = [f"{'condition':<{w}} {'strategy':<10} {'rank':>4} {'trials':>6} {'success':>8} "
              f"{'95% Wilson':>15} {'plan ms (median)':>16}  failures"]
     for row in report["summary"]:
         lo, hi = row["wilson95"]
         fails = failure_list(row["failures"])
-        lines.append(f"{row.get('condition', 'nominal'):<13} {row['strategy']:<10} {row['rank']:>4} {row['trials']:>6} "
+        lines.append(f"{row.get('condition', 'nominal'):<{w}} {row['strategy']:<10} {row['rank']:>4} {row['trials']:>6} "
                      f"{100 * row['success_rate']:>7.1f}% {f'[{100 * lo:.1f}, {100 * hi:.1f}]':>15} "
                      f"{row['planning_ms_median']:>16.1f}  {fails}")
     for row in report["summary"]:

@@ -11,7 +11,11 @@ the planner put them), < 0 shorter. ``cameras`` 2: a second camera looks from th
 (world.opposite_camera), and the planner gets both depth images fused in the world frame, each
 camera's rays kept (perception.scene_input.fuse_views), as ``pairgrasp plan --view`` gets a cell's
 two calibrated cameras (not part of the sweep ``all``, which varies the cell around one camera;
-'NAME+two-cameras' is a cell of the sweep with it).
+'NAME+two-cameras' is a cell of the sweep with it). ``torsion`` > 0: the pads resist a turn about
+their normal (Bullet's spinningFriction, m: the torque per newton of squeeze), as a rubber pad
+does over its patch, about (2/3) mu a for a patch of radius a. Bullet's default, 0 (every cell of
+the sweep), lets a pad touching at one or two contact points turn freely about the closing line:
+not part of the sweep, so that its numbers stay comparable.
 """
 from __future__ import annotations
 
@@ -32,6 +36,7 @@ class Cell:
     coupled: bool = True              # the fingers move as one (a linkage), or each on its own
     cameras: int = 1                  # 2: a second camera opposite the first, both views fused
     describe_error: float = 0.0       # m the planner's description is smaller than the real hand
+    torsion: float = 0.0              # m, the pads' spinning friction (0: Bullet's default)
 
     def real_gripper(self, described):
         """The hand that executes: ``described`` (config.GripperParams) with its fingers
@@ -68,7 +73,9 @@ SWEEP = (                               # --conditions all
     Cell("tips-10mm", tip_error=-0.010),
 )
 DESCRIBED = (Cell("hand-2mm", describe_error=0.002), Cell("hand+2mm", describe_error=-0.002))
-CONDITIONS = {c.name: c for c in (*SWEEP, *DESCRIBED, Cell("two-cameras", cameras=2))}
+TORSION = (Cell("torsion-5mm", torsion=0.005),
+           Cell("friction-0.5-torsion-5mm", friction=0.5, torsion=0.005))
+CONDITIONS = {c.name: c for c in (*SWEEP, *DESCRIBED, *TORSION, Cell("two-cameras", cameras=2))}
 # the clutter protocol (VGN's): lift and a shake about the vertical, at the force its numbers
 # were measured with (docs/simulation.md)
 CLUTTER = Cell("clutter", grip_force=70.0, tilt_shake=0.0)

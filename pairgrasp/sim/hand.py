@@ -111,6 +111,8 @@ class Hand(Effector):
         for j in (0, 1):
             p.changeDynamics(self.body, j, lateralFriction=cell.friction, jointLowerLimit=0.0,
                              jointUpperLimit=o / 2, physicsClientId=cid)
+            if cell.torsion > 0:
+                p.changeDynamics(self.body, j, spinningFriction=cell.torsion, physicsClientId=cid)
         p.changeDynamics(self.body, -1, lateralFriction=cell.friction, physicsClientId=cid)
         if cell.coupled:
             # the fingers move as one (the 2F-85's linkage, the Panda's mimic joint): a gear
