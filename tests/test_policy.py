@@ -101,10 +101,8 @@ def test_the_fallback_is_searched_when_every_full_depth_grasp_is_far():
     assert _n_near(_table([dict(score=1.0)]), 0.1) == 1            # not measured: near
 
 
-def test_a_low_bar_with_a_post_at_one_end_is_held_at_its_centre_of_mass_by_the_fallback():
-    """A bar 16 mm high, too low for the fingertips' clearance at full depth, with a 70 mm post
-    at one end: full depth, only the post can be grasped, 0.15 m from the centre of mass. Then
-    the shallow fallback is searched, and its grasp near the centre of mass comes first."""
+def _low_bar(**scoring):
+    """A bar 16 mm high with a 70 mm post at one end on the table z = 0: (points, plan result)."""
     from pairgrasp.method.planner import Known
     from pairgrasp.reach.collision import Obstacles
     from pairgrasp.synthetic.shapes import box, sample_surface
@@ -116,9 +114,17 @@ def test_a_low_bar_with_a_post_at_one_end_is_held_at_its_centre_of_mass_by_the_f
     pts = np.concatenate([bar, post])
     pts = pts[pts[:, 2] > 0.001]                                    # the table hides the bottom
     params = PlanParams().replace(collision={"max_pairs": 6000}, top_k=3,
-                                  boundary={"outline_plane": "support"})
+                                  boundary={"outline_plane": "support"}, scoring=scoring)
     table = Obstacles.of(pts, np.array([0.0, 0.0, 1.0, 0.0]))
-    r = pairgrasp.plan(pts, params=params, viewpoint=(0.0, 0.0, 0.6), known=Known(obstacles=table))
+    return pts, pairgrasp.plan(pts, params=params, viewpoint=(0.0, 0.0, 0.6),
+                               known=Known(obstacles=table))
+
+
+def test_a_low_bar_with_a_post_at_one_end_is_held_at_its_centre_of_mass_by_the_fallback():
+    """A bar 16 mm high, too low for the fingertips' clearance at full depth, with a 70 mm post
+    at one end: full depth, only the post can be grasped, 0.15 m from the centre of mass. Then
+    the shallow fallback is searched, and its grasp near the centre of mass comes first."""
+    pts, r = _low_bar()
     t = r.table
     full = (t.status == "") & (t.depth_pass == 0)
     assert full.any() and (t.lever_arm[full] >= 0.1).all()          # the post's, far
@@ -135,6 +141,20 @@ def test_a_low_bar_with_a_post_at_one_end_is_held_at_its_centre_of_mass_by_the_f
     posed = t.status == ""
     assert np.allclose(t.height_arm[posed], np.abs(t.pose[posed][:, 2, 3] - com[2]))
     assert r.grasps.height_arms[0] == pytest.approx(t.height_arm[top])
+
+
+def test_the_json_reports_the_height_and_the_reason_its_penalty():
+    from pairgrasp.output.report import grasp_records
+
+    _, off = _low_bar()
+    g = grasp_records(off.grasps, off.params)[0]
+    assert g["height_arm"] == pytest.approx(off.grasps.height_arms[0]) and g["height_arm"] > 0
+    assert "(height)" not in g["rank_reason"]
+    _, on = _low_bar(vertical_arm=1.0)
+    g = grasp_records(on.grasps, on.params)[0]
+    lost = Policy.of(on.params).height_penalty(on.grasps.lever_arms[:1], on.grasps.height_arms[:1])
+    assert lost[0] > 0 and g["rank_reason"].endswith(f"- {lost[0]:.2f} (height)")
+    assert f"grasp centre {1000 * g['height_arm']:.0f} mm off" in g["rank_reason"]
 
 
 @pytest.fixture(scope="module")
@@ -253,8 +273,9 @@ def test_the_height_between_grasp_centre_and_centre_of_mass_counts_in_the_arm():
     T = np.eye(4)
     T[:3, 3] = [0.01, 0.02, 0.07]
     centres = np.array([[0.0, 0.0, 0.03], [0.05, 0.0, 0.06]])
-    assert height_arm(T, centres, np.array([0.0, 0.0, 1.0])) == pytest.approx(0.04)
-    assert height_arm(T, centres[1:], np.array([0.0, 0.0, 1.0])) == pytest.approx(0.01)
+    table = np.array([0.0, 0.0, 2.0, -0.01])       # z = 0.005, its normal of any length
+    assert height_arm(T, centres, table) == pytest.approx(0.04)
+    assert height_arm(T, centres[1:], table) == pytest.approx(0.01)
     rows = [dict(score=80.0, lever_arm=0.03, height_arm=0.04),      # 0: high above it
             dict(score=79.0, lever_arm=0.03, height_arm=0.0),       # 1: at its height
             dict(score=78.0, lever_arm=0.03)]                       # 2: height not measured

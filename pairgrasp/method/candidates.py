@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .._common import plane_heights
 from ..config import PlanParams
 from ..reach.collision import Obstacles, PoseSearch
 from ..reach.hold import Holding, centre_of_mass, pad_touch
@@ -208,12 +209,13 @@ def test_far(policy: Policy, table: CandidateTable, row: int) -> bool:
     return False
 
 
-def height_arm(T: np.ndarray, centres: np.ndarray, up: np.ndarray) -> float:
+def height_arm(T: np.ndarray, centres: np.ndarray, plane) -> float:
     """How far the grasp centre of pose T lies above or below the farthest of the ``centres`` of
-    mass (k, 3), along the support plane's unit normal ``up`` (m, >= 0): a shake tilts the
-    closing line, and gravity then turns the object about it with part of this height as its
-    arm (scoring.vertical_arm counts it in the ranking; off by default)."""
-    return float(np.max(np.abs((np.asarray(centres).reshape(-1, 3) - T[:3, 3]) @ up)))
+    mass (k, 3), measured from the support ``plane`` (m, >= 0): a shake tilts the closing line,
+    and gravity then turns the object about it with part of this height as its arm
+    (scoring.vertical_arm counts it in the ranking; off by default)."""
+    h = plane_heights(np.vstack([np.asarray(centres).reshape(-1, 3), T[:3, 3]]), plane)
+    return float(np.max(np.abs(h[:-1] - h[-1])))
 
 
 def test_pose(found, table: CandidateTable, row: int) -> bool:
@@ -315,7 +317,7 @@ class _Walk:
     checked: int = 0        # pose searches
     skipped: int = 0        # pairs not searched: two segments, or examined by an earlier pool
     arms: np.ndarray | None = None      # strategy hold: every pair's lever arm
-    up: np.ndarray | None = None        # strategy hold with a support plane: its unit normal
+    plane: np.ndarray | None = None     # strategy hold: the support plane heights are taken from
 
 
 def _tests(ctx: Context, pool: Pool, robust: bool) -> _Walk:
@@ -362,9 +364,8 @@ def walk(ctx: Context, pool: Pool, strategy: str, table: CandidateTable, policy:
     w = _tests(ctx, pool, robust)
     if order == "hold":
         w.arms = ranked_by.d
-        plane = None if ctx.obstacles is None else ctx.obstacles.plane
-        if plane is not None and ctx.mass_centres is not None:
-            w.up = np.asarray(plane[:3], dtype=float) / np.linalg.norm(plane[:3])
+        if ctx.obstacles is not None and ctx.mass_centres is not None:
+            w.plane = ctx.obstacles.plane
     m = w.want if w.search is None else min(max(4 * w.want, 40), pool.max_checks)
     done = 0            # of this round's ``best``, the pairs examined in an earlier round
     while True:
@@ -437,8 +438,8 @@ def _examine(ctx: Context, pool: Pool, w: _Walk, table: CandidateTable, row: int
         w.checked += 1
         if not test_pose(found, table, row):
             return False
-        if w.up is not None:
-            table.set(row, height_arm=height_arm(table._poses[row], ctx.mass_centres, w.up))
+        if w.plane is not None:
+            table.set(row, height_arm=height_arm(table._poses[row], ctx.mass_centres, w.plane))
         if ctx.solid is not None and not test_widening(ctx.solid, pool.params.gripper, table, row):
             return False
     if w.robust:

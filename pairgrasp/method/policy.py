@@ -62,6 +62,7 @@ import numpy as np
 from ..config import PlanParams
 from ..reach.collision import TOP_DOWN_CONE
 from .grasps import slippery
+from .scoring import centroid_score
 
 # hard rejects: the table's ``status`` column (candidates.py); "" is a grasp
 REJECTS = {"two segments": "its contacts lie on two segments (touching objects)",
@@ -120,10 +121,11 @@ class Policy:
         and the centre of mass (scoring.vertical_arm of it counted in the lever arm, B on its
         fixed scale arm_scale); 0 where either is not measured."""
         arm = np.nan_to_num(np.asarray(lever_arm, dtype=float))
+        if self.vertical_arm <= 0 or not math.isfinite(self.arm_scale):
+            return np.zeros(arm.shape)
         full = np.hypot(arm, self.vertical_arm * np.nan_to_num(np.asarray(height_arm, dtype=float)))
-        lost = np.minimum(full, self.arm_scale) - np.minimum(arm, self.arm_scale)
-        return 100.0 * self.weight_centroid * lost / self.arm_scale \
-            if self.vertical_arm > 0 and math.isfinite(self.arm_scale) else np.zeros(arm.shape)
+        return self.weight_centroid * (centroid_score(arm, self.arm_scale)
+                                       - centroid_score(full, self.arm_scale))
 
     # each test's verdict on the table's columns (NaN: not measured, never demoted)
     def unseen(self, landing_unseen) -> np.ndarray:

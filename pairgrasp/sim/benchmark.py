@@ -246,6 +246,11 @@ def _key(x: dict) -> tuple:
     return x["object"], x["seed"], x["strategy"], x["grasp_rank"]
 
 
+def _fits(x: dict) -> bool:
+    """Whether a trial's object fit the opening (a record written before "fits" existed does)."""
+    return x.get("fits", True) is not False
+
+
 def flips(a: list[dict], b: list[dict]) -> dict:
     """How many paired outcomes differ between two sets of trial records (run_benchmark's): the
     trials of the same object, seed, strategy and rank are a pair (a trial of one without its
@@ -255,7 +260,7 @@ def flips(a: list[dict], b: list[dict]) -> dict:
     counts as fitting): an object wider than the opening is held, if at all, by a narrower part
     far from its centre of mass, whose outcome a few millimetres turn."""
     other = {_key(x): x["outcome"] == "success" for x in b}
-    pairs = [(x["outcome"] == "success", other[_key(x)], x.get("fits", True) is not False)
+    pairs = [(x["outcome"] == "success", other[_key(x)], _fits(x))
              for x in a if _key(x) in other]
     won = sum(1 for u, v, _ in pairs if v and not u)
     lost = sum(1 for u, v, _ in pairs if u and not v)
@@ -290,7 +295,7 @@ def ceiling(trials: list[dict]) -> list[dict]:
     rows = {}
     for (condition, strategy, _, _), xs in frames.items():
         xs.sort(key=lambda x: x["grasp_rank"])
-        fits, first = xs[0].get("fits", True) is not False, xs[0]["outcome"] == "success"
+        fits, first = _fits(xs[0]), xs[0]["outcome"] == "success"
         held = any(x["outcome"] == "success" for x in xs)
         row = rows.setdefault((condition, strategy), dict.fromkeys(
             ("ranks", "frames", "first", "any", "frames_fit", "first_fit", "any_fit"), 0))
