@@ -188,7 +188,8 @@ def test_conditions_vary_the_cell_and_each_gets_its_row():
 
     assert [c.name for c in conditions("all")] == [c.name for c in SWEEP]
     assert set(CONDITIONS) - {c.name for c in SWEEP} == {"two-cameras", "hand-2mm", "hand+2mm",
-                                                          "torsion-5mm", "friction-0.5-torsion-5mm"}
+                                                          "torsion-5mm", "friction-0.5-torsion-5mm",
+                                                          "eased", "friction-0.5-eased"}
     assert [c.name for c in conditions("described")] == ["nominal", "hand-2mm", "hand+2mm"]
     with pytest.raises(ValueError, match="unknown condition 'tips\\+5mm'"):
         conditions("nominal,tips+5mm")
@@ -230,6 +231,41 @@ def test_a_torsion_cell_gives_the_pads_spinning_friction_and_the_sweep_none():
             p.removeBody(hand.body, physicsClientId=world.client)
     finally:
         p.disconnect(world.client)
+
+
+def test_an_eased_cell_starts_and_stops_the_hand_at_rest_and_the_sweep_at_full_speed():
+    """A move of 0.1 m in 0.25 s (mean 0.4 m/s): by default the hand is at 70% of full speed
+    within six steps (25 ms; the constraint's own lag); eased (cosine profile) it starts near
+    rest, peaks at pi/2 x the mean mid-way and slows to near rest where it was asked to go."""
+    from pairgrasp.sim.cell import CONDITIONS
+    from pairgrasp.sim.hand import Hand
+
+    p, _ = pybullet()
+    world, pos, R = _box_world()
+    cid = world.client
+    try:
+        T = _pose(pos + R @ [0.0, 0.0, 0.3], R[:, 1], np.array([0.0, 0.0, -1.0]))
+        speeds = {}
+        for name in ("nominal", "eased", "friction-0.5-eased"):
+            hand = Hand(cid, PlanParams().gripper, T, cell=CONDITIONS[name])   # at the pre-grasp
+            hand.wait(0.2)
+            up = hand.T.copy()
+            up[2, 3] += 0.1
+            seen = []
+            hand.move_to(up, 0.25, on_step=lambda: seen.append(
+                np.linalg.norm(p.getBaseVelocity(hand.body, physicsClientId=cid)[0])) and False)
+            at = np.array(p.getBasePositionAndOrientation(hand.body, physicsClientId=cid)[0])
+            assert np.linalg.norm(at - up[:3, 3]) < (0.01 if name == "nominal" else 0.004)
+            speeds[name] = seen
+            p.removeBody(hand.body, physicsClientId=cid)
+        steps = speeds["nominal"]       # 60 steps of 1/240 s
+        assert steps[5] > 0.7 * 0.4 and steps[-1] == pytest.approx(0.4, rel=0.05)
+        for name in ("eased", "friction-0.5-eased"):
+            smooth = speeds[name]
+            assert smooth[0] < 0.02 and smooth[5] < 0.15 and smooth[-1] < 0.5 * steps[-1]
+            assert max(smooth) == pytest.approx(0.4 * np.pi / 2, rel=0.05)
+    finally:
+        p.disconnect(cid)
 
 
 def test_the_fingers_move_as_one_and_press_with_the_whole_pad():

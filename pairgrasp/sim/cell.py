@@ -15,7 +15,13 @@ two calibrated cameras (not part of the sweep ``all``, which varies the cell aro
 their normal (Bullet's spinningFriction, m: the torque per newton of squeeze), as a rubber pad
 does over its patch, about (2/3) mu a for a patch of radius a. Bullet's default, 0 (every cell of
 the sweep), lets a pad touching at one or two contact points turn freely about the closing line:
-not part of the sweep, so that its numbers stay comparable.
+not part of the sweep, so that its numbers stay comparable. ``eased``: the floating hand moves
+from station to station starting and stopping at rest (sim/path.py ``eased``: a cosine profile,
+peak speed pi/2 times the mean; the lift's peak acceleration 0.55 m/s^2), as a robot's
+trajectories are timed with bounded accelerations. By default (every cell of the sweep) each
+move starts at full speed, which the hand, pulled by its constraint, reaches within about 25 ms:
+the lift starts at about 8 m/s^2 and each shake reversal turns the held object by twice its
+speed (2.4 rad/s each way) as fast. Not part of the sweep either.
 """
 from __future__ import annotations
 
@@ -37,6 +43,7 @@ class Cell:
     cameras: int = 1                  # 2: a second camera opposite the first, both views fused
     describe_error: float = 0.0       # m the planner's description is smaller than the real hand
     torsion: float = 0.0              # m, the pads' spinning friction (0: Bullet's default)
+    eased: bool = False               # the hand's moves start and stop at rest (sim/path.py)
 
     def real_gripper(self, described):
         """The hand that executes: ``described`` (config.GripperParams) with its fingers
@@ -75,7 +82,9 @@ SWEEP = (                               # --conditions all
 DESCRIBED = (Cell("hand-2mm", describe_error=0.002), Cell("hand+2mm", describe_error=-0.002))
 TORSION = (Cell("torsion-5mm", torsion=0.005),
            Cell("friction-0.5-torsion-5mm", friction=0.5, torsion=0.005))
-CONDITIONS = {c.name: c for c in (*SWEEP, *DESCRIBED, *TORSION, Cell("two-cameras", cameras=2))}
+EASED = (Cell("eased", eased=True), Cell("friction-0.5-eased", friction=0.5, eased=True))
+CONDITIONS = {c.name: c for c in (*SWEEP, *DESCRIBED, *TORSION, *EASED,
+                                  Cell("two-cameras", cameras=2))}
 # the clutter protocol (VGN's): lift and a shake about the vertical, at the force its numbers
 # were measured with (docs/simulation.md)
 CLUTTER = Cell("clutter", grip_force=70.0, tilt_shake=0.0)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .cell import NOMINAL, Cell
-from .path import between, stations, tilts
+from .path import between, eased, stations, tilts
 from .world import TIME_STEP, pybullet
 
 GRIP_FORCE = 70.0        # N per finger motor: the Panda hand's continuous force (arm mode)
@@ -81,6 +81,7 @@ class Hand(Effector):
         self.p, self.cid = p, cid
         self.g = g = cell.real_gripper(gripper)
         self.force = cell.grip_force
+        self.eased = cell.eased
         self.poses = stations(T, approach_distance, lift)
         self.tilts = tilts(self.poses[2], cell.tilt_shake) if cell.tilt_shake else []
         T = self.poses[0]
@@ -151,10 +152,12 @@ class Hand(Effector):
 
     # ------------------------------------------------------------------ motion
     def move_to(self, T: np.ndarray, duration: float, on_step=None) -> None:
-        """Move the hand's frame to T along a straight line (and slerp), in ``duration`` s."""
+        """Move the hand's frame to T along a straight line (and slerp), in ``duration`` s: at
+        constant speed from the first step, or starting and stopping at rest (the cell's
+        ``eased``)."""
         steps = max(1, int(round(duration / TIME_STEP)))
         for k in range(1, steps + 1):
-            Tk = between(self.T, T, k / steps)
+            Tk = between(self.T, T, eased(k / steps) if self.eased else k / steps)
             self.p.changeConstraint(self.cons, Tk[:3, 3].tolist(), quat_from_matrix(Tk[:3, :3]),
                                     maxForce=MOVE_FORCE, physicsClientId=self.cid)
             self.p.stepSimulation(physicsClientId=self.cid)

@@ -5,6 +5,8 @@ then (sim/cell.py's tilt_shake) tilts about the closing axis and the pads' width
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 SHAKE = 0.6    # rad: the shake turns the hand this far each way about the vertical
@@ -33,6 +35,13 @@ def stations(T: np.ndarray, approach_distance: float, lift: float) -> list[np.nd
     pre[:3, 3] -= approach_distance * T[:3, 2]
     up[2, 3] += lift
     return [pre, T, up, turned(up, SHAKE), turned(up, -SHAKE)]
+
+
+def eased(a: float) -> float:
+    """The share of a move done at the share ``a`` of its time when it starts and stops at rest
+    (a cosine profile: zero speed at both ends, peak speed pi/2 times the mean, peak
+    acceleration pi^2/2 times the distance over the duration squared)."""
+    return 0.5 - 0.5 * math.cos(math.pi * a)
 
 
 def between(A: np.ndarray, B: np.ndarray, a: float) -> np.ndarray:
