@@ -19,7 +19,7 @@ URDF = """<?xml version="1.0" ?>
 <robot name="model.urdf">
   <link name="baseLink">
     <inertial>
-      <origin rpy="0 0 0" xyz="0 0 0"/>
+      <origin rpy="0 0 0" xyz="{com}"/>
       <mass value="{mass}"/>
       <inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/>
     </inertial>
@@ -31,22 +31,24 @@ URDF = """<?xml version="1.0" ?>
 
 
 def box_obj(size) -> str:
-    """A closed box mesh (OBJ text) centred on the origin."""
+    """A closed box mesh (OBJ text) centred on the origin, its faces wound outward (the renderer
+    culls the back faces)."""
     hx, hy, hz = (s / 2 for s in size)
     v = [(x, y, z) for x in (-hx, hx) for y in (-hy, hy) for z in (-hz, hz)]
-    faces = [(1, 3, 4, 2), (5, 6, 8, 7), (1, 2, 6, 5), (3, 7, 8, 4), (1, 5, 7, 3), (2, 4, 8, 6)]
+    faces = [(2, 4, 3, 1), (7, 8, 6, 5), (5, 6, 2, 1), (4, 8, 7, 3), (3, 7, 5, 1), (6, 8, 4, 2)]
     return "".join(f"v {x} {y} {z}\n" for x, y, z in v) + \
         "".join("f " + " ".join(map(str, f)) + "\n" for f in faces)
 
 
 def write_object(root: Path, name: str, *, mass=0.3, size=(0.05, 0.04, 0.09), visual="visual.obj",
-                 write_visual=True) -> Path:
+                 write_visual=True, com=(0.0, 0.0, 0.0)) -> Path:
     d = root / name
     d.mkdir(parents=True)
     (d / "collision.obj").write_text(box_obj(size))
     if write_visual:
         (d / visual).write_text(box_obj(size))
-    (d / "model.urdf").write_text(URDF.format(mass=mass, visual=visual))
+    (d / "model.urdf").write_text(URDF.format(mass=mass, visual=visual,
+                                              com=" ".join(map(str, com))))
     return d
 
 
@@ -68,6 +70,31 @@ def test_a_folder_of_objects_loads_each_with_the_mass_of_its_urdf(tmp_path):
         assert -0.003 < lo[2] < 0.01 and hi[2] > 0.035
     finally:
         p.disconnect(w.client)
+
+
+def test_a_trial_records_the_objects_centre_of_mass_and_the_grasps_true_lever_arm(tmp_path):
+    """object_com is the URDF's centre of mass where the object came to rest (15 mm off the box's
+    middle here), not the mesh's middle; true_lever_arm the executed grasp's horizontal distance
+    to it."""
+    from pairgrasp.sim.trial import run_trial
+    from pairgrasp.sim.world import build_world, pybullet
+
+    write_object(tmp_path, "Heavy", size=(0.03, 0.06, 0.08), com=(0.0, 0.015, 0.0))
+    name = object_set(f"ycb:{tmp_path}")[0]
+    trial, _ = run_trial(name, 7)
+    assert trial.grasp, trial.detail
+    p, _ = pybullet()
+    w = build_world(name, np.random.default_rng(7))       # the trial's world, built again
+    try:
+        lo, hi = p.getAABB(w.obj, physicsClientId=w.client)
+        middle = (np.array(lo) + np.array(hi)) / 2
+    finally:
+        p.disconnect(w.client)
+    com = np.array(trial.object_com)
+    assert np.linalg.norm(com - middle) == pytest.approx(0.015, abs=0.003)
+    centre = np.array(trial.grasp["pose"])[:3, 3]
+    assert trial.true_lever_arm == pytest.approx(np.hypot(*(com - centre)[:2]))
+    assert trial.to_dict()["true_lever_arm"] == trial.true_lever_arm
 
 
 def test_a_bad_object_folder_is_a_one_line_error_naming_what_is_missing(tmp_path):

@@ -52,6 +52,8 @@ class Trial:
     object_mass: float = 0.0
     object_width: float = 0.0       # m across its middle from above (world.footprint_width)
     fits: bool = True               # object_width <= the real hand's opening
+    object_com: list = field(default_factory=list)  # its centre of mass at rest, world frame, m
+    true_lever_arm: float | None = None     # m: the grasp centre to object_com, horizontally
     physics: dict = field(default_factory=dict)
 
     @property
@@ -107,6 +109,7 @@ def run_trial(object_name: str, seed: int, *, mode: str = "hand", params: PlanPa
         trial = Trial(object=object_name, seed=seed, strategy=strategy, mode=mode, outcome="",
                       grasp_rank=grasp_rank, camera=T_cam.tolist(), object_mass=world.object_mass,
                       object_width=width, fits=width <= params.gripper.max_opening,
+                      object_com=pos0.tolist(),
                       physics=physics_summary(world.object_mass, cell, mode))
         extras = {"depth": depth, "rgb": rgb, "T_world_camera": T_cam} if keep_images else {}
         views = [(depth, T_cam)]
@@ -142,6 +145,7 @@ def run_trial(object_name: str, seed: int, *, mode: str = "hand", params: PlanPa
             return trial, extras
         T = grasps.poses[grasp_rank]
         trial.grasp = grasp_record(grasps, grasp_rank)
+        trial.true_lever_arm = float(np.hypot(*(pos0 - T[:3, 3])[:2]))
         if not execute_grasp:
             trial.outcome = NOT_EXECUTED
             return trial, extras
