@@ -189,7 +189,7 @@ def test_conditions_vary_the_cell_and_each_gets_its_row():
     assert [c.name for c in conditions("all")] == [c.name for c in SWEEP]
     assert set(CONDITIONS) - {c.name for c in SWEEP} == {"two-cameras", "hand-2mm", "hand+2mm",
                                                           "torsion-5mm", "friction-0.5-torsion-5mm",
-                                                          "eased", "friction-0.5-eased"}
+                                                          "eased"}
     assert [c.name for c in conditions("described")] == ["nominal", "hand-2mm", "hand+2mm"]
     with pytest.raises(ValueError, match="unknown condition 'tips\\+5mm'"):
         conditions("nominal,tips+5mm")
@@ -200,6 +200,15 @@ def test_conditions_vary_the_cell_and_each_gets_its_row():
     assert [dataclasses.replace(c, name="", cameras=1) for c in two] == \
         [dataclasses.replace(c, name="") for c in SWEEP]
     assert conditions("tips-10mm+two-cameras")[0].tip_error == -0.01
+    # or eased: the same cell, its hand's moves starting and stopping at rest
+    eased = conditions("all+eased")
+    assert [c.name for c in eased[:4]] == ["eased", "force-30N+eased", "force-70N+eased",
+                                           "friction-0.5+eased"]
+    assert [dataclasses.replace(c, name="", eased=False) for c in eased] == \
+        [dataclasses.replace(c, name="") for c in SWEEP]
+    assert all(c.eased for c in eased) and not any(c.eased for c in SWEEP)
+    with pytest.raises(ValueError, match="unknown condition 'eased\\+eased'"):
+        conditions("eased+eased")
     with pytest.raises(ValueError, match="unknown condition 'two-cameras\\+two-cameras'"):
         conditions("two-cameras+two-cameras")
     g = GripperParams()
@@ -237,7 +246,7 @@ def test_an_eased_cell_starts_and_stops_the_hand_at_rest_and_the_sweep_at_full_s
     """A move of 0.1 m in 0.25 s (mean 0.4 m/s): by default the hand is at 70% of full speed
     within six steps (25 ms; the constraint's own lag); eased (cosine profile) it starts near
     rest, peaks at pi/2 x the mean mid-way and slows to near rest where it was asked to go."""
-    from pairgrasp.sim.cell import CONDITIONS
+    from pairgrasp.sim.cell import conditions
     from pairgrasp.sim.hand import Hand
 
     p, _ = pybullet()
@@ -246,8 +255,8 @@ def test_an_eased_cell_starts_and_stops_the_hand_at_rest_and_the_sweep_at_full_s
     try:
         T = _pose(pos + R @ [0.0, 0.0, 0.3], R[:, 1], np.array([0.0, 0.0, -1.0]))
         speeds = {}
-        for name in ("nominal", "eased", "friction-0.5-eased"):
-            hand = Hand(cid, PlanParams().gripper, T, cell=CONDITIONS[name])   # at the pre-grasp
+        for name in ("nominal", "eased", "friction-0.5+eased"):
+            hand = Hand(cid, PlanParams().gripper, T, cell=conditions(name)[0])   # at the pre-grasp
             hand.wait(0.2)
             up = hand.T.copy()
             up[2, 3] += 0.1
@@ -260,7 +269,7 @@ def test_an_eased_cell_starts_and_stops_the_hand_at_rest_and_the_sweep_at_full_s
             p.removeBody(hand.body, physicsClientId=cid)
         steps = speeds["nominal"]       # 60 steps of 1/240 s
         assert steps[5] > 0.7 * 0.4 and steps[-1] == pytest.approx(0.4, rel=0.05)
-        for name in ("eased", "friction-0.5-eased"):
+        for name in ("eased", "friction-0.5+eased"):
             smooth = speeds[name]
             assert smooth[0] < 0.02 and smooth[5] < 0.15 and smooth[-1] < 0.5 * steps[-1]
             assert max(smooth) == pytest.approx(0.4 * np.pi / 2, rel=0.05)

@@ -247,10 +247,11 @@ def _benchmark_parser(sub) -> None:
                          "sweep: force-30N, force-70N, friction-0.5, friction-1.0, tips+10mm, "
                          "tips-10mm), described (nominal, hand-2mm, hand+2mm), or NAME,NAME,... of "
                          "those, torsion-5mm and friction-0.5-torsion-5mm (pads that resist a turn "
-                         "about their normal) and two-cameras (a second camera "
-                         "opposite the first, both depth images fused as plan --view fuses them); "
-                         "NAME+two-cameras (or all+two-cameras) is that cell with the second "
-                         "camera (default nominal)")
+                         "about their normal), two-cameras (a second camera "
+                         "opposite the first, both depth images fused as plan --view fuses them) "
+                         "and eased (the hand's moves start and stop at rest); "
+                         "NAME+two-cameras or NAME+eased (or all+two-cameras, all+eased) is that "
+                         "cell with the second camera or eased (default nominal)")
     bm.add_argument("--out", default="benchmark-output", help="folder for the JSON and PNG")
     bm.add_argument("--gripper", metavar="NAME", choices=sorted(PRESETS), help="gripper preset")
     bm.add_argument("--config", metavar="TOML", help="planner parameters")

@@ -21,7 +21,8 @@ peak speed pi/2 times the mean; the lift's peak acceleration 0.55 m/s^2), as a r
 trajectories are timed with bounded accelerations. By default (every cell of the sweep) each
 move starts at full speed, which the hand, pulled by its constraint, reaches within about 25 ms:
 the lift starts at about 8 m/s^2 and each shake reversal turns the held object by twice its
-speed (2.4 rad/s each way) as fast. Not part of the sweep either.
+speed (2.4 rad/s each way) as fast. Not part of the sweep either: 'eased' is the nominal cell
+eased, 'NAME+eased' a cell of the sweep eased ('friction-0.5+eased', 'all+eased').
 """
 from __future__ import annotations
 
@@ -82,45 +83,51 @@ SWEEP = (                               # --conditions all
 DESCRIBED = (Cell("hand-2mm", describe_error=0.002), Cell("hand+2mm", describe_error=-0.002))
 TORSION = (Cell("torsion-5mm", torsion=0.005),
            Cell("friction-0.5-torsion-5mm", friction=0.5, torsion=0.005))
-EASED = (Cell("eased", eased=True), Cell("friction-0.5-eased", friction=0.5, eased=True))
-CONDITIONS = {c.name: c for c in (*SWEEP, *DESCRIBED, *TORSION, *EASED,
-                                  Cell("two-cameras", cameras=2))}
+CONDITIONS = {c.name: c for c in (*SWEEP, *DESCRIBED, *TORSION, Cell("two-cameras", cameras=2),
+                                  Cell("eased", eased=True))}
 # the clutter protocol (VGN's): lift and a shake about the vertical, at the force its numbers
 # were measured with (docs/simulation.md)
 CLUTTER = Cell("clutter", grip_force=70.0, tilt_shake=0.0)
 
 
-TWO_CAMERAS = "+two-cameras"      # a condition name's suffix: the same cell with a second camera
+# a condition name's suffix: the same cell of the sweep with a second camera, or its hand eased
+TWO_CAMERAS = "+two-cameras"
+EASED = "+eased"
+VARIANTS = {TWO_CAMERAS: ("two-cameras", {"cameras": 2}), EASED: ("eased", {"eased": True})}
 
 
 def conditions(spec: str) -> list[Cell]:
     """'nominal', 'all' (the sweep: SWEEP), 'described' (nominal, hand-2mm and hand+2mm: the
-    flip rate's cells), or a comma-separated list of CONDITIONS' names; a
-    name of the sweep with TWO_CAMERAS appended ('tips-10mm+two-cameras', or 'all+two-cameras'
-    for the whole sweep) is that cell with the second camera (``two_cameras``). A spec with a
-    bad name raises ValueError naming the choices."""
-    whole = {"all": [c.name for c in SWEEP], "all" + TWO_CAMERAS: [c.name + TWO_CAMERAS for c in SWEEP],
-             "described": [NOMINAL.name] + [c.name for c in DESCRIBED]}
+    flip rate's cells), or a comma-separated list of CONDITIONS' names; a name of the sweep with
+    a suffix of VARIANTS appended ('tips-10mm+two-cameras', 'friction-0.5+eased', or
+    'all+two-cameras' / 'all+eased' for the whole sweep) is that cell with the second camera or
+    the eased hand (``variant``). A spec with a bad name raises ValueError naming the choices."""
+    whole = {"all": [c.name for c in SWEEP], "described": [NOMINAL.name] + [c.name for c in DESCRIBED]}
+    whole.update({"all" + v: [c.name + v for c in SWEEP] for v in VARIANTS})
     names = [n for s in spec.split(",") if s.strip() for n in whole.get(s.strip(), [s.strip()])]
     sweep = {c.name: c for c in SWEEP}
     cells = []
     for name in names:
+        suffix = next((v for v in VARIANTS if name.endswith(v)), None)
         if name in CONDITIONS:
             cells.append(CONDITIONS[name])
-        elif name.endswith(TWO_CAMERAS) and name[:-len(TWO_CAMERAS)] in sweep:
-            cells.append(two_cameras(sweep[name[:-len(TWO_CAMERAS)]]))
+        elif suffix is not None and name[:-len(suffix)] in sweep:
+            cells.append(variant(sweep[name[:-len(suffix)]], suffix))
         else:
             raise ValueError(f"unknown condition {name!r}: choose 'all' or from "
                              + ", ".join(repr(n) for n in CONDITIONS)
-                             + f", or a name of the sweep with {TWO_CAMERAS!r} appended")
+                             + ", or a name of the sweep with "
+                             + " or ".join(repr(v) for v in VARIANTS) + " appended")
     if not cells:
         raise ValueError(f"unknown condition {spec!r}: choose 'all' or from "
                          + ", ".join(repr(n) for n in CONDITIONS))
     return cells
 
 
-def two_cameras(cell: Cell) -> Cell:
-    """``cell`` with a second camera opposite the first (the nominal one is 'two-cameras')."""
+def variant(cell: Cell, suffix: str) -> Cell:
+    """``cell`` with the VARIANTS change of ``suffix`` (the nominal one is its named condition,
+    'two-cameras' or 'eased')."""
+    name, change = VARIANTS[suffix]
     if cell.name == NOMINAL.name:
-        return CONDITIONS["two-cameras"]
-    return dataclasses.replace(cell, name=cell.name + TWO_CAMERAS, cameras=2)
+        return CONDITIONS[name]
+    return dataclasses.replace(cell, name=cell.name + suffix, **change)
