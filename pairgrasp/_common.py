@@ -155,6 +155,13 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
+def plane_up(plane) -> np.ndarray:
+    """(3,) the unit normal of ``plane`` (a, b, c, d; any scale): up, for a support plane whose
+    normal faces the camera."""
+    n = np.asarray(plane, dtype=float)[:3]
+    return n / np.linalg.norm(n)
+
+
 def plane_heights(points: np.ndarray, plane) -> np.ndarray:
     """(N,) signed distances of ``points`` (N, 3) from ``plane`` (a, b, c, d; any scale), positive
     on the side its normal points to (above a support plane whose normal faces the camera)."""
@@ -177,7 +184,7 @@ def plane_columns(points: np.ndarray, plane, cell: float) -> tuple[np.ndarray, n
     Returns (top (c,): the index of each cell's highest point, foot (c, 3): where it drops onto
     the plane, height (c,) >= 0: how high above the plane it lies), one row per occupied cell."""
     h = plane_heights(points, plane)
-    up = np.asarray(plane[:3], dtype=float) / np.linalg.norm(plane[:3])
+    up = plane_up(plane)
     foot = points - h[:, None] * up
     a, b = plane_basis(up)
     if len(points) == 0:

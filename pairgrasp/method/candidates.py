@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .._common import plane_heights
+from .._common import plane_heights, plane_up
 from ..config import PlanParams
 from ..reach.collision import Obstacles, PoseSearch
 from ..reach.hold import Holding, centre_of_mass, pad_touch
@@ -529,7 +529,7 @@ def holding(cloud: np.ndarray, point_normals: np.ndarray, obstacles: Obstacles |
             params: PlanParams) -> Holding:
     """What the robust strategy's hold test of this object's grasps shares (reach/hold.py)."""
     plane = None if obstacles is None else obstacles.plane
-    up = None if plane is None else plane[:3] / np.linalg.norm(plane[:3])
+    up = None if plane is None else plane_up(plane)
     if point_normals is None:
         point_normals = toward(cloud_normals(cloud, k=params.normals.k), cloud,
                                np.asarray(params.viewpoint, dtype=float))
@@ -544,7 +544,7 @@ def pose_search(obstacles: Obstacles, params: PlanParams, cloud: np.ndarray, rea
     cp = params.collision
     # the cloud's k-d tree is only needed to keep shallower re-posed grasps on the object
     shallower = any(o < 0 for o in cp.depth_offsets)
-    up = None if obstacles.plane is None else obstacles.plane[:3] / np.linalg.norm(obstacles.plane[:3])
+    up = None if obstacles.plane is None else plane_up(obstacles.plane)
     return PoseSearch(obstacles, params.gripper, cp, cKDTree(cloud) if shallower else None,
                       reach, up)
 

@@ -59,7 +59,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .._common import plane_basis, plane_heights
+from .._common import plane_basis, plane_heights, plane_up
 from .grasps import GraspSet
 from .policy import (CLEARANCE_CAP, CLEARANCE_WEIGHT, COVERED_WEIGHT, TILT_WEIGHT,
                             capped_along, scene_order, scene_tiers)
@@ -180,7 +180,7 @@ def rank_scene(results: list, clouds: list[np.ndarray], plane: np.ndarray | None
     scene = (grasps.scores + CLEARANCE_WEIGHT * np.minimum(clear, CLEARANCE_CAP) / CLEARANCE_CAP
              - COVERED_WEIGHT * covered[owners])
     if plane is not None:
-        down = -np.asarray(plane[:3], dtype=float) / np.linalg.norm(plane[:3])
+        down = -plane_up(plane)
         scene = scene - TILT_WEIGHT * (1.0 - np.clip(grasps.approach_axes @ down, -1.0, 1.0))
     # each object's own order (its planner's: tiers, demotions, ranking) is kept
     scene = capped_along(scene, owners)

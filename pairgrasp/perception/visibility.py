@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .._common import LENGTH_TOL, plane_columns
+from .._common import LENGTH_TOL, plane_columns, plane_up
 from ..kernels import kernel
 
 FILL_CELL = 0.004     # m: the grid on the support plane of fill_below's columns
@@ -356,7 +356,7 @@ def fill_below(points: np.ndarray, plane, seen=None, *, cell: float = FILL_CELL,
     pts = np.asarray(points, dtype=np.float64)
     if len(pts) == 0:
         return np.empty((0, 3)), np.empty(0, dtype=np.int64)
-    up = np.asarray(plane[:3], dtype=float) / np.linalg.norm(plane[:3])
+    up = plane_up(plane)
     top, foot, height = plane_columns(pts, plane, cell)
     levels = np.floor(height / step).astype(np.int64) - 1      # points strictly below the top
     keep = levels > 0

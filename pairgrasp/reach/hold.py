@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .._common import plane_columns
+from .._common import plane_columns, plane_up
 from .collision import free_poses
 
 PATCH_DEPTH = 0.003       # m: points this close to a pad's first touch belong to its patch
@@ -229,7 +229,7 @@ def centre_of_mass(points: np.ndarray, plane: np.ndarray | None) -> np.ndarray:
     if not height.sum() > 0:
         return com
     w = height / height.sum()
-    up = np.asarray(plane[:3], dtype=float) / np.linalg.norm(plane[:3])
+    up = plane_up(plane)
     return w @ foot + float(w @ (height / 2)) * up
 
 
