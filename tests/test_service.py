@@ -234,9 +234,13 @@ def test_a_request_past_the_time_limit_is_stopped_and_a_full_queue_answers_503(f
             ra = a.result()
             assert ra.status_code == 504 and "stopped" in ra.json()["error"]
             assert time.time() - t0 < 8
-            assert b.result().status_code in (200, 504)
+            rb = b.result()
+            assert rb.status_code in (200, 504)
+        # on a loaded machine the frame behind the slow one may run out of time in its own
+        # planning too (after the restart): then it is stopped and counted like the slow one
+        extra = int(rb.status_code == 504 and "was stopped" in rb.json()["error"])
         after = health(lambda h: h["ready"])
-        assert after["abandoned"] == 1 and after["restarts"] == 1
+        assert after["abandoned"] == 1 + extra and after["restarts"] == 1 + extra
         assert after["planner_pid"] != before["planner_pid"]
         again = _plan(url, files, **depth)
         assert again.status_code == 200
