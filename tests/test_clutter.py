@@ -250,6 +250,31 @@ def test_clutter_round_ends_by_the_rules():
     assert two["removed"] == [a["outcome"] for a in two["attempts"]].count("success") >= 1
 
 
+def test_clutter_rounds_take_the_eased_hand_and_say_so_and_no_other_condition(tmp_path, capsys):
+    """--scenario with --conditions eased: the rounds run by their rules with the eased hand and
+    the report says eased; any other condition is a one-line error (the rounds keep their own
+    protocol)."""
+    pytest.importorskip("pybullet")
+    import json
+
+    from pairgrasp.app.cli import main
+    from pairgrasp.sim.clutter import Rounds, run_clutter
+
+    report = run_clutter(Rounds("packed", 1, 3, seed=4, methods=("pairgrasp",), eased=True,
+                                pool=("random:10", "random:20", "random:30")))
+    assert report["eased"] is True and report["summary"][0]["rounds"] == 1
+    rec = report["rounds_detail"][0]
+    assert rec["removed"] == [a["outcome"] for a in rec["attempts"]].count("success")
+    base = ["benchmark", "--scenario", "packed", "--rounds", "1", "--per-round", "3",
+            "--objects", "random:10,random:20,random:30", "--no-baseline", "--out", str(tmp_path)]
+    capsys.readouterr()                                 # (the run's progress line)
+    assert main(base + ["--conditions", "tips-10mm"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "clutter rounds take --conditions nominal or eased" in err[0]
+    assert main(base + ["--conditions", "eased"]) == 0
+    assert json.loads((tmp_path / "clutter.json").read_text())[0]["eased"] is True
+
+
 def test_grasps_on_the_fingertips_come_after_every_other_grasp_of_the_scene():
     """Object 0's only grasp has its contacts 5 mm inside the fingertips (a last resort); object
     1's grasp scores lower but holds with the pads: it comes first."""

@@ -264,7 +264,8 @@ def _benchmark_parser(sub) -> None:
     cl = bm.add_argument_group("clutter removal (the VGN protocol): with --scenario")
     cl.add_argument("--scenario", choices=("pile", "packed"), action="append",
                     help="pile (dropped onto each other) or packed (upright, 1-3 cm apart): rounds of "
-                         "clutter removal, pairgrasp beside a naive baseline; repeat for both")
+                         "clutter removal, pairgrasp beside a naive baseline; repeat for both "
+                         "(--conditions nominal or eased only)")
     cl.add_argument("--rounds", type=int, default=100, help="rounds per scenario (default 100)")
     cl.add_argument("--per-round", type=int, default=5, help="objects per round (default 5)")
     cl.add_argument("--no-baseline", action="store_true", help="run pairgrasp only")
@@ -1012,6 +1013,11 @@ def _clutter_benchmark(args) -> int:
     if args.rounds < 1 or not 1 <= args.per_round <= 20:
         raise InvalidParameter("--rounds must be >= 1 and --per-round in 1..20")
     methods = ("pairgrasp",) if args.no_baseline else ("pairgrasp", "baseline")
+    # the rounds keep their own protocol (70 N, turns about the vertical); eased or not
+    if args.conditions not in ("nominal", "eased"):
+        raise InvalidParameter("clutter rounds take --conditions nominal or eased (the hand's "
+                               f"moves starting and stopping at rest), got {args.conditions!r}")
+    eased = args.conditions == "eased"
     pool = None
     if args.objects:
         from ..sim.benchmark import object_set
@@ -1034,7 +1040,7 @@ def _clutter_benchmark(args) -> int:
     for scenario in dict.fromkeys(args.scenario):
         spec = Rounds(scenario, args.rounds, args.per_round, seed=args.seed, mode=args.mode,
                       methods=methods, cameras=args.cameras,
-                      pool=None if pool is None else tuple(pool))
+                      pool=None if pool is None else tuple(pool), eased=eased)
         report = run_clutter(spec, params=_sim_params(args),
                              spread=Spread(workers=args.workers, ray=args.ray))
         reports.append(report)

@@ -16,6 +16,7 @@ positions and contact points, the planned object by the camera's segmentation im
 """
 from __future__ import annotations
 
+import dataclasses
 import statistics
 import time
 from collections import Counter
@@ -205,9 +206,10 @@ def target_body(seg: np.ndarray, T: np.ndarray, T_cam: np.ndarray, bodies) -> in
 
 
 def execute_in_clutter(cid, table, bodies, target, params: PlanParams, T: np.ndarray, *,
-                       mode: str = "hand") -> tuple[str, str, list]:
-    """Approach, close, lift and shake the grasp T among ``bodies``. Returns (outcome, detail,
-    the bodies lifted and held)."""
+                       mode: str = "hand", eased: bool = False) -> tuple[str, str, list]:
+    """Approach, close, lift and shake the grasp T among ``bodies`` (``eased``: the hand's moves
+    start and stop at rest, sim/cell.py). Returns (outcome, detail, the bodies lifted and
+    held)."""
     from .arm import Arm, Unreachable
     from .cell import CLUTTER
     from .hand import Hand
@@ -217,7 +219,7 @@ def execute_in_clutter(cid, table, bodies, target, params: PlanParams, T: np.nda
     try:
         hand = Arm(cid, params.gripper, T, table=table, approach_distance=d, lift=LIFT) \
             if mode == "arm" else Hand(cid, params.gripper, T, approach_distance=d, lift=LIFT,
-                                        cell=CLUTTER)
+                                        cell=dataclasses.replace(CLUTTER, eased=eased))
     except Unreachable as exc:
         return "unreachable by IK", str(exc), []
     try:
@@ -282,11 +284,12 @@ def _attempt(p, cid, table, bodies, target, params, hand, d):
 
 # ---------------------------------------------------------------------------- one round
 def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pairgrasp",
-              mode: str = "hand", params: PlanParams | None = None, cameras: int = 1) -> dict:
+              mode: str = "hand", params: PlanParams | None = None, cameras: int = 1,
+              eased: bool = False) -> dict:
     """One round of clutter removal; the same ``seed`` and ``names`` give the same placement and
     cameras for either method (``cameras`` 2: a second one opposite the first, whose view
-    pairgrasp gets too; the baseline keeps to the first). Returns the round's record
-    (JSON-ready)."""
+    pairgrasp gets too; the baseline keeps to the first; ``eased``: the hand's moves start and
+    stop at rest). Returns the round's record (JSON-ready)."""
     from .trial import for_the_panda
 
     p, _ = pybullet()
@@ -328,7 +331,7 @@ def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pair
             target = next((b for b in (target_body(seg, T, Tc, bodies)
                                        for (_, _, seg), Tc in zip(shots, cams)) if b is not None), None)
             outcome, detail, lifted = execute_in_clutter(cid, table, bodies, target, params, T,
-                                                         mode=mode)
+                                                         mode=mode, eased=eased)
             record["attempts"].append({"outcome": outcome, "detail": detail, "planning_ms": ms,
                                        "object": bodies.get(target), "pose": T.tolist(),
                                        **({"grasp": grasp} if grasp else {})})
@@ -350,8 +353,9 @@ def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pair
 
 
 def _round_job(job):
-    names, scenario, seed, method, mode, params, cameras = job
-    return run_round(names, scenario, seed, method=method, mode=mode, params=params, cameras=cameras)
+    names, scenario, seed, method, mode, params, cameras, eased = job
+    return run_round(names, scenario, seed, method=method, mode=mode, params=params,
+                     cameras=cameras, eased=eased)
 
 
 @dataclass(frozen=True)
@@ -359,7 +363,8 @@ class Rounds:
     """What clutter removal runs: ``rounds`` rounds of ``per_round`` objects drawn from ``pool``
     (default object_pool()) in ``scenario`` ("pile" or "packed"), for each of ``methods`` (the
     same objects, placements and cameras), in ``mode`` (hand or arm); ``cameras`` 2: a second
-    camera opposite the first, for pairgrasp."""
+    camera opposite the first, for pairgrasp; ``eased``: the hand's moves start and stop at rest
+    (sim/cell.py; hand mode)."""
 
     scenario: str
     rounds: int
@@ -369,6 +374,7 @@ class Rounds:
     methods: tuple = METHODS
     cameras: int = 1
     pool: tuple | None = None
+    eased: bool = False
 
 
 def run_clutter(spec: Rounds, *, params=None, spread=None) -> dict:
@@ -389,13 +395,14 @@ def run_clutter(spec: Rounds, *, params=None, spread=None) -> dict:
         names = [pool[k] for k in rng.choice(len(pool), size=spec.per_round, replace=False)]
         for m in spec.methods:
             jobs.append((names, spec.scenario, spec.seed * 100003 + r, m, spec.mode, params,
-                         spec.cameras))
+                         spec.cameras, spec.eased))
     t0 = time.perf_counter()
     results = list(map_jobs(_round_job, jobs, workers=spread.workers, ray=spread.ray,
                             progress=spread.progress, unit="rounds"))
     return {"schema": "pairgrasp.clutter/1", "scenario": spec.scenario, "mode": spec.mode,
             "seed": spec.seed, "pool": len(pool), "rounds": spec.rounds,
             "per_round": spec.per_round, "methods": list(spec.methods), "cameras": spec.cameras,
+            "eased": spec.eased,
             "summary": [_method_row(m, [x for x in results if x["method"] == m])
                         for m in spec.methods],
             "rounds_detail": results, "wall_time_s": time.perf_counter() - t0,
