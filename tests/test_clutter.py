@@ -273,6 +273,29 @@ def test_clutter_rounds_take_the_eased_hand_and_say_so_and_no_other_condition(tm
     assert len(err) == 1 and "clutter rounds take --conditions nominal or eased" in err[0]
     assert main(base + ["--conditions", "eased"]) == 0
     assert json.loads((tmp_path / "clutter.json").read_text())[0]["eased"] is True
+    # the eased hand is the one that executes: the same grasp in two identical rounds' worlds
+    # moves the held object along another path (the lift and shake start and stop at rest)
+    from pairgrasp.sim.clutter import build_round, execute_in_clutter, pairgrasp_grasp, target_body
+    from pairgrasp.sim.world import pybullet, random_camera, render
+
+    p, _ = pybullet()
+    ends = {}
+    for eased in (False, True):
+        rng = np.random.default_rng(4)
+        cid, table, bodies = build_round(["random:10", "random:20", "random:30"], "packed", rng)
+        try:
+            T_cam = random_camera(rng, [0.0, 0.0, 0.04])
+            depth, _, seg = render(cid, T_cam, seed=4, segmentation=True)
+            T, why, _ = pairgrasp_grasp([(depth, T_cam)], PlanParams())
+            assert T is not None, why
+            target = target_body(seg, T, T_cam, bodies)
+            outcome, _, held = execute_in_clutter(cid, table, bodies, target, PlanParams(), T,
+                                                  eased=eased)
+            assert outcome == "success" and held == [target]
+            ends[eased] = np.array(p.getBasePositionAndOrientation(target, physicsClientId=cid)[0])
+        finally:
+            p.disconnect(cid)
+    assert np.linalg.norm(ends[True] - ends[False]) > 1e-6
 
 
 def test_grasps_on_the_fingertips_come_after_every_other_grasp_of_the_scene():
