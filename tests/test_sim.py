@@ -221,6 +221,11 @@ def test_conditions_vary_the_cell_and_each_gets_its_row():
     assert [r["condition"] for r in report["summary"]] == ["nominal", "friction-0.5"]
     assert [t["physics"]["lateral_friction"] for t in report["trials"]] == [0.8, 0.5]
     assert "worst condition for combined" in summary_table(report)
+    # a condition's name longer than the column widens it: the strategies stay in one column
+    long = dict(report, summary=[dict(r, condition=r["condition"] + "-torsion-5mm+two-cameras")
+                                 for r in report["summary"]])
+    header, *rows = summary_table(long).splitlines()[:3]
+    assert [r.index(" combined ") + 1 for r in rows] == [header.index("strategy")] * 2
 
 
 def test_a_torsion_cell_gives_the_pads_spinning_friction_and_the_sweep_none():

@@ -95,6 +95,8 @@ def test_a_trial_records_the_objects_centre_of_mass_and_the_grasps_true_lever_ar
     centre = np.array(trial.grasp["pose"])[:3, 3]
     assert trial.true_lever_arm == pytest.approx(np.hypot(*(com - centre)[:2]))
     assert trial.to_dict()["true_lever_arm"] == trial.true_lever_arm
+    # the grasp's own measures as the planner gave them, its height from the centre of mass too
+    assert 0.0 <= trial.grasp["height_arm"] < 0.1 and trial.grasp["lever_arm"] >= 0.0
 
 
 def test_a_bad_object_folder_is_a_one_line_error_naming_what_is_missing(tmp_path):
