@@ -258,9 +258,11 @@ def test_clutter_rounds_take_the_eased_hand_and_say_so_and_no_other_condition(tm
     import json
 
     from pairgrasp.app.cli import main
+    from pairgrasp.sim.cell import CLUTTER, EASED, variant
     from pairgrasp.sim.clutter import Rounds, run_clutter
 
-    report = run_clutter(Rounds("packed", 1, 3, seed=4, methods=("pairgrasp",), eased=True,
+    report = run_clutter(Rounds("packed", 1, 3, seed=4, methods=("pairgrasp",),
+                                cell=variant(CLUTTER, EASED),
                                 pool=("random:10", "random:20", "random:30")))
     assert report["eased"] is True and report["summary"][0]["rounds"] == 1
     rec = report["rounds_detail"][0]
@@ -280,7 +282,7 @@ def test_clutter_rounds_take_the_eased_hand_and_say_so_and_no_other_condition(tm
 
     p, _ = pybullet()
     ends = {}
-    for eased in (False, True):
+    for eased, cell in ((False, CLUTTER), (True, variant(CLUTTER, EASED))):
         rng = np.random.default_rng(4)
         cid, table, bodies = build_round(["random:10", "random:20", "random:30"], "packed", rng)
         try:
@@ -290,7 +292,7 @@ def test_clutter_rounds_take_the_eased_hand_and_say_so_and_no_other_condition(tm
             assert T is not None, why
             target = target_body(seg, T, T_cam, bodies)
             outcome, _, held = execute_in_clutter(cid, table, bodies, target, PlanParams(), T,
-                                                  eased=eased)
+                                                  cell=cell)
             assert outcome == "success" and held == [target]
             ends[eased] = np.array(p.getBasePositionAndOrientation(target, physicsClientId=cid)[0])
         finally:

@@ -1017,7 +1017,9 @@ def _clutter_benchmark(args) -> int:
     if args.conditions not in ("nominal", "eased"):
         raise InvalidParameter("clutter rounds take --conditions nominal or eased (the hand's "
                                f"moves starting and stopping at rest), got {args.conditions!r}")
-    eased = args.conditions == "eased"
+    from ..sim.cell import CLUTTER, EASED, variant
+
+    cell = variant(CLUTTER, EASED) if args.conditions == "eased" else CLUTTER
     pool = None
     if args.objects:
         from ..sim.benchmark import object_set
@@ -1040,7 +1042,7 @@ def _clutter_benchmark(args) -> int:
     for scenario in dict.fromkeys(args.scenario):
         spec = Rounds(scenario, args.rounds, args.per_round, seed=args.seed, mode=args.mode,
                       methods=methods, cameras=args.cameras,
-                      pool=None if pool is None else tuple(pool), eased=eased)
+                      pool=None if pool is None else tuple(pool), cell=cell)
         report = run_clutter(spec, params=_sim_params(args),
                              spread=Spread(workers=args.workers, ray=args.ray))
         reports.append(report)

@@ -16,7 +16,6 @@ positions and contact points, the planned object by the camera's segmentation im
 """
 from __future__ import annotations
 
-import dataclasses
 import statistics
 import time
 from collections import Counter
@@ -29,7 +28,7 @@ from ..config import PlanParams
 from ..errors import PairgraspError
 from ..perception.camera import KINECT_V1
 from ..perception.scene_input import scene_from_depth
-from .cell import SECOND_VIEW_SEED
+from .cell import CLUTTER, SECOND_VIEW_SEED, Cell
 from .world import (FRICTION, TABLE_HALF, add_table, connect, footprint_width, opposite_camera,
                     pybullet, random_camera, render, urdf_path)
 
@@ -206,12 +205,11 @@ def target_body(seg: np.ndarray, T: np.ndarray, T_cam: np.ndarray, bodies) -> in
 
 
 def execute_in_clutter(cid, table, bodies, target, params: PlanParams, T: np.ndarray, *,
-                       mode: str = "hand", eased: bool = False) -> tuple[str, str, list]:
-    """Approach, close, lift and shake the grasp T among ``bodies`` (``eased``: the hand's moves
-    start and stop at rest, sim/cell.py). Returns (outcome, detail, the bodies lifted and
-    held)."""
+                       mode: str = "hand", cell: Cell = CLUTTER) -> tuple[str, str, list]:
+    """Approach, close, lift and shake the grasp T among ``bodies``, the floating hand as
+    ``cell`` has it (sim/cell.py: the clutter protocol's, or it eased). Returns (outcome,
+    detail, the bodies lifted and held)."""
     from .arm import Arm, Unreachable
-    from .cell import CLUTTER
     from .hand import Hand
 
     p, _ = pybullet()
@@ -219,7 +217,7 @@ def execute_in_clutter(cid, table, bodies, target, params: PlanParams, T: np.nda
     try:
         hand = Arm(cid, params.gripper, T, table=table, approach_distance=d, lift=LIFT) \
             if mode == "arm" else Hand(cid, params.gripper, T, approach_distance=d, lift=LIFT,
-                                        cell=dataclasses.replace(CLUTTER, eased=eased))
+                                        cell=cell)
     except Unreachable as exc:
         return "unreachable by IK", str(exc), []
     try:
@@ -285,11 +283,11 @@ def _attempt(p, cid, table, bodies, target, params, hand, d):
 # ---------------------------------------------------------------------------- one round
 def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pairgrasp",
               mode: str = "hand", params: PlanParams | None = None, cameras: int = 1,
-              eased: bool = False) -> dict:
+              cell: Cell = CLUTTER) -> dict:
     """One round of clutter removal; the same ``seed`` and ``names`` give the same placement and
     cameras for either method (``cameras`` 2: a second one opposite the first, whose view
-    pairgrasp gets too; the baseline keeps to the first; ``eased``: the hand's moves start and
-    stop at rest). Returns the round's record (JSON-ready)."""
+    pairgrasp gets too; the baseline keeps to the first; ``cell``: the hand's, execute_in_clutter).
+    Returns the round's record (JSON-ready)."""
     from .trial import for_the_panda
 
     p, _ = pybullet()
@@ -331,7 +329,7 @@ def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pair
             target = next((b for b in (target_body(seg, T, Tc, bodies)
                                        for (_, _, seg), Tc in zip(shots, cams)) if b is not None), None)
             outcome, detail, lifted = execute_in_clutter(cid, table, bodies, target, params, T,
-                                                         mode=mode, eased=eased)
+                                                         mode=mode, cell=cell)
             record["attempts"].append({"outcome": outcome, "detail": detail, "planning_ms": ms,
                                        "object": bodies.get(target), "pose": T.tolist(),
                                        **({"grasp": grasp} if grasp else {})})
@@ -353,9 +351,9 @@ def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pair
 
 
 def _round_job(job):
-    names, scenario, seed, method, mode, params, cameras, eased = job
+    names, scenario, seed, method, mode, params, cameras, cell = job
     return run_round(names, scenario, seed, method=method, mode=mode, params=params,
-                     cameras=cameras, eased=eased)
+                     cameras=cameras, cell=cell)
 
 
 @dataclass(frozen=True)
@@ -363,8 +361,8 @@ class Rounds:
     """What clutter removal runs: ``rounds`` rounds of ``per_round`` objects drawn from ``pool``
     (default object_pool()) in ``scenario`` ("pile" or "packed"), for each of ``methods`` (the
     same objects, placements and cameras), in ``mode`` (hand or arm); ``cameras`` 2: a second
-    camera opposite the first, for pairgrasp; ``eased``: the hand's moves start and stop at rest
-    (sim/cell.py; hand mode)."""
+    camera opposite the first, for pairgrasp; ``cell``: the floating hand's (sim/cell.py CLUTTER,
+    or ``variant(CLUTTER, EASED)``: its moves starting and stopping at rest; hand mode)."""
 
     scenario: str
     rounds: int
@@ -374,7 +372,7 @@ class Rounds:
     methods: tuple = METHODS
     cameras: int = 1
     pool: tuple | None = None
-    eased: bool = False
+    cell: Cell = CLUTTER
 
 
 def run_clutter(spec: Rounds, *, params=None, spread=None) -> dict:
@@ -395,14 +393,14 @@ def run_clutter(spec: Rounds, *, params=None, spread=None) -> dict:
         names = [pool[k] for k in rng.choice(len(pool), size=spec.per_round, replace=False)]
         for m in spec.methods:
             jobs.append((names, spec.scenario, spec.seed * 100003 + r, m, spec.mode, params,
-                         spec.cameras, spec.eased))
+                         spec.cameras, spec.cell))
     t0 = time.perf_counter()
     results = list(map_jobs(_round_job, jobs, workers=spread.workers, ray=spread.ray,
                             progress=spread.progress, unit="rounds"))
     return {"schema": "pairgrasp.clutter/1", "scenario": spec.scenario, "mode": spec.mode,
             "seed": spec.seed, "pool": len(pool), "rounds": spec.rounds,
             "per_round": spec.per_round, "methods": list(spec.methods), "cameras": spec.cameras,
-            "eased": spec.eased,
+            "eased": spec.cell.eased,
             "summary": [_method_row(m, [x for x in results if x["method"] == m])
                         for m in spec.methods],
             "rounds_detail": results, "wall_time_s": time.perf_counter() - t0,
