@@ -647,9 +647,19 @@ class ScoreParams(_Group):
         pairs that need mu_required <= tan(0.38) = 0.4 (half of rubber pads' 0.8 on household
         objects) are taken first, in the strategy's order; the others, in the same order, after
         them (and alone when none of those is reachable). Applies to the collision-checked
-        selection: with --no-collision the paper's plain ranking stays. Contact normals come from a noisy single view, and the cell's
-        friction varies: in the simulated benchmark grasps needing mu > 0.4 held 79% of the time,
-        those needing less 94% (seed 21, 642 grasps).
+        selection: with --no-collision the paper's plain ranking stays. Contact normals come
+        from a noisy single view, and the cell's friction varies: in the simulated benchmark
+        grasps needing mu > 0.4 held 79% of the time, those needing less 94% (seed 21, 642
+        grasps).
+    wedge_angle : beyond the paper, with the collision check: a pair whose two contacts slope the
+        same way along the pads' width (seen along the approach; a bottle's shoulder, a ball well
+        off its middle) by a mean angle above this is rejected before its pose search
+        (method/policy.py wedge_friction): the squeeze pushes the object along the pads, toward
+        where it narrows, and only friction of tan(mean) holds it. Two parallel faces seen askew
+        slope opposite ways (mean about 0) and are not wedges. The default is the safe friction
+        (0.38 rad, mu 0.4, half of rubber pads' 0.8). On the scanned mustard bottle lying down,
+        such grasps across its shoulder held 0 of 31 (dev seed 69000 and three piles;
+        docs/results.md, session 28).
     """
 
     strategy: str = param("hold", "ranking: combined C = w_A A + w_B B, angle A, centroid B "
@@ -669,6 +679,10 @@ class ScoreParams(_Group):
                                             "the closing line are returned first, the others after "
                                             "them (pi/2 = off)",
                                       unit="rad", low=0.0, low_open=True, high=math.pi / 2)
+    wedge_angle: float = param(0.38, "with the collision check, reject a pair whose two contacts "
+                                     "slope the same way along the pads by a mean angle above "
+                                     "this: a wedge the squeeze pushes out (pi/2 = off)",
+                               unit="rad", low=0.0, low_open=True, high=math.pi / 2)
     robust_pool: int = param(12, "strategy robust: reachable grasps weighed (at least) before the "
                              "best are taken", low=1, high=10**4)
     arm_scale: float = param(0.1, "strategy hold: the lever arm (grasp centre to the estimated "

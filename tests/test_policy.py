@@ -258,11 +258,84 @@ def test_an_object_held_only_far_out_on_slopes_has_no_grasp_and_says_why():
                                            r"\(\d+\) would be held 0\.100 m \(scoring\.arm_scale\) "
                                            r"or more from the object's estimated centre of mass"):
         pairgrasp.plan(pts, params=params, viewpoint=(0.0, 0.0, 0.6), known=known)
-    # the paper's ranking measures no lever arm: the wedge's pairs are grasps there
-    r = pairgrasp.plan(pts, params=params.replace(scoring={"strategy": "combined"}),
+    # the paper's ranking measures no lever arm, but the wedge's pairs are wedges (both sides
+    # slope 26.6 degrees the same way): rejected as such; without the collision check (the
+    # paper's plain ranking) they are its grasps
+    with pytest.raises(NoGraspFound, match=r"every one examined \(\d+\) is a wedge"):
+        pairgrasp.plan(pts, params=params.replace(scoring={"strategy": "combined"}),
                        viewpoint=(0.0, 0.0, 0.6), known=known)
+    r = pairgrasp.plan(pts, params=params.replace(scoring={"strategy": "combined"},
+                                                  collision={"enabled": False}),
+                       viewpoint=(0.0, 0.0, 0.6))
     assert len(r.grasps) and (r.grasps.mu_required > 0.4).all()
     assert (r.grasps.poses[:, 0, 3] > 0.14).all()                  # on the wedge
+
+
+def test_wedge_friction_is_the_slope_both_contacts_share_along_the_pads():
+    """Closing along x, approach down: the pads' width runs along y. A bottle's shoulder (both
+    outward normals tilted 30 degrees toward +y) needs tan 30 deg; two parallel faces seen
+    askew (tilted opposite ways) need none of it; an off-centre chord of a ball at d from its
+    centre needs d / sqrt(R^2 - d^2); two slopes that differ, the tangent of their mean."""
+    from pairgrasp.method.policy import wedge_friction
+
+    c, s = np.cos(np.radians(30.0)), np.sin(np.radians(30.0))
+    x = np.array([[1.0, 0.0, 0.0]] * 4)
+    z = np.array([[0.0, 0.0, -1.0]] * 4)
+    R, d = 0.03, 0.012
+    h = np.sqrt(R ** 2 - d ** 2)
+    normals = np.array([[[-c, s, 0.0], [c, s, 0.0]],                 # shoulder
+                        [[-c, -s, 0.0], [c, s, 0.0]],                # parallel faces, askew
+                        [[-h / R, d / R, 0.0], [h / R, d / R, 0.0]],  # the ball's chord
+                        [[-c, s, 0.0], [0.98, np.sqrt(1 - 0.98 ** 2), 0.0]]])  # one steep
+    steep = np.degrees(np.arctan2(np.sqrt(1 - 0.98 ** 2), 0.98))
+    assert wedge_friction(normals, x, z) == pytest.approx(
+        [np.tan(np.radians(30.0)), 0.0, d / h, np.tan(np.radians((30.0 + steep) / 2))])
+    policy = Policy(1.0, 0.0, 0.006, 3.0, 0.4, wedge_limit=0.4)
+    assert policy.wedged(wedge_friction(normals, x, z)).tolist() == [True, False, True, False]
+    assert policy.wedged([np.nan, 0.41]).tolist() == [False, True]          # NaN: not measured
+    plain = Policy.of(PlanParams().replace(collision={"enabled": False}))
+    assert not plain.wedged([10.0]).any()           # without the collision check: never
+
+
+def _trapezoid_plate(narrow: float, wide: float = 0.11, length: float = 0.08):
+    """A plate 0.04 m thick lying on the table whose outline from above is an isosceles
+    trapezoid ``narrow`` to ``wide`` m across over ``length`` m (the wide end wider than the
+    2F-85 opens): every pair across its sides is a wedge whose sides slope
+    atan((wide - narrow) / 2 / length) the same way."""
+    from scipy.spatial import ConvexHull
+
+    from pairgrasp.synthetic.shapes import sample_surface
+
+    corners = np.array([[s * w / 2, y, z] for w, y in ((narrow, length / 2), (wide, -length / 2))
+                        for s in (-1, 1) for z in (0.0, 0.04)])
+    pts = sample_surface(corners, ConvexHull(corners).simplices, 12000, seed=3)
+    return pts[pts[:, 2] > 0.001]                                   # the table hides the bottom
+
+
+def test_a_plate_narrowing_like_a_wedge_has_no_grasp_and_says_why():
+    """The plate's sides slope 26.6 degrees (mu 0.5 > tan(scoring.wedge_angle) = 0.4) the same
+    way, near its centre of mass: no grasp, each pair rejected as a wedge; with a wedge_angle
+    above 26.6 degrees its pairs are grasps again (of the friction tier), and a plate with
+    parallel sides (a box) has grasps at the default."""
+    from pairgrasp.errors import NoGraspFound
+    from pairgrasp.method.planner import Known
+    from pairgrasp.reach.collision import Obstacles
+
+    plane = np.array([0.0, 0.0, 1.0, 0.0])
+    params = PlanParams().replace(boundary={"outline_plane": "support"})
+    pts = _trapezoid_plate(0.03)
+    known = Known(obstacles=Obstacles.of(pts, plane))
+    with pytest.raises(NoGraspFound, match=r"every one examined \(\d+\) is a wedge: both "
+                                           r"contacts slope the same way along the pads by more "
+                                           r"than mu = 0\.40 \(scoring\.wedge_angle\)"):
+        pairgrasp.plan(pts, params=params, viewpoint=(0.0, 0.0, 0.6), known=known)
+    lenient = params.replace(scoring={"wedge_angle": float(np.arctan(0.6))})
+    r = pairgrasp.plan(pts, params=lenient, viewpoint=(0.0, 0.0, 0.6), known=known)
+    assert len(r.grasps) and (r.grasps.mu_required > 0.4).all()
+    box = _trapezoid_plate(0.05, wide=0.05)
+    r = pairgrasp.plan(box, params=params, viewpoint=(0.0, 0.0, 0.6),
+                       known=Known(obstacles=Obstacles.of(box, plane)))
+    assert len(r.grasps) and r.diagnostics.get("n_rejected_wedge", 0) == 0
 
 
 def test_the_height_between_grasp_centre_and_centre_of_mass_counts_in_the_arm():

@@ -11,6 +11,9 @@ row it is given:
 - :func:`test_far` (strategy hold): held scoring.arm_scale or more from the centre of mass on
   contacts needing more than the safe friction (policy.Policy.hopeless): rejected, unsearched
   (it uses up a pose search of the pool's budget all the same, so the walk stays as long);
+- :func:`test_wedge`: both contacts slope the same way along the pads by a mean angle above
+  scoring.wedge_angle (policy.wedge_friction): rejected, unsearched, using up a pose search of
+  the pool's budget as test_far does;
 - :func:`test_pose` (collision): the first collision-free approach of the pose search
   (reach/collision.py), searched ahead in batches (``_Lookahead``): tilt, pose, depth offset;
 - :func:`test_pads` (strategy robust): the pads' 3D contact must pass (reach/hold.py); the
@@ -41,7 +44,7 @@ from .boundary import Outline
 from .frame import ObjectFrame
 from .grasps import GraspSet
 from .normals import cloud_normals
-from .policy import Policy
+from .policy import Policy, wedge_friction
 from .pose import approach_direction, grasp_poses
 from .scoring import (PairScores, RankRule, angle_score, best_pairs, centroid_score,
                       lever_arms)
@@ -56,6 +59,7 @@ COLUMNS = {
     "depth_pass": (np.int64, 0),          # 0 full depth, 1 shallow fallback, 2 flat pass
     "theta_i": (np.float64, np.nan), "theta_j": (np.float64, np.nan),
     "mu_required": (np.float64, np.nan),  # tan(max(theta_i, theta_j))
+    "mu_wedge": (np.float64, np.nan),     # policy.wedge_friction: 0 unless a wedge
     "width": (np.float64, np.nan),        # |PiPj|, m
     "score": (np.float64, np.nan),        # the strategy's (robust: weighed)
     "status": (object, ""),               # "" or the hard reject (policy.REJECTS)
@@ -205,6 +209,15 @@ def test_far(policy: Policy, table: CandidateTable, row: int) -> bool:
     (policy.Policy.hopeless): rejected before its pose search."""
     if policy.hopeless(table._cols["lever_arm"][row], table._cols["mu_required"][row]):
         table.set(row, status="far")
+        return True
+    return False
+
+
+def test_wedge(policy: Policy, table: CandidateTable, row: int) -> bool:
+    """Whether the pair is a wedge that needs more friction than tan(scoring.wedge_angle)
+    (policy.Policy.wedged): rejected before its pose search."""
+    if policy.wedged(table._cols["mu_wedge"][row]):
+        table.set(row, status="wedge")
         return True
     return False
 
@@ -389,12 +402,15 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
     poses = grasp_poses(pair_points[:, 0], pair_points[:, 1], w.approach, ctx.frame.axes[:2])
     ahead = _Lookahead(w.search, poses, pair_points, pair_normals)
 
-    hopeless = policy.hopeless(np.full(len(best), np.nan) if w.arms is None else w.arms[best],
+    # the far and the wedge rejects, known before the pose search
+    rejected = policy.hopeless(np.full(len(best), np.nan) if w.arms is None else w.arms[best],
                                np.tan(np.maximum(th_i, th_j)))
+    mu_wedge = wedge_friction(pair_normals, poses["closing_axes"], poses["approach_axes"])
+    rejected[done:] |= policy.wedged(mu_wedge)
 
     def searched(q: int) -> bool:           # the pairs from q on that the loop will search
         return int(best[q]) not in ctx.tried and not _two_segments(ctx, best[q]) \
-            and not hopeless[q]
+            and not rejected[q]
 
     for r in range(done, len(best)):
         if w.search is not None and w.checked >= pool.max_checks:
@@ -412,7 +428,7 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
         ctx.tried.add(c)
         row = table.add(candidate=c, pool=pool.name, depth_pass=pool.depth_pass,
                         theta_i=th_i[r], theta_j=th_j[r],
-                        mu_required=math.tan(max(th_i[r], th_j[r])),
+                        mu_required=math.tan(max(th_i[r], th_j[r])), mu_wedge=mu_wedge[p],
                         width=poses["widths"][p], score=ranking[r],
                         lever_arm=np.nan if w.arms is None else float(w.arms[c]),
                         pose=None if w.search is not None else poses["poses"][p],
@@ -420,7 +436,7 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
         if test_segments(ctx, table, row):
             w.skipped += 1      # across two segments: skipped without using up the checks
             continue
-        if test_far(policy, table, row):
+        if test_far(policy, table, row) or test_wedge(policy, table, row):
             w.checked += 1      # rejected unsearched, but it uses up the check its search would
             continue
         if _examine(ctx, pool, w, table, row, ahead.found(p) if w.search is not None else (),

@@ -30,7 +30,7 @@ from .frame import ObjectFrame, principal_frame, support_frame
 from .grasps import GraspSet
 from .normals import boundary_normals, cloud_normals
 from .pairs import pair_blocks
-from .policy import Policy, far, safe_friction  # noqa: F401  (safe_friction: its old home)
+from .policy import Policy, far, safe_friction, wedge_limit  # noqa: F401  (safe_friction: its old home)
 from .scoring import PairScores, score_candidates
 
 MIN_POINTS = 10
@@ -391,13 +391,11 @@ def _explain_no_grasp(stage: str, params: PlanParams, diag: dict, outline: Outli
                 f"closing line and {diag['n_rejected_friction']} need more friction than mu = "
                 f"{params.scoring.friction} ({closest}); smallest outline width {width:.4f} m")
     n_full = diag["n_collision_checked"]
-    if n_full == 0 and diag.get("n_rejected_far"):
+    if n_full == 0 and (diag.get("n_rejected_far") or diag.get("n_rejected_wedge")):
         return (f"no grasp that would hold: {diag['n_candidates']} pairs fit the gripper "
                 f"({diag['n_rejected_width']} too wide), {diag['n_feasible']} have opposing "
                 f"normals within the contact-angle / friction limit, and every one examined "
-                f"({diag['n_rejected_far']}) would be held {params.scoring.arm_scale:.3f} m "
-                f"(scoring.arm_scale) or more from the object's estimated centre of mass on "
-                f"contacts needing more than mu = {safe_friction(params):.2f}, which never held")
+                + " or ".join(_unsearched(params, diag)))
     cp = params.collision
     extra = tuple(o for o in cp.shallow_fallback if o not in cp.depth_offsets)
     return (f"no collision-free grasp: {diag['n_candidates']} pairs fit the gripper "
@@ -414,14 +412,27 @@ def _explain_no_grasp(stage: str, params: PlanParams, diag: dict, outline: Outli
             + f" ({diag.get('closest_miss', '')})" + _far_note(params, diag))
 
 
+def _unsearched(params: PlanParams, diag: dict) -> list[str]:
+    """What the far and the wedge rejects (policy.Policy.hopeless, .wedged) left unsearched:
+    '(N) would be held ...', '(M) is a wedge ...', those that did."""
+    mu = safe_friction(params)
+    out = []
+    if diag.get("n_rejected_far"):
+        out.append(f"({diag['n_rejected_far']}) would be held {params.scoring.arm_scale:.3f} m "
+                   f"(scoring.arm_scale) or more from the object's estimated centre of mass on "
+                   f"contacts needing more than mu = {mu:.2f}, which never held")
+    if diag.get("n_rejected_wedge"):
+        out.append(f"({diag['n_rejected_wedge']}) is a wedge: both contacts slope the same way "
+                   f"along the pads by more than mu = {wedge_limit(params):.2f} "
+                   f"(scoring.wedge_angle), and the squeeze would push the object out between "
+                   f"the pads")
+    return out
+
+
 def _far_note(params: PlanParams, diag: dict) -> str:
-    """'; N more ... ' when the far reject (policy.Policy.hopeless) left pairs unsearched."""
-    n = diag.get("n_rejected_far", 0)
-    if not n:
-        return ""
-    return (f"; {n} more were not searched: held {params.scoring.arm_scale:.3f} m "
-            f"(scoring.arm_scale) or more from the centre of mass on contacts needing more than "
-            f"mu = {safe_friction(params):.2f}, which never held")
+    """'; of the others, ...' when the far or the wedge reject left pairs unsearched."""
+    said = _unsearched(params, diag)
+    return "; of the others, " + " and ".join(said) if said else ""
 
 
 def _too_wide(width: float, g) -> str:
@@ -529,6 +540,8 @@ def _count(table: CandidateTable, ctx: Context, params: PlanParams, policy: Poli
     if params.scoring.strategy == "hold" and ctx.obstacles is not None:
         # pairs, not rows: the fallback pools examine a pair again
         diag["n_rejected_far"] = int(len(np.unique(table.candidate[table.status == "far"])))
+    if ctx.obstacles is not None:
+        diag["n_rejected_wedge"] = int(len(np.unique(table.candidate[table.status == "wedge"])))
     if params.scoring.strategy == "robust":
         reasons = table.pads_reason[table.status == "pads"]
         diag["n_rejected_pads"] = int(len(reasons))

@@ -7,8 +7,11 @@ An object's grasps (the candidate table's rows, :func:`order`):
    objects), no collision-free approach, a fingertip that would go down where a neighbour hides
    the space, (strategy hold) a pair held scoring.arm_scale or more from the centre of mass on
    contacts that need more than the safe friction (:meth:`Policy.hopeless`: gravity's turn and
-   the squeeze both draw on the one friction; none such held, config.ScoreParams), and
-   (strategy robust) pads that would meet a slope, an edge or nothing.
+   the squeeze both draw on the one friction; none such held, config.ScoreParams), a wedge
+   (:func:`wedge_friction`: both contacts slope the same way along the pads' width by a mean
+   angle above scoring.wedge_angle; the squeeze then pushes the object out between the pads,
+   toward where it narrows, unless friction holds it), and (strategy robust) pads that would
+   meet a slope, an edge or nothing.
 2. **The tier**, lexicographic, each part a column of the table:
    - ``depth``: 0 at full depth; 1 the shallow fallback (collision.shallow_fallback, contacts only
      ``fallback_pad_overlap`` inside the fingertips), 2 the flat pass (collision.flat_pass): these
@@ -71,6 +74,8 @@ REJECTS = {"two segments": "its contacts lie on two segments (touching objects)"
            "hidden": "a fingertip would land where a neighbour hides the space",
            "far": "held scoring.arm_scale or more from the centre of mass on contacts that need "
                   "more than the safe friction",
+           "wedge": "both contacts slope the same way along the pads by more than "
+                    "scoring.wedge_angle: a wedge the squeeze pushes out between the pads",
            "pads": "its pads would meet a slope, an edge or nothing (robust strategy)"}
 DEPTHS = ("full depth", "shallow fallback", "flat pass")
 
@@ -86,6 +91,35 @@ def safe_friction(params: PlanParams) -> float:
     tan(scoring.safe_contact_angle) with the collision check on, no limit with it off (the
     paper's plain ranking)."""
     return math.tan(params.scoring.safe_contact_angle) if params.collision.enabled else math.inf
+
+
+def wedge_limit(params: PlanParams) -> float:
+    """The friction a wedge may need at most: tan(scoring.wedge_angle) with the collision check
+    on, no limit with it off."""
+    return math.tan(params.scoring.wedge_angle) if params.collision.enabled else math.inf
+
+
+def wedge_friction(pair_normals: np.ndarray, closing: np.ndarray,
+                   approach: np.ndarray) -> np.ndarray:
+    """(n,) the friction coefficient a wedge needs: pair_normals (n, 2, 3) the two contacts'
+    outward normals, closing and approach (n, 3) each pair's unit axes.
+
+    Seen along the approach (the normals' and the closing line's parts across it), each
+    contact's slope along the pads' width y = approach x closing is the angle
+    atan2(n . y, |n . closing|), signed by the side of y it faces. Their mean is the wedge: when
+    both slope the same way (an off-centre chord of a ball, a bottle's shoulder), the pads'
+    squeeze pushes the object along y, toward where it narrows, and friction must carry the
+    tangent of that mean or the object slides out between the pads (a pair askew on a wedge
+    adds as much to one slope as it takes from the other). Two parallel faces seen askew slope
+    opposite ways: their mean is 0, the squeeze turns the object square between the pads
+    instead. Returns |tan(mean)|."""
+    z = approach / np.linalg.norm(approach, axis=1, keepdims=True)
+    x = closing - np.sum(closing * z, axis=1, keepdims=True) * z
+    x /= np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-12)
+    y = np.cross(z, x)
+    along = np.einsum("nkd,nd->nk", pair_normals, y)
+    across = np.abs(np.einsum("nkd,nd->nk", pair_normals, x))
+    return np.abs(np.tan(np.arctan2(along, across).mean(axis=1)))
 
 
 def far(lever_arms, arm_scale: float) -> np.ndarray:
@@ -108,13 +142,15 @@ class Policy:
     top_down_first: bool = False        # PlanParams' default is on (config.CollisionParams)
     weight_centroid: float = 0.0        # w_B of the hold score (its B counts the lever arm)
     vertical_arm: float = 0.0           # scoring.vertical_arm
+    wedge_limit: float = math.inf       # tan(scoring.wedge_angle) with the collision check
 
     @classmethod
     def of(cls, params: PlanParams) -> "Policy":
         cp, sp = params.collision, params.scoring
         return cls(cp.unseen_landing, cp.min_pad_patch, cp.min_touch_inset, cp.thin_penalty,
                    safe_friction(params), sp.arm_scale, cp.top_down_first,
-                   sp.weight_centroid if sp.strategy == "hold" else 0.0, sp.vertical_arm)
+                   sp.weight_centroid if sp.strategy == "hold" else 0.0, sp.vertical_arm,
+                   wedge_limit(params))
 
     def height_penalty(self, lever_arm, height_arm) -> np.ndarray:
         """The points of the hold score that a pose loses to the height between its grasp centre
@@ -142,6 +178,11 @@ class Policy:
         contacts that need more than the safe friction. Known before the pose search (a pair's
         arm and normals), so such a pair is never searched."""
         return far(lever_arm, self.arm_scale) & slippery(mu_required, self.safe_friction)
+
+    def wedged(self, mu_wedge) -> np.ndarray:
+        """The wedge reject: a wedge (:func:`wedge_friction`) that needs more than wedge_limit.
+        Known before the pose search, so such a pair is never searched."""
+        return np.asarray(mu_wedge, dtype=float) > self.wedge_limit
 
     def thin(self, pad_patch, pad_inset) -> np.ndarray:
         return (np.asarray(pad_patch) < self.min_pad_patch) | \
