@@ -655,7 +655,10 @@ class ScoreParams(_Group):
         same way along the pads' width (seen along the approach; a bottle's shoulder, a ball well
         off its middle) by a mean angle above this is rejected before its pose search
         (method/policy.py wedge_friction): the squeeze pushes the object along the pads, toward
-        where it narrows, and only friction of tan(mean) holds it. Two parallel faces seen askew
+        where it narrows, and only friction of tan(mean) holds it. A contact's slope is the
+        outline's over the pads' half width on either side of it (method/normals.py
+        side_normals), the smaller of the two: beside a box's corner the pad rests on the
+        straight side, whatever the point normal at the corner says. Two parallel faces seen askew
         slope opposite ways (mean about 0) and are not wedges. The default is the safe friction
         (0.38 rad, mu 0.4, half of rubber pads' 0.8). On the scanned mustard bottle lying down,
         such grasps across its shoulder held 0 of 31 (dev seed 69000 and three piles;

@@ -272,29 +272,58 @@ def test_an_object_held_only_far_out_on_slopes_has_no_grasp_and_says_why():
 
 
 def test_wedge_friction_is_the_slope_both_contacts_share_along_the_pads():
-    """Closing along x, approach down: the pads' width runs along y. A bottle's shoulder (both
-    outward normals tilted 30 degrees toward +y) needs tan 30 deg; two parallel faces seen
-    askew (tilted opposite ways) need none of it; an off-centre chord of a ball at d from its
-    centre needs d / sqrt(R^2 - d^2); two slopes that differ, the tangent of their mean."""
+    """Closing along x, approach down: the pads' width runs along y. A bottle's shoulder (the
+    outline tilted 30 degrees toward +y at both contacts) needs tan 30 deg; two parallel faces
+    seen askew (tilted opposite ways) need none of it; an off-centre chord of a ball at d from
+    its centre needs d / sqrt(R^2 - d^2); two slopes that differ, the tangent of their mean; a
+    contact beside a corner (straight on one side, square to it on the other) slopes not at
+    all, nor does one whose two sides lean opposite ways."""
     from pairgrasp.method.policy import wedge_friction
 
     c, s = np.cos(np.radians(30.0)), np.sin(np.radians(30.0))
-    x = np.array([[1.0, 0.0, 0.0]] * 4)
-    z = np.array([[0.0, 0.0, -1.0]] * 4)
     R, d = 0.03, 0.012
     h = np.sqrt(R ** 2 - d ** 2)
-    normals = np.array([[[-c, s, 0.0], [c, s, 0.0]],                 # shoulder
-                        [[-c, -s, 0.0], [c, s, 0.0]],                # parallel faces, askew
-                        [[-h / R, d / R, 0.0], [h / R, d / R, 0.0]],  # the ball's chord
-                        [[-c, s, 0.0], [0.98, np.sqrt(1 - 0.98 ** 2), 0.0]]])  # one steep
-    steep = np.degrees(np.arctan2(np.sqrt(1 - 0.98 ** 2), 0.98))
-    assert wedge_friction(normals, x, z) == pytest.approx(
-        [np.tan(np.radians(30.0)), 0.0, d / h, np.tan(np.radians((30.0 + steep) / 2))])
+    e = np.sqrt(1 - 0.98 ** 2)
+    contacts = np.array([[[-c, s, 0.0], [c, s, 0.0]],                 # shoulder
+                         [[-c, -s, 0.0], [c, s, 0.0]],                # parallel faces, askew
+                         [[-h / R, d / R, 0.0], [h / R, d / R, 0.0]],  # the ball's chord
+                         [[-c, s, 0.0], [0.98, e, 0.0]]])              # one steeper
+    sides = np.repeat(contacts[:, :, None, :], 2, axis=2)             # both sides alike
+    corner = np.array([[[[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]],
+                       [[[-c, s, 0.0], [-c, -s, 0.0]], [[c, s, 0.0], [c, -s, 0.0]]]])
+    sides = np.concatenate([sides, corner])
+    x = np.array([[1.0, 0.0, 0.0]] * 6)
+    z = np.array([[0.0, 0.0, -1.0]] * 6)
+    steep = np.degrees(np.arctan2(e, 0.98))
+    assert wedge_friction(sides, x, z) == pytest.approx(
+        [np.tan(np.radians(30.0)), 0.0, d / h, np.tan(np.radians((30.0 + steep) / 2)), 0.0, 0.0])
     policy = Policy(1.0, 0.0, 0.006, 3.0, 0.4, wedge_limit=0.4)
-    assert policy.wedged(wedge_friction(normals, x, z)).tolist() == [True, False, True, False]
+    assert policy.wedged(wedge_friction(sides, x, z)).tolist() == [True, False, True, False,
+                                                                     False, False]
     assert policy.wedged([np.nan, 0.41]).tolist() == [False, True]          # NaN: not measured
     plain = Policy.of(PlanParams().replace(collision={"enabled": False}))
     assert not plain.wedged([10.0]).any()           # without the collision check: never
+
+
+def test_side_normals_follow_the_outline_over_the_pads_half_width():
+    """On a square outline 0.04 m a side, a vertex 2 mm from a corner has its normal square to
+    its own side behind it (at 1 mm) and across the corner ahead of it (at 5 mm); a vertex in a
+    side's middle, the side's own normal both ways."""
+    from pairgrasp.method.boundary import Outline
+    from pairgrasp.method.frame import ObjectFrame
+    from pairgrasp.method.normals import side_normals
+
+    t = np.arange(0.0, 0.04, 0.001)
+    uv = np.concatenate([np.c_[t, 0 * t], np.c_[0 * t + 0.04, t], np.c_[0.04 - t, 0 * t + 0.04],
+                         np.c_[0 * t, 0.04 - t]])                      # counter-clockwise
+    pts = np.c_[uv, np.zeros(len(uv))]
+    outline = Outline(np.arange(len(uv)), pts, uv, "concave")
+    frame = ObjectFrame(np.zeros(3), np.eye(3), np.ones(3))
+    n = side_normals(outline, frame, 0.005)
+    assert n[20] == pytest.approx(np.array([[0.0, -1.0, 0.0]] * 2))     # mid-side, both ways
+    assert n[38, 0] == pytest.approx([0.0, -1.0, 0.0])                  # behind: its own side
+    chord = np.array([0.002, 0.003]) / np.hypot(0.002, 0.003)           # to (0.04, 0.003)
+    assert n[38, 1] == pytest.approx([chord[1], -chord[0], 0.0])        # across the corner
 
 
 def _trapezoid_plate(narrow: float, wide: float = 0.11, length: float = 0.08):

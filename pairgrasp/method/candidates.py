@@ -43,7 +43,7 @@ from ..reach.hold import Holding, centre_of_mass, pad_touch
 from .boundary import Outline
 from .frame import ObjectFrame
 from .grasps import GraspSet
-from .normals import cloud_normals
+from .normals import cloud_normals, side_normals
 from .policy import Policy, wedge_friction
 from .pose import approach_direction, grasp_poses
 from .scoring import (PairScores, RankRule, angle_score, best_pairs, centroid_score,
@@ -159,6 +159,13 @@ class Context:
     tried: set = field(default_factory=set)
     mass_centres: np.ndarray | None = None
     _hold: PairScores | None = field(default=None, repr=False)
+    _sides: dict = field(default_factory=dict, repr=False)
+
+    def sides(self, span: float) -> np.ndarray:
+        """normals.side_normals of the outline over ``span`` (m), computed once per span."""
+        if span not in self._sides:
+            self._sides[span] = side_normals(self.outline, self.frame, span)
+        return self._sides[span]
 
     def ranking_scores(self, strategy: str, arm_scale: float) -> PairScores:
         """The pair scores the strategy ranks by: for hold, the pairs' lever arms to the
@@ -405,7 +412,8 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
     # the far and the wedge rejects, known before the pose search
     rejected = policy.hopeless(np.full(len(best), np.nan) if w.arms is None else w.arms[best],
                                np.tan(np.maximum(th_i, th_j)))
-    mu_wedge = wedge_friction(pair_normals, poses["closing_axes"], poses["approach_axes"])
+    mu_wedge = wedge_friction(ctx.sides(pool.params.gripper.finger_thickness / 2)[ij],
+                              poses["closing_axes"], poses["approach_axes"])
     rejected[done:] |= policy.wedged(mu_wedge)
 
     def searched(q: int) -> bool:           # the pairs from q on that the loop will search

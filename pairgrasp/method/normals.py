@@ -72,3 +72,30 @@ def outline_outward(outline: Outline, frame: ObjectFrame) -> np.ndarray:
     out2 = np.stack([t[:, 1], -t[:, 0]], axis=1)
     out2 /= np.maximum(np.linalg.norm(out2, axis=1, keepdims=True), 1e-300)
     return out2 @ frame.axes[:2]
+
+
+def side_normals(outline: Outline, frame: ObjectFrame, span: float) -> np.ndarray:
+    """(n, 2, 3) unit, in-plane, cloud frame: at each outline vertex the outward normals of the
+    outline's chords to the first vertices ``span`` (m) of its ring behind it and ahead of it
+    (at most a quarter of the ring). A pad ``2 span`` wide centred on the vertex rests on the
+    outline there: where it runs straight on one side (a box's side beside a corner), one of
+    the two lies square to it, whatever the point normal at the corner says."""
+    uv = outline.plane_coords
+    out2 = np.zeros((len(uv), 2, 2))
+    for ring in outline.rings():
+        p = uv[ring]
+        m = len(p)
+        if m < 3:
+            continue
+        arc = np.r_[0.0, np.cumsum(np.linalg.norm(np.roll(p, -1, axis=0) - p, axis=1))]
+        reach = min(span, arc[-1] / 4)
+        s3 = np.concatenate([arc[:-1] - arc[-1], arc[:-1], arc[:-1] + arc[-1]])
+        p3 = np.concatenate([p, p, p])
+        at = np.arange(m, 2 * m)
+        ahead = np.searchsorted(s3, s3[at] + reach)
+        behind = np.searchsorted(s3, s3[at] - reach, side="right") - 1
+        for side, t in enumerate((p - p3[behind], p3[ahead] - p)):     # along the ring (CCW)
+            n = np.stack([t[:, 1], -t[:, 0]], axis=1)                  # its right: outward
+            out2[ring, side] = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    return out2 @ frame.axes[:2]
+

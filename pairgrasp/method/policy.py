@@ -99,27 +99,32 @@ def wedge_limit(params: PlanParams) -> float:
     return math.tan(params.scoring.wedge_angle) if params.collision.enabled else math.inf
 
 
-def wedge_friction(pair_normals: np.ndarray, closing: np.ndarray,
+def wedge_friction(side_normals: np.ndarray, closing: np.ndarray,
                    approach: np.ndarray) -> np.ndarray:
-    """(n,) the friction coefficient a wedge needs: pair_normals (n, 2, 3) the two contacts'
-    outward normals, closing and approach (n, 3) each pair's unit axes.
+    """(n,) the friction coefficient a wedge needs: side_normals (n, 2, 2, 3) the outline's
+    outward normals behind and ahead of each of a pair's two contacts (normals.side_normals:
+    over the pads' half width), closing and approach (n, 3) each pair's unit axes.
 
-    Seen along the approach (the normals' and the closing line's parts across it), each
-    contact's slope along the pads' width y = approach x closing is the angle
-    atan2(n . y, |n . closing|), signed by the side of y it faces. Their mean is the wedge: when
-    both slope the same way (an off-centre chord of a ball, a bottle's shoulder), the pads'
-    squeeze pushes the object along y, toward where it narrows, and friction must carry the
-    tangent of that mean or the object slides out between the pads (a pair askew on a wedge
-    adds as much to one slope as it takes from the other). Two parallel faces seen askew slope
-    opposite ways: their mean is 0, the squeeze turns the object square between the pads
+    Seen along the approach, each side's slope along the pads' width y = approach x closing is
+    the angle atan2(n . y, |n . closing|), signed by the side of y it faces. A contact slopes
+    by the smaller of its two sides when both lean the same way, else not at all (a pad beside
+    a corner rests on the straight side). The mean of the two contacts' slopes is the wedge:
+    when both slope the same way (an off-centre chord of a ball, a bottle's shoulder), the
+    pads' squeeze pushes the object along y, toward where it narrows, and friction must carry
+    the tangent of that mean or the object slides out between the pads (a pair askew on a
+    wedge adds as much to one slope as it takes from the other). Two parallel faces seen askew
+    slope opposite ways: their mean is 0, the squeeze turns the object square between the pads
     instead. Returns |tan(mean)|."""
     z = approach / np.linalg.norm(approach, axis=1, keepdims=True)
     x = closing - np.sum(closing * z, axis=1, keepdims=True) * z
     x /= np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-12)
     y = np.cross(z, x)
-    along = np.einsum("nkd,nd->nk", pair_normals, y)
-    across = np.abs(np.einsum("nkd,nd->nk", pair_normals, x))
-    return np.abs(np.tan(np.arctan2(along, across).mean(axis=1)))
+    along = np.einsum("nksd,nd->nks", side_normals, y)
+    across = np.abs(np.einsum("nksd,nd->nks", side_normals, x))
+    angle = np.arctan2(along, across)                                   # (n, 2 contacts, 2 sides)
+    lean = np.where(np.abs(angle[..., 0]) < np.abs(angle[..., 1]), angle[..., 0], angle[..., 1])
+    slope = np.where(np.sign(angle[..., 0]) == np.sign(angle[..., 1]), lean, 0.0)
+    return np.abs(np.tan(slope.mean(axis=1)))
 
 
 def far(lever_arms, arm_scale: float) -> np.ndarray:
