@@ -195,3 +195,20 @@ def test_a_run_of_several_ranks_reports_its_ceiling():
     assert "the most a re-ranking of them reaches" in summary_table(report)
     single = run_benchmark(Study(["box"], 1, ["hold"], seed=3), spread=QUIET)
     assert "ceiling" not in single
+
+
+def test_the_summary_counts_a_no_grasp_on_an_object_that_does_not_fit_as_right():
+    """right: a success, or "no grasp" where the object did not fit the opening; a no grasp on
+    an object that fit, or a drop on one that did not, is not."""
+    from pairgrasp.sim.benchmark import Study, _report, summary_table
+
+    rows = [_trial(1, True), _trial(2, False), _trial(3, False, False), _trial(4, True, False),
+            _trial(5, True), _trial(6, True)]
+    rows[2]["outcome"] = rows[5]["outcome"] = "no grasp"      # 3 does not fit, 6 fits
+    for x in rows:
+        x.update(condition="nominal", planning_ms=1.0)
+    row = _report(rows, Study(["ycb:X"], 6, ["hold"]), 0.0)["summary"][0]
+    assert (row["successes"], row["right"], row["fits"]) == (3, 4, 4)
+    assert row["right_rate"] == pytest.approx(4 / 6)
+    assert "right 66.7% (a success, or no grasp where it did not fit)" in \
+        summary_table(_report(rows, Study(["ycb:X"], 6, ["hold"]), 0.0))

@@ -124,6 +124,9 @@ def _report(results, study: Study, wall: float, params=None) -> dict:
             "fits": len(fit), "fit_successes": sum(x["outcome"] == "success" for x in fit),
             "fit_success_rate": (sum(x["outcome"] == "success" for x in fit) / len(fit)
                                  if fit else 0.0),
+            # a success, or "no grasp" where the object did not fit: the right answers
+            "right": sum(right_answer(x) for x in rows),
+            "right_rate": sum(right_answer(x) for x in rows) / len(rows) if rows else 0.0,
         })
     report = {"schema": "pairgrasp.benchmark/1", "mode": mode, "seed": seed, "objects": objects,
               "trials_per_strategy": trials, "strategies": strategies,
@@ -135,6 +138,13 @@ def _report(results, study: Study, wall: float, params=None) -> dict:
     if len(ranks) > 1:
         report["ceiling"] = ceiling(results)
     return report
+
+
+def right_answer(trial: dict) -> bool:
+    """A success, or "no grasp" on an object that did not fit the opening in its rest pose (a
+    cracker box lying flat): the answer a user wants from the planner."""
+    return trial["outcome"] == "success" or \
+        (trial["outcome"] == "no grasp" and not trial.get("fits", True))
 
 
 def by_object(results: list[dict]) -> list[dict]:
@@ -329,7 +339,9 @@ def summary_table(report: dict) -> str:
             lines.append(head + f"no object of the {row['trials']} trials fit the opening")
         elif n < row["trials"]:
             lines.append(head + f"{100 * row['fit_success_rate']:.1f}% of the {n} trials whose "
-                         f"object fit the opening ({row['trials'] - n} did not)")
+                         f"object fit the opening ({row['trials'] - n} did not); right "
+                         f"{100 * row['right_rate']:.1f}% (a success, or no grasp where it did "
+                         f"not fit)")
     if len(report.get("conditions", ())) > 1:
         for s in report["strategies"]:
             rows = [r for r in report["summary"] if r["strategy"] == s and r["rank"] == 1]
