@@ -220,13 +220,13 @@ def test_far(policy: Policy, table: CandidateTable, row: int) -> bool:
     return False
 
 
-def test_wedge(policy: Policy, table: CandidateTable, row: int) -> bool:
+def test_wedge(wedged: bool, table: CandidateTable, row: int) -> bool:
     """Whether the pair is a wedge that needs more friction than tan(scoring.wedge_angle)
-    (policy.Policy.wedged): rejected before its pose search."""
-    if policy.wedged(table._cols["mu_wedge"][row]):
+    (``wedged``: policy.Policy.wedged of the row's mu_wedge, known for the round's pairs at
+    once): rejected before its pose search."""
+    if wedged:
         table.set(row, status="wedge")
-        return True
-    return False
+    return wedged
 
 
 def height_arm(T: np.ndarray, centres: np.ndarray, plane) -> float:
@@ -414,7 +414,8 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
                                np.tan(np.maximum(th_i, th_j)))
     mu_wedge = wedge_friction(ctx.sides(pool.params.gripper.finger_thickness / 2)[ij],
                               poses["closing_axes"], poses["approach_axes"])
-    rejected[done:] |= policy.wedged(mu_wedge)
+    wedged = policy.wedged(mu_wedge)
+    rejected[done:] |= wedged
 
     def searched(q: int) -> bool:           # the pairs from q on that the loop will search
         return int(best[q]) not in ctx.tried and not _two_segments(ctx, best[q]) \
@@ -444,7 +445,7 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
         if test_segments(ctx, table, row):
             w.skipped += 1      # across two segments: skipped without using up the checks
             continue
-        if test_far(policy, table, row) or test_wedge(policy, table, row):
+        if test_far(policy, table, row) or test_wedge(bool(wedged[p]), table, row):
             w.checked += 1      # rejected unsearched, but it uses up the check its search would
             continue
         if _examine(ctx, pool, w, table, row, ahead.found(p) if w.search is not None else (),

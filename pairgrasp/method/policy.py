@@ -62,6 +62,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._common import cross
 from ..config import PlanParams
 from ..reach.collision import TOP_DOWN_CONE
 from .grasps import slippery
@@ -103,7 +104,8 @@ def wedge_friction(side_normals: np.ndarray, closing: np.ndarray,
                    approach: np.ndarray) -> np.ndarray:
     """(n,) the friction coefficient a wedge needs: side_normals (n, 2, 2, 3) the outline's
     outward normals behind and ahead of each of a pair's two contacts (normals.side_normals:
-    over the pads' half width), closing and approach (n, 3) each pair's unit axes.
+    over the pads' half width), closing and approach (n, 3) each pair's unit axes, at right
+    angles (a gripper frame's x and z).
 
     Seen along the approach, each side's slope along the pads' width y = approach x closing is
     the angle atan2(n . y, |n . closing|), signed by the side of y it faces. A contact slopes
@@ -114,17 +116,15 @@ def wedge_friction(side_normals: np.ndarray, closing: np.ndarray,
     the tangent of that mean or the object slides out between the pads (a pair askew on a
     wedge adds as much to one slope as it takes from the other). Two parallel faces seen askew
     slope opposite ways: their mean is 0, the squeeze turns the object square between the pads
-    instead. Returns |tan(mean)|."""
-    z = approach / np.linalg.norm(approach, axis=1, keepdims=True)
-    x = closing - np.sum(closing * z, axis=1, keepdims=True) * z
-    x /= np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-12)
-    y = np.cross(z, x)
-    along = np.einsum("nksd,nd->nks", side_normals, y)
-    across = np.abs(np.einsum("nksd,nd->nks", side_normals, x))
-    angle = np.arctan2(along, across)                                   # (n, 2 contacts, 2 sides)
-    lean = np.where(np.abs(angle[..., 0]) < np.abs(angle[..., 1]), angle[..., 0], angle[..., 1])
-    slope = np.where(np.sign(angle[..., 0]) == np.sign(angle[..., 1]), lean, 0.0)
-    return np.abs(np.tan(slope.mean(axis=1)))
+    instead. Returns |tan(mean)| = |sum sin / sum cos| of the two contacts' slopes."""
+    axes = np.stack([closing, cross(approach, closing)], axis=2)          # (n, 3, 2): x, y
+    xy = side_normals @ axes[:, None]                                   # (n, 2, 2 sides, x y)
+    t = xy[..., 1] / np.maximum(np.abs(xy[..., 0]), 1e-12)              # each side's tan
+    behind, ahead = t[..., 0], t[..., 1]
+    t = np.where(behind * ahead > 0,                    # both sides lean the same way
+                 np.where(np.abs(behind) <= np.abs(ahead), behind, ahead), 0.0)      # (n, 2)
+    cos = 1.0 / np.sqrt(1.0 + t * t)
+    return np.abs((t * cos).sum(axis=1) / cos.sum(axis=1))
 
 
 def far(lever_arms, arm_scale: float) -> np.ndarray:
