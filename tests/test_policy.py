@@ -389,3 +389,14 @@ def test_the_height_between_grasp_centre_and_centre_of_mass_counts_in_the_arm():
     assert tall.order(_table(rows)).tolist() == [1, 2, 0]
     # the arm is capped at arm_scale, as B is
     assert tall.height_penalty([0.09], [0.1]) == pytest.approx([25.0 * 0.01 / 0.1])
+
+
+def test_the_no_grasp_reason_counts_the_pairs_the_far_and_wedge_rejects_left_unsearched():
+    from pairgrasp.method.planner import _far_note
+
+    params = PlanParams()
+    assert _far_note(params, {}) == ""
+    note = _far_note(params, {"n_rejected_far": 2, "n_rejected_wedge": 3})
+    assert note.startswith("; 2 more were not searched: held 0.100 m (scoring.arm_scale)")
+    assert note.endswith("; 3 more were not searched: wedges, both contacts sloping the same way "
+                         "along the pads by more than mu = 0.40 (scoring.wedge_angle)")

@@ -430,9 +430,19 @@ def _unsearched(params: PlanParams, diag: dict) -> list[str]:
 
 
 def _far_note(params: PlanParams, diag: dict) -> str:
-    """'; of the others, ...' when the far or the wedge reject left pairs unsearched."""
-    said = _unsearched(params, diag)
-    return "; of the others, " + " and ".join(said) if said else ""
+    """'; N more were not searched: ...' when the far or the wedge reject left pairs
+    unsearched."""
+    note = ""
+    if diag.get("n_rejected_far"):
+        note += (f"; {diag['n_rejected_far']} more were not searched: held "
+                 f"{params.scoring.arm_scale:.3f} m (scoring.arm_scale) or more from the centre "
+                 f"of mass on contacts needing more than mu = {safe_friction(params):.2f}, which "
+                 f"never held")
+    if diag.get("n_rejected_wedge"):
+        note += (f"; {diag['n_rejected_wedge']} more were not searched: wedges, both contacts "
+                 f"sloping the same way along the pads by more than mu = "
+                 f"{wedge_limit(params):.2f} (scoring.wedge_angle)")
+    return note
 
 
 def _too_wide(width: float, g) -> str:
