@@ -30,7 +30,7 @@ from .frame import ObjectFrame, principal_frame, support_frame
 from .grasps import GraspSet
 from .normals import boundary_normals, cloud_normals
 from .pairs import pair_blocks
-from .policy import Policy, far, safe_friction, wedge_limit  # noqa: F401  (safe_friction: its old home)
+from .policy import Policy, far, safe_friction, wedge_limit
 from .scoring import PairScores, score_candidates
 
 MIN_POINTS = 10
