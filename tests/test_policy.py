@@ -361,6 +361,8 @@ def test_a_plate_narrowing_like_a_wedge_has_no_grasp_and_says_why():
     lenient = params.replace(scoring={"wedge_angle": float(np.arctan(0.6))})
     r = pairgrasp.plan(pts, params=lenient, viewpoint=(0.0, 0.0, 0.6), known=known)
     assert len(r.grasps) and (r.grasps.mu_required > 0.4).all()
+    # the table's mu_wedge is the sides' slope, tan(26.6 deg) = 0.5, on the pairs it examined
+    assert np.nanmedian(r.table.mu_wedge) == pytest.approx(0.5, abs=0.05)
     box = _trapezoid_plate(0.05, wide=0.05)
     r = pairgrasp.plan(box, params=params, viewpoint=(0.0, 0.0, 0.6),
                        known=Known(obstacles=Obstacles.of(box, plane)))

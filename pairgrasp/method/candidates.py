@@ -412,8 +412,11 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
     # the far and the wedge rejects, known before the pose search
     rejected = policy.hopeless(np.full(len(best), np.nan) if w.arms is None else w.arms[best],
                                np.tan(np.maximum(th_i, th_j)))
-    mu_wedge = wedge_friction(ctx.sides(pool.params.gripper.finger_thickness / 2)[ij],
-                              poses["closing_axes"], poses["approach_axes"])
+    if math.isfinite(policy.wedge_limit):
+        mu_wedge = wedge_friction(ctx.sides(pool.params.gripper.finger_thickness / 2)[ij],
+                                  poses["closing_axes"], poses["approach_axes"])
+    else:           # no wedge reject (the paper's plain ranking): nothing to measure it for
+        mu_wedge = np.full(len(ij), np.nan)
     wedged = policy.wedged(mu_wedge)
     rejected[done:] |= wedged
 

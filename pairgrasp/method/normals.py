@@ -68,10 +68,14 @@ def outline_outward(outline: Outline, frame: ObjectFrame) -> np.ndarray:
     """(n, 3) unit in-plane directions pointing out of the (counter-clockwise) outline polygon at
     each vertex: the right-hand perpendicular of the tangent (next vertex - previous vertex)."""
     uv = outline.plane_coords
-    t = np.roll(uv, -1, axis=0) - np.roll(uv, 1, axis=0)
-    out2 = np.stack([t[:, 1], -t[:, 0]], axis=1)
-    out2 /= np.maximum(np.linalg.norm(out2, axis=1, keepdims=True), 1e-300)
-    return out2 @ frame.axes[:2]
+    return _right_of(np.roll(uv, -1, axis=0) - np.roll(uv, 1, axis=0)) @ frame.axes[:2]
+
+
+def _right_of(t: np.ndarray) -> np.ndarray:
+    """(n, 2) unit: the right-hand perpendiculars of in-plane directions ``t`` (n, 2), outward
+    for a counter-clockwise outline walked along ``t``."""
+    n = np.stack([t[:, 1], -t[:, 0]], axis=1)
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
 
 def side_normals(outline: Outline, frame: ObjectFrame, span: float) -> np.ndarray:
@@ -95,7 +99,5 @@ def side_normals(outline: Outline, frame: ObjectFrame, span: float) -> np.ndarra
         ahead = np.searchsorted(s3, s3[at] + reach)
         behind = np.searchsorted(s3, s3[at] - reach, side="right") - 1
         for side, t in enumerate((p - p3[behind], p3[ahead] - p)):     # along the ring (CCW)
-            n = np.stack([t[:, 1], -t[:, 0]], axis=1)                  # its right: outward
-            out2[ring, side] = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+            out2[ring, side] = _right_of(t)
     return out2 @ frame.axes[:2]
-

@@ -113,6 +113,7 @@ def _report(results, study: Study, wall: float, params=None) -> dict:
         lo, hi = wilson(ok, len(rows))
         times = [x["planning_ms"] for x in rows]
         fit = [x for x in rows if x.get("fits", True)]
+        right = sum(right_answer(x) for x in rows)
         summary.append({
             "condition": cell.name, "strategy": s, "rank": r + 1, "trials": len(rows),
             "successes": ok, "success_rate": ok / len(rows) if rows else 0.0, "wilson95": [lo, hi],
@@ -125,8 +126,7 @@ def _report(results, study: Study, wall: float, params=None) -> dict:
             "fit_success_rate": (sum(x["outcome"] == "success" for x in fit) / len(fit)
                                  if fit else 0.0),
             # a success, or "no grasp" where the object did not fit: the right answers
-            "right": sum(right_answer(x) for x in rows),
-            "right_rate": sum(right_answer(x) for x in rows) / len(rows) if rows else 0.0,
+            "right": right, "right_rate": right / len(rows) if rows else 0.0,
         })
     report = {"schema": "pairgrasp.benchmark/1", "mode": mode, "seed": seed, "objects": objects,
               "trials_per_strategy": trials, "strategies": strategies,
