@@ -11,7 +11,8 @@ from pairgrasp.config import PlanParams
 from pairgrasp.app.parallel import QUIET
 from pairgrasp.sim.benchmark import Study, run_benchmark, wilson
 from pairgrasp.sim.trial import execute, for_the_panda, run_trial
-from pairgrasp.sim.world import EXACT, build_world, pybullet, render
+from pairgrasp.sim.world import (EXACT, STILL_MOVE, TIME_STEP, add_table, build_world, connect,
+                                 pybullet, render, settle)
 from pairgrasp.synthetic.scenes import look_at
 
 
@@ -32,6 +33,32 @@ def test_depth_conversion_puts_a_known_point_where_it_should_be():
         assert np.linalg.norm(top[:, :2].mean(axis=0) - box_pos[:2]) < 0.005
     finally:
         p.disconnect(world.client)
+
+
+def test_settle_waits_for_rest_not_for_an_instant_of_zero_speed():
+    """A ball thrown up is at zero speed at the top of its flight: settle goes on until it lies
+    on the table and stays there (the camera must see where the fingers will find it)."""
+    p, _ = pybullet()
+    cid = connect()
+    try:
+        add_table(cid)
+        shape = p.createCollisionShape(p.GEOM_SPHERE, radius=0.03, physicsClientId=cid)
+        ball = p.createMultiBody(0.1, shape, basePosition=[0, 0, 0.3], physicsClientId=cid)
+        p.changeDynamics(ball, -1, linearDamping=0.0, physicsClientId=cid)   # an exact apex
+        apex = 101                      # steps: zero speed where a look at the speed once stopped
+        p.resetBaseVelocity(ball, [0, 0, 9.81 * apex * TIME_STEP], physicsClientId=cid)
+        assert settle(cid, ball)
+        z0 = p.getBasePositionAndOrientation(ball, physicsClientId=cid)[0][2]
+        assert z0 == pytest.approx(0.03, abs=0.002)              # on the table, not in the air
+        for _ in range(240):
+            p.stepSimulation(physicsClientId=cid)
+        moved = abs(p.getBasePositionAndOrientation(ball, physicsClientId=cid)[0][2] - z0)
+        assert moved < STILL_MOVE
+        # a ball set rolling does not come to rest within the steps allowed
+        p.resetBaseVelocity(ball, [0.05, 0, 0], [0, 0.05 / 0.03, 0], physicsClientId=cid)
+        assert not settle(cid, ball, max_steps=240)
+    finally:
+        p.disconnect(cid)
 
 
 def _box_world(seed=0):
@@ -319,7 +346,7 @@ def test_a_trial_executes_the_grasp_pairgrasp_plan_returns_first():
     """The grasp executed is the scene list's first (what `pairgrasp plan` returns as grasps[0]),
     not the target object's own first: in this frame the view cuts the object into two and the
     two differ."""
-    trial, extras = run_trial("random:60", 35, keep_images=True)
+    trial, extras = run_trial("random:60", 54, keep_images=True)
     sp = extras["plan"]
     assert len(sp.objects) == 2
     assert not np.allclose(sp.grasps.poses[0], sp.result.grasps.poses[0])

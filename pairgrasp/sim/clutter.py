@@ -30,7 +30,7 @@ from ..perception.camera import KINECT_V1
 from ..perception.scene_input import scene_from_depth
 from .cell import CLUTTER, SECOND_VIEW_SEED, Cell
 from .world import (FRICTION, TABLE_HALF, add_table, connect, footprint_width, opposite_camera,
-                    pybullet, random_camera, render, urdf_path)
+                    pybullet, random_camera, render, settle, urdf_path)
 
 SCENARIOS = ("pile", "packed")
 METHODS = ("pairgrasp", "baseline")
@@ -53,15 +53,6 @@ def _load(cid: int, name: str, pos, orn) -> int:
     body = p.loadURDF(urdf_path(name), pos, orn, physicsClientId=cid)
     p.changeDynamics(body, -1, lateralFriction=FRICTION, physicsClientId=cid)
     return body
-
-
-def _settle(cid: int, bodies, max_steps: int = 2400) -> None:
-    p, _ = pybullet()
-    for k in range(max_steps):
-        p.stepSimulation(physicsClientId=cid)
-        if k > 120 and k % 30 == 0 and all(
-                np.linalg.norm(p.getBaseVelocity(b, physicsClientId=cid)[0]) < 2e-3 for b in bodies):
-            return
 
 
 def _on_table(cid: int, body: int) -> bool:
@@ -116,7 +107,7 @@ def build_round(names: list[str], scenario: str, rng):
             bodies[body] = name
     else:
         raise PairgraspError(f"scenario must be one of {', '.join(SCENARIOS)}, got {scenario!r}")
-    _settle(cid, list(bodies))
+    settle(cid, list(bodies))
     for b in [b for b in bodies if not _on_table(cid, b)]:
         p.removeBody(b, physicsClientId=cid)
         del bodies[b]
@@ -339,7 +330,7 @@ def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pair
                 if b in bodies:
                     p.removeBody(b, physicsClientId=cid)
                     del bodies[b]
-            _settle(cid, list(bodies), max_steps=600)
+            settle(cid, list(bodies), max_steps=2400)
             failures = 0 if outcome == "success" else failures + 1
     finally:
         if reach is not None:

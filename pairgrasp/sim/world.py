@@ -261,15 +261,46 @@ def build_world(object_name: str, rng, friction: float = FRICTION) -> World:
     return World(client=cid, table=table, obj=obj, object_name=object_name, object_mass=mass)
 
 
-def settle(cid, body, *, max_steps: int = 1200) -> None:
-    """Step until the body is at rest (or max_steps)."""
+STILL_TIME = 2.0           # s: how long the bodies must stay put before the camera looks
+STILL_MOVE = 1e-3          # m: ... moving less than this
+STILL_TURN = np.radians(1.0)   # rad: ... and turning less than this
+REST_SPEED = 1e-3          # m/s: and at the end slower than this
+REST_SPIN = 1e-2           # rad/s: ... and turning slower than this
+
+
+def settle(cid, bodies, *, max_steps: int = 4800) -> bool:
+    """Step until every one of ``bodies`` (a body or a list) has stayed within STILL_MOVE and
+    STILL_TURN of where it was for STILL_TIME and is slower than REST_SPEED and REST_SPIN at
+    its end (or max_steps). Returns whether they did.
+
+    A low speed for an instant is not rest: an object perched on an edge of its collision hull
+    (a can lying on its side) passes through zero speed and rolls on a second later, into the
+    fingers coming down on the plan made from its image. STILL_TIME is longer than a trial's
+    approach and close: what the camera saw is where the fingers find it."""
     p, _ = pybullet()
-    for k in range(max_steps):
+    bodies = [bodies] if isinstance(bodies, int) else list(bodies)
+    check = 20                                   # steps between two looks at the poses
+    need = int(round(STILL_TIME / TIME_STEP))
+
+    def poses():
+        return [p.getBasePositionAndOrientation(b, physicsClientId=cid) for b in bodies]
+
+    start, since = poses(), 0
+    for k in range(1, max_steps + 1):
         p.stepSimulation(physicsClientId=cid)
-        if k > 60 and k % 20 == 0:
-            v, w = p.getBaseVelocity(body, physicsClientId=cid)
-            if np.linalg.norm(v) < 1e-3 and np.linalg.norm(w) < 1e-2:
-                return
+        if k % check:
+            continue
+        now = poses()
+        still = all(np.linalg.norm(np.subtract(a[0], b[0])) < STILL_MOVE and
+                    2 * np.arccos(min(1.0, abs(float(np.dot(a[1], b[1]))))) < STILL_TURN
+                    for a, b in zip(start, now))
+        if not still:
+            start, since = now, k
+        elif k - since >= need and all(
+                np.linalg.norm(v) < REST_SPEED and np.linalg.norm(w) < REST_SPIN
+                for v, w in (p.getBaseVelocity(b, physicsClientId=cid) for b in bodies)):
+            return True
+    return False
 
 
 def random_camera(rng, target) -> np.ndarray:
