@@ -59,6 +59,9 @@ def test_settle_waits_for_rest_not_for_an_instant_of_zero_speed():
         assert not settle(cid, ball, max_steps=240)
     finally:
         p.disconnect(cid)
+    world = build_world("box", np.random.default_rng(0))       # a box comes to rest, and says so
+    p.disconnect(world.client)
+    assert world.at_rest
 
 
 def _box_world(seed=0):

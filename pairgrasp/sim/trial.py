@@ -54,6 +54,7 @@ class Trial:
     fits: bool = True               # object_width <= the real hand's opening
     object_com: list = field(default_factory=list)  # its centre of mass at rest, world frame, m
     true_lever_arm: float | None = None     # m: the grasp centre to object_com, horizontally
+    at_rest: bool = True            # the object was still before the camera looked (world.settle)
     physics: dict = field(default_factory=dict)
 
     @property
@@ -109,7 +110,7 @@ def run_trial(object_name: str, seed: int, *, mode: str = "hand", params: PlanPa
         trial = Trial(object=object_name, seed=seed, strategy=strategy, mode=mode, outcome="",
                       grasp_rank=grasp_rank, camera=T_cam.tolist(), object_mass=world.object_mass,
                       object_width=width, fits=width <= params.gripper.max_opening,
-                      object_com=pos0.tolist(),
+                      object_com=pos0.tolist(), at_rest=world.at_rest,
                       physics=physics_summary(world.object_mass, cell, mode))
         extras = {"depth": depth, "rgb": rgb, "T_world_camera": T_cam} if keep_images else {}
         views = [(depth, T_cam)]

@@ -40,6 +40,7 @@ class World:
     obj: int
     object_name: str
     object_mass: float
+    at_rest: bool               # settle's verdict: still before the camera looked
 
 
 def connect() -> int:
@@ -257,8 +258,9 @@ def build_world(object_name: str, rng, friction: float = FRICTION) -> World:
     cid = connect()
     table = add_table(cid, friction)
     obj, mass = spawn_object(cid, object_name, rng, friction)
-    settle(cid, obj)
-    return World(client=cid, table=table, obj=obj, object_name=object_name, object_mass=mass)
+    at_rest = settle(cid, obj)
+    return World(client=cid, table=table, obj=obj, object_name=object_name, object_mass=mass,
+                 at_rest=at_rest)
 
 
 STILL_TIME = 2.0           # s: how long the bodies must stay put before the camera looks
