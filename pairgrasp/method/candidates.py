@@ -480,7 +480,8 @@ def _examine(ctx: Context, pool: Pool, w: _Walk, table: CandidateTable, row: int
             return False
     if w.patch is not None:
         test_patch(w.patch, pool.params.collision.tip_clearance, table, row)
-        if policy.thin(table._cols["pad_patch"][row], table._cols["pad_inset"][row]):
+        inset = table._cols["pad_inset"][row]
+        if policy.thin(table._cols["pad_patch"][row], inset) or policy.tipped(inset):
             w.demoted_thin += 1
             return w.demoted_thin >= pool.params.collision.demoted_pool * w.want
     w.first += 1
