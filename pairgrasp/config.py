@@ -430,13 +430,6 @@ class CollisionParams(_Group):
         94.8 -> 94.4% (474/502), declutter 95.8 -> 95.6%, packed 97.0 -> 97.0% (488/503),
         declutter 98.2 -> 98.2%. Grasps carry their measured patch and inset (JSON pad_patch,
         pad_inset) whenever min_touch_inset or min_pad_patch is on.
-    tip_touch : (m) a pose whose pads, the fingers tip_clearance shorter, first touch the object
-        less than this inside their tips, or not at all, touches it with the tips' edges only:
-        it comes after the others of its depth and friction tier (the ``pads`` tier), whatever
-        thin_penalty is. Such grasps (inset under 1 mm) held 20 of 36 (session 29: the nominal
-        single-object runs of seeds 69000-77000 and two piles), against about 9 in 10 above.
-        Paired, won-lost: dev 69000 YCB 1-1, the usual set 3-0; held out 78000 YCB 0-1, the
-        usual set 4-0 (27 of 3200 trials changed). 0: off.
     """
 
     enabled: bool = param(True, "check the open gripper and its approach against the scene "
@@ -476,9 +469,6 @@ class CollisionParams(_Group):
     min_touch_inset: float = param(0.006, "poses whose pads, tip_clearance shorter, first touch "
                                    "the object less than this inside their tips are demoted by "
                                    "thin_penalty (0 = off)", unit="m", low=0.0, high=1.0)
-    tip_touch: float = param(0.001, "poses whose pads, tip_clearance shorter, touch the object "
-                             "less than this inside their tips (or not at all) come after the "
-                             "others of their tier (0 = off)", unit="m", low=0.0, high=1.0)
     thin_penalty: float = param(ANGLE_TOLERANCE, "points of the ranking score a pose below "
                                 "min_pad_patch or min_touch_inset loses (0: it comes after all "
                                 "the object's others)", low=0.0, high=1000.0)

@@ -51,25 +51,6 @@ def test_without_a_thin_penalty_a_thin_touch_is_a_tier_of_its_own():
     assert strict.order(t).tolist() == [1, 0, 2]       # pads tier after, landing tier last
 
 
-def test_a_pose_touching_with_the_tips_edges_only_comes_after_its_tier_even_with_a_penalty():
-    """collision.tip_touch: pads that first touch less than 1 mm inside their tips (or touch
-    nothing, inset -inf) go to the pads tier; a thin touch above it only loses the penalty; an
-    unmeasured inset (NaN) is not demoted; 0 turns it off."""
-    policy = Policy(0.5, 0.0, 0.006, 3.0, 0.4, tip_touch=0.001)
-    t = _table([dict(score=99.0, pad_inset=0.0005),          # 0: the tips' edges: pads tier
-                dict(score=98.0, pad_inset=-np.inf),         # 1: nothing between the pads
-                dict(score=90.0, pad_inset=0.002),           # 2: thin: 90 - 3
-                dict(score=80.0),                            # 3: not measured
-                dict(score=95.0, pad_inset=0.0005, mu_required=0.6)])   # 4: friction tier too
-    assert policy.order(t).tolist() == [2, 3, 0, 1, 4]
-    assert policy.tiers(t)[:, 3].tolist() == [1, 1, 0, 0, 1]
-    assert "(the tips' edges only)" in policy.row_reason(t, 0)
-    assert "edges" not in policy.row_reason(t, 2)
-    assert POLICY.order(t).tolist() == [0, 1, 2, 3, 4]        # off: the penalty alone
-    assert PlanParams().collision.tip_touch == pytest.approx(0.001)
-    assert Policy.of(PlanParams()).tip_touch == pytest.approx(0.001)
-
-
 def test_a_grasp_far_from_the_centre_of_mass_counts_in_the_fallbacks_tier():
     """Held arm_scale or more from its centre of mass (strategy hold's lever arm), a full-depth
     grasp ranks with the shallow fallback's, where the score decides (its B is 0 that far)."""

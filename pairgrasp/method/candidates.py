@@ -480,8 +480,7 @@ def _examine(ctx: Context, pool: Pool, w: _Walk, table: CandidateTable, row: int
             return False
     if w.patch is not None:
         test_patch(w.patch, pool.params.collision.tip_clearance, table, row)
-        inset = table._cols["pad_inset"][row]
-        if policy.thin(table._cols["pad_patch"][row], inset) or policy.tipped(inset):
+        if policy.thin(table._cols["pad_patch"][row], table._cols["pad_inset"][row]):
             w.demoted_thin += 1
             return w.demoted_thin >= pool.params.collision.demoted_pool * w.want
     w.first += 1

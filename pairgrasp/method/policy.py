@@ -29,8 +29,7 @@ An object's grasps (the candidate table's rows, :func:`order`):
    - ``pads``: 1 when the pads' first touch lies less than collision.min_touch_inset inside the
      tips or on a patch smaller than collision.min_pad_patch, and collision.thin_penalty is 0;
      with a thin_penalty (the default, 3 points) such a pose stays in its tier and loses that many
-     points instead. A pose whose pads touch less than collision.tip_touch inside their tips (or
-     not at all) is 1 in any case: it would hold the object by the tips' edges.
+     points instead.
 3. **The approach** (collision.top_down_first): within a tier, the grasps approached from within
    TOP_DOWN_CONE (20 degrees) of straight down come before those from the side. The pose search
    already takes each pair's most downward free approach first (reach/collision.py); this
@@ -149,7 +148,6 @@ class Policy:
     weight_centroid: float = 0.0        # w_B of the hold score (its B counts the lever arm)
     vertical_arm: float = 0.0           # scoring.vertical_arm
     wedge_limit: float = math.inf       # tan(scoring.wedge_angle) with the collision check
-    tip_touch: float = 0.0              # collision.tip_touch (0: off)
 
     @classmethod
     def of(cls, params: PlanParams) -> "Policy":
@@ -157,7 +155,7 @@ class Policy:
         return cls(cp.unseen_landing, cp.min_pad_patch, cp.min_touch_inset, cp.thin_penalty,
                    safe_friction(params), sp.arm_scale, cp.top_down_first,
                    sp.weight_centroid if sp.strategy == "hold" else 0.0, sp.vertical_arm,
-                   wedge_limit(params), cp.tip_touch)
+                   wedge_limit(params))
 
     def height_penalty(self, lever_arm, height_arm) -> np.ndarray:
         """The points of the hold score that a pose loses to the height between its grasp centre
@@ -191,12 +189,6 @@ class Policy:
         Known before the pose search, so such a pair is never searched."""
         return np.asarray(mu_wedge, dtype=float) > self.wedge_limit
 
-    def tipped(self, pad_inset) -> np.ndarray:
-        """Touched by the tips' edges only: the pads' first touch less than tip_touch inside the
-        tips, or nothing between the pads (inset -inf); NaN (not measured): no."""
-        inset = np.asarray(pad_inset, dtype=float)
-        return inset < self.tip_touch if self.tip_touch > 0 else np.zeros(inset.shape, dtype=bool)
-
     def thin(self, pad_patch, pad_inset) -> np.ndarray:
         return (np.asarray(pad_patch) < self.min_pad_patch) | \
             (np.asarray(pad_inset) < self.min_touch_inset)
@@ -209,8 +201,7 @@ class Policy:
         depth = np.maximum(table.depth_pass, far(table.lever_arm, self.arm_scale).astype(np.int64))
         return np.column_stack([depth, slippery(table.mu_required, self.safe_friction),
                                 self.unseen(table.landing_unseen),
-                                (thin & (self.thin_penalty <= 0))
-                                | self.tipped(table.pad_inset)]).astype(np.int64)
+                                thin & (self.thin_penalty <= 0)]).astype(np.int64)
 
     def order(self, table) -> np.ndarray:
         """The rows that are grasps (no hard reject), best first."""
@@ -246,8 +237,7 @@ class Policy:
                          + (f" > {100 * self.unseen_landing:.0f}%" if unseen else ""))
         if np.isfinite(inset):
             parts.append(f"touch {1000 * inset:.1f} mm inside the tips"
-                         + (f" < {1000 * self.min_touch_inset:.1f}" if thin else "")
-                         + (" (the tips' edges only)" if self.tipped(inset) else ""))
+                         + (f" < {1000 * self.min_touch_inset:.1f}" if thin else ""))
         if self.side(where.tilt):
             parts.append(f"from the side (tilt {math.degrees(abs(where.tilt)):.0f} deg > "
                          f"{math.degrees(TOP_DOWN_CONE):.0f}: after the top-down ones)")
