@@ -212,3 +212,9 @@ def test_the_summary_counts_a_no_grasp_on_an_object_that_does_not_fit_as_right()
     assert row["right_rate"] == pytest.approx(4 / 6)
     assert "right 66.7% (a success, or no grasp where it did not fit)" in \
         summary_table(_report(rows, Study(["ycb:X"], 6, ["hold"]), 0.0))
+    assert row["moving"] == 0 and "still moving" not in \
+        summary_table(_report(rows, Study(["ycb:X"], 6, ["hold"]), 0.0))
+    rows[1]["at_rest"] = False                     # its object never came to rest
+    report = _report(rows, Study(["ycb:X"], 6, ["hold"]), 0.0)
+    assert report["summary"][0]["moving"] == 1
+    assert "in 1 of the 6 trials the object was still moving" in summary_table(report)

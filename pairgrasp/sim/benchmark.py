@@ -127,6 +127,8 @@ def _report(results, study: Study, wall: float, params=None) -> dict:
                                  if fit else 0.0),
             # a success, or "no grasp" where the object did not fit: the right answers
             "right": right, "right_rate": right / len(rows) if rows else 0.0,
+            # the object still moved when the camera looked (world.settle gave up)
+            "moving": sum(x.get("at_rest", True) is False for x in rows),
         })
     report = {"schema": "pairgrasp.benchmark/1", "mode": mode, "seed": seed, "objects": objects,
               "trials_per_strategy": trials, "strategies": strategies,
@@ -342,6 +344,11 @@ def summary_table(report: dict) -> str:
                          f"object fit the opening ({row['trials'] - n} did not); right "
                          f"{100 * row['right_rate']:.1f}% (a success, or no grasp where it did "
                          f"not fit)")
+    for row in report["summary"]:
+        if row.get("moving"):
+            lines.append(f"{row.get('condition', 'nominal')} {row['strategy']} #{row['rank']}: "
+                         f"in {row['moving']} of the {row['trials']} trials the object was still "
+                         f"moving when the camera looked (at_rest false)")
     if len(report.get("conditions", ())) > 1:
         for s in report["strategies"]:
             rows = [r for r in report["summary"] if r["strategy"] == s and r["rank"] == 1]
