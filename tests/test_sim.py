@@ -64,6 +64,20 @@ def test_settle_waits_for_rest_not_for_an_instant_of_zero_speed():
     assert world.at_rest
 
 
+def test_a_trial_records_whether_its_object_came_to_rest(monkeypatch):
+    """Trial.at_rest is the world's settle verdict: a box given one physics step to settle is
+    still falling when the camera looks, and its trial says so; given the full budget, not."""
+    from pairgrasp.sim import world as sim_world
+
+    real = sim_world.settle
+    monkeypatch.setattr(sim_world, "settle", lambda cid, bodies: real(cid, bodies, max_steps=1))
+    hurried, _ = run_trial("box", 0, execute_grasp=False)
+    assert hurried.to_dict()["at_rest"] is False
+    monkeypatch.undo()
+    settled, _ = run_trial("box", 0, execute_grasp=False)
+    assert settled.to_dict()["at_rest"] is True
+
+
 def _box_world(seed=0):
     """The 0.05 x 0.035 x 0.08 m box settled upright; its frame's origin is its bottom centre."""
     world = build_world("box", np.random.default_rng(seed))
