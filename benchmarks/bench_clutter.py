@@ -33,7 +33,7 @@ def frames(n: int, objects: int = 5):
         rng = np.random.default_rng([5000, k])
         names = [pool[i] for i in rng.choice(len(pool), size=objects, replace=False)]
         rng = np.random.default_rng(5000 + k)
-        cid, _, bodies = build_round(names, "pile", rng)
+        cid, _, bodies, _ = build_round(names, "pile", rng)
         T = random_camera(rng, [0.0, 0.0, 0.04])
         depth, _ = render(cid, T, seed=k)
         pybullet()[0].disconnect(cid)

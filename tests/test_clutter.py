@@ -250,6 +250,32 @@ def test_clutter_round_ends_by_the_rules():
     assert two["removed"] == [a["outcome"] for a in two["attempts"]].count("success") >= 1
 
 
+def test_each_attempt_records_whether_its_scene_was_at_rest(monkeypatch):
+    """An attempt's at_rest is settle's verdict on the scene the camera then looked at (the
+    first on the dropped objects, each later one on the scene after the grasp before it); the
+    summary counts the attempts that looked at a moving scene and the table says so."""
+    pytest.importorskip("pybullet")
+    from pairgrasp.sim import clutter
+    from pairgrasp.sim.world import settle
+
+    names = ["random:10", "random:20", "random:30"]
+    rec = clutter.run_round(names, "packed", 4)
+    assert rec["attempts"] and all(a["at_rest"] is True for a in rec["attempts"])
+    # one physics step for every settle: the objects are still falling onto the table
+    monkeypatch.setattr(clutter, "settle", lambda cid, bodies, **kw: settle(cid, bodies,
+                                                                             max_steps=1))
+    moved = clutter.run_round(names, "packed", 4)
+    assert moved["attempts"] and all(a["at_rest"] is False for a in moved["attempts"])
+    row = clutter._method_row("pairgrasp", [rec, moved])
+    assert row["moving"] == len(moved["attempts"])
+    report = {"scenario": "packed", "mode": "hand", "rounds": 2, "per_round": 3, "seed": 4,
+              "summary": [row]}
+    assert (f"in {row['moving']} of its attempts the scene was still moving"
+            in clutter.clutter_table(report))
+    assert "still moving" not in clutter.clutter_table(
+        {**report, "summary": [clutter._method_row("pairgrasp", [rec])]})
+
+
 def test_clutter_rounds_take_the_eased_hand_and_say_so_and_no_other_condition(tmp_path, capsys):
     """--scenario with --conditions eased: the rounds run by their rules with the eased hand and
     the report says eased; any other condition is a one-line error (the rounds keep their own
@@ -284,7 +310,7 @@ def test_clutter_rounds_take_the_eased_hand_and_say_so_and_no_other_condition(tm
     ends = {}
     for eased, cell in ((False, CLUTTER), (True, variant(CLUTTER, EASED))):
         rng = np.random.default_rng(4)
-        cid, table, bodies = build_round(["random:10", "random:20", "random:30"], "packed", rng)
+        cid, table, bodies, _ = build_round(["random:10", "random:20", "random:30"], "packed", rng)
         try:
             T_cam = random_camera(rng, [0.0, 0.0, 0.04])
             depth, _, seg = render(cid, T_cam, seed=4, segmentation=True)

@@ -63,7 +63,8 @@ def _on_table(cid: int, body: int) -> bool:
 
 def build_round(names: list[str], scenario: str, rng):
     """A physics client with the table and ``names`` placed per ``scenario``, settled. Returns
-    (client, table, {body: name}) of the objects resting on the table."""
+    (client, table, {body: name}, at_rest): the objects resting on the table, and settle's
+    verdict (sim/world.py: still for STILL_TIME before the camera looks)."""
     p, _ = pybullet()
     cid = connect()
     table = add_table(cid)
@@ -107,11 +108,11 @@ def build_round(names: list[str], scenario: str, rng):
             bodies[body] = name
     else:
         raise PairgraspError(f"scenario must be one of {', '.join(SCENARIOS)}, got {scenario!r}")
-    settle(cid, list(bodies))
+    at_rest = settle(cid, list(bodies))
     for b in [b for b in bodies if not _on_table(cid, b)]:
         p.removeBody(b, physicsClientId=cid)
         del bodies[b]
-    return cid, table, bodies
+    return cid, table, bodies, at_rest
 
 
 # ---------------------------------------------------------------------------- the two planners
@@ -286,7 +287,7 @@ def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pair
     params = params or PlanParams()
     if mode == "arm":
         params = for_the_panda(params)
-    cid, table, bodies = build_round(names, scenario, rng)
+    cid, table, bodies, at_rest = build_round(names, scenario, rng)
     T_cam = random_camera(rng, [0.0, 0.0, 0.04])
     # the second camera is pairgrasp's only: the baseline plans from the first (no second render)
     cams = [T_cam] + ([opposite_camera(T_cam, [0.0, 0.0, 0.04])]
@@ -314,7 +315,8 @@ def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pair
             T, why, grasp = plan([(d, Tc) for (d, _, _), Tc in zip(shots, cams)], params, reach)
             ms = 1000.0 * (time.perf_counter() - t0)
             if T is None:
-                record["attempts"].append({"outcome": "no grasp", "detail": why, "planning_ms": ms})
+                record["attempts"].append({"outcome": "no grasp", "detail": why, "planning_ms": ms,
+                                       "at_rest": at_rest})
                 break
             # the object it goes for: as the first camera sees it, else the second
             target = next((b for b in (target_body(seg, T, Tc, bodies)
@@ -322,7 +324,8 @@ def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pair
             outcome, detail, lifted = execute_in_clutter(cid, table, bodies, target, params, T,
                                                          mode=mode, cell=cell)
             record["attempts"].append({"outcome": outcome, "detail": detail, "planning_ms": ms,
-                                       "object": bodies.get(target), "pose": T.tolist(),
+                                       "at_rest": at_rest, "object": bodies.get(target),
+                                       "pose": T.tolist(),
                                        **({"grasp": grasp} if grasp else {})})
             if outcome == "success":
                 record["removed_fit"] += sum(fits.get(b, False) for b in lifted)
@@ -330,7 +333,7 @@ def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pair
                 if b in bodies:
                     p.removeBody(b, physicsClientId=cid)
                     del bodies[b]
-            settle(cid, list(bodies), max_steps=2400)
+            at_rest = settle(cid, list(bodies), max_steps=2400)
             failures = 0 if outcome == "success" else failures + 1
     finally:
         if reach is not None:
@@ -424,6 +427,8 @@ def _method_row(method: str, rows: list[dict]) -> dict:
                                         and x["attempts"][-1]["outcome"] == "no grasp"
                                         and x["left"] > 0),
         "planning_ms_median": statistics.median(times) if times else 0.0,
+        # attempts whose scene was still moving when the camera looked (settle's verdict)
+        "moving": sum(a.get("at_rest", True) is False for a in attempts),
     }
 
 
@@ -448,6 +453,9 @@ def clutter_table(report: dict) -> str:
                          f"({row['removed_fit']}/{row['placed_fit']}) of the objects that fit "
                          f"the opening in their rest pose ({row['placed'] - row['placed_fit']} "
                          "did not)")
+        if row.get("moving"):
+            lines.append(f"{row['method']}: in {row['moving']} of its attempts the scene was "
+                         "still moving when the camera looked (at_rest false)")
     return "\n".join(lines)
 
 
