@@ -548,6 +548,12 @@ class BoundaryParams(_Group):
         paper's PCA principal plane. Measured (combined, 218 trials, seed 0): hand mode 76.1% with
         "principal", 85.8% with "support"; arm mode 83.5% and 88.1%. (TOML also accepts the old
         key ``plane`` in ``[boundary]``.)
+    mirror : (beyond the paper) before the frame and the outline, the object's points are
+        completed by their mirror image about a plane standing on the support plane, when one
+        explains the view (perception/completion.py, after Bohg et al. 2011): the far side a
+        single camera does not see, on objects symmetric about a vertical plane (a can lying
+        down, a pear, a ball). Needs the support plane and the camera's free space (scene
+        input); not applied to a recognised object (its model is complete).
     """
 
     hull: str = param("concave", "outline: concave hull (the paper's) or convex hull", choices=HULLS)
@@ -567,6 +573,9 @@ class BoundaryParams(_Group):
     reachable_only: bool = param(False, "with a support plane, the outline leaves out the points "
                                         "below the lowest the fingertips go (the pads never "
                                         "touch them)")
+    mirror: bool = param(False, "with a support plane and a single view's free space, complete "
+                                "the hidden side by the object's mirror image about a vertical "
+                                "plane, when one explains the view (perception/completion.py)")
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from .._common import plane_heights
 from ..config import STRATEGIES, PlanParams
 from ..errors import InvalidCloud, InvalidParameter, NoGraspFound
 from ..perception.cloud_io import as_points, check_extent, finite_points
+from ..perception.completion import mirror_completion
 from ..perception.visibility import fill_below
 from ..reach.collision import Obstacles
 from ..reach.hold import centre_of_mass
@@ -154,6 +155,9 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     if labels is not None:
         labels = np.asarray(labels).reshape(-1)[index]
     timer.lap("validate")
+    if params.boundary.mirror and centroid is None:
+        pts, labels = _mirrored(pts, labels, obstacles, params, diag)
+        timer.lap("mirror")
     frame = _frame(pts, params, obstacles, centroid, diag)
     timer.lap("frame")
     outline = _outline(pts, frame, params, obstacles, diag)
@@ -186,6 +190,23 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
     return PlanResult(grasps=grasps, frame=frame, boundary=outline, boundary_normals=normals,
                       candidates=scores, params=params, diagnostics=diag, timing_ms=timing,
                       obstacles=obstacles, cloud=pts, reach=reach, table=table, context=ctx)
+
+
+def _mirrored(pts: np.ndarray, labels, obstacles, params: PlanParams, diag: dict):
+    """The points completed by their mirror image (boundary.mirror, perception/completion.py),
+    with the labels of the points each image came from; diag["mirror"] says what was found."""
+    if obstacles is None:
+        return pts, labels
+    found = mirror_completion(pts, obstacles.plane, obstacles.seen, params.viewpoint)
+    if found is None:
+        return pts, labels
+    diag["mirror"] = {"accepted": found.accepted, "added": int(len(found.added)),
+                      "agreement": found.agreement, "contradiction": found.contradiction}
+    if not found.accepted:
+        return pts, labels
+    if labels is not None:
+        labels = np.concatenate([labels, labels[found.source]])
+    return np.concatenate([pts, found.added]), labels
 
 
 def _checked_centroid(centroid, name: str = "centroid"):

@@ -1,0 +1,218 @@
+"""Beyond the paper: the side of an object that a single camera does not see, completed by the
+object's mirror image (Bohg et al. 2011, "Mind the gap - robotic grasping under incomplete
+observation", ICRA).
+
+From one view the far side of an object is hidden behind its top: the outline's far edge is
+where the seen top ends, short of the true silhouette, and a pair across the object is planned
+too narrow and off its centre (a can lying down, a pear, a ball). Many household objects are
+symmetric about a vertical plane, and an object resting on a table mostly is about one that
+passes through it. ``mirror_completion`` looks for such a plane:
+
+1. The candidate planes stand on the support plane, their normal n along one of the seen
+   footprint's two principal axes (a symmetry plane of an object lying on a table stands along
+   or across it) and within MAX_TURN of the camera's horizontal line of sight (the planes that
+   reflect the seen near side onto the hidden far side), at offsets from the seen points'
+   median along n to their far end.
+2. Each plane's mirror image of the seen points (on a SEARCH_CELL grid) is held against what
+   the view shows: ``agreement``, the share of the image that lands within AGREE of a seen
+   point (where both sides of a symmetric object were seen, its image falls on itself), and
+   ``contradiction``, the share that lands where the camera saw free space (its ray passed the
+   point and hit something beyond it, visibility.SeenSpace.seen_free). The plane with the
+   best agreement - CONTRADICTION_WEIGHT x contradiction wins (the axes at OFFSET_STEPS[0],
+   then within 5 degrees and 4 mm of the best at TURN_STEP and OFFSET_STEPS[1]); the plane is
+   then fitted so that its image lies on the seen surface where the two overlap (the grid's
+   steps are coarser than the noise; ``_refined``).
+3. The object is taken as symmetric when that plane's agreement is at least MIN_AGREE and its
+   contradiction at most MAX_FREE; the completion is then every seen point's image that lands
+   neither near a seen point nor in seen free space. Otherwise (a hammer, a drill: no plane
+   explains the view) nothing is added.
+
+Checked against the scanned meshes (tests/test_completion.py on a synthetic view; the YCB
+measurement in docs/results.md, session 30).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .._common import plane_heights, plane_up
+
+MAX_TURN = math.radians(60.0)      # rad: the plane's normal from the horizontal line of sight
+TURN_STEP = math.radians(5.0)      # rad: the fine search's steps about the best axis
+OFFSET_STEPS = (0.006, 0.002)      # m: the same for the plane's offset
+SEARCH_CELL = 0.004                # m: the grid the search thins the seen points to
+AGREE = 0.004                      # m: an image point this near a seen point agrees with it
+CONTRADICTION_WEIGHT = 5.0         # the search's score: agreement - this x contradiction
+MIN_AGREE = 0.4                    # the least agreement of a plane taken as a symmetry
+MAX_FREE = 0.05                    # the largest contradiction of a plane taken as a symmetry
+NOISE_DROP = 0.003                 # m: an image point must be seen free this much lower too
+MIN_POINTS = 30                    # fewer seen points: no completion
+MAX_PROBE = 200                    # the search's points at most (evenly taken from the grid's)
+REFINE_NEAR = (0.004, 0.003, 0.002, 0.002, 0.002)   # m: the offset fit's tolerance, by round
+MAX_REFINE_TURN = math.radians(3.0)   # rad: the fit's largest turn of the plane in one round
+NORMAL_K = 10                      # seen points whose spread gives the surface's normal there
+
+
+@dataclass(frozen=True)
+class Mirror:
+    """A symmetry plane found for a view and what it adds: ``normal`` (3,) horizontal unit,
+    ``offset`` (m: the plane is normal . x = offset), ``agreement`` and ``contradiction``
+    (shares of the mirror image, module doc), ``added`` (m, 3) the completed points and
+    ``source`` (m,) the seen point each is the image of; ``accepted``: the plane passed
+    MIN_AGREE and MAX_FREE (else ``added`` is empty)."""
+
+    normal: np.ndarray
+    offset: float
+    agreement: float
+    contradiction: float
+    added: np.ndarray
+    source: np.ndarray
+    accepted: bool
+
+
+def reflect(points: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray:
+    """``points`` (N, 3) mirrored in the plane normal . x = offset (``normal`` unit)."""
+    return points - 2.0 * (points @ normal - offset)[:, None] * normal
+
+
+def _thin(points: np.ndarray, cell: float) -> np.ndarray:
+    """One point per occupied ``cell`` voxel (the first of each), as indices."""
+    key = np.floor(points / cell).astype(np.int64)
+    _, first = np.unique(key, axis=0, return_index=True)
+    return np.sort(first)
+
+
+def _scores(probe: np.ndarray, tree: cKDTree, seen, up, normal, offsets):
+    """(agreement (k,), contradiction (k,)) of each plane normal . x = offsets[k]'s image of
+    ``probe`` (all k images looked up at once: an offset's image is the first's moved along
+    the normal by twice the offsets' difference). An image point contradicts the view when it
+    is seen free even NOISE_DROP lower (a seen top's noise, mirrored, lies above the top)."""
+    offsets = np.asarray(offsets, dtype=np.float64)
+    first = reflect(probe, normal, float(offsets[0]))
+    image = first[None, :, :] + (2.0 * (offsets - offsets[0]))[:, None, None] * normal
+    flat = image.reshape(-1, 3)
+    agree = tree.query(flat, distance_upper_bound=AGREE)[0] <= AGREE
+    free = np.zeros(len(flat), dtype=bool)
+    if (~agree).any():
+        free[~agree] = seen.seen_free(flat[~agree] - NOISE_DROP * up)
+    shape = (len(offsets), len(probe))
+    return agree.reshape(shape).mean(axis=1), free.reshape(shape).mean(axis=1)
+
+
+def _score(probe: np.ndarray, tree: cKDTree, seen, up, normal, offset) -> tuple[float, float]:
+    """(agreement, contradiction) of the plane's image of ``probe``."""
+    agree, free = _scores(probe, tree, seen, up, normal, [offset])
+    return float(agree[0]), float(free[0])
+
+
+def _search(probe, tree, seen, up, sight, side, turns, offsets):
+    """The best (score, agreement, contradiction, normal, offset) over the planes whose normal
+    is turned by each of ``turns`` from ``sight`` towards ``side``, at each of ``offsets``."""
+    best = None
+    for a in turns:
+        n = math.cos(a) * sight + math.sin(a) * side
+        s = offsets(probe @ n)
+        if len(s) == 0:
+            continue
+        agree, free = _scores(probe, tree, seen, up, n, s)
+        score = agree - CONTRADICTION_WEIGHT * free
+        k = int(np.argmax(score))
+        if best is None or score[k] > best[0]:
+            best = (float(score[k]), float(agree[k]), float(free[k]), n, float(s[k]))
+    return best
+
+
+def _surface_normals(pts: np.ndarray, tree: cKDTree, at: np.ndarray) -> np.ndarray:
+    """(m, 3) unit normals of the seen surface at the points ``pts[at]``: the least spread
+    direction of each one's NORMAL_K nearest points (their sign is arbitrary)."""
+    nb = pts[tree.query(pts[at], k=min(NORMAL_K, len(pts)))[1]]
+    centred = nb - nb.mean(axis=1, keepdims=True)
+    return np.linalg.eigh(np.einsum("mki,mkj->mij", centred, centred))[1][:, :, 0]
+
+
+def _refined(pts, tree, up, normal, offset) -> tuple[np.ndarray, float]:
+    """The plane (normal, offset) fitted so that its image of the seen points ``pts`` lies on
+    their surface: each image point within REFINE_NEAR[k] of a seen point (round k) is held to
+    the tangent plane there (Gauss-Newton, point to plane, over the plane's turn about ``up``
+    and its offset: the top of a can lying down, flat across the plane, does not pull it; its
+    sides do). The tolerance shrinks so that the rim of the overlap, where an image point's
+    nearest seen point lies to one side, stops pulling."""
+    for near_max in REFINE_NEAR:
+        image = reflect(pts, normal, offset)
+        d, i = tree.query(image, distance_upper_bound=near_max)
+        near = np.flatnonzero(d <= near_max)
+        if len(near) < NORMAL_K:
+            break
+        p, q = pts[near], pts[i[near]]
+        nu = _surface_normals(pts, tree, i[near])
+        turn = np.cross(up, normal)                      # d normal / d angle
+        along = p @ normal - offset
+        d_angle = -2.0 * (np.outer(p @ turn, normal) + along[:, None] * turn)
+        jac = np.column_stack([np.einsum("ij,ij->i", d_angle, nu), 2.0 * nu @ normal])
+        residual = np.einsum("ij,ij->i", q - image[near], nu)
+        step, *_ = np.linalg.lstsq(jac, residual, rcond=None)
+        a = float(np.clip(step[0], -MAX_REFINE_TURN, MAX_REFINE_TURN))
+        normal = math.cos(a) * normal + math.sin(a) * turn
+        offset += float(step[1])
+    return normal, offset
+
+
+def _axes_turns(probe: np.ndarray, up: np.ndarray, sight: np.ndarray, side: np.ndarray) -> list:
+    """The turns from ``sight`` (rad, towards ``side``) of the footprint's two principal axes
+    (the seen points' spread across ``up``), each the way that faces away from the camera,
+    those within MAX_TURN: a symmetry plane of an object lying on a table stands along or
+    across its footprint."""
+    flat = probe - np.outer(probe @ up, up)
+    _, _, axes = np.linalg.svd(flat - flat.mean(axis=0), full_matrices=False)
+    turns = []
+    for e in axes[:2]:
+        e = e if e @ sight >= 0 else -e
+        a = math.atan2(float(e @ side), float(e @ sight))
+        if abs(a) <= MAX_TURN:
+            turns.append(a)
+    return turns
+
+
+def mirror_completion(points: np.ndarray, plane, seen, viewpoint) -> Mirror | None:
+    """The hidden side of the object seen as ``points`` (N, 3, scene frame) resting on the
+    support ``plane`` (a, b, c, d, normal up), completed by its mirror image (module doc).
+    ``seen``: what the camera saw free (visibility.SeenSpace or SeenViews), ``viewpoint``
+    (3,): the camera. None when there is nothing to search (too few points, no plane or seen
+    space, a camera straight above)."""
+    pts = np.asarray(points, dtype=np.float64)
+    if plane is None or seen is None or len(pts) < MIN_POINTS:
+        return None
+    up = plane_up(plane)
+    sight = pts.mean(axis=0) - np.asarray(viewpoint, dtype=np.float64)
+    sight -= (sight @ up) * up
+    if np.linalg.norm(sight) < 1e-6:
+        return None
+    sight /= np.linalg.norm(sight)
+    side = np.cross(up, sight)
+    probe = pts[_thin(pts, SEARCH_CELL)]
+    probe = probe[:: max(1, -(-len(probe) // MAX_PROBE))]
+    tree = cKDTree(pts)
+    coarse = _search(probe, tree, seen, up, sight, side, _axes_turns(probe, up, sight, side),
+                     lambda t: np.arange(np.median(t), t.max(), OFFSET_STEPS[0]))
+    if coarse is None:
+        return None
+    _, _, _, n0, s0 = coarse
+    a0 = math.atan2(float(n0 @ side), float(n0 @ sight))
+    fine = _search(probe, tree, seen, up, sight, side,
+                   a0 + TURN_STEP * np.arange(-1, 2),
+                   lambda t: s0 + OFFSET_STEPS[1] * np.arange(-2, 3))
+    _, agree, free, normal, offset = max(coarse, fine, key=lambda b: b[0])
+    normal, offset = _refined(pts, tree, up, normal, offset)
+    agree, free = _score(probe, tree, seen, up, normal, offset)
+    accepted = agree >= MIN_AGREE and free <= MAX_FREE
+    added, source = np.empty((0, 3)), np.empty(0, dtype=np.int64)
+    if accepted:
+        image = reflect(pts, normal, offset)
+        keep = tree.query(image, distance_upper_bound=AGREE)[0] > AGREE
+        keep &= plane_heights(image, plane) > 0.0
+        keep[keep] = ~seen.seen_free(image[keep] - NOISE_DROP * up)
+        added, source = image[keep], np.flatnonzero(keep)
+    return Mirror(normal, offset, agree, free, added, source, accepted)

@@ -1,0 +1,96 @@
+"""The hidden side completed by the object's mirror image (perception/completion.py), on synthetic
+views whose answer is known."""
+import numpy as np
+import pytest
+
+from pairgrasp.config import PlanParams
+from pairgrasp.method.scene import plan_scene, scene_from_depth
+from pairgrasp.perception.camera import KINECT_V1
+from pairgrasp.perception.completion import mirror_completion, reflect
+from pairgrasp.perception.visibility import SeenSpace
+from pairgrasp.synthetic.scenes import Scene, camera_on_sphere
+from pairgrasp.synthetic.shapes import box, cylinder
+
+R, L = 0.03, 0.12            # a can lying on the table, its axis along y through (0, 0, R)
+TABLE = np.array([0.0, 0.0, 1.0, 0.0])
+
+
+def _lying_can():
+    v, f = cylinder(R, L, z0=-L / 2)
+    v = v @ np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]]).T + [0, 0, R]   # z -> y, lifted
+    return v, f
+
+
+def _view(mesh, azimuth=np.radians(20), elevation=np.radians(40)):
+    """The scene points above the table seen by one camera 0.6 m away, its free space and the
+    camera's position."""
+    scene = Scene.table()
+    scene.add(*mesh, T=np.eye(4))
+    T = camera_on_sphere([0, 0, R], 0.6, elevation, azimuth)
+    sc = scene_from_depth(scene.render(T, seed=3), KINECT_V1, T)
+    pts = sc.points[np.isfinite(sc.points).all(axis=1)]
+    seen = SeenSpace.of(pts, sc.camera_position, [0, 0, R], 0.2)
+    obj = pts[(pts[:, 2] > 0.004) & (np.abs(pts[:, :2]) < 0.1).all(axis=1)]
+    return sc, obj, seen
+
+
+def test_reflect_is_its_own_inverse():
+    p = np.random.default_rng(0).normal(size=(20, 3))
+    n = np.array([0.6, 0.8, 0.0])
+    assert np.allclose(reflect(reflect(p, n, 0.3), n, 0.3), p)
+    assert np.allclose(reflect(p, n, 0.3) @ n, 0.6 - p @ n)
+
+
+def test_a_lying_can_is_completed_on_its_hidden_side():
+    sc, obj, seen = _view(_lying_can())
+    found = mirror_completion(obj, TABLE, seen, sc.camera_position)
+    assert found is not None and found.accepted
+    # the plane stands through the can's axis (x = 0): its normal along x, its offset 0
+    assert abs(found.normal[0]) > 0.98 and abs(found.offset) < 0.004
+    # what it adds lies on the can's hidden surface (the distance from the axis is R; the
+    # plane is fitted to within the noise, about 2 mm, so its image lies a few mm inside)
+    r = np.hypot(found.added[:, 0], found.added[:, 2] - R)
+    assert len(found.added) > 0.1 * len(obj)
+    assert np.median(np.abs(r - R)) < 0.004 and np.quantile(np.abs(r - R), 0.9) < 0.006
+    # along the middle of the can (away from the end cap the camera sees whole) the seen points
+    # stop short of the far side; with the image they reach it
+    mid = lambda p: p[np.abs(p[:, 1]) < 0.04]
+    assert mid(obj)[:, 0].min() > -R + 0.008
+    both = mid(np.concatenate([obj, found.added]))
+    assert abs(both[:, 0].min() + R) < 0.004 and abs(both[:, 0].max() - R) < 0.003
+
+
+def test_a_step_that_no_mirror_explains_gets_nothing_added():
+    low = box((0.04, 0.10, 0.02))
+    high = box((0.04, 0.10, 0.06))
+    v = np.concatenate([low[0] + [0.02, 0, 0], high[0] + [-0.02, 0, 0]])
+    f = np.concatenate([low[1], high[1] + len(low[0])])
+    sc, obj, seen = _view((v, f), azimuth=0.0)          # the low step faces the camera
+    found = mirror_completion(obj, TABLE, seen, sc.camera_position)
+    assert found is not None and not found.accepted and len(found.added) == 0
+
+
+def test_nothing_to_search_without_a_plane_or_free_space():
+    sc, obj, seen = _view(_lying_can())
+    assert mirror_completion(obj, None, seen, sc.camera_position) is None
+    assert mirror_completion(obj, TABLE, None, sc.camera_position) is None
+    assert mirror_completion(obj[:10], TABLE, seen, sc.camera_position) is None
+
+
+def test_the_planner_grasps_the_lying_can_from_above_across_its_axis_with_the_mirror():
+    """boundary.mirror: the one view alone gives the can's outline a far edge where its seen
+    top ends, and its best grasp closes near the top (its pads first touch within a few mm of
+    the fingertips: the taper that squeezes a can out); completed, the grasp comes straight
+    down across the axis with the pads well onto the can."""
+    sc, _, _ = _view(_lying_can())
+    plain = plan_scene(sc, PlanParams())
+    mirrored = plan_scene(sc, PlanParams().replace(boundary={"mirror": True}))
+    info = mirrored.objects[0].result.diagnostics["mirror"]
+    assert info["accepted"] and info["added"] > 0
+    assert "mirror" not in plain.objects[0].result.diagnostics
+    g0, g1 = plain.grasps, mirrored.grasps
+    T0, T1 = g0.poses[0], g1.poses[0]
+    assert T1[2, 2] < -0.995 and abs(T1[0, 0]) > 0.995          # from above, closing across
+    assert abs(T1[0, 3]) < 0.005                                 # over the axis
+    assert g1.pad_insets[0] >= 0.006 > g0.pad_insets[0]
+    assert T1[2, 3] < T0[2, 3] - 0.01
