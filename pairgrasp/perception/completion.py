@@ -51,7 +51,11 @@ MAX_FREE = 0.05                    # the largest contradiction of a plane taken 
 NOISE_DROP = 0.003                 # m: an image point must be seen free this much lower too
 MIN_POINTS = 30                    # fewer seen points: no completion
 MAX_PROBE = 200                    # the search's points at most (evenly taken from the grid's)
-REFINE_NEAR = (0.004, 0.003, 0.002, 0.002, 0.002)   # m: the offset fit's tolerance, by round
+REFINE_NEAR = (0.004, 0.003, 0.002, 0.002, 0.002)   # m: the plane fit's tolerance, by round
+# the plane's fit raised the search's best agreement by at most 0.25 and lowered its
+# contradiction by at most 0.10 (35 views of seven YCB objects, dev seed 69000): a plane
+# further off than these margins is not fitted
+FIT_AGREE, FIT_FREE = 0.3, 0.15
 MAX_REFINE_TURN = math.radians(3.0)   # rad: the fit's largest turn of the plane in one round
 NORMAL_K = 10                      # seen points whose spread gives the surface's normal there
 
@@ -126,28 +130,28 @@ def _search(probe, tree, seen, up, sight, side, turns, offsets):
 
 
 def _surface_normals(pts: np.ndarray, tree: cKDTree, at: np.ndarray) -> np.ndarray:
-    """(m, 3) unit normals of the seen surface at the points ``pts[at]``: the least spread
-    direction of each one's NORMAL_K nearest points (their sign is arbitrary)."""
+    """(m, 3) unit normals of the seen surface at the points ``pts[at]`` (``tree`` over
+    ``pts``): the least spread direction of each one's NORMAL_K nearest points (their sign is
+    arbitrary)."""
     nb = pts[tree.query(pts[at], k=min(NORMAL_K, len(pts)))[1]]
     centred = nb - nb.mean(axis=1, keepdims=True)
     return np.linalg.eigh(np.einsum("mki,mkj->mij", centred, centred))[1][:, :, 0]
 
 
-def _refined(pts, tree, up, normal, offset) -> tuple[np.ndarray, float]:
-    """The plane (normal, offset) fitted so that its image of the seen points ``pts`` lies on
-    their surface: each image point within REFINE_NEAR[k] of a seen point (round k) is held to
-    the tangent plane there (Gauss-Newton, point to plane, over the plane's turn about ``up``
-    and its offset: the top of a can lying down, flat across the plane, does not pull it; its
-    sides do). The tolerance shrinks so that the rim of the overlap, where an image point's
-    nearest seen point lies to one side, stops pulling."""
+def _refined(pts, tree, normals, up, normal, offset) -> tuple[np.ndarray, float]:
+    """The plane (normal, offset) fitted so that its image of the seen points ``pts`` (``tree``
+    over them) lies on their surface: each image point within REFINE_NEAR[k] of a seen point
+    (round k) is held to the tangent plane there (``normals``; Gauss-Newton, point to plane,
+    over the plane's turn about ``up`` and its offset: the top of a can lying down, flat across
+    the plane, does not pull it; its sides do). The tolerance shrinks so that the rim of the
+    overlap, where an image point's nearest seen point lies to one side, stops pulling."""
     for near_max in REFINE_NEAR:
         image = reflect(pts, normal, offset)
         d, i = tree.query(image, distance_upper_bound=near_max)
         near = np.flatnonzero(d <= near_max)
         if len(near) < NORMAL_K:
             break
-        p, q = pts[near], pts[i[near]]
-        nu = _surface_normals(pts, tree, i[near])
+        p, q, nu = pts[near], pts[i[near]], normals[i[near]]
         turn = np.cross(up, normal)                      # d normal / d angle
         along = p @ normal - offset
         d_angle = -2.0 * (np.outer(p @ turn, normal) + along[:, None] * turn)
@@ -192,8 +196,9 @@ def mirror_completion(points: np.ndarray, plane, seen, viewpoint) -> Mirror | No
         return None
     sight /= np.linalg.norm(sight)
     side = np.cross(up, sight)
-    probe = pts[_thin(pts, SEARCH_CELL)]
-    probe = probe[:: max(1, -(-len(probe) // MAX_PROBE))]
+    probe_rows = _thin(pts, SEARCH_CELL)
+    probe_rows = probe_rows[:: max(1, -(-len(probe_rows) // MAX_PROBE))]
+    probe = pts[probe_rows]
     tree = cKDTree(pts)
     coarse = _search(probe, tree, seen, up, sight, side, _axes_turns(probe, up, sight, side),
                      lambda t: np.arange(np.median(t), t.max(), OFFSET_STEPS[0]))
@@ -205,7 +210,11 @@ def mirror_completion(points: np.ndarray, plane, seen, viewpoint) -> Mirror | No
                    a0 + TURN_STEP * np.arange(-1, 2),
                    lambda t: s0 + OFFSET_STEPS[1] * np.arange(-2, 3))
     _, agree, free, normal, offset = max(coarse, fine, key=lambda b: b[0])
-    normal, offset = _refined(pts, tree, up, normal, offset)
+    if agree < MIN_AGREE - FIT_AGREE or free > MAX_FREE + FIT_FREE:     # no fit would pass it
+        return Mirror(normal, offset, agree, free, np.empty((0, 3)), np.empty(0, dtype=np.int64),
+                      False)
+    every = np.arange(len(pts))
+    normal, offset = _refined(pts, tree, _surface_normals(pts, tree, every), up, normal, offset)
     agree, free = _score(probe, tree, seen, up, normal, offset)
     accepted = agree >= MIN_AGREE and free <= MAX_FREE
     added, source = np.empty((0, 3)), np.empty(0, dtype=np.int64)
