@@ -94,3 +94,31 @@ def test_the_planner_grasps_the_lying_can_from_above_across_its_axis_with_the_mi
     assert abs(T1[0, 3]) < 0.005                                 # over the axis
     assert g1.pad_insets[0] >= 0.006 > g0.pad_insets[0]
     assert T1[2, 3] < T0[2, 3] - 0.01
+
+
+def test_in_a_scene_no_image_point_is_kept_next_to_another_object():
+    """planner._mirrored: an image point within NEIGHBOUR_GAP of another object's point is
+    dropped (the camera may not see between two objects; there stands the other one)."""
+    from pairgrasp.method.planner import NEIGHBOUR_GAP, _mirrored
+    from pairgrasp.reach.collision import Obstacles
+
+    sc, obj, seen = _view(_lying_can())
+    params = PlanParams().replace(viewpoint=tuple(sc.camera_position))
+    alone = Obstacles.of(obj, TABLE, seen=seen)
+    full, _ = _mirrored(obj, None, alone, params, {})
+    added = full[len(obj):]
+    assert len(added) > 0.1 * len(obj)
+    # a neighbour standing against the can's hidden side (unseen: behind it)
+    g = np.random.default_rng(0)
+    wall = np.column_stack([np.full(400, -R - 0.002), g.uniform(-0.05, 0.05, 400),
+                            g.uniform(0.0, 0.02, 400)])
+    both = Obstacles.of(np.concatenate([obj, wall]), TABLE, seen=seen,
+                        owner=np.r_[np.zeros(len(obj)), np.ones(len(wall))]).for_object(0)
+    diag = {}
+    near, _ = _mirrored(obj, None, both, params, diag)
+    kept = near[len(obj):]
+    assert 0 < len(kept) < len(added) and diag["mirror"]["added"] == len(kept)
+    from scipy.spatial import cKDTree
+    other = cKDTree(both.points[~both.exempt])          # the neighbour as the obstacles hold it
+    assert other.query(kept)[0].min() > NEIGHBOUR_GAP
+    assert (other.query(added)[0] <= NEIGHBOUR_GAP).any()

@@ -192,9 +192,13 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
                       obstacles=obstacles, cloud=pts, reach=reach, table=table, context=ctx)
 
 
+NEIGHBOUR_GAP = 0.005   # m: a mirror image point this near another object's point is dropped
+
+
 def _mirrored(pts: np.ndarray, labels, obstacles, params: PlanParams, diag: dict):
     """The points completed by their mirror image (boundary.mirror, perception/completion.py),
-    with the labels of the points each image came from; diag["mirror"] says what was found."""
+    with the labels of the points each image came from; diag["mirror"] says what was found.
+    In a scene, no image point is kept within NEIGHBOUR_GAP of another object."""
     if obstacles is None:
         return pts, labels
     found = mirror_completion(pts, obstacles.plane, obstacles.seen, params.viewpoint)
@@ -204,9 +208,18 @@ def _mirrored(pts: np.ndarray, labels, obstacles, params: PlanParams, diag: dict
                       "agreement": found.agreement, "contradiction": found.contradiction}
     if not found.accepted:
         return pts, labels
+    added, source = found.added, found.source
+    if obstacles.has_others and len(added):
+        # an image point next to another object is where that one stands, not this one's
+        # hidden side (the camera may not see between them)
+        d, i = obstacles.tree.query(added, distance_upper_bound=NEIGHBOUR_GAP)
+        clash = d <= NEIGHBOUR_GAP
+        clash[clash] = ~obstacles.exempt[i[clash]]
+        added, source = added[~clash], source[~clash]
+        diag["mirror"]["added"] = int(len(added))
     if labels is not None:
-        labels = np.concatenate([labels, labels[found.source]])
-    return np.concatenate([pts, found.added]), labels
+        labels = np.concatenate([labels, labels[source]])
+    return np.concatenate([pts, added]), labels
 
 
 def _checked_centroid(centroid, name: str = "centroid"):
