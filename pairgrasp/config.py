@@ -553,7 +553,17 @@ class BoundaryParams(_Group):
         explains the view (perception/completion.py, after Bohg et al. 2011): the far side a
         single camera does not see, on objects symmetric about a vertical plane (a can lying
         down, a pear, a ball). Needs the support plane and the camera's free space (scene
-        input); not applied to a recognised object (its model is complete).
+        input); not applied to a recognised object (its model is complete); in a scene, no
+        image point is kept next to another object. Without it a lying can's outline ends where
+        its seen top ends, and its best pair closes near the top, where the squeeze pushes the
+        can up out of the pads. On 35 views of seven YCB objects (dev seed 69000) it completed
+        the pear, the can and the ball in 11 of 15 (their added points 0.7-2.0 mm from the true
+        surface, median) and the mustard bottle in 3 of 5, and none of the banana, the hammer
+        and the drill. Measured paired (hold, 200 trials per cell, won-lost, nominal /
+        friction-0.5 / tips-10mm): dev seed 69000 YCB 5-3 / 13-4 / 10-3 (the can 10-0), the
+        usual set 3-1 / 1-3 / 6-3; held out 80000 YCB 4-2 / 7-2 / 7-0 (of the trials that fit
+        92.3 -> 94.2%, 68.8 -> 72.6%, 67.3 -> 71.2%), the usual set 2-1 / 1-2 / 5-3
+        (docs/results.md, session 30). On by default.
     """
 
     hull: str = param("concave", "outline: concave hull (the paper's) or convex hull", choices=HULLS)
@@ -573,9 +583,11 @@ class BoundaryParams(_Group):
     reachable_only: bool = param(False, "with a support plane, the outline leaves out the points "
                                         "below the lowest the fingertips go (the pads never "
                                         "touch them)")
-    mirror: bool = param(False, "with a support plane and a single view's free space, complete "
+    mirror: bool = param(True, "with a support plane and a single view's free space, complete "
                                 "the hidden side by the object's mirror image about a vertical "
                                 "plane, when one explains the view (perception/completion.py)")
+    scene_mirror: bool = param(False, "the same, for each object when a scene's objects are "
+                                      "all planned (target best, several objects)")
 
 
 @dataclass(frozen=True)

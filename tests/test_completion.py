@@ -83,8 +83,8 @@ def test_the_planner_grasps_the_lying_can_from_above_across_its_axis_with_the_mi
     the fingertips: the taper that squeezes a can out); completed, the grasp comes straight
     down across the axis with the pads well onto the can."""
     sc, _, _ = _view(_lying_can())
-    plain = plan_scene(sc, PlanParams())
-    mirrored = plan_scene(sc, PlanParams().replace(boundary={"mirror": True}))
+    plain = plan_scene(sc, PlanParams().replace(boundary={"mirror": False}))
+    mirrored = plan_scene(sc, PlanParams())                 # boundary.mirror: on by default
     info = mirrored.objects[0].result.diagnostics["mirror"]
     assert info["accepted"] and info["added"] > 0
     assert "mirror" not in plain.objects[0].result.diagnostics
@@ -122,3 +122,20 @@ def test_in_a_scene_no_image_point_is_kept_next_to_another_object():
     other = cKDTree(both.points[~both.exempt])          # the neighbour as the obstacles hold it
     assert other.query(kept)[0].min() > NEIGHBOUR_GAP
     assert (other.query(added)[0] <= NEIGHBOUR_GAP).any()
+
+
+def test_a_scene_whose_objects_are_all_planned_takes_scene_mirror():
+    """boundary.scene_mirror (off by default, as scene_sections) governs each object of a frame
+    planned whole; boundary.mirror an object seen alone."""
+    v, f = _lying_can()
+    scene = Scene.table()
+    scene.add(v, f, T=np.eye(4))
+    scene.add(v + [0.0, 0.0, 0.0], f, T=np.array([[1.0, 0, 0, 0.15], [0, 1, 0, 0], [0, 0, 1, 0],
+                                                  [0, 0, 0, 1]]))
+    T = camera_on_sphere([0.07, 0, R], 0.7, np.radians(45), np.radians(20))
+    sc = scene_from_depth(scene.render(T, seed=3), KINECT_V1, T)
+    off = plan_scene(sc, PlanParams())
+    on = plan_scene(sc, PlanParams().replace(boundary={"scene_mirror": True}))
+    assert len(off.objects) == len(on.objects) == 2
+    assert not any("mirror" in o.result.diagnostics for o in off.objects)
+    assert all(o.result.diagnostics["mirror"]["accepted"] for o in on.objects)

@@ -166,7 +166,8 @@ def test_gravity_weighs_a_grasp_far_from_the_centre_of_mass_down():
 
 
 def test_pad_check_keeps_only_poses_whose_pads_first_touch_within_the_contact_angle():
-    """A cone widening to the table, planned on its footprint alone (boundary.sections 0): with
+    """A cone widening to the table, planned on its footprint alone (boundary.sections 0, and
+    the one view as it is: boundary.mirror off, which gives the far side's outline): with
     collision.pad_check every returned pose passes the pads' 3D contact test on the object's
     points; without it, one of the five does not (its fingertips meet the slope first). With the
     cross-sections (the default) all five pass without the check: the sections' pairs close
@@ -179,7 +180,8 @@ def test_pad_check_keeps_only_poses_whose_pads_first_touch_within_the_contact_an
     passed = {}
     for on in (False, True, "sections"):
         p = PlanParams().replace(collision={"pad_check": on is True},
-                                 boundary={"sections": 4 if on == "sections" else 0})
+                                 boundary={"sections": 4 if on == "sections" else 0,
+                                           "mirror": False})
         sp = plan_scene(scene_from_depth(depth, KINECT_V1, T), p)
         pts = sp.objects[sp.target].points
         n = cloud_normals(pts, k=p.normals.k)

@@ -376,9 +376,10 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
     full_max_pairs = params.collision.max_pairs
     if plan_all and len(clusters) > 1:
         # every object is planned: each gets a shorter search and its own number of
-        # cross-sections (the scene's list has the others)
+        # cross-sections and mirror (the scene's list has the others)
         params = params.replace(collision={"max_pairs": params.collision.scene_max_pairs},
-                                boundary={"sections": params.boundary.scene_sections})
+                                boundary={"sections": params.boundary.scene_sections,
+                                          "mirror": params.boundary.scene_mirror})
 
     def plan_k(k: int, params: PlanParams) -> ObjectPlan:
         pts_k = seg.cloud[seg.clusters[k]]
