@@ -85,7 +85,10 @@ def reflect(points: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray
 def _thin(points: np.ndarray, cell: float) -> np.ndarray:
     """One point per occupied ``cell`` voxel (the first of each), as indices."""
     key = np.floor(points / cell).astype(np.int64)
-    _, first = np.unique(key, axis=0, return_index=True)
+    key -= key.min(axis=0)
+    span = key.max(axis=0) + 1
+    flat = (key[:, 0] * span[1] + key[:, 1]) * span[2] + key[:, 2]     # one integer per voxel
+    _, first = np.unique(flat, return_index=True)
     return np.sort(first)
 
 
@@ -138,19 +141,24 @@ def _surface_normals(pts: np.ndarray, tree: cKDTree, at: np.ndarray) -> np.ndarr
     return np.linalg.eigh(np.einsum("mki,mkj->mij", centred, centred))[1][:, :, 0]
 
 
-def _refined(pts, tree, normals, up, normal, offset) -> tuple[np.ndarray, float]:
+def _refined(pts, tree, up, normal, offset) -> tuple[np.ndarray, float]:
     """The plane (normal, offset) fitted so that its image of the seen points ``pts`` (``tree``
     over them) lies on their surface: each image point within REFINE_NEAR[k] of a seen point
-    (round k) is held to the tangent plane there (``normals``; Gauss-Newton, point to plane,
-    over the plane's turn about ``up`` and its offset: the top of a can lying down, flat across
-    the plane, does not pull it; its sides do). The tolerance shrinks so that the rim of the
+    (round k) is held to the tangent plane there (its normal from _surface_normals, computed
+    once for each seen point a round matches; Gauss-Newton, point to plane, over the plane's
+    turn about ``up`` and its offset: the top of a can lying down, flat across the plane, does
+    not pull it; its sides do). The tolerance shrinks so that the rim of the
     overlap, where an image point's nearest seen point lies to one side, stops pulling."""
+    normals = np.full((len(pts), 3), np.nan)
     for near_max in REFINE_NEAR:
         image = reflect(pts, normal, offset)
         d, i = tree.query(image, distance_upper_bound=near_max)
         near = np.flatnonzero(d <= near_max)
         if len(near) < NORMAL_K:
             break
+        new = np.unique(i[near][np.isnan(normals[i[near], 0])])
+        if len(new):
+            normals[new] = _surface_normals(pts, tree, new)
         p, q, nu = pts[near], pts[i[near]], normals[i[near]]
         turn = np.cross(up, normal)                      # d normal / d angle
         along = p @ normal - offset
@@ -213,8 +221,7 @@ def mirror_completion(points: np.ndarray, plane, seen, viewpoint) -> Mirror | No
     if agree < MIN_AGREE - FIT_AGREE or free > MAX_FREE + FIT_FREE:     # no fit would pass it
         return Mirror(normal, offset, agree, free, np.empty((0, 3)), np.empty(0, dtype=np.int64),
                       False)
-    every = np.arange(len(pts))
-    normal, offset = _refined(pts, tree, _surface_normals(pts, tree, every), up, normal, offset)
+    normal, offset = _refined(pts, tree, up, normal, offset)
     agree, free = _score(probe, tree, seen, up, normal, offset)
     accepted = agree >= MIN_AGREE and free <= MAX_FREE
     added, source = np.empty((0, 3)), np.empty(0, dtype=np.int64)
