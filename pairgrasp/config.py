@@ -586,8 +586,8 @@ class BoundaryParams(_Group):
     mirror: bool = param(True, "with a support plane and a single view's free space, complete "
                                 "the hidden side by the object's mirror image about a vertical "
                                 "plane, when one explains the view (perception/completion.py)")
-    scene_mirror: bool = param(False, "the same, for each object when a scene's objects are "
-                                      "all planned (target best, several objects)")
+    scene_mirror: bool = param(False, "the same, for each object when a frame of several "
+                                      "objects (Euclidean clusters) is planned whole")
 
 
 @dataclass(frozen=True)

@@ -376,10 +376,14 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
     full_max_pairs = params.collision.max_pairs
     if plan_all and len(clusters) > 1:
         # every object is planned: each gets a shorter search and its own number of
-        # cross-sections and mirror (the scene's list has the others)
+        # cross-sections (the scene's list has the others); the parts of one Euclidean
+        # cluster (one object cut at its creases: a hammer's head and handle) keep the mirror
+        # of an object seen alone, several clusters take scene_mirror
+        b = params.boundary
         params = params.replace(collision={"max_pairs": params.collision.scene_max_pairs},
-                                boundary={"sections": params.boundary.scene_sections,
-                                          "mirror": params.boundary.scene_mirror})
+                                boundary={"sections": b.scene_sections,
+                                          "mirror": b.scene_mirror if seg.n_clusters > 1
+                                          else b.mirror})
 
     def plan_k(k: int, params: PlanParams) -> ObjectPlan:
         pts_k = seg.cloud[seg.clusters[k]]
