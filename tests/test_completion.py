@@ -124,9 +124,10 @@ def test_in_a_scene_no_image_point_is_kept_next_to_another_object():
     assert (other.query(added)[0] <= NEIGHBOUR_GAP).any()
 
 
-def test_a_scene_whose_objects_are_all_planned_takes_scene_mirror():
+def test_a_frame_of_several_objects_planned_whole_takes_scene_mirror():
     """boundary.scene_mirror (off by default, as scene_sections) governs each object of a frame
-    planned whole; boundary.mirror an object seen alone."""
+    of several objects (Euclidean clusters) planned whole; boundary.mirror an object seen alone
+    (or the parts one object was cut into)."""
     v, f = _lying_can()
     scene = Scene.table()
     scene.add(v, f, T=np.eye(4))
