@@ -562,8 +562,15 @@ class BoundaryParams(_Group):
         and the drill. Measured paired (hold, 200 trials per cell, won-lost, nominal /
         friction-0.5 / tips-10mm): dev seed 69000 YCB 5-3 / 13-4 / 10-3 (the can 10-0), the
         usual set 3-1 / 1-3 / 6-3; held out 80000 YCB 4-2 / 7-2 / 7-0 (of the trials that fit
-        92.3 -> 94.2%, 68.8 -> 72.6%, 67.3 -> 71.2%), the usual set 2-1 / 1-2 / 5-3
-        (docs/results.md, session 30). On by default.
+        92.3 -> 94.2%, 68.8 -> 72.6%, 67.3 -> 71.2%), the usual set 2-0 / 1-2 / 3-3
+        (docs/results.md, session 30). It costs 3-4 ms per object (8 ms on 1200 points). On by
+        default.
+    scene_mirror : the same for each object of a frame of several objects (Euclidean clusters)
+        planned whole; the parts that one object was cut into at its creases keep ``mirror``.
+        Measured with the mirror on every object (50 rounds of 5, one camera): the pile on seed
+        78000 89.7% of grasps held (208/232) against 90.8% (207/228) without, 89.4% of the
+        fitting objects cleared against 89.0%; on dev seed 69000 86.4% (190/220) against 86.5%,
+        83.0% against 83.0%. No gain, for 3-10 ms per object: off by default.
     """
 
     hull: str = param("concave", "outline: concave hull (the paper's) or convex hull", choices=HULLS)
