@@ -342,6 +342,17 @@ def _scene_hint(seg: Segmentation, scene: SceneInput) -> str:
             "is one object, --segmented says so)")
 
 
+def _whole_frame_params(params: PlanParams, seg: Segmentation) -> PlanParams:
+    """The parameters for each object when a frame's objects are all planned: each gets a
+    shorter search and its own number of cross-sections (the scene's list has the others); the
+    parts of one Euclidean cluster (one object cut at its creases: a hammer's head and handle)
+    keep the mirror of an object seen alone, several clusters take scene_mirror."""
+    b = params.boundary
+    return params.replace(collision={"max_pairs": params.collision.scene_max_pairs},
+                          boundary={"sections": b.scene_sections,
+                                    "mirror": b.scene_mirror if seg.n_clusters > 1 else b.mirror})
+
+
 def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented: bool = False,
                all_objects: bool = False, models=None, reach=None) -> ScenePlan:
     """Segment the scene, pick the target and plan grasps on it (or on every object).
@@ -375,15 +386,7 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
     obstacles = scene_obstacles(scene, seg, params)
     full_max_pairs = params.collision.max_pairs
     if plan_all and len(clusters) > 1:
-        # every object is planned: each gets a shorter search and its own number of
-        # cross-sections (the scene's list has the others); the parts of one Euclidean
-        # cluster (one object cut at its creases: a hammer's head and handle) keep the mirror
-        # of an object seen alone, several clusters take scene_mirror
-        b = params.boundary
-        params = params.replace(collision={"max_pairs": params.collision.scene_max_pairs},
-                                boundary={"sections": b.scene_sections,
-                                          "mirror": b.scene_mirror if seg.n_clusters > 1
-                                          else b.mirror})
+        params = _whole_frame_params(params, seg)
 
     def plan_k(k: int, params: PlanParams) -> ObjectPlan:
         pts_k = seg.cloud[seg.clusters[k]]
