@@ -57,6 +57,7 @@ REFINE_NEAR = (0.004, 0.003, 0.002, 0.002, 0.002)   # m: the plane fit's toleran
 # further off than these margins is not fitted
 FIT_AGREE, FIT_FREE = 0.3, 0.15
 MAX_REFINE_TURN = math.radians(3.0)   # rad: the fit's largest turn of the plane in one round
+MAX_FIT = 8000                     # the fit's points at most (evenly taken: a cloud not thinned)
 NORMAL_K = 10                      # seen points whose spread gives the surface's normal there
 
 
@@ -221,7 +222,9 @@ def mirror_completion(points: np.ndarray, plane, seen, viewpoint) -> Mirror | No
     if agree < MIN_AGREE - FIT_AGREE or free > MAX_FREE + FIT_FREE:     # no fit would pass it
         return Mirror(normal, offset, agree, free, np.empty((0, 3)), np.empty(0, dtype=np.int64),
                       False)
-    normal, offset = _refined(pts, tree, up, normal, offset)
+    fit = pts[:: max(1, -(-len(pts) // MAX_FIT))]
+    normal, offset = _refined(fit, tree if len(fit) == len(pts) else cKDTree(fit), up, normal,
+                              offset)
     agree, free = _score(probe, tree, seen, up, normal, offset)
     accepted = agree >= MIN_AGREE and free <= MAX_FREE
     added, source = np.empty((0, 3)), np.empty(0, dtype=np.int64)
