@@ -562,8 +562,8 @@ class BoundaryParams(_Group):
         and the drill. Measured paired (hold, 200 trials per cell, won-lost, nominal /
         friction-0.5 / tips-10mm): dev seed 69000 YCB 5-3 / 13-4 / 10-3 (the can 10-0), the
         usual set 3-1 / 1-3 / 6-3; held out 80000 YCB 4-2 / 7-2 / 7-0 (of the trials that fit
-        92.3 -> 94.2%, 68.8 -> 72.6%, 67.3 -> 71.2%), the usual set 2-0 / 1-2 / 3-3
-        (docs/results.md, session 30). It costs 3-4 ms per object (8 ms on 1200 points). On by
+        92.3 -> 94.2%, 68.8 -> 72.6%, 67.3 -> 71.2%), the usual set 2-0 / 1-2 / 3-3; held out
+        81000 YCB 6-1 / 12-2 / 10-0, the usual set nominal 1-0 (docs/results.md, session 30). It costs 3-4 ms per object (8 ms on 1200 points). On by
         default.
     scene_mirror : the same for each object of a frame of several objects (Euclidean clusters)
         planned whole; the parts that one object was cut into at its creases keep ``mirror``.
