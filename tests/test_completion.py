@@ -6,7 +6,7 @@ import pytest
 from pairgrasp.config import PlanParams
 from pairgrasp.method.scene import plan_scene, scene_from_depth
 from pairgrasp.perception.camera import KINECT_V1
-from pairgrasp.perception.completion import mirror_completion, reflect
+from pairgrasp.perception.completion import MAX_FREE, MIN_AGREE, mirror_completion, reflect
 from pairgrasp.perception.visibility import SeenSpace
 from pairgrasp.synthetic.scenes import Scene, camera_on_sphere
 from pairgrasp.synthetic.shapes import box, cylinder
@@ -45,13 +45,14 @@ def test_a_lying_can_is_completed_on_its_hidden_side():
     sc, obj, seen = _view(_lying_can())
     found = mirror_completion(obj, TABLE, seen, sc.camera_position)
     assert found is not None and found.accepted
-    # the plane stands through the can's axis (x = 0): its normal along x, its offset 0
-    assert abs(found.normal[0]) > 0.98 and abs(found.offset) < 0.004
-    # what it adds lies on the can's hidden surface (the distance from the axis is R; the
-    # plane is fitted to within the noise, about 2 mm, so its image lies a few mm inside)
+    # the plane stands through the can's axis (x = 0): its normal along x, its offset 0 (the
+    # point-to-plane fit; the search's grid alone left it 2.1 mm off)
+    assert abs(found.normal[0]) > 0.9999 and abs(found.offset) < 0.001
+    # what it adds lies on the can's hidden surface (the distance from the axis is R: 0.8 mm off
+    # at the median, 1.9 mm at the 90th percentile; 4.0 and 7.3 mm without the fit)
     r = np.hypot(found.added[:, 0], found.added[:, 2] - R)
     assert len(found.added) > 0.1 * len(obj)
-    assert np.median(np.abs(r - R)) < 0.004 and np.quantile(np.abs(r - R), 0.9) < 0.006
+    assert np.median(np.abs(r - R)) < 0.0015 and np.quantile(np.abs(r - R), 0.9) < 0.003
     # along the middle of the can (away from the end cap the camera sees whole) the seen points
     # stop short of the far side; with the image they reach it
     mid = lambda p: p[np.abs(p[:, 1]) < 0.04]
@@ -68,6 +69,26 @@ def test_a_step_that_no_mirror_explains_gets_nothing_added():
     sc, obj, seen = _view((v, f), azimuth=0.0)          # the low step faces the camera
     found = mirror_completion(obj, TABLE, seen, sc.camera_position)
     assert found is not None and not found.accepted and len(found.added) == 0
+
+
+def _wedge(h_near, h_far, depth=0.08, width=0.10):
+    """A prism whose top falls from h_near at x = +depth/2 (the camera's side) to h_far."""
+    v = np.array([[x, y, z] for y in (-width / 2, width / 2)
+                  for x, z in ((-depth / 2, 0), (depth / 2, 0), (depth / 2, h_near),
+                               (-depth / 2, h_far))])
+    f = np.array([[0, 1, 2], [0, 2, 3], [4, 6, 5], [4, 7, 6], [0, 4, 5], [0, 5, 1], [1, 5, 6],
+                  [1, 6, 2], [2, 6, 7], [2, 7, 3], [3, 7, 4], [3, 4, 0]])
+    return v, f
+
+
+def test_a_mirror_image_where_the_camera_saw_free_space_is_refused():
+    """A wedge whose top falls away from the camera (40 mm to 30 mm): its best mirror image
+    agrees with 44% of the view but would stand where the camera saw the space above the slope
+    free (26% of it), so nothing is added."""
+    sc, obj, seen = _view(_wedge(0.04, 0.03), azimuth=0.0)
+    found = mirror_completion(obj, TABLE, seen, sc.camera_position)
+    assert found is not None and not found.accepted and len(found.added) == 0
+    assert found.agreement >= MIN_AGREE and found.contradiction > MAX_FREE
 
 
 def test_nothing_to_search_without_a_plane_or_free_space():
