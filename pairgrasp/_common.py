@@ -178,6 +178,17 @@ def plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return a, np.cross(n, a)
 
 
+def cell_keys(coords: np.ndarray, cell: float) -> np.ndarray:
+    """(N,) int64: one number per ``cell`` grid cell of ``coords`` (N, d), the same for the
+    points of one cell (the cells counted from the lowest corner, row by row)."""
+    key = np.floor(coords / cell).astype(np.int64)
+    key -= key.min(axis=0)
+    flat = key[:, 0]
+    for k in range(1, key.shape[1]):
+        flat = flat * (int(key[:, k].max()) + 1) + key[:, k]
+    return flat
+
+
 def plane_columns(points: np.ndarray, plane, cell: float) -> tuple[np.ndarray, np.ndarray]:
     """The seen surface as columns standing on a support ``plane`` (a, b, c, d, its normal up):
     ``points`` (N, 3) binned on a ``cell`` grid of the plane, each cell's highest point taken.
@@ -189,9 +200,7 @@ def plane_columns(points: np.ndarray, plane, cell: float) -> tuple[np.ndarray, n
     a, b = plane_basis(up)
     if len(points) == 0:
         return np.zeros(0, dtype=np.int64), foot, h
-    key = np.floor(np.column_stack([foot @ a, foot @ b]) / cell).astype(np.int64)
-    key -= key.min(axis=0)
-    cells = key[:, 0] * (int(key[:, 1].max()) + 1) + key[:, 1]      # one number per cell
+    cells = cell_keys(np.column_stack([foot @ a, foot @ b]), cell)
     order = np.lexsort((h, cells))                      # by cell, within a cell highest last
     ordered = cells[order]
     top = order[np.r_[ordered[1:] != ordered[:-1], True]]

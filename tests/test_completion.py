@@ -161,3 +161,18 @@ def test_a_frame_of_several_objects_planned_whole_takes_scene_mirror():
     assert len(off.objects) == len(on.objects) == 2
     assert not any("mirror" in o.result.diagnostics for o in off.objects)
     assert all(o.result.diagnostics["mirror"]["accepted"] for o in on.objects)
+
+
+def test_an_object_with_a_known_centroid_is_not_mirrored():
+    """planner.plan with Known.centroid (a recognised model: its template is complete) plans the
+    points as given; the same points without it are completed."""
+    from pairgrasp.method.planner import Known, plan
+    from pairgrasp.reach.collision import Obstacles
+
+    sc, obj, seen = _view(_lying_can())
+    params = PlanParams().replace(viewpoint=tuple(sc.camera_position))
+    obstacles = Obstacles.of(obj, TABLE, seen=seen)
+    seen_only = plan(obj, params=params, known=Known(obstacles=obstacles))
+    known = plan(obj, params=params, known=Known(obstacles=obstacles, centroid=obj.mean(axis=0)))
+    assert seen_only.diagnostics["mirror"]["accepted"] and len(seen_only.cloud) > len(obj)
+    assert "mirror" not in known.diagnostics and len(known.cloud) == len(obj)

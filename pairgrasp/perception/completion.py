@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .._common import plane_heights, plane_up
+from .._common import cell_keys, plane_heights, plane_up
 
 MAX_TURN = math.radians(60.0)      # rad: the plane's normal from the horizontal line of sight
 TURN_STEP = math.radians(5.0)      # rad: the fine search's steps about the best axis
@@ -85,12 +85,13 @@ def reflect(points: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray
 
 def _thin(points: np.ndarray, cell: float) -> np.ndarray:
     """One point per occupied ``cell`` voxel (the first of each), as indices."""
-    key = np.floor(points / cell).astype(np.int64)
-    key -= key.min(axis=0)
-    span = key.max(axis=0) + 1
-    flat = (key[:, 0] * span[1] + key[:, 1]) * span[2] + key[:, 2]     # one integer per voxel
-    _, first = np.unique(flat, return_index=True)
+    _, first = np.unique(cell_keys(points, cell), return_index=True)
     return np.sort(first)
+
+
+def _at_most(points: np.ndarray, n: int) -> np.ndarray:
+    """``points`` evenly taken down to at most ``n`` (every k-th)."""
+    return points[:: max(1, -(-len(points) // n))]
 
 
 def _scores(probe: np.ndarray, tree: cKDTree, seen, up, normal, offsets):
@@ -205,9 +206,7 @@ def mirror_completion(points: np.ndarray, plane, seen, viewpoint) -> Mirror | No
         return None
     sight /= np.linalg.norm(sight)
     side = np.cross(up, sight)
-    probe_rows = _thin(pts, SEARCH_CELL)
-    probe_rows = probe_rows[:: max(1, -(-len(probe_rows) // MAX_PROBE))]
-    probe = pts[probe_rows]
+    probe = _at_most(pts[_thin(pts, SEARCH_CELL)], MAX_PROBE)
     tree = cKDTree(pts)
     coarse = _search(probe, tree, seen, up, sight, side, _axes_turns(probe, up, sight, side),
                      lambda t: np.arange(np.median(t), t.max(), OFFSET_STEPS[0]))
@@ -219,13 +218,11 @@ def mirror_completion(points: np.ndarray, plane, seen, viewpoint) -> Mirror | No
                    a0 + TURN_STEP * np.arange(-1, 2),
                    lambda t: s0 + OFFSET_STEPS[1] * np.arange(-2, 3))
     _, agree, free, normal, offset = max(coarse, fine, key=lambda b: b[0])
-    if agree < MIN_AGREE - FIT_AGREE or free > MAX_FREE + FIT_FREE:     # no fit would pass it
-        return Mirror(normal, offset, agree, free, np.empty((0, 3)), np.empty(0, dtype=np.int64),
-                      False)
-    fit = pts[:: max(1, -(-len(pts) // MAX_FIT))]
-    normal, offset = _refined(fit, tree if len(fit) == len(pts) else cKDTree(fit), up, normal,
-                              offset)
-    agree, free = _score(probe, tree, seen, up, normal, offset)
+    if agree >= MIN_AGREE - FIT_AGREE and free <= MAX_FREE + FIT_FREE:  # a fit could pass it
+        fit = _at_most(pts, MAX_FIT)
+        normal, offset = _refined(fit, tree if len(fit) == len(pts) else cKDTree(fit), up,
+                                  normal, offset)
+        agree, free = _score(probe, tree, seen, up, normal, offset)
     accepted = agree >= MIN_AGREE and free <= MAX_FREE
     added, source = np.empty((0, 3)), np.empty(0, dtype=np.int64)
     if accepted:

@@ -43,6 +43,12 @@ def object_set(spec: str) -> list[str]:
     return names
 
 
+def moving(records) -> int:
+    """How many trial or attempt records say their scene was still moving when the camera
+    looked (``at_rest`` false; records from before it was kept count as at rest)."""
+    return sum(r.get("at_rest", True) is False for r in records)
+
+
 def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
     """95% Wilson score interval of a success rate."""
     if n == 0:
@@ -128,7 +134,7 @@ def _report(results, study: Study, wall: float, params=None) -> dict:
             # a success, or "no grasp" where the object did not fit: the right answers
             "right": right, "right_rate": right / len(rows) if rows else 0.0,
             # the object still moved when the camera looked (world.settle gave up)
-            "moving": sum(x.get("at_rest", True) is False for x in rows),
+            "moving": moving(rows),
         })
     report = {"schema": "pairgrasp.benchmark/1", "mode": mode, "seed": seed, "objects": objects,
               "trials_per_strategy": trials, "strategies": strategies,

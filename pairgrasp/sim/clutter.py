@@ -403,7 +403,7 @@ def run_clutter(spec: Rounds, *, params=None, spread=None) -> dict:
 
 def _method_row(method: str, rows: list[dict]) -> dict:
     """One method's summary row over its rounds' records."""
-    from .benchmark import wilson
+    from .benchmark import moving, wilson
 
     attempts = [a for x in rows for a in x["attempts"]]
     tried = [a for a in attempts if a["outcome"] != "no grasp"]
@@ -428,7 +428,7 @@ def _method_row(method: str, rows: list[dict]) -> dict:
                                         and x["left"] > 0),
         "planning_ms_median": statistics.median(times) if times else 0.0,
         # attempts whose scene was still moving when the camera looked (settle's verdict)
-        "moving": sum(a.get("at_rest", True) is False for a in attempts),
+        "moving": moving(attempts),
     }
 
 
