@@ -57,7 +57,9 @@ REFINE_NEAR = (0.004, 0.003, 0.002, 0.002, 0.002)   # m: the plane fit's toleran
 # further off than these margins is not fitted
 FIT_AGREE, FIT_FREE = 0.3, 0.15
 MAX_REFINE_TURN = math.radians(3.0)   # rad: the fit's largest turn of the plane in one round
-MAX_FIT = 8000                     # the fit's points at most (evenly taken: a cloud not thinned)
+MAX_FIT = 2000                     # the fit's points at most (evenly taken): two unknowns
+FIT_STILL = (1e-4, 1e-3)           # (m, rad): a round at the last tolerance moving the plane
+                                   # less than these ends the fit (it has converged)
 NORMAL_K = 10                      # seen points whose spread gives the surface's normal there
 
 
@@ -150,7 +152,8 @@ def _refined(pts, tree, up, normal, offset) -> tuple[np.ndarray, float]:
     once for each seen point a round matches; Gauss-Newton, point to plane, over the plane's
     turn about ``up`` and its offset: the top of a can lying down, flat across the plane, does
     not pull it; its sides do). The tolerance shrinks so that the rim of the
-    overlap, where an image point's nearest seen point lies to one side, stops pulling."""
+    overlap, where an image point's nearest seen point lies to one side, stops pulling; at the
+    last tolerance the rounds end once one moves the plane less than FIT_STILL."""
     normals = np.full((len(pts), 3), np.nan)
     for near_max in REFINE_NEAR:
         image = reflect(pts, normal, offset)
@@ -171,6 +174,8 @@ def _refined(pts, tree, up, normal, offset) -> tuple[np.ndarray, float]:
         a = float(np.clip(step[0], -MAX_REFINE_TURN, MAX_REFINE_TURN))
         normal = math.cos(a) * normal + math.sin(a) * turn
         offset += float(step[1])
+        if near_max == REFINE_NEAR[-1] and abs(step[1]) < FIT_STILL[0] and abs(a) < FIT_STILL[1]:
+            break
     return normal, offset
 
 
