@@ -139,6 +139,8 @@ def resting_poses(urdf: Path, n: int, seed: int) -> list[np.ndarray]:
     each dropped from its own random orientation (pybullet)."""
     import pybullet as p
 
+    from pairgrasp.sim.world import link_pose
+
     out = []
     for k in range(n):
         rng = np.random.default_rng([seed, k])
@@ -150,13 +152,8 @@ def resting_poses(urdf: Path, n: int, seed: int) -> list[np.ndarray]:
         body = p.loadURDF(str(urdf), [0, 0, 0.15], q.tolist(), physicsClientId=cid)
         for _ in range(900):
             p.stepSimulation(physicsClientId=cid)
-        pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=cid)
-        lpos, lorn = p.getDynamicsInfo(body, -1, physicsClientId=cid)[3:5]
+        out.append(link_pose(cid, body))
         p.disconnect(cid)
-        T_wi, T_li = np.eye(4), np.eye(4)       # the base's pose is its inertial frame's
-        T_wi[:3, :3], T_wi[:3, 3] = Rotation.from_quat(orn).as_matrix(), pos
-        T_li[:3, :3], T_li[:3, 3] = Rotation.from_quat(lorn).as_matrix(), lpos
-        out.append(T_wi @ np.linalg.inv(T_li))
     return out
 
 

@@ -281,6 +281,37 @@ def test_an_object_folder_is_a_model_its_quads_and_scale_read(tmp_path):
         build_database(tmp_path, rebuild=True)
 
 
+def test_an_object_folders_model_is_in_its_urdf_links_frame(tmp_path):
+    """A URDF's <visual> <origin> places the mesh in the link's frame (the frame a simulator
+    reports the object's pose in): the model is that placed mesh, so that T_scene_model is the
+    link's pose (the YCB mustard bottle's visual is turned 1.57 rad about z)."""
+    v, f = BUILTIN_MODELS["box"][0]()
+    folder = tmp_path / "Turned"
+    folder.mkdir()
+    write_obj(folder / "visual.obj", v, f)
+    urdf = ('<robot name="b"><link name="base"><inertial><mass value="0.1"/></inertial><visual>'
+            '<origin rpy="{rpy}" xyz="0.01 0.02 0.0"/><geometry><mesh filename="visual.obj" '
+            'scale="1 1 1"/></geometry></visual></link></robot>')
+    (folder / "model.urdf").write_text(urdf.format(rpy="0 0 1.5708"))
+    write_obj(tmp_path / "plain.obj", v, f)
+    models, _ = build_database(tmp_path)
+    by_name = {m.name: m for m in models}
+    turned, plain = by_name["Turned"], by_name["plain"]
+    ext, ext0 = np.ptp(turned.points, axis=0), np.ptp(plain.points, axis=0)
+    assert abs(ext0[0] - ext0[1]) > 0.01                      # the box's x and y differ
+    np.testing.assert_allclose(ext, ext0[[1, 0, 2]], atol=0.006)
+    # the centroid turned a quarter about z (x, y -> -y, x) and moved by xyz
+    c0 = plain.centroid
+    np.testing.assert_allclose(turned.centroid, [-c0[1] + 0.01, c0[0] + 0.02, c0[2]], atol=1e-3)
+    from pairgrasp.recognition.database import _load_mesh_of
+    mv, _ = _load_mesh_of(folder)
+    np.testing.assert_allclose(mv.mean(axis=0), [-v[:, 1].mean() + 0.01, v[:, 0].mean() + 0.02,
+                                                 v[:, 2].mean()], atol=1e-4)
+    (folder / "model.urdf").write_text(urdf.format(rpy="0 0 zero"))
+    with pytest.raises(ModelDatabaseError, match="visual <origin> must give three numbers"):
+        build_database(tmp_path, rebuild=True)
+
+
 def test_a_symmetric_models_pose_and_grasp_do_not_depend_on_which_turn_icp_found(tmp_path):
     """Issue 35: a can (turns about its axis) and a ball (any turn) match their view in a family
     of poses; recognition returns the member the camera fixes, so that the template and the

@@ -233,7 +233,7 @@ def test_conditions_vary_the_cell_and_each_gets_its_row():
     assert [c.name for c in conditions("all")] == [c.name for c in SWEEP]
     assert set(CONDITIONS) - {c.name for c in SWEEP} == {"two-cameras", "hand-2mm", "hand+2mm",
                                                           "torsion-5mm", "friction-0.5-torsion-5mm",
-                                                          "eased"}
+                                                          "eased", "mu-0.5"}
     assert [c.name for c in conditions("described")] == ["nominal", "hand-2mm", "hand+2mm"]
     with pytest.raises(ValueError, match="unknown condition 'tips\\+5mm'"):
         conditions("nominal,tips+5mm")
@@ -264,6 +264,7 @@ def test_conditions_vary_the_cell_and_each_gets_its_row():
                            spread=QUIET)
     assert [r["condition"] for r in report["summary"]] == ["nominal", "friction-0.5"]
     assert [t["physics"]["lateral_friction"] for t in report["trials"]] == [0.8, 0.5]
+    assert [t["physics"]["contact_friction"] for t in report["trials"]] == pytest.approx([0.64, 0.25])
     assert "worst condition for combined" in summary_table(report)
     # a condition's name longer than the column widens it: the strategies stay in one column
     long = dict(report, summary=[dict(r, condition=r["condition"] + "-torsion-5mm+two-cameras")
@@ -289,6 +290,39 @@ def test_a_torsion_cell_gives_the_pads_spinning_friction_and_the_sweep_none():
             p.removeBody(hand.body, physicsClientId=world.client)
     finally:
         p.disconnect(world.client)
+
+
+def _slides_on_the_table(cell, slope: float) -> float:
+    """How far (m) a box of the cell's friction slides in 2 s on the sim's table with gravity
+    tilted to ``slope`` (tan of the incline)."""
+    p, _ = pybullet()
+    cid = connect()
+    try:
+        add_table(cid, cell.friction)
+        shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[0.03, 0.03, 0.01],
+                                       physicsClientId=cid)
+        box = p.createMultiBody(0.2, shape, basePosition=[0.0, 0.0, 0.0101], physicsClientId=cid)
+        p.changeDynamics(box, -1, lateralFriction=cell.friction, physicsClientId=cid)
+        tilt = np.arctan(slope)
+        p.setGravity(9.81 * np.sin(tilt), 0.0, -9.81 * np.cos(tilt), physicsClientId=cid)
+        for _ in range(int(2.0 / TIME_STEP)):
+            p.stepSimulation(physicsClientId=cid)
+        return abs(p.getBasePositionAndOrientation(box, physicsClientId=cid)[0][0])
+    finally:
+        p.disconnect(cid)
+
+
+@pytest.mark.parametrize("name", ["nominal", "friction-0.5", "mu-0.5"])
+def test_a_cells_contact_friction_is_the_product_of_its_bodies(name):
+    """Bullet multiplies two bodies' lateral friction: a cell's contact_friction (friction^2)
+    is where a box of its friction starts to slide on its table."""
+    from pairgrasp.sim.cell import CONDITIONS
+
+    cell = CONDITIONS[name]
+    assert cell.contact_friction == pytest.approx(cell.friction ** 2)
+    assert _slides_on_the_table(cell, 0.85 * cell.contact_friction) < 1e-3
+    assert _slides_on_the_table(cell, 1.15 * cell.contact_friction) > 0.05
+    assert CONDITIONS["mu-0.5"].contact_friction == pytest.approx(0.5)
 
 
 def test_an_eased_cell_starts_and_stops_the_hand_at_rest_and_the_sweep_at_full_speed():

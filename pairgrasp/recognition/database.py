@@ -81,14 +81,32 @@ class Model:
         return np.stack(out) if out else shape_distribution(self.points)[None]
 
 
+NO_ORIGIN = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
 @dataclass(frozen=True)
 class ModelFile:
-    """Where a model comes from: its name, its mesh or cloud file and the scale applied to it
-    (an object folder's URDF <visual> mesh scale; 1 for a plain file)."""
+    """Where a model comes from: its name, its mesh or cloud file, the scale applied to it and
+    where it is placed: ``origin`` (x, y, z, roll, pitch, yaw; m, rad), an object folder's URDF
+    <visual> <origin>, which puts the mesh in the URDF link's frame (the frame a simulator or a
+    robot cell reports the object's pose in; recognition's T_scene_model is that frame's).
+    A plain file: scale 1, no origin (the model's frame is the file's)."""
 
     name: str
     path: Path
     scale: tuple = (1.0, 1.0, 1.0)
+    origin: tuple = NO_ORIGIN
+
+    def placed(self, points: np.ndarray) -> np.ndarray:
+        """``points`` (N, 3) of the file, scaled and placed in the model's frame: the URDF's
+        R(roll, pitch, yaw) (fixed axes x, y, z) times the scaled points, plus (x, y, z)."""
+        from scipy.spatial.transform import Rotation
+
+        out = np.asarray(points, dtype=np.float64) * np.asarray(self.scale)
+        if tuple(self.origin) == NO_ORIGIN:
+            return out
+        rot = Rotation.from_euler("xyz", self.origin[3:]).as_matrix()
+        return out @ rot.T + np.asarray(self.origin[:3])
 
 
 def _object_folder(folder: Path) -> ModelFile:
@@ -98,7 +116,8 @@ def _object_folder(folder: Path) -> ModelFile:
 
     urdf = folder / "model.urdf"
     try:
-        mesh = ET.parse(urdf).getroot().find("link/visual/geometry/mesh")
+        root = ET.parse(urdf).getroot()
+        mesh = root.find("link/visual/geometry/mesh")
     except (ET.ParseError, OSError, UnicodeDecodeError) as exc:
         raise ModelDatabaseError(f"{urdf} is not readable URDF: {exc}") from None
     name = None if mesh is None else mesh.get("filename")
@@ -111,7 +130,24 @@ def _object_folder(folder: Path) -> ModelFile:
     if len(scale) != 3 or not all(np.isfinite(scale)) or min(scale) <= 0:
         raise ModelDatabaseError(f"{urdf}: the visual mesh's scale must be three positive "
                                  f"numbers, got {mesh.get('scale')!r}")
-    return ModelFile(folder.name, folder / name, scale)
+    return ModelFile(folder.name, folder / name, scale, _visual_origin(root, urdf))
+
+
+def _visual_origin(root, urdf: Path) -> tuple:
+    """The (x, y, z, roll, pitch, yaw) of the URDF's first <visual> <origin> (none: zeros)."""
+    origin = root.find("link/visual/origin")
+    if origin is None:
+        return NO_ORIGIN
+    try:
+        xyz = tuple(float(v) for v in (origin.get("xyz") or "0 0 0").split())
+        rpy = tuple(float(v) for v in (origin.get("rpy") or "0 0 0").split())
+    except ValueError:
+        xyz = rpy = ()
+    if len(xyz) != 3 or len(rpy) != 3 or not all(np.isfinite(xyz + rpy)):
+        raise ModelDatabaseError(f"{urdf}: the visual <origin> must give three numbers in xyz "
+                                 f"and in rpy, got xyz={origin.get('xyz')!r} "
+                                 f"rpy={origin.get('rpy')!r}")
+    return xyz + rpy
 
 
 def _model_files(folder: Path) -> list[ModelFile]:
@@ -201,12 +237,13 @@ def _check_size(path: Path, pts: np.ndarray) -> None:
 
 
 def _load_mesh_of(folder: Path) -> tuple[np.ndarray, np.ndarray]:
-    """(vertices (V, 3) scaled, faces (F, 3)) of an object folder's <visual> mesh."""
+    """(vertices (V, 3), faces (F, 3)) of an object folder's <visual> mesh, scaled and placed in
+    the URDF link's frame (ModelFile.placed)."""
     src = _object_folder(Path(folder))
     mesh = _read_mesh(src.path)
     if mesh is None:
         raise ModelDatabaseError(f"unreadable model {src.path.name}: no triangles")
-    return np.asarray(mesh.vertices) * np.asarray(src.scale), np.asarray(mesh.triangles)
+    return src.placed(np.asarray(mesh.vertices)), np.asarray(mesh.triangles)
 
 
 def _read_mesh(path: Path):
@@ -247,9 +284,10 @@ def _polygon_obj(path: Path):
     return o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v), o3d.utility.Vector3iVector(f))
 
 
-def _load_model(path: Path, voxel_size: float, seed: int, scale=(1.0, 1.0, 1.0)):
+def _load_model(source: ModelFile, voxel_size: float, seed: int):
     """Surface samples (N, 3), their outward directions (N, 3), the centroid and its kind of
-    one model file (its coordinates times ``scale``)."""
+    one model file (its coordinates scaled and placed: ModelFile.placed)."""
+    path = source.path
     from .._common import o3d
 
     suffix = path.suffix.lower()
@@ -268,8 +306,8 @@ def _load_model(path: Path, voxel_size: float, seed: int, scale=(1.0, 1.0, 1.0))
             raise ModelDatabaseError(f"unreadable model {path.name}: no triangles could be read "
                                      f"from this {suffix} file")
     if mesh is not None:
-        if tuple(scale) != (1.0, 1.0, 1.0):
-            mesh.vertices = o3d.utility.Vector3dVector(np.asarray(mesh.vertices) * scale)
+        if tuple(source.scale) != (1.0, 1.0, 1.0) or tuple(source.origin) != NO_ORIGIN:
+            mesh.vertices = o3d.utility.Vector3dVector(source.placed(np.asarray(mesh.vertices)))
         v = np.asarray(mesh.vertices, dtype=np.float64)
         f = np.asarray(mesh.triangles, dtype=np.int64)
         if not np.isfinite(v).all():
@@ -298,7 +336,7 @@ def _load_model(path: Path, voxel_size: float, seed: int, scale=(1.0, 1.0, 1.0))
             pts = load_cloud(path)
         except PairgraspError as exc:
             raise ModelDatabaseError(f"unreadable model {path.name}: {exc}") from None
-        pts = finite_rows(pts) * np.asarray(scale)
+        pts = source.placed(finite_rows(pts))
         if len(pts):
             _check_size(path, pts)
         c, kind = None, "surface"
@@ -332,7 +370,8 @@ def build_database(folder, *, params=None, voxel_size: float | None = None, seed
     key = {"version": CACHE_VERSION, "voxel_size": voxel_size, "seed": seed,
            "fpfh": [list(sc) for sc in FPFH_SCALES],
            "views": [VIEW_DIRECTIONS, len(D2_BINS) - 1, float(D2_BINS[-1]), D2_PAIRS]}
-    hashes = {f.name: [f.path.name, _file_key(f.path), list(f.scale)] for f in files}
+    hashes = {f.name: [f.path.name, _file_key(f.path), list(f.scale), list(f.origin)]
+              for f in files}
     cache = folder / CACHE_NAME
     reason = "rebuild asked"
     if not rebuild:
@@ -351,7 +390,7 @@ def build_database(folder, *, params=None, voxel_size: float | None = None, seed
 
 
 def _build_model(source: ModelFile, voxel_size: float, seed: int) -> Model:
-    pts, outward, centroid, kind = _load_model(source.path, voxel_size, seed, source.scale)
+    pts, outward, centroid, kind = _load_model(source, voxel_size, seed)
     pcd, fpfh = features(pts, voxel_size, toward=outward)
     return Model(name=source.name, points=pts, normals=np.asarray(pcd.normals),
                  fpfh=np.stack([np.asarray(f.data) for f in fpfh]),

@@ -3,7 +3,7 @@ objects, how far the real hand differs from the planner's description of it, and
 held object is shaken.
 
 A ``Cell`` is one such condition; ``CONDITIONS`` the named sweep of ``pairgrasp benchmark
---conditions``. The nominal cell: 50 N per finger, friction 0.8, the hand exactly as described,
+--conditions``. The nominal cell: 40 N per finger, friction 0.8, the hand exactly as described,
 and after the lift a shake about the vertical (SHAKE, sim/path.py) then +-30 degrees about the
 closing axis and about the pads' width axis. ``tip_error`` > 0: the simulated fingers are that
 much longer than described (their tips reach farther beyond the pads' centres; the pads stay where
@@ -23,6 +23,13 @@ move starts at full speed, which the hand, pulled by its constraint, reaches wit
 the lift starts at about 8 m/s^2 and each shake reversal turns the held object by twice its
 speed (2.4 rad/s each way) as fast. Not part of the sweep either: 'eased' is the nominal cell
 eased, 'NAME+eased' a cell of the sweep eased ('friction-0.5+eased', 'all+eased').
+
+``friction`` is each body's lateral friction (pads, object, table). Bullet combines the two
+bodies of a contact by multiplying their coefficients (btManifoldResult's combined friction), so
+a pad holds the object with ``contact_friction`` = friction^2: 0.64 in the nominal cell, 0.25 in
+'friction-0.5' and 1.0 in 'friction-1.0' (tests/test_sim.py measures it on an incline). The
+cell 'mu-0.5' (not part of the sweep) sets each body to sqrt(0.5), so that the pads' contact has
+0.5, as a rubber pad on a slippery household surface does.
 """
 from __future__ import annotations
 
@@ -45,6 +52,12 @@ class Cell:
     describe_error: float = 0.0       # m the planner's description is smaller than the real hand
     torsion: float = 0.0              # m, the pads' spinning friction (0: Bullet's default)
     eased: bool = False               # the hand's moves start and stop at rest (sim/path.py)
+
+    @property
+    def contact_friction(self) -> float:
+        """The friction coefficient between a pad and the object (and the object and the
+        table): Bullet's product of the two bodies' ``friction`` (module doc)."""
+        return self.friction * self.friction
 
     def real_gripper(self, described):
         """The hand that executes: ``described`` (config.GripperParams) with its fingers
@@ -83,8 +96,9 @@ SWEEP = (                               # --conditions all
 DESCRIBED = (Cell("hand-2mm", describe_error=0.002), Cell("hand+2mm", describe_error=-0.002))
 TORSION = (Cell("torsion-5mm", torsion=0.005),
            Cell("friction-0.5-torsion-5mm", friction=0.5, torsion=0.005))
+CONTACT = Cell("mu-0.5", friction=math.sqrt(0.5))     # the pads' contact 0.5 (module doc)
 CONDITIONS = {c.name: c for c in (*SWEEP, *DESCRIBED, *TORSION, Cell("two-cameras", cameras=2),
-                                  Cell("eased", eased=True))}
+                                  Cell("eased", eased=True), CONTACT)}
 # the clutter protocol (VGN's): lift and a shake about the vertical, at the force its numbers
 # were measured with (docs/simulation.md)
 CLUTTER = Cell("clutter", grip_force=70.0, tilt_shake=0.0)

@@ -23,8 +23,8 @@ from ..method.scene import plan_scene
 from .arm import Arm, Reach, Unreachable
 from .cell import NOMINAL, SECOND_VIEW_SEED, Cell
 from .hand import GRIP_FORCE, Hand
-from .world import (DENSITY, GRAVITY, build_world, footprint_width, opposite_camera, pybullet,
-                    random_camera, render)
+from .world import (DENSITY, GRAVITY, build_world, footprint_width, link_pose, opposite_camera,
+                    pybullet, random_camera, render)
 
 OUTCOMES = ("success", "no grasp", "unreachable by IK", "collision on approach", "missed",
             "dropped on lift", "dropped on shake")
@@ -69,6 +69,7 @@ class Trial:
 
 def physics_summary(mass: float, cell: Cell = NOMINAL, mode: str = "hand") -> dict:
     return {"gravity": GRAVITY, "lateral_friction": cell.friction,
+            "contact_friction": cell.contact_friction,
             "grip_force_per_finger_N": cell.grip_force if mode == "hand" else GRIP_FORCE,
             "condition": cell.to_dict(),
             "object_mass_kg": mass, "generated_object_density": DENSITY,
@@ -112,7 +113,8 @@ def run_trial(object_name: str, seed: int, *, mode: str = "hand", params: PlanPa
                       object_width=width, fits=width <= params.gripper.max_opening,
                       object_com=pos0.tolist(), at_rest=world.at_rest,
                       physics=physics_summary(world.object_mass, cell, mode))
-        extras = {"depth": depth, "rgb": rgb, "T_world_camera": T_cam} if keep_images else {}
+        extras = {"depth": depth, "rgb": rgb, "T_world_camera": T_cam,
+                  "T_world_link": link_pose(cid, world.obj)} if keep_images else {}
         views = [(depth, T_cam)]
         if cell.cameras == 2:
             T_two = opposite_camera(T_cam, target)

@@ -182,6 +182,20 @@ def spawn_object(cid, name: str, rng, friction: float = FRICTION) -> tuple[int, 
     return body, float(p.getDynamicsInfo(body, -1, physicsClientId=cid)[0])
 
 
+def link_pose(cid, body) -> np.ndarray:
+    """(4, 4) T_world_link of ``body``: the pose of its URDF link's frame, the frame its meshes
+    are given in (pybullet reports the base's inertial frame: the link's frame is that frame
+    times the inverse of the URDF's <inertial> <origin>)."""
+    p, _ = pybullet()
+    pos, orn = p.getBasePositionAndOrientation(body, physicsClientId=cid)
+    info = p.getDynamicsInfo(body, -1, physicsClientId=cid)
+    pos, orn = p.multiplyTransforms(pos, orn, *p.invertTransform(info[3], info[4]))
+    T = np.eye(4)
+    T[:3, :3] = np.asarray(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
+    T[:3, 3] = pos
+    return T
+
+
 def drop_onto_table(cid, body, gap: float = 0.02) -> None:
     """Move ``body`` up or down so that its lowest point is ``gap`` above the table top (z = 0):
     a real object's origin is wherever its scan put it, and a fixed drop height would start a
