@@ -12,7 +12,7 @@ from pairgrasp.app.parallel import QUIET
 from pairgrasp.sim.benchmark import Study, run_benchmark, wilson
 from pairgrasp.sim.trial import execute, for_the_panda, run_trial
 from pairgrasp.sim.world import (EXACT, STILL_MOVE, TIME_STEP, add_table, build_world, connect,
-                                 pybullet, render, settle)
+                                 footprint_width, pybullet, render, settle)
 from pairgrasp.synthetic.scenes import look_at
 
 
@@ -290,6 +290,33 @@ def test_a_torsion_cell_gives_the_pads_spinning_friction_and_the_sweep_none():
             p.removeBody(hand.body, physicsClientId=world.client)
     finally:
         p.disconnect(world.client)
+
+
+def test_measuring_the_footprint_leaves_the_object_as_it_lay():
+    """The benchmark measures whether an object fits (world.footprint_width) after the camera
+    looked and before the hand comes: the rays must not touch the world. A body given a
+    collision group of its own for them lost its contacts with the table (Bullet rebuilds them
+    on the next step), and a can at rest on its side rolled 2 cm during the approach. The width
+    is the box's narrow side, whatever lies over it."""
+    p, _ = pybullet()
+    world, _, _ = _box_world()
+    cid, box, table = world.client, world.obj, world.table
+    try:
+        before = p.getContactPoints(box, table, physicsClientId=cid)
+        width = footprint_width(cid, box)
+        after = p.getContactPoints(box, table, physicsClientId=cid)
+        assert len(before) >= 3 and len(after) == len(before)
+        np.testing.assert_allclose([c[5] for c in after], [c[5] for c in before])
+        assert width == pytest.approx(0.035, abs=0.003)
+        # a plate lying over the box does not hide it from the rays
+        top = p.getAABB(box, physicsClientId=cid)[1][2]
+        plate = p.createMultiBody(0, p.createCollisionShape(
+            p.GEOM_BOX, halfExtents=[0.1, 0.1, 0.002], physicsClientId=cid),
+            basePosition=[0.0, 0.0, top + 0.01], physicsClientId=cid)
+        assert footprint_width(cid, box) == pytest.approx(width)
+        p.removeBody(plate, physicsClientId=cid)
+    finally:
+        p.disconnect(cid)
 
 
 def _slides_on_the_table(cell, slope: float) -> float:

@@ -208,6 +208,25 @@ def drop_onto_table(cid, body, gap: float = 0.02) -> None:
 
 
 FOOTPRINT_CELL = 0.002      # m: the top-down raster of footprint_width
+MAX_RAY_HITS = 64           # hits looked at along one ray at most (a body of many convex parts)
+
+
+def _hits_body(cid, body, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """(n,) bool: whether each ray from ``starts`` to ``ends`` (n, 3) hits ``body`` anywhere
+    along it, whatever it hits first: pybullet's n-th hits, one batch per n, until no ray has
+    one. Nothing in the world is changed: giving the body a collision group of its own for the
+    rays (as this did before) makes Bullet drop and rebuild its contacts with the table, and a
+    can at rest on its side rolled off by 2 cm during the approach that followed."""
+    p, _ = pybullet()
+    hit = np.zeros(len(starts), dtype=bool)
+    frm, to = starts.tolist(), ends.tolist()
+    for n in range(MAX_RAY_HITS):
+        ids = np.array([r[0] for r in p.rayTestBatch(frm, to, reportHitNumber=n,
+                                                       physicsClientId=cid)])
+        hit |= ids == body
+        if (ids < 0).all():
+            break
+    return hit
 
 
 def footprint_width(cid, body, band: float = 0.022) -> float:
@@ -217,27 +236,21 @@ def footprint_width(cid, body, band: float = 0.022) -> float:
     (its corners and rims left out: a gripper does not hold a box by its corner). A parallel gripper closing across
     the object's middle from above needs at least this opening; an object wider than the
     gripper's opening there does not fit it in the pose it came to rest in (the benchmark's and
-    the clutter report's ``fits``). The silhouette is ray cast against this body alone, at
-    FOOTPRINT_CELL spacing."""
+    the clutter report's ``fits``). The silhouette is ray cast at FOOTPRINT_CELL spacing: each
+    vertical ray's every hit is looked at (``_hits_body``), so that a neighbour lying over the
+    body does not hide it."""
     p, _ = pybullet()
     lo, hi = (np.asarray(v) for v in p.getAABB(body, physicsClientId=cid))
     xs = np.arange(lo[0], hi[0] + FOOTPRINT_CELL, FOOTPRINT_CELL)
     ys = np.arange(lo[1], hi[1] + FOOTPRINT_CELL, FOOTPRINT_CELL)
     gx, gy = (a.ravel() for a in np.meshgrid(xs, ys))
     top, bottom = hi[2] + 0.05, lo[2] - 0.05
-    group = 1 << 7          # the body alone answers the rays (its group restored after)
-    p.setCollisionFilterGroupMask(body, -1, group, -1, physicsClientId=cid)
-    hits = []
-    try:
-        for k in range(0, len(gx), 16000):          # pybullet's batch limit (2^14 rays)
-            sl = slice(k, k + 16000)
-            res = p.rayTestBatch(np.column_stack([gx[sl], gy[sl], np.full(len(gx[sl]), top)]).tolist(),
-                                 np.column_stack([gx[sl], gy[sl], np.full(len(gx[sl]), bottom)]).tolist(),
-                                 collisionFilterMask=group, physicsClientId=cid)
-            hits += [r[0] == body for r in res]
-    finally:
-        p.setCollisionFilterGroupMask(body, -1, 1, -1, physicsClientId=cid)
-    xy = np.column_stack([gx, gy])[np.asarray(hits, dtype=bool)]
+    hits = np.zeros(len(gx), dtype=bool)
+    for k in range(0, len(gx), 16000):          # pybullet's batch limit (2^14 rays)
+        sl = slice(k, k + 16000)
+        hits[sl] = _hits_body(cid, body, np.column_stack([gx[sl], gy[sl], np.full(len(gx[sl]), top)]),
+                              np.column_stack([gx[sl], gy[sl], np.full(len(gx[sl]), bottom)]))
+    xy = np.column_stack([gx, gy])[hits]
     if len(xy) == 0:
         return 0.0
     xy = xy - xy.mean(axis=0)
