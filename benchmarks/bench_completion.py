@@ -69,7 +69,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=84000, help="the first view's seed")
     args = ap.parse_args()
     rows, times = [], []
-    print(f"{'object':18s} views taken  added->true median (worst p90)  seen->true")
+    print(f"{'object':18s} views taken  added->true median (worst p90)  seen->true  "
+          "(views without a plan: no object or no grasp, skipped)")
     for name in ycb.objects(ycb.PREFIX + args.objects):
         done = [r for r in (view(name, args.seed + k) for k in range(args.views)) if r]
         taken = [r for r in done if "median" in r]
@@ -78,7 +79,8 @@ def main() -> None:
         err = (f"{1000 * statistics.median(r['median'] for r in taken):5.1f} mm "
                f"({1000 * max(r['p90'] for r in taken):5.1f} mm)" if taken else "      -")
         seen = 1000 * statistics.median(r["seen"] for r in done) if done else float("nan")
-        print(f"{ycb.label(name):18s} {len(done):5d} {len(taken):5d}  {err:28s}  {seen:4.1f} mm")
+        print(f"{ycb.label(name):18s} {len(done):5d} {len(taken):5d}  {err:28s}  {seen:4.1f} mm"
+              f"  ({args.views - len(done)} skipped)")
     print("\ntaken views by contradiction: views, their added->true median (median, worst)")
     for lo, hi in zip(BINS, BINS[1:] + (1.0,)):
         b = [r for r in rows if lo <= r["contradiction"] < hi]
