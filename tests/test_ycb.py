@@ -218,3 +218,27 @@ def test_the_summary_counts_a_no_grasp_on_an_object_that_does_not_fit_as_right()
     report = _report(rows, Study(["ycb:X"], 6, ["hold"]), 0.0)
     assert report["summary"][0]["moving"] == 1
     assert "in 1 of the 6 trials the object was still moving" in summary_table(report)
+
+
+def test_link_pose_is_the_urdf_links_frame_not_its_centre_of_mass(tmp_path):
+    """pybullet reports a body's inertial frame; sim.world.link_pose gives the URDF link's frame
+    (the frame its meshes are in: recognition's and bench_completion's truth), here 15 mm from
+    the centre of mass, wherever the body was put."""
+    from scipy.spatial.transform import Rotation
+
+    from pairgrasp.sim.world import connect, link_pose, pybullet
+
+    folder = write_object(tmp_path, "Offset", com=(0.015, 0.0, 0.0))
+    p, _ = pybullet()
+    cid = connect()
+    try:
+        turn = Rotation.from_euler("z", 0.7)
+        body = p.loadURDF(str(folder / "model.urdf"), [0.1, 0.2, 0.3], turn.as_quat().tolist(),
+                          physicsClientId=cid)
+        T = link_pose(cid, body)
+        np.testing.assert_allclose(T[:3, 3], [0.1, 0.2, 0.3], atol=1e-6)
+        np.testing.assert_allclose(T[:3, :3], turn.as_matrix(), atol=1e-6)
+        com = p.getBasePositionAndOrientation(body, physicsClientId=cid)[0]
+        np.testing.assert_allclose(com, T[:3, :3] @ [0.015, 0.0, 0.0] + T[:3, 3], atol=1e-6)
+    finally:
+        p.disconnect(cid)

@@ -306,8 +306,7 @@ def _load_model(source: ModelFile, voxel_size: float, seed: int):
             raise ModelDatabaseError(f"unreadable model {path.name}: no triangles could be read "
                                      f"from this {suffix} file")
     if mesh is not None:
-        if tuple(source.scale) != (1.0, 1.0, 1.0) or tuple(source.origin) != NO_ORIGIN:
-            mesh.vertices = o3d.utility.Vector3dVector(source.placed(np.asarray(mesh.vertices)))
+        mesh.vertices = o3d.utility.Vector3dVector(source.placed(np.asarray(mesh.vertices)))
         v = np.asarray(mesh.vertices, dtype=np.float64)
         f = np.asarray(mesh.triangles, dtype=np.int64)
         if not np.isfinite(v).all():

@@ -209,23 +209,33 @@ def drop_onto_table(cid, body, gap: float = 0.02) -> None:
 
 FOOTPRINT_CELL = 0.002      # m: the top-down raster of footprint_width
 MAX_RAY_HITS = 64           # hits looked at along one ray at most (a body of many convex parts)
+RAY_BATCH = 16000           # rays per rayTestBatch call (pybullet's limit: 2^14)
+
+
+def _nth_hits(cid, starts: np.ndarray, ends: np.ndarray, n: int) -> np.ndarray:
+    """(m,) the body id of each ray's n-th hit (-1: none), in batches of RAY_BATCH."""
+    p, _ = pybullet()
+    return np.array([r[0] for k in range(0, len(starts), RAY_BATCH)
+                     for r in p.rayTestBatch(starts[k:k + RAY_BATCH].tolist(),
+                                             ends[k:k + RAY_BATCH].tolist(), reportHitNumber=n,
+                                             physicsClientId=cid)], dtype=np.int64)
 
 
 def _hits_body(cid, body, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
     """(n,) bool: whether each ray from ``starts`` to ``ends`` (n, 3) hits ``body`` anywhere
-    along it, whatever it hits first: pybullet's n-th hits, one batch per n, until no ray has
-    one. Nothing in the world is changed: giving the body a collision group of its own for the
-    rays (as this did before) makes Bullet drop and rebuild its contacts with the table, and a
-    can at rest on its side rolled off by 2 cm during the approach that followed."""
-    p, _ = pybullet()
+    along it, whatever it hits first: pybullet's n-th hits, each round over the rays still open
+    (their hits so far were something else), until none is. Nothing in the world is changed:
+    giving the body a collision group of its own for the rays (as this did before) makes Bullet
+    drop and rebuild its contacts with the table, and a can at rest on its side rolled off by
+    2 cm during the approach that followed."""
     hit = np.zeros(len(starts), dtype=bool)
-    frm, to = starts.tolist(), ends.tolist()
+    open_ = np.arange(len(starts))
     for n in range(MAX_RAY_HITS):
-        ids = np.array([r[0] for r in p.rayTestBatch(frm, to, reportHitNumber=n,
-                                                       physicsClientId=cid)])
-        hit |= ids == body
-        if (ids < 0).all():
+        if not len(open_):
             break
+        ids = _nth_hits(cid, starts[open_], ends[open_], n)
+        hit[open_[ids == body]] = True
+        open_ = open_[(ids >= 0) & (ids != body)]
     return hit
 
 
@@ -245,11 +255,8 @@ def footprint_width(cid, body, band: float = 0.022) -> float:
     ys = np.arange(lo[1], hi[1] + FOOTPRINT_CELL, FOOTPRINT_CELL)
     gx, gy = (a.ravel() for a in np.meshgrid(xs, ys))
     top, bottom = hi[2] + 0.05, lo[2] - 0.05
-    hits = np.zeros(len(gx), dtype=bool)
-    for k in range(0, len(gx), 16000):          # pybullet's batch limit (2^14 rays)
-        sl = slice(k, k + 16000)
-        hits[sl] = _hits_body(cid, body, np.column_stack([gx[sl], gy[sl], np.full(len(gx[sl]), top)]),
-                              np.column_stack([gx[sl], gy[sl], np.full(len(gx[sl]), bottom)]))
+    hits = _hits_body(cid, body, np.column_stack([gx, gy, np.full(len(gx), top)]),
+                      np.column_stack([gx, gy, np.full(len(gx), bottom)]))
     xy = np.column_stack([gx, gy])[hits]
     if len(xy) == 0:
         return 0.0
