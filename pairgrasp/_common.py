@@ -178,6 +178,27 @@ def plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return a, np.cross(n, a)
 
 
+_OCTAGON = np.array([[np.cos(a), np.sin(a)] for a in np.arange(8) * np.pi / 4])
+
+
+def hull_candidates(uv: np.ndarray) -> np.ndarray:
+    """The (n, 2) points less those strictly inside the polygon of their extreme points in eight
+    directions (Akl and Toussaint's throw-away step): every hull vertex is kept, so the convex
+    hull is the same. Few points: all of them."""
+    if len(uv) < 64:
+        return uv
+    corners = uv[np.argmax(uv @ _OCTAGON.T, axis=0)]           # counter-clockwise
+    edges = np.roll(corners, -1, axis=0) - corners
+    keep = np.linalg.norm(edges, axis=1) > 0
+    corners, edges = corners[keep], edges[keep]
+    if len(corners) < 3:
+        return uv
+    inward = np.column_stack([-edges[:, 1], edges[:, 0]])       # each edge's left normal
+    depth = uv @ inward.T - np.einsum("ij,ij->i", corners, inward)   # (n, k): > 0 inside
+    tol = 1e-9 * float(np.abs(edges).max()) * float(np.abs(uv).max() + 1.0)
+    return uv[~(depth > tol).all(axis=1)]
+
+
 def cell_keys(coords: np.ndarray, cell: float) -> np.ndarray:
     """(N,) int64: one number per ``cell`` grid cell of ``coords`` (N, d), the same for the
     points of one cell (the cells counted from the lowest corner, row by row)."""

@@ -78,3 +78,27 @@ def test_approach_points_from_the_viewpoint():
     n = np.array([0.0, 0.0, 1.0])
     assert np.allclose(approach_direction(n, np.array([0, 0, 1.0]), np.zeros(3)), [0, 0, 1])
     assert np.allclose(approach_direction(n, np.array([0, 0, 1.0]), np.array([0, 0, 3.0])), [0, 0, -1])
+
+
+def test_hull_candidates_keep_every_hull_vertex_and_drop_the_inside():
+    """The throw-away step before qhull (segmentation's support test, the footprint width): on
+    a disc, a thin strip, a ring and a grid with repeated points the same hull, and the inside of
+    the disc is gone."""
+    from scipy.spatial import ConvexHull
+
+    from pairgrasp._common import hull_candidates
+
+    rng = np.random.default_rng(4)
+    a = rng.random(3000) * 2 * np.pi
+    clouds = {"disc": np.sqrt(rng.random((3000, 1))) * np.c_[np.cos(a), np.sin(a)],
+              "strip": rng.normal(size=(3000, 2)) * [1.0, 1e-3],
+              "ring": np.c_[np.cos(a), np.sin(a)] * (1.0 + 1e-4 * rng.random((3000, 1))),
+              "grid": np.round(rng.random((3000, 2)) * 4) / 4 + [3.0, -2.0]}
+    for name, uv in clouds.items():
+        kept = hull_candidates(uv)
+        hull = ConvexHull(uv)
+        assert {tuple(p) for p in uv[hull.vertices]} <= {tuple(p) for p in kept}, name
+        assert ConvexHull(kept).volume == pytest.approx(hull.volume, rel=1e-12), name
+    assert len(hull_candidates(clouds["disc"])) < 0.2 * 3000
+    line = np.c_[np.linspace(0, 1, 100), np.zeros(100)]
+    assert len(hull_candidates(line)) == 100        # no polygon: nothing is thrown away

@@ -237,14 +237,31 @@ def lever_arms(points: np.ndarray, pairs: np.ndarray, centres: np.ndarray,
     ``centres`` of mass (k, 3) it may have to hold. Gravity turns a held object about the grasp
     centre with this arm: along the pads' width the pads resist it by friction over their patch,
     along the closing line by the pressure across their length; either resists a few
-    centimetres of a heavy object's arm (docs/results.md, session 21)."""
+    centimetres of a heavy object's arm (docs/results.md, session 21). One compiled pass over
+    the pairs (numpy's gathers and temporaries took 1.5 ms on 29k pairs, the pass 0.1 ms)."""
     basis = np.column_stack(plane_basis(np.asarray(normal, dtype=np.float64)))    # (3, 2)
-    flat = points @ basis
-    mid = 0.5 * (flat[pairs[:, 0]] + flat[pairs[:, 1]])
+    flat = np.ascontiguousarray(points @ basis)
+    c = np.ascontiguousarray(np.asarray(centres, dtype=np.float64).reshape(-1, 3) @ basis)
     arm = np.zeros(len(pairs))
-    for c in np.asarray(centres, dtype=np.float64).reshape(-1, 3) @ basis:
-        np.maximum(arm, np.hypot(mid[:, 0] - c[0], mid[:, 1] - c[1]), out=arm)
+    if len(pairs) and len(c):
+        _lever_arms(flat, np.ascontiguousarray(pairs, dtype=np.int32), c, arm)
     return arm
+
+
+@kernel("void", "float64[:, ::1]", "int32[:, ::1]", "float64[:, ::1]", "float64[::1]")
+def _lever_arms(flat, pairs, centres, arm):
+    """arm[k] = the largest in-plane distance from pair k's midpoint to one of ``centres``."""
+    for k in range(pairs.shape[0]):
+        mx = 0.5 * (flat[pairs[k, 0], 0] + flat[pairs[k, 1], 0])
+        my = 0.5 * (flat[pairs[k, 0], 1] + flat[pairs[k, 1], 1])
+        best = 0.0
+        for c in range(centres.shape[0]):
+            dx = mx - centres[c, 0]
+            dy = my - centres[c, 1]
+            d = np.sqrt(dx * dx + dy * dy)      # (libm's hypot is six times slower)
+            if d > best:
+                best = d
+        arm[k] = best
 
 
 def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, centroid: np.ndarray,

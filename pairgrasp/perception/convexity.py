@@ -29,7 +29,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from .._common import fibonacci_sphere, plane_basis, to_pcd
+from .._common import fibonacci_sphere, hull_candidates, plane_basis, to_pcd
 
 
 NORMAL_BINS = 40                      # directions about 35 degrees apart
@@ -184,7 +184,7 @@ def footprint_width(points: np.ndarray, up: np.ndarray) -> float:
     from scipy.spatial import ConvexHull, QhullError
 
     a, b = plane_basis(up)
-    uv = np.column_stack([points @ a, points @ b])
+    uv = hull_candidates(np.column_stack([points @ a, points @ b]))
     try:
         hull = uv[ConvexHull(uv).vertices]
     except (QhullError, ValueError):
