@@ -91,6 +91,13 @@ def test_intrinsics_file(tmp_path):
     f.write_text("{not json")
     with pytest.raises(CameraError, match="not readable JSON"):
         load_intrinsics(f)
+    # a principal point off the image (cx in millimetres, a width from another camera)
+    f.write_text(json.dumps({**KINECT_V1.to_dict(), "cx": 5000.0}))
+    with pytest.raises(CameraError, match="cx = 5000 px lies outside the 640-pixel wide image"):
+        load_intrinsics(f)
+    f.write_text(json.dumps({**KINECT_V1.to_dict(), "cy": -3.0}))
+    with pytest.raises(CameraError, match="cy = -3 px lies outside the 480-pixel high image"):
+        load_intrinsics(f)
 
 
 def test_a_truncated_depth_png_is_refused(tmp_path):

@@ -380,6 +380,26 @@ def test_an_output_onto_a_folder_is_refused_naming_it(tmp_path, capsys):
     assert err.count("\n") == 1 and "it is a folder" in err and ".tmp" not in err
 
 
+def test_an_xyz_line_that_is_not_three_numbers_is_named(tmp_path, capsys):
+    """Open3D skips an .xyz line it cannot parse without a word: a header row or a short line
+    is named with its number; blank lines, comments, CRLF endings and nan rows are fine."""
+    from pairgrasp.app.cli import main
+    from pairgrasp.perception.cloud_io import load_cloud
+
+    pts = np.random.default_rng(0).random((300, 3)) * [0.04, 0.03, 0.06]
+    rows = [" ".join(f"{v:.6f}" for v in p) for p in pts]
+    good = tmp_path / "good.xyz"
+    good.write_text("# x y z, metres\r\n" + "\r\n".join(rows[:100]) + "\r\n\r\nnan nan nan\r\n"
+                    + "\r\n".join(rows[100:]) + "\r\n")
+    assert load_cloud(good).shape == (301, 3)
+    for name, text, line in (("header.xyz", "x y z\n" + "\n".join(rows), 1),
+                             ("short.xyz", "\n".join(rows[:5] + ["0.01 0.02"] + rows[5:]), 6)):
+        (tmp_path / name).write_text(text)
+        assert main(["plan", str(tmp_path / name), "--quiet"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"line {line} is not 'x y z'" in err, err
+
+
 def _write_cloud(path: Path, pts: np.ndarray) -> None:
     """``pts`` written as the file's ending says, non-finite values as they are (binary PLY and
     PCD float32 hold NaN and inf as a sensor writes them; .xyz as text)."""

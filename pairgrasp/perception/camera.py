@@ -51,6 +51,11 @@ class Intrinsics:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
                 raise CameraError(f"intrinsics: {name} must be a positive integer, got {v!r}")
+        for name, v, size, side in (("cx", self.cx, self.width, "wide"),
+                                    ("cy", self.cy, self.height, "high")):
+            if not 0.0 <= v <= size:     # a principal point off the image: a wrong unit or file
+                raise CameraError(f"intrinsics: the principal point's {name} = {v:g} px lies "
+                                  f"outside the {size}-pixel {side} image")
 
     @property
     def matrix(self) -> np.ndarray:

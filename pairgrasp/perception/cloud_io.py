@@ -71,7 +71,7 @@ def load_cloud(path: str | Path, *, max_points: int = MAX_POINTS) -> np.ndarray:
         return as_points(arr, what=str(path))
     # the header is checked first: Open3D crashes on some malformed files and reads truncated
     # ones as whole (headers.py)
-    from .headers import check_pcd, check_ply
+    from .headers import check_pcd, check_ply, check_xyz
 
     declared = {".ply": check_ply, ".pcd": check_pcd}.get(suffix, lambda p, m: None)(path, max_points)
     from .._common import o3d
@@ -85,6 +85,8 @@ def load_cloud(path: str | Path, *, max_points: int = MAX_POINTS) -> np.ndarray:
         raise CloudFileError(f"no points could be read from {path} (empty or not a valid {suffix} file)")
     if declared is not None and len(points) != declared:
         raise CloudFileError(f"{path} declares {declared} points but {len(points)} could be read")
+    if suffix == ".xyz":
+        check_xyz(path, len(points))
     return points.reshape(-1, 3).copy()
 
 

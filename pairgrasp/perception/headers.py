@@ -196,3 +196,26 @@ def check_png(path: Path) -> None:
         if kind == b"IEND":
             return
         pos = end
+
+
+def check_xyz(path: Path, n_read: int) -> None:
+    """An .xyz file's every line that is not blank or a '#' comment must start with three
+    numbers: Open3D skips the others without a word (a line '4 5', a header row), so a
+    CloudFileError names the first such line when fewer points than data lines were read."""
+    with path.open("rb") as fh:
+        lines = fh.read().split(b"\n")
+    data = [(k, raw) for k, raw in enumerate(lines, 1)
+            if raw.strip() and not raw.lstrip().startswith(b"#")]
+    if len(data) == n_read:
+        return
+    for k, raw in data:
+        fields = raw.replace(b",", b" ").split()
+        try:
+            [float(v) for v in fields[:3]]
+        except ValueError:
+            fields = []
+        if len(fields) < 3:
+            text = raw.decode("utf-8", "replace").strip()
+            raise CloudFileError(f"{path} line {k} is not 'x y z' (three numbers): "
+                                 f"{text[:40]!r}{'...' if len(text) > 40 else ''}")
+    raise CloudFileError(f"{path} has {len(data)} data lines but {n_read} points could be read")
