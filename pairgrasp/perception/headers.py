@@ -201,14 +201,18 @@ def check_png(path: Path) -> None:
 def check_xyz(path: Path, n_read: int) -> None:
     """An .xyz file's every line that is not blank or a '#' comment must start with three
     numbers: Open3D skips the others without a word (a line '4 5', a header row), so a
-    CloudFileError names the first such line when fewer points than data lines were read."""
-    with path.open("rb") as fh:
-        lines = fh.read().split(b"\n")
-    data = [(k, raw) for k, raw in enumerate(lines, 1)
-            if raw.strip() and not raw.lstrip().startswith(b"#")]
-    if len(data) == n_read:
+    CloudFileError names the first such line when fewer points than data lines were read. The
+    file is read line by line (a text cloud can be larger than memory twice over)."""
+    def data_lines():
+        with path.open("rb") as fh:
+            for k, raw in enumerate(fh, 1):
+                if raw.strip() and not raw.lstrip().startswith(b"#"):
+                    yield k, raw
+
+    n_data = sum(1 for _ in data_lines())
+    if n_data == n_read:
         return
-    for k, raw in data:
+    for k, raw in data_lines():
         fields = raw.replace(b",", b" ").split()
         try:
             [float(v) for v in fields[:3]]
@@ -218,4 +222,4 @@ def check_xyz(path: Path, n_read: int) -> None:
             text = raw.decode("utf-8", "replace").strip()
             raise CloudFileError(f"{path} line {k} is not 'x y z' (three numbers): "
                                  f"{text[:40]!r}{'...' if len(text) > 40 else ''}")
-    raise CloudFileError(f"{path} has {len(data)} data lines but {n_read} points could be read")
+    raise CloudFileError(f"{path} has {n_data} data lines but {n_read} points could be read")
