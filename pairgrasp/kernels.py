@@ -1,12 +1,13 @@
 """The compiled kernels: the inner loops of the depth image's back-projection, the rays' look-up,
-the pair search, the scoring and the collision check, compiled ahead of time.
+the mirror completion's look-ups, the pair search, the scoring and the collision check, compiled
+ahead of time.
 
 The loops are numba functions, declared in their stages (perception/camera.py,
-perception/visibility.py, method/pairs.py, method/scoring.py, reach/collision.py) with
-``@kernel(returns, *args)`` and numba's type names. Loading numba and its cached kernels costs
-about 0.6 s of every one-shot command (importing numba, setting up its compiler, reading the
-cache), so the kernels are compiled once, ahead of time, with numba's ``numba.pycc`` into one
-extension module that imports in milliseconds without numba:
+perception/visibility.py, perception/completion.py, method/pairs.py, method/scoring.py,
+reach/collision.py) with ``@kernel(returns, *args)`` and numba's type names. Loading numba and
+its cached kernels costs about 0.6 s of every one-shot command (importing numba, setting up its
+compiler, reading the cache), so the kernels are compiled once, ahead of time, with numba's
+``numba.pycc`` into one extension module that imports in milliseconds without numba:
 
 - ``python -m pairgrasp.kernels`` builds it (scripts/setup.sh runs it after the install); the
   first call of a kernel builds it when it is missing, saying so on stderr ("pairgrasp:
@@ -42,6 +43,7 @@ import numpy as np
 
 FORMAT = 1                      # bump when the library's layout or this module's build changes
 KERNEL_MODULES = ("pairgrasp.perception.camera", "pairgrasp.perception.visibility",
+                  "pairgrasp.perception.completion",
                   "pairgrasp.method.pairs", "pairgrasp.method.scoring",
                   "pairgrasp.reach.collision")
 _ARRAY = re.compile(r"^(readonly\s+)?(\w+)\[([^\]]*)\]$")

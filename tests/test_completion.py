@@ -176,3 +176,35 @@ def test_an_object_with_a_known_centroid_is_not_mirrored():
     known = plan(obj, params=params, known=Known(obstacles=obstacles, centroid=obj.mean(axis=0)))
     assert seen_only.diagnostics["mirror"]["accepted"] and len(seen_only.cloud) > len(obj)
     assert "mirror" not in known.diagnostics and len(known.cloud) == len(obj)
+
+
+def test_the_nearest_seen_point_within_a_radius_is_the_k_d_trees():
+    """The completion's grid look-up (_Cloud.within) answers what scipy's k-d tree answers with
+    distance_upper_bound: the same neighbour and distance for queries near the cloud, on its
+    grid's edge and far outside it, for each radius up to the grid's, on a long thin cloud
+    (coarser cells) and on one with repeated points."""
+    from scipy.spatial import cKDTree
+
+    from pairgrasp.perception.completion import _Cloud
+
+    rng = np.random.default_rng(7)
+    clouds = [rng.random((800, 3)) * [0.08, 0.05, 0.04],
+              rng.random((800, 3)) * [0.6, 0.02, 0.02],
+              np.repeat(rng.random((200, 3)) * 0.05, 3, axis=0)]
+    for pts in clouds:
+        cloud, tree = _Cloud(pts), cKDTree(pts)
+        q = np.concatenate([pts[rng.integers(0, len(pts), 500)] + rng.normal(0, 0.003, (500, 3)),
+                            pts.min(axis=0) - rng.random((50, 3)) * 0.01,
+                            rng.random((50, 3)) * 2.0 - 1.0])
+        for r in (0.002, 0.003, 0.004):
+            d, i = cloud.within(q, r)
+            d0, i0 = tree.query(q, distance_upper_bound=r)
+            hit = np.isfinite(d0)
+            assert np.array_equal(np.isfinite(d), hit)
+            assert np.allclose(d[hit], d0[hit], rtol=0, atol=1e-15)
+            # the same neighbour, or one exactly as near (the repeated points)
+            assert np.allclose(np.linalg.norm(pts[i[hit]] - q[hit], axis=1), d0[hit], atol=1e-15)
+            assert (i[~hit] == len(pts)).all()
+            assert 0.05 < hit.mean() < 0.95          # both kinds of answer are checked
+    with pytest.raises(ValueError, match="look-up radius"):
+        _Cloud(clouds[0]).within(clouds[0][:3], 0.01)

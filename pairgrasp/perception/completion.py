@@ -32,6 +32,7 @@ measurement in docs/results.md, session 30).
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -39,6 +40,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .._common import cell_keys, plane_heights, plane_up
+from ..kernels import kernel
 
 MAX_TURN = math.radians(60.0)      # rad: the plane's normal from the horizontal line of sight
 TURN_STEP = math.radians(5.0)      # rad: the fine search's steps about the best axis
@@ -61,6 +63,7 @@ MAX_FIT = 2000                     # the fit's points at most (evenly taken): tw
 FIT_STILL = (1e-4, 1e-3)           # (m, rad): a round at the last tolerance moving the plane
                                    # less than these ends the fit (it has converged)
 NORMAL_K = 10                      # seen points whose spread gives the surface's normal there
+NEAR_CELLS = 64                    # the look-up grid's cells along the cloud's longest side, at most
 
 
 @dataclass(frozen=True)
@@ -85,6 +88,75 @@ def reflect(points: np.ndarray, normal: np.ndarray, offset: float) -> np.ndarray
     return points - 2.0 * (points @ normal - offset)[:, None] * normal
 
 
+class _Cloud:
+    """The seen points (N, 3), looked up two ways: the nearest one within a few millimetres of
+    each of many points (``within``: one compiled pass over a grid of cells at least that wide,
+    each query looking in its own cell and the 26 around it; what scipy's k-d tree answers with
+    distance_upper_bound, in a third of the time), and the k nearest (``tree``, for the surface
+    normals)."""
+
+    def __init__(self, pts: np.ndarray, radius: float = max(AGREE, REFINE_NEAR[0])):
+        self.pts = np.ascontiguousarray(pts, dtype=np.float64)
+        self.radius = radius
+        self.lo = self.pts.min(axis=0)
+        span = float((self.pts.max(axis=0) - self.lo).max())
+        self.cell = max(radius * (1.0 + 1e-9), span / NEAR_CELLS)
+        ijk = np.floor((self.pts - self.lo) / self.cell).astype(np.int64)
+        self.dims = ijk.max(axis=0) + 1
+        key = (ijk[:, 0] * self.dims[1] + ijk[:, 1]) * self.dims[2] + ijk[:, 2]
+        self.order = np.argsort(key, kind="stable")
+        self.start = np.concatenate([[0], np.cumsum(np.bincount(
+            key, minlength=int(np.prod(self.dims))))]).astype(np.int64)
+
+    def __len__(self) -> int:
+        return len(self.pts)
+
+    @functools.cached_property
+    def tree(self) -> cKDTree:
+        return cKDTree(self.pts)
+
+    def within(self, q: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
+        """(distance (m,), index (m,)) of each query point's (m, 3) nearest seen point within
+        ``r`` (at most the grid's radius); inf and N where there is none."""
+        if r > self.radius:
+            raise ValueError(f"a look-up radius of {r} m on a grid for {self.radius} m")
+        return _nearest_within(np.ascontiguousarray(q, dtype=np.float64), self.pts, self.lo,
+                               self.dims, self.cell, self.order, self.start, r)
+
+
+@kernel("Tuple((float64[::1], int64[::1]))", "float64[:, ::1]", "float64[:, ::1]",
+        "float64[::1]", "int64[::1]", "float64", "int64[::1]", "int64[::1]", "float64")
+def _nearest_within(q, pts, lo, dims, cell, order, start, r):
+    """_Cloud.within's pass: for each query, the nearest point of the 27 cells around its own
+    (ties: the lower index)."""
+    m = q.shape[0]
+    dist = np.full(m, np.inf)
+    idx = np.full(m, pts.shape[0], dtype=np.int64)
+    c = np.empty(3, dtype=np.int64)
+    for a in range(m):
+        for k in range(3):
+            c[k] = np.int64(np.floor((q[a, k] - lo[k]) / cell))
+        best = r * r
+        found = -1
+        for x in range(max(c[0] - 1, 0), min(c[0] + 2, dims[0])):
+            for y in range(max(c[1] - 1, 0), min(c[1] + 2, dims[1])):
+                for z in range(max(c[2] - 1, 0), min(c[2] + 2, dims[2])):
+                    key = (x * dims[1] + y) * dims[2] + z
+                    for s in range(start[key], start[key + 1]):
+                        p = order[s]
+                        dx = q[a, 0] - pts[p, 0]
+                        dy = q[a, 1] - pts[p, 1]
+                        dz = q[a, 2] - pts[p, 2]
+                        d = dx * dx + dy * dy + dz * dz
+                        if d < best or (d == best and (found < 0 or p < found)):
+                            best = d
+                            found = p
+        if found >= 0:
+            dist[a] = np.sqrt(best)
+            idx[a] = found
+    return dist, idx
+
+
 def _thin(points: np.ndarray, cell: float) -> np.ndarray:
     """One point per occupied ``cell`` voxel (the first of each), as indices."""
     _, first = np.unique(cell_keys(points, cell), return_index=True)
@@ -96,7 +168,7 @@ def _at_most(points: np.ndarray, n: int) -> np.ndarray:
     return points[:: max(1, -(-len(points) // n))]
 
 
-def _scores(probe: np.ndarray, tree: cKDTree, seen, up, normal, offsets):
+def _scores(probe: np.ndarray, cloud: _Cloud, seen, up, normal, offsets):
     """(agreement (k,), contradiction (k,)) of each plane normal . x = offsets[k]'s image of
     ``probe`` (all k images looked up at once: an offset's image is the first's moved along
     the normal by twice the offsets' difference). An image point contradicts the view when it
@@ -105,7 +177,7 @@ def _scores(probe: np.ndarray, tree: cKDTree, seen, up, normal, offsets):
     first = reflect(probe, normal, float(offsets[0]))
     image = first[None, :, :] + (2.0 * (offsets - offsets[0]))[:, None, None] * normal
     flat = image.reshape(-1, 3)
-    agree = tree.query(flat, distance_upper_bound=AGREE)[0] <= AGREE
+    agree = cloud.within(flat, AGREE)[0] <= AGREE
     free = np.zeros(len(flat), dtype=bool)
     if (~agree).any():
         free[~agree] = seen.seen_free(flat[~agree] - NOISE_DROP * up)
@@ -113,13 +185,13 @@ def _scores(probe: np.ndarray, tree: cKDTree, seen, up, normal, offsets):
     return agree.reshape(shape).mean(axis=1), free.reshape(shape).mean(axis=1)
 
 
-def _score(probe: np.ndarray, tree: cKDTree, seen, up, normal, offset) -> tuple[float, float]:
+def _score(probe: np.ndarray, cloud: _Cloud, seen, up, normal, offset) -> tuple[float, float]:
     """(agreement, contradiction) of the plane's image of ``probe``."""
-    agree, free = _scores(probe, tree, seen, up, normal, [offset])
+    agree, free = _scores(probe, cloud, seen, up, normal, [offset])
     return float(agree[0]), float(free[0])
 
 
-def _search(probe, tree, seen, up, sight, side, turns, offsets):
+def _search(probe, cloud, seen, up, sight, side, turns, offsets):
     """The best (score, agreement, contradiction, normal, offset) over the planes whose normal
     is turned by each of ``turns`` from ``sight`` towards ``side``, at each of ``offsets``."""
     best = None
@@ -128,7 +200,7 @@ def _search(probe, tree, seen, up, sight, side, turns, offsets):
         s = offsets(probe @ n)
         if len(s) == 0:
             continue
-        agree, free = _scores(probe, tree, seen, up, n, s)
+        agree, free = _scores(probe, cloud, seen, up, n, s)
         score = agree - CONTRADICTION_WEIGHT * free
         k = int(np.argmax(score))
         if best is None or score[k] > best[0]:
@@ -145,25 +217,26 @@ def _surface_normals(pts: np.ndarray, tree: cKDTree, at: np.ndarray) -> np.ndarr
     return np.linalg.eigh(np.einsum("mki,mkj->mij", centred, centred))[1][:, :, 0]
 
 
-def _refined(pts, tree, up, normal, offset) -> tuple[np.ndarray, float]:
-    """The plane (normal, offset) fitted so that its image of the seen points ``pts`` (``tree``
-    over them) lies on their surface: each image point within REFINE_NEAR[k] of a seen point
+def _refined(cloud: _Cloud, up, normal, offset) -> tuple[np.ndarray, float]:
+    """The plane (normal, offset) fitted so that its image of the seen points (``cloud``) lies
+    on their surface: each image point within REFINE_NEAR[k] of a seen point
     (round k) is held to the tangent plane there (its normal from _surface_normals, computed
     once for each seen point a round matches; Gauss-Newton, point to plane, over the plane's
     turn about ``up`` and its offset: the top of a can lying down, flat across the plane, does
     not pull it; its sides do). The tolerance shrinks so that the rim of the
     overlap, where an image point's nearest seen point lies to one side, stops pulling; at the
     last tolerance the rounds end once one moves the plane less than FIT_STILL."""
+    pts = cloud.pts
     normals = np.full((len(pts), 3), np.nan)
     for near_max in REFINE_NEAR:
         image = reflect(pts, normal, offset)
-        d, i = tree.query(image, distance_upper_bound=near_max)
+        d, i = cloud.within(image, near_max)
         near = np.flatnonzero(d <= near_max)
         if len(near) < NORMAL_K:
             break
         new = np.unique(i[near][np.isnan(normals[i[near], 0])])
         if len(new):
-            normals[new] = _surface_normals(pts, tree, new)
+            normals[new] = _surface_normals(pts, cloud.tree, new)
         p, q, nu = pts[near], pts[i[near]], normals[i[near]]
         turn = np.cross(up, normal)                      # d normal / d angle
         along = p @ normal - offset
@@ -212,27 +285,27 @@ def mirror_completion(points: np.ndarray, plane, seen, viewpoint) -> Mirror | No
     sight /= np.linalg.norm(sight)
     side = np.cross(up, sight)
     probe = _at_most(pts[_thin(pts, SEARCH_CELL)], MAX_PROBE)
-    tree = cKDTree(pts)
-    coarse = _search(probe, tree, seen, up, sight, side, _axes_turns(probe, up, sight, side),
+    cloud = _Cloud(pts)
+    coarse = _search(probe, cloud, seen, up, sight, side, _axes_turns(probe, up, sight, side),
                      lambda t: np.arange(np.median(t), t.max(), OFFSET_STEPS[0]))
     if coarse is None:
         return None
     _, _, _, n0, s0 = coarse
     a0 = math.atan2(float(n0 @ side), float(n0 @ sight))
-    fine = _search(probe, tree, seen, up, sight, side,
+    fine = _search(probe, cloud, seen, up, sight, side,
                    a0 + TURN_STEP * np.arange(-1, 2),
                    lambda t: s0 + OFFSET_STEPS[1] * np.arange(-2, 3))
     _, agree, free, normal, offset = max(coarse, fine, key=lambda b: b[0])
     if agree >= MIN_AGREE - FIT_AGREE and free <= MAX_FREE + FIT_FREE:  # a fit could pass it
         fit = _at_most(pts, MAX_FIT)
-        normal, offset = _refined(fit, tree if len(fit) == len(pts) else cKDTree(fit), up,
-                                  normal, offset)
-        agree, free = _score(probe, tree, seen, up, normal, offset)
+        normal, offset = _refined(cloud if len(fit) == len(pts) else _Cloud(fit), up, normal,
+                                  offset)
+        agree, free = _score(probe, cloud, seen, up, normal, offset)
     accepted = agree >= MIN_AGREE and free <= MAX_FREE
     added, source = np.empty((0, 3)), np.empty(0, dtype=np.int64)
     if accepted:
         image = reflect(pts, normal, offset)
-        keep = tree.query(image, distance_upper_bound=AGREE)[0] > AGREE
+        keep = cloud.within(image, AGREE)[0] > AGREE
         keep &= plane_heights(image, plane) > 0.0
         keep[keep] = ~seen.seen_free(image[keep] - NOISE_DROP * up)
         added, source = image[keep], np.flatnonzero(keep)
