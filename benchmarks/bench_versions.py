@@ -1,6 +1,8 @@
 """Two checkouts of pairgrasp timed in one run: a 5-object pile frame and a single-object frame
 (640x480 depth images, planned with the defaults after a warm-up), each version in its own
-process, the two alternated round by round so that both see the same machine.
+process, the two alternated round by round (which goes first alternates too) so that both see
+the same machine. Wall and CPU time (process_time) per frame; the ratio new / old of each
+round's medians is the figure to quote on a machine whose speed drifts.
 
 Run:  python benchmarks/bench_versions.py --old /path/to/old/checkout [--rounds 5 --repeats 10]
 (this checkout is "new"; the old one needs its kernels built: PYTHONPATH=OLD python -m
@@ -38,12 +40,13 @@ single = scene_from_depth(one.render(Ts, KINECT_V1, seed=3), KINECT_V1, Ts)
 out = {{}}
 for name, scene in (("5-object frame", pile), ("single-object frame", single)):
     plan_scene(scene)                       # warm-up
-    ms = []
+    ms, cpu = [], []
     for _ in range({repeats}):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         plan_scene(scene)
         ms.append(1000 * (time.perf_counter() - t))
-    out[name] = ms
+        cpu.append(1000 * (time.process_time() - c))
+    out[name] = {{"wall": ms, "cpu": cpu}}
 print(json.dumps({{"package": pairgrasp.__file__, **out}}))
 """
 
@@ -65,19 +68,31 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=10)
     args = ap.parse_args()
     versions = {"old": str(Path(args.old).resolve()), "new": str(HERE.parent)}
-    times: dict = {}
-    for _ in range(args.rounds):
-        for label, path in versions.items():
-            got = run(path, args.repeats)
-            assert got.pop("package").startswith(path), f"{label} did not import from {path}"
-            for frame, ms in got.items():
-                times.setdefault(frame, {}).setdefault(label, []).extend(ms)
-    print(f"{'frame':<22} {'version':<8} {'median ms':>10} {'p90 ms':>8}  runs")
-    for frame, by in times.items():
-        for label, ms in by.items():
-            ms = sorted(ms)
-            print(f"{frame:<22} {label:<8} {statistics.median(ms):10.1f} "
-                  f"{ms[int(0.9 * (len(ms) - 1))]:8.1f}  {len(ms)}")
+    rounds: dict = {}           # frame -> clock -> version -> one list of times per round
+    for k in range(args.rounds):
+        for label in (("old", "new") if k % 2 == 0 else ("new", "old")):
+            got = run(versions[label], args.repeats)
+            assert got.pop("package").startswith(versions[label]), \
+                f"{label} did not import from {versions[label]}"
+            for frame, clocks in got.items():
+                for clock, ms in clocks.items():
+                    rounds.setdefault(frame, {}).setdefault(clock, {}).setdefault(
+                        label, []).append(ms)
+    print(f"{'frame':<22} {'clock':<5} {'version':<8} {'median ms':>10} {'p90 ms':>8}  runs")
+    for frame, clocks in rounds.items():
+        for clock, by in clocks.items():
+            for label, per_round in by.items():
+                ms = sorted(v for r in per_round for v in r)
+                print(f"{frame:<22} {clock:<5} {label:<8} {statistics.median(ms):10.1f} "
+                      f"{ms[int(0.9 * (len(ms) - 1))]:8.1f}  {len(ms)}")
+    # each round's new median over its old one: the machine's drift between rounds cancels
+    print(f"{'frame':<22} {'clock':<5} new / old, per round: median [lowest, highest]")
+    for frame, clocks in rounds.items():
+        for clock, by in clocks.items():
+            ratio = sorted(statistics.median(n) / statistics.median(o)
+                           for n, o in zip(by["new"], by["old"]))
+            print(f"{frame:<22} {clock:<5} {statistics.median(ratio):.3f} "
+                  f"[{ratio[0]:.3f}, {ratio[-1]:.3f}]")
 
 
 if __name__ == "__main__":

@@ -72,6 +72,9 @@ COLUMNS = {
     "pad_patch": (np.float64, np.nan), "pad_inset": (np.float64, np.nan),
     "pads_reason": (object, ""),
 }
+_MISSING = {name: missing for name, (_, missing) in COLUMNS.items()}
+_NO_POSE = np.full((4, 4), np.nan)      # a row's pose until one is found (replaced, never written)
+_NO_POSE.flags.writeable = False
 
 
 class CandidateTable:
@@ -88,11 +91,12 @@ class CandidateTable:
 
     def add(self, pose=None, **values) -> int:
         """A new row (the columns not given take their 'never got there' value); its index."""
-        for name, (_, missing) in COLUMNS.items():
-            self._cols[name].append(values.pop(name, missing))
-        if values:
-            raise KeyError(f"no such column: {sorted(values)}")
-        self._poses.append(np.full((4, 4), np.nan) if pose is None else pose)
+        if not values.keys() <= _MISSING.keys():
+            raise KeyError(f"no such column: {sorted(values.keys() - _MISSING.keys())}")
+        row = {**_MISSING, **values}
+        for name, col in self._cols.items():
+            col.append(row[name])
+        self._poses.append(_NO_POSE if pose is None else pose)
         self._arrays = None
         return len(self._poses) - 1
 
@@ -211,13 +215,13 @@ def test_segments(ctx: Context, table: CandidateTable, row: int) -> bool:
     return False
 
 
-def test_far(policy: Policy, table: CandidateTable, row: int) -> bool:
-    """Whether the pair is held far from the centre of mass on slippery contacts
-    (policy.Policy.hopeless): rejected before its pose search."""
-    if policy.hopeless(table._cols["lever_arm"][row], table._cols["mu_required"][row]):
+def test_far(far: bool, table: CandidateTable, row: int) -> bool:
+    """Whether the pair is held far from the centre of mass on slippery contacts (``far``:
+    policy.Policy.hopeless of the row's lever arm and friction, known for the round's pairs at
+    once): rejected before its pose search."""
+    if far:
         table.set(row, status="far")
-        return True
-    return False
+    return far
 
 
 def test_wedge(wedged: bool, table: CandidateTable, row: int) -> bool:
@@ -410,14 +414,15 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
     ahead = _Lookahead(w.search, poses, pair_points, pair_normals)
 
     # the far and the wedge rejects, known before the pose search
-    rejected = policy.hopeless(np.full(len(best), np.nan) if w.arms is None else w.arms[best],
-                               np.tan(np.maximum(th_i, th_j)))
+    far = policy.hopeless(np.full(len(best), np.nan) if w.arms is None else w.arms[best],
+                          np.tan(np.maximum(th_i, th_j)))
     if math.isfinite(policy.wedge_limit):
         mu_wedge = wedge_friction(ctx.sides(pool.params.gripper.finger_thickness / 2)[ij],
                                   poses["closing_axes"], poses["approach_axes"])
     else:           # no wedge reject (the paper's plain ranking): nothing to measure it for
         mu_wedge = np.full(len(ij), np.nan)
     wedged = policy.wedged(mu_wedge)
+    rejected = far.copy()
     rejected[done:] |= wedged
 
     def searched(q: int) -> bool:           # the pairs from q on that the loop will search
@@ -448,7 +453,7 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
         if test_segments(ctx, table, row):
             w.skipped += 1      # across two segments: skipped without using up the checks
             continue
-        if test_far(policy, table, row) or test_wedge(bool(wedged[p]), table, row):
+        if test_far(bool(far[r]), table, row) or test_wedge(bool(wedged[p]), table, row):
             w.checked += 1      # rejected unsearched, but it uses up the check its search would
             continue
         if _examine(ctx, pool, w, table, row, ahead.found(p) if w.search is not None else (),
