@@ -425,9 +425,16 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
     rejected = far.copy()
     rejected[done:] |= wedged
 
-    def searched(q: int) -> bool:           # the pairs from q on that the loop will search
-        return int(best[q]) not in ctx.tried and not _two_segments(ctx, best[q]) \
-            and not rejected[q]
+    # the pairs the loop will search: not examined by an earlier pool, on one segment, not
+    # rejected (the round's own pairs are distinct, so what it examines changes none of these)
+    two = np.zeros(len(ij), dtype=bool) if ctx.labels is None \
+        else ctx.labels[ij[:, 0]] != ctx.labels[ij[:, 1]]
+    fresh = np.fromiter((int(c) not in ctx.tried for c in best[done:]), dtype=bool,
+                        count=len(ij))
+    will_search = fresh & ~two & ~rejected[done:]
+
+    def searched(q: int) -> bool:
+        return bool(will_search[q - done])
 
     for r in range(done, len(best)):
         if w.search is not None and w.checked >= pool.max_checks:
