@@ -7,13 +7,12 @@ none of those has a pose, the shallow fallback and the flat pass (policy.py's ``
 Each examined pair is one row, and each test is a named function that fills its columns for the
 row it is given:
 
-- :func:`test_segments`: its contacts on two segments (touching objects): rejected;
-- :func:`test_far` (strategy hold): held scoring.arm_scale or more from the centre of mass on
-  contacts needing more than the safe friction (policy.Policy.hopeless): rejected, unsearched
-  (it uses up a pose search of the pool's budget all the same, so the walk stays as long);
-- :func:`test_wedge`: both contacts slope the same way along the pads by a mean angle above
-  scoring.wedge_angle (policy.wedge_friction): rejected, unsearched, using up a pose search of
-  the pool's budget as test_far does;
+- :func:`test_unsearched`: the rejects known before the pose search, for a round's pairs at
+  once (:func:`unsearched`): its contacts on two segments (touching objects); (strategy hold)
+  held scoring.arm_scale or more from the centre of mass on contacts needing more than the safe
+  friction (policy.Policy.hopeless, "far"); both contacts sloping the same way along the pads by
+  a mean angle above scoring.wedge_angle (policy.wedge_friction, "wedge"). A far pair or a
+  wedge uses up a pose search of the pool's budget all the same, so the walk stays as long;
 - :func:`test_pose` (collision): the first collision-free approach of the pose search
   (reach/collision.py), searched ahead in batches (``_Lookahead``): tilt, pose, depth offset;
 - :func:`test_pads` (strategy robust): the pads' 3D contact must pass (reach/hold.py); the
@@ -29,7 +28,6 @@ when collision.max_pairs pose searches are spent. policy.py orders the rows.
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -199,38 +197,24 @@ class Pool:
 
 # ---- the tests, each filling its columns of one row ------------------------------------------
 
-def _two_segments(ctx: Context, candidate: int) -> bool:
-    """Whether the pair's contacts carry two segment labels (two touching objects)."""
-    if ctx.labels is None:
-        return False
-    a, b = ctx.scores.pairs[candidate]
-    return bool(ctx.labels[a] != ctx.labels[b])
+def test_unsearched(status: str, table: CandidateTable, row: int) -> bool:
+    """Whether the pair is rejected before its pose search, and why (``status``, "" or one of
+    "two segments", "far", "wedge": :func:`unsearched` of the round's pairs)."""
+    if status:
+        table.set(row, status=str(status))
+    return bool(status)
 
 
-def test_segments(ctx: Context, table: CandidateTable, row: int) -> bool:
-    """Whether the pair's contacts lie on two segments: rejected."""
-    if _two_segments(ctx, table._cols["candidate"][row]):
-        table.set(row, status="two segments")
-        return True
-    return False
-
-
-def test_far(far: bool, table: CandidateTable, row: int) -> bool:
-    """Whether the pair is held far from the centre of mass on slippery contacts (``far``:
-    policy.Policy.hopeless of the row's lever arm and friction, known for the round's pairs at
-    once): rejected before its pose search."""
-    if far:
-        table.set(row, status="far")
-    return far
-
-
-def test_wedge(wedged: bool, table: CandidateTable, row: int) -> bool:
-    """Whether the pair is a wedge that needs more friction than tan(scoring.wedge_angle)
-    (``wedged``: policy.Policy.wedged of the row's mu_wedge, known for the round's pairs at
-    once): rejected before its pose search."""
-    if wedged:
-        table.set(row, status="wedge")
-    return wedged
+def unsearched(ctx: Context, policy: Policy, arms, mu_required, mu_wedge, ij) -> np.ndarray:
+    """(n,) the rejects known before the pose search, for a round's pairs ``ij`` (n, 2; their
+    lever arms, None: not measured; their friction needed and their wedge's): "two segments"
+    (the contacts carry two segment labels: touching objects), else "far"
+    (policy.Policy.hopeless), else "wedge" (policy.Policy.wedged), else ""."""
+    two = np.zeros(len(ij), dtype=bool) if ctx.labels is None \
+        else ctx.labels[ij[:, 0]] != ctx.labels[ij[:, 1]]
+    far = policy.hopeless(np.full(len(ij), np.nan) if arms is None else arms, mu_required)
+    return np.where(two, "two segments", np.where(far, "far", np.where(
+        policy.wedged(mu_wedge), "wedge", "")))
 
 
 def height_arm(T: np.ndarray, centres: np.ndarray, plane) -> float:
@@ -408,33 +392,23 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
            policy: Policy) -> bool:
     """One round of :func:`walk` over ``ranked[done:]``; True when the pool's walk is over."""
     best, th_i, th_j, ranking = ranked
-    ij = ctx.scores.pairs[best[done:]]          # the new pairs' poses, in one go
+    new = best[done:]
+    ij = ctx.scores.pairs[new]                  # the new pairs' poses, in one go
     pair_points, pair_normals = ctx.outline.points[ij], ctx.normals[ij]        # (n, 2, 3) each
     poses = grasp_poses(pair_points[:, 0], pair_points[:, 1], w.approach, ctx.frame.axes[:2])
     ahead = _Lookahead(w.search, poses, pair_points, pair_normals)
 
-    # the far and the wedge rejects, known before the pose search
-    far = policy.hopeless(np.full(len(best), np.nan) if w.arms is None else w.arms[best],
-                          np.tan(np.maximum(th_i, th_j)))
     if math.isfinite(policy.wedge_limit):
         mu_wedge = wedge_friction(ctx.sides(pool.params.gripper.finger_thickness / 2)[ij],
                                   poses["closing_axes"], poses["approach_axes"])
     else:           # no wedge reject (the paper's plain ranking): nothing to measure it for
         mu_wedge = np.full(len(ij), np.nan)
-    wedged = policy.wedged(mu_wedge)
-    rejected = far.copy()
-    rejected[done:] |= wedged
-
-    # the pairs the loop will search: not examined by an earlier pool, on one segment, not
-    # rejected (the round's own pairs are distinct, so what it examines changes none of these)
-    two = np.zeros(len(ij), dtype=bool) if ctx.labels is None \
-        else ctx.labels[ij[:, 0]] != ctx.labels[ij[:, 1]]
-    fresh = np.fromiter((int(c) not in ctx.tried for c in best[done:]), dtype=bool,
-                        count=len(ij))
-    will_search = fresh & ~two & ~rejected[done:]
-
-    def searched(q: int) -> bool:
-        return bool(will_search[q - done])
+    status = unsearched(ctx, policy, None if w.arms is None else w.arms[new],
+                        np.tan(np.maximum(th_i[done:], th_j[done:])), mu_wedge, ij)
+    # the pairs the loop will search: not examined by an earlier pool and not rejected (the
+    # round's own pairs are distinct, so what it examines changes neither)
+    will_search = np.fromiter((int(c) not in ctx.tried for c in new), dtype=bool,
+                              count=len(new)) & (status == "")
 
     for r in range(done, len(best)):
         if w.search is not None and w.checked >= pool.max_checks:
@@ -444,11 +418,11 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
             w.skipped += 1      # examined by an earlier pool: skipped like a two-segment pair
             continue
         p = r - done
-        if w.search is not None and searched(r) and not ahead.knows(p):
+        if w.search is not None and will_search[p] and not ahead.knows(p):
             # the pairs from here on that this loop will search, in one compiled call up to the
             # first that has a pose
-            ahead.search(itertools.islice((q - done for q in range(r, len(best)) if searched(q)),
-                                          max(1, min(pool.max_checks - w.checked, LOOKAHEAD))))
+            n = max(1, min(pool.max_checks - w.checked, LOOKAHEAD))
+            ahead.search((p + np.flatnonzero(will_search[p:])[:n]).tolist())
         ctx.tried.add(c)
         row = table.add(candidate=c, pool=pool.name, depth_pass=pool.depth_pass,
                         theta_i=th_i[r], theta_j=th_j[r],
@@ -457,11 +431,11 @@ def _round(ctx: Context, pool: Pool, w: _Walk, ranked, done: int, table: Candida
                         lever_arm=np.nan if w.arms is None else float(w.arms[c]),
                         pose=None if w.search is not None else poses["poses"][p],
                         **({} if w.search is not None else {"tilt": 0.0, "offset": 0.0}))
-        if test_segments(ctx, table, row):
-            w.skipped += 1      # across two segments: skipped without using up the checks
-            continue
-        if test_far(bool(far[r]), table, row) or test_wedge(bool(wedged[p]), table, row):
-            w.checked += 1      # rejected unsearched, but it uses up the check its search would
+        if test_unsearched(status[p], table, row):
+            if status[p] == "two segments":
+                w.skipped += 1  # across two segments: skipped without using up the checks
+            else:
+                w.checked += 1  # far or a wedge: unsearched, but it uses up its search's check
             continue
         if _examine(ctx, pool, w, table, row, ahead.found(p) if w.search is not None else (),
                     (pair_points[p], pair_normals[p]), policy):

@@ -108,9 +108,6 @@ class _Cloud:
         self.start = np.concatenate([[0], np.cumsum(np.bincount(
             key, minlength=int(np.prod(self.dims))))]).astype(np.int64)
 
-    def __len__(self) -> int:
-        return len(self.pts)
-
     @functools.cached_property
     def tree(self) -> cKDTree:
         return cKDTree(self.pts)

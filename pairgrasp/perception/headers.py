@@ -213,7 +213,7 @@ def check_xyz(path: Path, n_read: int) -> None:
     if n_data == n_read:
         return
     for k, raw in data_lines():
-        fields = raw.replace(b",", b" ").split()
+        fields = raw.split()
         try:
             [float(v) for v in fields[:3]]
         except ValueError:
