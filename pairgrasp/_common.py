@@ -105,6 +105,17 @@ class one_thread:
         return False
 
 
+def median(x: np.ndarray) -> float:
+    """np.median of a non-empty 1-D array without NaN, the same number, without its overhead
+    (about 15 us a call, which dominates for the few hundred values of one pose's pads)."""
+    n = len(x)
+    k = (n - 1) // 2
+    if n % 2:
+        return float(np.partition(x, k)[k])
+    part = np.partition(x, [k, k + 1])
+    return float((part[k] + part[k + 1]) / 2.0)
+
+
 def finite_rows(points: np.ndarray) -> np.ndarray:
     """The rows of ``points`` (N, 3) with no NaN or inf, as float64 (M, 3): ``points`` itself (not a
     copy) when every row is finite."""
@@ -150,6 +161,9 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a x b of (..., 3) arrays: numpy's formula, without np.cross's per-call overhead (it
     dominates for the few vectors of one contact pair)."""
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if a.shape == b.shape == (3,):      # two vectors: the same products in Python's floats
+        (a0, a1, a2), (b0, b1, b2) = a.tolist(), b.tolist()
+        return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
@@ -173,9 +187,12 @@ def plane_heights(points: np.ndarray, plane) -> np.ndarray:
 def plane_basis(normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Two unit vectors (3,) spanning the plane normal to ``normal`` (3,), with a x b along it."""
     n = np.asarray(normal, dtype=float) / np.linalg.norm(normal)
-    a = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+    a = cross(n, _X if abs(n[0]) < 0.9 else _Y)
     a /= np.linalg.norm(a)
-    return a, np.cross(n, a)
+    return a, cross(n, a)
+
+
+_X, _Y = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
 
 
 _OCTAGON = np.array([[np.cos(a), np.sin(a)] for a in np.arange(8) * np.pi / 4])

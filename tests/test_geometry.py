@@ -102,3 +102,22 @@ def test_hull_candidates_keep_every_hull_vertex_and_drop_the_inside():
     assert len(hull_candidates(clouds["disc"])) < 0.2 * 3000
     line = np.c_[np.linspace(0, 1, 100), np.zeros(100)]
     assert len(hull_candidates(line)) == 100        # no polygon: nothing is thrown away
+
+
+def test_median_and_cross_are_numpys_numbers():
+    """_common.median and _common.cross (the hot paths' stand-ins for np.median and np.cross)
+    give exactly numpy's numbers: odd and even counts, repeated values, float32; single vectors
+    and stacks."""
+    from pairgrasp._common import cross, median
+
+    rng = np.random.default_rng(7)
+    for n in [*range(1, 30), 200, 201]:
+        for scale in (1e-3, 1.0, 1e3):
+            x = rng.normal(size=n) * scale
+            for v in (x, np.round(x, 1), x.astype(np.float32)):
+                assert median(v) == np.median(v), (n, scale, v.dtype)
+    a, b = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
+    assert np.array_equal(cross(a, b), np.cross(a, b))
+    for u, v in zip(a, b):
+        assert np.array_equal(cross(u, v), np.cross(u, v))
+    assert np.array_equal(cross([0.0, 0.0, 1.0], [1.0, 0.0, 0.0]), [0.0, 1.0, 0.0])

@@ -19,7 +19,7 @@ import numpy as np
 import shapely
 from scipy.spatial import cKDTree
 
-from .._common import LENGTH_TOL, SAME_POINT_TOL
+from .._common import LENGTH_TOL, SAME_POINT_TOL, median
 from ..errors import InvalidCloud
 from .frame import ObjectFrame
 
@@ -109,7 +109,7 @@ def extract_outline(points: np.ndarray, frame: ObjectFrame, *, hull: str = "conc
         raise AssertionError("hull vertex is not an input point")  # internal invariant
     if snap_radius is None:
         spacing = np.linalg.norm(np.roll(ring, -1, axis=0) - ring, axis=1)
-        snap_radius = 0.25 * float(np.median(spacing))
+        snap_radius = 0.25 * median(spacing)
     depth = np.abs((points - frame.centroid) @ frame.axes[2])
     idx = _snap(tree.query_ball_point(uv[idx], r=snap_radius), idx, depth, LENGTH_TOL * scale)
     _, first = np.unique(idx, return_index=True)

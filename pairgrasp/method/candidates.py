@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .._common import plane_heights, plane_up
+from .._common import median, plane_heights, plane_up
 from ..config import PlanParams
 from ..reach.collision import Obstacles, PoseSearch
 from ..reach.hold import Holding, centre_of_mass, pad_touch
@@ -530,7 +530,7 @@ class PatchTest:
         d, _ = tree.query(cloud[::max(1, len(cloud) // 500)], k=2)
         reach = math.hypot(gripper.max_opening / 2, gripper.finger_thickness / 2,
                            max(gripper.tip_depth, gripper.finger_length - gripper.tip_depth))
-        return cls(cloud, tree, float(np.median(d[:, 1])), gripper, reach)
+        return cls(cloud, tree, median(d[:, 1]), gripper, reach)
 
     def touch(self, T: np.ndarray, shorter: float) -> tuple[float, float]:
         """(smaller pad patch m^2, smaller inset m) at pose T, the fingers ``shorter`` m

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._common import REL_TOL
+from .._common import REL_TOL, cross
 from ..errors import InvalidCloud
 
 
@@ -61,7 +61,7 @@ def principal_frame(points: np.ndarray, *, rel_tol: float = REL_TOL) -> ObjectFr
         m3 = np.sum((centred @ axes[a]) ** 3)
         if m3 < 0:
             axes[a] = -axes[a]
-    axes[2] = np.cross(axes[0], axes[1])
+    axes[2] = cross(axes[0], axes[1])
     axes[2] /= np.linalg.norm(axes[2])
     return ObjectFrame(centroid=centroid, axes=axes, variances=evals)
 
@@ -92,7 +92,7 @@ def support_frame(points: np.ndarray, up: np.ndarray, *, rel_tol: float = REL_TO
             f"{float(np.sqrt(max(evals[order[1]], 0))):.3g} m)")
     if np.sum((centred @ a0) ** 3) < 0:
         a0 = -a0
-    a1 = np.cross(up, a0)
+    a1 = cross(up, a0)
     if np.sum((centred @ a1) ** 3) < 0:       # keep right-handed: flip a0 and a1 together
         a0, a1 = -a0, -a1
     axes = np.stack([a0, a1, up])

@@ -288,7 +288,11 @@ def best_pairs(scores: PairScores, points: np.ndarray, normals: np.ndarray, cent
     # one serial pass (a parallel one was slower at every size up to 1e6 pairs on 2 cores: its
     # launch alone costs 0.4 ms)
     fast = _fast_scores(*args)
-    kth = np.partition(fast, m - k)[m - k] if k <= m else -np.inf
+    # the k-th best among the pairs not infeasible (-inf): most of an object's pairs are, and
+    # numpy's partition slows twentyfold on that many equal values
+    ranked = fast[fast != -np.inf]
+    n = len(ranked)
+    kth = np.partition(ranked, n - k)[n - k] if k <= n else -np.inf
     if not np.isfinite(kth):  # fewer than k feasible pairs: take them all
         kth = -np.finfo(np.float64).max
     # every pair that could be in the exact top k: fast scores err by <= 100 w_a 2 ACOS_MAX_ERROR / pi

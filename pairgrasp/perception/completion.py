@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .._common import cell_keys, plane_heights, plane_up
+from .._common import cell_keys, cross, plane_heights, plane_up
 from ..kernels import kernel
 
 MAX_TURN = math.radians(60.0)      # rad: the plane's normal from the horizontal line of sight
@@ -235,7 +235,7 @@ def _refined(cloud: _Cloud, up, normal, offset) -> tuple[np.ndarray, float]:
         if len(new):
             normals[new] = _surface_normals(pts, cloud.tree, new)
         p, q, nu = pts[near], pts[i[near]], normals[i[near]]
-        turn = np.cross(up, normal)                      # d normal / d angle
+        turn = cross(up, normal)                      # d normal / d angle
         along = p @ normal - offset
         d_angle = -2.0 * (np.outer(p @ turn, normal) + along[:, None] * turn)
         jac = np.column_stack([np.einsum("ij,ij->i", d_angle, nu), 2.0 * nu @ normal])
@@ -280,7 +280,7 @@ def mirror_completion(points: np.ndarray, plane, seen, viewpoint) -> Mirror | No
     if np.linalg.norm(sight) < 1e-6:
         return None
     sight /= np.linalg.norm(sight)
-    side = np.cross(up, sight)
+    side = cross(up, sight)
     probe = _at_most(pts[_thin(pts, SEARCH_CELL)], MAX_PROBE)
     cloud = _Cloud(pts)
     coarse = _search(probe, cloud, seen, up, sight, side, _axes_turns(probe, up, sight, side),

@@ -22,7 +22,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-from .._common import finite_rows, hull_candidates, to_pcd, voxel_downsample
+from .._common import finite_rows, hull_candidates, plane_basis, to_pcd, voxel_downsample
 from ..errors import SegmentationError
 
 
@@ -133,9 +133,7 @@ def _looks_like_support(points, plane, inl, above, min_above, seed,
     if above.sum() < min_above:
         return False, f"only {int(above.sum())} points lie above the best plane"
     normal = plane[:3]
-    u = np.cross(normal, [1.0, 0, 0] if abs(normal[0]) < 0.9 else [0, 1.0, 0])
-    u /= np.linalg.norm(u)
-    v = np.cross(normal, u)
+    u, v = plane_basis(normal)
     basis = np.stack([u, v], axis=1)
     rng = np.random.default_rng(seed)
 

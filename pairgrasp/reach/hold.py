@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .._common import plane_columns, plane_up
+from .._common import median, plane_columns, plane_up
 from .collision import free_poses
 
 PATCH_DEPTH = 0.003       # m: points this close to a pad's first touch belong to its patch
@@ -93,7 +93,7 @@ def pad_touch(points: np.ndarray, T: np.ndarray, gripper, *, spacing: float,
     tip = gripper.tip_depth - shorter
     patches = _patches(q[:, 0])
     area = min(m.sum() for m in patches) * spacing * spacing
-    return float(area), float(min(tip - np.median(q[m, 2]) for m in patches))
+    return float(area), float(min(tip - median(q[m, 2]) for m in patches))
 
 
 def pad_contact(points: np.ndarray, normals: np.ndarray, T: np.ndarray, gripper, *,
