@@ -25,7 +25,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 
 WORKER = r"""
-import json, sys, time
+import gc, json, sys, time
 import numpy as np
 sys.path.insert(0, {bench!r})
 from bench_clutter import frames
@@ -47,6 +47,7 @@ for scene in scenes.values():
 print(json.dumps({{"package": pairgrasp.__file__}}), flush=True)
 for line in sys.stdin:
     scene = scenes[line.strip()]
+    gc.collect()            # each frame starts from no garbage: a collection it needs is its own
     t, c = time.perf_counter(), time.process_time()
     plan_scene(scene)
     print(json.dumps([1000 * (time.perf_counter() - t), 1000 * (time.process_time() - c)]),

@@ -123,8 +123,9 @@ def view_warnings(scene: SceneInput, *, distance: float, iterations: int, seed: 
     if first is None or seen is None:
         return []
     out = []
-    for k, (pts, (plane, inliers)) in enumerate(zip(points[1:], fits[1:]), start=2):
+    for k, (pts, (plane, h)) in enumerate(zip(points[1:], fits[1:]), start=2):
         why = []
+        inliers = None if plane is None else np.abs(h) <= distance
         if plane is not None and inliers.any():
             tilt = math.acos(min(1.0, abs(float(plane[:3] @ first[:3]))))
             offset = float(np.median(np.abs(pts[inliers] @ first[:3] + first[3])))

@@ -60,9 +60,10 @@ def support_plane(fit: PlaneFit | None) -> np.ndarray | None:
 
 
 def fit_plane(points: np.ndarray, viewpoint: np.ndarray, *, distance: float, iterations: int,
-              seed: int, max_points: int = 4000) -> tuple[np.ndarray, np.ndarray]:
-    """RANSAC plane (Open3D ``segment_plane``, seeded). Returns the plane (4,), oriented toward
-    the viewpoint, and the inlier mask (|distance| <= ``distance``) over all points.
+              seed: int, max_points: int = 4000) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """RANSAC plane (Open3D ``segment_plane``, seeded; its inliers lie within ``distance``).
+    Returns the plane (4,), oriented toward the viewpoint, and every point's signed distance
+    from it (N,), positive on the viewpoint's side; (None, None) when no plane is found.
 
     RANSAC runs on a seeded random subset of at most ``max_points`` points (a dominant plane is
     found as surely from a few thousand points as from all, at a fraction of the cost); Open3D
@@ -81,11 +82,11 @@ def fit_plane(points: np.ndarray, viewpoint: np.ndarray, *, distance: float, ite
     plane = np.asarray(model, dtype=np.float64)
     norm = np.linalg.norm(plane[:3])
     if not np.isfinite(plane).all() or norm == 0:
-        return None, np.zeros(len(points), dtype=bool)
+        return None, None
     plane /= norm
     if plane[:3] @ viewpoint + plane[3] < 0:
         plane = -plane
-    return plane, np.abs(points @ plane[:3] + plane[3]) <= distance
+    return plane, points @ plane[:3] + plane[3]
 
 
 def remove_support_plane(points: np.ndarray, viewpoint, *, distance: float = 0.006,
@@ -103,18 +104,19 @@ def remove_support_plane(points: np.ndarray, viewpoint, *, distance: float = 0.0
     viewpoint = np.asarray(viewpoint, dtype=np.float64)
     if len(points) < 3:
         raise SegmentationError(f"too few points ({len(points)}) to fit a support plane")
-    plane, inl = fit_plane(points, viewpoint, distance=distance, iterations=iterations, seed=seed)
+    plane, h = fit_plane(points, viewpoint, distance=distance, iterations=iterations, seed=seed)
     if plane is None:
         plane, above = np.full(4, np.nan), np.zeros(len(points), dtype=bool)
+        inl = above
         support, reason = False, "no plane could be fitted (degenerate points)"
     else:
-        above = points @ plane[:3] + plane[3] > distance
+        inl, above = np.abs(h) <= distance, h > distance
         support, reason = _looks_like_support(points, plane, inl, above, min_above, seed)
-    n_in = int(inl.sum())
+    n_in = int(np.count_nonzero(inl))        # (a mask's sum is ten times slower)
     fit = PlaneFit(plane=plane, n_inliers=n_in, support=support, reason=reason)
-    if not support and len(points) >= 1000 and n_in >= 0.9 * len(points) and above.sum() < min_above:
+    if not support and len(points) >= 1000 and n_in >= 0.9 * len(points) and np.count_nonzero(above) < min_above:
         # nearly everything on one plane, next to nothing above it: a table with nothing on it
-        raise SegmentationError(f"no objects above the support plane: {int(above.sum())} of "
+        raise SegmentationError(f"no objects above the support plane: {int(np.count_nonzero(above))} of "
                                 f"{len(points)} points lie above it ({n_in} on it)")
     if not support:
         if required:
@@ -122,16 +124,17 @@ def remove_support_plane(points: np.ndarray, viewpoint, *, distance: float = 0.0
                 f"no support plane found ({reason}); if the cloud holds no table, pass --no-plane, "
                 "and if it is one object already, --segmented")
         return points, fit
-    return points[above], fit
+    return points[np.flatnonzero(above)], fit      # (a few rows of many: faster than the mask)
 
 
 def _looks_like_support(points, plane, inl, above, min_above, seed,
                         sample: int = 5000) -> tuple[bool, str]:
     n = len(points)
-    if inl.sum() < 0.1 * n:
-        return False, f"the best plane holds only {int(inl.sum())} of {n} points"
-    if above.sum() < min_above:
-        return False, f"only {int(above.sum())} points lie above the best plane"
+    n_in, n_above = np.count_nonzero(inl), np.count_nonzero(above)
+    if n_in < 0.1 * n:
+        return False, f"the best plane holds only {n_in} of {n} points"
+    if n_above < min_above:
+        return False, f"only {n_above} points lie above the best plane"
     normal = plane[:3]
     u, v = plane_basis(normal)
     basis = np.stack([u, v], axis=1)

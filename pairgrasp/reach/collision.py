@@ -475,15 +475,6 @@ def _shifted_free(R, d, off, center, contacts, c, moved, normals, has_normals, p
 
 
 @kernel(inline="always")
-def _crop_once(cropped, pts, exempt, all_pts, all_exempt, center, closing, boxes, r_sq):
-    """(pts, exempt, True): the pair's reachable points (_reachable_points), cropped unless
-    ``cropped`` says they are already."""
-    if not cropped:
-        pts, exempt = _reachable_points(all_pts, all_exempt, center, closing, boxes, r_sq)
-    return pts, exempt, True
-
-
-@kernel(inline="always")
 def _reachable_points(all_pts, all_exempt, center, closing, boxes, r_sq):
     """The points (and their exempt flags) any pose of a pair centred at ``center`` can reach:
     within sqrt(r_sq), and within the boxes' span along the ``closing`` axis (the same for every
@@ -545,10 +536,10 @@ def _search_one(center, closing, approach, contacts, normals, has_normals, banne
     """_search_first's search of one pair: (approach index, offset slot, offset), or
     (-1, -1, 0)."""
     r_sq = radius * radius
-    # the points any pose of this pair can reach, cropped before the first pose that clears the
-    # plane (most pairs that fail have none: their contacts lie too low for the pads)
-    pts = np.zeros((0, 3))
-    exempt = np.zeros(0, dtype=np.bool_)
+    # the points any pose of this pair can reach: the poses are tested against all of them until
+    # one is free (a pose hits a point it cannot reach no more on the full set; most blocked
+    # poses stop at the point that blocked the one before), then against the crop
+    pts, exempt = all_pts, all_exempt
     cropped = False
     surf = np.zeros((0, 3))
     surf_ready = False
@@ -601,8 +592,6 @@ def _search_one(center, closing, approach, contacts, normals, has_normals, banne
         for a in sel:                                   # mid-depth, the first free approach
             if banned[a * n_slots] or lowest[a] < 0.0:
                 continue
-            pts, exempt, cropped = _crop_once(cropped, pts, exempt, all_pts, all_exempt, center,
-                                                 closing, boxes, r_sq)
             hit = _shifted_free(Rs[a], dirs[a], 0.0, center, contacts, c, moved, normals,
                                 has_normals, pts, exempt, boxes, corners, plane, r2, sweep, tol,
                                 half_open, half_thick, z_base, z_tip, last)
@@ -611,12 +600,13 @@ def _search_one(center, closing, approach, contacts, normals, has_normals, banne
                 break
             last = hit
         if first >= 0:                                  # then as deep as it stays free
+            if not cropped:
+                pts, exempt = _reachable_points(all_pts, all_exempt, center, closing, boxes, r_sq)
+                cropped, last = True, 0
             for o in range(1, 1 + n_deeper):
                 off = offsets[o]
                 if banned[first * n_slots + o] or lowest[first] + off * drop[first] < 0.0:
                     continue
-                pts, exempt, cropped = _crop_once(cropped, pts, exempt, all_pts, all_exempt, center,
-                                                     closing, boxes, r_sq)
                 hit = _shifted_free(Rs[first], dirs[first], off, center, contacts, c, moved,
                                     normals, has_normals, pts, exempt, boxes, corners, plane, r2,
                                     sweep, tol, half_open, half_thick, z_base, z_tip, last)
@@ -644,14 +634,16 @@ def _search_one(center, closing, approach, contacts, normals, has_normals, banne
                         continue
                 if banned[a * n_slots + slot] or lowest[a] + off * drop[a] < 0.0:
                     continue
-                pts, exempt, cropped = _crop_once(cropped, pts, exempt, all_pts, all_exempt, center,
-                                                     closing, boxes, r_sq)
                 hit = _shifted_free(Rs[a], dirs[a], off, center, contacts, c, moved, normals,
                                     has_normals, pts, exempt, boxes, corners, plane, r2, sweep,
                                     tol, half_open, half_thick, z_base, z_tip, last)
                 if hit != -1:
                     last = hit
                     continue
+                if not cropped:
+                    pts, exempt = _reachable_points(all_pts, all_exempt, center, closing, boxes,
+                                                    r_sq)
+                    cropped, last = True, 0
                 if has_surface and -off > tip_depth - pad_overlap:
                     # beyond the pads' overlap: the surface must go on where the moved contacts are
                     if not surf_ready:
