@@ -14,6 +14,7 @@ All lengths are metres, all angles radians. ``docs/example-config.toml`` is the 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import sys
 from dataclasses import dataclass, field
@@ -916,6 +917,13 @@ class PlanParams(_Group):
 
 
 _REPLACED: dict = {}
+
+
+@functools.cache
+def default_params() -> "PlanParams":
+    """The defaults, built (and every field checked) once: PlanParams is immutable, so the
+    calls that are given none share one."""
+    return PlanParams()
 
 
 def _frozen(value):

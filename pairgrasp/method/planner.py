@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._common import plane_heights
-from ..config import STRATEGIES, PlanParams
+from ..config import STRATEGIES, PlanParams, default_params
 from ..errors import InvalidCloud, InvalidParameter, NoGraspFound
 from ..perception.cloud_io import as_points, check_extent, finite_points
 from ..perception.completion import mirror_completion
@@ -143,7 +143,7 @@ def plan(points, *, max_opening: float | None = None, strategy: str | None = Non
         rejected and why: too wide (with the object's smallest outline width), normals, friction,
         collision).
     """
-    params = _merge(params or PlanParams(), max_opening, strategy, top_k, viewpoint)
+    params = _merge(params or default_params(), max_opening, strategy, top_k, viewpoint)
     known = known or Known()
     obstacles, labels = known.obstacles, known.labels
     centroid = _checked_centroid(known.centroid)

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._common import finite_rows, log
-from ..config import PlanParams
+from ..config import PlanParams, default_params
 from ..errors import NoGraspFound, PairgraspError, SegmentationError
 from .planner import Known, PlanResult, plan
 from .policy import safe_friction
@@ -368,7 +368,7 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
 
     Raises SegmentationError (no plane where required, no cluster), NoGraspFound, InvalidCloud.
     """
-    params = given = params or PlanParams()
+    params = given = params or default_params()
     t0 = time.perf_counter()
     seg = segment(scene, params, segmented=segmented)
     st, clusters = seg.stages, seg.clusters

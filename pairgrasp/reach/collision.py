@@ -438,7 +438,7 @@ class _SearchKernel:
         neg_far = np.array([o in shallow for o in negative], dtype=np.bool_)
         radius = float(np.linalg.norm(check.corners, axis=1).max()
                        + max(abs(o) for o in cp.depth_offsets) + 1e-3)
-        pts, exempt = _points_near(obstacles)     # all: the kernel keeps each pair's own
+        pts, exempt = _points_near(obstacles)     # all: every pose is tested against each
         surface = np.zeros((0, 3)) if search.surface is None else np.asarray(search.surface.data)
         up = np.zeros(3) if search.up is None else np.asarray(search.up, dtype=np.float64)
         tilts = np.asarray(cp.tilts, dtype=np.float64)
@@ -474,29 +474,6 @@ def _shifted_free(R, d, off, center, contacts, c, moved, normals, has_normals, p
                       r2, sweep, tol, half_open, half_thick, z_base, z_tip, start)
 
 
-@kernel(inline="always")
-def _reachable_points(all_pts, all_exempt, center, closing, boxes, r_sq):
-    """The points (and their exempt flags) any pose of a pair centred at ``center`` can reach:
-    within sqrt(r_sq), and within the boxes' span along the ``closing`` axis (the same for every
-    pose: they all turn about it and move across it)."""
-    x_lo, x_hi = boxes[:, 0, 0].min(), boxes[:, 1, 0].max()
-    keep = np.empty(all_pts.shape[0], dtype=np.int64)
-    m = 0
-    for n in range(all_pts.shape[0]):
-        d0, d1, d2 = all_pts[n, 0] - center[0], all_pts[n, 1] - center[1], all_pts[n, 2] - center[2]
-        x = d0 * closing[0] + d1 * closing[1] + d2 * closing[2]
-        if x_lo <= x <= x_hi and d0 * d0 + d1 * d1 + d2 * d2 <= r_sq:
-            keep[m] = n
-            m += 1
-    pts = np.empty((m, 3))
-    exempt = np.empty(m, dtype=np.bool_)
-    for i in range(m):           # a loop: numba's boolean-mask indexing of rows is several times slower
-        n = keep[i]
-        pts[i, 0], pts[i, 1], pts[i, 2] = all_pts[n, 0], all_pts[n, 1], all_pts[n, 2]
-        exempt[i] = all_exempt[n]
-    return pts, exempt
-
-
 @kernel("Tuple((int64, int64, int64, float64))", "float64[:, ::1]", "float64[:, ::1]",
         "float64[:, ::1]", "float64[:, :, ::1]", "float64[:, :, ::1]", "boolean", "int64[::1]",
         "boolean[::1]", "float64[::1]",
@@ -507,7 +484,7 @@ def _reachable_points(all_pts, all_exempt, center, closing, boxes, r_sq):
         "float64", "float64")
 def _search_first(centers, closings, approaches, contacts, normals, has_normals, rows, banned,
                   tilts, offsets, n_deeper, neg_near, neg_far, up, has_up, cone, tip_depth,
-                  pad_overlap, contact_radius, radius, all_pts, all_exempt, surface, has_surface,
+                  pad_overlap, contact_radius, radius, pts, exempt, surface, has_surface,
                   boxes, corners, plane, has_plane, r2, sweep, tol, half_open, half_thick, z_base,
                   z_tip):
     """reachable_pose's search, compiled, of the pairs ``rows`` (m,) in turn (their centres,
@@ -520,7 +497,7 @@ def _search_first(centers, closings, approaches, contacts, normals, has_normals,
         a, slot, off = _search_one(centers[r], closings[r], approaches[r], contacts[r], normals[r],
                                    has_normals, banned, tilts, offsets, n_deeper, neg_near, neg_far, up,
                                    has_up, cone, tip_depth, pad_overlap, contact_radius, radius,
-                                   all_pts, all_exempt, surface, has_surface, boxes, corners,
+                                   pts, exempt, surface, has_surface, boxes, corners,
                                    plane, has_plane, r2, sweep, tol, half_open, half_thick,
                                    z_base, z_tip)
         if a >= 0:
@@ -531,16 +508,15 @@ def _search_first(centers, closings, approaches, contacts, normals, has_normals,
 @kernel()
 def _search_one(center, closing, approach, contacts, normals, has_normals, banned, tilts,
                 offsets, n_deeper, neg_near, neg_far, up, has_up, cone, tip_depth, pad_overlap,
-                contact_radius, radius, all_pts, all_exempt, surface, has_surface, boxes,
+                contact_radius, radius, pts, exempt, surface, has_surface, boxes,
                 corners, plane, has_plane, r2, sweep, tol, half_open, half_thick, z_base, z_tip):
     """_search_first's search of one pair: (approach index, offset slot, offset), or
     (-1, -1, 0)."""
     r_sq = radius * radius
-    # the points any pose of this pair can reach: the poses are tested against all of them until
-    # one is free (a pose hits a point it cannot reach no more on the full set; most blocked
-    # poses stop at the point that blocked the one before), then against the crop
-    pts, exempt = all_pts, all_exempt
-    cropped = False
+    # every pose is tested against all the obstacle points, not only those this pair's poses can
+    # reach: a blocked pose mostly stops at the point that blocked the one before, and most pairs
+    # have no free pose, so that cropping to the pair's reach (a pass over all the points) cost
+    # more than it saved (8 pile frames)
     surf = np.zeros((0, 3))
     surf_ready = False
     n_t, n_slots = tilts.shape[0], offsets.shape[0] + 1
@@ -600,9 +576,6 @@ def _search_one(center, closing, approach, contacts, normals, has_normals, banne
                 break
             last = hit
         if first >= 0:                                  # then as deep as it stays free
-            if not cropped:
-                pts, exempt = _reachable_points(all_pts, all_exempt, center, closing, boxes, r_sq)
-                cropped, last = True, 0
             for o in range(1, 1 + n_deeper):
                 off = offsets[o]
                 if banned[first * n_slots + o] or lowest[first] + off * drop[first] < 0.0:
@@ -640,10 +613,6 @@ def _search_one(center, closing, approach, contacts, normals, has_normals, banne
                 if hit != -1:
                     last = hit
                     continue
-                if not cropped:
-                    pts, exempt = _reachable_points(all_pts, all_exempt, center, closing, boxes,
-                                                    r_sq)
-                    cropped, last = True, 0
                 if has_surface and -off > tip_depth - pad_overlap:
                     # beyond the pads' overlap: the surface must go on where the moved contacts are
                     if not surf_ready:
