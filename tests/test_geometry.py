@@ -104,11 +104,11 @@ def test_hull_candidates_keep_every_hull_vertex_and_drop_the_inside():
     assert len(hull_candidates(line)) == 100        # no polygon: nothing is thrown away
 
 
-def test_median_and_cross_are_numpys_numbers():
-    """_common.median and _common.cross (the hot paths' stand-ins for np.median and np.cross)
-    give exactly numpy's numbers: odd and even counts, repeated values, float32; single vectors
-    and stacks."""
-    from pairgrasp._common import cross, median
+def test_median_cross_and_rows_all_are_numpys_answers():
+    """_common.median, _common.cross and _common.rows_all (the hot paths' stand-ins for
+    np.median, np.cross and mask.all(axis=1)) give exactly numpy's answers: odd and even
+    counts, repeated values, float32; single vectors and stacks; masks of 1 to 8 columns."""
+    from pairgrasp._common import cross, median, rows_all
 
     rng = np.random.default_rng(7)
     for n in [*range(1, 30), 200, 201]:
@@ -121,3 +121,6 @@ def test_median_and_cross_are_numpys_numbers():
     for u, v in zip(a, b):
         assert np.array_equal(cross(u, v), np.cross(u, v))
     assert np.array_equal(cross([0.0, 0.0, 1.0], [1.0, 0.0, 0.0]), [0.0, 1.0, 0.0])
+    for k in range(1, 9):
+        mask = rng.random((500, k)) < 0.8
+        assert np.array_equal(rows_all(mask), mask.all(axis=1)), k

@@ -111,7 +111,8 @@ def extract_outline(points: np.ndarray, frame: ObjectFrame, *, hull: str = "conc
         spacing = np.linalg.norm(np.roll(ring, -1, axis=0) - ring, axis=1)
         snap_radius = 0.25 * median(spacing)
     depth = np.abs((points - frame.centroid) @ frame.axes[2])
-    idx = _snap(tree.query_ball_point(uv[idx], r=snap_radius), idx, depth, LENGTH_TOL * scale)
+    balls = tree.query_ball_point(uv[idx], r=snap_radius, return_sorted=False)     # (any order)
+    idx = _snap(balls, idx, depth, LENGTH_TOL * scale)
     _, first = np.unique(idx, return_index=True)
     idx = idx[np.sort(first)]
     if len(idx) < MIN_OUTLINE_VERTICES:

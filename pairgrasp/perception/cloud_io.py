@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._common import rows_all
 from ..errors import CloudFileError, InvalidCloud
 
 CLOUD_SUFFIXES = (".ply", ".pcd", ".xyz", ".npy")
@@ -161,6 +162,5 @@ class FiniteCloud:
 
 def finite_points(points: np.ndarray) -> FiniteCloud:
     """Drop rows with NaN or inf coordinates, keeping a count and the original indices."""
-    ok = np.isfinite(points).all(axis=1)
-    index = np.flatnonzero(ok)
+    index = np.flatnonzero(rows_all(np.isfinite(points)))
     return FiniteCloud(points=points[index], index=index, n_dropped=int(len(points) - len(index)))

@@ -22,7 +22,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-from .._common import finite_rows, hull_candidates, plane_basis, to_pcd, voxel_downsample
+from .._common import (finite_rows, hull_candidates, plane_basis, rows_all, to_pcd,
+                       voxel_downsample)
 from ..errors import SegmentationError
 
 
@@ -38,7 +39,7 @@ def crop_to_workspace(points: np.ndarray, workspace) -> np.ndarray:
     if workspace is None:
         return points
     lo, hi = np.asarray(workspace[:3]), np.asarray(workspace[3:])
-    return points[np.all((points >= lo) & (points <= hi), axis=1)]
+    return points[rows_all((points >= lo) & (points <= hi))]
 
 
 # ---------------------------------------------------------------------------- 3. support plane

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from .._common import cross, frame_from_axes, voxel_downsample
+from .._common import cross, frame_from_axes, rows_all, voxel_downsample
 from ..kernels import kernel
 from .gripper import box_corners, gripper_boxes
 
@@ -52,7 +52,7 @@ class Obstacles:
         ``voxel_size`` cube (Open3D's voxel grid): a few millimetres are far below the
         clearance, and the check gets proportionally faster."""
         raw = np.asarray(points, dtype=np.float64)
-        ok = np.isfinite(raw).all(axis=1)
+        ok = rows_all(np.isfinite(raw))
         pts = np.ascontiguousarray(raw[ok])
         own = None if owner is None else np.asarray(owner, dtype=np.int64)[ok]
         if len(pts) > 2000:
@@ -79,7 +79,7 @@ class Obstacles:
         ``radius`` of any of ``points`` (n, 3); False when no owners are known."""
         if self.owner is None or self.exempt is None or self.tree is None or not len(points):
             return False
-        near = self.tree.query_ball_point(np.asarray(points, dtype=float), radius)
+        near = self.tree.query_ball_point(np.asarray(points, dtype=float), radius, return_sorted=False)
         idx = np.fromiter(itertools.chain.from_iterable(near), dtype=np.int64)
         return bool(len(idx)) and not self.exempt[idx].all()
 
