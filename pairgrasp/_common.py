@@ -116,6 +116,18 @@ def median(x: np.ndarray) -> float:
     return float((part[k] + part[k + 1]) / 2.0)
 
 
+def dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The dot products along the last axis (of length 3) of broadcastable ``a`` and ``b``: the
+    numbers of np.sum(a * b, axis=-1) (the same products, summed in the same order) at half its
+    cost for a few hundred rows."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
+def norm3(v: np.ndarray) -> np.ndarray:
+    """np.linalg.norm(v, axis=-1) of (..., 3) ``v``, the same numbers (dot3)."""
+    return np.sqrt(dot3(v, v))
+
+
 def rows_all(mask: np.ndarray) -> np.ndarray:
     """mask.all(axis=1) of an (N, k) bool array, column by column: numpy's reduction along
     short rows is six times slower (5 ms on a 640x480 image's points)."""

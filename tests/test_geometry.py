@@ -104,11 +104,12 @@ def test_hull_candidates_keep_every_hull_vertex_and_drop_the_inside():
     assert len(hull_candidates(line)) == 100        # no polygon: nothing is thrown away
 
 
-def test_median_cross_and_rows_all_are_numpys_answers():
-    """_common.median, _common.cross and _common.rows_all (the hot paths' stand-ins for
-    np.median, np.cross and mask.all(axis=1)) give exactly numpy's answers: odd and even
-    counts, repeated values, float32; single vectors and stacks; masks of 1 to 8 columns."""
-    from pairgrasp._common import cross, median, rows_all
+def test_the_hot_paths_helpers_give_numpys_numbers():
+    """_common.median, cross, dot3, norm3 and rows_all (the hot paths' stand-ins for np.median,
+    np.cross, np.sum(a * b, axis=-1), np.linalg.norm(v, axis=-1) and mask.all(axis=1)) give
+    exactly numpy's numbers: odd and even counts, repeated values, float32; single vectors,
+    stacks and a vector against a stack; masks of 1 to 8 columns."""
+    from pairgrasp._common import cross, dot3, median, norm3, rows_all
 
     rng = np.random.default_rng(7)
     for n in [*range(1, 30), 200, 201]:
@@ -121,6 +122,11 @@ def test_median_cross_and_rows_all_are_numpys_answers():
     for u, v in zip(a, b):
         assert np.array_equal(cross(u, v), np.cross(u, v))
     assert np.array_equal(cross([0.0, 0.0, 1.0], [1.0, 0.0, 0.0]), [0.0, 1.0, 0.0])
+    for scale in (1e-3, 1.0, 1e5):
+        u, v = rng.normal(size=(300, 3)) * scale, rng.normal(size=(300, 3))
+        for p, q in ((u, v), (u, v[0]), (u[:, None], v[:4])):
+            assert np.array_equal(dot3(p, q), np.sum(p * q, axis=-1))
+        assert np.array_equal(norm3(u), np.linalg.norm(u, axis=-1))
     for k in range(1, 9):
         mask = rng.random((500, k)) < 0.8
         assert np.array_equal(rows_all(mask), mask.all(axis=1)), k

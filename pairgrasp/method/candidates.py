@@ -105,12 +105,15 @@ class CandidateTable:
 
     def set_pose(self, row: int, pose: np.ndarray) -> None:
         self._poses[row] = pose
+        if self._arrays is not None:
+            self._arrays.pop("pose", None)
 
     def __getattr__(self, name: str) -> np.ndarray:
         if name.startswith("_") or name not in COLUMNS and name != "pose":
             raise AttributeError(name)
         if self._arrays is None:
             self._arrays = {n: np.array(v, dtype=COLUMNS[n][0]) for n, v in self._cols.items()}
+        if name == "pose" and "pose" not in self._arrays:       # stacked only when asked for
             self._arrays["pose"] = (np.stack(self._poses) if self._poses
                                     else np.zeros((0, 4, 4)))
         return self._arrays[name]

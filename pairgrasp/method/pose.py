@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._common import UNIT_TOL, frame_from_axes
+from .._common import UNIT_TOL, dot3, frame_from_axes, norm3
 
 
 def approach_direction(plane_normal: np.ndarray, target: np.ndarray, viewpoint: np.ndarray) -> np.ndarray:
@@ -40,10 +40,10 @@ def grasp_poses(contacts_i: np.ndarray, contacts_j: np.ndarray, approach: np.nda
     Returns centers (k, 3), closing_axes (k, 3), approach_axes (k, 3), widths (k,), poses (k, 4, 4).
     """
     v = contacts_j - contacts_i
-    widths = np.linalg.norm(v, axis=1)
+    widths = norm3(v)
     x = v / widths[:, None]
-    z = np.broadcast_to(approach, x.shape) - np.sum(x * approach, axis=1, keepdims=True) * x
-    zn = np.linalg.norm(z, axis=1)
+    z = np.broadcast_to(approach, x.shape) - dot3(x, approach)[:, None] * x
+    zn = norm3(z)
     bad = zn < UNIT_TOL
     if np.any(bad):
         # pick the in-plane axis most orthogonal to x, signed like the wanted approach

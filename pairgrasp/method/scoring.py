@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._common import plane_basis
+from .._common import dot3, norm3, plane_basis
 from ..kernels import kernel
 from .pairs import PairBlocks, _admissible
 
@@ -31,16 +31,16 @@ def pair_angles(p_i: np.ndarray, p_j: np.ndarray, n_i: np.ndarray, n_j: np.ndarr
     p_i, p_j, n_i, n_j : (..., 3) float64. Returns two (...,) arrays in [0, pi/2], radians.
     """
     v = p_j - p_i  # eq. 1
-    w = np.linalg.norm(v, axis=-1)  # eq. 2
-    cos_i = np.abs(np.sum(n_i * v, axis=-1)) / (np.linalg.norm(n_i, axis=-1) * w)  # eq. 4
-    cos_j = np.abs(np.sum(n_j * v, axis=-1)) / (np.linalg.norm(n_j, axis=-1) * w)
+    w = norm3(v)  # eq. 2
+    cos_i = np.abs(dot3(n_i, v)) / (norm3(n_i) * w)  # eq. 4
+    cos_j = np.abs(dot3(n_j, v)) / (norm3(n_j) * w)
     return np.arccos(np.clip(cos_i, 0.0, 1.0)), np.arccos(np.clip(cos_j, 0.0, 1.0))  # eqs. 5-6
 
 
 def opposed(p_i: np.ndarray, p_j: np.ndarray, n_i: np.ndarray, n_j: np.ndarray) -> np.ndarray:
     """Whether outward normals oppose along the line: n_i points away from Pj, n_j away from Pi."""
     v = p_j - p_i
-    return (np.sum(n_i * v, axis=-1) < 0) & (np.sum(n_j * v, axis=-1) > 0)
+    return (dot3(n_i, v) < 0) & (dot3(n_j, v) > 0)
 
 
 def angle_score(theta: np.ndarray) -> np.ndarray:
