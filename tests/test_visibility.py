@@ -175,6 +175,30 @@ def test_the_compiled_ray_look_up_is_the_numpy_one():
     assert 0.1 < np.isfinite(gap).mean() < 0.95          # found and not found both tested
 
 
+def test_a_depth_images_ranges_are_numpys():
+    """The depth image's ranges in one compiled pass (visibility._pixel_ranges) against numpy's
+    select and product: no reading (NaN, inf, 0, negative) is NaN in both, and the rest the
+    same numbers; fewer than 50 readings is no seen space."""
+    from pairgrasp.perception.visibility import _pixel_ranges, _ray_lengths
+
+    rng = np.random.default_rng(3)
+    depth = rng.uniform(0.3, 2.0, size=(48, 64))
+    for bad in (np.nan, np.inf, 0.0, -0.5):
+        depth[rng.random(depth.shape) < 0.05] = bad
+    lengths = _ray_lengths(depth.shape, 50.0, 50.0, 31.5, 23.5)
+    z, ranges, n = _pixel_ranges(depth, lengths)
+    want = np.where(np.isfinite(depth) & (depth > 0), depth, np.nan)
+    assert np.array_equal(z, want.ravel(), equal_nan=True)
+    assert np.array_equal(ranges, (want * lengths).ravel(), equal_nan=True)
+    assert n == np.count_nonzero(np.isfinite(want)) and 0 < n < depth.size
+    sc, _ = _view()
+    few = np.zeros(sc.depth.shape)
+    few.flat[:49] = 0.5
+    assert SeenSpace.of_depth(few, sc.intrinsics, sc.T_camera) is None
+    few.flat[49] = 0.5
+    assert SeenSpace.of_depth(few, sc.intrinsics, sc.T_camera) is not None
+
+
 def _views():
     """The cylinder seen from +x (as _view) and from -x, each as its depth image."""
     scene, _ = tabletop_scene([cylinder(R, H)], seed=0)

@@ -79,15 +79,16 @@ class SeenSpace:
         point's ray is the pixel it projects into, or the nearest pixel with a reading within
         two pixels (what ``of`` finds with its angle of two ray spacings). None when fewer than
         50 pixels have a reading."""
-        z = np.where(np.isfinite(depth) & (depth > 0), depth, np.nan)
-        if np.count_nonzero(np.isfinite(z)) < 50:
-            return None
+        depth = np.ascontiguousarray(depth, dtype=np.float64)
         # a pixel's range: its depth times the length of its ray at unit depth
-        ranges = (z * _ray_lengths(z.shape, float(intrinsics.fx), float(intrinsics.fy),
-                                   float(intrinsics.cx), float(intrinsics.cy))).ravel()
+        z, ranges, n = _pixel_ranges(depth, _ray_lengths(
+            depth.shape, float(intrinsics.fx), float(intrinsics.fy), float(intrinsics.cx),
+            float(intrinsics.cy)))
+        if n < 50:
+            return None
         T = np.asarray(T_world_camera, dtype=float)
         return cls(camera=T[:3, 3].copy(), tree=None, ranges=ranges, angle=1.0,
-                   grid=(intrinsics, T, z.ravel()))
+                   grid=(intrinsics, T, z))
 
     def _rays(self, points: np.ndarray):
         """For each point (n, 3): its distance from the camera (n,), and the nearest ray's
@@ -280,6 +281,30 @@ def _landing_grid(T, contacts, offsets, ys, zs, camera, R, fx, fy, cx, cy, width
                             n_blocked += 1
         unseen = max(unseen, 1.0 - n_free / m)
     return unseen, blocked[:n_blocked].copy()
+
+
+@kernel("Tuple((float64[::1], float64[::1], int64))", "readonly float64[:, ::1]",
+        "readonly float64[:, ::1]")
+def _pixel_ranges(depth, lengths):
+    """(depth (H W,), range (H W,), how many pixels have a reading) of a depth image (H, W; NaN,
+    inf or 0: no reading, NaN in both) and its rays' lengths at unit depth (H, W): one pass
+    (numpy's masked select of a 640x480 image took 1 ms)."""
+    h, w = depth.shape
+    z = np.empty(h * w)
+    ranges = np.empty(h * w)
+    n = 0
+    for i in range(h):
+        for j in range(w):
+            d = depth[i, j]
+            k = i * w + j
+            if np.isfinite(d) and d > 0.0:
+                z[k] = d
+                ranges[k] = d * lengths[i, j]
+                n += 1
+            else:
+                z[k] = np.nan
+                ranges[k] = np.nan
+    return z, ranges, n
 
 
 @functools.lru_cache(maxsize=4)
