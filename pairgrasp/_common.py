@@ -234,7 +234,7 @@ def hull_candidates(uv: np.ndarray) -> np.ndarray:
     inward = np.column_stack([-edges[:, 1], edges[:, 0]])       # each edge's left normal
     depth = uv @ inward.T - np.einsum("ij,ij->i", corners, inward)   # (n, k): > 0 inside
     tol = 1e-9 * float(np.abs(edges).max()) * float(np.abs(uv).max() + 1.0)
-    return uv[~(depth > tol).all(axis=1)]
+    return uv[~rows_all(depth > tol)]
 
 
 def cell_keys(coords: np.ndarray, cell: float) -> np.ndarray:
