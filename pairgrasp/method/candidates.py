@@ -48,6 +48,9 @@ from .scoring import (PairScores, RankRule, angle_score, best_pairs, centroid_sc
                       lever_arms)
 
 LOOKAHEAD = 16      # pairs pose-searched in one compiled call at most (speed only: same answers)
+# points: an object cloud this small is tested whole by PatchTest.touch (speed only: its k-d
+# tree's look-up and gather cost more than testing every point, 116 against 62 us at 1000)
+TOUCH_WHOLE = 4000
 MIN_WIDTH_VOXELS = 1.5      # pairs narrower than this many voxels are never returned
 
 # the table's columns: name -> (dtype, value of a row that never got there)
@@ -538,8 +541,10 @@ class PatchTest:
     def touch(self, T: np.ndarray, shorter: float) -> tuple[float, float]:
         """(smaller pad patch m^2, smaller inset m) at pose T, the fingers ``shorter`` m
         shorter (pad_touch)."""
-        idx = self.tree.query_ball_point(T[:3, 3], self.reach)
-        return pad_touch(self.points[idx], T, self.gripper, spacing=self.spacing, shorter=shorter)
+        pts = self.points
+        if len(pts) > TOUCH_WHOLE:        # only what lies within reach of the pads
+            pts = pts[self.tree.query_ball_point(T[:3, 3], self.reach)]
+        return pad_touch(pts, T, self.gripper, spacing=self.spacing, shorter=shorter)
 
 
 def holding(cloud: np.ndarray, point_normals: np.ndarray, obstacles: Obstacles | None,
