@@ -113,11 +113,12 @@ def remove_support_plane(points: np.ndarray, viewpoint, *, distance: float = 0.0
     else:
         inl, above = np.abs(h) <= distance, h > distance
         support, reason = _looks_like_support(points, plane, inl, above, min_above, seed)
-    n_in = int(np.count_nonzero(inl))        # (a mask's sum is ten times slower)
+    # (counted, not summed: a mask's sum is ten times slower)
+    n_in, n_above = int(np.count_nonzero(inl)), int(np.count_nonzero(above))
     fit = PlaneFit(plane=plane, n_inliers=n_in, support=support, reason=reason)
-    if not support and len(points) >= 1000 and n_in >= 0.9 * len(points) and np.count_nonzero(above) < min_above:
+    if not support and len(points) >= 1000 and n_in >= 0.9 * len(points) and n_above < min_above:
         # nearly everything on one plane, next to nothing above it: a table with nothing on it
-        raise SegmentationError(f"no objects above the support plane: {int(np.count_nonzero(above))} of "
+        raise SegmentationError(f"no objects above the support plane: {n_above} of "
                                 f"{len(points)} points lie above it ({n_in} on it)")
     if not support:
         if required:

@@ -79,7 +79,8 @@ class Obstacles:
         ``radius`` of any of ``points`` (n, 3); False when no owners are known."""
         if self.owner is None or self.exempt is None or self.tree is None or not len(points):
             return False
-        near = self.tree.query_ball_point(np.asarray(points, dtype=float), radius, return_sorted=False)
+        near = self.tree.query_ball_point(np.asarray(points, dtype=float), radius,
+                                          return_sorted=False)
         idx = np.fromiter(itertools.chain.from_iterable(near), dtype=np.int64)
         return bool(len(idx)) and not self.exempt[idx].all()
 
@@ -516,7 +517,7 @@ def _search_one(center, closing, approach, contacts, normals, has_normals, banne
     # every pose is tested against all the obstacle points, not only those this pair's poses can
     # reach: a blocked pose mostly stops at the point that blocked the one before, and most pairs
     # have no free pose, so that cropping to the pair's reach (a pass over all the points) cost
-    # more than it saved (8 pile frames)
+    # more than it saved (the searches of 4 pile frames: 0.84 of the time without the crop)
     surf = np.zeros((0, 3))
     surf_ready = False
     n_t, n_slots = tilts.shape[0], offsets.shape[0] + 1
