@@ -516,3 +516,21 @@ def test_a_bad_whole_centre_is_a_clear_error(bad):
     cloud = sample_surface(v, f, 2000, seed=2)
     with pytest.raises(InvalidParameter, match="whole_centre must be 3 finite numbers"):
         plan(cloud, viewpoint=[0.0, 0.0, 0.6], known=Known(whole_centre=bad))
+
+
+def test_the_pads_touch_is_the_same_from_the_whole_cloud_and_its_k_d_tree(monkeypatch):
+    """PatchTest.touch tests a small object's cloud whole and looks a large one's points up in
+    its k-d tree (candidates.TOUCH_WHOLE, speed only): both give the same patch and inset, on
+    poses over the box, beside it and off it."""
+    from pairgrasp.method import candidates
+
+    pts = _box_sides(height=0.06, spacing=0.0007)
+    assert len(pts) > candidates.TOUCH_WHOLE        # the look-up is taken by default
+    test = candidates.PatchTest.of(pts, G)
+    poses = [_top_down([x, y, 0.013 + G.tip_depth]) for x in (0.0, 0.01, 0.2)
+             for y in (0.0, 0.025)]
+    looked_up = [test.touch(T, shorter) for T in poses for shorter in (0.0, 0.01)]
+    monkeypatch.setattr(candidates, "TOUCH_WHOLE", 10 ** 9)
+    whole = [test.touch(T, shorter) for T in poses for shorter in (0.0, 0.01)]
+    assert looked_up == whole
+    assert any(area > 0 for area, _ in whole) and (0.0, -np.inf) in whole

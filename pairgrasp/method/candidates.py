@@ -219,8 +219,7 @@ def unsearched(ctx: Context, policy: Policy, arms, mu_required, mu_wedge, ij) ->
     two = np.zeros(len(ij), dtype=bool) if ctx.labels is None \
         else ctx.labels[ij[:, 0]] != ctx.labels[ij[:, 1]]
     far = policy.hopeless(np.full(len(ij), np.nan) if arms is None else arms, mu_required)
-    return np.where(two, "two segments", np.where(far, "far", np.where(
-        policy.wedged(mu_wedge), "wedge", "")))
+    return np.select([two, far, policy.wedged(mu_wedge)], ["two segments", "far", "wedge"], "")
 
 
 def height_arm(T: np.ndarray, centres: np.ndarray, plane) -> float:

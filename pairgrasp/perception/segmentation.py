@@ -108,13 +108,14 @@ def remove_support_plane(points: np.ndarray, viewpoint, *, distance: float = 0.0
     plane, h = fit_plane(points, viewpoint, distance=distance, iterations=iterations, seed=seed)
     if plane is None:
         plane, above = np.full(4, np.nan), np.zeros(len(points), dtype=bool)
-        inl = above
+        n_in = n_above = 0
         support, reason = False, "no plane could be fitted (degenerate points)"
     else:
         inl, above = np.abs(h) <= distance, h > distance
-        support, reason = _looks_like_support(points, plane, inl, above, min_above, seed)
-    # (counted, not summed: a mask's sum is ten times slower)
-    n_in, n_above = int(np.count_nonzero(inl)), int(np.count_nonzero(above))
+        # (counted, not summed: a mask's sum is ten times slower)
+        n_in, n_above = int(np.count_nonzero(inl)), int(np.count_nonzero(above))
+        support, reason = _looks_like_support(points, plane, (inl, n_in), (above, n_above),
+                                              min_above, seed)
     fit = PlaneFit(plane=plane, n_inliers=n_in, support=support, reason=reason)
     if not support and len(points) >= 1000 and n_in >= 0.9 * len(points) and n_above < min_above:
         # nearly everything on one plane, next to nothing above it: a table with nothing on it
@@ -129,10 +130,12 @@ def remove_support_plane(points: np.ndarray, viewpoint, *, distance: float = 0.0
     return points[np.flatnonzero(above)], fit      # (a few rows of many: faster than the mask)
 
 
-def _looks_like_support(points, plane, inl, above, min_above, seed,
+def _looks_like_support(points, plane, inliers, above, min_above, seed,
                         sample: int = 5000) -> tuple[bool, str]:
+    """(support or not, why): remove_support_plane's test, given the inliers and the points
+    above the plane each as (mask, count)."""
     n = len(points)
-    n_in, n_above = np.count_nonzero(inl), np.count_nonzero(above)
+    (inl, n_in), (above, n_above) = inliers, above
     if n_in < 0.1 * n:
         return False, f"the best plane holds only {n_in} of {n} points"
     if n_above < min_above:
