@@ -233,7 +233,8 @@ def test_conditions_vary_the_cell_and_each_gets_its_row():
     assert [c.name for c in conditions("all")] == [c.name for c in SWEEP]
     assert set(CONDITIONS) - {c.name for c in SWEEP} == {"two-cameras", "hand-2mm", "hand+2mm",
                                                           "torsion-5mm", "friction-0.5-torsion-5mm",
-                                                          "eased", "mu-0.5"}
+                                                          "eased", "mu-0.5", "camera-high",
+                                                          "camera-low", "camera-far"}
     assert [c.name for c in conditions("described")] == ["nominal", "hand-2mm", "hand+2mm"]
     with pytest.raises(ValueError, match="unknown condition 'tips\\+5mm'"):
         conditions("nominal,tips+5mm")
@@ -271,6 +272,36 @@ def test_conditions_vary_the_cell_and_each_gets_its_row():
                                  for r in report["summary"]])
     header, *rows = summary_table(long).splitlines()[:3]
     assert [r.index(" combined ") + 1 for r in rows] == [header.index("strategy")] * 2
+
+
+def test_the_camera_pose_cells_draw_the_camera_from_their_range_and_nominal_as_before():
+    """camera-high / -low / -far put the camera (distance from the target, elevation above the
+    table) in their own range, with the same draws of the seed; nominal's camera is the one the
+    usual range always gave (0.5-0.8 m, 35-70 degrees)."""
+    from pairgrasp.sim.cell import conditions
+    from pairgrasp.sim.world import random_camera
+    from pairgrasp.synthetic.scenes import camera_on_sphere
+
+    target = np.array([0.01, -0.02, 0.04])
+    cells = conditions("camera-poses")
+    assert [c.name for c in cells] == ["nominal", "camera-high", "camera-low", "camera-far"]
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        d, e, a = rng.uniform(0.5, 0.8), np.radians(rng.uniform(35, 70)), rng.uniform(0, 2 * np.pi)
+        assert np.array_equal(random_camera(np.random.default_rng(seed), target),
+                              camera_on_sphere(target, d, e, a))
+        for cell in cells:
+            rng = np.random.default_rng(seed)
+            T = random_camera(rng, target, cell.camera_distance, cell.camera_elevation)
+            v = T[:3, 3] - target
+            dist, elev = np.linalg.norm(v), np.degrees(np.arcsin(v[2] / np.linalg.norm(v)))
+            lo, hi = cell.camera_distance or (0.5, 0.8)
+            assert lo <= dist <= hi
+            lo, hi = np.degrees(cell.camera_elevation) if cell.camera_elevation else (35, 70)
+            assert lo - 1e-9 <= elev <= hi + 1e-9
+            assert np.allclose(T[:3, :3] @ [0, 0, 1], -v / dist)      # it looks at the target
+            assert rng.uniform() == np.random.default_rng(seed).uniform(size=4)[3]
+    assert np.degrees(conditions("camera-high")[0].camera_elevation[0]) >= 70
 
 
 def test_a_torsion_cell_gives_the_pads_spinning_friction_and_the_sweep_none():

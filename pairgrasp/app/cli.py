@@ -249,7 +249,10 @@ def _benchmark_parser(sub) -> None:
                          "those, torsion-5mm and friction-0.5-torsion-5mm (pads that resist a turn "
                          "about their normal), two-cameras (a second camera "
                          "opposite the first, both depth images fused as plan --view fuses them) "
-                         "and eased (the hand's moves start and stop at rest); "
+                         "eased (the hand's moves start and stop at rest), mu-0.5 (contacts "
+                         "of friction 0.5), camera-high, camera-low and camera-far (the camera "
+                         "70-88 degrees up, 20-35 degrees up, or 0.9-1.3 m away; camera-poses: "
+                         "nominal and those three); "
                          "NAME+two-cameras or NAME+eased (or all+two-cameras, all+eased) is that "
                          "cell with the second camera or eased (default nominal)")
     bm.add_argument("--out", default="benchmark-output", help="folder for the JSON and PNG")

@@ -23,6 +23,9 @@ move starts at full speed, which the hand, pulled by its constraint, reaches wit
 the lift starts at about 8 m/s^2 and each shake reversal turns the held object by twice its
 speed (2.4 rad/s each way) as fast. Not part of the sweep either: 'eased' is the nominal cell
 eased, 'NAME+eased' a cell of the sweep eased ('friction-0.5+eased', 'all+eased').
+``camera_distance`` and ``camera_elevation``: the range the camera's pose is drawn from, when
+not the usual one; 'camera-high' (70-88 degrees above the table), 'camera-low' (20-35) and
+'camera-far' (0.9-1.3 m) are outside the sweep, and 'camera-poses' runs them beside nominal.
 
 ``friction`` is each body's lateral friction (pads, object, table). Bullet combines the two
 bodies of a contact by multiplying their coefficients (btManifoldResult's combined friction), so
@@ -52,6 +55,10 @@ class Cell:
     describe_error: float = 0.0       # m the planner's description is smaller than the real hand
     torsion: float = 0.0              # m, the pads' spinning friction (0: Bullet's default)
     eased: bool = False               # the hand's moves start and stop at rest (sim/path.py)
+    # the camera's (min, max) distance from the object (m) and elevation above the table (rad),
+    # drawn uniformly; None: the benchmark's usual 0.5-0.8 m and 35-70 degrees (world.random_camera)
+    camera_distance: tuple | None = None
+    camera_elevation: tuple | None = None
 
     @property
     def contact_friction(self) -> float:
@@ -97,8 +104,14 @@ DESCRIBED = (Cell("hand-2mm", describe_error=0.002), Cell("hand+2mm", describe_e
 TORSION = (Cell("torsion-5mm", torsion=0.005),
            Cell("friction-0.5-torsion-5mm", friction=0.5, torsion=0.005))
 CONTACT = Cell("mu-0.5", friction=math.sqrt(0.5))     # the pads' contact 0.5 (module doc)
+# the camera where the benchmark's usual range (0.5-0.8 m, 35-70 degrees) never puts it: nearly
+# overhead as over a bin, low as on a shelf, and far, where the depth noise is about twice the
+# usual (synthetic.scenes.kinect_sigma) and an object has about a third of the pixels
+CAMERA_POSES = (Cell("camera-high", camera_elevation=(math.radians(70), math.radians(88))),
+                Cell("camera-low", camera_elevation=(math.radians(20), math.radians(35))),
+                Cell("camera-far", camera_distance=(0.9, 1.3)))
 CONDITIONS = {c.name: c for c in (*SWEEP, *DESCRIBED, *TORSION, Cell("two-cameras", cameras=2),
-                                  Cell("eased", eased=True), CONTACT)}
+                                  Cell("eased", eased=True), CONTACT, *CAMERA_POSES)}
 # the clutter protocol (VGN's): lift and a shake about the vertical, at the force its numbers
 # were measured with (docs/simulation.md)
 CLUTTER = Cell("clutter", grip_force=70.0, tilt_shake=0.0)
@@ -112,11 +125,12 @@ VARIANTS = {TWO_CAMERAS: ("two-cameras", {"cameras": 2}), EASED: ("eased", {"eas
 
 def conditions(spec: str) -> list[Cell]:
     """'nominal', 'all' (the sweep: SWEEP), 'described' (nominal, hand-2mm and hand+2mm: the
-    flip rate's cells), or a comma-separated list of CONDITIONS' names; a name of the sweep with
+    flip rate's cells), 'camera-poses' (nominal and CAMERA_POSES), or a comma-separated list of CONDITIONS' names; a name of the sweep with
     a suffix of VARIANTS appended ('tips-10mm+two-cameras', 'friction-0.5+eased', or
     'all+two-cameras' / 'all+eased' for the whole sweep) is that cell with the second camera or
     the eased hand (``variant``). A spec with a bad name raises ValueError naming the choices."""
-    whole = {"all": [c.name for c in SWEEP], "described": [NOMINAL.name] + [c.name for c in DESCRIBED]}
+    whole = {"all": [c.name for c in SWEEP], "described": [NOMINAL.name] + [c.name for c in DESCRIBED],
+             "camera-poses": [NOMINAL.name] + [c.name for c in CAMERA_POSES]}
     whole.update({"all" + v: [c.name + v for c in SWEEP] for v in VARIANTS})
     names = [n for s in spec.split(",") if s.strip() for n in whole.get(s.strip(), [s.strip()])]
     sweep = {c.name: c for c in SWEEP}

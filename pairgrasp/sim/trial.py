@@ -105,7 +105,7 @@ def run_trial(object_name: str, seed: int, *, mode: str = "hand", params: PlanPa
     try:
         pos0 = np.array(p.getBasePositionAndOrientation(world.obj, physicsClientId=cid)[0])
         target = [pos0[0], pos0[1], 0.04]
-        T_cam = random_camera(rng, target)
+        T_cam = random_camera(rng, target, cell.camera_distance, cell.camera_elevation)
         depth, rgb = render(cid, T_cam, seed=seed)
         width = footprint_width(cid, world.obj) if execute_grasp else 0.0  # (plan-only: unused)
         trial = Trial(object=object_name, seed=seed, strategy=strategy, mode=mode, outcome="",

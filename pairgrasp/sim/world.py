@@ -339,10 +339,13 @@ def settle(cid, bodies, *, max_steps: int = 4800) -> bool:
     return False
 
 
-def random_camera(rng, target) -> np.ndarray:
-    """T_world_camera 0.5-0.8 m from ``target``, 35-70 degrees above the table, any azimuth."""
-    return camera_on_sphere(target, rng.uniform(0.5, 0.8), np.radians(rng.uniform(35, 70)),
-                            rng.uniform(0, 2 * np.pi))
+def random_camera(rng, target, distance=None, elevation=None) -> np.ndarray:
+    """T_world_camera 0.5-0.8 m from ``target``, 35-70 degrees above the table, any azimuth;
+    ``distance`` (m) and ``elevation`` (rad): another (min, max) range for either. The same three
+    draws of ``rng`` either way."""
+    d = rng.uniform(0.5, 0.8) if distance is None else rng.uniform(*distance)
+    e = np.radians(rng.uniform(35, 70)) if elevation is None else rng.uniform(*elevation)
+    return camera_on_sphere(target, d, e, rng.uniform(0, 2 * np.pi))
 
 
 def opposite_camera(T_world_camera: np.ndarray, target) -> np.ndarray:
