@@ -242,3 +242,20 @@ def test_link_pose_is_the_urdf_links_frame_not_its_centre_of_mass(tmp_path):
         np.testing.assert_allclose(com, T[:3, :3] @ [0.015, 0.0, 0.0] + T[:3, 3], atol=1e-6)
     finally:
         p.disconnect(cid)
+
+
+def test_simulate_names_its_files_after_a_real_objects_folder(tmp_path, capsys):
+    """`pairgrasp simulate --object ycb:DIR/NAME` writes NAME's PNG and JSON into --out (the
+    object's path is not part of the file name)."""
+    from pairgrasp.app.cli import _file_stem, main
+
+    write_object(tmp_path / "objects", "BoxA", size=(0.03, 0.05, 0.07))
+    out = tmp_path / "out"
+    rc = main(["simulate", "--object", f"ycb:{tmp_path / 'objects' / 'BoxA'}", "--seed", "3",
+               "--out", str(out)])
+    assert rc == 0, capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["ycb_BoxA_seed3_hold.json",
+                                                     "ycb_BoxA_seed3_hold.png"]
+    assert json.loads((out / "ycb_BoxA_seed3_hold.json").read_text())["object"].endswith("BoxA")
+    assert _file_stem("random:7") == "random_7" and _file_stem("mug") == "mug"
+    assert _file_stem("ycb:C:\\objs\\Pear\\") == "ycb_Pear"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import re
 import sys
 import warnings
 from pathlib import Path
@@ -886,7 +887,7 @@ def cmd_simulate(args) -> int:
                               grasp_rank=args.rank - 1, keep_images=True, cell=cell)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    stem = f"{args.object.replace(':', '_')}_seed{args.seed}_{args.strategy}"
+    stem = f"{_file_stem(args.object)}_seed{args.seed}_{args.strategy}"
     png = out / f"{stem}.png"
     plan = extras.get("plan")
     from ..method.grasps import GraspSet
@@ -900,6 +901,15 @@ def cmd_simulate(args) -> int:
           + (f" ({trial.detail})" if trial.detail else "") + f"; planning {trial.planning_ms:.1f} ms")
     print(f"wrote {png} and {out / (stem + '.json')}")
     return 0
+
+
+def _file_stem(object_name: str) -> str:
+    """A file name's stem for an object: 'random:7' -> 'random_7', 'ycb:DIR/YcbPear' ->
+    'ycb_YcbPear' (the folder's name, not its path)."""
+    kind, sep, rest = object_name.partition(":")
+    if sep and kind == "ycb":
+        rest = rest.replace("\\", "/").rstrip("/").rsplit("/", 1)[-1]
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", f"{kind}_{rest}" if sep else object_name)
 
 
 def _conditions(spec: str, flag: str) -> list:
