@@ -302,6 +302,9 @@ def test_the_camera_pose_cells_draw_the_camera_from_their_range_and_nominal_as_b
             assert np.allclose(T[:3, :3] @ [0, 0, 1], -v / dist)      # it looks at the target
             assert rng.uniform() == np.random.default_rng(seed).uniform(size=4)[3]
     assert np.degrees(conditions("camera-high")[0].camera_elevation[0]) >= 70
+    # and with a second camera (opposite, at the same distance and elevation)
+    two = conditions("camera-low+two-cameras")[0]
+    assert (two.cameras, two.camera_elevation) == (2, conditions("camera-low")[0].camera_elevation)
 
 
 def test_a_torsion_cell_gives_the_pads_spinning_friction_and_the_sweep_none():

@@ -125,26 +125,29 @@ VARIANTS = {TWO_CAMERAS: ("two-cameras", {"cameras": 2}), EASED: ("eased", {"eas
 
 def conditions(spec: str) -> list[Cell]:
     """'nominal', 'all' (the sweep: SWEEP), 'described' (nominal, hand-2mm and hand+2mm: the
-    flip rate's cells), 'camera-poses' (nominal and CAMERA_POSES), or a comma-separated list of CONDITIONS' names; a name of the sweep with
-    a suffix of VARIANTS appended ('tips-10mm+two-cameras', 'friction-0.5+eased', or
-    'all+two-cameras' / 'all+eased' for the whole sweep) is that cell with the second camera or
-    the eased hand (``variant``). A spec with a bad name raises ValueError naming the choices."""
-    whole = {"all": [c.name for c in SWEEP], "described": [NOMINAL.name] + [c.name for c in DESCRIBED],
+    flip rate's cells), 'camera-poses' (nominal and CAMERA_POSES), or a comma-separated list of
+    CONDITIONS' names; a name of the sweep or of CAMERA_POSES with a suffix of VARIANTS
+    appended ('tips-10mm+two-cameras', 'friction-0.5+eased', 'camera-low+two-cameras', or
+    'all+two-cameras' / 'all+eased' for the whole sweep) is that cell with the second camera
+    or the eased hand (``variant``). A spec with a bad name raises ValueError naming the
+    choices."""
+    whole = {"all": [c.name for c in SWEEP],
+             "described": [NOMINAL.name] + [c.name for c in DESCRIBED],
              "camera-poses": [NOMINAL.name] + [c.name for c in CAMERA_POSES]}
     whole.update({"all" + v: [c.name + v for c in SWEEP] for v in VARIANTS})
     names = [n for s in spec.split(",") if s.strip() for n in whole.get(s.strip(), [s.strip()])]
-    sweep = {c.name: c for c in SWEEP}
+    with_variants = {c.name: c for c in (*SWEEP, *CAMERA_POSES)}
     cells = []
     for name in names:
         suffix = next((v for v in VARIANTS if name.endswith(v)), None)
         if name in CONDITIONS:
             cells.append(CONDITIONS[name])
-        elif suffix is not None and name[:-len(suffix)] in sweep:
-            cells.append(variant(sweep[name[:-len(suffix)]], suffix))
+        elif suffix is not None and name[:-len(suffix)] in with_variants:
+            cells.append(variant(with_variants[name[:-len(suffix)]], suffix))
         else:
             raise ValueError(f"unknown condition {name!r}: choose 'all' or from "
                              + ", ".join(repr(n) for n in CONDITIONS)
-                             + ", or a name of the sweep with "
+                             + ", or a name of the sweep or a camera pose with "
                              + " or ".join(repr(v) for v in VARIANTS) + " appended")
     if not cells:
         raise ValueError(f"unknown condition {spec!r}: choose 'all' or from "
