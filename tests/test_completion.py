@@ -208,3 +208,21 @@ def test_the_nearest_seen_point_within_a_radius_is_the_k_d_trees():
             assert 0.05 < hit.mean() < 0.95          # both kinds of answer are checked
     with pytest.raises(ValueError, match="look-up radius"):
         _Cloud(clouds[0]).within(clouds[0][:3], 0.01)
+
+
+def test_a_single_camera_low_over_the_table_is_a_warning_of_the_plan():
+    """The lying can seen from 25 degrees above the table: the plan warns (naming the angle);
+    from 50 degrees, or with a second camera opposite as low, it does not."""
+    from pairgrasp.perception.scene_input import fuse_views
+
+    def scene(elevation, azimuth=np.radians(20)):
+        s = Scene.table()
+        s.add(*_lying_can(), T=np.eye(4))
+        T = camera_on_sphere([0, 0, R], 0.6, np.radians(elevation), azimuth)
+        return scene_from_depth(s.render(T, seed=3), KINECT_V1, T)
+
+    low = plan_scene(scene(25), PlanParams())
+    assert len(low.warnings) == 1 and "from 25 degrees above the table" in low.warnings[0]
+    assert plan_scene(scene(50), PlanParams()).warnings == []
+    two = fuse_views([scene(25), scene(25, np.radians(200))])
+    assert plan_scene(two, PlanParams()).warnings == []

@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .._common import finite_rows, log
+from .._common import finite_rows, log, plane_up
 from ..config import PlanParams, default_params
 from ..errors import NoGraspFound, PairgraspError, SegmentationError
 from .planner import Known, PlanResult, plan
@@ -424,10 +424,38 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
         st.add("target", len(clusters[target]), how=how)
     timing = {r["stage"]: r["ms"] for r in st.rows}
     timing["total"] = 1000.0 * (time.perf_counter() - t0)
+    low = low_view_warning(scene, objects[target].centroid, seg.support) if objects else ""
     return ScenePlan(objects=objects, target=target, frame=scene.frame,
                      camera_position=np.asarray(scene.camera_position, dtype=float), mode=seg.mode,
                      stages=st.rows, plane=seg.plane, n_clusters=seg.n_clusters, timing_ms=timing,
-                     ranking=ranking, how="best" if chosen is None else how, params=given)
+                     ranking=ranking, how="best" if chosen is None else how, params=given,
+                     warnings=[low] if low else [])
+
+
+# rad: one camera this low over the table sees little of an object's top and none of its far
+# side; measured in simulation (docs/results.md, session 34): the top grasp held on 80% of the
+# scanned household objects that fit the opening with the camera 20-35 degrees above the table,
+# 94% at 35-70 degrees, 99% at 70-88 degrees (seeds 69000 and 86000, 300 fitting trials each)
+LOW_VIEW = np.radians(35.0)
+
+
+def low_view_warning(scene: SceneInput, centroid, support) -> str:
+    """A warning when a single camera looks at the object (its ``centroid``) from less than
+    LOW_VIEW above the ``support`` plane (a, b, c, d, normal up; "" without one, with several
+    cameras, or from higher)."""
+    if support is None or not scene.single_view or centroid is None:
+        return ""
+    v = np.asarray(scene.camera_position, dtype=float) - np.asarray(centroid, dtype=float)
+    if not np.isfinite(v).all() or np.linalg.norm(v) == 0:
+        return ""
+    elevation = float(np.arcsin(np.clip(v @ plane_up(support) / np.linalg.norm(v), -1.0, 1.0)))
+    if elevation >= LOW_VIEW:
+        return ""
+    return (f"the camera looks at the object from {np.degrees(elevation):.0f} degrees above the "
+            f"table: below {np.degrees(LOW_VIEW):.0f} one camera sees little of its top and none "
+            "of its far side, and grasps hold less often (simulated, on scanned household "
+            "objects: 80% at 20-35 degrees, 94% at 35-70, 99% at 70-88; docs/results.md); "
+            "mount the camera higher or add a second one (--view)")
 
 
 def _extent(points: np.ndarray) -> dict:
