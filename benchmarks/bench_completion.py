@@ -10,6 +10,7 @@ percentile) and the seen points' (the camera's noise, for scale); then every tak
 contradiction against its error, in bins, and the completion's time per view.
 
 Run:  python benchmarks/bench_completion.py --objects DIR [--views 15 --seed 84000]
+      [--condition camera-low]
 """
 from __future__ import annotations
 
@@ -25,11 +26,13 @@ from pairgrasp.config import PlanParams
 from pairgrasp.perception.completion import mirror_completion
 from pairgrasp.recognition.database import _load_mesh_of
 from pairgrasp.sim import ycb
+from pairgrasp.sim.cell import NOMINAL, conditions
 from pairgrasp.sim.trial import run_trial
 from pairgrasp._common import sample_surface
 
 SURFACE_POINTS = 40000          # samples of the true surface
 BINS = (0.0, 0.01, 0.02, 0.03, 0.04, 0.05)    # contradiction bins of the taken views
+AGREE_BINS = (0.0, 0.3, 0.4, 0.5, 0.7)           # and agreement bins
 
 
 def true_surface(name: str, T_world_link: np.ndarray, seed: int) -> np.ndarray:
@@ -39,10 +42,12 @@ def true_surface(name: str, T_world_link: np.ndarray, seed: int) -> np.ndarray:
     return pts @ T_world_link[:3, :3].T + T_world_link[:3, 3]
 
 
-def view(name: str, seed: int) -> dict | None:
-    """One view's completion and its errors (m), or None when the view planned no object."""
+def view(name: str, seed: int, cell=NOMINAL) -> dict | None:
+    """One view's completion and its errors (m), or None when the view planned no object;
+    ``cell``: where the camera is (sim/cell.py: nominal, camera-low, ...)."""
     params = PlanParams().replace(boundary={"mirror": False})
-    _, extras = run_trial(name, seed, params=params, keep_images=True, execute_grasp=False)
+    _, extras = run_trial(name, seed, params=params, keep_images=True, execute_grasp=False,
+                          cell=cell)
     plan = extras.get("plan")
     if plan is None or not plan.objects or plan.objects[0].result is None:
         return None
@@ -55,6 +60,7 @@ def view(name: str, seed: int) -> dict | None:
         return None
     truth = cKDTree(true_surface(name, extras["T_world_link"], seed))
     out = {"taken": found.accepted, "contradiction": found.contradiction, "ms": ms,
+           "agreement": found.agreement,
            "seen": float(np.median(truth.query(cloud)[0]))}
     if found.accepted and len(found.added):
         d = truth.query(found.added)[0]
@@ -67,12 +73,15 @@ def main() -> None:
     ap.add_argument("--objects", required=True, help="a folder of object folders (ycb:DIR's DIR)")
     ap.add_argument("--views", type=int, default=15, help="views (seeds) per object")
     ap.add_argument("--seed", type=int, default=84000, help="the first view's seed")
+    ap.add_argument("--condition", default="nominal",
+                    help="the cell whose camera looks (benchmark --conditions' names: camera-low, ...)")
     args = ap.parse_args()
+    cell = conditions(args.condition)[0]
     rows, times = [], []
     print(f"{'object':18s} views taken  added->true median (worst p90)  seen->true  "
           "(views without a plan: no object or no grasp, skipped)")
     for name in ycb.objects(ycb.PREFIX + args.objects):
-        done = [r for r in (view(name, args.seed + k) for k in range(args.views)) if r]
+        done = [r for r in (view(name, args.seed + k, cell) for k in range(args.views)) if r]
         taken = [r for r in done if "median" in r]
         rows += taken
         times += [r["ms"] for r in done]
@@ -84,6 +93,12 @@ def main() -> None:
     print("\ntaken views by contradiction: views, their added->true median (median, worst)")
     for lo, hi in zip(BINS, BINS[1:] + (1.0,)):
         b = [r for r in rows if lo <= r["contradiction"] < hi]
+        if b:
+            print(f"  [{lo:.2f}, {hi:.2f}): {len(b):3d}  {1000 * statistics.median(r['median'] for r in b):4.1f}"
+                  f" mm, worst {1000 * max(r['median'] for r in b):4.1f} mm")
+    print("taken views by agreement: views, their added->true median (median, worst)")
+    for lo, hi in zip(AGREE_BINS, AGREE_BINS[1:] + (1.01,)):
+        b = [r for r in rows if lo <= r["agreement"] < hi]
         if b:
             print(f"  [{lo:.2f}, {hi:.2f}): {len(b):3d}  {1000 * statistics.median(r['median'] for r in b):4.1f}"
                   f" mm, worst {1000 * max(r['median'] for r in b):4.1f} mm")
