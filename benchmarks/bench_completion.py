@@ -68,6 +68,18 @@ def view(name: str, seed: int, cell=NOMINAL) -> dict | None:
     return out
 
 
+def print_bins(rows: list, key: str, edges: tuple) -> None:
+    """The taken views binned by ``key`` (between consecutive ``edges``): how many, and their
+    added points' distance to the true surface (the median of the views' medians, the worst)."""
+    print(f"taken views by {key}: views, their added->true median (median, worst)")
+    for lo, hi in zip(edges, edges[1:]):
+        b = [r for r in rows if lo <= r[key] < hi]
+        if b:
+            print(f"  [{lo:.2f}, {hi:.2f}): {len(b):3d}  "
+                  f"{1000 * statistics.median(r['median'] for r in b):4.1f} mm, "
+                  f"worst {1000 * max(r['median'] for r in b):4.1f} mm")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--objects", required=True, help="a folder of object folders (ycb:DIR's DIR)")
@@ -90,18 +102,9 @@ def main() -> None:
         seen = 1000 * statistics.median(r["seen"] for r in done) if done else float("nan")
         print(f"{ycb.label(name):18s} {len(done):5d} {len(taken):5d}  {err:28s}  {seen:4.1f} mm"
               f"  ({args.views - len(done)} skipped)")
-    print("\ntaken views by contradiction: views, their added->true median (median, worst)")
-    for lo, hi in zip(BINS, BINS[1:] + (1.0,)):
-        b = [r for r in rows if lo <= r["contradiction"] < hi]
-        if b:
-            print(f"  [{lo:.2f}, {hi:.2f}): {len(b):3d}  {1000 * statistics.median(r['median'] for r in b):4.1f}"
-                  f" mm, worst {1000 * max(r['median'] for r in b):4.1f} mm")
-    print("taken views by agreement: views, their added->true median (median, worst)")
-    for lo, hi in zip(AGREE_BINS, AGREE_BINS[1:] + (1.01,)):
-        b = [r for r in rows if lo <= r["agreement"] < hi]
-        if b:
-            print(f"  [{lo:.2f}, {hi:.2f}): {len(b):3d}  {1000 * statistics.median(r['median'] for r in b):4.1f}"
-                  f" mm, worst {1000 * max(r['median'] for r in b):4.1f} mm")
+    print()
+    print_bins(rows, "contradiction", BINS + (1.0,))
+    print_bins(rows, "agreement", AGREE_BINS + (1.01,))
     if times:
         print(f"\ncompletion time per view: median {statistics.median(times):.1f} ms, "
               f"max {max(times):.1f} ms ({len(times)} views)")
