@@ -298,9 +298,17 @@ def test_clutter_rounds_take_the_eased_hand_and_say_so_and_no_other_condition(tm
     capsys.readouterr()                                 # (the run's progress line)
     assert main(base + ["--conditions", "tips-10mm"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "clutter rounds take --conditions nominal or eased" in err[0]
+    assert len(err) == 1 and "clutter rounds take --conditions nominal, eased" in err[0]
+    assert "camera-low" in err[0]
     assert main(base + ["--conditions", "eased"]) == 0
-    assert json.loads((tmp_path / "clutter.json").read_text())[0]["eased"] is True
+    doc = json.loads((tmp_path / "clutter.json").read_text())[0]
+    assert doc["eased"] is True and doc["condition"] == "clutter+eased"
+    # a camera pose: the protocol's hand, the camera drawn from that range (here 20-35 degrees)
+    assert main(base + ["--conditions", "camera-low"]) == 0
+    doc = json.loads((tmp_path / "clutter.json").read_text())[0]
+    assert doc["condition"] == "clutter+camera-low" and doc["eased"] is False
+    cam = np.array(doc["rounds_detail"][0]["camera"])[:3, 3] - [0.0, 0.0, 0.04]
+    assert 20 - 1e-6 <= np.degrees(np.arcsin(cam[2] / np.linalg.norm(cam))) <= 35 + 1e-6
     # the eased hand is the one that executes: the same grasp in two identical rounds' worlds
     # moves the held object along another path (the lift and shake start and stop at rest)
     from pairgrasp.sim.clutter import build_round, execute_in_clutter, pairgrasp_grasp, target_body

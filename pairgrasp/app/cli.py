@@ -269,7 +269,8 @@ def _benchmark_parser(sub) -> None:
     cl.add_argument("--scenario", choices=("pile", "packed"), action="append",
                     help="pile (dropped onto each other) or packed (upright, 1-3 cm apart): rounds of "
                          "clutter removal, pairgrasp beside a naive baseline; repeat for both "
-                         "(--conditions nominal or eased only)")
+                         "(--conditions nominal, eased, camera-high, camera-low or camera-far "
+                         "only)")
     cl.add_argument("--rounds", type=int, default=100, help="rounds per scenario (default 100)")
     cl.add_argument("--per-round", type=int, default=5, help="objects per round (default 5)")
     cl.add_argument("--no-baseline", action="store_true", help="run pairgrasp only")
@@ -1026,13 +1027,11 @@ def _clutter_benchmark(args) -> int:
     if args.rounds < 1 or not 1 <= args.per_round <= 20:
         raise InvalidParameter("--rounds must be >= 1 and --per-round in 1..20")
     methods = ("pairgrasp",) if args.no_baseline else ("pairgrasp", "baseline")
-    # the rounds keep their own protocol (70 N, turns about the vertical); eased or not
-    if args.conditions not in ("nominal", "eased"):
-        raise InvalidParameter("clutter rounds take --conditions nominal or eased (the hand's "
-                               f"moves starting and stopping at rest), got {args.conditions!r}")
-    from ..sim.cell import CLUTTER, EASED, variant
+    # the rounds keep their own protocol (70 N, turns about the vertical); eased or not, and
+    # the camera where a camera pose puts it
+    from ..sim.clutter import clutter_cell
 
-    cell = variant(CLUTTER, EASED) if args.conditions == "eased" else CLUTTER
+    cell = clutter_cell(args.conditions)
     pool = None
     if args.objects:
         from ..sim.benchmark import object_set

@@ -19,13 +19,14 @@ from __future__ import annotations
 import statistics
 import time
 from collections import Counter
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from .._common import frame_from_axes
 from ..config import PlanParams
-from ..errors import PairgraspError
+from ..errors import InvalidParameter, PairgraspError
 from ..perception.camera import KINECT_V1
 from ..perception.scene_input import scene_from_depth
 from .cell import CLUTTER, SECOND_VIEW_SEED, Cell
@@ -288,7 +289,7 @@ def run_round(names: list[str], scenario: str, seed: int, *, method: str = "pair
     if mode == "arm":
         params = for_the_panda(params)
     cid, table, bodies, at_rest = build_round(names, scenario, rng)
-    T_cam = random_camera(rng, [0.0, 0.0, 0.04])
+    T_cam = random_camera(rng, [0.0, 0.0, 0.04], cell.camera_distance, cell.camera_elevation)
     # the second camera is pairgrasp's only: the baseline plans from the first (no second render)
     cams = [T_cam] + ([opposite_camera(T_cam, [0.0, 0.0, 0.04])]
                       if cameras == 2 and method == "pairgrasp" else [])
@@ -356,7 +357,8 @@ class Rounds:
     (default object_pool()) in ``scenario`` ("pile" or "packed"), for each of ``methods`` (the
     same objects, placements and cameras), in ``mode`` (hand or arm); ``cameras`` 2: a second
     camera opposite the first, for pairgrasp; ``cell``: the floating hand's (sim/cell.py CLUTTER,
-    or ``variant(CLUTTER, EASED)``: its moves starting and stopping at rest; hand mode)."""
+    or ``variant(CLUTTER, EASED)``: its moves starting and stopping at rest; hand mode) and where
+    the camera is drawn (``clutter_cell``: CLUTTER with a camera pose's range)."""
 
     scenario: str
     rounds: int
@@ -367,6 +369,28 @@ class Rounds:
     cameras: int = 1
     pool: tuple | None = None
     cell: Cell = CLUTTER
+
+
+def clutter_cell(condition: str) -> Cell:
+    """The rounds' cell for ``--conditions``: nominal (CLUTTER), eased (its moves starting and
+    stopping at rest), or a camera pose of sim/cell.py's CAMERA_POSES (camera-high, camera-low,
+    camera-far: the protocol's hand, the camera drawn from that range). Raises
+    InvalidParameter naming the choices."""
+    from .cell import CAMERA_POSES, EASED, variant
+
+    poses = {c.name: c for c in CAMERA_POSES}
+    if condition == "nominal":
+        return CLUTTER
+    if condition == "eased":
+        return variant(CLUTTER, EASED)
+    if condition in poses:
+        c = poses[condition]
+        return dataclasses.replace(CLUTTER, name=f"{CLUTTER.name}+{c.name}",
+                                   camera_distance=c.camera_distance,
+                                   camera_elevation=c.camera_elevation)
+    raise InvalidParameter("clutter rounds take --conditions nominal, eased (the hand's moves "
+                           "starting and stopping at rest) or one camera pose ("
+                           + ", ".join(poses) + f"), got {condition!r}")
 
 
 def run_clutter(spec: Rounds, *, params=None, spread=None) -> dict:
@@ -394,7 +418,7 @@ def run_clutter(spec: Rounds, *, params=None, spread=None) -> dict:
     return {"schema": "pairgrasp.clutter/1", "scenario": spec.scenario, "mode": spec.mode,
             "seed": spec.seed, "pool": len(pool), "rounds": spec.rounds,
             "per_round": spec.per_round, "methods": list(spec.methods), "cameras": spec.cameras,
-            "eased": spec.cell.eased,
+            "eased": spec.cell.eased, "condition": spec.cell.name,
             "summary": [_method_row(m, [x for x in results if x["method"] == m])
                         for m in spec.methods],
             "rounds_detail": results, "wall_time_s": time.perf_counter() - t0,
