@@ -234,7 +234,8 @@ def test_conditions_vary_the_cell_and_each_gets_its_row():
     assert set(CONDITIONS) - {c.name for c in SWEEP} == {"two-cameras", "hand-2mm", "hand+2mm",
                                                           "torsion-5mm", "friction-0.5-torsion-5mm",
                                                           "eased", "mu-0.5", "camera-high",
-                                                          "camera-low", "camera-far"}
+                                                          "camera-low", "camera-far",
+                                                          "full-pads"}
     assert [c.name for c in conditions("described")] == ["nominal", "hand-2mm", "hand+2mm"]
     with pytest.raises(ValueError, match="unknown condition 'tips\\+5mm'"):
         conditions("nominal,tips+5mm")
@@ -321,6 +322,62 @@ def test_a_torsion_cell_gives_the_pads_spinning_friction_and_the_sweep_none():
             for j in (0, 1):
                 info = p.getDynamicsInfo(hand.body, j, physicsClientId=world.client)
                 assert (info[1], info[7]) == pytest.approx((mu, spin))
+            p.removeBody(hand.body, physicsClientId=world.client)
+    finally:
+        p.disconnect(world.client)
+
+
+def test_pybullet_keeps_16_shapes_of_a_compound_and_full_pads_has_every_sphere():
+    """pybullet's createCollisionShapeArray keeps the first 16 shapes of a compound: the sweep's
+    finger (a box and 21 pad spheres) has 15 of its spheres, the last row across the pad's
+    width but one missing. full-pads puts the rest on a fixed child link of each finger: all 21
+    spheres, each where the grid puts it, touched as the finger's, and the fingers still close
+    as one."""
+    from pairgrasp.sim.cell import CONDITIONS
+    from pairgrasp.sim.hand import MAX_COMPOUND, PAD_GRID, Hand, _pad_spheres
+
+    g = PlanParams().gripper
+    half = [g.finger_width / 2, g.finger_thickness / 2, g.finger_length / 2]
+    fz = g.tip_depth - g.finger_length / 2
+    p, _ = pybullet()
+    world, pos, R = _box_world()
+    try:
+        probe = p.createCollisionShapeArray([p.GEOM_SPHERE] * 20, radii=[0.001] * 20,
+                                            collisionFramePositions=[[0.01 * k, 0, 0]
+                                                                     for k in range(20)],
+                                            physicsClientId=world.client)
+        body = p.createMultiBody(0, probe, basePosition=[0, 0, 1], physicsClientId=world.client)
+        assert len(p.getCollisionShapeData(body, -1, physicsClientId=world.client)) == MAX_COMPOUND
+        T = _pose(pos + R @ [0.0, 0.0, 0.05], R[:, 1], np.array([0.0, 0.0, -1.0]))
+        for name, spheres in (("nominal", MAX_COMPOUND - 1), ("full-pads", np.prod(PAD_GRID))):
+            hand = Hand(world.client, g, T, cell=CONDITIONS[name])
+            for side, links in zip((-1.0, 1.0), hand.finger_links):
+                got = []
+                for j in links:
+                    s = p.getLinkState(hand.body, j, computeForwardKinematics=True,
+                                       physicsClientId=world.client)
+                    # a shape's frame is given in its link's inertial frame (s[0], s[1])
+                    Rj = np.array(p.getMatrixFromQuaternion(s[1])).reshape(3, 3)
+                    Rb = np.array(p.getMatrixFromQuaternion(p.getBasePositionAndOrientation(
+                        hand.body, physicsClientId=world.client)[1])).reshape(3, 3)
+                    base = np.array(p.getBasePositionAndOrientation(
+                        hand.body, physicsClientId=world.client)[0])
+                    for d in p.getCollisionShapeData(hand.body, j, physicsClientId=world.client):
+                        if d[2] == p.GEOM_SPHERE:
+                            # the sphere's centre, in the hand's frame (the fingers open)
+                            world_c = Rj @ np.array(d[5]) + np.array(s[0])
+                            got.append(Rb.T @ (world_c - base))
+                assert len(got) == spheres
+                want = np.array(_pad_spheres(g, side, half, fz))[:spheres]
+                assert np.allclose(np.sort(np.array(got), axis=0), np.sort(want, axis=0),
+                                   atol=1e-6)
+            assert len(hand.joints) == 2 and hand.opening() == pytest.approx(g.max_opening)
+            hand.close()
+            hand.wait(0.5)
+            assert hand.opening() < g.max_opening - 0.01
+            q = [p.getJointState(hand.body, j, physicsClientId=world.client)[0]
+                 for j in hand.joints]
+            assert q[0] == pytest.approx(q[1], abs=1e-3)          # the linkage holds
             p.removeBody(hand.body, physicsClientId=world.client)
     finally:
         p.disconnect(world.client)

@@ -59,6 +59,9 @@ class Cell:
     # drawn uniformly; None: the benchmark's usual 0.5-0.8 m and 35-70 degrees (world.random_camera)
     camera_distance: tuple | None = None
     camera_elevation: tuple | None = None
+    # every sphere of the pads' grid (sim/hand.py: pybullet keeps 16 shapes of a compound, so the
+    # sweep's fingers have lost 6 of their 21 pad spheres; full_pads puts those on a child link)
+    full_pads: bool = False
 
     @property
     def contact_friction(self) -> float:
@@ -111,7 +114,8 @@ CAMERA_POSES = (Cell("camera-high", camera_elevation=(math.radians(70), math.rad
                 Cell("camera-low", camera_elevation=(math.radians(20), math.radians(35))),
                 Cell("camera-far", camera_distance=(0.9, 1.3)))
 CONDITIONS = {c.name: c for c in (*SWEEP, *DESCRIBED, *TORSION, Cell("two-cameras", cameras=2),
-                                  Cell("eased", eased=True), CONTACT, *CAMERA_POSES)}
+                                  Cell("eased", eased=True), CONTACT, *CAMERA_POSES,
+                                  Cell("full-pads", full_pads=True))}
 # the clutter protocol (VGN's): lift and a shake about the vertical, at the force its numbers
 # were measured with (docs/simulation.md)
 CLUTTER = Cell("clutter", grip_force=70.0, tilt_shake=0.0)

@@ -42,12 +42,37 @@ class Effector:
                 return
 
     def touching(self, body: int) -> tuple[bool, bool]:
-        """Whether each finger touches ``body``."""
-        return tuple(bool(self.p.getContactPoints(self.body, body, j, -1, physicsClientId=self.cid))
-                     for j in self.finger_links)
+        """Whether each finger touches ``body`` (a finger: a link index, or a tuple of the
+        links it is made of)."""
+        return tuple(any(self.p.getContactPoints(self.body, body, j, -1, physicsClientId=self.cid)
+                         for j in (f if isinstance(f, tuple) else (f,)))
+                     for f in self.finger_links)
 
     def touches(self, body: int) -> bool:
         return bool(self.p.getContactPoints(self.body, body, physicsClientId=self.cid))
+
+
+# pybullet's createCollisionShapeArray keeps the first 16 shapes of a compound and drops the rest
+# without a word: a finger's box and 15 spheres, so the sweep's 3 x 7 grid has lost 6 of its 21
+# spheres (the last row across the pad's width but one) since session 6
+MAX_COMPOUND = 16
+
+
+def _pad_spheres(g, side: float, half, fz: float) -> list:
+    """The pad's PAD_GRID sphere centres in the finger's frame, row by row across its width."""
+    o, r = g.max_opening, PAD_RADIUS
+    x_pad = side * (o / 2 + r)
+    ys = np.linspace(-(half[1] - r), half[1] - r, PAD_GRID[0])
+    zs = np.linspace(fz + half[2] - r, fz - half[2] + r, PAD_GRID[1])
+    return [[x_pad, float(y), float(z)] for y in ys for z in zs]
+
+
+def _spheres_shape(p, cid, centres) -> int:
+    """A compound of PAD_RADIUS spheres at ``centres`` (at most MAX_COMPOUND)."""
+    n = len(centres)
+    return p.createCollisionShapeArray(
+        [p.GEOM_SPHERE] * n, radii=[PAD_RADIUS] * n, collisionFramePositions=centres,
+        collisionFrameOrientations=[[0, 0, 0, 1]] * n, physicsClientId=cid)
 
 
 def _finger_shape(p, cid, g, side: float, half, fz: float) -> int:
@@ -58,16 +83,56 @@ def _finger_shape(p, cid, g, side: float, half, fz: float) -> int:
     spheres give each touching part of the pad its own contact point."""
     o, r = g.max_opening, PAD_RADIUS
     x_box = side * (o / 2 + g.finger_width / 2 + r)
-    x_pad = side * (o / 2 + r)
-    ys = np.linspace(-(half[1] - r), half[1] - r, PAD_GRID[0])
-    zs = np.linspace(fz + half[2] - r, fz - half[2] + r, PAD_GRID[1])
-    spheres = [[x_pad, float(y), float(z)] for y in ys for z in zs]
+    spheres = _pad_spheres(g, side, half, fz)
     n = 1 + len(spheres)
     return p.createCollisionShapeArray(
         [p.GEOM_BOX] + [p.GEOM_SPHERE] * len(spheres),
         halfExtents=[half] + [[0, 0, 0]] * len(spheres), radii=[0.0] + [r] * len(spheres),
         collisionFramePositions=[[x_box, 0.0, fz]] + spheres,
         collisionFrameOrientations=[[0, 0, 0, 1]] * n, physicsClientId=cid)
+
+
+def _finger_links(p, cid, g, half, fz: float, fingers, full_pads: bool) -> dict:
+    """createMultiBody's link lists for the two fingers (prismatic, closing along +-x);
+    ``fingers``: their (collision shapes, visual shapes, inertial frame positions);
+    ``full_pads``: the pad's spheres that a finger's compound drops (past MAX_COMPOUND) on a
+    fixed child link of that finger, so that the pad has every sphere of its grid."""
+    fcol, fvis, inertial = fingers
+    links = dict(linkMasses=[0.05, 0.05], linkCollisionShapeIndices=list(fcol),
+                 linkVisualShapeIndices=list(fvis), linkPositions=[[0, 0, 0]] * 2,
+                 linkOrientations=[[0, 0, 0, 1]] * 2, linkInertialFramePositions=list(inertial),
+                 linkInertialFrameOrientations=[[0, 0, 0, 1]] * 2, linkParentIndices=[0, 0],
+                 linkJointTypes=[p.JOINT_PRISMATIC] * 2, linkJointAxis=[[1, 0, 0], [-1, 0, 0]])
+    if not full_pads:
+        return links
+    for k, side in enumerate((-1.0, 1.0)):
+        rest = _pad_spheres(g, side, half, fz)[MAX_COMPOUND - 1:]
+        for at in range(0, len(rest), MAX_COMPOUND):
+            chunk = rest[at:at + MAX_COMPOUND]
+            for key, value in (("linkMasses", 0.001), ("linkVisualShapeIndices", -1),
+                               ("linkPositions", [0, 0, 0]), ("linkOrientations", [0, 0, 0, 1]),
+                               ("linkInertialFramePositions", chunk[0]),
+                               ("linkInertialFrameOrientations", [0, 0, 0, 1]),
+                               ("linkParentIndices", k + 1), ("linkJointTypes", p.JOINT_FIXED),
+                               ("linkJointAxis", [0, 0, 1])):
+                links[key].append(value)
+            links["linkCollisionShapeIndices"].append(_spheres_shape(p, cid, chunk))
+    return links
+
+
+def _fingers(p, cid, body: int) -> tuple[tuple, tuple]:
+    """(the two fingers' prismatic joints, each finger's links: its own and its fixed
+    children's). pybullet orders a body's links depth first, so a finger's child comes right
+    after it."""
+    joints, parts = [], []
+    for j in range(p.getNumJoints(body, physicsClientId=cid)):
+        info = p.getJointInfo(body, j, physicsClientId=cid)
+        if info[2] == p.JOINT_PRISMATIC:
+            joints.append(j)
+            parts.append([j])
+        else:
+            next(f for f in parts if info[16] in f).append(j)
+    return tuple(joints), tuple(tuple(f) for f in parts)
 
 
 class Hand(Effector):
@@ -104,12 +169,15 @@ class Hand(Effector):
         self.body = p.createMultiBody(
             baseMass=0.8, baseCollisionShapeIndex=palm_col, baseVisualShapeIndex=palm_vis,
             basePosition=T[:3, 3].tolist(), baseOrientation=quat_from_matrix(T[:3, :3]),
-            linkMasses=[0.05, 0.05], linkCollisionShapeIndices=fcol, linkVisualShapeIndices=fvis,
-            linkPositions=[[0, 0, 0], [0, 0, 0]], linkOrientations=[[0, 0, 0, 1]] * 2,
-            linkInertialFramePositions=[fl, fr], linkInertialFrameOrientations=[[0, 0, 0, 1]] * 2,
-            linkParentIndices=[0, 0], linkJointTypes=[p.JOINT_PRISMATIC] * 2,
-            linkJointAxis=[[1, 0, 0], [-1, 0, 0]], physicsClientId=cid)
-        for j in (0, 1):
+            physicsClientId=cid,
+            **_finger_links(p, cid, g, fing_half, fz, (fcol, fvis, (fl, fr)), cell.full_pads))
+        self.joints, self.finger_links = _fingers(p, cid, self.body)
+        for j in sum(self.finger_links, ()):
+            if j not in self.joints:
+                p.changeDynamics(self.body, j, lateralFriction=cell.friction, physicsClientId=cid)
+            if j not in self.joints and cell.torsion > 0:
+                p.changeDynamics(self.body, j, spinningFriction=cell.torsion, physicsClientId=cid)
+        for j in self.joints:
             p.changeDynamics(self.body, j, lateralFriction=cell.friction, jointLowerLimit=0.0,
                              jointUpperLimit=o / 2, physicsClientId=cid)
             if cell.torsion > 0:
@@ -118,7 +186,8 @@ class Hand(Effector):
         if cell.coupled:
             # the fingers move as one (the 2F-85's linkage, the Panda's mimic joint): a gear
             # between the two prismatic joints keeps their openings equal
-            gear = p.createConstraint(self.body, 0, self.body, 1, p.JOINT_GEAR, [1, 0, 0],
+            gear = p.createConstraint(self.body, self.joints[0], self.body, self.joints[1],
+                                      p.JOINT_GEAR, [1, 0, 0],
                                       [0, 0, 0], [0, 0, 0], physicsClientId=cid)
             p.changeConstraint(gear, gearRatio=-1, erp=0.1, maxForce=COUPLING_FORCE,
                                physicsClientId=cid)
@@ -131,24 +200,25 @@ class Hand(Effector):
 
     # ------------------------------------------------------------------ fingers
     def open(self) -> None:
-        for j in (0, 1):
+        for j in self.joints:
             self.p.resetJointState(self.body, j, 0.0, physicsClientId=self.cid)
             self.p.setJointMotorControl2(self.body, j, self.p.POSITION_CONTROL, targetPosition=0.0,
                                          force=self.force, physicsClientId=self.cid)
 
     def close(self) -> None:
-        for j in (0, 1):
+        for j in self.joints:
             self.p.setJointMotorControl2(self.body, j, self.p.VELOCITY_CONTROL,
                                          targetVelocity=CLOSE_SPEED, force=self.force,
                                          physicsClientId=self.cid)
 
     def opening(self) -> float:
         """The current distance between the finger pads, metres."""
-        q = [self.p.getJointState(self.body, j, physicsClientId=self.cid)[0] for j in (0, 1)]
+        q = [self.p.getJointState(self.body, j, physicsClientId=self.cid)[0] for j in self.joints]
         return self.g.max_opening - q[0] - q[1]
 
     def finger_speed(self) -> float:
-        return max(abs(self.p.getJointState(self.body, j, physicsClientId=self.cid)[1]) for j in (0, 1))
+        return max(abs(self.p.getJointState(self.body, j, physicsClientId=self.cid)[1])
+                   for j in self.joints)
 
     # ------------------------------------------------------------------ motion
     def move_to(self, T: np.ndarray, duration: float, on_step=None) -> None:
