@@ -54,7 +54,7 @@ class Effector:
 
 # pybullet's createCollisionShapeArray keeps the first 16 shapes of a compound and drops the rest
 # without a word: a finger's box and 15 spheres, so the sweep's 3 x 7 grid has lost 6 of its 21
-# spheres (the last row across the pad's width but one) since session 6
+# spheres since session 6 (six of the seven of its third row across the pad's width)
 MAX_COMPOUND = 16
 
 
