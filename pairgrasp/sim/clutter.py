@@ -372,25 +372,26 @@ class Rounds:
 
 
 def clutter_cell(condition: str) -> Cell:
-    """The rounds' cell for ``--conditions``: nominal (CLUTTER), eased (its moves starting and
-    stopping at rest), or a camera pose of sim/cell.py's CAMERA_POSES (camera-high, camera-low,
-    camera-far: the protocol's hand, the camera drawn from that range). Raises
-    InvalidParameter naming the choices."""
-    from .cell import CAMERA_POSES, EASED, variant
+    """The rounds' cell for ``--conditions`` (one name, as sim/cell.py ``conditions`` reads it):
+    the rounds keep their own protocol (CLUTTER), and take from the cell named only what it
+    changes of the nominal cell's easing and camera (eased; camera-high, camera-low,
+    camera-far). Raises InvalidParameter naming the choices."""
+    from .cell import CAMERA_POSES, NOMINAL, conditions
 
-    poses = {c.name: c for c in CAMERA_POSES}
-    if condition == "nominal":
+    carried = ("eased", "camera_distance", "camera_elevation")
+    try:
+        (cell,) = conditions(condition)
+    except ValueError:
+        cell = None
+    if cell is None or dataclasses.replace(
+            cell, name=NOMINAL.name, **{f: getattr(NOMINAL, f) for f in carried}) != NOMINAL:
+        raise InvalidParameter("clutter rounds take --conditions nominal, eased (the hand's "
+                               "moves starting and stopping at rest) or one camera pose ("
+                               + ", ".join(c.name for c in CAMERA_POSES) + f"), got {condition!r}")
+    if cell == NOMINAL:
         return CLUTTER
-    if condition == "eased":
-        return variant(CLUTTER, EASED)
-    if condition in poses:
-        c = poses[condition]
-        return dataclasses.replace(CLUTTER, name=f"{CLUTTER.name}+{c.name}",
-                                   camera_distance=c.camera_distance,
-                                   camera_elevation=c.camera_elevation)
-    raise InvalidParameter("clutter rounds take --conditions nominal, eased (the hand's moves "
-                           "starting and stopping at rest) or one camera pose ("
-                           + ", ".join(poses) + f"), got {condition!r}")
+    return dataclasses.replace(CLUTTER, name=f"{CLUTTER.name}+{cell.name}",
+                               **{f: getattr(cell, f) for f in carried})
 
 
 def run_clutter(spec: Rounds, *, params=None, spread=None) -> dict:

@@ -172,14 +172,10 @@ class Hand(Effector):
             physicsClientId=cid,
             **_finger_links(p, cid, g, fing_half, fz, (fcol, fvis, (fl, fr)), cell.full_pads))
         self.joints, self.finger_links = _fingers(p, cid, self.body)
-        for j in sum(self.finger_links, ()):
-            if j not in self.joints:
-                p.changeDynamics(self.body, j, lateralFriction=cell.friction, physicsClientId=cid)
-            if j not in self.joints and cell.torsion > 0:
-                p.changeDynamics(self.body, j, spinningFriction=cell.torsion, physicsClientId=cid)
-        for j in self.joints:
-            p.changeDynamics(self.body, j, lateralFriction=cell.friction, jointLowerLimit=0.0,
-                             jointUpperLimit=o / 2, physicsClientId=cid)
+        for j in sum(self.finger_links, ()):       # each finger's links (a finger's joint first)
+            limits = dict(jointLowerLimit=0.0, jointUpperLimit=o / 2) if j in self.joints else {}
+            p.changeDynamics(self.body, j, lateralFriction=cell.friction, physicsClientId=cid,
+                             **limits)
             if cell.torsion > 0:
                 p.changeDynamics(self.body, j, spinningFriction=cell.torsion, physicsClientId=cid)
         p.changeDynamics(self.body, -1, lateralFriction=cell.friction, physicsClientId=cid)
