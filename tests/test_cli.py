@@ -153,6 +153,24 @@ def test_object_too_wide(tmp_path, capsys):
     assert 0.148 < width < 0.165          # the 0.15 m side, seen along the PCA normal
 
 
+def test_a_cloud_in_millimetres_is_named_as_such(tmp_path, capsys):
+    """The same box given in millimetres: as a scene no cluster forms (its points lie metres
+    apart), as one object (--segmented) it is 150 m wide; both errors say what went wrong. In
+    metres neither says anything of units."""
+    v, f = box((0.2, 0.15, 0.12))
+    pts = sample_surface(v, f, 6000, seed=0)
+    np.save(tmp_path / "mm.npy", pts * 1000.0)
+    code, _, err = run(["plan", tmp_path / "mm.npy", "--max-opening", 0.085], capsys)
+    assert_one_line_error(code, err, "no cluster", "millimetres", "must be metres")
+    code, _, err = run(["plan", tmp_path / "mm.npy", "--segmented", "--max-opening", 0.085],
+                       capsys)
+    assert_one_line_error(code, err, "too wide", "millimetres", "must be metres")
+    np.save(tmp_path / "m.npy", pts)
+    for extra in ([], ["--segmented"]):
+        code, _, err = run(["plan", tmp_path / "m.npy", "--max-opening", 0.085, *extra], capsys)
+        assert code == 2 and "too wide" in err and "millimetres" not in err
+
+
 def test_console_script_runs_without_traceback(tmp_path):
     r = subprocess.run([sys.executable, "-m", "pairgrasp", "plan", str(tmp_path / "x.xyz")],
                        capture_output=True, text=True)

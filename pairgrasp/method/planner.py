@@ -479,10 +479,15 @@ def _far_note(params: PlanParams, diag: dict) -> str:
     return note
 
 
+UNIT_HINT_WIDTH = 2.0   # m: an object's smallest width beyond this is a cloud in millimetres
+
+
 def _too_wide(width: float, g) -> str:
+    unit = (f" (an object {width:.0f} m across: were the coordinates millimetres? they must be "
+            "metres)" if width > UNIT_HINT_WIDTH else "")
     return (f"object too wide for the gripper: its smallest outline width is {width:.4f} m, but "
             f"pairs must be at most (1 - {g.width_margin:g}) x u = {g.max_width:.4f} m wide "
-            f"(u = {g.max_opening:g} m)")
+            f"(u = {g.max_opening:g} m){unit}")
 
 
 def _merge(params: PlanParams, max_opening, strategy, top_k, viewpoint) -> PlanParams:

@@ -25,6 +25,7 @@ from ..config import PlanParams, default_params
 from ..errors import NoGraspFound, PairgraspError, SegmentationError
 from .planner import Known, PlanResult, plan
 from .policy import safe_friction
+from ..perception.cloud_io import sparse_hint
 from ..perception.scene_input import SceneInput, load_scene, scene_from_cloud, scene_from_depth  # noqa: F401
 from ..perception.segmentation import (PlaneFit, complete_to_support, crop_to_workspace, denoise,
                                       drop_invalid, euclidean_clusters, remove_support_plane,
@@ -260,7 +261,8 @@ def segment(scene: SceneInput, params: PlanParams, *, segmented: bool = False) -
         what = "no objects above the support plane" if mode == "scene" else "no objects"
         raise SegmentationError(
             f"{what}: no cluster of {sp.min_cluster_size}-{sp.max_cluster_size} points left "
-            f"after filtering ({n_small} smaller ones dropped; points per stage: {st.summary()})")
+            f"after filtering ({n_small} smaller ones dropped; points per stage: {st.summary()})"
+            + sparse_hint(cloud, sp.cluster_tolerance))
     if not sp.split_touching:
         return Segmentation(mode, cloud, clusters, valid, fit, st, None,
                             list(range(len(clusters))), len(clusters))

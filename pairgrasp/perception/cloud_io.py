@@ -147,6 +147,27 @@ def check_extent(points: np.ndarray, *, what: str = "the cloud") -> None:
                            "(coordinates must be metres)")
 
 
+SPACING_SAMPLE = 2000    # points whose nearest neighbours give a cloud's spacing
+
+
+def sparse_hint(points: np.ndarray, tolerance: float) -> str:
+    """'' or a note for an error message when the finite ``points`` (M, 3) lie a median farther
+    apart than ``tolerance`` (m) from their nearest neighbour: no cluster can form, and a depth
+    camera's cloud in millimetres looks like that (its points 1-3 units apart)."""
+    from scipy.spatial import cKDTree
+
+    pts = np.asarray(points, dtype=np.float64)
+    if len(pts) < 2:
+        return ""
+    probe = pts[:: max(1, len(pts) // SPACING_SAMPLE)]
+    spacing = float(np.median(cKDTree(pts).query(probe, k=2)[0][:, 1]))
+    if not spacing > tolerance:
+        return ""
+    return (f"; neighbouring points lie a median {spacing:.3g} m apart, farther than the "
+            f"clustering distance {tolerance:g} m: were the coordinates millimetres? they must "
+            "be metres")
+
+
 @dataclass(frozen=True)
 class FiniteCloud:
     """Points with the non-finite rows dropped.
