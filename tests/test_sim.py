@@ -235,7 +235,7 @@ def test_conditions_vary_the_cell_and_each_gets_its_row():
                                                           "torsion-5mm", "friction-0.5-torsion-5mm",
                                                           "eased", "mu-0.5", "camera-high",
                                                           "camera-low", "camera-far",
-                                                          "full-pads"}
+                                                          "full-pads", "pads-15"}
     assert [c.name for c in conditions("described")] == ["nominal", "hand-2mm", "hand+2mm"]
     with pytest.raises(ValueError, match="unknown condition 'tips\\+5mm'"):
         conditions("nominal,tips+5mm")
@@ -319,7 +319,7 @@ def test_a_torsion_cell_gives_the_pads_spinning_friction_and_the_sweep_none():
         for name, spin, mu in (("nominal", 0.0, 0.8), ("torsion-5mm", 0.005, 0.8),
                                ("friction-0.5-torsion-5mm", 0.005, 0.5)):
             hand = Hand(world.client, PlanParams().gripper, T, cell=CONDITIONS[name])
-            for j in (0, 1):
+            for j in sum(hand.finger_links, ()):          # each finger's links
                 info = p.getDynamicsInfo(hand.body, j, physicsClientId=world.client)
                 assert (info[1], info[7]) == pytest.approx((mu, spin))
             p.removeBody(hand.body, physicsClientId=world.client)
@@ -327,12 +327,12 @@ def test_a_torsion_cell_gives_the_pads_spinning_friction_and_the_sweep_none():
         p.disconnect(world.client)
 
 
-def test_pybullet_keeps_16_shapes_of_a_compound_and_full_pads_has_every_sphere():
-    """pybullet's createCollisionShapeArray keeps the first 16 shapes of a compound: the sweep's
-    finger (a box and 21 pad spheres) has 15 of its spheres, the last row across the pad's
-    width but one missing. full-pads puts the rest on a fixed child link of each finger: all 21
-    spheres, each where the grid puts it, touched as the finger's, and the fingers still close
-    as one."""
+def test_pybullet_keeps_16_shapes_of_a_compound_and_the_pads_have_every_sphere():
+    """pybullet's createCollisionShapeArray keeps the first 16 shapes of a compound: a finger of
+    one compound (a box and 21 pad spheres) has 15 of its spheres, the last row across the pad's
+    width but one missing (the cell pads-15, sessions 6-34). The hand puts the rest on a fixed
+    child link of each finger: all 21 spheres, each where the grid puts it, touched as the
+    finger's, and the fingers still close as one."""
     from pairgrasp.sim.cell import CONDITIONS
     from pairgrasp.sim.hand import MAX_COMPOUND, PAD_GRID, Hand, _pad_spheres
 
@@ -349,7 +349,7 @@ def test_pybullet_keeps_16_shapes_of_a_compound_and_full_pads_has_every_sphere()
         body = p.createMultiBody(0, probe, basePosition=[0, 0, 1], physicsClientId=world.client)
         assert len(p.getCollisionShapeData(body, -1, physicsClientId=world.client)) == MAX_COMPOUND
         T = _pose(pos + R @ [0.0, 0.0, 0.05], R[:, 1], np.array([0.0, 0.0, -1.0]))
-        for name, spheres in (("nominal", MAX_COMPOUND - 1), ("full-pads", np.prod(PAD_GRID))):
+        for name, spheres in (("pads-15", MAX_COMPOUND - 1), ("nominal", np.prod(PAD_GRID))):
             hand = Hand(world.client, g, T, cell=CONDITIONS[name])
             for side, links in zip((-1.0, 1.0), hand.finger_links):
                 got = []
@@ -492,7 +492,7 @@ def test_the_fingers_move_as_one_and_press_with_the_whole_pad():
         hand.approach(1.0)
         hand.close()
         hand.wait(1.5)
-        q = [p.getJointState(hand.body, j, physicsClientId=world.client)[0] for j in (0, 1)]
+        q = [p.getJointState(hand.body, j, physicsClientId=world.client)[0] for j in hand.joints]
         assert q[0] == pytest.approx(q[1], abs=5e-4)
         assert hand.opening() == pytest.approx(0.035, abs=0.002)
     finally:
@@ -550,6 +550,20 @@ def test_a_paired_rerun_executes_only_the_trials_whose_grasp_changed():
     assert row["before"] == base["summary"][0]["successes"]
     assert row["after"] == paired["summary"][0]["successes"]
     assert row["after"] - row["before"] == row["won"] - row["lost"] and row["changed"] == len(moved)
+
+
+def test_a_report_from_before_the_whole_pads_is_re_run_with_its_own_pads():
+    """A stored report whose cells name no full_pads ran with 15 pad spheres a finger: a paired
+    re-run executes its changed trials with those (pads-15), and a new report's cells keep the
+    whole grid."""
+    from pairgrasp.sim.benchmark import stored_cells
+    from pairgrasp.sim.cell import CONDITIONS, NOMINAL
+
+    old = {k: v for k, v in NOMINAL.to_dict().items() if k != "full_pads"}
+    cell, = stored_cells({"conditions": [old]})
+    assert cell == dataclasses.replace(CONDITIONS["pads-15"], name="nominal")
+    assert stored_cells({"conditions": [NOMINAL.to_dict()]}) == [NOMINAL] and NOMINAL.full_pads
+    assert stored_cells({}) == [NOMINAL]
 
 
 def test_the_two_camera_cell_plans_from_both_views_fused():

@@ -253,7 +253,8 @@ def _benchmark_parser(sub) -> None:
                          "eased (the hand's moves start and stop at rest), mu-0.5 (contacts "
                          "of friction 0.5), camera-high, camera-low and camera-far (the camera "
                          "70-88 degrees up, 20-35 degrees up, or 0.9-1.3 m away; camera-poses: "
-                         "nominal and those three); "
+                         "nominal and those three), pads-15 (the pads of sessions 6-34, 15 of "
+                         "their 21 spheres); "
                          "NAME+two-cameras or NAME+eased (or all+two-cameras, all+eased) is that "
                          "cell with the second camera or eased (default nominal)")
     bm.add_argument("--out", default="benchmark-output", help="folder for the JSON and PNG")

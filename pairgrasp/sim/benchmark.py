@@ -193,6 +193,13 @@ def same_grasp(a: dict, b: dict) -> bool:
     return bool(np.abs(np.subtract(pa, pb)).max() <= POSE_TOL)
 
 
+def stored_cells(base: dict) -> list[Cell]:
+    """The cells a stored report ``base`` ran in. A report written before the pads had every
+    sphere (sessions 6-34) names no ``full_pads``: its trials ran with 15 of them (the cell
+    pads-15), and so must the ones a paired re-run executes again."""
+    return [Cell(**{"full_pads": False, **c}) for c in base.get("conditions") or [NOMINAL.to_dict()]]
+
+
 def run_against(base: dict, *, params=None, spread: Spread = Spread()) -> dict:
     """A paired re-run of a stored report ``base`` (run_benchmark's, loaded from its JSON) with
     the planner parameters ``params``: every trial is planned again in its own condition, and
@@ -203,7 +210,7 @@ def run_against(base: dict, *, params=None, spread: Spread = Spread()) -> dict:
     Returns a report like run_benchmark's (its planning times are this run's), with "against":
     {"changed": the number of changed trials, "rows": per summary row, its stored and new
     successes, the trials changed, won (failed before, succeed now) and lost}."""
-    cells = [Cell(**c) for c in base.get("conditions") or [NOMINAL.to_dict()]]
+    cells = stored_cells(base)
     by_name = {c.name: c for c in cells}
     mode = base["mode"]
     stored = base["trials"]

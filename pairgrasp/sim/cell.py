@@ -33,6 +33,13 @@ a pad holds the object with ``contact_friction`` = friction^2: 0.64 in the nomin
 'friction-0.5' and 1.0 in 'friction-1.0' (tests/test_sim.py measures it on an incline). The
 cell 'mu-0.5' (not part of the sweep) sets each body to sqrt(0.5), so that the pads' contact has
 0.5, as a rubber pad on a slippery household surface does.
+
+Each pad is a grid of 3 x 7 small spheres (sim/hand.py). pybullet keeps only 16 shapes of a
+compound, so from session 6 to 34 every cell's fingers had 15 of them (a row across the pad's
+width all but missing, where an object's edge met the finger's box 2 mm behind the pad's
+plane); since session 35 the rest sit on a fixed child link of each finger. 'pads-15' is the
+old hand, for comparing with the numbers measured with it ('full-pads', session 34's name for
+the whole grid, is the nominal cell now).
 """
 from __future__ import annotations
 
@@ -59,9 +66,10 @@ class Cell:
     # drawn uniformly; None: the benchmark's usual 0.5-0.8 m and 35-70 degrees (world.random_camera)
     camera_distance: tuple | None = None
     camera_elevation: tuple | None = None
-    # every sphere of the pads' grid (sim/hand.py: pybullet keeps 16 shapes of a compound, so the
-    # sweep's fingers have lost 6 of their 21 pad spheres; full_pads puts those on a child link)
-    full_pads: bool = False
+    # every sphere of the pads' grid (sim/hand.py: pybullet keeps 16 shapes of a compound, so a
+    # finger of one compound has 15 of its 21 pad spheres; the rest go on a child link). False:
+    # the pads as sessions 6-34 simulated them, 15 spheres each (the cell 'pads-15')
+    full_pads: bool = True
 
     @property
     def contact_friction(self) -> float:
@@ -115,7 +123,8 @@ CAMERA_POSES = (Cell("camera-high", camera_elevation=(math.radians(70), math.rad
                 Cell("camera-far", camera_distance=(0.9, 1.3)))
 CONDITIONS = {c.name: c for c in (*SWEEP, *DESCRIBED, *TORSION, Cell("two-cameras", cameras=2),
                                   Cell("eased", eased=True), CONTACT, *CAMERA_POSES,
-                                  Cell("full-pads", full_pads=True))}
+                                  Cell("full-pads", full_pads=True),
+                                  Cell("pads-15", full_pads=False))}
 # the clutter protocol (VGN's): lift and a shake about the vertical, at the force its numbers
 # were measured with (docs/simulation.md)
 CLUTTER = Cell("clutter", grip_force=70.0, tilt_shake=0.0)
