@@ -197,7 +197,8 @@ def stored_cells(base: dict) -> list[Cell]:
     """The cells a stored report ``base`` ran in. A report written before the pads had every
     sphere (sessions 6-34) names no ``full_pads``: its trials ran with 15 of them (the cell
     pads-15), and so must the ones a paired re-run executes again."""
-    return [Cell(**{"full_pads": False, **c}) for c in base.get("conditions") or [NOMINAL.to_dict()]]
+    stored = base.get("conditions") or [NOMINAL.to_dict()]
+    return [Cell(**{"full_pads": False, **c}) for c in stored]
 
 
 def run_against(base: dict, *, params=None, spread: Spread = Spread()) -> dict:
