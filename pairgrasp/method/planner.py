@@ -19,7 +19,7 @@ import numpy as np
 from .._common import plane_heights
 from ..config import STRATEGIES, PlanParams, default_params
 from ..errors import InvalidCloud, InvalidParameter, NoGraspFound
-from ..perception.cloud_io import as_points, check_extent, finite_points
+from ..perception.cloud_io import MILLIMETRES, as_points, check_extent, finite_points
 from ..perception.completion import mirror_completion
 from ..perception.visibility import fill_below
 from ..reach.collision import Obstacles
@@ -483,8 +483,7 @@ UNIT_HINT_WIDTH = 2.0   # m: an object's smallest width beyond this is a cloud i
 
 
 def _too_wide(width: float, g) -> str:
-    unit = (f" (an object {width:.0f} m across: were the coordinates millimetres? they must be "
-            "metres)" if width > UNIT_HINT_WIDTH else "")
+    unit = f" (an object {width:.0f} m across: {MILLIMETRES})" if width > UNIT_HINT_WIDTH else ""
     return (f"object too wide for the gripper: its smallest outline width is {width:.4f} m, but "
             f"pairs must be at most (1 - {g.width_margin:g}) x u = {g.max_width:.4f} m wide "
             f"(u = {g.max_opening:g} m){unit}")

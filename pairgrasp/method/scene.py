@@ -448,9 +448,10 @@ def low_view_warning(scene: SceneInput, centroid, support) -> str:
     if support is None or not scene.single_view or centroid is None:
         return ""
     v = np.asarray(scene.camera_position, dtype=float) - np.asarray(centroid, dtype=float)
-    if not np.isfinite(v).all() or np.linalg.norm(v) == 0:
+    dist = float(np.linalg.norm(v))
+    if not np.isfinite(dist) or dist == 0:
         return ""
-    elevation = float(np.arcsin(np.clip(v @ plane_up(support) / np.linalg.norm(v), -1.0, 1.0)))
+    elevation = float(np.arcsin(np.clip(v @ plane_up(support) / dist, -1.0, 1.0)))
     if elevation >= LOW_VIEW:
         return ""
     return (f"the camera looks at the object from {np.degrees(elevation):.0f} degrees above the "

@@ -148,6 +148,7 @@ def check_extent(points: np.ndarray, *, what: str = "the cloud") -> None:
 
 
 SPACING_SAMPLE = 2000    # points whose nearest neighbours give a cloud's spacing
+MILLIMETRES = "were the coordinates millimetres? they must be metres"   # the errors' unit hint
 
 
 def sparse_hint(points: np.ndarray, tolerance: float) -> str:
@@ -164,8 +165,7 @@ def sparse_hint(points: np.ndarray, tolerance: float) -> str:
     if not spacing > tolerance:
         return ""
     return (f"; neighbouring points lie a median {spacing:.3g} m apart, farther than the "
-            f"clustering distance {tolerance:g} m: were the coordinates millimetres? they must "
-            "be metres")
+            f"clustering distance {tolerance:g} m: {MILLIMETRES}")
 
 
 @dataclass(frozen=True)

@@ -218,7 +218,7 @@ class Arm(_PandaIK, Effector):
     accepted, computed the same way, with the arm off the ``table``. Raises Unreachable when
     neither turn's path is reachable."""
 
-    finger_links = FINGERS
+    finger_links = tuple((j,) for j in FINGERS)
 
     def __init__(self, cid: int, gripper, T: np.ndarray, *, table: int,
                  approach_distance: float = 0.1, lift: float = 0.2):

@@ -29,7 +29,7 @@ from ..config import PlanParams
 from ..errors import InvalidParameter, PairgraspError
 from ..perception.camera import KINECT_V1
 from ..perception.scene_input import scene_from_depth
-from .cell import CLUTTER, SECOND_VIEW_SEED, Cell
+from .cell import CAMERA_POSES, CLUTTER, NOMINAL, SECOND_VIEW_SEED, Cell, conditions
 from .world import (FRICTION, TABLE_HALF, add_table, connect, footprint_width, opposite_camera,
                     pybullet, random_camera, render, settle, urdf_path)
 
@@ -376,8 +376,6 @@ def clutter_cell(condition: str) -> Cell:
     the rounds keep their own protocol (CLUTTER), and take from the cell named only what it
     changes of the nominal cell's easing and camera (eased; camera-high, camera-low,
     camera-far). Raises InvalidParameter naming the choices."""
-    from .cell import CAMERA_POSES, NOMINAL, conditions
-
     carried = ("eased", "camera_distance", "camera_elevation")
     try:
         (cell,) = conditions(condition)
@@ -388,7 +386,7 @@ def clutter_cell(condition: str) -> Cell:
         raise InvalidParameter("clutter rounds take --conditions nominal, eased (the hand's "
                                "moves starting and stopping at rest) or one camera pose ("
                                + ", ".join(c.name for c in CAMERA_POSES) + f"), got {condition!r}")
-    if cell == NOMINAL:
+    if all(getattr(cell, f) == getattr(NOMINAL, f) for f in carried):
         return CLUTTER
     return dataclasses.replace(CLUTTER, name=f"{CLUTTER.name}+{cell.name}",
                                **{f: getattr(cell, f) for f in carried})

@@ -33,7 +33,7 @@ class Effector:
     Subclasses set ``p``, ``cid``, ``body`` and ``finger_links``, and move through the grasp's
     path (sim/path.py) with ``approach``, ``lift`` and ``shake``."""
 
-    finger_links: tuple = (0, 1)
+    finger_links: tuple = ((0,), (1,))     # each finger's links
 
     def wait(self, duration: float, until=None) -> None:
         for _ in range(max(1, int(round(duration / TIME_STEP)))):
@@ -42,19 +42,17 @@ class Effector:
                 return
 
     def touching(self, body: int) -> tuple[bool, bool]:
-        """Whether each finger touches ``body`` (a finger: a link index, or a tuple of the
-        links it is made of)."""
+        """Whether each finger (the tuple of links it is made of) touches ``body``."""
         return tuple(any(self.p.getContactPoints(self.body, body, j, -1, physicsClientId=self.cid)
-                         for j in (f if isinstance(f, tuple) else (f,)))
-                     for f in self.finger_links)
+                         for j in f) for f in self.finger_links)
 
     def touches(self, body: int) -> bool:
         return bool(self.p.getContactPoints(self.body, body, physicsClientId=self.cid))
 
 
 # pybullet's createCollisionShapeArray keeps the first 16 shapes of a compound and drops the rest
-# without a word: a finger's box and 15 spheres, so the sweep's 3 x 7 grid has lost 6 of its 21
-# spheres since session 6 (six of the seven of its third row across the pad's width)
+# without a word: a finger's own compound holds its box and 15 pad spheres, and the other 6 of its
+# 3 x 7 grid go on a child link (sessions 6-34 lost them: the cell pads-15)
 MAX_COMPOUND = 16
 
 
@@ -75,15 +73,15 @@ def _spheres_shape(p, cid, centres) -> int:
         collisionFrameOrientations=[[0, 0, 0, 1]] * n, physicsClientId=cid)
 
 
-def _finger_shape(p, cid, g, side: float, half, fz: float) -> int:
+def _finger_shape(p, cid, g, side: float, half, fz: float, spheres) -> int:
     """One finger's collision shape: its box, recessed by PAD_RADIUS behind the pad's plane, and
-    a grid of small spheres whose inner surfaces lie in that plane (x = side * opening / 2). A
-    real pad presses over a patch; a box on a convex hull gets one or two of Bullet's contact
-    points, which let a held object pivot about the closing line and squeeze it askew. The
-    spheres give each touching part of the pad its own contact point."""
+    ``spheres`` (at most MAX_COMPOUND - 1 of _pad_spheres' grid), whose inner surfaces lie in
+    that plane (x = side * opening / 2). A real pad presses over a patch; a box on a convex hull
+    gets one or two of Bullet's contact points, which let a held object pivot about the closing
+    line and squeeze it askew. The spheres give each touching part of the pad its own contact
+    point."""
     o, r = g.max_opening, PAD_RADIUS
     x_box = side * (o / 2 + g.finger_width / 2 + r)
-    spheres = _pad_spheres(g, side, half, fz)
     n = 1 + len(spheres)
     return p.createCollisionShapeArray(
         [p.GEOM_BOX] + [p.GEOM_SPHERE] * len(spheres),
@@ -92,21 +90,18 @@ def _finger_shape(p, cid, g, side: float, half, fz: float) -> int:
         collisionFrameOrientations=[[0, 0, 0, 1]] * n, physicsClientId=cid)
 
 
-def _finger_links(p, cid, g, half, fz: float, fingers, full_pads: bool) -> dict:
+def _finger_links(p, cid, fingers, rests) -> dict:
     """createMultiBody's link lists for the two fingers (prismatic, closing along +-x);
-    ``fingers``: their (collision shapes, visual shapes, inertial frame positions);
-    ``full_pads``: the pad's spheres that a finger's compound drops (past MAX_COMPOUND) on a
-    fixed child link of that finger, so that the pad has every sphere of its grid."""
+    ``fingers``: their (collision shapes, visual shapes, inertial frame positions); ``rests``:
+    each finger's pad spheres beyond its own compound's, on fixed child links of that finger
+    (MAX_COMPOUND to a link), so that the pad has every sphere of its grid."""
     fcol, fvis, inertial = fingers
     links = dict(linkMasses=[0.05, 0.05], linkCollisionShapeIndices=list(fcol),
                  linkVisualShapeIndices=list(fvis), linkPositions=[[0, 0, 0]] * 2,
                  linkOrientations=[[0, 0, 0, 1]] * 2, linkInertialFramePositions=list(inertial),
                  linkInertialFrameOrientations=[[0, 0, 0, 1]] * 2, linkParentIndices=[0, 0],
                  linkJointTypes=[p.JOINT_PRISMATIC] * 2, linkJointAxis=[[1, 0, 0], [-1, 0, 0]])
-    if not full_pads:
-        return links
-    for k, side in enumerate((-1.0, 1.0)):
-        rest = _pad_spheres(g, side, half, fz)[MAX_COMPOUND - 1:]
+    for k, rest in enumerate(rests):
         for at in range(0, len(rest), MAX_COMPOUND):
             chunk = rest[at:at + MAX_COMPOUND]
             for key, value in (("linkMasses", 0.001), ("linkVisualShapeIndices", -1),
@@ -163,14 +158,18 @@ class Hand(Effector):
                        rgbaColor=[0.2, 0.2, 0.25, 1], physicsClientId=cid)
         fl = [-(o / 2 + g.finger_width / 2), 0.0, fz]
         fr = [o / 2 + g.finger_width / 2, 0.0, fz]
-        fcol = [_finger_shape(p, cid, g, side, fing_half, fz) for side in (-1.0, 1.0)]
+        grids = [_pad_spheres(g, side, fing_half, fz) for side in (-1.0, 1.0)]
+        fcol = [_finger_shape(p, cid, g, side, fing_half, fz, grid[:MAX_COMPOUND - 1])
+                for side, grid in zip((-1.0, 1.0), grids)]
+        # the spheres past the finger's own compound: on child links, or lost (pads-15)
+        rests = [grid[MAX_COMPOUND - 1:] if cell.full_pads else [] for grid in grids]
         fvis = [vis(p.GEOM_BOX, halfExtents=fing_half, visualFramePosition=c,
                     rgbaColor=[0.3, 0.3, 0.35, 1], physicsClientId=cid) for c in (fl, fr)]
         self.body = p.createMultiBody(
             baseMass=0.8, baseCollisionShapeIndex=palm_col, baseVisualShapeIndex=palm_vis,
             basePosition=T[:3, 3].tolist(), baseOrientation=quat_from_matrix(T[:3, :3]),
             physicsClientId=cid,
-            **_finger_links(p, cid, g, fing_half, fz, (fcol, fvis, (fl, fr)), cell.full_pads))
+            **_finger_links(p, cid, (fcol, fvis, (fl, fr)), rests))
         self.joints, self.finger_links = _fingers(p, cid, self.body)
         for j in sum(self.finger_links, ()):       # each finger's links (a finger's joint first)
             limits = dict(jointLowerLimit=0.0, jointUpperLimit=o / 2) if j in self.joints else {}
