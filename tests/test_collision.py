@@ -181,6 +181,25 @@ def test_closing_sweep_catches_a_wider_part_within_the_pads_reach():
                                                                      contact_normals=n_lean))[0]
 
 
+def test_closing_sweep_covers_the_pads_edges_by_the_clearance():
+    # the same stem, and beside the pad a thin fin as wide as the collar: 1-2.5 mm beyond the
+    # pad's edge (the preset's 22 mm pad, y = +-11 mm) it is where a pad 2 mm wider than
+    # described first touches, and within the 3 mm clearance it blocks; 4.5 mm beyond, not
+    stem = _box_cloud((0.03, 0.02, 0.04), center=[0, 0, 0.0])
+    contacts = np.array([[-0.015, 0, 0.02], [0.015, 0, 0.02]])
+    normals = np.array([[-1.0, 0, 0], [1.0, 0, 0]])
+    pose = _top_down([0, 0, 0.02])
+    check = FreeCheck(**KW, sweep_tolerance=0.004, contact_normals=normals)
+    half = G.finger_thickness / 2
+    for gap, free in ((0.001, False), (0.0045, True)):
+        fin = _box_cloud((0.06, 0.0015, 0.01), center=[0, half + gap + 0.00075, 0.04], seed=4)
+        obs = Obstacles.of(np.vstack([stem, fin]))
+        assert free_poses(obs, pose, contacts, G, check)[0] == free, gap
+        # without the margin the fin near the edge passes: the sweep's own width is the pad's
+        bare = FreeCheck(**{**KW, "clearance": 0.0}, sweep_tolerance=0.004, contact_normals=normals)
+        assert free_poses(obs, pose, contacts, G, bare)[0]
+
+
 def _lying_box_scene(seed=4):
     scene, _ = tabletop_scene([box((0.10, 0.04, 0.03))], seed=seed)
     T = camera_on_sphere([0, 0, 0.015], 0.6, np.radians(45), 0.5)

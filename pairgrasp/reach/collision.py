@@ -141,7 +141,9 @@ def free_poses(obstacles: Obstacles, poses: np.ndarray, contacts: np.ndarray, gr
     contact_radius of them are the object where the fingers are meant to touch it, not obstacles.
     sweep_tolerance : when given, the closing is checked too: no scene point may lie in the
     region a pad sweeps from the open jaw to its contact (|x| from w/2 + sweep_tolerance to the
-    open jaw, the pad's thickness in y and length in z, w the contacts' distance along x).
+    open jaw, the pad's thickness grown by the clearance on each side in y, its length in z, w the
+    contacts' distance along x): the margin the boxes have for a hand larger than described
+    holds for the pads' edges too, whose first touch is otherwise where the description ends.
     contact_normals : (2, 3) the outward unit normals at the contacts: then "beyond the contact"
     means more than sweep_tolerance outside the surface's tangent plane there, so that a flat
     face met at an angle (all of it on that plane) is not mistaken for something in the way.
@@ -200,7 +202,7 @@ class _Check:
         z_tip, z_base = gripper.tip_depth, gripper.tip_depth - gripper.finger_length
         args = (boxes, corners, pl, has_plane, float(contact_radius) ** 2,
                 sweep_tolerance is not None, float(sweep_tolerance or 0.0),
-                gripper.max_opening / 2, gripper.finger_thickness / 2, z_base, z_tip)
+                gripper.max_opening / 2, gripper.finger_thickness / 2 + clearance, z_base, z_tip)
         return cls(corners, args)
 
 
@@ -215,9 +217,10 @@ def _pose_free(R, c, contacts, normals, has_normals, pts, exempt, boxes, corners
     free side of the support ``plane`` (given ``has_plane``); no point of ``pts`` inside a box
     unless it is ``exempt`` and within sqrt(r2) of one of the ``contacts`` (2, 3); and, given
     ``sweep``, no point in the region a pad sweeps while closing (|x| <= half_open,
-    |y| <= half_thick, z in [z_base, z_tip]) beyond its contact: more than ``tol`` outside the
-    contact's tangent plane (the -x pad's contact 0, the +x pad's contact 1; ``normals`` (2, 3)),
-    or without normals farther than half the contacts' distance along x plus ``tol``."""
+    |y| <= half_thick, the pad's half-thickness plus the clearance, z in [z_base, z_tip]) beyond
+    its contact: more than ``tol`` outside the contact's tangent plane (the -x pad's contact 0,
+    the +x pad's contact 1; ``normals`` (2, 3)), or without normals farther than half the
+    contacts' distance along x plus ``tol``."""
     if has_plane:
         for k in range(corners.shape[0]):
             h = plane[3]
