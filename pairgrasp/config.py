@@ -373,7 +373,16 @@ class CollisionParams(_Group):
         (15-degree tilts counted as the side too) the usual set lost 4-11 with shorter fingers.
     closing_sweep : the region each pad sweeps from the open jaw to its contact must hold no
         scene point more than sweep_tolerance outside the object's tangent plane at the contact,
-        or the finger meets the object there first (arm mode 80.3% -> 81.7%).
+        or the finger meets the object there first (arm mode 80.3% -> 81.7%). Across the pad's
+        width the region is the pad grown by ``clearance`` on each side, as the boxes are: a hand
+        up to that much larger than described meets with its pads' edges what the sweep of the
+        description would miss (a fingertip's corner on a slope beside the pad, which presses
+        the object into the table and slides off it on the lift). Measured paired (hold, the
+        hand as docs/example-hand.toml, 200 trials per cell, nominal / hand-2mm / hand+2mm,
+        won-lost): the usual set, dev seed 69000 3-3 / 1-2 / 2-2, seed 87000 2-0 / 6-2 / 3-0
+        (the flips of a hand described 2 mm off 4.5 -> 1.5% and 3.0 -> 2.5%); YCB 69000 2-1 /
+        4-1 / 1-2; pile (87000, 50 rounds) 85.4 -> 87.2% of grasps held (docs/results.md,
+        session 36).
     pad_overlap : a shallower pose (a negative offset) keeps the contacts at least this far
         inside the fingertips, also on fingers up to 10 mm shorter than described (15 mm). With
         the hand as described, contacts 5 mm from the tips held 77% of 53 simulated grasps, 10 mm
