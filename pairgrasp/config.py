@@ -379,10 +379,11 @@ class CollisionParams(_Group):
         description would miss (a fingertip's corner on a slope beside the pad, which presses
         the object into the table and slides off it on the lift). Measured paired (hold, the
         hand as docs/example-hand.toml, 200 trials per cell, nominal / hand-2mm / hand+2mm,
-        won-lost): the usual set, dev seed 69000 3-3 / 1-2 / 2-2, seed 87000 2-0 / 6-2 / 3-0
-        (the flips of a hand described 2 mm off 4.5 -> 1.5% and 3.0 -> 2.5%); YCB 69000 2-1 /
-        4-1 / 1-2; pile (87000, 50 rounds) 85.4 -> 87.2% of grasps held (docs/results.md,
-        session 36).
+        won-lost): the usual set, dev seed 69000 3-3 / 1-2 / 2-2, seed 87000 (where its
+        failures were found) 2-0 / 6-2 / 3-0, fresh 88000 1-2 / 1-3 / 1-2; YCB 69000 2-1 / 4-1 /
+        1-2, fresh 88000 2-1 / 5-0 / 2-3; the flips of a hand described 2 mm off, 33 -> 24 of
+        the 1200 usual-set pairs and 21 -> 19 of the 800 YCB pairs of 69000 and 88000; pile
+        (87000, 50 rounds) 85.4 -> 87.2% of grasps held (docs/results.md, session 36).
     pad_overlap : a shallower pose (a negative offset) keeps the contacts at least this far
         inside the fingertips, also on fingers up to 10 mm shorter than described (15 mm). With
         the hand as described, contacts 5 mm from the tips held 77% of 53 simulated grasps, 10 mm
