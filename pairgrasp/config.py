@@ -383,7 +383,8 @@ class CollisionParams(_Group):
         failures were found) 2-0 / 6-2 / 3-0, fresh 88000 1-2 / 1-3 / 1-2; YCB 69000 2-1 / 4-1 /
         1-2, fresh 88000 2-1 / 5-0 / 2-3; the flips of a hand described 2 mm off, 33 -> 24 of
         the 1200 usual-set pairs and 21 -> 19 of the 800 YCB pairs of 69000 and 88000; pile
-        (87000, 50 rounds) 85.4 -> 87.2% of grasps held (docs/results.md, session 36).
+        (50 rounds) 85.4 -> 87.2% of grasps held on 87000, 87.7 -> 89.2% on 88000
+        (docs/results.md, session 36).
     pad_overlap : a shallower pose (a negative offset) keeps the contacts at least this far
         inside the fingertips, also on fingers up to 10 mm shorter than described (15 mm). With
         the hand as described, contacts 5 mm from the tips held 77% of 53 simulated grasps, 10 mm
