@@ -580,3 +580,14 @@ def test_a_fingertip_never_goes_down_where_a_neighbour_hides_the_space():
     assert abs(low.centroid[0] + 0.005) < 0.02 and low.result is not None
     assert low.result.diagnostics["n_rejected_hidden"] >= 1
     assert len(low.result.grasps) >= 1
+
+
+def test_a_clutter_cell_is_the_protocols_unless_the_condition_changes_what_it_carries():
+    """clutter_cell: a condition that changes none of the easing and the camera (nominal, and
+    full-pads, now nominal's alias) gives the protocol's own cell; eased carries its easing."""
+    from pairgrasp.sim.cell import CLUTTER
+    from pairgrasp.sim.clutter import clutter_cell
+
+    assert clutter_cell("nominal") == CLUTTER and clutter_cell("full-pads") == CLUTTER
+    eased = clutter_cell("eased")
+    assert eased.eased and eased.name == "clutter+eased" and eased.grip_force == CLUTTER.grip_force

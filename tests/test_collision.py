@@ -190,13 +190,13 @@ def test_closing_sweep_covers_the_pads_edges_by_the_clearance():
     normals = np.array([[-1.0, 0, 0], [1.0, 0, 0]])
     pose = _top_down([0, 0, 0.02])
     check = FreeCheck(**KW, sweep_tolerance=0.004, contact_normals=normals)
+    # without the margin the fin near the edge passes: the sweep's own width is the pad's
+    bare = FreeCheck(**{**KW, "clearance": 0.0}, sweep_tolerance=0.004, contact_normals=normals)
     half = G.finger_thickness / 2
     for gap, free in ((0.001, False), (0.0045, True)):
         fin = _box_cloud((0.06, 0.0015, 0.01), center=[0, half + gap + 0.00075, 0.04], seed=4)
         obs = Obstacles.of(np.vstack([stem, fin]))
         assert free_poses(obs, pose, contacts, G, check)[0] == free, gap
-        # without the margin the fin near the edge passes: the sweep's own width is the pad's
-        bare = FreeCheck(**{**KW, "clearance": 0.0}, sweep_tolerance=0.004, contact_normals=normals)
         assert free_poses(obs, pose, contacts, G, bare)[0]
 
 

@@ -200,9 +200,10 @@ class _Check:
         has_plane = plane is not None
         pl = np.ascontiguousarray(plane if has_plane else np.zeros(4), dtype=np.float64)
         z_tip, z_base = gripper.tip_depth, gripper.tip_depth - gripper.finger_length
+        # the sweep is as wide across the pad as the finger's box, clearance included
         args = (boxes, corners, pl, has_plane, float(contact_radius) ** 2,
                 sweep_tolerance is not None, float(sweep_tolerance or 0.0),
-                gripper.max_opening / 2, gripper.finger_thickness / 2 + clearance, z_base, z_tip)
+                gripper.max_opening / 2, float(boxes[1, 1, 1]), z_base, z_tip)
         return cls(corners, args)
 
 
