@@ -344,6 +344,16 @@ class CollisionParams(_Group):
         69000 YCB nominal 5 / 1, friction-0.5 5 / 3, tips-10mm 11 / 2, the usual set nominal
         6 / 2, tips-10mm 10 / 2; held out 70000 YCB 3 / 2, 3 / 1, 5 / 1, the usual set 5 / 4,
         4 / 3; pile grasp success 83.2 -> 84.7% (docs/results.md, session 23).
+    landing_room : the same tier for a blind landing close to the open finger: more than half of
+        a pad's landing zone (policy.BLIND_SHARE) not seen free, and less than this between the
+        pair's contacts and the open fingers, (max_opening - width) / 2 on each side. A fingertip
+        goes down beside the last surface the camera saw; where it goes down blind, the object
+        may reach on beyond the silhouette (a round side bulging below its limb), and with
+        little room the fingertip lands on it (the mustard bottle lying down, 73 mm where the
+        outline saw it and 86 mm in truth: 4 of its 25 dev trials "missed, touching" the far
+        finger). Dev seed 69000, the hand as docs/example-hand.toml, 200 trials per cell, 8 mm:
+        YCB blind with less than 8 mm held 6 of 10, with more 96%; paired, won / lost with the
+        tier: results.md, session 37. 0: off.
     shallow_fallback : tried only when no pair has a free grasp with ``depth_offsets``: the
         selection is repeated with these added, so that a grasp with less of the pads on the
         object is returned rather than none (arm mode 89.0% -> 89.9%).
@@ -510,6 +520,10 @@ class CollisionParams(_Group):
     unseen_landing: float = param(1.0, "largest unseen fraction of a pad's landing zone before a "
                                        "pair is ranked last (1 = off, the default)", low=0.0,
                                   high=1.0)
+    landing_room: float = param(0.008, "a pad landing blind (more than half its zone not seen "
+                                       "free) with less room than this between its contact and "
+                                       "the open finger ranks last (0 = off)", unit="m", low=0.0,
+                                high=1.0)
     max_pairs: int = param(400, "pairs, best first, whose approaches are checked before an object "
                                 "has no grasp (the shallow fallback checks a quarter of it)",
                            low=1, high=10**6)

@@ -51,6 +51,22 @@ def test_without_a_thin_penalty_a_thin_touch_is_a_tier_of_its_own():
     assert strict.order(t).tolist() == [1, 0, 2]       # pads tier after, landing tier last
 
 
+def test_a_blind_landing_with_little_room_is_in_the_landing_tier():
+    """More than half a pad's landing zone unseen and less than landing_room between the
+    contacts and the open fingers ((opening - width) / 2): the landing tier; either alone is not."""
+    policy = Policy(1.0, 0.0, 0.006, 3.0, 0.4, landing_room=0.008, opening=0.085)
+    t = _table([dict(score=99.0, landing_unseen=0.9, width=0.075),     # 0: blind, 5 mm room
+                dict(score=98.0, landing_unseen=0.9, width=0.060),     # 1: blind, 12.5 mm
+                dict(score=97.0, landing_unseen=0.3, width=0.080),     # 2: seen, 2.5 mm
+                dict(score=96.0, landing_unseen=0.6, width=0.070)])    # 3: blind, 7.5 mm
+    assert policy.tiers(t)[:, 2].tolist() == [1, 0, 0, 1]
+    assert policy.order(t).tolist() == [1, 2, 0, 3]
+    assert "with less than 8 mm between the object and the open fingers" in \
+        policy.row_reason(t, 0)
+    off = Policy(1.0, 0.0, 0.006, 3.0, 0.4, landing_room=0.0, opening=0.085)
+    assert off.tiers(t)[:, 2].tolist() == [0, 0, 0, 0]
+
+
 def test_a_grasp_far_from_the_centre_of_mass_counts_in_the_fallbacks_tier():
     """Held arm_scale or more from its centre of mass (strategy hold's lever arm), a full-depth
     grasp ranks with the shallow fallback's, where the score decides (its B is 0 that far)."""

@@ -48,7 +48,7 @@ def test_landing_zone_of_the_far_pad_is_unseen_and_of_side_pads_seen():
 def test_planner_ranks_grasps_landing_on_unseen_ground_last():
     sc, seen = _view()
     on = plan_scene(sc, PlanParams().replace(collision={"unseen_landing": 0.5})).result
-    off = plan_scene(sc, PlanParams()).result             # the default: the tier is off
+    off = plan_scene(sc, PlanParams().replace(collision={"landing_room": 0.0})).result  # no tier
     assert "n_unseen_landing" not in off.diagnostics
     assert on.diagnostics["n_unseen_landing"] >= 1      # some of the best pairs land unseen...
     assert set(off.grasps.scores[:3]) - set(on.grasps.scores)   # ...and made way for others
@@ -61,6 +61,28 @@ def test_planner_ranks_grasps_landing_on_unseen_ground_last():
     assert flags == sorted(flags)
     assert on.obstacles.seen is not None and off.obstacles.seen is not None
     assert np.isfinite(off.grasps.landing_unseen).all()     # measured and reported all the same
+
+
+def test_a_blind_landing_close_to_the_open_finger_ranks_last():
+    """A cylinder 74 mm across seen from +x at 45 degrees, the preset opening 85 mm: a grasp
+    closing along the view puts its far pad on ground the camera did not see, 5.5 mm from the
+    open finger (landing_room 8 mm: the landing tier); closing across the view, both pads land
+    beside the silhouette, where the camera looks past it, and those grasps come first. With
+    landing_room 0 the same view's best grasp closes along the view."""
+    wide = 0.037
+    scene, _ = tabletop_scene([cylinder(wide, H)], seed=0)
+    T = camera_on_sphere([0, 0, H / 2], 0.6, np.radians(45), 0.0)
+    sc = scene_from_depth(scene.render(T, seed=1), KINECT_V1, T)
+    view = np.array([1.0, 0.0])                  # the camera's side, horizontally
+    plans = {room: plan_scene(sc, PlanParams().replace(collision={"landing_room": room})).result
+             for room in (0.0, 0.008)}
+    along = {room: abs(p.grasps.poses[0][:2, 0] @ view) for room, p in plans.items()}
+    on = plans[0.008]
+    assert on.diagnostics["n_unseen_landing"] >= 1
+    assert along[0.0] > 0.7 and plans[0.0].grasps.landing_unseen[0] > 0.5   # off: blind, along
+    assert along[0.008] < 0.5 and on.grasps.landing_unseen[0] <= 0.5    # on: seen, across
+    room = (on.params.gripper.max_opening - on.grasps.widths[0]) / 2
+    assert room > 0.0
 
 
 def test_a_landing_zone_behind_another_object_is_hidden():

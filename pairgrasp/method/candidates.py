@@ -356,7 +356,7 @@ def _tests(ctx: Context, pool: Pool, robust: bool) -> _Walk:
                 ctx.searches[key] = search
         if robust:
             hold = dataclasses.replace(hold, search=search)
-    # the landing zones: the hidden reject always, the unseen share's tier when unseen_landing < 1
+    # the landing zones: the hidden reject always, the unseen share for the landing tier
     seen = ctx.obstacles is not None and ctx.obstacles.seen is not None
     patch = ctx.patches if search is not None else None
     k = pool.k
@@ -467,7 +467,7 @@ def _examine(ctx: Context, pool: Pool, w: _Walk, table: CandidateTable, row: int
     if w.seen:
         if not test_landing(ctx, pool.params.gripper, table, row, contacts):
             return False
-        if policy.unseen(table._cols["landing_unseen"][row]):
+        if policy.unseen(table._cols["landing_unseen"][row], table._cols["width"][row]):
             return False
     if w.patch is not None:
         test_patch(w.patch, pool.params.collision.tip_clearance, table, row)

@@ -579,8 +579,9 @@ def _count(table: CandidateTable, ctx: Context, params: PlanParams, policy: Poli
         diag["n_small_pad_patch"] = int(np.count_nonzero(
             ok & policy.thin(table.pad_patch, table.pad_inset)))
     if ctx.obstacles is not None and ctx.obstacles.seen is not None:
-        if params.collision.unseen_landing < 1.0:
-            diag["n_unseen_landing"] = int(np.count_nonzero(ok & policy.unseen(table.landing_unseen)))
+        if params.collision.unseen_landing < 1.0 or params.collision.landing_room > 0.0:
+            diag["n_unseen_landing"] = int(np.count_nonzero(
+                ok & policy.unseen(table.landing_unseen, table.width)))
         if ctx.obstacles.has_others:
             diag["n_rejected_hidden"] = table.count(status="hidden")
     if ctx.labels is not None:

@@ -23,9 +23,12 @@ An object's grasps (the candidate table's rows, :func:`order`):
      depth);
    - ``friction``: 0 when both contact normals lie within scoring.safe_contact_angle of the
      closing line (the grasp holds with half the friction), 1 otherwise;
-   - ``landing``: 1 when more than collision.unseen_landing of a pad's landing zone is space the
-     camera did not see free (off by default, unseen_landing 1: measured paired on scanned and
-     generated objects it cost more than it saved, see config.CollisionParams);
+   - ``landing``: 1 when a pad lands blind close to the open finger: more than BLIND_SHARE of
+     its landing zone is space the camera did not see free, and the pair leaves less than
+     collision.landing_room between its contacts and the open fingers (the object may reach on
+     beyond its silhouette there, and the fingertip lands on it); or when more than
+     collision.unseen_landing of the zone is unseen whatever the room (off by default,
+     unseen_landing 1: measured paired it cost more than it saved, see config.CollisionParams);
    - ``pads``: 1 when the pads' first touch lies less than collision.min_touch_inset inside the
      tips or on a patch smaller than collision.min_pad_patch, and collision.thin_penalty is 0;
      with a thin_penalty (the default, 3 points) such a pose stays in its tier and loses that many
@@ -85,6 +88,9 @@ CLEARANCE_CAP = 0.02       # m, room around the fingers that counts in full
 CLEARANCE_WEIGHT = 10.0    # points for a grasp with CLEARANCE_CAP of room or more
 COVERED_WEIGHT = 50.0      # points an object loses when another lies over all of it
 TILT_WEIGHT = 20.0         # points a grasp from the side loses against one from above
+
+# a pad's landing is blind when more than this share of its zone is space no camera saw free
+BLIND_SHARE = 0.5
 
 
 def safe_friction(params: PlanParams) -> float:
@@ -148,6 +154,8 @@ class Policy:
     weight_centroid: float = 0.0        # w_B of the hold score (its B counts the lever arm)
     vertical_arm: float = 0.0           # scoring.vertical_arm
     wedge_limit: float = math.inf       # tan(scoring.wedge_angle) with the collision check
+    landing_room: float = 0.0           # collision.landing_room (0: no blind-room tier)
+    opening: float = math.inf           # gripper.max_opening: the fingers' width open
 
     @classmethod
     def of(cls, params: PlanParams) -> "Policy":
@@ -155,7 +163,7 @@ class Policy:
         return cls(cp.unseen_landing, cp.min_pad_patch, cp.min_touch_inset, cp.thin_penalty,
                    safe_friction(params), sp.arm_scale, cp.top_down_first,
                    sp.weight_centroid if sp.strategy == "hold" else 0.0, sp.vertical_arm,
-                   wedge_limit(params))
+                   wedge_limit(params), cp.landing_room, params.gripper.max_opening)
 
     def height_penalty(self, lever_arm, height_arm) -> np.ndarray:
         """The points of the hold score that a pose loses to the height between its grasp centre
@@ -169,8 +177,13 @@ class Policy:
                                        - centroid_score(full, self.arm_scale))
 
     # each test's verdict on the table's columns (NaN: not measured, never demoted)
-    def unseen(self, landing_unseen) -> np.ndarray:
-        return np.asarray(landing_unseen) > self.unseen_landing
+    def unseen(self, landing_unseen, width) -> np.ndarray:
+        """The landing tier: more than unseen_landing of a pad's landing zone unseen, or a blind
+        landing (more than BLIND_SHARE of it unseen) with less than landing_room between the
+        contacts and the open fingers ((opening - width) / 2 on each side)."""
+        share = np.asarray(landing_unseen, dtype=float)
+        room = (self.opening - np.asarray(width, dtype=float)) / 2
+        return (share > self.unseen_landing) | ((share > BLIND_SHARE) & (room < self.landing_room))
 
     def side(self, tilt) -> np.ndarray:
         """From the side: the approach tilted more than TOP_DOWN_CONE (NaN: not searched, no),
@@ -200,7 +213,7 @@ class Policy:
             thin = self.thin(table.pad_patch, table.pad_inset)
         depth = np.maximum(table.depth_pass, far(table.lever_arm, self.arm_scale).astype(np.int64))
         return np.column_stack([depth, slippery(table.mu_required, self.safe_friction),
-                                self.unseen(table.landing_unseen),
+                                self.unseen(table.landing_unseen, table.width),
                                 thin & (self.thin_penalty <= 0)]).astype(np.int64)
 
     def order(self, table) -> np.ndarray:
@@ -233,8 +246,10 @@ class Policy:
             parts.append(f"lever arm {1000 * arm:.0f} mm"
                          + (f" >= {1000 * self.arm_scale:.0f} (the fallback's tier)" if distant else ""))
         if np.isfinite(landing):
-            parts.append(f"landing {100 * landing:.0f}% unseen"
-                         + (f" > {100 * self.unseen_landing:.0f}%" if unseen else ""))
+            parts.append(f"landing {100 * landing:.0f}% unseen" + (
+                (f" > {100 * self.unseen_landing:.0f}%" if landing > self.unseen_landing else
+                 f" > {100 * BLIND_SHARE:.0f}% with less than {1000 * self.landing_room:.0f} mm"
+                 " between the object and the open fingers") if unseen else ""))
         if np.isfinite(inset):
             parts.append(f"touch {1000 * inset:.1f} mm inside the tips"
                          + (f" < {1000 * self.min_touch_inset:.1f}" if thin else ""))

@@ -29,8 +29,9 @@ class Obstacles:
     points : (N, 3) float64, metres (the object itself may be among them: its contact regions
         are exempt). plane : (4,) a, b, c, d with a x + b y + c z + d > 0 the free side, or None.
     seen : visibility.SeenSpace, what the camera saw to be free (single-view scenes), or None:
-        then grasps with more than CollisionParams.unseen_landing of a pad's landing zone unseen
-        come after all the others (planner.py).
+        then grasps with more than CollisionParams.unseen_landing of a pad's landing zone unseen,
+        or landing blind with less than CollisionParams.landing_room beside the open fingers,
+        come after all the others (method/policy.py).
     owner : (N,) int64, the object each point belongs to (-1: none known), or None.
     exempt : (N,) bool, the points that may be exempt near the contacts: the planned object's own
         (and unowned) points; another object's point is an obstacle even at the contact (a pad
