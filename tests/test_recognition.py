@@ -281,27 +281,21 @@ def test_an_object_folder_is_a_model_its_quads_and_scale_read(tmp_path):
         build_database(tmp_path, rebuild=True)
 
 
-def _box_folder(tmp_path, name: str, urdf: str):
-    """An object folder ``name`` (the built-in box as visual.obj, ``urdf`` its model.urdf) beside
-    the same box as plain.obj; returns (the folder, the database's models by name)."""
-    v, f = BUILTIN_MODELS["box"][0]()
-    folder = tmp_path / name
-    folder.mkdir()
-    write_obj(folder / "visual.obj", v, f)
-    (folder / "model.urdf").write_text(urdf)
-    write_obj(tmp_path / "plain.obj", v, f)
-    return folder, {m.name: m for m in build_database(tmp_path)[0]}
-
-
 def test_an_object_folders_model_is_in_its_urdf_links_frame(tmp_path):
     """A URDF's <visual> <origin> places the mesh in the link's frame (the frame a simulator
     reports the object's pose in): the model is that placed mesh, so that T_scene_model is the
     link's pose (the YCB mustard bottle's visual is turned 1.57 rad about z)."""
+    v, f = BUILTIN_MODELS["box"][0]()
+    folder = tmp_path / "Turned"
+    folder.mkdir()
+    write_obj(folder / "visual.obj", v, f)
     urdf = ('<robot name="b"><link name="base"><inertial><mass value="0.1"/></inertial><visual>'
             '<origin rpy="{rpy}" xyz="0.01 0.02 0.0"/><geometry><mesh filename="visual.obj" '
             'scale="1 1 1"/></geometry></visual></link></robot>')
-    folder, by_name = _box_folder(tmp_path, "Turned", urdf.format(rpy="0 0 1.5708"))
-    v, f = BUILTIN_MODELS["box"][0]()
+    (folder / "model.urdf").write_text(urdf.format(rpy="0 0 1.5708"))
+    write_obj(tmp_path / "plain.obj", v, f)
+    models, _ = build_database(tmp_path)
+    by_name = {m.name: m for m in models}
     turned, plain = by_name["Turned"], by_name["plain"]
     ext, ext0 = np.ptp(turned.points, axis=0), np.ptp(plain.points, axis=0)
     assert abs(ext0[0] - ext0[1]) > 0.01                      # the box's x and y differ
@@ -316,35 +310,6 @@ def test_an_object_folders_model_is_in_its_urdf_links_frame(tmp_path):
     (folder / "model.urdf").write_text(urdf.format(rpy="0 0 zero"))
     with pytest.raises(ModelDatabaseError, match="visual <origin> must give three numbers"):
         build_database(tmp_path, rebuild=True)
-
-
-def test_a_urdfs_inertial_origin_is_the_models_centre_of_mass(tmp_path):
-    """An object folder whose URDF declares its centre of mass (<inertial> <origin xyz>, the
-    link's frame) gives the model that centre, not its shape's (a drill's battery: the YCB
-    drill's is 41 mm from its surface centroid); without one the shape's stands; one farther
-    outside the mesh than the mesh is across (millimetres, say) is a one-line error."""
-    urdf = ('<robot name="b"><link name="base"><inertial>{origin}<mass value="0.9"/></inertial>'
-            '<visual><origin rpy="0 0 1.5708" xyz="0.01 0 0"/><geometry>'
-            '<mesh filename="visual.obj"/></geometry></visual></link></robot>')
-    folder, by_name = _box_folder(tmp_path, "Heavy",
-                                  urdf.format(origin='<origin xyz="0.02 -0.01 0.015"/>'))
-    heavy, plain = by_name["Heavy"], by_name["plain"]
-    assert heavy.centroid_kind == "inertial" and plain.centroid_kind != "inertial"
-    np.testing.assert_allclose(heavy.centroid, [0.02, -0.01, 0.015])   # as given, link frame
-    # the declared centre survives the cache, and a changed one rebuilds it
-    again = {m.name: m for m in build_database(tmp_path)[0]}["Heavy"]
-    np.testing.assert_allclose(again.centroid, heavy.centroid)
-    (folder / "model.urdf").write_text(urdf.format(origin=""))
-    shape = {m.name: m for m in build_database(tmp_path)[0]}["Heavy"]
-    assert shape.centroid_kind != "inertial"
-    c0 = plain.centroid                  # the shape's own, turned and moved as the mesh is
-    np.testing.assert_allclose(shape.centroid, [-c0[1] + 0.01, c0[0], c0[2]], atol=1e-3)
-    (folder / "model.urdf").write_text(urdf.format(origin='<origin xyz="20 -10 15"/>'))
-    with pytest.raises(ModelDatabaseError, match="inertial> <origin> lies .* outside the model"):
-        build_database(tmp_path)
-    (folder / "model.urdf").write_text(urdf.format(origin='<origin xyz="0.02 y 0"/>'))
-    with pytest.raises(ModelDatabaseError, match="inertial <origin> must give three numbers"):
-        build_database(tmp_path)
 
 
 def test_a_symmetric_models_pose_and_grasp_do_not_depend_on_which_turn_icp_found(tmp_path):

@@ -27,7 +27,7 @@ from ..perception.cloud_io import CLOUD_SUFFIXES
 from .features import D2_BINS, D2_PAIRS, FPFH_SCALES, features
 
 CACHE_NAME = ".pairgrasp-models.npz"
-CACHE_VERSION = 3
+CACHE_VERSION = 2
 MESH_SUFFIXES = (".obj", ".stl", ".off", ".ply")
 MODEL_SUFFIXES = tuple(sorted(set(MESH_SUFFIXES + CLOUD_SUFFIXES)))
 MIN_MODEL_POINTS = 50
@@ -44,9 +44,7 @@ class ModelDatabaseError(PairgraspError, ValueError):
 @dataclass(frozen=True)
 class Model:
     """One database model: points (N, 3) and normals (N, 3) in its own frame (metres), fpfh
-    (len(FPFH_SCALES), 33, N), centroid (3,), centroid_kind ("inertial": an object folder's
-    URDF <inertial> <origin>, its centre of mass as the file declares it; "volume" or
-    "surface")."""
+    (len(FPFH_SCALES), 33, N), centroid (3,), centroid_kind ("volume" or "surface")."""
 
     name: str
     points: np.ndarray
@@ -92,15 +90,12 @@ class ModelFile:
     where it is placed: ``origin`` (x, y, z, roll, pitch, yaw; m, rad), an object folder's URDF
     <visual> <origin>, which puts the mesh in the URDF link's frame (the frame a simulator or a
     robot cell reports the object's pose in; recognition's T_scene_model is that frame's).
-    A plain file: scale 1, no origin (the model's frame is the file's). ``mass_centre``: the
-    URDF's <inertial> <origin> xyz, the link's centre of mass in that same frame (empty: none
-    given; the mesh's volume centroid stands for it)."""
+    A plain file: scale 1, no origin (the model's frame is the file's)."""
 
     name: str
     path: Path
     scale: tuple = (1.0, 1.0, 1.0)
     origin: tuple = NO_ORIGIN
-    mass_centre: tuple = ()
 
     def placed(self, points: np.ndarray) -> np.ndarray:
         """``points`` (N, 3) of the file, scaled and placed in the model's frame: the URDF's
@@ -135,26 +130,21 @@ def _object_folder(folder: Path) -> ModelFile:
     if len(scale) != 3 or not all(np.isfinite(scale)) or min(scale) <= 0:
         raise ModelDatabaseError(f"{urdf}: the visual mesh's scale must be three positive "
                                  f"numbers, got {mesh.get('scale')!r}")
-    inertial = root.find("link/inertial/origin")
-    mass_centre = () if inertial is None else _origin(inertial, urdf, "inertial")[:3]
-    return ModelFile(folder.name, folder / name, scale, _visual_origin(root, urdf), mass_centre)
+    return ModelFile(folder.name, folder / name, scale, _visual_origin(root, urdf))
 
 
 def _visual_origin(root, urdf: Path) -> tuple:
     """The (x, y, z, roll, pitch, yaw) of the URDF's first <visual> <origin> (none: zeros)."""
     origin = root.find("link/visual/origin")
-    return NO_ORIGIN if origin is None else _origin(origin, urdf, "visual")
-
-
-def _origin(origin, urdf: Path, what: str) -> tuple:
-    """The (x, y, z, roll, pitch, yaw) of a URDF <origin> element (missing attributes: zeros)."""
+    if origin is None:
+        return NO_ORIGIN
     try:
         xyz = tuple(float(v) for v in (origin.get("xyz") or "0 0 0").split())
         rpy = tuple(float(v) for v in (origin.get("rpy") or "0 0 0").split())
     except ValueError:
         xyz = rpy = ()
     if len(xyz) != 3 or len(rpy) != 3 or not all(np.isfinite(xyz + rpy)):
-        raise ModelDatabaseError(f"{urdf}: the {what} <origin> must give three numbers in xyz "
+        raise ModelDatabaseError(f"{urdf}: the visual <origin> must give three numbers in xyz "
                                  f"and in rpy, got xyz={origin.get('xyz')!r} "
                                  f"rpy={origin.get('rpy')!r}")
     return xyz + rpy
@@ -358,23 +348,7 @@ def _load_model(source: ModelFile, voxel_size: float, seed: int):
             f"at least {MIN_MODEL_POINTS} needed): use a smaller --voxel-size")
     c = pts.mean(axis=0) if c is None else c
     outward = _outward(mesh, pts, sign) if mesh is not None else pts - c
-    if source.mass_centre:          # the file declares where its mass is: that, not the shape's
-        c, kind = _mass_centre(source, pts), "inertial"
     return pts, outward, c, kind
-
-
-def _mass_centre(source: ModelFile, pts: np.ndarray) -> np.ndarray:
-    """The URDF's centre of mass (ModelFile.mass_centre), refused when it lies farther outside
-    the model's bounding box than the box's own diagonal (a unit or frame error in the file)."""
-    c = np.asarray(source.mass_centre, dtype=np.float64)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    outside = float(np.linalg.norm(c - np.clip(c, lo, hi)))
-    if outside > np.linalg.norm(hi - lo):
-        raise ModelDatabaseError(f"{source.path.parent / 'model.urdf'}: the <inertial> <origin> "
-                                 f"lies {outside:.3f} m outside the model (its mesh is "
-                                 f"{np.linalg.norm(hi - lo):.3f} m across): is it in metres, "
-                                 "in the link's frame?")
-    return c
 
 
 def build_database(folder, *, params=None, voxel_size: float | None = None, seed: int = 0,
@@ -395,8 +369,8 @@ def build_database(folder, *, params=None, voxel_size: float | None = None, seed
     key = {"version": CACHE_VERSION, "voxel_size": voxel_size, "seed": seed,
            "fpfh": [list(sc) for sc in FPFH_SCALES],
            "views": [VIEW_DIRECTIONS, len(D2_BINS) - 1, float(D2_BINS[-1]), D2_PAIRS]}
-    hashes = {f.name: [f.path.name, _file_key(f.path), list(f.scale), list(f.origin),
-                       list(f.mass_centre)] for f in files}
+    hashes = {f.name: [f.path.name, _file_key(f.path), list(f.scale), list(f.origin)]
+              for f in files}
     cache = folder / CACHE_NAME
     reason = "rebuild asked"
     if not rebuild:

@@ -21,10 +21,9 @@ model (target), in named steps:
    (symmetry.py): the template, and the grasp on it, do not depend on which ICP found.
 
 The template cloud (the model's points in that pose) then replaces the observed points for the
-boundary and normals, and the centroid is the model's: the centre of mass its URDF declares
-(database.py, an object folder's <inertial> <origin>), else for a closed mesh its volume centroid
-(the centre of mass of a uniform solid, which the centroid criterion is about), else the mean of
-its surface samples.
+boundary and normals, and the centroid is the model's: for a closed mesh its volume centroid (the
+centre of mass of a uniform solid, which the centroid criterion is about), else the mean of its
+surface samples.
 """
 from __future__ import annotations
 
