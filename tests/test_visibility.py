@@ -81,8 +81,9 @@ def test_a_blind_landing_close_to_the_open_finger_ranks_last():
     assert on.diagnostics["n_unseen_landing"] >= 1
     assert along[0.0] > 0.7 and plans[0.0].grasps.landing_unseen[0] > 0.5   # off: blind, along
     assert along[0.008] < 0.5 and on.grasps.landing_unseen[0] <= 0.5    # on: seen, across
-    room = (on.params.gripper.max_opening - on.grasps.widths[0]) / 2
-    assert room > 0.0
+    # what demoted the off plan's best grasp: its room beside the open finger
+    off = plans[0.0]
+    assert (off.params.gripper.max_opening - off.grasps.widths[0]) / 2 < 0.008
 
 
 def test_a_landing_zone_behind_another_object_is_hidden():

@@ -579,7 +579,7 @@ def _count(table: CandidateTable, ctx: Context, params: PlanParams, policy: Poli
         diag["n_small_pad_patch"] = int(np.count_nonzero(
             ok & policy.thin(table.pad_patch, table.pad_inset)))
     if ctx.obstacles is not None and ctx.obstacles.seen is not None:
-        if params.collision.unseen_landing < 1.0 or params.collision.landing_room > 0.0:
+        if policy.grades_landing:
             diag["n_unseen_landing"] = int(np.count_nonzero(
                 ok & policy.unseen(table.landing_unseen, table.width)))
         if ctx.obstacles.has_others:

@@ -176,6 +176,11 @@ class Policy:
         return self.weight_centroid * (centroid_score(arm, self.arm_scale)
                                        - centroid_score(full, self.arm_scale))
 
+    @property
+    def grades_landing(self) -> bool:
+        """Whether the landing tier can demote anything (unseen_landing below 1, or a room)."""
+        return self.unseen_landing < 1.0 or self.landing_room > 0.0
+
     # each test's verdict on the table's columns (NaN: not measured, never demoted)
     def unseen(self, landing_unseen, width) -> np.ndarray:
         """The landing tier: more than unseen_landing of a pad's landing zone unseen, or a blind
