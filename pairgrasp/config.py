@@ -776,6 +776,10 @@ class SceneParams(_Group):
         gripper's largest pair is cut at its concave creases (perception/convexity.py, after
         LCCP) and the parts whose boundary says they are one object, or that together still fit
         the gripper, are merged back; in every object a grasp's two contacts lie on one part.
+        When that leaves no grasp in the whole scene, every cluster is planned once more as one
+        object without parts, with a warning (method/scene.py plan_scene): one object cut in
+        two at a crease had each part's grasps blocked by the other part (every "no grasp" on
+        a single object that fit the gripper in 600 simulated trials of seed 90000).
     min_part_size : off by default. A 5-object pile's 640x480 frame gives 7 objects for 5 bodies
         (bench_clutter frames, the simulation's body masks: 85 objects for 60 seen bodies, 28 of
         them extra pieces of a body, 17 under 100 points); with 100 it gave 80 (23 pieces), but

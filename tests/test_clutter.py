@@ -56,6 +56,18 @@ def test_two_touching_boxes_come_out_as_two_objects(touching):
     assert {r["stage"]: r for r in seg.stages.rows}["split"]["split_clusters"] == 1
 
 
+def test_no_grasp_on_the_parts_nor_whole_names_both(touching):
+    """The touching boxes (one cluster cut in two) and a hand opening 2 cm: neither box has a
+    grasp, and neither has the cluster as one object; the error gives both answers."""
+    depth, T = touching
+    small = PlanParams().replace(gripper={"max_opening": 0.02})
+    with pytest.raises(NoGraspFound) as info:
+        plan_scene(scene_from_depth(depth, KINECT_V1, T), small)
+    text = str(info.value)
+    assert text.startswith("no grasp on any of the 2 objects")
+    assert "; with every cluster one object (touching objects not split apart): " in text
+
+
 def test_no_grasp_closes_on_two_objects(touching):
     """The touching boxes: every grasp of the scene has both contacts on one box. And the rule
     itself: given each point's part, the planner never pairs contacts of two parts, even where

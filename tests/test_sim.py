@@ -522,6 +522,30 @@ def test_a_trial_executes_the_grasp_pairgrasp_plan_returns_first():
     assert np.allclose(trial.grasp["pose"], sp.grasps.poses[0])
 
 
+def test_one_object_cut_in_two_at_a_crease_is_planned_whole_when_its_parts_have_no_grasp():
+    """random:390 seen from this seed's camera, the hand as docs/example-hand.toml: splitting
+    touching objects cuts it into two parts, and every grasp of each part meets the other part
+    (the planner's answer was "no grasp", 3 of its 6 trials on seed 90000). Planned as one object
+    it has grasps, with a warning saying why, and the first one holds."""
+    from pathlib import Path
+
+    from pairgrasp.config import load_params
+    from pairgrasp.errors import NoGraspFound
+    from pairgrasp.method.scene import UNCUT_WARNING, _plan_segmentation, plan_scene, segment
+    from pairgrasp.perception.scene_input import scene_from_depth
+    params = load_params(Path(__file__).parents[1] / "docs" / "example-hand.toml")
+    trial, extras = run_trial("random:390", 90039, params=params, keep_images=True)
+    scene = scene_from_depth(extras["depth"], KINECT_V1, extras["T_world_camera"])
+    seg = segment(scene, params)
+    assert len(seg.clusters) == 2 and seg.n_clusters == 1 and seg.uncut is not None
+    with pytest.raises(NoGraspFound, match="collide with the scene"):
+        _plan_segmentation(scene, seg, params=params, t0=0.0, all_objects=False, models=None,
+                           reach=None)
+    sp = plan_scene(scene, params)
+    assert len(sp.objects) == 1 and len(sp.grasps) > 0 and UNCUT_WARNING in sp.warnings
+    assert trial.outcome == "success" and np.allclose(trial.grasp["pose"], sp.grasps.poses[0])
+
+
 def test_a_paired_rerun_executes_only_the_trials_whose_grasp_changed():
     """benchmark --against: the same planner changes nothing; another one re-executes exactly the
     trials whose grasp moved, each as a trial of its own would end, and counts won and lost."""

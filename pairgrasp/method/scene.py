@@ -169,6 +169,9 @@ class Segmentation:
     parents : per object, its Euclidean cluster. n_clusters : Euclidean clusters.
     valid : (V, 3) every valid point (each one a ray's hit: the free space it shows).
     plane : the support plane fit (None when not fitted). stages : the per-stage rows.
+    uncut : the Euclidean clusters before touching objects were split apart, when a cluster
+        was cut into parts or keeps parts that a grasp's contacts may not span (None otherwise):
+        :meth:`whole` plans each cluster as one object without parts.
     """
 
     mode: str
@@ -180,7 +183,16 @@ class Segmentation:
     labels: list | None = None
     parents: list | None = None
     n_clusters: int = 1
+    uncut: list | None = None
     _centres: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def whole(self) -> "Segmentation":
+        """The same scene with every Euclidean cluster one object without parts, as if touching
+        objects were not split apart (scene.split_touching off; the stages shared: what follows
+        is added to the same rows)."""
+        clusters = self.uncut if self.uncut is not None else self.clusters
+        return Segmentation(self.mode, self.cloud, clusters, self.valid, self.plane, self.stages,
+                            None, list(range(len(clusters))), len(clusters))
 
     @property
     def support(self) -> np.ndarray | None:
@@ -273,7 +285,9 @@ def segment(scene: SceneInput, params: PlanParams, *, segmented: bool = False) -
         how=Segmenting(sp.patch_size, sp.concavity_tolerance, sp.min_cluster_size),
         min_part=sp.min_part_size)
     st.add("split", sum(len(c) for c in objects), objects=len(objects), split_clusters=n_split)
-    return Segmentation(mode, cloud, objects, valid, fit, st, labels, parents, len(clusters))
+    parted = n_split or any(lab.max() > 0 for lab in labels)
+    return Segmentation(mode, cloud, objects, valid, fit, st, labels, parents, len(clusters),
+                        clusters if parted else None)
 
 
 def scene_obstacles(scene: SceneInput, seg: Segmentation, params: PlanParams) -> Obstacles | None:
@@ -368,12 +382,45 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
     reach : callable, gripper pose T (4, 4), scene frame -> bool: the robot's reachability test
         (see method.planner.plan); grasps it rejects are skipped.
 
+    When no object of the scene has a grasp and splitting touching objects apart cut a cluster
+    into parts (or kept parts in it that a grasp's contacts may not span), the scene is planned
+    once more with every cluster one object without parts (:data:`UNCUT_WARNING`): of one object
+    cut in two at a crease, each part's grasps meet the other part, and a grasp across both
+    is refused.
+
     Raises SegmentationError (no plane where required, no cluster), NoGraspFound, InvalidCloud.
     """
-    params = given = params or default_params()
+    params = params or default_params()
     t0 = time.perf_counter()
     seg = segment(scene, params, segmented=segmented)
-    st, clusters = seg.stages, seg.clusters
+    plan_seg = functools.partial(_plan_segmentation, scene, params=params, t0=t0,
+                                 all_objects=all_objects, models=models, reach=reach)
+    try:
+        return plan_seg(seg)
+    except NoGraspFound as cut:
+        if seg.uncut is None:
+            raise
+        seg.stages.add("uncut", sum(len(c) for c in seg.uncut), objects=len(seg.uncut))
+        try:
+            whole_plan = plan_seg(seg.whole())
+        except NoGraspFound as whole:
+            raise NoGraspFound(f"{cut}; with every cluster one object (touching objects not "
+                               f"split apart): {whole}") from None
+    whole_plan.warnings.append(UNCUT_WARNING)
+    return whole_plan
+
+
+# the scene's plan when no part of a cut cluster had a grasp (plan_scene)
+UNCUT_WARNING = ("no grasp with touching objects split apart at concave creases (each part's "
+                 "grasps meet the other part, and none may close across two), so every cluster "
+                 "was planned as one object: if one is two objects in contact, its grasp may "
+                 "close on both")
+
+
+def _plan_segmentation(scene: SceneInput, seg: Segmentation, *, params: PlanParams, t0: float,
+                       all_objects: bool, models, reach) -> ScenePlan:
+    """:func:`plan_scene` on one segmentation of the scene (``t0``: when the plan began)."""
+    given, st, clusters = params, seg.stages, seg.clusters
     scene_k = params.top_k
     params = _object_params(params, seg, scene)
     sp = params.scene
