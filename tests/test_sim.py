@@ -546,6 +546,41 @@ def test_one_object_cut_in_two_at_a_crease_is_planned_whole_when_its_parts_have_
     assert trial.outcome == "success" and np.allclose(trial.grasp["pose"], sp.grasps.poses[0])
 
 
+def test_a_known_object_cut_in_two_is_recognised_whole(tmp_path):
+    """The same view of random:390 with a catalogue holding its model (an object folder: its
+    URDF as model.urdf, with the mesh's scale): each part alone shows too little of the model
+    to be recognised, the cluster it was cut from is recognised, and the object is planned as
+    one, on the model's template."""
+    import shutil
+    from pathlib import Path
+
+    import pybullet_data
+
+    from pairgrasp.config import load_params
+    from pairgrasp.method.scene import plan_scene, recognize_object, segment
+    from pairgrasp.perception.scene_input import scene_from_depth
+    from pairgrasp.recognition import build_database
+    src = Path(pybullet_data.getDataPath()) / "random_urdfs" / "390"
+    folder = tmp_path / "catalogue" / "Random390"
+    folder.mkdir(parents=True)
+    shutil.copy(src / "390.obj", folder / "390.obj")
+    shutil.copy(src / "390.urdf", folder / "model.urdf")
+    models, _ = build_database(folder.parent)
+    params = load_params(Path(__file__).parents[1] / "docs" / "example-hand.toml")
+    _, extras = run_trial("random:390", 90039, params=params, execute_grasp=False,
+                          keep_images=True)
+    scene = scene_from_depth(extras["depth"], KINECT_V1, extras["T_world_camera"])
+    seg = segment(scene, params)
+    assert len(seg.clusters) == 2
+    for idx in seg.clusters:
+        assert recognize_object(seg.cloud[idx], models, params, scene.camera_position,
+                                seg.support)[0] is None
+    sp = plan_scene(scene, params, models=models)
+    assert len(sp.objects) == 1 and sp.objects[0].recognition["matched"]
+    assert sp.objects[0].recognition["model"] == "Random390" and len(sp.grasps) > 0
+    assert "recognised-whole" in [row["stage"] for row in sp.stages]
+
+
 def test_a_paired_rerun_executes_only_the_trials_whose_grasp_changed():
     """benchmark --against: the same planner changes nothing; another one re-executes exactly the
     trials whose grasp moved, each as a trial of its own would end, and counts won and lost."""

@@ -14,6 +14,7 @@ viewpoint that orients the approach axes.
 """
 from __future__ import annotations
 
+import dataclasses
 import functools
 import time
 from dataclasses import dataclass, field
@@ -185,6 +186,22 @@ class Segmentation:
     n_clusters: int = 1
     uncut: list | None = None
     _centres: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def merging(self, clusters: set) -> "Segmentation":
+        """The same scene with each Euclidean cluster of ``clusters`` (indices into ``uncut``)
+        one object again, one part, in the place of its first part."""
+        objects, labels, parents = [], [], []
+        for k, parent in enumerate(self.parents):
+            if parent not in clusters:
+                objects.append(self.clusters[k])
+                labels.append(self.labels[k])
+                parents.append(parent)
+            elif parent not in parents:
+                objects.append(self.uncut[parent])
+                labels.append(np.zeros(len(self.uncut[parent]), dtype=np.int64))
+                parents.append(parent)
+        return dataclasses.replace(self, clusters=objects, labels=labels, parents=parents,
+                                   _centres={})
 
     def whole(self) -> "Segmentation":
         """The same scene with every Euclidean cluster one object without parts, as if touching
@@ -393,6 +410,8 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
     params = params or default_params()
     t0 = time.perf_counter()
     seg = segment(scene, params, segmented=segmented)
+    if models is not None and seg.uncut is not None:
+        seg = _recognised_whole(seg, scene, models, params)
     plan_seg = functools.partial(_plan_segmentation, scene, params=params, t0=t0,
                                  all_objects=all_objects, models=models, reach=reach)
     try:
@@ -408,6 +427,24 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
                                f"split apart): {whole}") from None
     whole_plan.warnings.append(UNCUT_WARNING)
     return whole_plan
+
+
+def _recognised_whole(seg: Segmentation, scene: SceneInput, models, params: PlanParams):
+    """``seg`` with every cluster that was cut into parts (or keeps parts) and that recognition
+    takes, whole, for a model of the database one object again: a part of a model shows too
+    little of it to be recognised (recognition.max_unexplained), so the parts of a known object
+    cut at its creases (a drill's body and handle) would each be planned unrecognised. The
+    object is recognised once more when it is planned."""
+    parted = {p for p in seg.parents if seg.parents.count(p) > 1} | {
+        p for p, lab in zip(seg.parents, seg.labels) if lab.max() > 0}
+    known = {c for c in sorted(parted) if recognize_object(
+        finite_rows(seg.cloud[seg.uncut[c]]), models, params, scene.camera_position,
+        seg.support)[0] is not None}
+    if not known:
+        return seg
+    seg.stages.add("recognised-whole", sum(len(seg.uncut[c]) for c in known),
+                   clusters=len(known))
+    return seg.merging(known)
 
 
 # the scene's plan when no part of a cut cluster had a grasp (plan_scene)
