@@ -430,14 +430,13 @@ def plan_scene(scene: SceneInput, params: PlanParams | None = None, *, segmented
 
 
 def _recognised_whole(seg: Segmentation, scene: SceneInput, models, params: PlanParams):
-    """``seg`` with every cluster that was cut into parts (or keeps parts) and that recognition
-    takes, whole, for a model of the database one object again: a part of a model shows too
-    little of it to be recognised (recognition.max_unexplained), so the parts of a known object
-    cut at its creases (a drill's body and handle) would each be planned unrecognised. The
-    object is recognised once more when it is planned."""
-    parted = {p for p in seg.parents if seg.parents.count(p) > 1} | {
-        p for p, lab in zip(seg.parents, seg.labels) if lab.max() > 0}
-    known = {c for c in sorted(parted) if recognize_object(
+    """``seg`` with every cluster that was cut into parts and that recognition takes, whole,
+    for a model of the database one object again: a part of a model shows too little of it to
+    be recognised (recognition.max_unexplained), so the parts of a known object cut at its
+    creases (a drill's body and handle) would each be planned unrecognised. The object is
+    recognised once more when it is planned (a cluster kept whole is recognised only then)."""
+    cut = {p for p in seg.parents if seg.parents.count(p) > 1}
+    known = {c for c in sorted(cut) if recognize_object(
         finite_rows(seg.cloud[seg.uncut[c]]), models, params, scene.camera_position,
         seg.support)[0] is not None}
     if not known:
