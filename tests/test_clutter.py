@@ -70,8 +70,8 @@ def test_no_grasp_on_the_parts_nor_whole_names_both(touching):
 
 def test_two_touching_known_objects_stay_two_with_a_catalogue(touching, tmp_path):
     """The touching boxes with a catalogue of each box and of one box as large as both: the
-    cluster recognised whole matches no single model, so it stays cut, and each part is its
-    own box."""
+    cluster, tried whole, matches no single model, so it stays cut, and each part is its own
+    box."""
     from pairgrasp.recognition import build_database
     from pairgrasp.synthetic.models import write_obj
     for name, size in (("tall", (0.05, 0.08, 0.10)), ("low", (0.06, 0.06, 0.04)),
@@ -81,7 +81,8 @@ def test_two_touching_known_objects_stay_two_with_a_catalogue(touching, tmp_path
     depth, T = touching
     sp = plan_scene(scene_from_depth(depth, KINECT_V1, T), models=models)
     assert sorted(o.recognition.get("model") for o in sp.objects) == ["low", "tall"]
-    assert "recognised-whole" not in [row["stage"] for row in sp.stages]
+    tried = {row["stage"]: row for row in sp.stages}["recognised-whole"]
+    assert tried["tried"] == 1 and tried["clusters"] == 0 and tried["points"] == 0
 
 
 def test_no_grasp_closes_on_two_objects(touching):

@@ -173,6 +173,8 @@ class Segmentation:
     uncut : the Euclidean clusters before touching objects were split apart, when a cluster
         was cut into parts or keeps parts that a grasp's contacts may not span (None otherwise):
         :meth:`whole` plans each cluster as one object without parts.
+    recognised : per cluster recognised whole before planning (its index into ``uncut``), what
+        recognize_object answered: its object takes that match instead of asking again.
     """
 
     mode: str
@@ -185,11 +187,13 @@ class Segmentation:
     parents: list | None = None
     n_clusters: int = 1
     uncut: list | None = None
+    recognised: dict = field(default_factory=dict, repr=False, compare=False)
     _centres: dict = field(default_factory=dict, repr=False, compare=False)
 
-    def merging(self, clusters: set) -> "Segmentation":
+    def merging(self, clusters) -> "Segmentation":
         """The same scene with each Euclidean cluster of ``clusters`` (indices into ``uncut``)
-        one object again, one part, in the place of its first part."""
+        one object again, without parts, in the place of its first part (the stages shared:
+        what follows is added to the same rows)."""
         objects, labels, parents = [], [], []
         for k, parent in enumerate(self.parents):
             if parent not in clusters:
@@ -198,18 +202,15 @@ class Segmentation:
                 parents.append(parent)
             elif parent not in parents:
                 objects.append(self.uncut[parent])
-                labels.append(np.zeros(len(self.uncut[parent]), dtype=np.int64))
+                labels.append(None)
                 parents.append(parent)
         return dataclasses.replace(self, clusters=objects, labels=labels, parents=parents,
                                    _centres={})
 
     def whole(self) -> "Segmentation":
         """The same scene with every Euclidean cluster one object without parts, as if touching
-        objects were not split apart (scene.split_touching off; the stages shared: what follows
-        is added to the same rows)."""
-        clusters = self.uncut if self.uncut is not None else self.clusters
-        return Segmentation(self.mode, self.cloud, clusters, self.valid, self.plane, self.stages,
-                            None, list(range(len(clusters))), len(clusters))
+        objects were not split apart (scene.split_touching off)."""
+        return self if self.uncut is None else self.merging(range(len(self.uncut)))
 
     @property
     def support(self) -> np.ndarray | None:
@@ -433,17 +434,18 @@ def _recognised_whole(seg: Segmentation, scene: SceneInput, models, params: Plan
     """``seg`` with every cluster that was cut into parts and that recognition takes, whole,
     for a model of the database one object again: a part of a model shows too little of it to
     be recognised (recognition.max_unexplained), so the parts of a known object cut at its
-    creases (a drill's body and handle) would each be planned unrecognised. The object is
-    recognised once more when it is planned (a cluster kept whole is recognised only then)."""
-    cut = {p for p in seg.parents if seg.parents.count(p) > 1}
-    known = {c for c in sorted(cut) if recognize_object(
-        finite_rows(seg.cloud[seg.uncut[c]]), models, params, scene.camera_position,
-        seg.support)[0] is not None}
-    if not known:
+    creases (a drill's body and handle) would each be planned unrecognised. The match is kept
+    for the object (Segmentation.recognised); a cluster kept whole is recognised as it is
+    planned."""
+    cut = sorted({p for p in seg.parents if seg.parents.count(p) > 1})
+    if not cut:
         return seg
-    seg.stages.add("recognised-whole", sum(len(seg.uncut[c]) for c in known),
+    answers = {c: recognize_object(finite_rows(seg.cloud[seg.uncut[c]]), models, params,
+                                   scene.camera_position, seg.support) for c in cut}
+    known = {c: answer for c, answer in answers.items() if answer[0] is not None}
+    seg.stages.add("recognised-whole", sum(len(seg.uncut[c]) for c in known), tried=len(cut),
                    clusters=len(known))
-    return seg.merging(known)
+    return dataclasses.replace(seg.merging(known), recognised=known) if known else seg
 
 
 # the scene's plan when no part of a cut cluster had a grasp (plan_scene)
@@ -478,9 +480,9 @@ def _plan_segmentation(scene: SceneInput, seg: Segmentation, *, params: PlanPara
         planned = pts_k
         if seg.support is not None and sp.complete == "support":
             planned = complete_to_support(pts_k, seg.support, step=max(sp.voxel_size, 0.003))
-        job = ObjectJob(pts_k, planned, None if seg.labels is None else seg.labels[k],
-                        seg.parents[k] if seg.parents is not None else k, seg.support,
-                        seg.whole_centre(k))
+        parent = seg.parents[k] if seg.parents is not None else k
+        job = ObjectJob(pts_k, planned, None if seg.labels is None else seg.labels[k], parent,
+                        seg.support, seg.whole_centre(k), seg.recognised.get(parent))
         return plan_object(
             job, params, None if obstacles is None else obstacles.for_object(k),
             raise_errors=chosen is not None and not all_objects, models=models,
@@ -594,6 +596,7 @@ class ObjectJob:
     cluster: int = 0
     support: object = None
     whole_centre: np.ndarray | None = None     # the centre of mass of the cluster it was cut from
+    recognised: tuple | None = None             # recognize_object's answer, when already asked
 
 
 def plan_object(job: ObjectJob, params: PlanParams, obstacles, *, raise_errors: bool,
@@ -605,8 +608,8 @@ def plan_object(job: ObjectJob, params: PlanParams, obstacles, *, raise_errors: 
     if labels is not None and len(labels) != len(planned):
         labels = None
     if models is not None:
-        template, centroid, record = recognize_object(finite_rows(points), models, params, viewpoint,
-                                                      job.support)
+        template, centroid, record = job.recognised or recognize_object(
+            finite_rows(points), models, params, viewpoint, job.support)
         if template is not None:
             planned, labels = template, None
     try:
